@@ -4,6 +4,15 @@ Roles (RLlib-style split): a *learner* holds an :class:`Algorithm` and runs ``up
 lightweight :class:`Policy` made by ``Algorithm.make_policy()``, receive ``Algorithm.policy_weights()`` through the
 object store, and return :class:`Transitions`. Nothing here knows about Ray or MLflow.
 
+Action semantics (the rule of Stable-Baselines3, CleanRL and RLlib): a policy samples its *unbounded* distribution
+(a Gaussian for every method but SAC, whose tanh squash is already in bounds) and returns that raw sample from
+``Policy.act``; the rollout worker keeps it unchanged in ``Transitions.actions`` (and the policy's ``log_prob`` in
+``policy_info`` is the log-density of that raw sample), and passes ``clip(a, action_space.low, action_space.high)``
+to ``env.step``, in training and in evaluation alike (the deterministic mean is clipped too). The env and its
+rewards (e.g. a control cost sum a^2) therefore only ever see in-bound actions. For the MP methods the action is the
+MP parameter vector and the bounds are the MP env's (learned tau / delay; weights are unbounded); the segment
+wrapper clips them once more before they reach the primitive.
+
 Sample kinds (DESIGN.md, data flow step 2):
     STEPS     one env step per decision (PPO, TRPL, SAC, NDP) on the step-based env.
     SEGMENTS  one MP segment per decision (MP3, MP3-PPO) on the replanning MP env; segments may differ in length.
@@ -34,7 +43,8 @@ class Transitions:
 
     Attributes:
         obs: ``[T, N, obs_dim]`` raw (unnormalised) observation the decision was made on.
-        actions: ``[T, N, act_dim]`` the sampled action (MP parameters for MP methods).
+        actions: ``[T, N, act_dim]`` the raw sampled action as ``Policy.act`` returned it, *before* the clip to the
+            action space that the env received (MP parameters for MP methods); log-probabilities refer to it.
         rewards: ``[T, N]`` the decision's reward: step reward, or segment reward R_t^k (eq. 1).
         next_obs: ``[T, N, obs_dim]`` observation after the decision; at an episode end the final observation
             (before any auto-reset).
@@ -107,7 +117,9 @@ class Policy(Protocol):
                 (ES maps it to its antithetic perturbation).
 
         Returns:
-            actions ``[B, act_dim]`` and a dict of ``[B, ...]`` arrays stored in ``Transitions.policy_info``.
+            actions ``[B, act_dim]``, the raw (unclipped) sample or mean, and a dict of ``[B, ...]`` arrays stored
+            in ``Transitions.policy_info``. The caller clips the actions to the env's Box before ``env.step`` and
+            stores them unclipped (module docstring, "Action semantics").
         """
         ...
 

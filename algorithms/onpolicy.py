@@ -50,8 +50,9 @@ def space_dims(obs_space: gym.Space, action_space: gym.Space) -> tuple[int, int]
 class GaussianActor:
     """Actor-side Gaussian policy (implements :class:`mp3rl.algorithms.base.Policy`).
 
-    ``act`` returns raw samples (unclipped; the env or segment wrapper clips to its bounds) and, in
-    ``policy_info``, ``log_prob [B]`` and ``mean [B, d]``.
+    ``act`` returns raw samples of the unbounded Gaussian (unclipped: the rollout worker clips what the env receives
+    and keeps the raw sample, ``mp3rl.algorithms.base`` "Action semantics") and, in ``policy_info``,
+    ``log_prob [B]`` of that raw sample and ``mean [B, d]``.
     """
 
     def __init__(self, net: GaussianPolicyNet, obs_norm: ObservationNormalizer, seed: int = 0) -> None:

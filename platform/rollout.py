@@ -17,6 +17,7 @@ import os
 import resource
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from mp3rl.algorithms.base import SampleKind, Transitions
@@ -70,6 +71,9 @@ class RolloutWorker:
         self._eval_weights_version = None
         self._make = make
         self.envs = [make(task, **self.env_kwargs) for _ in range(num_envs)]
+        space = self.envs[0].action_space
+        self._bounds = ((np.asarray(space.low, np.float64), np.asarray(space.high, np.float64))
+                        if isinstance(space, gym.spaces.Box) else None)
         self.eval_envs: list = []
         self.obs = np.stack([env.reset(seed=derived_seed(seed, worker_index, i, generation))[0]
                              for i, env in enumerate(self.envs)])
@@ -91,6 +95,10 @@ class RolloutWorker:
 
     def peak_rss_mb(self) -> float:
         return peak_rss_mb()
+
+    def env_action(self, actions: np.ndarray) -> np.ndarray:
+        """What ``env.step`` receives: the policy's raw actions clipped to the action space's bounds (a Box)."""
+        return actions if self._bounds is None else np.clip(actions, *self._bounds)
 
     def _load(self, weights: Any, version: int) -> None:
         if version != self._weights_version:
@@ -130,7 +138,8 @@ class RolloutWorker:
                 self.episode_start[:] = True
             actions, info = self.policy.act(self.obs, deterministic=False, episode_start=self.episode_start.copy(),
                                             sample_index=t * total_envs + column)
-            step = [env.step(actions[i]) for i, env in enumerate(self.envs)]
+            env_actions = self.env_action(actions)  # the raw sample stays in the batch (its log-prob)
+            step = [env.step(env_actions[i]) for i, env in enumerate(self.envs)]
             next_obs = np.stack([s[0] for s in step])
             rewards = np.array([s[1] for s in step], dtype=np.float64)
             terminated = np.array([s[2] for s in step], dtype=bool)
@@ -197,6 +206,7 @@ class RolloutWorker:
             idx = np.flatnonzero(active)
             actions, _ = self.eval_policy.act(obs[idx], deterministic=deterministic, episode_start=start[idx],
                                          sample_index=np.asarray(idx))
+            actions = self.env_action(actions)
             for a, i in enumerate(idx):
                 o, r, term, trunc, info = envs[i].step(actions[a])
                 returns[i] += r
