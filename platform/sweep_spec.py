@@ -285,10 +285,38 @@ def load_sweep_file(path: str | Path) -> ValidatedSweep:
     if not path.is_file():
         raise SweepError("(file)", f"{path} does not exist or is not a file")
     try:
-        data = yaml.load(path.read_text(), Loader=_NoDuplicatesLoader)
+        raw = path.read_bytes()
+    except OSError as err:
+        raise SweepError("(file)", f"cannot read {path}: {err.strerror or err}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise SweepError("(file)", f"not UTF-8 text (byte 0x{raw[err.start]:02x} at offset {err.start}): a sweep "
+                         f"file is YAML text") from None
+    return validate_sweep(parse_sweep_text(text))
+
+
+def parse_sweep_text(text: str) -> Any:
+    """YAML text -> document (duplicate keys rejected); a syntax error is one :class:`SweepError` line naming the
+    line and column (1-based) where the parser stopped."""
+    try:
+        return yaml.load(text, Loader=_NoDuplicatesLoader)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        what = " ".join(str(err.problem or err.context or "syntax error").split())
+        if err.context and err.problem and err.context_mark is not None and err.context_mark is not mark:
+            what += (f" ({' '.join(err.context.split())} at line {err.context_mark.line + 1}, column "
+                     f"{err.context_mark.column + 1})")
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise SweepError("(file)", f"not valid YAML{where}: {what}") from None
+    except yaml.reader.ReaderError as err:  # a control character: a character position, no mark
+        line = text.count("\n", 0, err.position) + 1
+        column = err.position - (text.rfind("\n", 0, err.position) + 1) + 1
+        char = err.character if isinstance(err.character, int) else ord(err.character[:1] or "\0")
+        raise SweepError("(file)", f"not valid YAML at line {line}, column {column}: character #x{char:04x} is "
+                         f"not allowed in YAML text") from None
     except yaml.YAMLError as err:
-        raise SweepError("(file)", f"not valid YAML: {err}") from None
-    return validate_sweep(data)
+        raise SweepError("(file)", f"not valid YAML: {' '.join(str(err).split())}") from None
 
 
 def validate_sweep(data: Any) -> ValidatedSweep:

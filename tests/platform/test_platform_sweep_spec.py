@@ -14,11 +14,11 @@ from mp3rl.platform.sweep_spec import SweepError, validate_sweep
 HERE = Path(__file__).resolve().parent
 BAD = sorted((HERE / "bad_sweeps").glob("*.yaml"))
 REPO = HERE.parent.parent
-SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
+SWEEPS = sorted((REPO / "sweeps").rglob("*.yaml"))
 
 
 def _expected_field(path: Path) -> str:
-    first = path.read_text().splitlines()[0]
+    first = path.read_bytes().split(b"\n", 1)[0].decode()  # the rest may be binary garbage (not_utf8.yaml)
     assert first.startswith("# expect-field: "), path
     return first.split(": ", 1)[1].strip()
 
@@ -74,7 +74,42 @@ def test_bad_sweep_rejected(path, command, workdir, nothing_may_start, capsys):
     err = capsys.readouterr().err
     assert code == 2
     assert f": {_expected_field(path)}: " in err, err
+    assert len(err.strip().splitlines()) == 1, f"not one line: {err}"
+    assert "Traceback" not in err
     assert list(workdir.iterdir()) == [], "a rejected sweep wrote files"
+
+
+def test_yaml_syntax_error_is_one_line_with_line_and_column(workdir, nothing_may_start, capsys):
+    # invalid_yaml.yaml: line 3 opens "[" that is never closed; the parser stops at the end (line 4, column 1)
+    assert cli.main(["validate", str(HERE / "bad_sweeps" / "invalid_yaml.yaml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("(file): not valid YAML at line 4, column 1: expected ',' or ']', but got '<stream end>' "
+                        "(while parsing a flow sequence at line 3, column 8)"), err
+    bad = workdir / "indent.yaml"
+    bad.write_text("name: x\n  tasks: [a]\n")  # an indented key under a scalar
+    assert cli.main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("(file): not valid YAML at line 2, column 8: mapping values are not allowed here"), err
+
+
+def test_binary_garbage_is_exit_2_one_line(workdir, nothing_may_start, capsys):
+    import random
+
+    rng = random.Random(0)
+    garbage = workdir / "garbage.yaml"
+    garbage.write_bytes(bytes([0xC3, 0x28]) + bytes(rng.randrange(256) for _ in range(4096)))
+    for command in ("validate", "sweep"):
+        assert cli.main([command, str(garbage)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("mp3rl: error: ") and "Traceback" not in err, err
+        assert "(file): not UTF-8 text (byte 0xc3 at offset 0)" in err
+    nul = workdir / "nul.yaml"
+    nul.write_bytes(b"name: x\ntasks: [\x00]\n")  # valid UTF-8, but a control character YAML does not allow
+    assert cli.main(["validate", str(nul)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not valid YAML at line 2, column 9: character #x0000 is not allowed" in err
+    garbage.unlink(), nul.unlink()
+    assert list(workdir.iterdir()) == []
 
 
 def test_bad_sweep_exit_status_of_the_installed_command(workdir):
