@@ -66,7 +66,10 @@ class OnPolicyConfig(BaseConfig):
         covariance: ``"diag"`` or ``"full"`` (Cholesky) policy covariance.
         contextual_std: covariance predicted from the observation instead of a state-independent parameter.
         normalize_advantages: standardise advantages over the batch (all reference implementations do).
-        max_grad_norm: gradient-norm clip of both networks (PPO reference 0.5); ``None`` disables it.
+        max_grad_norm: gradient-norm clip of both networks, per minibatch step (PPO's reference value 0.5);
+            ``None`` or ``0`` disables it (``0`` is the authors' ``clip_grad_norm: 0`` and is stored as ``None``).
+            The TRPL family (TRPL, MP3, MP3-BB) defaults to no clipping, as the authors' trust-region-layers and
+            TCE_RL configs (docs/deviations.md, item 4.1).
         bootstrap_truncated: a time-limit truncation bootstraps from V(final observation) (step-based envs, whose
             observation lacks the time); ``False`` treats it as terminal (MP3's observation contains t / T, so
             the time limit is part of the state). Black-box decisions are whole episodes and never bootstrap.
@@ -96,10 +99,17 @@ class OnPolicyConfig(BaseConfig):
     max_grad_norm: Optional[float] = 0.5
     bootstrap_truncated: bool = True
 
+    def __post_init__(self) -> None:
+        _grad_clip_off_as_none(self)
+
     def validate(self) -> None:
         super().validate()
         for name in ("epochs", "lr", "num_minibatches", "init_std", "epochs_critic", "lr_critic"):
             _check_positive(self, name)
+        if self.max_grad_norm is not None and self.max_grad_norm < 0:
+            raise ValueError(f"{type(self).__name__}.max_grad_norm must be > 0, or 0 / null for no clipping, "
+                             f"got {self.max_grad_norm}")
+        _grad_clip_off_as_none(self)
         _check_range(self, "gamma", 0.0, 1.0)
         _check_range(self, "gae_lambda", 0.0, 1.0)
         if self.min_std < 0 or self.min_std >= self.init_std:
@@ -135,9 +145,12 @@ class TRPLConfig(OnPolicyConfig):
         projection: ``"kl"`` (the paper's), ``"w2"`` or ``"frob"``.
         eps_mean / eps_cov: the bounds on the mean and covariance parts of the divergence.
         trust_region_loss_weight: coefficient of the regression of the network output onto the projection.
+        max_grad_norm: ``None`` (no clipping): trust-region-layers' ``configs/pg/mujoco_config.json`` and the
+            TCE_RL black-box configs set ``clip_grad_norm: 0``; the tables give no value.
     """
 
     num_minibatches: int = 64
+    max_grad_norm: Optional[float] = None
     epochs: int = 20
     lr: float = 5e-5
     projection: Literal["kl", "w2", "frob"] = "kl"
@@ -161,6 +174,14 @@ class MPFields:
         num_zero_basis: ProMP zero basis at the start ("number zero basis").
         weights_scale: factor on the weights ("weight scale").
         replan_every: k in env steps for replanning methods; ``None`` is black-box (k = T).
+        tracking_error_threshold: event trigger (replanning methods only): also replan as soon as the tracking
+            error ||q_d - q|| exceeds this (rad or m, the task's MP coordinates); ``None``: off.
+        replan_on_obs_change: event trigger (replanning methods only): also replan as soon as these observation
+            entries change, given as the name of an index group the task declares (``"goal"``) or a list of
+            observation indices; ``None``: off.
+        max_plans: at most this many plans per episode, the last one running to the episode end (replanning
+            methods only); ``None``: the task's default.
+        The three are the segment wrapper's ``SegmentConfig`` fields of the same names (``mp3rl.envs``).
     """
 
     mp_type: Optional[MPType] = "prodmp"
@@ -168,6 +189,9 @@ class MPFields:
     num_zero_basis: Optional[int] = None
     weights_scale: Optional[float] = None
     replan_every: Optional[int] = None
+    tracking_error_threshold: Optional[float] = None
+    replan_on_obs_change: Optional[typing.Union[str, list[int]]] = None
+    max_plans: Optional[int] = None
 
     def validate(self) -> None:
         # Last in every MRO that uses it: BaseConfig's chain ends here.
@@ -178,7 +202,11 @@ class MPFields:
 class MP3Config(TRPLConfig, MPFields):
     """MP3 (``replan_every`` = k) and MP3-BB (``replan_every=None``): TRPL on MP weights.
 
-    Black-box defaults follow TCE_RL: full state-independent covariance, 1 minibatch.
+    Black-box defaults follow TCE_RL: full state-independent covariance, 1 minibatch, no gradient clipping.
+
+    ``gae_lambda`` = 1.0: eqs. 5 and 7 define MP3's advantage as G_t^k - V(s_t) and the critic target as the
+    segment-wise Monte-Carlo return G_t^k (eq. 2), which is GAE with lambda = 1; table 3 gives 1 for MP3 and
+    tables 2 and 6 give "n.a." (no lambda-return: eq. 5's estimator). See docs/deviations.md, item 4.7.
     """
 
     num_samples: int = 64
@@ -192,7 +220,7 @@ class MP3Config(TRPLConfig, MPFields):
     use_critic: bool = False
     normalize_obs: bool = False
     gamma: float = 1.0
-    gae_lambda: float = 0.95
+    gae_lambda: float = 1.0
 
 
 @dataclass
@@ -273,8 +301,16 @@ class SACConfig(BaseConfig):
 class ESConfig(BaseConfig, MPFields):
     """OpenAI-style evolution strategies on a deterministic policy network (context -> MP weights).
 
+    The search space is the flat vector theta of the network's weights and biases (not the MP parameters): the
+    network maps the black-box context to MP parameters of the task's MP (the tables give ES no MP settings:
+    "n.a."), and each perturbed theta is scored by one black-box episode.
+
     Attributes:
-        noise_std: perturbation std in parameter space (the tables' "initial std").
+        noise_std: sigma of the antithetic Gaussian perturbations theta +- sigma eps, eps ~ N(0, I), in network
+            parameter space (dimensionless, like the weights). Default 0.02, Salimans et al. 2017's value for
+            network parameters. The tables' "initial std" row (1.0 in every column) is the initial std of the
+            Gaussian policies and is *not* used by ES: a sigma of 1.0 on every weight is 50x that value and
+            saturates the tanh layers (docs/deviations.md, item 4.6).
         lr: Adam learning rate.
         weight_decay: L2 coefficient on the parameters (Salimans et al. use 0.005).
         fitness_shaping: ``"centered_rank"`` (Salimans et al.) or ``"standardize"``.
@@ -283,7 +319,7 @@ class ESConfig(BaseConfig, MPFields):
     num_samples: int = 200
     mp_type: Optional[MPType] = None
     lr: float = 1e-2
-    noise_std: float = 1.0
+    noise_std: float = 0.02
     weight_decay: float = 0.005
     hidden_layers: tuple[int, ...] = (32, 32)
     activation: Activation = "tanh"
@@ -389,6 +425,14 @@ def _check_type(cls_name: str, name: str, value: Any, tp: Any) -> None:
             raise ValueError(f"{where} must be a string, got {value!r}")
 
 
+def _grad_clip_off_as_none(config: Any) -> None:
+    """``max_grad_norm = 0`` (the authors' spelling of "off") becomes ``None``: ``clip_grad_norm_(p, 0)`` would
+    zero every gradient instead."""
+    value = config.max_grad_norm
+    if value is not None and not isinstance(value, bool) and isinstance(value, (int, float)) and value == 0:
+        config.max_grad_norm = None
+
+
 def _check_positive(config: Any, name: str) -> None:
     value = getattr(config, name)
     if value is not None and not value > 0:
@@ -409,3 +453,12 @@ def check_mp_fields(config: Any) -> None:
         value = getattr(config, name)
         if value is not None and value < 0:
             raise ValueError(f"{type(config).__name__}.{name} must be >= 0, got {value}")
+    for name in ("tracking_error_threshold", "max_plans"):
+        _check_positive(config, name)
+    watch = config.replan_on_obs_change
+    if watch is not None and not (
+            (isinstance(watch, str) and watch) or (isinstance(watch, (list, tuple)) and watch and all(
+                isinstance(i, int) and not isinstance(i, bool) for i in watch))):
+        raise ValueError(f"{type(config).__name__}.replan_on_obs_change must be the name of an observation group "
+                         f"of the task (e.g. 'goal'), a non-empty list of observation indices, or null; got "
+                         f"{watch!r}")

@@ -46,15 +46,16 @@ def inverse_softplus(x: float) -> float:
 
 
 class GaussianPolicyNet(nn.Module):
-    """pi(a | s) = N(mu(s), Sigma(s)) with an MLP mean.
+    """pi(a | s) = N(mu(s), Sigma(s)) with an MLP mean ``mean_net`` (output gain 0.01: initial mean near 0).
 
     Args:
         obs_dim, act_dim: input / output sizes.
         hidden: hidden layer widths of the mean network (and of the std network when contextual).
         activation: ``"tanh"``, ``"relu"`` or ``"elu"``.
         covariance: ``"diag"`` (independent stds) or ``"full"`` (Cholesky factor with learned off-diagonals).
-        contextual_std: the covariance is an output of the network (a second head on the shared body) instead of
-            a state-independent parameter.
+        contextual_std: the covariance is predicted from the observation by a separate MLP ``std_net`` (own hidden
+            layers of the same widths, no layers shared with ``mean_net``; its output layer starts at zero weights
+            so the initial std is ``init_std`` at every state) instead of a state-independent parameter.
         init_std: initial standard deviation of every action dimension (at every state).
         min_std: lower bound of every std / Cholesky diagonal entry, std = min_std + softplus(raw).
     """

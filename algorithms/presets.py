@@ -8,6 +8,11 @@ are left out (the config default or the task's MP default applies), except where
 Columns named differently in the paper: tables 5 and 6 call MP3-BB-PPO / MP3-BB "BBRL-PPO" / "BBRL-TRPL".
 Black-box columns whose "k" equals the horizon (table 2: k = 100 = T) are black-box (``replan_every=None``).
 
+Rows deliberately not mapped (docs/deviations.md): ES's "initial std" (1.0) is not its parameter noise
+(``ESConfig.noise_std`` keeps Salimans et al.'s 0.02, item 4.6); MP3's "GAE lambda n.a." (tables 2, 6) is the
+config's 1.0, eq. 5's Monte-Carlo advantage (item 4.7); no table has a gradient-clip row: PPO-style columns keep
+0.5, the TRPL family none (item 4.1).
+
 Where the tables do not give the MP type (tables 1, 4, 5), the columns with a "number zero basis" use ProMP, the
 only MP type with zero basis functions here (and the one tables 2, 3 and 6 name for those columns).
 """
@@ -42,7 +47,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
                     batch_size=256, buffer_size=1_000_000, learning_starts=10_000, polyak=5e-3, activation="relu",
                     init_std=1.0, **_hidden([128, 128])),
         "cmore": dict(num_samples=120, kl_bound=0.1, init_std=1.0, mp_type="promp", num_basis=5, num_zero_basis=1),
-        "es": dict(num_samples=200, lr=1e-2, noise_std=1.0, activation="tanh", hidden_layers=(32, 32)),
+        "es": dict(num_samples=200, lr=1e-2, activation="tanh", hidden_layers=(32, 32)),
         "mp3-bb-ppo": dict(_BB, num_samples=64, epochs=100, lr=3e-4, use_critic=False, critic_clip=0.2,
                            ratio_clip=0.2, activation="tanh", mp_type="promp", num_basis=5, num_zero_basis=1,
                            **_hidden([32, 32])),
@@ -62,7 +67,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         "sac": dict(num_samples=1000, gamma=0.99, updates_per_iteration=1000, lr=1e-4, lr_critic=1e-4,
                     batch_size=256, buffer_size=1_000_000, learning_starts=10_000, polyak=5e-3, activation="relu",
                     init_std=1.0, **_hidden([256, 256])),
-        "es": dict(num_samples=250, lr=1e-2, noise_std=1.0, activation="tanh", hidden_layers=(256, 256)),
+        "es": dict(num_samples=250, lr=1e-2, activation="tanh", hidden_layers=(256, 256)),
         "mp3": dict(num_samples=160, gamma=1.0, eps_mean=0.05, eps_cov=0.0005, epochs=20, lr=3e-4, use_critic=True,
                     epochs_critic=10, lr_critic=3e-4, num_minibatches=1, trust_region_loss_weight=10.0,
                     normalize_obs=False, normalize_rewards=False, activation="relu", init_std=1.0,
@@ -85,7 +90,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         "sac": dict(num_samples=1000, gamma=0.99, updates_per_iteration=1000, lr=3e-4, lr_critic=3e-4,
                     batch_size=256, buffer_size=1_000_000, learning_starts=10_000, polyak=5e-3, activation="relu",
                     init_std=1.0, **_hidden([256, 256])),
-        "es": dict(num_samples=200, lr=1e-2, noise_std=1.0, activation="tanh", hidden_layers=(128, 128)),
+        "es": dict(num_samples=200, lr=1e-2, activation="tanh", hidden_layers=(128, 128)),
         "mp3": dict(num_samples=64, gae_lambda=1.0, gamma=1.0, eps_mean=0.075, eps_cov=0.0005, epochs=10, lr=5e-5,
                     use_critic=True, epochs_critic=10, lr_critic=3e-4, num_minibatches=32,
                     trust_region_loss_weight=10.0, normalize_obs=True, normalize_rewards=False, obs_clip=None,
@@ -109,7 +114,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
                     batch_size=256, buffer_size=1_000_000, learning_starts=10_000, polyak=5e-3, activation="relu",
                     init_std=1.0, **_hidden([128, 128])),
         "cmore": dict(num_samples=60, kl_bound=0.1, init_std=1.0, mp_type="promp", num_basis=5, num_zero_basis=1),
-        "es": dict(num_samples=200, lr=1e-2, noise_std=1.0, activation="tanh", hidden_layers=(128, 128)),
+        "es": dict(num_samples=200, lr=1e-2, activation="tanh", hidden_layers=(128, 128)),
         "mp3-bb-ppo": dict(_BB, num_samples=64, epochs=100, lr=1e-4, use_critic=False, critic_clip=0.2,
                            ratio_clip=0.2, activation="tanh", mp_type="promp", num_basis=5, num_zero_basis=1,
                            **_hidden([32, 32])),

@@ -1,0 +1,172 @@
+"""Paper / authors'-code fidelity choices of issue 12 section 4 (docs/deviations.md), each pinned by behaviour:
+4.1 no gradient clipping for the TRPL family, 4.6 ES's own parameter noise, 4.7 MP3's lambda = 1 (eq. 5),
+4.12 the contextual-std network of networks.py."""
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from mp3rl.algorithms.base import Transitions
+from mp3rl.algorithms.config import ESConfig, MP3Config, OnPolicyConfig, PPOConfig, TRPLConfig, build_config
+from mp3rl.algorithms.es import ES, perturbations
+from mp3rl.algorithms.gae import segment_gae
+from mp3rl.algorithms.mp3 import MP3BB
+from mp3rl.algorithms.networks import GaussianPolicyNet
+from mp3rl.algorithms.presets import PRESETS
+from mp3rl.algorithms.registry import resolve_config
+from mp3rl.algorithms.trpl import TRPL
+
+TASK_OF = {
+    "reacher5d": "mp3rl/Reacher5dSparse-v0", "box_pushing": "mp3rl/BoxPushingDense-v0",
+    "metaworld": "mp3rl/MetaWorld-reach-v3", "hopper_jump": "mp3rl/HopperJump-v0",
+    "beer_pong": "mp3rl/BeerPong-v0", "table_tennis": "mp3rl/TableTennis-v0", "test": "mp3rl/PointReach-v0",
+}
+PAPER_TABLES = [e for e in TASK_OF if e != "test"]
+
+
+def columns(algorithms):
+    """(experiment, algorithm) pairs of the paper's tables that have a column for one of ``algorithms``."""
+    return [(e, a) for e in PAPER_TABLES for a in algorithms if a in PRESETS[e]]
+
+
+# ---- 4.1 gradient clipping -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("experiment,algorithm", columns(("trpl", "mp3", "mp3-bb")))
+def test_trpl_family_presets_do_not_clip_gradients(experiment, algorithm):
+    # trust-region-layers' mujoco_config.json and TCE_RL's black-box configs: clip_grad_norm 0
+    assert resolve_config(algorithm, TASK_OF[experiment], {}).max_grad_norm is None
+
+
+@pytest.mark.parametrize("experiment,algorithm", columns(("ppo", "mp3-bb-ppo", "mp3-ppo", "ndp")))
+def test_ppo_family_presets_keep_the_05_clip(experiment, algorithm):
+    assert resolve_config(algorithm, TASK_OF[experiment], {}).max_grad_norm == 0.5
+
+
+def test_grad_clip_stays_settable_and_zero_means_off():
+    task = TASK_OF["box_pushing"]
+    assert resolve_config("mp3", task, {"max_grad_norm": 0.5}).max_grad_norm == 0.5
+    assert resolve_config("ppo", task, {"max_grad_norm": 0}).max_grad_norm is None  # the authors' "0 = off"
+    assert resolve_config("ppo", task, {"max_grad_norm": None}).max_grad_norm is None
+    assert TRPLConfig(max_grad_norm=0.0).max_grad_norm is None
+    with pytest.raises(ValueError, match="max_grad_norm"):
+        resolve_config("trpl", task, {"max_grad_norm": -1.0})
+    assert OnPolicyConfig().max_grad_norm == PPOConfig().max_grad_norm == 0.5
+    assert TRPLConfig().max_grad_norm is MP3Config().max_grad_norm is None
+
+
+def synthetic_batch(algo_cls, obs_dim, act_dim, rng):
+    """A batch whose rewards are large (x1000), so the per-minibatch gradient norms are far above 0.5."""
+    if algo_cls is TRPL:
+        t, n = 16, 4
+        lengths = np.ones((t, n), np.int64)
+    else:  # MP3-BB: one decision per episode
+        t, n = 1, 64
+        lengths = np.full((t, n), 50)
+    obs = rng.normal(size=(t, n, obs_dim))
+    actions = rng.normal(size=(t, n, act_dim))
+    truncated = np.zeros((t, n), bool)
+    truncated[-1] = True
+    return Transitions(obs=obs, actions=actions, rewards=1000.0 * rng.normal(size=(t, n)),
+                       next_obs=rng.normal(size=(t, n, obs_dim)), terminated=np.zeros((t, n), bool),
+                       truncated=truncated, lengths=lengths)
+
+
+@pytest.mark.parametrize("algo_cls,config_cls", [(TRPL, TRPLConfig), (MP3BB, MP3Config)])
+def test_update_without_clipping_equals_the_unclipped_update(algo_cls, config_cls, monkeypatch):
+    """Default (no clip) is bit-identical to a clip that can never bind, while the gradient norms it saw exceed
+    0.5; a 0.5 clip changes the result. So the default really passes gradients of norm > 0.5 unclipped."""
+    obs_dim, act_dim = 3, 2
+    space_o = gym.spaces.Box(-np.inf, np.inf, (obs_dim,))
+    space_a = gym.spaces.Box(-np.inf, np.inf, (act_dim,))
+    kwargs = dict(num_samples=64, num_minibatches=2, epochs=2, epochs_critic=2, hidden_layers=(8,),
+                  hidden_layers_critic=(8,), use_critic=True, normalize_advantages=False)
+
+    norms: list[float] = []
+    real_clip = torch.nn.utils.clip_grad_norm_
+
+    def spy(parameters, max_norm, *args, **kw):
+        total = real_clip(parameters, max_norm, *args, **kw)
+        norms.append(float(total))
+        return total
+
+    monkeypatch.setattr(torch.nn.utils, "clip_grad_norm_", spy)
+
+    def run(max_grad_norm):
+        config = build_config(config_cls, dict(kwargs, max_grad_norm=max_grad_norm), "test")
+        algo = algo_cls(space_o, space_a, config, seed=0)
+        algo.update(synthetic_batch(algo_cls, obs_dim, act_dim, np.random.default_rng(0)))
+        return torch.cat([p.detach().reshape(-1) for p in [*algo.policy.parameters(), *algo.critic.parameters()]])
+
+    default = run(config_cls().max_grad_norm)
+    assert norms == []  # no clipping call at all with the default
+    never_binding = run(1e12)
+    assert max(norms) > 0.5  # gradients the default passed unclipped were larger than PPO's clip
+    torch.testing.assert_close(default, never_binding, rtol=0, atol=0)
+    clipped = run(0.5)
+    assert not torch.equal(default, clipped)
+
+
+# ---- 4.6 ES noise --------------------------------------------------------------------------------------------
+def test_es_noise_default_is_salimans_002_and_not_the_tables_initial_std():
+    assert ESConfig().noise_std == 0.02
+    for experiment, _ in columns(("es",)):
+        assert "noise_std" not in PRESETS[experiment]["es"]
+        assert resolve_config("es", TASK_OF[experiment], {}).noise_std == 0.02
+    assert resolve_config("es", TASK_OF["box_pushing"], {"noise_std": 0.1}).noise_std == 0.1  # settable
+    # ES has no "initial std": the tables' row cannot reach its perturbation
+    with pytest.raises(ValueError, match="init_std"):
+        resolve_config("es", TASK_OF["hopper_jump"], {"init_std": 1.0})
+
+
+def test_es_perturbs_network_parameters_by_noise_std():
+    """Linear network (no hidden layer): output = W c + b, theta = [W (row-major), b]. The perturbed output
+    minus the centre is sigma (eps_W c + eps_b) with eps regenerated independently from the iteration seed."""
+    obs_dim, act_dim, population = 2, 3, 4
+    config = build_config(ESConfig, dict(num_samples=2 * population, hidden_layers=()), "test")
+    es = ES(gym.spaces.Box(-1, 1, (obs_dim,)), gym.spaces.Box(-np.inf, np.inf, (act_dim,)), config, seed=0)
+    policy = es.make_policy()
+    weights = es.policy_weights()
+    policy.load_weights(weights)
+    c = np.array([[0.3, -0.7]])
+    obs = np.repeat(c, 2 * population, 0)
+    out, _ = policy.act(obs, sample_index=np.arange(2 * population))
+    centre, _ = policy.act(c, deterministic=True)
+    eps = perturbations(weights["noise_seed"], population, es.theta.numel()).numpy()
+    for j in range(population):
+        e_w, e_b = eps[j, : obs_dim * act_dim].reshape(act_dim, obs_dim), eps[j, obs_dim * act_dim :]
+        expected = 0.02 * (e_w @ c[0] + e_b)
+        np.testing.assert_allclose(out[2 * j] - centre[0], expected, rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(out[2 * j + 1] - centre[0], -expected, rtol=1e-4, atol=1e-7)
+
+
+# ---- 4.7 MP3's GAE lambda ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("experiment", ["box_pushing", "metaworld", "table_tennis"])
+def test_mp3_uses_lambda_1(experiment):
+    assert resolve_config("mp3", TASK_OF[experiment], {}).gae_lambda == 1.0
+    assert MP3Config().gae_lambda == 1.0
+
+
+def test_mp3_lambda_gives_eq5_advantage_g_minus_v():
+    """With MP3's lambda and gamma = 1 over segments of unequal length, A_t = G_t^k - V(s_t) (eq. 5) with G the sum
+    of the remaining segment rewards of the episode (eq. 2) and the critic target G (eq. 7)."""
+    rng = np.random.default_rng(3)
+    lengths = np.array([[25], [25], [30], [20]])          # one episode of 4 segments, T = 100
+    rewards, values = rng.normal(size=(4, 1)), rng.normal(size=(4, 1))
+    next_values = np.r_[values[1:], rng.normal(size=(1, 1))]
+    terminated = np.array([[False], [False], [False], [True]])  # MP3: the time limit is terminal (t / T observed)
+    config = MP3Config()
+    adv, ret = segment_gae(rewards, values, next_values, terminated, np.zeros_like(terminated), lengths,
+                           config.gamma, config.gae_lambda)
+    g = np.cumsum(rewards[::-1, 0])[::-1]
+    np.testing.assert_allclose(ret[:, 0], g, rtol=1e-12)
+    np.testing.assert_allclose(adv[:, 0], g - values[:, 0], rtol=1e-12)
+
+
+# ---- 4.12 networks.py docstring ------------------------------------------------------------------------------
+def test_contextual_std_is_a_separate_network_sharing_no_layers():
+    net = GaussianPolicyNet(3, 2, (16, 16), "tanh", "diag", contextual_std=True, init_std=0.7)
+    mean_ids = {id(p) for p in net.mean_net.parameters()}
+    assert mean_ids.isdisjoint(id(p) for p in net.std_net.parameters())
+    std_only = torch.autograd.grad(net(torch.randn(4, 3))[1].sum(), list(net.mean_net.parameters()),
+                                   allow_unused=True)
+    assert all(g is None for g in std_only)  # the std does not depend on the mean network's layers
+    torch.testing.assert_close(net(torch.randn(5, 3))[1], torch.full((5, 2), 0.7))
