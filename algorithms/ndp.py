@@ -7,6 +7,26 @@ of a DMP over the action dimensions (``num_basis`` weights and a goal per dimens
 the previous plan ended (rest at the origin at an episode start), and its position at step i of the plan is the mean action of that
 env step: a_{t+i} ~ N(y_DMP(t+i), diag(sigma^2)), sigma state-independent.
 
+This is an *action-space adaptation* of NDP for the paper's torque-controlled tasks (docs/deviations.md, item
+4.10). It differs from the original (Bahl et al. 2020, code ``shikharbahl/neural-dynamic-policies``,
+``DMPNet.forward`` with ``goal_type='int_path'``) in four ways:
+
+* DMP state: here the DMP lives in the action space and starts where the previous plan's DMP ended (the last mean
+  action and its velocity; rest at 0 at an episode start). The original starts each plan from the *observed*
+  state, y0 = obs[state_index] and dy0 = obs[vel_index] (robot positions and velocities).
+* Output: here the DMP position y(t+i) *is* the mean action (a torque or normalised action). The original outputs
+  position deltas a_{t+i} = y(t+i+1) - y(t+i) for position-controlled robots (end-effector displacement).
+* Scaling: here only the weights are multiplied by ``weights_scale`` (the goal is unscaled); the original
+  multiplies the whole network output, goal and weights, by 100 (``self.last_fc(h) * 100``).
+* Integration and forcing: here eq. 8 with f(x) = x b(x)^T w (normalised RBFs, RK4); the original uses
+  f(x) = x (g - y0) psi(x)^T w / sum psi (Ijspeert et al.'s amplitude scaling), Euler with 10 substeps per step.
+
+The original's variant is not offered: on a torque-controlled task a DMP started at the observed joint positions
+produces joint-position increments, which are not torques; making it act would need a tracking controller between
+the DMP and the env, which is MP3's design (with step-wise exploration), not NDP's. It fits only tasks whose action
+is a position increment (Meta-World's end-effector displacement), where the paper's table-3 scale of 100 is the
+original's hard-coded value.
+
 Each env step is one PPO sample (``SampleKind.STEPS``). To recompute the mean during the update the actor stores,
 per step, the observation the plan was made on (``plan_obs``), the DMP start state (``plan_y0``, ``plan_dy0``) and
 the step index inside the plan (``plan_step``) in ``policy_info``; gradients flow through the DMP into the network
