@@ -246,8 +246,9 @@ class NDPConfig(PPOConfig):
         mp_type: always ``"dmp"``.
         num_basis: DMP basis functions per action dimension.
         weights_scale: factor on the predicted DMP weights (NDP's code hard-codes 100; tables 1-3 tune it).
-        replan_every: k, env steps per DMP plan (NDP's code: 5).
-        dmp_alpha: DMP spring constant (beta = alpha / 4), NDP's code: 25.
+        replan_every: k, env steps per DMP plan (NDP's run script: ``--T 5``).
+        dmp_alpha: DMP spring constant (beta = alpha / 4); NDP's ``DMPNet`` default a_z = 25 (its run script
+            passes 5-15 per task).
         dmp_alpha_phase: phase decay rate of the canonical system.
     """
 
