@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-full bench clean
+.PHONY: install demo test test-full bench results clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -31,5 +31,9 @@ test-full: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/mp3rl bench all
 
+# The laptop-scale sweeps of sweeps/small/ and docs/results.md (hours on 2 cores; resumable, finished ones are kept).
+results: $(STAMP)
+	$(PY) -m mp3rl.platform.results
+
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info .results

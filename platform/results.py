@@ -1,0 +1,217 @@
+"""``mp3rl results`` (``make results``): run the laptop-scale sweeps of ``sweeps/small/`` and write ``docs/results.md``.
+
+For every experiment of :data:`EXPERIMENTS` (a sweep file, the metric it is judged on, the paper's claim and the
+ordering the paper reports), in order:
+
+1. If ``docs/results/<sweep>/summary.json`` says the sweep completed, nothing is run (finished sweeps are not rerun;
+   the committed tables are the record). Otherwise ``mp3rl sweep FILE`` runs in the work folder (default
+   ``.results/``: its ``mlflow.db`` and ``runs/`` are not committed); a sweep that ran there before continues from
+   its Tune state and checkpoints, so an interrupted ``make results`` resumes where it stopped.
+2. ``mp3rl report`` writes the full report to ``.results/reports/<sweep>/``; its learning-curve figure, the
+   ``final_metrics.csv`` (IQM with 95% stratified-bootstrap CIs) and ``curves.csv`` are copied to
+   ``docs/results/<sweep>/`` with a ``summary.json`` (wall time, runs, completion).
+3. ``docs/results.md`` is written from every summary present: per experiment the figure, the IQM table, the paper's
+   claim and one verdict per claimed pair (:func:`verdict`), and the command that reruns it.
+
+``--only NAME`` restricts steps 1-2 to some experiments; ``--no-run`` only rewrites the page from what is committed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+REPO = Path(__file__).resolve().parent.parent
+SMALL_SWEEPS = REPO / "sweeps" / "small"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One entry of the results page.
+
+    sweep_file: file name under ``sweeps/small/``; its ``name`` is the MLflow experiment and the docs folder.
+    title: heading of the section.
+    metric: the metric the ordering is judged on (the final value of each run; higher is better).
+    claim: the paper's statement for the same comparison (figure and words).
+    claims: ``(better, worse)`` label pairs the paper reports; empty where it claims no ordering (the page then
+        compares the best label with the runner-up).
+    extra_sweeps: sweep files whose runs enter the same report (e.g. SAC at its own, smaller budget).
+    """
+
+    sweep_file: str
+    title: str
+    metric: str
+    claim: str
+    claims: tuple[tuple[str, str], ...]
+    extra_sweeps: tuple[str, ...] = ()
+
+
+EXPERIMENTS: tuple[Experiment, ...] = (
+    Experiment("reacher5d_dense.yaml", "5D reacher, dense reward (Figure 3a)", "eval/return",
+               "Figure 3a: on the dense reacher the step-based methods (PPO, TRPL, SAC) reach returns comparable to "
+               "MP3-BB (\"SRL algorithms demonstrate competitive performance in dense rewards\"); no ordering claimed.", (),
+               extra_sweeps=("reacher5d_dense_sac.yaml",)),
+    Experiment("reacher5d_sparse.yaml", "5D reacher, sparse reward (Figure 3b)", "eval/return",
+               "Figure 3b: with the sparse reward MP3-BB outperforms every step-based method (PPO, TRPL, SAC), "
+               "whose performance degrades substantially.", (("MP3-BB", "PPO"), ("MP3-BB", "TRPL"), ("MP3-BB", "SAC")),
+               extra_sweeps=("reacher5d_sparse_sac.yaml",)),
+    Experiment("point_reach_goal_switch.yaml", "Goal switching, point mass (the replanning claim)",
+               "eval/success_rate",
+               "Section 5 / Figure 4: when the goal changes during the episode, replanning (MP3) succeeds where "
+               "the black-box policy (MP3-BB), committed to its first plan, cannot.", (("MP3", "MP3-BB"),)),
+    Experiment("box_pushing_dense.yaml", "Box pushing, dense reward (Figure 3c)", "eval/success_rate",
+               "Figure 3c: MP3 and MP3-BB reach high success on dense box pushing, replanning with the better asymptote "
+               "(section 5); step-based PPO stays far below.", (("MP3", "MP3-BB"), ("MP3-BB", "PPO"))),
+    Experiment("metaworld5.yaml", "Five Meta-World tasks (Figure 5's direction)", "eval/success_rate",
+               "Figure 5: over the 50 Meta-World tasks MP3-BB reaches a higher IQM success rate than PPO.",
+               (("MP3-BB", "PPO"),)),
+    Experiment("event_trigger_goal_switch.yaml", "Beyond the paper: event-triggered replanning",
+               "eval/success_rate",
+               "The paper replans on a fixed clock (every k steps) and names this as a limitation; it makes no "
+               "claim about event triggers. Question asked here: at equal env steps, does replanning when the "
+               "observed goal changes match or beat a fixed k?", ()),
+)
+
+
+def verdict(better: dict, worse: dict) -> str:
+    """One sentence for the claim ``better > worse`` from the two labels' final IQM rows (``point``, ``lower``,
+    ``upper`` of the 95% CI): it holds when the CIs are disjoint in the claimed order, does not hold when they are
+    disjoint the other way, and cannot be told apart when they overlap."""
+    a, b = better["label"], worse["label"]
+    if better["lower"] > worse["upper"]:
+        return f"{a} > {b}: the ordering holds (95% CIs disjoint)."
+    if worse["lower"] > better["upper"]:
+        return f"{a} > {b}: does not hold at this budget ({b} is better, 95% CIs disjoint)."
+    return f"{a} > {b}: cannot be told apart at this budget (95% CIs overlap)."
+
+
+def _run(cmd: Sequence[str], cwd: Path) -> int:
+    print("$ " + " ".join(cmd), flush=True)
+    return subprocess.call(list(cmd), cwd=cwd)
+
+
+def _sweep_name(sweep_file: Path) -> str:
+    import yaml
+
+    return str(yaml.safe_load(sweep_file.read_text(encoding="utf-8"))["name"])
+
+
+def _summary_path(docs: Path, name: str) -> Path:
+    return docs / "results" / name / "summary.json"
+
+
+def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
+    """Steps 1-2 of the module docstring for one experiment; returns its summary (also written as JSON)."""
+    files = [SMALL_SWEEPS / exp.sweep_file, *(SMALL_SWEEPS / f for f in exp.extra_sweeps)]
+    names = [_sweep_name(f) for f in files]
+    summary_file = _summary_path(docs, names[0])
+    if summary_file.is_file():
+        done = json.loads(summary_file.read_text())
+        if done.get("complete"):
+            print(f"[results] {names[0]}: completed before ({summary_file}); not rerun", flush=True)
+            return done
+    mp3rl = [sys.executable, "-m", "mp3rl.platform.cli"]
+    workdir.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    codes = [_run([*mp3rl, "sweep", str(f)], workdir) for f in files]
+    wall_s = time.time() - started
+    report_dir = workdir / "reports" / names[0]
+    code = _run([*mp3rl, "report", *names, "--metric", exp.metric, "--out", str(report_dir)], workdir)
+    if code != 0:
+        raise SystemExit(f"mp3rl results: the report of {names[0]} failed (exit {code})")
+    out = docs / "results" / names[0]
+    out.mkdir(parents=True, exist_ok=True)
+    for png in sorted(report_dir.glob("learning_curves_*.png")):
+        shutil.copy2(png, out / png.name)
+    for table in ("final_metrics.csv", "curves.csv", "final_per_task.csv"):
+        shutil.copy2(report_dir / table, out / table)
+    previous = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
+    summary = {"sweeps": names, "files": [str(f.relative_to(REPO)) for f in files], "metric": exp.metric,
+               "complete": all(c == 0 for c in codes) and "(partial)" not in (report_dir / "index.html").read_text(),
+               "wall_s": previous.get("wall_s", 0.0) + wall_s,
+               "figures": sorted(p.name for p in out.glob("learning_curves_*.png"))}
+    summary_file.write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def _iqm_table(rows: list[dict]) -> list[str]:
+    lines = ["| label | IQM | 95% CI | runs |", "|---|---:|---|---:|"]
+    for row in rows:
+        lines.append(f"| {row['label']} | {row['point']:.3f} | [{row['lower']:.3f}, {row['upper']:.3f}] | "
+                     f"{int(row['n_runs'])} |")
+    return lines
+
+
+def write_page(docs: Path) -> Path:
+    """Step 3: ``docs/results.md`` from the summaries and tables under ``docs/results/``."""
+    import pandas as pd
+
+    lines = ["# Results at laptop scale", "",
+             "What mp3rl measured on the laptop-scale sweeps of `sweeps/small/` (each sized for about an hour on 2 "
+             "cores, 3 seeds), beside what the paper claims for the same comparison. Budgets are far below the "
+             "paper's: an ordering that 'cannot be told apart' here says nothing against the paper, and one that "
+             "does not hold is reported as measured. Final scores are the last evaluation of each run (10 "
+             "deterministic episodes on fixed contexts); IQM over runs with 95% stratified-bootstrap CIs (rliable).",
+             "", "Regenerate everything with `make results` (resumable: finished sweeps are not rerun; "
+             "`.venv/bin/mp3rl results --no-run` only rewrites this page).", ""]
+    for exp in EXPERIMENTS:
+        name = _sweep_name(SMALL_SWEEPS / exp.sweep_file)
+        lines += [f"## {exp.title}", "", f"Sweep `sweeps/small/{exp.sweep_file}`"
+                  + "".join(f" + `sweeps/small/{f}`" for f in exp.extra_sweeps)
+                  + f"; metric `{exp.metric}`.", "", f"**Paper:** {exp.claim}", ""]
+        rerun = f"`.venv/bin/mp3rl results --only {name}`"
+        summary_file = _summary_path(docs, name)
+        if not summary_file.is_file():
+            lines += [f"**Not run yet.** {rerun} runs it.", ""]
+            continue
+        summary = json.loads(summary_file.read_text())
+        final = pd.read_csv(summary_file.parent / "final_metrics.csv")
+        iqm = final[final["metric"] == "IQM"].to_dict("records")
+        state = "complete" if summary["complete"] else "PARTIAL (not every run reached its budget)"
+        lines += [f"Measured: {state}, {summary['wall_s'] / 60:.0f} min wall on this machine. Rerun: {rerun}.", ""]
+        for fig in summary["figures"]:
+            lines += [f"![{exp.title}](results/{name}/{fig})", ""]
+        lines += _iqm_table(iqm) + [""]
+        by_label = {row["label"]: row for row in iqm}
+        pairs = [(a, b) for a, b in exp.claims if a in by_label and b in by_label]
+        for a, b in pairs:
+            lines += [f"- {verdict(by_label[a], by_label[b])}"]
+        if not pairs and len(iqm) >= 2:
+            ranked = sorted(iqm, key=lambda r: -r["point"])
+            lines += [f"- {verdict(ranked[0], ranked[1])} (no claimed ordering: best against runner-up)"]
+        lines += [""]
+    page = docs / "results.md"
+    page.write_text("\n".join(lines), encoding="utf-8")
+    return page
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="mp3rl results", description=__doc__.splitlines()[0])
+    parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="sweep names to run (default all)")
+    parser.add_argument("--no-run", action="store_true", help="only rewrite docs/results.md")
+    parser.add_argument("--workdir", default=str(REPO / ".results"),
+                        help="where the MLflow store, Tune state and full reports go (default .results/)")
+    parser.add_argument("--docs", default=str(REPO / "docs"), help="docs folder (default docs/)")
+    args = parser.parse_args(argv)
+    docs, workdir = Path(args.docs), Path(args.workdir)
+    known = {_sweep_name(SMALL_SWEEPS / e.sweep_file): e for e in EXPERIMENTS}
+    unknown = sorted(set(args.only or ()) - set(known))
+    if unknown:
+        print(f"mp3rl results: error: --only: unknown {unknown}; known: {sorted(known)}", file=sys.stderr)
+        return 2
+    if not args.no_run:
+        for name, exp in known.items():
+            if args.only is None or name in args.only:
+                run_experiment(exp, workdir, docs)
+    print(f"mp3rl results: wrote {write_page(docs)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

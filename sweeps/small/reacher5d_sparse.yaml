@@ -1,0 +1,20 @@
+# Figure 3b (sparse 5D reacher) at laptop scale: MP3-BB, PPO, TRPL; SAC in reacher5d_sparse_sac.yaml (own budget).
+# Budget: 1,000,000 env steps per trial (MP3-BB 79 iterations of 64 episodes x 200 steps; PPO/TRPL 63 of 16,000).
+# Total: 9 trials x 1,000,000 = 9,000,000 env steps; estimated ~50 min wall on 2 cores (not yet measured).
+# Laptop scale (issue 13): appendix F presets as in the full file; only the budget and seeds are smaller.
+# Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
+# Run: mp3rl results --only reacher5d-sparse-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
+name: reacher5d-sparse-small
+description: 'Figure 3b at laptop scale: MP3-BB, PPO, TRPL on sparse Reacher5d, 3 seeds'
+tasks: [mp3rl/Reacher5dSparse-v0]
+algorithms:
+  - {algorithm: mp3-bb, label: MP3-BB}
+  - {algorithm: ppo, label: PPO}
+  - {algorithm: trpl, label: TRPL}
+seeds: 3
+budget: {env_steps: 1000000}
+evaluation: {every: 1, episodes: 10, deterministic: true}
+resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 0.5, learner_cpus: 0.5}
+checkpoint: {every: 5, keep: 2}
+failure: {max_failures: 2}
+estimate: {total_env_steps: 9000000}

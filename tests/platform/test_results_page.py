@@ -1,0 +1,61 @@
+"""The results page machinery (``mp3rl results``): experiment table, verdicts, page rendering."""
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from mp3rl.platform import results
+from mp3rl.platform.sweep_spec import load_sweep_file
+
+
+def _row(label: str, point: float, lower: float, upper: float) -> dict:
+    return {"label": label, "point": point, "lower": lower, "upper": upper, "n_runs": 3}
+
+
+def test_verdict_reads_the_confidence_intervals() -> None:
+    assert "holds" in results.verdict(_row("A", 0.9, 0.8, 1.0), _row("B", 0.3, 0.2, 0.4))
+    reversed_ = results.verdict(_row("A", 0.3, 0.2, 0.4), _row("B", 0.9, 0.8, 1.0))
+    assert "does not hold" in reversed_ and "B is better" in reversed_
+    assert "cannot be told apart" in results.verdict(_row("A", 0.6, 0.3, 0.8), _row("B", 0.5, 0.2, 0.7))
+    # touching intervals are not disjoint
+    assert "cannot be told apart" in results.verdict(_row("A", 0.6, 0.5, 0.8), _row("B", 0.4, 0.2, 0.5))
+
+
+@pytest.mark.parametrize("exp", results.EXPERIMENTS, ids=lambda e: e.sweep_file)
+def test_every_experiment_names_a_valid_small_sweep_with_its_claimed_labels(exp: results.Experiment) -> None:
+    sweeps = [load_sweep_file(str(results.SMALL_SWEEPS / f)) for f in (exp.sweep_file, *exp.extra_sweeps)]
+    labels = {t.label for s in sweeps for t in s.trials}
+    assert {label for pair in exp.claims for label in pair} <= labels
+    assert all(len({t.seed for t in s.trials}) >= 3 for s in sweeps)
+
+
+def test_page_lists_unrun_experiments_and_renders_a_finished_one(tmp_path) -> None:
+    exp = results.EXPERIMENTS[1]  # sparse reacher: claims MP3-BB > PPO, TRPL, SAC
+    name = results._sweep_name(results.SMALL_SWEEPS / exp.sweep_file)
+    folder = tmp_path / "results" / name
+    folder.mkdir(parents=True)
+    pd.DataFrame([{"task_group": "paper", "label": "MP3-BB", "metric": "IQM", "point": -150.0, "lower": -180.0,
+                   "upper": -120.0, "n_runs": 3, "n_tasks": 1},
+                  {"task_group": "paper", "label": "PPO", "metric": "IQM", "point": -900.0, "lower": -1000.0,
+                   "upper": -800.0, "n_runs": 3, "n_tasks": 1},
+                  {"task_group": "paper", "label": "PPO", "metric": "Mean", "point": 1.0, "lower": 0.0,
+                   "upper": 2.0, "n_runs": 3, "n_tasks": 1}]).to_csv(folder / "final_metrics.csv", index=False)
+    (folder / "summary.json").write_text(json.dumps({"complete": False, "wall_s": 600.0,
+                                                     "figures": ["learning_curves_paper.png"]}))
+    page = results.write_page(tmp_path).read_text()
+    section = page.split(f"## {exp.title}")[1].split("\n## ")[0]
+    assert "PARTIAL" in section and "10 min wall" in section
+    assert "| MP3-BB | -150.000 | [-180.000, -120.000] | 3 |" in section
+    assert "Mean" not in section  # only the IQM rows
+    assert "MP3-BB > PPO: the ordering holds" in section
+    assert "MP3-BB > SAC" not in section  # SAC has no row: no verdict is made up for it
+    assert f"results/{name}/learning_curves_paper.png" in section
+    other = results._sweep_name(results.SMALL_SWEEPS / results.EXPERIMENTS[0].sweep_file)
+    assert f"**Not run yet.** `.venv/bin/mp3rl results --only {other}`" in page
+
+
+def test_unknown_only_name_is_refused(capsys) -> None:
+    assert results.main(["--only", "nope", "--no-run", "--docs", "/nonexistent"]) == 2
+    assert "--only" in capsys.readouterr().err
