@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-full bench results clean
+.PHONY: install demo test test-full lint bench results clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,16 @@ test: $(STAMP)
 
 test-full: $(STAMP)
 	$(PY) -m pytest -m "full or not full"
+
+# ruff (lint + format check) on every Python file; mypy on the typed core. mypy cannot see setup.py's package-dir
+# mapping, so it runs on build/typecheck/mp3rl/<folder> links to the top-level folders.
+MYPY_PACKAGES := mp3rl.envs.primitives mp3rl.algorithms.projections mp3rl.analysis mp3rl.platform.sweep_spec
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	mkdir -p build/typecheck/mp3rl
+	for d in envs algorithms platform analysis; do ln -sfn ../../../$$d build/typecheck/mp3rl/$$d; done
+	cd build/typecheck && ../../$(VENV)/bin/mypy --config-file ../../pyproject.toml $(addprefix -p ,$(MYPY_PACKAGES))
 
 bench: $(STAMP)
 	$(VENV)/bin/mp3rl bench all
