@@ -39,6 +39,9 @@ CONFIG_CLASSES: dict[str, type] = {
 # Algorithms acting through a movement primitive on the MP env; ``REPLANNING`` ones replan every k steps.
 MP_ALGORITHMS = ("mp3", "mp3-bb", "mp3-ppo", "mp3-bb-ppo", "es", "cmore")
 REPLANNING = ("mp3", "mp3-ppo")
+# Config keys that become the segment wrapper's settings (``segment={...}`` of mp3rl.envs.make): the event triggers
+# and the plan limit. Only ``REPLANNING`` methods may set them.
+REPLANNING_KEYS = ("tracking_error_threshold", "replan_on_obs_change", "max_plans")
 
 # Task-id stems of the paper's experiments (appendix F table of each).
 _EXPERIMENT_STEMS = (
@@ -112,6 +115,12 @@ def resolve_config(algorithm: str, task_id: str, overrides: dict[str, Any] | Non
     if algorithm in REPLANNING and config.replan_every is None:
         black_box = algorithm.replace("mp3", "mp3-bb")
         raise ValueError(f"{algorithm}: replan_every (k) must be a positive int; use {black_box} for black-box")
+    if algorithm not in REPLANNING:
+        for key in REPLANNING_KEYS:
+            if getattr(config, key, None) is not None:
+                raise ValueError(f"{algorithm}: {key} is a replanning setting, for {' and '.join(REPLANNING)} only: "
+                                 f"{algorithm} makes one decision per episode, so an event trigger would cut its "
+                                 f"episodes after the first segment; set {key} to null or use a replanning method")
     return config
 
 
@@ -132,7 +141,11 @@ def env_kwargs(algorithm: str, config: Any) -> dict[str, Any]:
     Step-based methods (PPO, TRPL, SAC, NDP: NDP's DMP lives in its policy) get ``{}``, the plain env. MP methods
     get ``mp`` as a dict of MPConfig overrides (only what the tables give: ``mp_type``, ``num_basis``,
     ``num_basis_zero_start`` from "number zero basis", ``weights_scale``; the rest stays the task's default) and
-    ``replan_every`` (k, ``None`` for black-box).
+    ``replan_every`` (k, ``None`` for black-box). Methods with a discount factor (MP3, MP3-BB, MP3-PPO,
+    MP3-BB-PPO) also get ``segment={"gamma": config.gamma}``: the within-segment discount of eq. 1 (and of eq. 3
+    for k = T) is the method's gamma; ES and CMORE have none (the tables' "n.a.") and keep the wrapper's plain sum.
+    Replanning methods with an event trigger or a plan limit set (``REPLANNING_KEYS``) get those SegmentConfig
+    fields in ``segment`` too (merged over the task's defaults by ``mp3rl.envs.make``).
     """
     _check_algorithm(algorithm)
     if algorithm not in MP_ALGORITHMS:
@@ -146,7 +159,14 @@ def env_kwargs(algorithm: str, config: Any) -> dict[str, Any]:
         mp["num_basis_zero_start"] = config.num_zero_basis
     if config.weights_scale is not None:
         mp["weights_scale"] = config.weights_scale
-    return {"mp": mp, "replan_every": config.replan_every}
+    kwargs: dict[str, Any] = {"mp": mp, "replan_every": config.replan_every}
+    if hasattr(config, "gamma"):
+        kwargs["segment"] = {"gamma": config.gamma}
+    for key in REPLANNING_KEYS:
+        value = getattr(config, key, None)
+        if value is not None:
+            kwargs.setdefault("segment", {})[key] = list(value) if isinstance(value, tuple) else value
+    return kwargs
 
 
 def algorithm_class(algorithm: str) -> type[Algorithm]:

@@ -88,9 +88,15 @@ class SegmentConfig:
 
     Attributes:
         replan_every: planning horizon k in env steps; ``None`` is black-box (k = T, one segment per episode).
-        max_plans: at most this many plans per episode (the last segment then runs to the episode end).
-        condition_on_desired: start a new plan from the last desired state instead of the measured one.
-        gamma: discount inside a segment (eq. 1).
+        max_plans: at most this many plans per episode (the last segment then runs to the episode end; event
+            triggers do not cut it).
+        condition_on_desired: start a new plan from the last desired position / velocity instead of the measured
+            one (``False``: the paper's appendix B, "the current robot state"; ``True``: fancy_gym's
+            ``condition_on_desired``). With ``True`` the replanning observation gains that desired state (2 x dof
+            entries before t / T), since the plan depends on it.
+        gamma: discount inside a segment, R = sum_i gamma^i r_{t+i} (eq. 1). The algorithms' env kwargs
+            (:func:`mp3rl.algorithms.registry.env_kwargs`) set it to the method's discount factor; 1 (fancy_gym's
+            plain sum) where a method has none.
         tracking_error_threshold: also replan when ||q_d - q|| exceeds this (rad or m); ``None`` disables it.
         replan_on_obs_change: observation indices whose change triggers a replan (e.g. the goal entries), or the
             name of an index group the task declares in ``observation_groups`` (e.g. ``"goal"``).

@@ -12,15 +12,28 @@ One ``step(params)``:
 5. tracks it with the controller, one env step per desired state: a_i = controller(q^d_{t+i+1}, q_{t+i}), clipped to
    the env's action space, until L steps are done, the episode terminates / is truncated, or an event trigger
    fires (tracking error above a threshold, or a change of named observation entries such as the goal),
-6. returns the segment reward R = sum_i gamma^i r_{t+i} (eq. 1), the observation at the segment end (black-box:
-   the task context; replanning: the full observation plus t / T), terminated / truncated of the episode, and info.
+6. returns the segment reward R = sum_i gamma^i r_{t+i} (eq. 1; gamma = ``segment.gamma``, which
+   :func:`mp3rl.algorithms.registry.env_kwargs` sets to the algorithm's discount factor), the observation at the
+   segment end (black-box: the task context; replanning: the full observation, then with ``condition_on_desired``
+   the desired position and velocity the next plan starts from, then t / T), terminated / truncated of the episode,
+   and info.
+
+Replanning with ``max_plans``: the last allowed plan runs to the episode end and no event trigger can cut it (so an
+episode never has more than ``max_plans`` plans, whatever the triggers).
+
+Conditioning state of a replan (``segment.condition_on_desired``): ``False`` (the default, the paper's appendix B:
+"the current robot state") plans from the measured position / velocity, which the observation already holds;
+``True`` (fancy_gym's ``condition_on_desired``) plans from the last desired state at t_b, and that state is appended
+to the replanning observation (``[obs, desired_pos (dof), desired_vel (dof), t / T]``; at reset, before any plan,
+the measured state), so the policy sees what its plan depends on.
 
 ``info`` keys: ``segment_length`` (env steps executed), ``segment_start`` (env step index t), ``trigger`` (why the
 segment ended: ``"horizon"``, ``"episode_end"``, ``"tracking_error"``, ``"observation_change"``,
 ``"invalid_trajectory"``), ``success`` (the task's, as of the last step; absent for tasks without a success
 rule), ``tracking_error`` (mean over the segment of ||q^d - q|| after each step), ``control_cost`` (sum of
 ||a||^2 of the executed actions), the last env step's other info entries (``episode_metrics`` at the episode end,
-``reward_terms``), and with
+``reward_terms``; at the episode's last segment ``episode_metrics`` also holds ``plans_per_episode``, the number of
+plans of the episode including a rejected one, merged into the task's own episode metrics), and with
 ``return_trajectories``: ``step_rewards`` [L], ``desired_pos`` / ``desired_vel`` / ``actual_pos`` /
 ``actual_vel`` [L, dof] (actual = measured after each step).
 
@@ -140,12 +153,17 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self._context_mask.shape != (obs_dim,):
             raise ValueError(f"context_mask has shape {self._context_mask.shape}, the observation {obs_dim} entries")
         base = env.observation_space
+        # With condition_on_desired the next plan starts from the last desired state: the replanning observation
+        # carries it (position, velocity: 2 dof entries before t / T) so that the policy sees what the plan depends on.
+        self._observe_desired = bool(segment.condition_on_desired) and not self.black_box
         if self.black_box:
             self.observation_space = gym.spaces.Box(low=base.low.reshape(-1)[self._context_mask],
                                                     high=base.high.reshape(-1)[self._context_mask], dtype=base.dtype)
         else:
-            self.observation_space = gym.spaces.Box(low=np.append(base.low.reshape(-1), 0.0),
-                                                    high=np.append(base.high.reshape(-1), 1.0), dtype=base.dtype)
+            extra = np.full(2 * self.num_dof if self._observe_desired else 0, np.inf)
+            self.observation_space = gym.spaces.Box(low=np.concatenate([base.low.reshape(-1), -extra, [0.0]]),
+                                                    high=np.concatenate([base.high.reshape(-1), extra, [1.0]]),
+                                                    dtype=base.dtype)
         act = env.action_space
         self._act_low = np.asarray(act.low, dtype=np.float64).reshape(-1)
         self._act_high = np.asarray(act.high, dtype=np.float64).reshape(-1)
@@ -177,8 +195,21 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         flat = np.asarray(obs).reshape(-1)
         if self.black_box:
             return flat[self._context_mask]
-        out = np.empty(flat.shape[0] + 1, dtype=flat.dtype)
-        out[:-1] = flat
+        n = flat.shape[0]
+        if not self._observe_desired:
+            out = np.empty(n + 1, dtype=flat.dtype)
+            out[:-1] = flat
+            out[-1] = self._t / self.episode_steps
+            return out
+        dof = self.num_dof
+        out = np.empty(n + 2 * dof + 1, dtype=flat.dtype)
+        out[:n] = flat
+        if self._last_desired is not None:
+            des_pos, des_vel = self._last_desired
+        else:  # before the first plan: the measured state, which the first plan starts from
+            des_pos, des_vel = self.task.mp_state()
+        out[n : n + dof] = des_pos
+        out[n + dof : n + 2 * dof] = des_vel
         out[-1] = self._t / self.episode_steps
         return out
 
@@ -221,7 +252,8 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if not valid:
                 self._episode_over = True
                 info = {"segment_length": 0, "segment_start": t0, "trigger": "invalid_trajectory", "success": False,
-                        "tracking_error": 0.0, "control_cost": 0.0}
+                        "tracking_error": 0.0, "control_cost": 0.0,
+                        "episode_metrics": {"plans_per_episode": float(self._plans)}}
                 if seg.return_trajectories:
                     info.update(step_rewards=np.zeros(0), desired_pos=np.array(des_pos), desired_vel=np.array(des_vel),
                                 actual_pos=np.zeros((0, self.num_dof)), actual_vel=np.zeros((0, self.num_dof)))
@@ -239,7 +271,7 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         threshold = seg.tracking_error_threshold
         watch = self._obs_change_idx
         watched = self._last_obs[watch].copy() if watch is not None else None
-        events = threshold is not None or watch is not None
+        events = (threshold is not None or watch is not None) and not last_plan  # the last plan runs to the end
         terminated = truncated = False
         trigger = "horizon"
         info: dict[str, Any] = {}
@@ -294,6 +326,8 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         out = dict(info)
         out.update(segment_length=executed, segment_start=t0, trigger=trigger, tracking_error=tracking,
                    control_cost=control)
+        if self._episode_over:  # merged into the task's own metrics (a new dict: the task's is left as it was)
+            out["episode_metrics"] = {**(info.get("episode_metrics") or {}), "plans_per_episode": float(self._plans)}
         if "success" in info:  # only tasks with a success rule report one (the reacher has none)
             out["success"] = bool(info["success"])
         if record:

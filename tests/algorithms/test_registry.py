@@ -88,10 +88,10 @@ def test_overrides_apply_and_bad_input_names_field_and_allowed_values():
 def test_env_kwargs_carry_the_tables_mp_settings():
     c = resolve_config("mp3", TASK_OF["box_pushing"], {})
     assert env_kwargs("mp3", c) == {"mp": {"mp_type": "prodmp", "num_basis": 4, "num_basis_zero_start": 0},
-                                    "replan_every": 25}
+                                    "replan_every": 25, "segment": {"gamma": 1.0}}
     c = resolve_config("mp3-bb", TASK_OF["metaworld"], {})
     assert env_kwargs("mp3-bb", c) == {"mp": {"mp_type": "promp", "num_basis": 5, "num_basis_zero_start": 1,
-                                              "weights_scale": 10.0}, "replan_every": None}
+                                              "weights_scale": 10.0}, "replan_every": None, "segment": {"gamma": 1.0}}
     for step_based in ("ppo", "trpl", "sac", "ndp"):
         assert env_kwargs(step_based, resolve_config(step_based, TASK_OF["reacher5d"], {})) == {}
     # the test task's replanning default k when a preset gives none

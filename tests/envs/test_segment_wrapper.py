@@ -1,5 +1,6 @@
-"""Segment wrapper on the PointReach test env: segment lengths, eq. (1), termination, event triggers, black-box,
-max_plans, conditioning state (measured after the last step, reset on reset()), validity callback, hooks, errors."""
+"""Segment wrapper on the PointReach test env: segment lengths, eq. (1) with the algorithm's gamma, termination, event
+triggers, black-box, max_plans (also under triggers), plans_per_episode, conditioning state (measured after the last
+step, or the last desired one, then observed; reset on reset()), validity callback, hooks, errors."""
 import numpy as np
 import pytest
 
@@ -168,17 +169,131 @@ def test_condition_on_desired_uses_the_last_desired_state_and_resets():
     env = wrap(k=10, condition_on_desired=True, return_trajectories=True)
     rng = np.random.default_rng(6)
     p1, p2 = random_params(env, rng, 2.0), random_params(env, rng, 2.0)
-    env.reset(seed=2)
-    first = env.step(p1)[4]
+    obs0, _ = env.reset(seed=2)
+    # The plan depends on the desired state, so the observation carries it: [obs (6), des pos (2), des vel (2), t/T].
+    assert env.observation_space.shape == obs0.shape == (6 + 2 + 2 + 1,)
+    np.testing.assert_array_equal(obs0[6:10], np.concatenate([env.unwrapped.pos, env.unwrapped.vel]))  # no plan yet
+    obs1, _, _, _, first = env.step(p1)
     second = env.step(p2)[4]
     des_p, des_v = first["desired_pos"][-1], first["desired_vel"][-1]
     assert not np.allclose(des_p, first["actual_pos"][-1])  # measured and desired differ at t_b: the choice matters
+    np.testing.assert_array_equal(obs1[6:8], des_p)
+    np.testing.assert_array_equal(obs1[8:10], des_v)
+    np.testing.assert_array_equal(obs1[:2], first["actual_pos"][-1])  # the measured position stays in front
+    assert obs1[-1] == pytest.approx(10 / 50)
     expected, _ = env.primitive.trajectory(p2, np.arange(11, 21) * 0.02, 0.2, des_p, des_v)
     np.testing.assert_allclose(second["desired_pos"], expected, atol=1e-12)
     # reset() clears the conditioning state: the new episode plans from the measured start state again
     env.reset(seed=2)
     again = env.step(p1)[4]
     np.testing.assert_allclose(again["desired_pos"], first["desired_pos"], atol=0)
+
+
+def test_measured_conditioning_adds_nothing_to_the_observation():
+    """The default (paper appendix B) plans from the measured state, which the observation already holds."""
+    env = wrap(k=10)
+    obs, _ = env.reset(seed=2)
+    assert not env.segment_config.condition_on_desired and obs.shape == (6 + 1,)
+    np.testing.assert_array_equal(obs[:4], np.concatenate([env.unwrapped.pos, env.unwrapped.vel]))
+
+
+def test_segment_discount_is_the_algorithms_gamma():
+    """env_kwargs of a method with a discount factor set the wrapper's eq.-1 discount to it; R = sum gamma^i r_i of
+    the executed steps' rewards (themselves checked against a replay in test_segment_reward_is_eq1_...)."""
+    from mp3rl.algorithms.registry import env_kwargs, resolve_config
+
+    for algorithm, gamma in (("mp3", 0.9), ("mp3-ppo", 0.8), ("mp3-bb", 0.95)):
+        config = resolve_config(algorithm, "mp3rl/PointReach-v0", {"gamma": gamma})
+        kwargs = env_kwargs(algorithm, config)
+        assert kwargs["segment"] == {"gamma": gamma}
+        kwargs["segment"] = {**kwargs["segment"], "return_trajectories": True}
+        env = envs.make("mp3rl/PointReach-v0", **kwargs)
+        assert env.segment_config.gamma == gamma
+        env.reset(seed=3)
+        rng = np.random.default_rng(4)
+        done = False
+        while not done:
+            _, R, term, trunc, info = env.step(random_params(env, rng))
+            r = info["step_rewards"]
+            assert len(r) > 1 and R == pytest.approx(float(np.sum(gamma ** np.arange(len(r)) * r)), rel=1e-12)
+            assert R != pytest.approx(float(np.sum(r)), rel=1e-6)  # the discount really applies
+            done = term or trunc
+    for no_discount in ("es", "cmore"):  # the tables' "n.a.": the plain sum (segment default gamma = 1)
+        kwargs = env_kwargs(no_discount, resolve_config(no_discount, "mp3rl/PointReach-v0", {}))
+        assert "segment" not in kwargs and envs.make("mp3rl/PointReach-v0", **kwargs).segment_config.gamma == 1.0
+
+
+class RecordingPointReach(PointReachEnv):
+    """Keeps the info dict of its last step (to check that the wrapper does not modify the task's dicts)."""
+
+    def step(self, action):
+        out = super().step(action)
+        self.last_info = out[4]
+        return out
+
+
+def test_max_plans_holds_when_a_trigger_fires_at_every_step():
+    """A tracking threshold of 1e-12 fires after every env step; with max_plans = 3 the third plan still runs to
+    the episode end, and plans_per_episode reports 3 (and the task's own final_distance) at the last step."""
+    env = wrap(env=RecordingPointReach(), k=10, max_plans=3, tracking_error_threshold=1e-12)
+    env.reset(seed=0)
+    lengths, triggers, infos = [], [], []
+    while True:
+        _, _, term, trunc, info = env.step(np.full(8, 0.3))
+        lengths.append(info["segment_length"])
+        triggers.append(info["trigger"])
+        infos.append(info)
+        if term or trunc:
+            break
+    assert lengths == [1, 1, 48] and triggers == ["tracking_error", "tracking_error", "episode_end"]
+    assert all("episode_metrics" not in i for i in infos[:-1])
+    task_metrics = env.unwrapped.last_info["episode_metrics"]
+    assert infos[-1]["episode_metrics"] == {**task_metrics, "plans_per_episode": 3.0}
+    assert "plans_per_episode" not in task_metrics and set(task_metrics) == {"final_distance"}  # merged, not mutated
+    unlimited = wrap(k=10, tracking_error_threshold=1e-12)
+    unlimited.reset(seed=0)
+    count = 0
+    while True:
+        count += 1
+        _, _, term, trunc, info = unlimited.step(np.full(8, 0.3))
+        if term or trunc:
+            break
+    assert count == 50 and info["episode_metrics"]["plans_per_episode"] == 50.0  # the trigger alone: every step
+
+
+def test_plans_per_episode_for_black_box_replanning_and_rejected_plans():
+    bb = wrap(env=RecordingPointReach(), k=None)
+    bb.reset(seed=1)
+    metrics = bb.step(np.zeros(8))[4]["episode_metrics"]
+    assert metrics == {**bb.unwrapped.last_info["episode_metrics"], "plans_per_episode": 1.0}
+    k15 = wrap(k=15)
+    k15.reset(seed=1)
+    n = 0
+    while True:
+        n += 1
+        _, _, term, trunc, info = k15.step(np.zeros(8))
+        if term or trunc:
+            break
+    assert n == 4 and info["episode_metrics"]["plans_per_episode"] == 4.0
+    checked = wrap(env=CheckedPointReach(), k=10)
+    checked.reset(seed=0)
+    checked.step(np.zeros(8))
+    bad = np.zeros(8)
+    bad[3] = 3.0
+    info = checked.step(bad)[4]
+    assert info["trigger"] == "invalid_trajectory" and info["episode_metrics"] == {"plans_per_episode": 2.0}
+
+
+@pytest.mark.parametrize("env_id", ["mp3rl/BoxPushingDense-v0", "mp3rl/TableTennis-v0", "mp3rl/HopperJump-v0",
+                                    "mp3rl/Reacher5d-v0"])  # (Beer Pong: the same wrapper path, 9 s to build)
+def test_every_paper_mp_env_reports_plans_per_episode_with_its_task_metrics(env_id):
+    env = envs.make(env_id, mp="prodmp")
+    env.reset(seed=0)
+    low, high = env.action_space.low, env.action_space.high
+    params = np.clip(np.zeros(env.action_space.shape), low, high)
+    info = env.step(params)[4]
+    metrics = info["episode_metrics"]
+    assert metrics["plans_per_episode"] == 1.0 and len(metrics) > 1  # the task's own metrics are kept beside it
 
 
 class CheckedPointReach(PointReachEnv):
