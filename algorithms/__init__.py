@@ -13,6 +13,7 @@ Modules:
     onpolicy        the shared update loop of PPO, TRPL, MP3, MP3-BB, MP3-PPO, MP3-BB-PPO, NDP
     ppo, trpl, mp3, mp3_ppo, sac, ndp, es, cmore    one file per method
     projections     trust-region projection layers (KL, W2, Frobenius)
-    testing         a minimal single-process sampler and training loop (tests, examples, compare)
+    sampling        the one sampler: RolloutWorker (sampling, evaluation, action clipping, seeding), Ray-free
+    loop            the single-process training loop on that worker (tests, examples, compare, peer)
     compare         ``python -m mp3rl.algorithms.compare``: methods x seeds on one task, same env-step budget
 """

@@ -1,222 +1,32 @@
-"""Rollout worker: M environments and an actor-side policy; returns batches of the kind the algorithm asks for.
+"""The platform's rollout actor: :class:`mp3rl.algorithms.sampling.RolloutWorker` plus what only Ray processes need.
 
-Used as a Ray actor (``ray.remote(RolloutWorker)``, created by :mod:`mp3rl.platform.trial`) or in-process (the
-rollout benchmark's single-process baseline uses the same code). One decision of env n is one env step
-(``STEPS``), one MP segment (``SEGMENTS``: the segment wrapper executes up to k env steps) or one whole episode
-(``EPISODES``: reset, one MP parameter vector, the wrapper runs the full episode).
-
-Seeding (DESIGN.md): env i of worker j is seeded from ``SeedSequence([trial_seed, j, i, generation])`` where
-``generation`` is the iteration at which the worker was (re)started (0 at trial start), so a restarted worker does
-not replay the contexts of the trial's first episodes. Evaluation env e uses ``[trial_seed, EVAL_STREAM, e]``: every
-evaluation sees the same contexts.
+The sampling and evaluation code (action clipping, seeding scheme, batch layout) lives in the Ray-free
+:mod:`mp3rl.algorithms.sampling`, so the single-process training loop (:mod:`mp3rl.algorithms.loop`) and the
+tests run exactly the code a trial runs. This subclass adds the two platform concerns: it imports the algorithm
+plugins before building envs (``MP3RL_ALGORITHM_PLUGINS`` modules may register test envs, and a Ray actor is a
+fresh process), and reports the Ray node it runs on. :mod:`mp3rl.platform.trial` wraps it with ``ray.remote``.
 """
 from __future__ import annotations
 
-import copy
-import os
-import resource
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
-
-from mp3rl.algorithms.base import SampleKind, Transitions
+from mp3rl.algorithms import sampling
+from mp3rl.algorithms.sampling import EVAL_STREAM, POLICY_STREAM, derived_seed, peak_rss_mb
 from mp3rl.platform import algorithm_api
 
-EVAL_STREAM = 7919  # separates evaluation seeds from training seeds
-POLICY_STREAM = 104729  # separates the policies' sampling-noise seeds from the env seeds
+__all__ = ["EVAL_STREAM", "POLICY_STREAM", "RolloutWorker", "derived_seed", "peak_rss_mb"]
 
 
-def derived_seed(*entropy: int) -> int:
-    """A 32-bit seed from integers (numpy SeedSequence: independent streams for different tuples)."""
-    return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
+class RolloutWorker(sampling.RolloutWorker):
+    """The rollout actor class (arguments as :class:`mp3rl.algorithms.sampling.RolloutWorker`)."""
 
-
-def peak_rss_mb() -> float:
-    """Peak resident set size of this process in MiB (Linux reports ``ru_maxrss`` in KiB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-class RolloutWorker:
-    """M envs of one task driven by one policy.
-
-    Args:
-        task: env id.
-        env_kwargs: kwargs of ``mp3rl.envs.make`` (from ``algorithm_api.env_kwargs``).
-        sample_kind: what one decision is (``SampleKind`` value).
-        num_envs: M.
-        worker_index: j, this worker's position in the trial (its envs are columns j*M .. j*M+M-1 of the batch).
-        seed: the trial seed.
-        policy: an actor-side policy (``Algorithm.make_policy()``), picklable.
-        num_threads: torch threads (the worker's CPU share).
-        generation: iteration at which this worker is (re)started (enters the env seeds).
-    """
-
-    def __init__(self, task: str, env_kwargs: dict[str, Any], sample_kind: str, num_envs: int, worker_index: int,
+    def __init__(self, task: Any, env_kwargs: dict[str, Any], sample_kind: str, num_envs: int, worker_index: int,
                  seed: int, policy: Any, num_threads: int = 1, generation: int = 0):
-        import torch
-
-        torch.set_num_threads(max(1, int(num_threads)))
         algorithm_api.algorithm_names()  # imports algorithm plugins (they may register test envs)
-        from mp3rl.envs import make
-
-        self.task, self.env_kwargs, self.kind = task, dict(env_kwargs), SampleKind(sample_kind)
-        self.num_envs, self.worker_index, self.seed = num_envs, worker_index, seed
-        # Copies of one pickled policy would draw identical noise: each worker seeds its own. Evaluation gets its
-        # own instance because stateful policies (NDP's per-env plans) must not see two sets of env columns.
-        self.policy = policy
-        self.policy.seed(derived_seed(seed, POLICY_STREAM, worker_index, generation))
-        self.eval_policy = copy.deepcopy(policy)
-        self.eval_policy.seed(derived_seed(seed, POLICY_STREAM, EVAL_STREAM, worker_index))
-        self._eval_weights_version = None
-        self._make = make
-        self.envs = [make(task, **self.env_kwargs) for _ in range(num_envs)]
-        space = self.envs[0].action_space
-        self._bounds = ((np.asarray(space.low, np.float64), np.asarray(space.high, np.float64))
-                        if isinstance(space, gym.spaces.Box) else None)
-        self.eval_envs: list = []
-        self.obs = np.stack([env.reset(seed=derived_seed(seed, worker_index, i, generation))[0]
-                             for i, env in enumerate(self.envs)])
-        self.episode_start = np.ones(num_envs, dtype=bool)
-        self._fresh = np.ones(num_envs, dtype=bool)  # obs comes from the seeded first reset, not yet used
-        self.episode_return = np.zeros(num_envs)
-        self.episode_length = np.zeros(num_envs, dtype=np.int64)
-        self._weights_version = None
-
-    # ------------------------------------------------------------------------------------------------ helpers
-
-    def pid(self) -> int:
-        return os.getpid()
+        super().__init__(task, env_kwargs, sample_kind, num_envs, worker_index, seed, policy, num_threads, generation)
 
     def node_id(self) -> str:
+        """The Ray node this actor runs on."""
         import ray
 
         return ray.get_runtime_context().get_node_id()
-
-    def peak_rss_mb(self) -> float:
-        return peak_rss_mb()
-
-    def env_action(self, actions: np.ndarray) -> np.ndarray:
-        """What ``env.step`` receives: the policy's raw actions clipped to the action space's bounds (a Box)."""
-        return actions if self._bounds is None else np.clip(actions, *self._bounds)
-
-    def _load(self, weights: Any, version: int) -> None:
-        if version != self._weights_version:
-            self.policy.load_weights(weights)
-            self._weights_version = version
-
-    # ---------------------------------------------------------------------------------------------- sampling
-
-    def sample(self, weights: Any, version: int, decisions_per_env: int, total_envs: int):
-        """Collect ``decisions_per_env`` decisions from each of the M envs.
-
-        Args:
-            weights: ``Algorithm.policy_weights()`` of the current iteration; version: its iteration number.
-            decisions_per_env: T of the returned batch.
-            total_envs: N*M over the whole trial (for ``sample_index = t * total_envs + n``).
-
-        Returns:
-            ``(Transitions [T, M, ...], stats)`` with stats ``{"env_steps", "episode_returns", "episode_lengths",
-            "episode_successes"}`` over the episodes that ended in this batch (successes only where reported).
-        """
-        self._load(weights, version)
-        T, M = decisions_per_env, self.num_envs
-        column = self.worker_index * M + np.arange(M)
-        rows: dict[str, list] = {k: [] for k in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated",
-                                                  "lengths")}
-        infos: dict[str, list] = {"success": []}
-        policy_info: dict[str, list] = {}
-        finished_returns: list[float] = []
-        finished_lengths: list[int] = []
-        finished_success: list[float] = []
-        for t in range(T):
-            if self.kind is SampleKind.EPISODES:
-                # one decision per episode: a fresh context each time (the env's own seeded RNG stream)
-                self.obs = np.stack([self.obs[i] if self._fresh[i] else env.reset()[0]
-                                     for i, env in enumerate(self.envs)])
-                self._fresh[:] = False
-                self.episode_start[:] = True
-            actions, info = self.policy.act(self.obs, deterministic=False, episode_start=self.episode_start.copy(),
-                                            sample_index=t * total_envs + column)
-            env_actions = self.env_action(actions)  # the raw sample stays in the batch (its log-prob)
-            step = [env.step(env_actions[i]) for i, env in enumerate(self.envs)]
-            next_obs = np.stack([s[0] for s in step])
-            rewards = np.array([s[1] for s in step], dtype=np.float64)
-            terminated = np.array([s[2] for s in step], dtype=bool)
-            truncated = np.array([s[3] for s in step], dtype=bool)
-            lengths = np.array([int(s[4].get("segment_length", 1)) for s in step], dtype=np.int64)
-            success = np.array([float(s[4].get("success", np.nan)) for s in step])
-            for key, value in (("obs", self.obs), ("actions", actions), ("rewards", rewards), ("next_obs", next_obs),
-                               ("terminated", terminated), ("truncated", truncated), ("lengths", lengths)):
-                rows[key].append(value)
-            infos["success"].append(success)
-            for key, value in info.items():
-                policy_info.setdefault(key, []).append(np.asarray(value))
-            self.episode_return += rewards
-            self.episode_length += lengths
-            done = terminated | truncated
-            if self.kind is SampleKind.EPISODES:
-                done[:] = True  # the wrapper ran the whole episode
-            self.episode_start = done.copy()
-            obs = next_obs.copy()
-            for i in np.flatnonzero(done):
-                finished_returns.append(float(self.episode_return[i]))
-                finished_lengths.append(int(self.episode_length[i]))
-                if not np.isnan(success[i]):
-                    finished_success.append(float(success[i]))
-                self.episode_return[i] = 0.0
-                self.episode_length[i] = 0
-                if self.kind is not SampleKind.EPISODES:
-                    obs[i] = self.envs[i].reset()[0]
-            self.obs = obs
-        batch = Transitions(
-            obs=np.stack(rows["obs"]), actions=np.stack(rows["actions"]), rewards=np.stack(rows["rewards"]),
-            next_obs=np.stack(rows["next_obs"]), terminated=np.stack(rows["terminated"]),
-            truncated=np.stack(rows["truncated"]), lengths=np.stack(rows["lengths"]),
-            policy_info={k: np.stack(v) for k, v in policy_info.items()},
-            infos={k: np.stack(v) for k, v in infos.items()},
-        )
-        stats = {"env_steps": batch.env_steps, "episode_returns": finished_returns,
-                 "episode_lengths": finished_lengths, "episode_successes": finished_success}
-        return batch, stats
-
-    # -------------------------------------------------------------------------------------------- evaluation
-
-    def evaluate(self, weights: Any, version: int, episode_ids: list[int], deterministic: bool = True):
-        """Run the evaluation episodes ``episode_ids`` (all at once, one env each) with the current policy.
-
-        Returns:
-            one dict per episode: ``{"episode": id, "return", "length", "success" (None if the task reports
-            none), "metrics": info["episode_metrics"] of the last step}``.
-        """
-        if version != self._eval_weights_version:
-            self.eval_policy.load_weights(weights)
-            self._eval_weights_version = version
-        while len(self.eval_envs) < len(episode_ids):
-            self.eval_envs.append(self._make(self.task, **self.env_kwargs))
-        envs = self.eval_envs[: len(episode_ids)]
-        obs = np.stack([env.reset(seed=derived_seed(self.seed, EVAL_STREAM, e))[0]
-                        for env, e in zip(envs, episode_ids)])
-        n = len(envs)
-        active = np.ones(n, dtype=bool)
-        start = np.ones(n, dtype=bool)
-        returns, lengths = np.zeros(n), np.zeros(n, dtype=np.int64)
-        results: list[dict | None] = [None] * n
-        while active.any():
-            idx = np.flatnonzero(active)
-            actions, _ = self.eval_policy.act(obs[idx], deterministic=deterministic, episode_start=start[idx],
-                                         sample_index=np.asarray(idx))
-            actions = self.env_action(actions)
-            for a, i in enumerate(idx):
-                o, r, term, trunc, info = envs[i].step(actions[a])
-                returns[i] += r
-                lengths[i] += int(info.get("segment_length", 1))
-                obs[i] = o
-                start[i] = False
-                if term or trunc or self.kind is SampleKind.EPISODES:
-                    active[i] = False
-                    success = info.get("success")
-                    results[i] = {"episode": episode_ids[i], "return": float(returns[i]), "length": int(lengths[i]),
-                                  "success": None if success is None else float(bool(success)),
-                                  "metrics": {k: float(v) for k, v in (info.get("episode_metrics") or {}).items()}}
-        return results

@@ -79,16 +79,16 @@ def test_minibatches_partition_the_batch():
 def test_segments_from_the_wrapper_carry_their_own_lengths():
     # T = 50 with k = 15: segments of 15, 15, 15 and a last one of 5 steps; the sampler records them as lengths.
     from mp3rl.algorithms.registry import env_kwargs, make_algorithm, resolve_config
-    from mp3rl.algorithms.testing import SimpleSampler
+    from mp3rl.algorithms.sampling import RolloutWorker
     from mp3rl.envs import make
 
     config = resolve_config("mp3", "mp3rl/PointReach-v0", {"replan_every": 15, "num_samples": 16})
     kwargs = env_kwargs("mp3", config)
     env = make("mp3rl/PointReach-v0", **kwargs)
     algo = make_algorithm("mp3", env.observation_space, env.action_space, config, seed=0)
-    policy = algo.make_policy()
-    policy.load_weights(algo.policy_weights())
-    batch = SimpleSampler(lambda: make("mp3rl/PointReach-v0", **kwargs), 2, seed=0).collect(policy, 16)
+    worker = RolloutWorker("mp3rl/PointReach-v0", kwargs, algo.sample_kind, 2, 0, 0, algo.make_policy(),
+                           num_threads=None)
+    batch, _ = worker.sample(algo.policy_weights(), 0, 8, 2)
     np.testing.assert_array_equal(batch.lengths[:, 0], [15, 15, 15, 5, 15, 15, 15, 5])
     np.testing.assert_array_equal(batch.truncated[:, 0], [False, False, False, True] * 2)
     assert batch.env_steps == 2 * 100

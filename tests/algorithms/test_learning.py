@@ -1,6 +1,7 @@
 """Each method improves well beyond its initial return on a small problem, within a CI-sized budget.
 
-Fixed seeds; every evaluation is 10 deterministic episodes on the same contexts (``testing.train``). Reference
+Fixed seeds; every evaluation is 10 deterministic episodes on the same contexts (``loop.train``, which drives the
+production rollout worker: clipped actions, the platform's seeding). Reference
 numbers for the PointReach tasks (group "test", dense reward, return = -sum_t ||p_t - g|| over 50 steps): the
 untrained policies (MP weights ~ 0: the point stays at the origin) score about -27.8 with a final distance of
 0.56 m; MP parameters with the goal set to the context goal (what a perfect black-box policy can do) score -10.1 and
@@ -9,13 +10,12 @@ end 0.001 m from the goal. Pendulum-v1: a random policy scores about -1200, swin
 Thresholds are set well clear of the untrained score and below what the runs reach, and stated next to each
 assert with why they mean learning. Longer runs that reach near-optimal performance are under ``@pytest.mark.full``.
 """
-import gymnasium as gym
 import numpy as np
 import pytest
 
+from mp3rl.algorithms.loop import train
 from mp3rl.algorithms.registry import env_kwargs, make_algorithm, resolve_config
-from mp3rl.algorithms.testing import train
-from mp3rl.envs import make
+from mp3rl.algorithms.sampling import make_env
 
 UNTRAINED_POINT_REACH = -27.8
 
@@ -23,14 +23,11 @@ UNTRAINED_POINT_REACH = -27.8
 def run(algorithm, task, env_steps, overrides=None, num_envs=8, seed=0, eval_every=1000):
     config = resolve_config(algorithm, task if task.startswith("mp3rl/") else "mp3rl/PointReach-v0",
                             overrides or {})
-    if task.startswith("mp3rl/"):
-        kwargs = env_kwargs(algorithm, config)
-        env_fn = lambda: make(task, **kwargs)  # noqa: E731
-    else:
-        env_fn = lambda: gym.make(task)  # noqa: E731
-    env = env_fn()
+    kwargs = env_kwargs(algorithm, config) if task.startswith("mp3rl/") else {}  # Pendulum: plain gymnasium
+    env = make_env(task, kwargs)
     algo = make_algorithm(algorithm, env.observation_space, env.action_space, config, seed=seed)
-    log = train(algo, env_fn, env_steps=env_steps, num_envs=num_envs, seed=seed, eval_every=eval_every)
+    log = train(algo, task, env_kwargs=kwargs, env_steps=env_steps, num_envs=num_envs, seed=seed,
+                eval_every=eval_every)
     print(f"{algorithm} on {task}: eval returns {np.round(log.eval_return, 2).tolist()}, "
           f"final distances {[m.get('final_distance') for m in log.eval_metrics]}, {log.wall_s:.1f} s")
     return log

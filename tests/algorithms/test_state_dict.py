@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from mp3rl.algorithms.registry import ALGORITHM_NAMES, env_kwargs, make_algorithm, resolve_config
-from mp3rl.algorithms.testing import SimpleSampler
+from mp3rl.algorithms.sampling import RolloutWorker
 from mp3rl.envs import make
 
 SMALL = {
@@ -45,12 +45,10 @@ def test_round_trip_reproduces_the_next_update_exactly(algorithm):
     env_fn = lambda: make(task, **kwargs)  # noqa: E731
     env = env_fn()
     algo = make_algorithm(algorithm, env.observation_space, env.action_space, config, seed=0)
-    sampler = SimpleSampler(env_fn, 4, seed=0)
-    policy = algo.make_policy()
-    policy.load_weights(algo.policy_weights())
-    algo.update(sampler.collect(policy, algo.samples_per_iteration))
-    policy.load_weights(algo.policy_weights())
-    batch = sampler.collect(policy, algo.samples_per_iteration)
+    worker = RolloutWorker(env_fn, None, algo.sample_kind, 4, 0, 0, algo.make_policy(), num_threads=None)
+    decisions = -(-algo.samples_per_iteration // 4)
+    algo.update(worker.sample(algo.policy_weights(), 0, decisions, 4)[0])
+    batch, _ = worker.sample(algo.policy_weights(), 1, decisions, 4)
 
     state = pickle.loads(pickle.dumps(algo.state_dict()))  # checkpoints are pickled
     metrics_a = algo.update(copy.deepcopy(batch))

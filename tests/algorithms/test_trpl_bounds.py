@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from mp3rl.algorithms.registry import env_kwargs, make_algorithm, resolve_config
-from mp3rl.algorithms.testing import SimpleSampler
+from mp3rl.algorithms.sampling import RolloutWorker
 from mp3rl.envs import make
 
 
@@ -36,10 +36,9 @@ def run_update(algorithm, task, overrides, env_fn):
     config = resolve_config(algorithm, task, overrides)
     env = env_fn(config)
     algo = make_algorithm(algorithm, env.observation_space, env.action_space, config, seed=0)
-    sampler = SimpleSampler(lambda: env_fn(config), 4, seed=0)
-    policy = algo.make_policy()
-    policy.load_weights(algo.policy_weights())
-    batch = sampler.collect(policy, config.num_samples)
+    worker = RolloutWorker(lambda: env_fn(config), None, algo.sample_kind, 4, 0, 0, algo.make_policy(),
+                           num_threads=None)
+    batch, _ = worker.sample(algo.policy_weights(), 0, -(-config.num_samples // 4), 4)
     old = copy.deepcopy(algo.policy)
     sampling_norm = copy.deepcopy(algo.obs_norm)
     metrics = algo.update(batch)
