@@ -371,6 +371,9 @@ def build_mp_env(spec, mp: str | dict[str, Any] = "prodmp", replan_every: int | 
             integer uses its "replan" defaults (falling back to "black_box" values) with k overridden.
         **overrides: ``mp_config`` (dict of MPConfig fields), ``controller`` (ControllerConfig fields),
             ``segment`` (SegmentConfig fields), ``env_kwargs`` (constructor kwargs of the task env).
+
+    MP values, later ones winning: the task's "black_box" ``mp`` defaults, its "replan" ones (replanning only), the
+    setting's ``mp_by_type[<type>]`` entries for the chosen MP type (same order), then ``mp`` / ``mp_config``.
     """
     unknown = sorted(set(overrides) - set(_OVERRIDE_KEYS))
     if unknown:
@@ -379,18 +382,27 @@ def build_mp_env(spec, mp: str | dict[str, Any] = "prodmp", replan_every: int | 
     setting = "black_box" if replan_every is None else "replan"
     defaults = spec.mp_defaults or {}
     mp_values = _merged(defaults, setting, "mp")
+    user_mp: dict[str, Any] = {}
     if isinstance(mp, dict):
-        mp_values.update(mp)
+        user_mp.update(mp)
     elif isinstance(mp, str):
         if mp not in MP_TYPES:
             raise ValueError(f"mp: unknown MP type {mp!r}; allowed: {MP_TYPES} (or None for the step-based env)")
-        mp_values["mp_type"] = mp
+        user_mp["mp_type"] = mp
     else:
         raise ValueError(f"mp must be one of {MP_TYPES} or a dict of MPConfig fields, got {mp!r}")
     extra_mp = dict(overrides.get("mp_config") or {})
     if isinstance(mp, str) and extra_mp.get("mp_type", mp) != mp:
         raise ValueError(f"mp={mp!r} contradicts mp_config['mp_type']={extra_mp['mp_type']!r}")
-    mp_values.update(extra_mp)
+    user_mp.update(extra_mp)
+    # Task defaults of the chosen MP type ("mp_by_type": {type: {...}} in a setting) come after the setting's common
+    # "mp" values and before the user's: e.g. box pushing's black-box ProMP has its own weights scale and bandwidth.
+    mp_type = user_mp.get("mp_type", mp_values.get("mp_type", MPConfig.mp_type))
+    by_type = dict(defaults.get("black_box", {}).get("mp_by_type", {}).get(mp_type, {}))
+    if setting == "replan":
+        by_type.update(defaults.get("replan", {}).get("mp_by_type", {}).get(mp_type, {}))
+    mp_values.update(by_type)
+    mp_values.update(user_mp)
     controller_values = _merged(defaults, setting, "controller")
     controller_values.update(overrides.get("controller") or {})
     segment_values = _merged(defaults, setting, "segment")

@@ -64,7 +64,7 @@ The black-box context is the goal pose, indices 21-27 (code; the paper's x, y, t
 
 MP variants: ``mp3rl.envs.make("mp3rl/BoxPushingDense-v0", mp="promp")`` is Table 2's MP3-BB (ProMP, 5 basis +
 1 zero basis, k = T = 100); ``mp3rl.envs.make(id, mp="prodmp", replan_every=25)`` is its MP3 (ProDMP, 4 basis,
-k = 25, at most 4 plans, conditioned on the last desired state). The settings are in ``_MP_DEFAULTS`` below; any
+alpha 10, tau 1.5 s, k = 25, at most 4 plans, each plan starting from the measured state). The settings are in ``_MP_DEFAULTS`` below; any
 of them can be overridden with ``mp_config={...}``, ``controller={...}``, ``segment={...}``.
 """
 from __future__ import annotations
@@ -344,16 +344,21 @@ class BoxPushingEnv(MujocoTaskEnv):
         return self._get_obs(), reward, False, last, info
 
 
-# MP settings (Table 2 of the paper; the authors' code where the table is silent):
-#  * black-box (MP3-BB): the table gives ProMP with 5 basis functions and 1 zero basis. The other values are the
-#    authors' MP3-era black-box setting (a ProDMP with 4 basis functions there): bandwidth 3, alpha_phase 3, weights
-#    and goal scaled by 0.3, auto-scaled basis. weights_scale and the bandwidth also act on a ProMP; fancy_gym
-#    0.3.0's own ProMP registration uses weights_scale 1 and bandwidth 2 (mp_config={"weights_scale": 1.0,
-#    "basis_bandwidth_factor": 2.0}); the code's ProDMP black-box is mp="prodmp", mp_config={"num_basis": 4}.
+# MP settings (Table 2 of the paper; the authors' code where the table is silent; docs/deviations.md 4.4, 4.9):
+#  * black-box (MP3-BB): the table gives ProMP with 5 basis functions and 1 zero basis, and no weight scale
+#    ("n.a."). The ProMP's other values are fancy_gym's box-pushing ProMP (paper-era registry, 2023-05, and
+#    ``box_pushing/mp_wrapper.py``): weights_scale 1 (MP_PyTorch's default) and basis_bandwidth_factor 2
+#    (``mp_by_type["promp"]``). The common values are the authors' MP3-era black-box ProDMP setting (4 basis
+#    functions there): bandwidth 3, alpha_phase 3, weights and goal scaled by 0.3, auto-scaled basis; they
+#    serve mp="prodmp" / "dmp" (the code's ProDMP black-box is mp="prodmp", mp_config={"num_basis": 4}).
 #  * replanning (MP3): ProDMP, 4 basis functions (the code uses 5: override mp={"num_basis": 5}), 0 zero basis,
-#    k = 25; code: at most 4 plans, condition on the last desired state. The goal is learned: appendix A counts
-#    (N + 1) x DoF replanning parameters and N = 0 means "only the goal basis" (the code's disable_goal would leave
-#    N = 0 with nothing to learn; it stays reachable as mp_config={"disable_goal": True}).
+#    k = 25, at most 4 plans (code). The ProDMP's alpha = 10 and phase tau = 1.5 s (``mp_by_type["prodmp"]``) are
+#    fancy_gym's ProDMP registry defaults, which its box-pushing replanning ids inherit (``_BB_DEFAULTS["ProDMP"]``,
+#    the same in the paper-era registry); the paper gives neither. The new plan starts from the measured state (the paper's
+#    appendix B); the code's condition_on_desired is segment={"condition_on_desired": True}, which then also puts
+#    the desired state at t_b into the observation. The goal is learned: appendix A counts (N + 1) x DoF replanning
+#    parameters and N = 0 means "only the goal basis" (the code's disable_goal would leave N = 0 with nothing to
+#    learn; it stays reachable as mp_config={"disable_goal": True}).
 _CONTROLLER = {"type": "pd", "p_gains": PD_P_GAINS, "d_gains": PD_D_GAINS}
 _MP_DEFAULTS = {
     "black_box": {
@@ -366,6 +371,7 @@ _MP_DEFAULTS = {
             "goal_scale": 0.3,
             "auto_scale_basis": True,
         },
+        "mp_by_type": {"promp": {"weights_scale": 1.0, "basis_bandwidth_factor": 2.0}},
         "controller": _CONTROLLER,
         "segment": {},
     },
@@ -379,8 +385,9 @@ _MP_DEFAULTS = {
             "goal_scale": 0.3,
             "auto_scale_basis": True,
         },
+        "mp_by_type": {"prodmp": {"alpha": 10.0, "tau": 1.5}},
         "controller": _CONTROLLER,
-        "segment": {"replan_every": 25, "max_plans": 4, "condition_on_desired": True},
+        "segment": {"replan_every": 25, "max_plans": 4, "condition_on_desired": False},
     },
 }
 

@@ -290,7 +290,20 @@ def test_mp_variants_use_the_paper_settings():
     goal_only = E.make("mp3rl/BoxPushingDense-v0", mp="prodmp", replan_every=25, mp_config={"num_basis": 0})
     assert goal_only.action_space.shape == (7,)  # Figure 7's N = 0: the goal basis only, SRL's action dimension
     cfg = replan.resolved_config
-    assert cfg["segment"]["max_plans"] == 4 and cfg["segment"]["condition_on_desired"]
+    # 4.9: the paper's measured conditioning state by default (fancy_gym's desired one is an override, below).
+    assert cfg["segment"]["max_plans"] == 4 and not cfg["segment"]["condition_on_desired"]
+    # 4.4: fancy_gym's ProDMP registry defaults (the paper gives neither): alpha 10, phase tau 1.5 s.
+    assert (cfg["mp"]["alpha"], cfg["mp"]["tau"]) == (10.0, 1.5)
+    assert (replan.primitive.alpha, replan.primitive.tau) == (10.0, 1.5)
+    # Black-box ProMP: fancy_gym's box-pushing ProMP weights scale 1 and bandwidth 2; the ProDMP keeps 0.3 and 3.
+    bb_mp = bb.resolved_config["mp"]
+    assert (bb_mp["weights_scale"], bb_mp["basis_bandwidth_factor"], bb_mp["num_basis_zero_start"]) == (1.0, 2.0, 1)
+    assert np.all(bb.primitive.weights_scale == 1.0) and bb.primitive.rbf.basis_bandwidth_factor == 2.0
+    bb_prodmp = E.make("mp3rl/BoxPushingDense-v0", mp="prodmp").resolved_config["mp"]
+    assert (bb_prodmp["weights_scale"], bb_prodmp["basis_bandwidth_factor"], bb_prodmp["tau"]) == (0.3, 3.0, None)
+    # A user's value still wins over the per-type default (the table's "weight scale" when one is given).
+    user = E.make("mp3rl/BoxPushingDense-v0", mp={"mp_type": "promp", "weights_scale": 0.3})
+    assert user.resolved_config["mp"]["weights_scale"] == 0.3
     replan.reset(seed=0)
     lengths, done = [], False
     while not done:
@@ -298,8 +311,37 @@ def test_mp_variants_use_the_paper_settings():
         lengths.append(info["segment_length"])
         done = terminated or truncated
     assert lengths == [25, 25, 25, 25]
-    assert set(info["episode_metrics"]) == {"final_position_error", "final_rotation_error", "episode_energy"}
+    assert set(info["episode_metrics"]) == {"final_position_error", "final_rotation_error", "episode_energy",
+                                            "plans_per_episode"} and info["episode_metrics"]["plans_per_episode"] == 4
     assert isinstance(info["success"], bool)
+
+
+@pytest.mark.parametrize("desired", [False, True])
+def test_replanning_conditioning_state_and_what_the_policy_sees(desired):
+    """Measured (default): the 2nd plan starts from the joint state after step 25, obs[0:14]. Desired (override):
+    from the 1st plan's desired state at step 25, which the observation then carries at [28:35] and [35:42]."""
+    env = E.make("mp3rl/BoxPushingDense-v0", mp="prodmp", replan_every=25,
+                 segment={"condition_on_desired": desired, "return_trajectories": True})
+    assert env.observation_space.shape == ((28 + 14 + 1,) if desired else (28 + 1,))
+    obs, _ = env.reset(seed=3)
+    if desired:  # before the first plan: the measured start state
+        np.testing.assert_array_equal(obs[28:42], obs[0:14])
+    rng = np.random.default_rng(0)
+    p1, p2 = rng.normal(size=35) * 0.5, rng.normal(size=35) * 0.5
+    obs, _, _, _, first = env.step(p1)
+    second = env.step(p2)[4]
+    if desired:
+        init_pos, init_vel = first["desired_pos"][-1], first["desired_vel"][-1]
+        np.testing.assert_array_equal(obs[28:35], init_pos)
+        np.testing.assert_array_equal(obs[35:42], init_vel)
+    else:
+        init_pos, init_vel = obs[0:7], obs[7:14]
+        np.testing.assert_array_equal(init_pos, first["actual_pos"][-1])
+    assert not np.allclose(first["desired_pos"][-1], first["actual_pos"][-1], atol=1e-3)  # the choice matters
+    times = np.arange(26, 51) * env.dt
+    expected_pos, expected_vel = env.primitive.trajectory(p2, times, 25 * env.dt, init_pos, init_vel)
+    np.testing.assert_allclose(second["desired_pos"], expected_pos, atol=1e-9)
+    np.testing.assert_allclose(second["desired_vel"], expected_vel, atol=1e-9)
 
 
 def test_replanning_agent_sees_the_switched_goal_at_its_next_plan():
