@@ -339,24 +339,33 @@ _MP_DEFAULTS = {
     # Black-box (table 6, BBRL/MP3-BB): 3 basis functions per joint, 1 zero basis (ProMP; ignored by the ProDMP); the
     # start time t0 in [0.05, 0.15] s and the duration T in [0.8, 1.5] s are learned (D.5). ProDMP settings from the
     # authors' code: alpha_phase 3, alpha 25, bandwidth 3, weights scale 0.7, auto-scaled basis, goal = position at
-    # the planning time.
+    # the planning time. The ProMP (the table's BBRL columns; no weight scale given) is fancy_gym's table-tennis
+    # ProMP where the table is silent: weights scale 1 and, besides the table's zero basis at the start, one
+    # zero-goal basis (``mp_by_type["promp"]``; docs/deviations.md 4.4). The table's "number zero basis" is the
+    # start padding (beer pong's 2 are fancy_gym's num_basis_zero_start 2).
     "black_box": {
         "mp": {"num_basis": 3, "num_basis_zero_start": 1, "learn_tau": True, "tau_bound": (0.8, 1.5),
                "learn_delay": True, "delay_bound": (0.05, 0.15), "alpha_phase": 3.0, "alpha": 25.0,
                "basis_bandwidth_factor": 3.0, "weights_scale": 0.7, "auto_scale_basis": True,
                "relative_goal": True, "disable_goal": True},
+        "mp_by_type": {"promp": {"weights_scale": 1.0, "num_basis_zero_goal": 1}},
         "controller": _CONTROLLER,
         "segment": {},
     },
-    # Replanning (table 6, MP3): ProDMP with 3 basis functions (the authors' code uses 2), replanning every 50 steps,
-    # duration = the episode (tau = None), nothing learned beyond weights and goal. Every black-box key is restated
-    # because the registry merges "replan" over "black_box".
+    # Replanning (table 6, MP3; docs/deviations.md 4.3): ProDMP with 3 basis functions (the table; the authors'
+    # TT_MPWrapper_Replan uses 2: mp_config={"num_basis": 2}), replanning every 50 steps (the table's k). Where the
+    # table is silent, the authors' replanning wrapper: every plan learns its own duration tau in [0.8, 1.5] s and
+    # start time (delay) in [0.05, 0.15] s, at most 3 plans (the third runs to the episode end), alpha 25,
+    # bandwidth 3, alpha_phase 3, weights scale 1, learned goal, auto-scaled basis (its current mp_wrapper; the
+    # paper-era registry had auto_scale_basis False). Every black-box key is restated because the registry merges
+    # "replan" over "black_box".
     "replan": {
-        "mp": {"num_basis": 3, "num_basis_zero_start": 0, "learn_tau": False, "tau": None, "learn_delay": False,
-               "delay": 0.0, "alpha_phase": 3.0, "alpha": 25.0, "basis_bandwidth_factor": 3.0, "weights_scale": 1.0,
-               "auto_scale_basis": True, "relative_goal": False, "disable_goal": False},
+        "mp": {"num_basis": 3, "num_basis_zero_start": 0, "learn_tau": True, "tau_bound": (0.8, 1.5),
+               "learn_delay": True, "delay_bound": (0.05, 0.15), "alpha_phase": 3.0, "alpha": 25.0,
+               "basis_bandwidth_factor": 3.0, "weights_scale": 1.0, "auto_scale_basis": True,
+               "relative_goal": False, "disable_goal": False},
         "controller": _CONTROLLER,
-        "segment": {"replan_every": 50},
+        "segment": {"replan_every": 50, "max_plans": 3},
     },
 }
 

@@ -76,9 +76,18 @@ def test_spec_facts():
     np.testing.assert_allclose(bb.controller_config.p_gains, 0.5 * np.array([1, 4, 2, 4, 1, 4, 1]))
     np.testing.assert_allclose(bb.controller_config.d_gains, 0.5 * np.array([0.1, 0.4, 0.2, 0.4, 0.1, 0.4, 0.1]))
     assert bb.controller.bias is None  # no gravity compensation (D.5)
-    assert E.make("mp3rl/TableTennis-v0", mp="promp").action_space.shape == (23,)  # 3 basis (+1 zero basis)
+    promp = E.make("mp3rl/TableTennis-v0", mp="promp")
+    assert promp.action_space.shape == (23,)  # tau, delay, 3 basis (+1 zero-start, +1 zero-goal basis: not learned)
+    # 4.4: fancy_gym's table-tennis ProMP where table 6 is silent: one zero-goal basis, weights scale 1.
+    assert (promp.primitive.rbf.num_basis_zero_start, promp.primitive.rbf.num_basis_zero_goal) == (1, 1)
+    assert np.all(promp.primitive.weights_scale == 1.0) and np.all(bb.primitive.weights_scale == 0.7)
+    # 4.3: table 6's 3 basis functions (+ goal) and k = 50; the authors' replanning wrapper's per-plan tau / delay
+    # and at most 3 plans.
     replan = E.make("mp3rl/TableTennis-v0", mp="prodmp", replan_every=50)
-    assert replan.replan_every == 50 and replan.action_space.shape == (7 * 4,)  # 3 weights + goal per joint
+    assert replan.replan_every == 50 and replan.action_space.shape == (2 + 7 * 4,)  # tau, delay, 3 weights + goal
+    np.testing.assert_allclose(replan.action_space.low[:2], [0.8, 0.05])
+    np.testing.assert_allclose(replan.action_space.high[:2], [1.5, 0.15])
+    assert replan.segment_config.max_plans == 3 and replan.primitive.alpha == 25.0
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -359,6 +368,36 @@ def test_replanning_ids_really_replan(env_id):
     assert len(starts) >= 3  # an episode lasts at least until the ball falls (> 150 steps)
     assert starts == [50 * i for i in range(len(starts))] and all(n == 50 for n in lengths[:-1])
     np.testing.assert_allclose(times[:-1], [s / 350 for s in starts])  # observation time t / T at each plan
+
+
+def test_replanning_learns_tau_and_delay_per_plan_and_stops_at_3_plans():
+    """Each plan: its own (tau, delay) from its parameters, the trajectory from the measured state at t_b = 50 dt
+    (checked against primitive.trajectory); the third plan runs to the episode end (350 steps here: the ball is
+    parked above the floor so that no contact ends the episode)."""
+    env = E.make("mp3rl/TableTennis-v0", mp="prodmp", replan_every=50, segment={"return_trajectories": True})
+    rng = np.random.default_rng(3)
+    p1 = np.concatenate([[1.2, 0.1], 0.2 * rng.normal(size=28)])
+    trajectories = []
+    for tau, delay in ((0.8, 0.05), (1.5, 0.15)):
+        env.reset(seed=4)
+        env.unwrapped.model.opt.gravity[:] = 0.0  # the ball floats: a full-length episode
+        env.unwrapped.set_ball_state(np.array([-1.0, 0.0, 1.5]), np.zeros(3))
+        env.step(p1)
+        pos, vel = (x.copy() for x in env.unwrapped.mp_state())
+        p2 = np.concatenate([[tau, delay], p1[2:]])
+        _, _, _, _, info = env.step(p2)
+        times = np.arange(51, 101) * env.unwrapped.dt
+        expected, _ = env.primitive.trajectory(p2, times, 50 * env.unwrapped.dt, pos, vel)
+        np.testing.assert_allclose(info["desired_pos"], expected, atol=1e-9)
+        trajectories.append(info["desired_pos"])
+        lengths = [info["segment_length"]]
+        while True:
+            _, _, terminated, truncated, info = env.step(p2)
+            lengths.append(info["segment_length"])
+            if terminated or truncated:
+                break
+        assert truncated and lengths == [50, 250] and info["episode_metrics"]["plans_per_episode"] == 3.0
+    assert np.abs(trajectories[0] - trajectories[1]).max() > 1e-3  # the second plan's tau / delay matter
 
 
 @pytest.mark.full
