@@ -1,9 +1,32 @@
-"""Task registry and the one way to build any env, step-based or as an MP task.
+"""Task registry, gymnasium registration on import, and the one way to build any env, step-based or as an MP task.
 
-Every task module calls :func:`register_task` at import; :func:`make` imports the task modules lazily, so
-``import mp3rl.envs`` stays cheap.
+Importing :mod:`mp3rl.envs` registers every id with gymnasium under entry-point strings, from the catalog below
+(no task module, MuJoCo or Meta-World is imported until an env is made), so that after ``import mp3rl.envs``::
 
-Per-task MP defaults are nested dicts with the keys of :mod:`mp3rl.envs.mp_config`::
+    gymnasium.make("mp3rl/BoxPushingDense-v0")                 # step-based, T = 100 env steps
+    gymnasium.make("mp3rl/BoxPushingDense-ProMP-v0")           # black-box ProMP (k = T), the paper's settings
+    gymnasium.make("mp3rl/BoxPushingDense-ProDMPReplan-v0")    # ProDMP replanning every k = 25 steps (MP3)
+    gymnasium.make_vec("mp3rl/Reacher5d-ProDMP-v0", num_envs=4)
+
+**Id scheme.** For every step-based id ``mp3rl/<Task>-v<N>`` (Meta-World: ``mp3rl/MetaWorld-<name>-v3``) the MP
+variants insert a suffix before the version:
+
+* ``mp3rl/<Task>-ProDMP-v<N>``, ``mp3rl/<Task>-ProMP-v<N>``, ``mp3rl/<Task>-DMP-v<N>``: black-box (one plan per
+  episode, k = T) with that MP type and the task's "black_box" MP settings (the paper's; which type a paper table
+  uses is in the algorithm presets: ProMP for the black-box baselines, ProDMP for MP3).
+* ``mp3rl/<Task>-ProDMPReplan-v<N>``: ProDMP replanning (MP3) with the task's "replan" settings and its default
+  planning horizon k (e.g. Meta-World ``mp3rl/MetaWorld-reach-ProDMPReplan-v3``, k = 100); registered only for
+  tasks that declare a default k (Beer Pong has none: the paper does not replan it).
+
+One step of an MP variant is one segment (see :mod:`mp3rl.envs.segment_wrapper`); its spec has no
+``max_episode_steps`` (the wrapper ends the episode at T env steps itself). Keyword arguments of ``gymnasium.make``
+override the registered settings: ``replan_every=k``, ``mp_config={...}`` (MPConfig fields), ``controller={...}``,
+``segment={...}``, ``env_kwargs={...}`` (the task env's constructor) and ``render_mode="rgb_array"``; for a step-based
+id they are the task env's constructor arguments. :func:`env_ids` lists every id (``mp3rl envs`` prints them).
+
+Every task module calls :func:`register_task` at import, which checks its spec against the catalog (so the catalog
+cannot drift from the task modules unnoticed); :func:`make` and :func:`task_spec` import the one task module they
+need. Per-task MP defaults are nested dicts with the keys of :mod:`mp3rl.envs.mp_config`::
 
     mp_defaults = {
         "black_box": {"mp": {...MPConfig fields...}, "controller": {...}, "segment": {...}},
@@ -16,12 +39,13 @@ replan_every=k)`` uses "replan" (falling back to "black_box" values) with k over
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 
-# Modules whose import registers tasks. Added to by each task module's author.
+# Modules whose import registers tasks. Added to by each task module's author (add its ids to CATALOG too).
 TASK_MODULES: tuple[str, ...] = (
     "mp3rl.envs.tasks.point_reach",
     "mp3rl.envs.tasks.reacher5d",
@@ -31,6 +55,73 @@ TASK_MODULES: tuple[str, ...] = (
     "mp3rl.envs.tasks.table_tennis",
     "mp3rl.envs.metaworld_tasks",
 )
+
+#: Black-box MP variants: id suffix -> MP type (``mp3rl.envs.primitives.MP_TYPES``; a test asserts the equality).
+BLACK_BOX_VARIANTS: dict[str, str] = {"ProDMP": "prodmp", "ProMP": "promp", "DMP": "dmp"}
+#: Replanning variants (the task's default k): id suffix -> MP type. MP3 replans with the ProDMP (section 3.3).
+REPLAN_VARIANTS: dict[str, str] = {"ProDMPReplan": "prodmp"}
+MP_ENTRY_POINT = "mp3rl.envs.registry:make_mp_env"
+
+
+class CatalogEntry(NamedTuple):
+    """What gymnasium registration needs of a task, without importing its module.
+
+    Attributes:
+        env_id: step-based id. entry_point: ``"module:Class"``. max_episode_steps: T in env steps.
+        kwargs: constructor kwargs. group: as :attr:`TaskSpec.group`. replan_every: the task's default planning
+        horizon k in env steps (its ``mp_defaults["replan"]["segment"]["replan_every"]``), ``None`` if it has none.
+    """
+
+    env_id: str
+    entry_point: str
+    max_episode_steps: int
+    kwargs: dict[str, Any]
+    group: str
+    replan_every: int | None
+
+
+#: Meta-World 3.1.1's 50 task names in its order (as ``mp3rl.envs.metaworld_tasks.METAWORLD_TASK_NAMES``; a test
+#: asserts the equality). Written out here so that registration does not import that module.
+_METAWORLD_NAMES = (
+    "assembly-v3", "basketball-v3", "bin-picking-v3", "box-close-v3", "button-press-topdown-v3",
+    "button-press-topdown-wall-v3", "button-press-v3", "button-press-wall-v3", "coffee-button-v3", "coffee-pull-v3",
+    "coffee-push-v3", "dial-turn-v3", "disassemble-v3", "door-close-v3", "door-lock-v3", "door-open-v3",
+    "door-unlock-v3", "hand-insert-v3", "drawer-close-v3", "drawer-open-v3", "faucet-open-v3", "faucet-close-v3",
+    "hammer-v3", "handle-press-side-v3", "handle-press-v3", "handle-pull-side-v3", "handle-pull-v3", "lever-pull-v3",
+    "pick-place-wall-v3", "pick-out-of-hole-v3", "pick-place-v3", "plate-slide-v3", "plate-slide-side-v3",
+    "plate-slide-back-v3", "plate-slide-back-side-v3", "peg-insert-side-v3", "peg-unplug-side-v3", "soccer-v3",
+    "stick-push-v3", "stick-pull-v3", "push-v3", "push-wall-v3", "push-back-v3", "reach-v3", "reach-wall-v3",
+    "shelf-place-v3", "sweep-into-v3", "sweep-v3", "window-open-v3", "window-close-v3",
+)
+
+
+def _entries(entry_point: str, T: int, group: str, k: int | None, ids_kwargs) -> tuple[CatalogEntry, ...]:
+    return tuple(CatalogEntry(i, entry_point, T, kw, group, k) for i, kw in ids_kwargs)
+
+
+#: Every task of TASK_MODULES, as its module registers it (checked by :func:`register_task` and by
+#: tests/envs/test_registration.py).
+CATALOG: tuple[CatalogEntry, ...] = (
+    *_entries("mp3rl.envs.tasks.point_reach:PointReachEnv", 50, "test", 10, (
+        ("mp3rl/PointReach-v0", {}), ("mp3rl/PointReachSparse-v0", {"sparse": True}),
+        ("mp3rl/PointReachGoalSwitch-v0", {"goal_switch": True}))),
+    *_entries("mp3rl.envs.tasks.reacher5d:Reacher5dEnv", 200, "paper", 25, (
+        ("mp3rl/Reacher5d-v0", {"sparse": False}), ("mp3rl/Reacher5dSparse-v0", {"sparse": True}))),
+    *_entries("mp3rl.envs.tasks.box_pushing:BoxPushingEnv", 100, "paper", 25, (
+        ("mp3rl/BoxPushingDense-v0", {"reward": "dense"}),
+        ("mp3rl/BoxPushingTemporalSparse-v0", {"reward": "temporal_sparse"}),
+        ("mp3rl/BoxPushingGoalSwitch-v0", {"reward": "dense", "goal_switching": True}),
+        ("mp3rl/BoxPushingGoalSwitchSparse-v0", {"reward": "temporal_sparse", "goal_switching": True}))),
+    *_entries("mp3rl.envs.tasks.hopper_jump:HopperJumpEnv", 250, "paper", 50, (
+        ("mp3rl/HopperJump-v0", {"reward": "non_markovian"}), ("mp3rl/HopperJumpStepReward-v0", {"reward": "step"}))),
+    *_entries("mp3rl.envs.tasks.beer_pong:BeerPongEnv", 300, "paper", None, (("mp3rl/BeerPong-v0", {}),)),
+    *_entries("mp3rl.envs.tasks.table_tennis:TableTennisEnv", 350, "paper", 50, (
+        ("mp3rl/TableTennis-v0", {}), ("mp3rl/TableTennisGoalSwitch-v0", {"goal_switching": True}),
+        ("mp3rl/TableTennisWind-v0", {"wind": True}))),
+    *_entries("mp3rl.envs.metaworld_tasks:MetaWorldTask", 500, "metaworld", 100,
+              tuple(("mp3rl/MetaWorld-" + n, {"task_name": n}) for n in _METAWORLD_NAMES)),
+)
+_CATALOG: dict[str, CatalogEntry] = {e.env_id: e for e in CATALOG}
 
 
 @dataclass(frozen=True)
@@ -54,22 +145,100 @@ class TaskSpec:
     group: str = "paper"
 
 
+class VariantInfo(NamedTuple):
+    """An MP variant id: its step-based ``task`` id, MP type, and k (``None``: black-box, k = T)."""
+
+    task: str
+    mp: str
+    replan_every: int | None
+
+
 _TASKS: dict[str, TaskSpec] = {}
+_VARIANTS: dict[str, VariantInfo] = {}
+_GROUPS: dict[str, str] = {}  # step-based id -> group, for every registered id (catalog or register_task)
 _loaded = False
+_ID_RE = re.compile(r"^(?P<base>.+?)(?P<version>-v\d+)?$")
+
+
+def variant_id(env_id: str, suffix: str) -> str:
+    """``("mp3rl/Reacher5d-v0", "ProDMP")`` -> ``"mp3rl/Reacher5d-ProDMP-v0"`` (the suffix goes before ``-vN``)."""
+    m = _ID_RE.match(env_id)
+    assert m is not None
+    return f"{m['base']}-{suffix}{m['version'] or ''}"
+
+
+def variants_of(env_id: str, replan_every: int | None, has_mp: bool = True) -> dict[str, VariantInfo]:
+    """The MP variant ids of the step-based ``env_id`` (see the module docstring), id -> :class:`VariantInfo`."""
+    if not has_mp:
+        return {}
+    out = {variant_id(env_id, s): VariantInfo(env_id, t, None) for s, t in BLACK_BOX_VARIANTS.items()}
+    if replan_every is not None:
+        out.update({variant_id(env_id, s): VariantInfo(env_id, t, int(replan_every))
+                    for s, t in REPLAN_VARIANTS.items()})
+    return out
+
+
+def _gym_specs(env_id: str, entry_point: Any, max_episode_steps: int, kwargs: dict[str, Any], group: str,
+               variants: dict[str, VariantInfo]) -> list:
+    """The gymnasium specs of ``env_id`` and its MP ``variants`` (recorded in ``_GROUPS`` / ``_VARIANTS``)."""
+    from gymnasium.envs.registration import EnvSpec
+
+    _GROUPS[env_id] = group
+    _VARIANTS.update(variants)
+    out = [EnvSpec(id=env_id, entry_point=entry_point, max_episode_steps=max_episode_steps, kwargs=dict(kwargs))]
+    out += [EnvSpec(id=vid, entry_point=MP_ENTRY_POINT, max_episode_steps=None, kwargs=info._asdict())
+            for vid, info in variants.items()]
+    return out
+
+
+def _gym_register(specs: list) -> None:
+    """Put ``specs`` into ``gymnasium.registry`` (ids already there are left as they are).
+
+    ``gymnasium.register`` scans the whole registry for every id (its version check), which made registering the
+    ~320 ids cost 0.13 s here; the same check is done once for all of them (every id here is versioned, so it can
+    only clash with an unversioned id of the same name).
+    """
+    new = [s for s in specs if s.id not in gym.registry]
+    if not new:
+        return
+    unversioned = {(s.namespace, s.name) for s in gym.registry.values() if s.version is None}
+    for s in new:
+        if s.version is None or (s.namespace, s.name) in unversioned:
+            raise gym.error.RegistrationError(f"{s.id}: mp3rl registers versioned ids only, and none whose name an "
+                                              "unversioned id already has")
+        gym.registry[s.id] = s
+
+
+def _default_k(spec: TaskSpec) -> int | None:
+    k = ((spec.mp_defaults or {}).get("replan") or {}).get("segment", {}).get("replan_every")
+    return None if k is None else int(k)
 
 
 def register_task(spec: TaskSpec) -> None:
-    """Register ``spec`` with mp3rl and with gymnasium (idempotent for an identical spec)."""
+    """Register ``spec`` with mp3rl and with gymnasium, its MP variants too (idempotent for an identical spec).
+
+    A task of the catalog must match its :data:`CATALOG` entry (entry point, T, kwargs, group, default k):
+    ``ValueError`` naming the differing fields otherwise.
+    """
     if spec.env_id in _TASKS:
         return
+    entry = _CATALOG.get(spec.env_id)
+    if entry is not None:
+        actual = CatalogEntry(spec.env_id, spec.entry_point, spec.max_episode_steps, dict(spec.kwargs), spec.group,
+                              _default_k(spec))
+        diff = [f"{name}: catalog {a!r}, task module {b!r}" for name, a, b in zip(entry._fields, entry, actual)
+                if a != b]
+        if diff:
+            raise ValueError(f"{spec.env_id}: the task module and mp3rl.envs.registry.CATALOG disagree ("
+                             + "; ".join(diff) + "): update CATALOG")
     _TASKS[spec.env_id] = spec
-    if spec.env_id not in gym.registry:
-        gym.register(
-            id=spec.env_id,
-            entry_point=spec.entry_point,
-            max_episode_steps=spec.max_episode_steps,
-            kwargs=dict(spec.kwargs),
-        )
+    _gym_register(_gym_specs(spec.env_id, spec.entry_point, spec.max_episode_steps, spec.kwargs, spec.group,
+                             variants_of(spec.env_id, _default_k(spec), has_mp=bool(spec.mp_defaults))))
+
+
+def _register_catalog() -> None:
+    _gym_register([s for e in CATALOG for s in _gym_specs(e.env_id, e.entry_point, e.max_episode_steps, e.kwargs,
+                                                          e.group, variants_of(e.env_id, e.replan_every))])
 
 
 def _load_all() -> None:
@@ -77,34 +246,82 @@ def _load_all() -> None:
     if _loaded:
         return
     for name in TASK_MODULES:
-        try:
-            importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            # A task module that is not written yet is simply absent; a missing dependency inside one is a bug.
-            if err.name != name:
-                raise
+        _import_task_module(name)
     _loaded = True
 
 
+def _import_task_module(name: str) -> None:
+    try:
+        importlib.import_module(name)
+    except ModuleNotFoundError as err:
+        # A task module that is not written yet is simply absent; a missing dependency inside one is a bug.
+        if err.name != name:
+            raise
+
+
 def list_tasks(group: str | None = None) -> list[str]:
-    """Registered env ids, sorted; optionally only those of ``group``."""
+    """Registered step-based env ids, sorted; optionally only those of ``group`` (imports every task module)."""
     _load_all()
     return sorted(k for k, s in _TASKS.items() if group is None or s.group == group)
 
 
+def env_ids(group: str | None = None, kind: str = "all") -> list[str]:
+    """Every id registered with gymnasium by mp3rl, sorted, without importing a task module.
+
+    Args:
+        group: only tasks of this group (``"paper"``, ``"metaworld"``, ``"test"``).
+        kind: ``"all"``, ``"step"`` (step-based ids) or ``"mp"`` (MP variant ids).
+    """
+    if kind not in ("all", "step", "mp"):
+        raise ValueError(f"kind must be 'all', 'step' or 'mp', got {kind!r}")
+    out = []
+    if kind in ("all", "step"):
+        out += [i for i, g in _GROUPS.items() if group is None or g == group]
+    if kind in ("all", "mp"):
+        out += [i for i, v in _VARIANTS.items() if group is None or _GROUPS.get(v.task) == group]
+    return sorted(out)
+
+
+def variant_info(env_id: str) -> VariantInfo | None:
+    """The :class:`VariantInfo` of an MP variant id, ``None`` for any other id."""
+    return _VARIANTS.get(env_id)
+
+
 def task_spec(env_id: str) -> TaskSpec:
-    """The :class:`TaskSpec` of ``env_id``; ``KeyError`` naming the known ids if unknown."""
-    _load_all()
+    """The :class:`TaskSpec` of the step-based ``env_id``; ``KeyError`` naming the known ids if unknown."""
+    if env_id not in _TASKS and env_id in _CATALOG:
+        _import_task_module(_CATALOG[env_id].entry_point.split(":")[0])
     if env_id not in _TASKS:
-        raise KeyError(f"unknown env id {env_id!r}; known ids: {', '.join(sorted(_TASKS))}")
+        _load_all()
+    if env_id not in _TASKS:
+        hint = ""
+        if env_id in _VARIANTS:
+            hint = f" ({env_id!r} is an MP variant of {_VARIANTS[env_id].task!r}: use gymnasium.make)"
+        raise KeyError(f"unknown env id {env_id!r}{hint}; known ids: {', '.join(sorted(_TASKS))}")
     return _TASKS[env_id]
+
+
+def make_mp_env(task: str, mp: str | dict[str, Any], replan_every: int | None = None,
+                render_mode: str | None = None, **overrides: Any) -> gym.Env:
+    """Entry point of the MP variant ids: :func:`make` ``(task, mp=mp, replan_every=replan_every, **overrides)``.
+
+    ``render_mode`` (as ``gymnasium.make`` passes it) goes to the task env's constructor (``env_kwargs``).
+    """
+    if render_mode is not None:
+        env_kwargs = dict(overrides.pop("env_kwargs", None) or {})
+        env_kwargs["render_mode"] = render_mode
+        overrides["env_kwargs"] = env_kwargs
+    from mp3rl.envs.segment_wrapper import build_mp_env
+
+    return build_mp_env(task_spec(task), mp=mp, replan_every=replan_every, **overrides)
 
 
 def make(env_id: str, mp: str | None = None, replan_every: int | None = None, **overrides: Any) -> gym.Env:
     """Build a task env.
 
     Args:
-        env_id: a registered id (see :func:`list_tasks`).
+        env_id: a registered id (see :func:`env_ids`): step-based, or an MP variant id (then ``mp`` must be
+            ``None``; ``replan_every`` and ``overrides`` override its registered settings).
         mp: ``None`` for the step-based env; ``"prodmp"``, ``"promp"`` or ``"dmp"`` for the MP variant (overrides
             the task default's ``mp_type``), or a dict of MPConfig overrides (MP type from it or the task default).
         replan_every: planning horizon k in env steps for the MP variant; ``None`` is black-box (k = T).
@@ -112,7 +329,15 @@ def make(env_id: str, mp: str | None = None, replan_every: int | None = None, **
             ``controller={...}``, ``segment={...}`` dicts merged over the task's defaults, and ``env_kwargs={...}``
             for the task env's constructor (see :func:`mp3rl.envs.segment_wrapper.build_mp_env`); for the
             step-based env, keyword arguments of the env's constructor.
+
+    Unlike ``gymnasium.make`` this returns the env without gymnasium's checker / order-enforcing wrappers.
     """
+    variant = _VARIANTS.get(env_id)
+    if variant is not None and env_id not in _TASKS:
+        if mp is not None:
+            raise ValueError(f"{env_id} is an MP variant (mp={variant.mp!r}); pass mp=None or use {variant.task!r}")
+        k = variant.replan_every if replan_every is None else replan_every
+        return make_mp_env(variant.task, variant.mp, k, **overrides)
     spec = task_spec(env_id)
     if mp is None:
         if replan_every is not None:
@@ -121,3 +346,6 @@ def make(env_id: str, mp: str | None = None, replan_every: int | None = None, **
     from mp3rl.envs.segment_wrapper import build_mp_env
 
     return build_mp_env(spec, mp=mp, replan_every=replan_every, **overrides)
+
+
+_register_catalog()

@@ -132,13 +132,26 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_envs(args: argparse.Namespace) -> int:
-    from mp3rl.envs import list_tasks, task_spec
+    from mp3rl.envs import list_tasks, task_spec, variant_info
+    from mp3rl.envs.registry import env_ids
     from mp3rl.platform import algorithm_api
 
-    algorithm_api.algorithm_names()
-    for env_id in list_tasks(args.group):
-        spec = task_spec(env_id)
-        print(f"{env_id:55s} group={spec.group:10s} T={spec.max_episode_steps}")
+    algorithm_api.algorithm_names()  # plugin modules may register tasks
+    list_tasks()
+
+    def task_first(env_id: str) -> tuple[str, bool, str]:  # each task's step-based id, then its MP variants
+        info = variant_info(env_id)
+        return (info.task if info else env_id, info is not None, env_id)
+
+    for env_id in sorted(env_ids(args.group, kind=args.kind), key=task_first):
+        info = variant_info(env_id)
+        if info is None:
+            spec = task_spec(env_id)
+            print(f"{env_id:55s} group={spec.group:10s} step-based, T={spec.max_episode_steps}")
+        else:
+            spec = task_spec(info.task)
+            k = f"replanning every k={info.replan_every}" if info.replan_every else "black-box (k=T)"
+            print(f"{env_id:55s} group={spec.group:10s} {info.mp} {k}, T={spec.max_episode_steps}")
     return 0
 
 
@@ -243,8 +256,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", help="sweep name (its folder under --storage-path)")
     p.add_argument("--storage-path", default="runs")
 
-    p = sub.add_parser("envs", help="list env ids", description="List the registered env ids.")
+    p = sub.add_parser("envs", help="list env ids", description="List the registered env ids: step-based and MP "
+                       "variants (<Task>-ProDMP/-ProMP/-DMP-vN black-box, <Task>-ProDMPReplan-vN the task's default "
+                       "k), each usable with gymnasium.make after `import mp3rl.envs`.")
     p.add_argument("--group", default=None, help="only this group (paper, metaworld, test)")
+    p.add_argument("--kind", default="all", choices=["all", "step", "mp"],
+                   help="step-based ids, MP variant ids, or all (default)")
 
     p = sub.add_parser("ui", help="MLflow UI on 127.0.0.1",
                        description="Start the MLflow UI on 127.0.0.1 in its own process group; Ctrl-C stops it.")
