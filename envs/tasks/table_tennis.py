@@ -12,8 +12,8 @@ Facts (paper D.5 and table 6; the authors' fancy_gym ``TableTennisEnv`` where th
 * Tracking controller of the MP variants: PD on the motor command, p = 0.5 [1, 4, 2, 4, 1, 4, 1],
   d = 0.5 [0.1, 0.4, 0.2, 0.4, 0.1, 0.4, 0.1] (fancy_gym's values), no gravity compensation.
 * Initial arm state q = [0, 0, 0, 1.5, 0, 0, 1.5] rad at rest (fancy_gym's).
-* Context: initial ball position x in [-1, -0.2] m, y in [-0.65, 0.65] m (z = 1.75 m, velocity (2.5, 0, 0.5) m/s, as
-  fancy_gym); goal x in [-1.2, -0.2] m, y in [-0.6, 0.6] m. Every such ball crosses the net and bounces on the robot's
+* Context: initial ball position x in [-1, -0.2] m, y in [-0.65, 0.65] m (z = 1.85 m, velocity (2.5, 0, 0.5) m/s, as
+  fancy_gym, whose "1.75" is a joint position 0.1 m below the world z); goal x in [-1.2, -0.2] m, y in [-0.6, 0.6] m. Every such ball crosses the net and bounces on the robot's
   half (checked by :func:`incoming_ball_is_valid`, so no rejection sampling is needed).
 * Goal switching (D.5): the initial goal has y in [-0.65, 0] (left half); before the 100th env step (after 99 steps,
   ``steps == 99``) the goal moves with probability 0.5 to a new goal with y in [0, 0.65] (right half). The paper writes
@@ -23,8 +23,12 @@ Facts (paper D.5 and table 6; the authors' fancy_gym ``TableTennisEnv`` where th
 * Wind (D.5): a force f ~ U[-0.1, 0.1] N, drawn at reset, acts on the ball at every physics step along the table's
   lateral axis y (``data.xfrc_applied``; the authors' code applies it to the ball's y joint). The observation gains
   the ball velocity.
+* Physics (the authors' model, docs/deviations.md 4.5): ball radius 0.025 m on three slide joints (no spin), condim 4,
+  friction 0.1 (a table bounce keeps ~85 % of the horizontal speed), table surface at 0.77 m; the authors' WAM link
+  inertias (forearm 0.5 kg, wrist 1.05 kg), no armature, joint ranges of their ``table_tennis_utils`` (joint 5
+  [-4.8, 1.3], joint 7 [-2.2, 2.2]) and their paddle. See ``assets/table_tennis.xml``.
 * Contacts (``data.contact`` with geom ids, checked after every physics step): a hit is a contact of the ball with the
-  racket (blade or handle); the landing point is the contact point of the first ball-table or ball-floor contact after
+  racket (blade, its back layer or the handle); the landing point is the contact point of the first ball-table or ball-floor contact after
   the hit (the opponent's side is x < 0).
 * Termination (D.5): a ball-floor contact without a hit; the first ball-table or ball-floor contact after a hit. At
   T the episode is truncated (``truncated=True``), as the other mp3rl tasks do at their horizon.
@@ -39,8 +43,8 @@ Facts (paper D.5 and table 6; the authors' fancy_gym ``TableTennisEnv`` where th
   The paper's own rule wins here: no success bonus.
 * Success: cond. 5 and d_lg <= 0.2 m.
 * r_traj (D.5, black-box): a desired joint trajectory outside the joint limits is not simulated; its reward is
-  r_traj = -sum_{i,j} (violation of q_ij beyond the limit of joint j), limits = the model's joint ranges (the WAM's
-  published limits). The paper writes |tau_ij| - |q_j^b| for symmetric limits; the limits of joints 4 and 5 are not
+  r_traj = -sum_{i,j} (violation of q_ij beyond the limit of joint j), limits = the model's joint ranges (the authors'
+  ``table_tennis_utils`` limits). The paper writes |tau_ij| - |q_j^b| for symmetric limits; the limits of joints 4 and 5 are not
   symmetric, so each side is checked against its own bound. Exposed as :meth:`TableTennisEnv.check_trajectory` (the
   segment wrapper's validity hook).
 
@@ -81,7 +85,7 @@ PD_P_GAINS = (0.5 * np.array([1.0, 4.0, 2.0, 4.0, 1.0, 4.0, 1.0])).tolist()
 PD_D_GAINS = (0.5 * np.array([0.1, 0.4, 0.2, 0.4, 0.1, 0.4, 0.1])).tolist()
 INIT_QPOS = np.array([0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 1.5])
 
-BALL_INIT_Z = 1.75  # m
+BALL_INIT_Z = 1.85  # m (world z; fancy_gym's qpos 1.75 of a ball body placed 0.1 m up)
 BALL_INIT_VEL = np.array([2.5, 0.0, 0.5])  # m/s
 BALL_X_RANGE = (-1.0, -0.2)
 BALL_Y_RANGE = (-0.65, 0.65)
@@ -94,14 +98,17 @@ GOAL_SWITCH_PROBABILITY = 0.5
 WIND_FORCE_RANGE = (-0.1, 0.1)  # N, along y
 SUCCESS_RADIUS = 0.2  # m
 
-TABLE_HEIGHT = 0.76  # m, playing surface
+TABLE_HEIGHT = 0.77  # m, playing surface (the authors' table; ITTF: 0.76)
 TABLE_HALF_LENGTH = 1.37
 TABLE_HALF_WIDTH = 0.7625
 NET_HEIGHT = 0.1525
 GRAVITY = 9.81
 
 
-def incoming_ball_is_valid(pos: np.ndarray, vel: np.ndarray, radius: float = 0.02) -> bool:
+BALL_RADIUS = 0.025  # m (the authors' ball; ITTF: 0.02)
+
+
+def incoming_ball_is_valid(pos: np.ndarray, vel: np.ndarray, radius: float = BALL_RADIUS) -> bool:
     """Whether a ball thrown from ``pos`` [3] (m) with ``vel`` [3] (m/s) clears the net and bounces on the robot's half.
 
     Ballistic flight without drag: it must come from the opponent's half moving towards the robot, pass x = 0 above
@@ -139,7 +146,7 @@ class TableTennisEnv(MujocoTaskEnv):
         self._ball_geom = geom("ball")
         self._floor_geom = geom("floor")
         self._table_geom = geom("table")
-        self._racket_geoms = frozenset((geom("tool/blade"), geom("tool/handle")))
+        self._racket_geoms = frozenset((geom("tool/blade"), geom("tool/back"), geom("tool/handle")))
         self._ball_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "ball")
         self._racket_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool/center")
         self._goal_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "goal")
@@ -176,12 +183,10 @@ class TableTennisEnv(MujocoTaskEnv):
 
     # -- constructed states (tests, curricula) -----------------------------------------------------------------------
     def set_ball_state(self, pos: np.ndarray, vel: np.ndarray) -> None:
-        """Place the ball at ``pos`` [3] (m) with linear velocity ``vel`` [3] (m/s), no spin."""
+        """Place the ball at ``pos`` [3] (m) with linear velocity ``vel`` [3] (m/s) (the ball cannot spin)."""
         qpos, qvel = self.data.qpos.copy(), self.data.qvel.copy()
         qpos[self._ball_qpos] = pos
-        qpos[self._ball_qpos.stop : self._ball_qpos.stop + 4] = (1.0, 0.0, 0.0, 0.0)
         qvel[self._ball_qvel] = vel
-        qvel[self._ball_qvel.stop : self._ball_qvel.stop + 3] = 0.0
         self.set_state(qpos, qvel)
 
     def set_goal(self, goal: np.ndarray) -> None:

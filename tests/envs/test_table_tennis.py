@@ -9,13 +9,15 @@ from gymnasium.utils.env_checker import check_env
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import table_tennis as TT
+from mp3rl.envs.tasks.mujoco_base import contacts_of
 
 IDS = ["mp3rl/TableTennis-v0", "mp3rl/TableTennisGoalSwitch-v0", "mp3rl/TableTennisWind-v0"]
 # Published standard DH parameters of the 7-DoF Barrett WAM: T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i).
 DH_A = [0.0, 0.0, 0.045, -0.045, 0.0, 0.0, 0.0]
 DH_D = [0.0, 0.0, 0.55, 0.0, 0.3, 0.0, 0.06]
 DH_ALPHA = [-np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0]
-WAM_LINK_MASSES = [10.7677, 3.87494, 1.80228, 2.40017, 0.12376, 0.417974, 0.0686475]
+# The authors' table-tennis WAM (fancy_gym include_barrett_wam_7dof_right.xml): forearm 0.5 kg, wrist 1.05 kg.
+WAM_LINK_MASSES = [5.0, 3.87494, 2.20228, 0.500168, 1.05376, 0.517974, 0.0828613]
 GRAVITY = 9.81
 
 
@@ -54,8 +56,13 @@ def test_wam_mjcf_matches_the_dh_table_and_link_masses():
         np.testing.assert_allclose(d.site("wam/flange").xmat.reshape(3, 3), frame[:3, :3], atol=1e-9)
     masses = [m.body(f"wam/link{i}").mass[0] for i in range(1, 8)]
     np.testing.assert_allclose(masses, WAM_LINK_MASSES)
-    np.testing.assert_allclose(env.joint_low, [-2.6, -2.0, -2.8, -0.9, -4.76, -1.6, -3.0])
-    np.testing.assert_allclose(env.joint_high, [2.6, 2.0, 2.8, 3.1, 1.24, 1.6, 3.0])
+    np.testing.assert_array_equal(m.dof_armature[:7], 0.0)  # the authors' model has no armature
+    # Joint ranges of the authors' table_tennis_utils.py (jnt_pos_low / jnt_pos_high).
+    np.testing.assert_allclose(env.joint_low, [-2.6, -2.0, -2.8, -0.9, -4.8, -1.6, -2.2])
+    np.testing.assert_allclose(env.joint_high, [2.6, 2.0, 2.8, 3.1, 1.3, 1.6, 2.2])
+    # Their paddle (density 1000): blade 0.075 m x 10 mm, back layer 0.0749 m x 5 mm, 0.01 x 0.02 x 0.1 m handle.
+    expected_racket = 1000.0 * (np.pi * 0.075**2 * 0.01 + np.pi * 0.0749**2 * 0.005 + 0.01 * 0.02 * 0.1)
+    assert m.body("tool/tool").mass[0] == pytest.approx(expected_racket, rel=1e-9)
 
 
 def test_spec_facts():
@@ -63,12 +70,12 @@ def test_spec_facts():
     assert env.dt == pytest.approx(0.008) and env.frame_skip == 4
     assert E.task_spec("mp3rl/TableTennis-v0").max_episode_steps == 350
     np.testing.assert_allclose(env.model.actuator_gear[:, 0], [150, 125, 40, 60, 5, 5, 2])
-    # Table: ITTF surface 2.74 x 1.525 m at 0.76 m, net 0.1525 m.
+    # Table: 2.74 x 1.525 m with the surface at the authors' 0.77 m (ITTF: 0.76), net 0.1525 m above it.
     table = env.model.geom("table")
     assert table.size[0] * 2 == pytest.approx(2.74) and table.size[1] * 2 == pytest.approx(1.525)
-    assert env.model.geom_pos[table.id][2] + table.size[2] == pytest.approx(0.76)
+    assert env.model.geom_pos[table.id][2] + table.size[2] == pytest.approx(0.77) == TT.TABLE_HEIGHT
     net = env.model.geom("net")
-    assert env.model.geom_pos[net.id][2] + net.size[2] == pytest.approx(0.76 + 0.1525)
+    assert env.model.geom_pos[net.id][2] + net.size[2] == pytest.approx(0.77 + 0.1525)
     bb = E.make("mp3rl/TableTennis-v0", mp="prodmp")
     assert bb.action_space.shape == (2 + 7 * 3,)  # tau, delay, 3 weights per joint (goal disabled)
     np.testing.assert_allclose(bb.action_space.low[:2], [0.8, 0.05])
@@ -127,9 +134,50 @@ def test_every_initial_ball_of_the_context_range_is_valid():
     for x in TT.BALL_X_RANGE:
         for y in TT.BALL_Y_RANGE:
             assert TT.incoming_ball_is_valid(np.array([x, y, TT.BALL_INIT_Z]), TT.BALL_INIT_VEL)
-    assert not TT.incoming_ball_is_valid(np.array([0.1, 0.0, 1.75]), TT.BALL_INIT_VEL)  # starts on the robot's half
+    assert not TT.incoming_ball_is_valid(np.array([0.1, 0.0, 1.85]), TT.BALL_INIT_VEL)  # starts on the robot's half
     assert not TT.incoming_ball_is_valid(np.array([-1.0, 0.0, 0.8]), np.array([2.5, 0, 0]))  # into the net
-    assert not TT.incoming_ball_is_valid(np.array([-0.5, 0.0, 1.75]), np.array([6.0, 0, 0.5]))  # too long
+    assert not TT.incoming_ball_is_valid(np.array([-0.5, 0.0, 1.85]), np.array([6.0, 0, 0.5]))  # too long
+
+
+def first_table_bounce(env: TT.TableTennisEnv) -> tuple[np.ndarray, np.ndarray]:
+    """Ball velocity [3] (m/s) in the physics step before its first table contact and after that contact ends."""
+    m, d = env.model, env.data
+    velocity = lambda: d.qvel[env._ball_qvel].copy()  # noqa: E731
+    touching = lambda: any(o == env._table_geom for o, _ in contacts_of(d, env._ball_geom))  # noqa: E731
+    for _ in range(2000):
+        before = velocity()
+        mujoco.mj_step(m, d)
+        if touching():
+            break
+    else:
+        raise AssertionError("the ball never touched the table")
+    for _ in range(100):
+        mujoco.mj_step(m, d)
+        if not touching():
+            return before, velocity()
+    raise AssertionError("the ball stayed on the table")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ball_bounce_on_the_table_keeps_85_percent_of_its_horizontal_speed(seed):
+    """4.5: the authors' ball (radius 0.025 m, condim 4, friction 0.1, solref (0.1, 0.03)) on their table.
+
+    The episode's own incoming ball (drawn context, z 1.85 m, v (2.5, 0, 0.5) m/s) is simulated to its first bounce on
+    the robot's half. The reference figures come from a standalone transcription of the authors' MJCF
+    (include_target_ball.xml + include_table.xml, Euler, 2 ms): horizontal speed kept 0.852 and vertical speed 0.937
+    for this shot, 0.851-0.860 / 0.937-0.943 over incoming vertical speeds of 2.8-4.7 m/s. The tolerance 0.015 covers
+    that speed dependence and rules out the old frictionless ball (1.0 / 0.87) and a rolling solid ball (5/7 = 0.71).
+    """
+    env = make_env()
+    env.reset(seed=seed)
+    assert env.model.geom("ball").size[0] == 0.025 and env.ball_mass == 0.1
+    assert (env.model.geom("ball").condim, env.model.geom("ball").friction[0]) == (4, 0.1)
+    assert env.model.nq == 7 + 3  # the ball's three slide joints: it cannot spin
+    v_in, v_out = first_table_bounce(env)
+    assert 0.0 < env.ball_position()[0] < TT.TABLE_HALF_LENGTH  # the robot's half
+    assert v_out[0] / v_in[0] == pytest.approx(0.852, abs=0.015)
+    assert -v_out[2] / v_in[2] == pytest.approx(0.937, abs=0.015)
+    assert v_out[1] == pytest.approx(0.0, abs=1e-9)
 
 
 # -- a scripted stroke ----------------------------------------------------------------------------------------------
@@ -186,8 +234,8 @@ def stroke(env: TT.TableTennisEnv, seed: int = 1, goal=(-0.6, 0.3)):
 def test_scripted_stroke_hits_when_the_ball_reaches_the_blade():
     env = make_env()
     hit_step, q = stroke(env)
-    # The ball centre meets the blade face (blade half thickness 8 mm, ball radius 20 mm) at x = 1.472 m.
-    t_contact = (1.5 - 0.008 - 0.02 - BALL_START[0]) / BALL_VEL[0]
+    # The ball centre meets the blade face (blade half thickness 5 mm, ball radius 25 mm) at x = 1.47 m.
+    t_contact = (1.5 - 0.005 - 0.025 - BALL_START[0]) / BALL_VEL[0]
     assert hit_step == int(t_contact / env.dt)
     for _ in range(5):
         env.step(hold_action(env, q))
@@ -215,7 +263,7 @@ def test_reward_conditions_after_a_hit(place, expected_base, success):
     assert terminated and not truncated
     metrics = info["episode_metrics"]
     d_rb, d_lg = metrics["min_racket_ball_distance"], metrics["landing_distance"]
-    assert d_rb <= 0.02 + 0.008 + 0.005  # the ball touched the blade: radius + half thickness + penetration
+    assert d_rb <= 0.025 + 0.005 + 0.005  # the ball touched the blade: radius + half thickness + penetration
     assert d_lg == pytest.approx(np.linalg.norm(drop_xy - goal), abs=1e-6)  # a vertical drop lands below itself
     landing_weight = 1.0 if place == "floor" else 4.0
     assert reward == pytest.approx(expected_base - 2 * np.tanh(d_rb**2) - landing_weight * np.tanh(d_lg**2), rel=1e-12)
