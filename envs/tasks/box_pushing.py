@@ -64,7 +64,7 @@ The black-box context is the goal pose, indices 21-27 (code; the paper's x, y, t
 
 MP variants: ``mp3rl.envs.make("mp3rl/BoxPushingDense-v0", mp="promp")`` is Table 2's MP3-BB (ProMP, 5 basis +
 1 zero basis, k = T = 100); ``mp3rl.envs.make(id, mp="prodmp", replan_every=25)`` is its MP3 (ProDMP, 4 basis,
-alpha 10, tau 1.5 s, k = 25, at most 4 plans, each plan starting from the measured state). The settings are in ``_MP_DEFAULTS`` below; any
+alpha 10, tau 1.5 s, k = 25, i.e. 4 plans, each plan starting from the measured state). The settings are in ``_MP_DEFAULTS`` below; any
 of them can be overridden with ``mp_config={...}``, ``controller={...}``, ``segment={...}``.
 """
 from __future__ import annotations
@@ -352,7 +352,8 @@ class BoxPushingEnv(MujocoTaskEnv):
 #    functions there): bandwidth 3, alpha_phase 3, weights and goal scaled by 0.3, auto-scaled basis; they
 #    serve mp="prodmp" / "dmp" (the code's ProDMP black-box is mp="prodmp", mp_config={"num_basis": 4}).
 #  * replanning (MP3): ProDMP, 4 basis functions (the code uses 5: override mp={"num_basis": 5}), 0 zero basis,
-#    k = 25, at most 4 plans (code). The ProDMP's alpha = 10 and phase tau = 1.5 s (``mp_by_type["prodmp"]``) are
+#    k = 25; the code's max_planning_times 4 is T / k at k = 25, so no plan limit here gives the same 4 plans
+#    and keeps other k meaningful (Figure 7's ablation, k = 1 ... 100). The ProDMP's alpha = 10 and phase tau = 1.5 s (``mp_by_type["prodmp"]``) are
 #    fancy_gym's ProDMP registry defaults, which its box-pushing replanning ids inherit (``_BB_DEFAULTS["ProDMP"]``,
 #    the same in the paper-era registry); the paper gives neither. The new plan starts from the measured state (the paper's
 #    appendix B); the code's condition_on_desired is segment={"condition_on_desired": True}, which then also puts
@@ -387,7 +388,7 @@ _MP_DEFAULTS = {
         },
         "mp_by_type": {"prodmp": {"alpha": 10.0, "tau": 1.5}},
         "controller": _CONTROLLER,
-        "segment": {"replan_every": 25, "max_plans": 4, "condition_on_desired": False},
+        "segment": {"replan_every": 25, "max_plans": None, "condition_on_desired": False},
     },
 }
 

@@ -291,7 +291,8 @@ def test_mp_variants_use_the_paper_settings():
     assert goal_only.action_space.shape == (7,)  # Figure 7's N = 0: the goal basis only, SRL's action dimension
     cfg = replan.resolved_config
     # 4.9: the paper's measured conditioning state by default (fancy_gym's desired one is an override, below).
-    assert cfg["segment"]["max_plans"] == 4 and not cfg["segment"]["condition_on_desired"]
+    # No plan limit: T / k = 4 plans at k = 25 (the code's max_planning_times 4), every k of Figure 7 stays intact.
+    assert cfg["segment"]["max_plans"] is None and not cfg["segment"]["condition_on_desired"]
     # 4.4: fancy_gym's ProDMP registry defaults (the paper gives neither): alpha 10, phase tau 1.5 s.
     assert (cfg["mp"]["alpha"], cfg["mp"]["tau"]) == (10.0, 1.5)
     assert (replan.primitive.alpha, replan.primitive.tau) == (10.0, 1.5)
@@ -311,6 +312,13 @@ def test_mp_variants_use_the_paper_settings():
         lengths.append(info["segment_length"])
         done = terminated or truncated
     assert lengths == [25, 25, 25, 25]
+    k10 = E.make("mp3rl/BoxPushingDense-v0", mp="prodmp", replan_every=10)
+    k10.reset(seed=0)
+    plans, done = 0, False
+    while not done:
+        _, _, terminated, truncated, info = k10.step(np.zeros(35))
+        plans, done = plans + 1, terminated or truncated
+    assert plans == 10 and info["episode_metrics"]["plans_per_episode"] == 10  # k = 10: ten plans of 10 steps
     assert set(info["episode_metrics"]) == {"final_position_error", "final_rotation_error", "episode_energy",
                                             "plans_per_episode"} and info["episode_metrics"]["plans_per_episode"] == 4
     assert isinstance(info["success"], bool)

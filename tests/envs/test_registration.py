@@ -131,7 +131,7 @@ def test_registered_settings_are_the_tasks_defaults():
     assert E.make("mp3rl/BoxPushingDense-ProDMPReplan-v0").resolved_config["segment"] == {
         **E.make("mp3rl/BoxPushingDense-v0", mp="prodmp", replan_every=25).resolved_config["segment"]}
     seg = E.make("mp3rl/BoxPushingDense-ProDMPReplan-v0").resolved_config["segment"]
-    assert (seg["replan_every"], seg["max_plans"]) == (25, 4)  # table 2
+    assert (seg["replan_every"], seg["max_plans"]) == (25, None)  # table 2's k; T / k = 4 plans (code: at most 4)
     mp = E.make("mp3rl/MetaWorld-reach-ProMP-v3").resolved_config["mp"]
     assert (mp["mp_type"], mp["num_basis"], mp["num_basis_zero_start"], mp["weights_scale"]) == ("promp", 5, 1, 10.0)
     assert gym.spec("mp3rl/TableTennis-ProDMPReplan-v0").kwargs == {"task": "mp3rl/TableTennis-v0",
