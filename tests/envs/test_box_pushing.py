@@ -316,9 +316,9 @@ def test_mp_variants_use_the_paper_settings():
     k10.reset(seed=0)
     plans, done = 0, False
     while not done:
-        _, _, terminated, truncated, info = k10.step(np.zeros(35))
+        _, _, terminated, truncated, k10_info = k10.step(np.zeros(35))
         plans, done = plans + 1, terminated or truncated
-    assert plans == 10 and info["episode_metrics"]["plans_per_episode"] == 10  # k = 10: ten plans of 10 steps
+    assert plans == 10 and k10_info["episode_metrics"]["plans_per_episode"] == 10  # k = 10: ten plans of 10 steps
     assert set(info["episode_metrics"]) == {"final_position_error", "final_rotation_error", "episode_energy",
                                             "plans_per_episode"} and info["episode_metrics"]["plans_per_episode"] == 4
     assert isinstance(info["success"], bool)
