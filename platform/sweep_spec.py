@@ -22,6 +22,7 @@ Example (see ``sweeps/demo.yaml``)::
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import re
 from dataclasses import dataclass, field
@@ -427,11 +428,60 @@ def _check_preset(where: str, algorithm: str, task: str, overrides: dict, grid: 
         part = "grid" if key in grid else "overrides"
         raise SweepError(f"{where}.{part}.{key}", f"planning horizon k={k!r} is impossible for task {task}: allowed "
                          f"1..{episode_length} (its episode length)")
+    if any(key in (kwargs.get("segment") or {}) for key in TRIGGER_KEYS):
+        # what only the task knows (its observation groups and size): build its MP env once and drop it
+        message = _mp_env_error(task, yaml.safe_dump(kwargs, sort_keys=True))
+        if message is not None:
+            named = re.search(r"segment\.(\w+)", message)
+            key = named.group(1) if named and named.group(1) in overrides else _mentioned_key(message, overrides)
+            part = "grid" if key in grid else "overrides"
+            raise SweepError(f"{where}.{part}" + (f".{key}" if key else ""), f"for task {task}: {message}")
+
+
+# Segment settings that are event triggers: an MP env with one of them set is built once during validation.
+TRIGGER_KEYS = ("tracking_error_threshold", "replan_on_obs_change")
+
+
+@functools.lru_cache(maxsize=256)
+def _mp_env_error(task: str, kwargs_yaml: str) -> str | None:
+    """``None`` if ``mp3rl.envs.make(task, **kwargs)`` builds, else its error message (kwargs as YAML: hashable)."""
+    from mp3rl.envs import make
+
+    try:
+        make(task, **yaml.safe_load(kwargs_yaml)).close()
+    except (ValueError, TypeError, KeyError) as err:
+        return str(err)
+    return None
+
+
+def replan_trigger(task: str, env_kwargs: dict[str, Any]) -> str | None:
+    """When an MP trial replans, for the MLflow tag ``mp3rl.replan_trigger``; ``None`` for a step-based trial.
+
+    ``"black-box"`` (one plan per episode), ``"fixed: k=10"`` (every k env steps), or ``"event: <trigger>=<value>,
+    ..., k=50"`` (also when a trigger fires, else every k), each with ``max_plans=n`` when plans are limited. The
+    task's own segment defaults count (e.g. a task that limits its plans), overridden by ``env_kwargs["segment"]``.
+    """
+    if "mp" not in env_kwargs:
+        return None
+    from mp3rl.envs import task_spec
+
+    k = env_kwargs.get("replan_every")
+    defaults = task_spec(task).mp_defaults or {}
+    segment = dict(defaults.get("black_box", {}).get("segment", {}))
+    if k is not None:
+        segment.update(defaults.get("replan", {}).get("segment", {}))
+    segment.update(env_kwargs.get("segment") or {})
+    triggers = [f"{key}={segment[key]}" for key in TRIGGER_KEYS if segment.get(key) is not None]
+    details = triggers + ([f"k={k}"] if k is not None else [])
+    if k is not None and segment.get("max_plans") is not None:
+        details.append(f"max_plans={segment['max_plans']}")
+    kind = "event" if triggers else "fixed" if k is not None else "black-box"
+    return f"{kind}: {', '.join(details)}" if details else kind
 
 
 def _mentioned_key(message: str, overrides: dict) -> str | None:
     """The override key an algorithm error message talks about, if any (to name the field precisely)."""
     for key in sorted(overrides, key=len, reverse=True):
-        if re.search(rf"(?<![\w.]){re.escape(key)}(?![\w])", message):
+        if re.search(rf"(?:(?<![\w.])|(?<=Config\.)){re.escape(key)}(?![\w])", message):  # also "MP3Config.<key>"
             return key
     return None

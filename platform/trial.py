@@ -26,7 +26,7 @@ import numpy as np
 
 from mp3rl.platform import algorithm_api
 from mp3rl.platform.rollout import peak_rss_mb
-from mp3rl.platform.sweep_spec import TrialSpec
+from mp3rl.platform.sweep_spec import TrialSpec, replan_trigger
 
 STATE_FILE = "trial_state.pt"
 PLATFORM_TRAIN_KEYS = ("train/return", "train/success_rate", "train/episode_length")
@@ -271,6 +271,9 @@ class TrialSession:
         self.loop = TrialLoop(trial, settings, placement_group)
         self.tracker.config = self.loop.config_dict
         self.tracker.extra_tags = {"mp3rl.task_group": algorithm_api.experiment_of(trial.task)}
+        trigger = replan_trigger(trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
+        if trigger is not None:
+            self.tracker.extra_tags["mp3rl.replan_trigger"] = trigger
         self.tracker.start(existing.info.run_id if existing is not None else None)
         self.tracker.log_dict(self.loop.layout(), "layout.json")
 

@@ -174,7 +174,7 @@ def test_error_is_a_value_error_naming_the_field():
     assert info.value.field == "budget.env_steps"
 
 
-@pytest.mark.parametrize("path", SWEEPS, ids=[p.stem for p in SWEEPS])
+@pytest.mark.parametrize("path", SWEEPS, ids=[str(p.relative_to(REPO / "sweeps")) for p in SWEEPS])
 def test_shipped_sweep_files_validate_and_state_their_cost(path):
     from mp3rl.platform.sweep_spec import load_sweep_file
 
@@ -244,3 +244,69 @@ def test_resume_of_a_sweep_without_tune_state_fails_before_ray(workdir, ray_may_
     err = capsys.readouterr().err
     assert "NAME" in err and "has no Tune state" in err
     assert sorted(p.name for p in workdir.rglob("*")) == ["runs", "sweep.yaml", "x"]
+
+
+# ---- event-triggered replanning as a sweep axis ---------------------------------------------------------------
+
+
+def _trigger_doc(algorithms):
+    return {"name": "x", "tasks": ["mp3rl/PointReachGoalSwitch-v0"], "algorithms": algorithms, "seeds": 1,
+            "budget": {"env_steps": 400}}
+
+
+def test_trigger_grid_gives_distinct_labels_env_kwargs_and_tags():
+    from mp3rl import envs
+    from mp3rl.platform import algorithm_api
+    from mp3rl.platform.sweep_spec import replan_trigger
+
+    sweep = validate_sweep(_trigger_doc([
+        {"algorithm": "mp3", "label": "MP3", "overrides": {"replan_every": 50},
+         "grid": {"replan_on_obs_change": [None, "goal", [4, 5]]}},
+        {"algorithm": "mp3", "label": "MP3 err", "overrides": {"replan_every": 50, "max_plans": 3},
+         "grid": {"tracking_error_threshold": [0.05, 0.2]}},
+        {"algorithm": "mp3-bb", "label": "BB"}, {"algorithm": "ppo", "label": "PPO"}]))
+    labels = [t.label for t in sweep.trials]
+    assert labels == ["MP3 replan_on_obs_change=None", "MP3 replan_on_obs_change=goal",
+                      "MP3 replan_on_obs_change=[4, 5]", "MP3 err tracking_error_threshold=0.05",
+                      "MP3 err tracking_error_threshold=0.2", "BB", "PPO"]
+    expected = ["fixed: k=50", "event: replan_on_obs_change=goal, k=50", "event: replan_on_obs_change=[4, 5], k=50",
+                "event: tracking_error_threshold=0.05, k=50, max_plans=3",
+                "event: tracking_error_threshold=0.2, k=50, max_plans=3", "black-box", None]
+    for trial, tag in zip(sweep.trials, expected):
+        config = algorithm_api.resolve_config(trial.algorithm, trial.task, trial.overrides)
+        kwargs = algorithm_api.env_kwargs(trial.algorithm, config)
+        assert replan_trigger(trial.task, kwargs) == tag, trial.label
+        if tag is None:
+            continue
+        # what the env is built with: the trial's triggers and nothing else (the task's defaults stay)
+        segment = envs.make(trial.task, **kwargs).resolved_config["segment"]
+        for key in ("replan_on_obs_change", "tracking_error_threshold", "max_plans"):
+            assert segment[key] == trial.overrides.get(key), (trial.label, key)
+        assert segment["replan_every"] == (None if trial.algorithm == "mp3-bb" else 50)
+
+
+def test_trigger_tag_counts_the_tasks_own_plan_limit(monkeypatch):
+    from types import SimpleNamespace
+
+    import mp3rl.envs
+    from mp3rl.platform.sweep_spec import replan_trigger
+
+    # a task whose replanning defaults limit the plans (as fancy_gym's table tennis: at most 3)
+    defaults = {"black_box": {"segment": {}}, "replan": {"segment": {"replan_every": 50, "max_plans": 3}}}
+    monkeypatch.setattr(mp3rl.envs, "task_spec", lambda task: SimpleNamespace(mp_defaults=defaults))
+    assert replan_trigger("any", {"mp": {}, "replan_every": 50}) == "fixed: k=50, max_plans=3"
+    assert replan_trigger("any", {"mp": {}, "replan_every": 25, "segment": {
+        "max_plans": 2, "tracking_error_threshold": 0.1}}) == "event: tracking_error_threshold=0.1, k=25, max_plans=2"
+    assert replan_trigger("any", {"mp": {}, "replan_every": None}) == "black-box"  # black-box defaults: no limit
+    assert replan_trigger("any", {}) is None  # step-based
+
+
+@pytest.mark.parametrize("algorithm", ["mp3-bb", "mp3-bb-ppo", "es", "cmore"])
+@pytest.mark.parametrize("key,value", [("replan_on_obs_change", "goal"), ("tracking_error_threshold", 0.1),
+                                       ("max_plans", 2)])
+def test_black_box_methods_refuse_replanning_keys(algorithm, key, value):
+    with pytest.raises(SweepError) as info:
+        validate_sweep(_trigger_doc([{"algorithm": algorithm, "overrides": {key: value}}]))
+    assert info.value.field == f"algorithms[0].overrides.{key}"
+    assert "one decision per episode" in str(info.value) and "cut its episodes after the first segment" in str(
+        info.value)
