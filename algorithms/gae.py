@@ -9,6 +9,16 @@ gamma^k (eq. 2), with k the segment's *own* length (segments differ under event 
 
 A truncated episode bootstraps from the value of its final observation but does not chain into the next
 episode's advantages; the last decision of a batch bootstraps the same way.
+
+Time limits (:func:`bootstraps_time_limit`): bootstrapping at a time-limit truncation treats the limit as an
+artificial cut of an unending task (partial-episode bootstrapping, Pardo et al. 2018; Stable-Baselines3 does it).
+That task has a finite value only for gamma < 1. With gamma = 1 (tables 2, 3 and 6) the objective is the finite
+sum of the episode's rewards, so the limit is the end of the task and is treated as terminal; bootstrapping there
+regresses V(s) onto r + V(s') on states that do not show the time (step-based box pushing), a target with no
+fixed point (the value drifts by about the mean reward every update). The authors' trust-region-layers code
+(advantage 0, target V(s) at time-limit steps) only drops the last step's target and still bootstraps every
+earlier step onto V of the next state, so it drifts as well at gamma = 1; tests/algorithms/test_gae.py shows all
+three rules on a one-state episode.
 """
 from __future__ import annotations
 
@@ -54,6 +64,16 @@ def segment_gae(
         running = deltas[t] + discount[t] * lam * (~done[t]) * running
         advantages[t] = running
     return advantages, advantages + values
+
+
+def bootstraps_time_limit(gamma: float, bootstrap_truncated: bool) -> bool:
+    """Whether a time-limit truncation bootstraps from V(final observation) (module docstring, "Time limits").
+
+    ``bootstrap_truncated`` is the config's wish (``False``: the observation carries the time, as MP3's t / T, and
+    the limit is terminal); with ``gamma >= 1`` the limit is terminal regardless, since an undiscounted unending
+    task has no finite value to bootstrap.
+    """
+    return bool(bootstrap_truncated) and gamma < 1.0
 
 
 def minibatches(num_items: int, num_minibatches: int, generator: torch.Generator) -> Iterator[torch.Tensor]:

@@ -4,16 +4,21 @@ They differ only in what a decision is (a step, a segment, an episode: ``sample_
 (PPO's clipped ratio or TRPL's projection, :meth:`OnPolicyAlgorithm.policy_loss`). Everything else is written once
 here, in the order ``update`` runs it:
 
-1. update the observation normaliser with the batch, normalise rewards (if configured);
-2. the old policy (the one that sampled) and the critic evaluated on the batch, without gradients;
+1. normalise rewards (if configured);
+2. the old policy (the one that sampled) and the critic evaluated on the batch, without gradients, on observations
+   normalised with the statistics the actors sampled with;
 3. advantages: GAE over decisions of their own length (:func:`mp3rl.algorithms.gae.segment_gae`) with the critic,
-   or, without a critic, the Monte-Carlo return of each decision (= the episode return for black-box);
+   or, without a critic, the Monte-Carlo return of each decision (= the episode return for black-box); time-limit
+   truncations bootstrap only for gamma < 1 (:func:`mp3rl.algorithms.gae.bootstraps_time_limit`);
 4. ``epochs`` passes of policy steps and ``epochs_critic`` passes of critic steps over ``num_minibatches``
    minibatches, separate Adam optimisers (the tables give separate learning rates);
-5. metrics of the change: mean KL(new || old) split into mean and covariance parts, entropy.
+5. metrics of the change: mean KL(new || old) split into mean and covariance parts, entropy;
+6. only then update the observation normaliser with the batch's observations.
 
-The normaliser is updated *before* the old policy is evaluated, so the importance ratio is exactly 1 at the first
-step and the trust region is measured against the old network on the same normalised inputs.
+The observation normaliser is updated *after* the update (step 6), so every step of this update, pi_old included,
+sees the normalisation the actors sampled with: the importance ratio is exactly 1 at the first step and the trust
+region is measured against the sampling policy on the same normalised inputs. The next iteration's actors receive
+the new statistics with the new weights.
 """
 from __future__ import annotations
 
@@ -27,7 +32,7 @@ import torch
 
 from mp3rl.algorithms.base import Algorithm, SampleKind, Transitions
 from mp3rl.algorithms.config import OnPolicyConfig
-from mp3rl.algorithms.gae import minibatches, segment_gae
+from mp3rl.algorithms.gae import bootstraps_time_limit, minibatches, segment_gae
 from mp3rl.algorithms.networks import (
     GaussianPolicyNet,
     ValueNet,
@@ -144,13 +149,7 @@ class OnPolicyAlgorithm(Algorithm):
             else:  # Monte-Carlo returns of each decision: lambda = 1 with a zero baseline
                 values = next_values = np.zeros(shape)
                 lam = 1.0
-        terminated, truncated = batch.terminated, batch.truncated
-        if self.sample_kind is SampleKind.EPISODES:  # a decision is a whole episode: nothing to bootstrap
-            terminated = np.ones_like(terminated)
-        elif not c.bootstrap_truncated:
-            terminated = terminated | truncated
-        advantages, returns = segment_gae(rewards, values, next_values, terminated, truncated, batch.lengths,
-                                          c.gamma, lam)
+        advantages, returns = self.advantages_and_returns(batch, rewards, values, next_values, lam)
         data["returns"] = torch.as_tensor(returns.reshape(-1), dtype=torch.float32)
         data["old_values"] = torch.as_tensor(values.reshape(-1), dtype=torch.float32)
         adv = torch.as_tensor(advantages.reshape(-1), dtype=torch.float32)
@@ -197,6 +196,22 @@ class OnPolicyAlgorithm(Algorithm):
         """Hook after the last policy epoch (TRPL installs the projected shared covariance here)."""
 
     # ---- pieces ------------------------------------------------------------------------------------------------
+    def advantages_and_returns(self, batch: Transitions, rewards: np.ndarray, values: np.ndarray,
+                               next_values: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+        """GAE advantages and critic targets ``[T, N]`` of ``batch`` (rewards possibly normalised).
+
+        Which decisions bootstrap: a terminated one never; a black-box decision (a whole episode) never; a
+        time-limit truncation only if :func:`mp3rl.algorithms.gae.bootstraps_time_limit` says so (gamma < 1 and
+        ``bootstrap_truncated``), otherwise the time limit counts as the end of the task.
+        """
+        c = self.config
+        terminated, truncated = batch.terminated, batch.truncated
+        if self.sample_kind is SampleKind.EPISODES:  # a decision is a whole episode: nothing to bootstrap
+            terminated = np.ones_like(terminated)
+        elif not bootstraps_time_limit(c.gamma, c.bootstrap_truncated):
+            terminated = terminated | truncated
+        return segment_gae(rewards, values, next_values, terminated, truncated, batch.lengths, c.gamma, lam)
+
     def flat_tensors(self, batch: Transitions) -> dict[str, torch.Tensor]:
         """``[T, N, ...]`` arrays flattened to ``[T*N, ...]`` float tensors (observations normalised)."""
         n = batch.rewards.size
