@@ -18,6 +18,7 @@ Sample kinds (DESIGN.md, data flow step 2):
     SEGMENTS  one MP segment per decision (MP3, MP3-PPO) on the replanning MP env; segments may differ in length.
     EPISODES  one decision per episode (MP3-BB, MP3-BB-PPO, ES, CMORE) on the black-box MP env (k = T).
 """
+
 from __future__ import annotations
 
 import enum
@@ -28,7 +29,7 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 
-class SampleKind(str, enum.Enum):
+class SampleKind(str, enum.Enum):  # noqa: UP042 (StrEnum would change str() of members)
     STEPS = "steps"
     SEGMENTS = "segments"
     EPISODES = "episodes"
@@ -75,7 +76,7 @@ class Transitions:
         return int(self.rewards.size)
 
     @staticmethod
-    def concatenate(batches: list["Transitions"]) -> "Transitions":
+    def concatenate(batches: list[Transitions]) -> Transitions:
         """Join batches of equal T along the env axis (axis 1)."""
         first = batches[0]
 

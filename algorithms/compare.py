@@ -22,8 +22,8 @@ import numpy as np
 import torch
 import yaml
 
-from mp3rl.algorithms.registry import ALGORITHM_NAMES, CONFIG_CLASSES, env_kwargs, make_algorithm, resolve_config
 from mp3rl.algorithms.loop import train
+from mp3rl.algorithms.registry import ALGORITHM_NAMES, CONFIG_CLASSES, env_kwargs, make_algorithm, resolve_config
 
 
 def run_one(algorithm: str, task: str, seed: int, env_steps: int, num_envs: int, eval_every: int,

@@ -20,9 +20,10 @@ fixed point (the value drifts by about the mean reward every update). The author
 earlier step onto V of the next state, so it drifts as well at gamma = 1; tests/algorithms/test_gae.py shows all
 three rules on a one-state episode.
 """
+
 from __future__ import annotations
 
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import torch

@@ -16,13 +16,15 @@ Example::
     log = train(algo, "mp3rl/Reacher5d-v0", env_kwargs=env_kwargs("ppo", config), env_steps=300_000,
                 num_envs=8, seed=0, eval_every=5)
 """
+
 from __future__ import annotations
 
 import math
 import pickle
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -100,9 +102,11 @@ def train(
         :class:`TrainLog`.
     """
     if env_steps < 0 or num_envs < 1 or eval_every < 1 or eval_episodes < 0:
-        raise ValueError(f"train: need env_steps >= 0, num_envs >= 1, eval_every >= 1, eval_episodes >= 0; got "
-                         f"env_steps={env_steps}, num_envs={num_envs}, eval_every={eval_every}, "
-                         f"eval_episodes={eval_episodes}")
+        raise ValueError(
+            f"train: need env_steps >= 0, num_envs >= 1, eval_every >= 1, eval_episodes >= 0; got "
+            f"env_steps={env_steps}, num_envs={num_envs}, eval_every={eval_every}, "
+            f"eval_episodes={eval_episodes}"
+        )
     start = time.perf_counter()
     # The policy crosses a pickle boundary as it does to a Ray actor: nothing is shared with the learner.
     policy = pickle.loads(pickle.dumps(algorithm.make_policy()))

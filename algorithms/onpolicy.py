@@ -20,6 +20,7 @@ sees the normalisation the actors sampled with: the importance ratio is exactly 
 region is measured against the sampling policy on the same normalised inputs. The next iteration's actors receive
 the new statistics with the new weights.
 """
+
 from __future__ import annotations
 
 import copy
@@ -109,8 +110,16 @@ class OnPolicyAlgorithm(Algorithm):
     # ---- what subclasses change ------------------------------------------------------------------------------
     def build_policy_net(self) -> torch.nn.Module:
         c = self.config
-        return GaussianPolicyNet(self.obs_dim, self.act_dim, c.hidden_layers, c.activation, c.covariance,
-                                 c.contextual_std, c.init_std, c.min_std)
+        return GaussianPolicyNet(
+            self.obs_dim,
+            self.act_dim,
+            c.hidden_layers,
+            c.activation,
+            c.covariance,
+            c.contextual_std,
+            c.init_std,
+            c.min_std,
+        )
 
     def distribution(self, data: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """Policy mean and scale for the decisions in ``data`` (``obs`` normalised, plus ``policy_info`` keys)."""
@@ -196,8 +205,9 @@ class OnPolicyAlgorithm(Algorithm):
         """Hook after the last policy epoch (TRPL installs the projected shared covariance here)."""
 
     # ---- pieces ------------------------------------------------------------------------------------------------
-    def advantages_and_returns(self, batch: Transitions, rewards: np.ndarray, values: np.ndarray,
-                               next_values: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    def advantages_and_returns(
+        self, batch: Transitions, rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray, lam: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """GAE advantages and critic targets ``[T, N]`` of ``batch`` (rewards possibly normalised).
 
         Which decisions bootstrap: a terminated one never; a black-box decision (a whole episode) never; a

@@ -22,12 +22,14 @@ e uses ``[trial_seed, EVAL_STREAM, e]``: every evaluation sees the same contexts
 seeded from ``[trial_seed, POLICY_STREAM, j, generation]``, the evaluation policy's from
 ``[trial_seed, POLICY_STREAM, EVAL_STREAM, j]``.
 """
+
 from __future__ import annotations
 
 import copy
 import os
 import resource
-from typing import Any, Callable, Union
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -37,7 +39,7 @@ from mp3rl.algorithms.base import SampleKind, Transitions
 EVAL_STREAM = 7919  # separates evaluation seeds from training seeds
 POLICY_STREAM = 104729  # separates the policies' sampling-noise seeds from the env seeds
 
-EnvSource = Union[str, Callable[[], gym.Env]]
+EnvSource = str | Callable[[], gym.Env]
 
 
 def derived_seed(*entropy: int) -> int:
@@ -70,12 +72,16 @@ def make_env(task: EnvSource, env_kwargs: dict[str, Any] | None = None) -> gym.E
         task_spec(task)
     except KeyError:
         if task not in gym.registry:
-            raise KeyError(f"unknown env id {task!r}: neither an mp3rl task (mp3rl.envs.list_tasks()) nor a "
-                           f"registered gymnasium id") from None
+            raise KeyError(
+                f"unknown env id {task!r}: neither an mp3rl task (mp3rl.envs.list_tasks()) nor a "
+                f"registered gymnasium id"
+            ) from None
         mp_keys = sorted(set(kwargs) & {"mp", "replan_every", "mp_config", "controller", "segment"})
         if mp_keys:
-            raise ValueError(f"env_kwargs {mp_keys} build an MP variant, which only mp3rl tasks have; "
-                             f"{task!r} is a plain gymnasium id") from None
+            raise ValueError(
+                f"env_kwargs {mp_keys} build an MP variant, which only mp3rl tasks have; "
+                f"{task!r} is a plain gymnasium id"
+            ) from None
         return gym.make(task, **kwargs)
     return make(task, **kwargs)
 
@@ -96,9 +102,18 @@ class RolloutWorker:
         generation: iteration at which this worker is (re)started (enters the env seeds).
     """
 
-    def __init__(self, task: EnvSource, env_kwargs: dict[str, Any] | None, sample_kind: str | SampleKind,
-                 num_envs: int, worker_index: int, seed: int, policy: Any, num_threads: int | None = 1,
-                 generation: int = 0):
+    def __init__(
+        self,
+        task: EnvSource,
+        env_kwargs: dict[str, Any] | None,
+        sample_kind: str | SampleKind,
+        num_envs: int,
+        worker_index: int,
+        seed: int,
+        policy: Any,
+        num_threads: int | None = 1,
+        generation: int = 0,
+    ):
         if num_threads is not None:
             import torch
 
@@ -116,11 +131,15 @@ class RolloutWorker:
         self._eval_weights_version = None
         self.envs = [self._make() for _ in range(self.num_envs)]
         space = self.envs[0].action_space
-        self._bounds = ((np.asarray(space.low, np.float64), np.asarray(space.high, np.float64))
-                        if isinstance(space, gym.spaces.Box) else None)
+        self._bounds = (
+            (np.asarray(space.low, np.float64), np.asarray(space.high, np.float64))
+            if isinstance(space, gym.spaces.Box)
+            else None
+        )
         self.eval_envs: list = []
-        self.obs = np.stack([env.reset(seed=derived_seed(seed, worker_index, i, generation))[0]
-                             for i, env in enumerate(self.envs)])
+        self.obs = np.stack(
+            [env.reset(seed=derived_seed(seed, worker_index, i, generation))[0] for i, env in enumerate(self.envs)]
+        )
         self.episode_start = np.ones(self.num_envs, dtype=bool)
         self._fresh = np.ones(self.num_envs, dtype=bool)  # obs comes from the seeded first reset, not yet used
         self.episode_return = np.zeros(self.num_envs)
@@ -171,8 +190,9 @@ class RolloutWorker:
         self._load(weights, version)
         T, M = decisions_per_env, self.num_envs
         column = self.worker_index * M + np.arange(M)
-        rows: dict[str, list] = {k: [] for k in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated",
-                                                  "lengths")}
+        rows: dict[str, list] = {
+            k: [] for k in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated", "lengths")
+        }
         infos: dict[str, list] = {"success": []}
         policy_info: dict[str, list] = {}
         finished_returns: list[float] = []
@@ -181,12 +201,17 @@ class RolloutWorker:
         for t in range(T):
             if self.kind is SampleKind.EPISODES:
                 # one decision per episode: a fresh context each time (the env's own seeded RNG stream)
-                self.obs = np.stack([self.obs[i] if self._fresh[i] else env.reset()[0]
-                                     for i, env in enumerate(self.envs)])
+                self.obs = np.stack(
+                    [self.obs[i] if self._fresh[i] else env.reset()[0] for i, env in enumerate(self.envs)]
+                )
                 self._fresh[:] = False
                 self.episode_start[:] = True
-            actions, info = self.policy.act(self.obs, deterministic=False, episode_start=self.episode_start.copy(),
-                                            sample_index=t * total_envs + column)
+            actions, info = self.policy.act(
+                self.obs,
+                deterministic=False,
+                episode_start=self.episode_start.copy(),
+                sample_index=t * total_envs + column,
+            )
             env_actions = self.env_action(actions)  # the raw sample stays in the batch (its log-prob)
             step = [env.step(env_actions[i]) for i, env in enumerate(self.envs)]
             next_obs = np.stack([s[0] for s in step])
@@ -195,8 +220,15 @@ class RolloutWorker:
             truncated = np.array([s[3] for s in step], dtype=bool)
             lengths = np.array([int(s[4].get("segment_length", 1)) for s in step], dtype=np.int64)
             success = np.array([float(s[4].get("success", np.nan)) for s in step])
-            for key, value in (("obs", self.obs), ("actions", actions), ("rewards", rewards), ("next_obs", next_obs),
-                               ("terminated", terminated), ("truncated", truncated), ("lengths", lengths)):
+            for key, value in (
+                ("obs", self.obs),
+                ("actions", actions),
+                ("rewards", rewards),
+                ("next_obs", next_obs),
+                ("terminated", terminated),
+                ("truncated", truncated),
+                ("lengths", lengths),
+            ):
                 rows[key].append(value)
             infos["success"].append(success)
             for key, value in info.items():
@@ -219,14 +251,22 @@ class RolloutWorker:
                     obs[i] = self.envs[i].reset()[0]
             self.obs = obs
         batch = Transitions(
-            obs=np.stack(rows["obs"]), actions=np.stack(rows["actions"]), rewards=np.stack(rows["rewards"]),
-            next_obs=np.stack(rows["next_obs"]), terminated=np.stack(rows["terminated"]),
-            truncated=np.stack(rows["truncated"]), lengths=np.stack(rows["lengths"]),
+            obs=np.stack(rows["obs"]),
+            actions=np.stack(rows["actions"]),
+            rewards=np.stack(rows["rewards"]),
+            next_obs=np.stack(rows["next_obs"]),
+            terminated=np.stack(rows["terminated"]),
+            truncated=np.stack(rows["truncated"]),
+            lengths=np.stack(rows["lengths"]),
             policy_info={k: np.stack(v) for k, v in policy_info.items()},
             infos={k: np.stack(v) for k, v in infos.items()},
         )
-        stats = {"env_steps": batch.env_steps, "episode_returns": finished_returns,
-                 "episode_lengths": finished_lengths, "episode_successes": finished_success}
+        stats = {
+            "env_steps": batch.env_steps,
+            "episode_returns": finished_returns,
+            "episode_lengths": finished_lengths,
+            "episode_successes": finished_success,
+        }
         return batch, stats
 
     # -------------------------------------------------------------------------------------------- evaluation
@@ -246,8 +286,9 @@ class RolloutWorker:
         while len(self.eval_envs) < len(episode_ids):
             self.eval_envs.append(self._make())
         envs = self.eval_envs[: len(episode_ids)]
-        obs = np.stack([env.reset(seed=derived_seed(self.seed, EVAL_STREAM, e))[0]
-                        for env, e in zip(envs, episode_ids)])
+        obs = np.stack(
+            [env.reset(seed=derived_seed(self.seed, EVAL_STREAM, e))[0] for env, e in zip(envs, episode_ids)]
+        )
         n = len(envs)
         active = np.ones(n, dtype=bool)
         start = np.ones(n, dtype=bool)
@@ -255,8 +296,9 @@ class RolloutWorker:
         results: list[dict | None] = [None] * n
         while active.any():
             idx = np.flatnonzero(active)
-            actions, _ = self.eval_policy.act(obs[idx], deterministic=deterministic, episode_start=start[idx],
-                                              sample_index=np.asarray(idx))
+            actions, _ = self.eval_policy.act(
+                obs[idx], deterministic=deterministic, episode_start=start[idx], sample_index=np.asarray(idx)
+            )
             actions = self.env_action(actions)
             for a, i in enumerate(idx):
                 o, r, term, trunc, info = envs[i].step(actions[a])
@@ -267,7 +309,11 @@ class RolloutWorker:
                 if term or trunc or self.kind is SampleKind.EPISODES:
                     active[i] = False
                     success = info.get("success")
-                    results[i] = {"episode": episode_ids[i], "return": float(returns[i]), "length": int(lengths[i]),
-                                  "success": None if success is None else float(bool(success)),
-                                  "metrics": {k: float(v) for k, v in (info.get("episode_metrics") or {}).items()}}
+                    results[i] = {
+                        "episode": episode_ids[i],
+                        "return": float(returns[i]),
+                        "length": int(lengths[i]),
+                        "success": None if success is None else float(bool(success)),
+                        "metrics": {k: float(v) for k, v in (info.get("episode_metrics") or {}).items()},
+                    }
         return results

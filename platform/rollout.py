@@ -6,6 +6,7 @@ tests run exactly the code a trial runs. This subclass adds the two platform con
 plugins before building envs (``MP3RL_ALGORITHM_PLUGINS`` modules may register test envs, and a Ray actor is a
 fresh process), and reports the Ray node it runs on. :mod:`mp3rl.platform.trial` wraps it with ``ray.remote``.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -20,8 +21,18 @@ __all__ = ["EVAL_STREAM", "POLICY_STREAM", "RolloutWorker", "derived_seed", "pea
 class RolloutWorker(sampling.RolloutWorker):
     """The rollout actor class (arguments as :class:`mp3rl.algorithms.sampling.RolloutWorker`)."""
 
-    def __init__(self, task: Any, env_kwargs: dict[str, Any], sample_kind: str, num_envs: int, worker_index: int,
-                 seed: int, policy: Any, num_threads: int = 1, generation: int = 0):
+    def __init__(
+        self,
+        task: Any,
+        env_kwargs: dict[str, Any],
+        sample_kind: str,
+        num_envs: int,
+        worker_index: int,
+        seed: int,
+        policy: Any,
+        num_threads: int = 1,
+        generation: int = 0,
+    ):
         algorithm_api.algorithm_names()  # imports algorithm plugins (they may register test envs)
         super().__init__(task, env_kwargs, sample_kind, num_envs, worker_index, seed, policy, num_threads, generation)
 

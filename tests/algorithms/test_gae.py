@@ -1,4 +1,5 @@
 """GAE over variable-length segments against hand computations; minibatch iteration."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -87,8 +88,9 @@ def test_segments_from_the_wrapper_carry_their_own_lengths():
     kwargs = env_kwargs("mp3", config)
     env = make("mp3rl/PointReach-v0", **kwargs)
     algo = make_algorithm("mp3", env.observation_space, env.action_space, config, seed=0)
-    worker = RolloutWorker("mp3rl/PointReach-v0", kwargs, algo.sample_kind, 2, 0, 0, algo.make_policy(),
-                           num_threads=None)
+    worker = RolloutWorker(
+        "mp3rl/PointReach-v0", kwargs, algo.sample_kind, 2, 0, 0, algo.make_policy(), num_threads=None
+    )
     batch, _ = worker.sample(algo.policy_weights(), 0, 8, 2)
     np.testing.assert_array_equal(batch.lengths[:, 0], [15, 15, 15, 5, 15, 15, 15, 5])
     np.testing.assert_array_equal(batch.truncated[:, 0], [False, False, False, True] * 2)
@@ -112,8 +114,15 @@ def _targets(gamma, lam=0.5):
     terminated = np.zeros(shape, bool)
     terminated[2, 1] = True
     z = np.zeros(shape + (1,))
-    batch = Transitions(obs=z, actions=z, rewards=np.ones(shape), next_obs=z, terminated=terminated,
-                        truncated=truncated, lengths=np.ones(shape, np.int64))
+    batch = Transitions(
+        obs=z,
+        actions=z,
+        rewards=np.ones(shape),
+        next_obs=z,
+        terminated=terminated,
+        truncated=truncated,
+        lengths=np.ones(shape, np.int64),
+    )
     r = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]])
     v = np.array([[0.5, 0.1], [0.6, 0.2], [0.7, 0.3]])
     v_next = np.array([[0.6, 0.2], [4.0, 0.3], [0.8, 9.0]])  # [1, 0]: V(final obs) at the time limit
@@ -195,9 +204,21 @@ def _learned_value(monkeypatch=None, env_steps=1200):
     from mp3rl.algorithms.loop import train
     from mp3rl.algorithms.registry import make_algorithm, resolve_config
 
-    config = resolve_config("ppo", "mp3rl/BoxPushingDense-v0", dict(
-        num_samples=200, num_minibatches=2, epochs=1, epochs_critic=10, lr_critic=1e-2, critic_clip=None,
-        normalize_rewards=False, hidden_layers=(16, 16), hidden_layers_critic=(16, 16)))
+    config = resolve_config(
+        "ppo",
+        "mp3rl/BoxPushingDense-v0",
+        dict(
+            num_samples=200,
+            num_minibatches=2,
+            epochs=1,
+            epochs_critic=10,
+            lr_critic=1e-2,
+            critic_clip=None,
+            normalize_rewards=False,
+            hidden_layers=(16, 16),
+            hidden_layers_critic=(16, 16),
+        ),
+    )
     assert config.gamma == 1.0 and config.bootstrap_truncated
     env = ConstantReward()
     algo = make_algorithm("ppo", env.observation_space, env.action_space, config, seed=0)
@@ -230,4 +251,3 @@ def test_gamma_one_value_diverges_if_the_time_limit_bootstraps(monkeypatch):
     values = _learned_value()
     assert values[-1] > 2 * ConstantReward.horizon
     assert all(b > a for a, b in zip(values[1:], values[2:]))  # still rising
-

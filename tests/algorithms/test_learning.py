@@ -10,6 +10,7 @@ end 0.001 m from the goal. Pendulum-v1: a random policy scores about -1200, swin
 Thresholds are set well clear of the untrained score and below what the runs reach, and stated next to each
 assert with why they mean learning. Longer runs that reach near-optimal performance are under ``@pytest.mark.full``.
 """
+
 import numpy as np
 import pytest
 
@@ -21,15 +22,15 @@ UNTRAINED_POINT_REACH = -27.8
 
 
 def run(algorithm, task, env_steps, overrides=None, num_envs=8, seed=0, eval_every=1000):
-    config = resolve_config(algorithm, task if task.startswith("mp3rl/") else "mp3rl/PointReach-v0",
-                            overrides or {})
+    config = resolve_config(algorithm, task if task.startswith("mp3rl/") else "mp3rl/PointReach-v0", overrides or {})
     kwargs = env_kwargs(algorithm, config) if task.startswith("mp3rl/") else {}  # Pendulum: plain gymnasium
     env = make_env(task, kwargs)
     algo = make_algorithm(algorithm, env.observation_space, env.action_space, config, seed=seed)
-    log = train(algo, task, env_kwargs=kwargs, env_steps=env_steps, num_envs=num_envs, seed=seed,
-                eval_every=eval_every)
-    print(f"{algorithm} on {task}: eval returns {np.round(log.eval_return, 2).tolist()}, "
-          f"final distances {[m.get('final_distance') for m in log.eval_metrics]}, {log.wall_s:.1f} s")
+    log = train(algo, task, env_kwargs=kwargs, env_steps=env_steps, num_envs=num_envs, seed=seed, eval_every=eval_every)
+    print(
+        f"{algorithm} on {task}: eval returns {np.round(log.eval_return, 2).tolist()}, "
+        f"final distances {[m.get('final_distance') for m in log.eval_metrics]}, {log.wall_s:.1f} s"
+    )
     return log
 
 

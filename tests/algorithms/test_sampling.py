@@ -4,6 +4,7 @@ Action semantics (SB3 / CleanRL / RLlib): the env receives ``clip(raw sample, lo
 evaluation, the batch keeps the raw sample, and ``log_prob`` is the density of that raw sample. Checked with an env
 that records what it received. MP methods: the parameters reaching the primitive are clipped to their bounds.
 """
+
 import math
 
 import gymnasium as gym
@@ -48,8 +49,9 @@ class RecordingEnv(gym.Env):
 def wide_ppo(mean_bias=None):
     """PPO on RecordingEnv with std 3 (most samples leave the bounds); optionally a constant mean outside them."""
     env = RecordingEnv()
-    config = resolve_config("ppo", "mp3rl/PointReach-v0", {"init_std": 3.0, "num_samples": 16, "num_minibatches": 2,
-                                                            "normalize_obs": False})
+    config = resolve_config(
+        "ppo", "mp3rl/PointReach-v0", {"init_std": 3.0, "num_samples": 16, "num_minibatches": 2, "normalize_obs": False}
+    )
     algo = make_algorithm("ppo", env.observation_space, env.action_space, config, seed=0)
     if mean_bias is not None:
         last = algo.policy.mean_net[-1]
