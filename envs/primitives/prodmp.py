@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch.autograd.function import once_differentiable
 from scipy.integrate import cumulative_trapezoid
 from scipy.signal import lfilter
 
@@ -162,6 +163,7 @@ class ProDMP(MovementPrimitive):
         self._plan_cache: dict = {}
         self._plan_fast: tuple | None = None  # set by bind_time_grid when the plan has a fixed time grid
         self._basis_memo: dict = {}
+        self._folded_memo: dict = {}
 
     @property
     def params_per_dof(self) -> int:
@@ -224,28 +226,169 @@ class ProDMP(MovementPrimitive):
 
     # ----- trajectories -----------------------------------------------------------------------------------------
     def trajectory(self, params, times, init_time=0.0, init_pos=None, init_vel=None):
+        """See :meth:`MovementPrimitive.trajectory`.
+
+        numpy inputs run a numpy-specific path (per-sample time grids ``times [..., T]`` included). Torch inputs on
+        the CPU run the same numpy code on zero-copy views (torch's per-op overhead dominates these small products)
+        and come back as tensors; if a gradient is needed, :class:`_NumpyForwardTrajectory` recomputes the
+        differentiable torch path in the backward pass (exact gradients for every input, tau and delay included).
+        Tensors elsewhere (e.g. CUDA) run the torch path.
+        """
         if init_pos is None or init_vel is None:
             raise ValueError("ProDMP.trajectory needs init_pos and init_vel (the state at init_time)")
-        torch_, dtype, params, times, init_time, init_pos, init_vel = self._inputs(
-            params, times, init_time, init_pos, init_vel)
-        xp = namespace(params)
-        cat = torch.cat if torch_ else np.concatenate
+        args = (params, times, init_time, init_pos, init_vel)
+        tensors = [x for x in args if isinstance(x, torch.Tensor)]
+        if not tensors:
+            return self._trajectory_numpy(*args)
+        if not all(t.device.type == "cpu" and t.dtype in (torch.float32, torch.float64) for t in tensors):
+            return self._trajectory_torch(*args)
+        if torch.is_grad_enabled() and any(t.requires_grad for t in tensors):
+            return _NumpyForwardTrajectory.apply(self, *args)
+        pos, vel = self._trajectory_numpy(*_to_numpy(args))
+        return torch.from_numpy(pos), torch.from_numpy(vel)
+
+    def _ivp_coefficients(self, params, init_time, init_pos, init_vel, xp):
+        """(s-independent part) tau, delay, s_b [...], coeff [..., dof, K + 2] = [r_b, v_b, w_g] per DoF."""
+        cat = torch.cat if xp is torch else np.concatenate
         tau, delay, dof_params = self.split_params(params)
-        s = scaled_time(times, tau, delay)                               # [T] or [..., T]
         s_b = scaled_time(init_time[..., None], tau, delay)[..., 0]       # [] or [...]
         wg = self._weights_goal(dof_params, init_pos)                   # [..., dof, K]
-        phi, dphi = self.basis(s)                                       # [(...), T, K]
         phi_b, dphi_b = self.basis(s_b)                                 # [(...), K]
         tau_ = tau[..., None] if getattr(tau, "ndim", 0) else tau
         r_b = init_pos - (wg @ phi_b[..., None])[..., 0]                # [..., dof]
         v_b = init_vel * tau_ - (wg @ dphi_b[..., None])[..., 0]
-        sigma = s - s_b[..., None]
-        decay = xp.exp(-self.a * sigma)
-        # Trajectory = E @ C with E = [IVP terms, basis] per time and C = [r_b, v_b, w_g] per DoF, one matmul.
-        e_pos = cat([((1.0 + self.a * sigma) * decay)[..., None], (sigma * decay)[..., None], phi], -1)
-        e_vel = cat([(-self.a * self.a * sigma * decay)[..., None], ((1.0 - self.a * sigma) * decay)[..., None],
-                     dphi], -1) / (tau_[..., None] if getattr(tau_, "ndim", 0) else tau_)
         coeff = cat([r_b[..., None], v_b[..., None], wg], -1)            # [..., dof, K + 2]
+        return tau, delay, s_b, coeff
+
+    def _trajectory_numpy(self, params, times, init_time, init_pos, init_vel):
+        """numpy trajectory: trajectory = E @ C with E = [IVP terms, basis] per time and C = [r_b, v_b, w_g] per DoF.
+
+        A time grid shared by the batch (``times [T]``, fixed tau and delay, one t_b; also when that grid and t_b
+        are given per sample, as MP_PyTorch takes them) uses the folded form of :meth:`_segment_matrices`,
+        [pos; vel] = F [y_b, tau dy_b, w_g] with F [2T, K + 2] memoised per (grid, t_b, tau): one
+        (B dof, K + 2) x (K + 2, 2T) product per call. Other grids build E^T [..., K + 2, T] row by row (one gather
+        of the interpolation table) and multiply per sample.
+        """
+        _, _, params, times, init_time, init_pos, init_vel = self._inputs(params, times, init_time, init_pos,
+                                                                         init_vel)
+        tau, delay, dof_params = self.split_params(params)
+        s = scaled_time(times, tau, delay)                               # [T] or [..., T]
+        s_b = scaled_time(init_time[..., None], tau, delay)[..., 0]       # [] or [...]
+        wg = self._weights_goal(dof_params, init_pos)                   # [..., dof, K]
+        scalar_tau = not getattr(tau, "ndim", 0)
+        if s.ndim > 1 and scalar_tau and np.broadcast_shapes(s.shape[:-1], wg.shape[:-2]) == wg.shape[:-2]:
+            rows = s.reshape(-1, s.shape[-1])
+            if (rows == rows[0]).all() and (s_b.ndim == 0 or (s_b == s_b.flat[0]).all()):
+                # one time grid and one t_b for the whole batch, given per sample: the shared-grid product
+                # below on the first row (the same numbers)
+                s, s_b = rows[0], s_b.reshape(-1)[0]
+        if s.ndim == 1 and s_b.ndim == 0:
+            folded = self._folded_matrix(s, s_b, tau)                   # [2T, K + 2]
+            k = wg.shape[-1] + 2
+            coeff = np.empty((*wg.shape[:-1], k), dtype=wg.dtype)       # [..., dof, K + 2]
+            coeff[..., 0] = init_pos
+            np.multiply(init_vel, tau, out=coeff[..., 1])
+            coeff[..., 2:] = wg
+            out = (coeff.reshape(-1, k) @ folded.T).reshape(*wg.shape[:-1], folded.shape[0])
+            steps = s.shape[0]
+            return out[..., :steps].swapaxes(-1, -2), out[..., steps:].swapaxes(-1, -2)   # [..., T, dof] views
+        phi_b, dphi_b = self.basis(s_b)                                 # [(...), K]
+        tau_ = tau if scalar_tau else tau[..., None]
+        r_b = init_pos - (wg @ phi_b[..., None])[..., 0]                # [..., dof]
+        v_b = init_vel * tau_ - (wg @ dphi_b[..., None])[..., 0]
+        coeff = np.concatenate([r_b[..., None], v_b[..., None], wg], -1)  # [..., dof, K + 2]
+        e_pos, e_vel = self._design_matrices(s, s_b)                    # [..., K + 2, T]
+        tau_ = tau if scalar_tau else tau[..., None, None]
+        return np.matmul(coeff, e_pos).swapaxes(-1, -2), np.matmul(coeff / tau_, e_vel).swapaxes(-1, -2)
+
+    def _folded_matrix(self, s: np.ndarray, s_b, tau) -> np.ndarray:
+        """F [2T, K + 2] with [pos; vel] = F [y_b, tau dy_b, w_g] for the scaled times ``s [T]`` planned at ``s_b``
+        (scalars s_b and tau): the IVP rows E_0, E_1 and the weight rows E_w - E_0 Phi_b^T - E_1 dPhi_b^T, velocity
+        rows divided by tau. Memoised (read-only) per (grid, s_b, tau): the same grid comes back every call."""
+        key = (s.dtype.str, s.tobytes(), float(s_b), float(tau))
+        hit = self._folded_memo.get(key)
+        if hit is not None:
+            return hit
+        phi, dphi = self.basis(s)                                       # [T, K]
+        phi_b, dphi_b = self.basis(s_b)                                 # [K]
+        a, steps = self.a, s.shape[0]
+        sigma = s - s_b
+        decay = np.exp(-a * sigma)
+        folded = np.empty((2 * steps, phi.shape[-1] + 2), dtype=s.dtype)
+        e_pos, e_vel = folded[:steps], folded[steps:]
+        e_pos[:, 0] = (1.0 + a * sigma) * decay
+        e_pos[:, 1] = sigma * decay
+        e_pos[:, 2:] = phi
+        e_vel[:, 0] = -a * a * sigma * decay
+        e_vel[:, 1] = (1.0 - a * sigma) * decay
+        e_vel[:, 2:] = dphi
+        e_vel /= tau
+        folded[:, 2:] -= folded[:, 0:1] * phi_b + folded[:, 1:2] * dphi_b
+        folded.flags.writeable = False
+        if len(self._folded_memo) >= 64:
+            self._folded_memo.clear()
+        self._folded_memo[key] = folded
+        return folded
+
+    def _design_matrices(self, s: np.ndarray, s_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """E_pos^T, E_vel^T [..., K + 2, T] (rows: the two IVP terms, the weight columns, the goal column; E_vel in
+        scaled time) at scaled times ``s [..., T]`` for the (re)planning times ``s_b [...]``; numpy only.
+
+        Same arithmetic as :meth:`_basis` (linear interpolation of the weight tables, closed-form goal column),
+        laid out column-major so every step is one long contiguous ufunc call.
+        """
+        if s.max() > self.basis_length + 1e-9:
+            raise ValueError(f"scaled time {float(s.max()):.3f} beyond the pre-computed ProDMP range "
+                             f"[0, {self.basis_length}] tau; raise basis_length")
+        a, n = self.a, self.num_basis
+        key = ("interp", s.dtype.str)
+        interp = self._tables.get(key)
+        if interp is None:
+            # per grid interval i: rows pos_i, pos_{i+1} - pos_i, vel_i, vel_{i+1} - vel_i (as _basis computes)
+            pos_w, vel_w = self._pos_w.astype(s.dtype), self._vel_w.astype(s.dtype)
+            interp = np.ascontiguousarray(np.concatenate(
+                [pos_w[:-1], pos_w[1:] - pos_w[:-1], vel_w[:-1], vel_w[1:] - vel_w[:-1]], -1).T)   # [4 N, grid]
+            self._tables[key] = interp
+        s = np.broadcast_to(s, np.broadcast_shapes(s.shape, (*s_b.shape, 1)))   # per-sample t_b, shared grid
+        flat = s.reshape(-1)
+        idx = flat / self.basis_step
+        i0 = floor_index(idx, self._last_row - 1)
+        frac = idx - i0.astype(idx.dtype)
+        e_pos, e_vel = np.empty((n + 3, flat.shape[0]), s.dtype), np.empty((n + 3, flat.shape[0]), s.dtype)
+        if n:
+            rows = np.take(interp, i0, axis=1)                           # [4 N, points]
+            np.multiply(frac, rows[n:2 * n], out=e_pos[2:2 + n])
+            e_pos[2:2 + n] += rows[:n]
+            np.multiply(frac, rows[3 * n:], out=e_vel[2:2 + n])
+            e_vel[2:2 + n] += rows[2 * n:3 * n]
+        decay = np.exp(-a * flat)
+        e_pos[-1] = 1.0 - (1.0 + a * flat) * decay
+        e_vel[-1] = a * a * flat * decay
+        sigma = (s - s_b[..., None]).reshape(-1)
+        decay = np.exp(-a * sigma)
+        e_pos[0] = (1.0 + a * sigma) * decay
+        e_pos[1] = sigma * decay
+        e_vel[0] = -a * a * sigma * decay
+        e_vel[1] = (1.0 - a * sigma) * decay
+        shape = (n + 3, *s.shape)
+        return np.moveaxis(e_pos.reshape(shape), 0, -2), np.moveaxis(e_vel.reshape(shape), 0, -2)
+
+    def _trajectory_torch(self, params, times, init_time, init_pos, init_vel):
+        """Torch trajectory (differentiable in every input; any device). Same maths as :meth:`_trajectory_numpy`."""
+        _, _, params, times, init_time, init_pos, init_vel = self._inputs(params, times, init_time, init_pos,
+                                                                         init_vel)
+        tau, delay, s_b, coeff = self._ivp_coefficients(params, init_time, init_pos, init_vel, torch)
+        s = scaled_time(times, tau, delay)                               # [T] or [..., T]
+        phi, dphi = self.basis(s)                                       # [(...), T, K]
+        tau_ = tau[..., None] if getattr(tau, "ndim", 0) else tau
+        sigma = s - s_b[..., None]
+        decay = torch.exp(-self.a * sigma)
+        if sigma.shape != s.shape:   # a shared grid planned at per-sample t_b
+            phi, dphi = (x.expand(*sigma.shape, x.shape[-1]) for x in (phi, dphi))
+        e_pos = torch.cat([((1.0 + self.a * sigma) * decay)[..., None], (sigma * decay)[..., None], phi], -1)
+        e_vel = torch.cat([(-self.a * self.a * sigma * decay)[..., None],
+                           ((1.0 - self.a * sigma) * decay)[..., None], dphi], -1) / (
+            tau_[..., None] if getattr(tau_, "ndim", 0) else tau_)
         if e_pos.ndim == 2:  # time grid shared by the whole batch: a single (B dof, K+2) x (K+2, T) product
             flat = coeff.reshape(-1, coeff.shape[-1])
             shape = (*coeff.shape[:-1], e_pos.shape[0])
@@ -324,3 +467,44 @@ class ProDMP(MovementPrimitive):
         out = out[:2 * num_steps]
         np.matmul(self._segment_matrices(start_step, num_steps), coeff, out)
         return out[:num_steps], out[num_steps:]
+
+
+def _to_numpy(args):
+    """Tensors as zero-copy numpy views (detached), everything else unchanged."""
+    return [x.detach().numpy() if isinstance(x, torch.Tensor) else x for x in args]
+
+
+class _NumpyForwardTrajectory(torch.autograd.Function):
+    """ProDMP trajectory with the numpy forward and the torch path's exact gradients.
+
+    Forward: :meth:`ProDMP._trajectory_numpy` on zero-copy views of the CPU tensors (a few numpy calls instead of
+    dozens of small torch ops). Backward: the differentiable :meth:`ProDMP._trajectory_torch` is recomputed on the
+    saved inputs and differentiated with autograd, so every input that requires a gradient (parameters, tau and
+    delay when learned, times, t_b, initial state) gets the same gradient as the torch path gives. First-order
+    gradients only.
+    """
+
+    @staticmethod
+    def forward(ctx, mp, params, times, init_time, init_pos, init_vel):
+        args = (params, times, init_time, init_pos, init_vel)
+        ctx.mp = mp
+        ctx.is_tensor = [isinstance(x, torch.Tensor) for x in args]
+        ctx.constants = [None if t else x for x, t in zip(args, ctx.is_tensor)]
+        ctx.save_for_backward(*[x for x, t in zip(args, ctx.is_tensor) if t])
+        pos, vel = mp._trajectory_numpy(*_to_numpy(args))
+        return torch.from_numpy(pos), torch.from_numpy(vel)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad_pos, grad_vel):
+        saved = iter(ctx.saved_tensors)
+        args = [next(saved) if t else c for t, c in zip(ctx.is_tensor, ctx.constants)]
+        needs = ctx.needs_input_grad[1:]
+        with torch.enable_grad():
+            leaves = [x.detach().requires_grad_(True) if need else x for x, need in zip(args, needs)]
+            pos, vel = ctx.mp._trajectory_torch(*leaves)
+            wanted = [leaf for leaf, need in zip(leaves, needs) if need]
+            grads = iter(torch.autograd.grad((pos, vel), wanted, (grad_pos, grad_vel), allow_unused=True))
+        out = [next(grads) if need else None for need in needs]
+        out = [torch.zeros_like(x) if need and g is None else g for x, g, need in zip(args, out, needs)]
+        return (None, *out)

@@ -175,6 +175,61 @@ def test_torch_equals_numpy_and_is_differentiable(cls, kw):
     np.testing.assert_allclose(tp.grad[..., k].numpy(), numeric, rtol=1e-5, atol=1e-6)
 
 
+def _prodmp_layouts():
+    """(name, mp, params, times, t_b, y0, v0) for every branch of ProDMP's numpy path: a shared grid, one grid and
+    one t_b given per sample (MP_PyTorch's convention), per-sample grids and t_b, a shared grid with per-sample
+    t_b, learned tau and delay, and the goal options / N = 0."""
+    rng = np.random.default_rng(77)
+    out = []
+    for name, kw in (("plain", {}), ("relative goal", dict(relative_goal=True, auto_scale_basis=True)),
+                     ("disable goal", dict(disable_goal=True)), ("goal only", dict(num_basis=0))):
+        mp = ProDMP(num_dof=3, **{"num_basis": 4, **kw})
+        B = 5
+        params = rng.normal(size=(B, mp.num_params)) * 10
+        y0, v0 = rng.normal(size=(B, 3)), rng.normal(size=(B, 3))
+        grid = 0.5 + np.arange(1, 31) * 0.01
+        t_b = rng.uniform(0.1, 0.5, B)
+        out.append((name + ", shared grid", mp, params, grid, 0.5, y0, v0))
+        out.append((name + ", grid per sample", mp, params, np.tile(grid, (B, 1)), np.full(B, 0.5), y0, v0))
+        out.append((name + ", per-sample grids", mp, params, t_b[:, None] + np.arange(1, 31) * 0.01, t_b, y0, v0))
+        out.append((name + ", per-sample t_b", mp, params, grid, t_b, y0, v0))
+        out.append((name + ", unbatched", mp, params[0], grid, 0.5, y0[0], v0[0]))
+    mp, params, times, t_b, y0, v0 = _batched_case(ProDMP)
+    out.append(("learned tau and delay", mp, params, times, t_b, y0, v0))
+    return out
+
+
+@pytest.mark.parametrize("case", _prodmp_layouts(), ids=lambda c: c[0])
+def test_prodmp_numpy_paths_equal_the_torch_path(case):
+    """The numpy path (folded shared-grid product, per-sample design matrices) and the CPU tensor route through it
+    equal the differentiable torch path (the one on other devices and in every backward pass)."""
+    _, mp, params, times, t_b, y0, v0 = case
+    args = [np.asarray(x, dtype=np.float64) for x in (params, times, t_b, y0, v0)]
+    ref_pos, ref_vel = (x.numpy() for x in mp._trajectory_torch(*[torch.tensor(x) for x in args]))
+    for pos, vel in (mp.trajectory(*args), [x.numpy() for x in mp.trajectory(*[torch.tensor(x) for x in args])]):
+        assert pos.shape == vel.shape == ref_pos.shape
+        assert rel_max_diff(pos, ref_pos) < 1e-13 and rel_max_diff(vel, ref_vel) < 1e-13
+
+
+@pytest.mark.parametrize("case", [c for c in _prodmp_layouts() if c[0].startswith(("plain", "relative", "learned"))],
+                         ids=lambda c: c[0])
+def test_prodmp_tensor_route_gradients_equal_the_torch_path(case):
+    """CPU tensors with requires_grad go through the numpy forward; the backward recomputes the torch path, so every
+    input (parameters incl. tau/delay, times, t_b, initial state) gets the torch path's gradient; gradcheck."""
+    _, mp, params, times, t_b, y0, v0 = case
+    leaves = [torch.tensor(np.asarray(x, dtype=np.float64), requires_grad=True) for x in (params, times, t_b, y0, v0)]
+    weights = [torch.tensor(RNG.normal(size=mp.trajectory(params, times, t_b, y0, v0)[0].shape)) for _ in range(2)]
+    loss = lambda out: (out[0] * weights[0]).sum() + (out[1] * weights[1]).sum()
+    got = torch.autograd.grad(loss(mp.trajectory(*leaves)), leaves)
+    ref = torch.autograd.grad(loss(mp._trajectory_torch(*leaves)), leaves)
+    for g, r in zip(got, ref):
+        torch.testing.assert_close(g, r, rtol=1e-12, atol=1e-12)
+    # times between basis grid points (the interpolated basis has kinks at the grid points, 1e-4 tau apart)
+    off_grid = [x.detach() + 3.3e-5 if i in (1, 2) else x.detach() for i, x in enumerate(leaves)]
+    off_grid = [x.clone().requires_grad_(True) for x in off_grid]
+    assert torch.autograd.gradcheck(lambda *xs: mp.trajectory(*xs), tuple(off_grid), fast_mode=True)
+
+
 @pytest.mark.parametrize("cls", [ProDMP, ProMP, DMP])
 def test_float32_paths_keep_float32_and_agree(cls):
     mp, params, times, t_b, y0, v0 = _batched_case(cls)

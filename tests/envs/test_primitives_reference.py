@@ -61,6 +61,27 @@ def test_prodmp_matches_mp_pytorch_on_the_same_grid(name):
     assert rel_max_diff(pos, p_ref) < 1e-12  # in fact the same numbers up to rounding
 
 
+@pytest.mark.parametrize("batch", [1, 64])
+def test_prodmp_issue_config_matches_mp_pytorch_in_every_call_convention(batch):
+    """Issue 17's config (7 DoF, 5 basis, 100 steps, replanning from t_b = 0.5 s with non-zero velocity): numpy and
+    torch, inputs in MP_PyTorch's convention (times [B, T], t_b [B]) and ours (times [T]), on MP_PyTorch's grid and
+    quadrature: the same numbers to ~1e-14 of the trajectory range (measured <= 1.5e-14)."""
+    rng = np.random.default_rng(17)
+    ours = ours_prodmp(7, 5, 1.0, dt=0.01, quadrature="trapezoid")
+    params = rng.normal(size=(batch, ours.num_params)) * 100
+    y0, v0 = rng.normal(size=(batch, 7)), rng.normal(size=(batch, 7))
+    times = 0.5 + np.arange(1, 101) * 0.01
+    times_b, t_b = np.tile(times, (batch, 1)), np.full(batch, 0.5)
+    p_ref, v_ref = mpp_trajectory(mpp_prodmp(7, 5, 1.0), params, times_b, t_b, y0, v0)
+    as_t = lambda *xs: [torch.tensor(x) for x in xs]
+    for pos, vel in (ours.trajectory(params, times_b, t_b, y0, v0), ours.trajectory(params, times, 0.5, y0, v0),
+                     ours.trajectory(*as_t(params, times_b, t_b, y0, v0)),
+                     ours.trajectory(*as_t(params, times, 0.5, y0, v0))):
+        pos, vel = np.asarray(pos), np.asarray(vel)
+        assert pos.shape == p_ref.shape
+        assert rel_max_diff(pos, p_ref) < 5e-14 and rel_max_diff(vel, v_ref) < 5e-14
+
+
 @pytest.mark.parametrize("name", ["default", "replanning with non-zero init velocity", "num_basis_outside"])
 def test_prodmp_default_basis_difference_shrinks_with_the_grid_step(name):
     kw, scale, t_b, with_vel = PRODMP_CASES[name]
