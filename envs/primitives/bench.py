@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import time
 
 import numpy as np
@@ -74,6 +75,13 @@ def _mp_pytorch_prodmp(dtype):
                      disable_goal=False))
 
 
+def _call_reference(reference, args):
+    """MP_PyTorch positions and velocities for ``args = (params, times, t_b, pos0, vel0)`` tensors."""
+    params, times, init_time, init_pos, init_vel = args
+    reference.update_inputs(times=times, params=params, init_time=init_time, init_pos=init_pos, init_vel=init_vel)
+    return reference.get_traj_pos(), reference.get_traj_vel()
+
+
 def run(batches=(1, 64, 1024), min_seconds: float = 0.5, dtype=np.float64, rounds: int = 5,
         t_b: float = T_B) -> list[dict]:
     """Measure every batch size; returns one dict of figures per batch.
@@ -107,18 +115,15 @@ def run(batches=(1, 64, 1024), min_seconds: float = 0.5, dtype=np.float64, round
         np_args = (params, times_b, init_b, pos0, vel0)
         t_args = tuple(torch.as_tensor(x) for x in np_args)
         row: dict = {"batch": batch}
-        candidates = {"numpy": lambda: ours.trajectory(*np_args),
-                      "torch": lambda: ours.trajectory(*t_args),
-                      "numpy_shared": lambda: ours.trajectory(params, times, t_b, pos0, vel0)}
+        candidates = {"numpy": functools.partial(ours.trajectory, *np_args),
+                      "torch": functools.partial(ours.trajectory, *t_args),
+                      "numpy_shared": functools.partial(ours.trajectory, params, times, t_b, pos0, vel0)}
         if batch == 1:
-            p1, y1, v1 = params[0].astype(np.float64), pos0[0].astype(np.float64), vel0[0].astype(np.float64)
-            candidates["plan"] = lambda: ours.plan(p1, start_step, NUM_STEPS, y1, v1)
+            plan_args = (params[0].astype(np.float64), start_step, NUM_STEPS, pos0[0].astype(np.float64),
+                         vel0[0].astype(np.float64))
+            candidates["plan"] = functools.partial(ours.plan, *plan_args)
         if reference is not None:
-            def call_reference():
-                reference.update_inputs(times=t_args[1], params=t_args[0], init_time=t_args[2], init_pos=t_args[3],
-                                        init_vel=t_args[4])
-                return reference.get_traj_pos(), reference.get_traj_vel()
-
+            call_reference = functools.partial(_call_reference, reference, t_args)
             candidates["mp_pytorch"] = call_reference
         with _blas_one_thread():
             timings = _interleaved(candidates, rounds, min_seconds)
@@ -218,9 +223,9 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{r['batch']:>6} {'n/a':>11} {r['numpy_s'] * 1e3:9.4f} {'':>18} {r['torch_s'] * 1e3:9.4f} "
                   f"{'':>18} {r['numpy_shared_s'] * 1e3:10.4f} {plan} (mp_pytorch not installed)")
             continue
-        ratio = lambda name: "{:6.1f}x ({:4.1f}-{:4.1f})".format(*r[f"speedup_{name}"])
-        print(f"{r['batch']:>6} {r['mp_pytorch_s'] * 1e3:11.4f} {r['numpy_s'] * 1e3:9.4f} {ratio('numpy'):>18} "
-              f"{r['torch_s'] * 1e3:9.4f} {ratio('torch'):>18} {r['numpy_shared_s'] * 1e3:10.4f} {plan} "
+        ratio = {name: "{:6.1f}x ({:4.1f}-{:4.1f})".format(*r[f"speedup_{name}"]) for name in ("numpy", "torch")}
+        print(f"{r['batch']:>6} {r['mp_pytorch_s'] * 1e3:11.4f} {r['numpy_s'] * 1e3:9.4f} {ratio['numpy']:>18} "
+              f"{r['torch_s'] * 1e3:9.4f} {ratio['torch']:>18} {r['numpy_shared_s'] * 1e3:10.4f} {plan} "
               f"{r['rel_same_grid']:11.2e} {max(r['diff_default_pos'], r['diff_default_vel']):12.2e}")
     print("x = mp_pytorch CPU time / ours in the same round (median, min-max over rounds). rel |diff|: max abs "
           "difference to MP_PyTorch / the trajectory range, positions and velocities, numpy, torch and shared-grid "

@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.autograd.function import once_differentiable
 from scipy.integrate import cumulative_trapezoid
 from scipy.signal import lfilter
+from torch.autograd.function import once_differentiable
 
 from mp3rl.envs.primitives._backend import Array, floor_index, is_torch, namespace, table
 from mp3rl.envs.primitives.base import MovementPrimitive

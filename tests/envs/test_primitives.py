@@ -219,7 +219,10 @@ def test_prodmp_tensor_route_gradients_equal_the_torch_path(case):
     _, mp, params, times, t_b, y0, v0 = case
     leaves = [torch.tensor(np.asarray(x, dtype=np.float64), requires_grad=True) for x in (params, times, t_b, y0, v0)]
     weights = [torch.tensor(RNG.normal(size=mp.trajectory(params, times, t_b, y0, v0)[0].shape)) for _ in range(2)]
-    loss = lambda out: (out[0] * weights[0]).sum() + (out[1] * weights[1]).sum()
+
+    def loss(out):
+        return (out[0] * weights[0]).sum() + (out[1] * weights[1]).sum()
+
     got = torch.autograd.grad(loss(mp.trajectory(*leaves)), leaves)
     ref = torch.autograd.grad(loss(mp._trajectory_torch(*leaves)), leaves)
     for g, r in zip(got, ref):

@@ -73,7 +73,10 @@ def test_prodmp_issue_config_matches_mp_pytorch_in_every_call_convention(batch):
     times = 0.5 + np.arange(1, 101) * 0.01
     times_b, t_b = np.tile(times, (batch, 1)), np.full(batch, 0.5)
     p_ref, v_ref = mpp_trajectory(mpp_prodmp(7, 5, 1.0), params, times_b, t_b, y0, v0)
-    as_t = lambda *xs: [torch.tensor(x) for x in xs]
+
+    def as_t(*xs):
+        return [torch.tensor(x) for x in xs]
+
     for pos, vel in (ours.trajectory(params, times_b, t_b, y0, v0), ours.trajectory(params, times, 0.5, y0, v0),
                      ours.trajectory(*as_t(params, times_b, t_b, y0, v0)),
                      ours.trajectory(*as_t(params, times, 0.5, y0, v0))):
