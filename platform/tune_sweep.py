@@ -139,7 +139,9 @@ def _init_ray() -> None:
     if ray.is_initialized():
         return
     address = os.environ.get("RAY_ADDRESS")
-    ray.init(address=address or None, include_dashboard=False, log_to_driver=False,
+    # "local", not None: None would attach to whatever cluster `ray start` (or a test cluster) last recorded in
+    # /tmp/ray/ray_current_cluster
+    ray.init(address=address or "local", include_dashboard=False, log_to_driver=False,
              configure_logging=True, logging_level="WARNING")
 
 
