@@ -7,7 +7,9 @@ uses perturbation ``j = i // 2`` with sign ``+`` for even and ``-`` for odd ``i`
 
     g = 1 / (num_samples sigma) sum_i F_i s_i eps_{j(i)} - weight_decay theta
 
-uses centred-rank fitness F (or standardised returns) and feeds Adam (ascent). The perturbations are regenerated
+uses centred-rank fitness F (or standardised returns) and feeds Adam (ascent). The search space is the flat vector
+theta of the network's weights and biases; sigma = ``ESConfig.noise_std`` (default 0.02, Salimans et al.'s value;
+the tables' "initial std" of 1.0 belongs to the Gaussian policies and is not used here, docs/deviations.md 4.6). The perturbations are regenerated
 on each actor from a per-iteration seed, so the weights sent to actors stay small.
 """
 from __future__ import annotations
