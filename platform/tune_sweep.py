@@ -145,6 +145,47 @@ def _init_ray() -> None:
              configure_logging=True, logging_level="WARNING")
 
 
+def _node_cpus() -> list[float]:
+    """CPUs of each alive node of the cluster the sweep will run on. A local Ray that is not started yet is not
+    started for this: its CPUs are this machine's, as Ray itself counts them (cgroup limits included)."""
+    import ray
+
+    if not ray.is_initialized() and not os.environ.get("RAY_ADDRESS"):
+        try:
+            from ray._private.utils import get_num_cpus
+        except ImportError:  # pragma: no cover - Ray moved it
+            return [float(os.cpu_count() or 1)]
+        return [float(get_num_cpus())]
+    _init_ray()
+    return [float(node["Resources"].get("CPU", 0.0)) for node in ray.nodes() if node.get("Alive")]
+
+
+def check_cluster_fits(sweep: ValidatedSweep, node_cpus: list[float] | None = None) -> None:
+    """Refuse a sweep whose trials can never be placed on the cluster (Tune would wait for them forever):
+    :class:`SweepError` on ``resources`` with the numbers. ``node_cpus``: CPUs per node, default the cluster's."""
+    res = sweep.spec.resources
+    nodes = sorted(_node_cpus() if node_cpus is None else node_cpus, reverse=True)
+    total, largest = sum(nodes), (nodes[0] if nodes else 0.0)
+    need = res.cpus_per_trial
+    parts = (f"driver_cpus {res.driver_cpus:g} + learner_cpus {res.learner_cpus:g} + rollout_actors "
+             f"{res.rollout_actors} x cpus_per_actor {res.cpus_per_actor:g}")
+    where = f"the Ray cluster has {total:g} CPUs" + (f" on {len(nodes)} nodes (largest {largest:g})"
+                                                     if len(nodes) > 1 else "")
+    if need > total + 1e-9:
+        raise SweepError("resources", f"one trial needs {need:g} CPUs ({parts}) but {where}; lower the trial's "
+                         f"resources or add nodes")
+    bundle = max(float(res.driver_cpus), float(res.learner_cpus), float(res.cpus_per_actor))
+    if bundle > largest + 1e-9:
+        raise SweepError("resources", f"a {bundle:g}-CPU actor of the trial fits on no node: {where}")
+    if res.placement_strategy == "STRICT_PACK" and need > largest + 1e-9:
+        raise SweepError("resources.placement_strategy", f"STRICT_PACK puts the whole trial ({need:g} CPUs: {parts})"
+                         f" on one node but {where}")
+    bundles = 1 + res.rollout_actors + (1 if res.driver_cpus > 0 else 0)
+    if res.placement_strategy == "STRICT_SPREAD" and bundles > len(nodes):
+        raise SweepError("resources.placement_strategy", f"STRICT_SPREAD puts each of the trial's {bundles} actors on "
+                         f"its own node but the Ray cluster has {len(nodes)} node(s)")
+
+
 def tune_config_of(sweep: ValidatedSweep, tracking_uri: str) -> dict[str, Any]:
     spec = sweep.spec
     settings = {"evaluation": spec.evaluation.model_dump(), "resources": spec.resources.model_dump(),
@@ -191,6 +232,7 @@ def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dic
         if tune.Tuner.can_restore(str(run_dir)):
             print(f"[{spec.name}] this sweep ran here before: continuing it (finished trials are kept)", flush=True)
             return resume_sweep(spec.name, spec.storage_path)
+    check_cluster_fits(sweep)  # before the MLflow experiment or the run folder exist
     uri = resolve_tracking_uri(spec.tracking_uri)
     ensure_experiment(uri, spec.name)  # creates the sqlite store once, before trials race to do it
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -226,6 +268,7 @@ def resume_sweep(name: str, storage_path: str = "runs") -> dict[str, int]:
     # every check on the input comes before Ray starts: a bad NAME costs nothing and leaves nothing running
     if not tune.Tuner.can_restore(str(run_dir)):
         raise SweepError("NAME", f"sweep {name!r} has no Tune state in {run_dir} to resume from")
+    check_cluster_fits(sweep)  # e.g. resumed on a smaller cluster than the one it started on
     _init_ray()
     trainable, run_config = _tuner_parts(sweep)
     tuner = tune.Tuner.restore(str(run_dir), trainable=trainable, resume_unfinished=True, resume_errored=False)

@@ -310,3 +310,41 @@ def test_black_box_methods_refuse_replanning_keys(algorithm, key, value):
     assert info.value.field == f"algorithms[0].overrides.{key}"
     assert "one decision per episode" in str(info.value) and "cut its episodes after the first segment" in str(
         info.value)
+
+
+# ---- resources against the cluster ----------------------------------------------------------------------------
+
+
+def test_sweep_larger_than_the_cluster_is_refused_before_it_starts(ray_address, workdir, capsys):
+    """The session's Ray has 2 CPUs; a trial of 3.5 CPUs could never be placed (Tune would wait forever)."""
+    import yaml
+
+    doc = _doc(resources={"rollout_actors": 2, "cpus_per_actor": 1.0, "learner_cpus": 1.5})
+    path = workdir / "big.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert cli.main(["sweep", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert ("resources: one trial needs 3.5 CPUs (driver_cpus 0 + learner_cpus 1.5 + rollout_actors 2 x "
+            "cpus_per_actor 1) but the Ray cluster has 2 CPUs") in err
+    assert [p.name for p in workdir.iterdir()] == ["big.yaml"]  # no MLflow store, no run folder
+
+
+def test_cluster_fit_rules():
+    from mp3rl.platform.tune_sweep import check_cluster_fits
+
+    def check(nodes, **resources):
+        check_cluster_fits(validate_sweep(_doc(resources=resources)), node_cpus=nodes)
+
+    check([2.0], rollout_actors=1, cpus_per_actor=1.0, learner_cpus=1.0)  # exactly fits
+    check([1.0, 1.0, 1.0], rollout_actors=2, cpus_per_actor=1.0, learner_cpus=1.0)  # PACK may spread over nodes
+    with pytest.raises(SweepError, match=r"needs 2.5 CPUs .* but the Ray cluster has 2 CPUs on 2 nodes \(largest 1\)"):
+        check([1.0, 1.0], rollout_actors=1, cpus_per_actor=1.0, learner_cpus=1.5)
+    with pytest.raises(SweepError, match="a 3-CPU actor of the trial fits on no node: the Ray cluster has 4 CPUs on "
+                                         r"2 nodes \(largest 2\)"):
+        check([2.0, 2.0], cpus_per_actor=3.0, learner_cpus=0.5)
+    with pytest.raises(SweepError) as info:
+        check([2.0, 2.0], rollout_actors=2, cpus_per_actor=1.0, learner_cpus=1.0, placement_strategy="STRICT_PACK")
+    assert info.value.field == "resources.placement_strategy" and "(3 CPUs" in str(info.value)
+    with pytest.raises(SweepError, match="each of the trial's 3 actors on its own node but the Ray cluster has 2"):
+        check([4.0, 4.0], rollout_actors=2, placement_strategy="STRICT_SPREAD")
