@@ -35,9 +35,12 @@ def resolve_tracking_uri(sweep_uri: str | None) -> str:
 
 
 def client(uri: str):
+    """An ``MlflowClient`` whose calls wait out a restarting server or a locked store (:mod:`.mlflow_retry`)."""
     from mlflow.tracking import MlflowClient
 
-    return MlflowClient(tracking_uri=uri)
+    from mp3rl.platform.mlflow_retry import RetryingClient
+
+    return RetryingClient(MlflowClient(tracking_uri=uri))
 
 
 def ensure_experiment(uri: str, name: str) -> str:
@@ -107,6 +110,11 @@ class RunTracker:
         if existing is not None:
             self.run_id = existing.info.run_id
             self.last_step = self.committed_step()
+            if existing.info.status == "RUNNING":
+                # the attempt before ended without a word (its node was lost, its process or driver killed): a
+                # failed attempt too, counted here since it could not count itself (a raising one did, in fail())
+                failures = int(existing.data.tags.get(f"{TAG}failures", "0")) + 1
+                self.client.set_tag(self.run_id, f"{TAG}failures", str(failures))
             self.client.update_run(self.run_id, status="RUNNING")
             if f"{TAG}error" in existing.data.tags:
                 self.client.delete_tag(self.run_id, f"{TAG}error")

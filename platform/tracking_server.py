@@ -1,0 +1,327 @@
+"""``mp3rl server``: an MLflow tracking server backed by PostgreSQL, for sweeps on a Ray cluster.
+
+SQLite is MLflow's default store and fine for one machine, but a cluster's trials write from many processes on many
+nodes; MLflow's guidance is a tracking server in front of a database. This module gives:
+
+* :class:`LocalPostgres` - a PostgreSQL cluster of its own in a folder (``initdb`` + ``pg_ctl`` of Debian's
+  ``postgresql`` package), listening on 127.0.0.1 only, trust authentication for one database user. Started as
+  root it runs the server as the ``postgres`` system user (PostgreSQL refuses to run as root) and hands the folder
+  to that user. For tests (a temp folder, stopped at the end) and for users on one machine (a kept folder: the
+  runs survive a restart). A cluster with its own database server passes ``--backend-store-uri`` instead.
+* :class:`TrackingServer` - ``mlflow server --backend-store-uri postgresql://... --serve-artifacts
+  --artifacts-destination DIR --workers 1`` in its own process group: clients on any node upload and download
+  artifacts through the server (``mlflow-artifacts:/``), so the artifact folder needs to exist only where the server
+  runs. One worker keeps it at ~1.6 GB instead of 4 workers' 3.5 GB, and ``mlflow server`` leaves its workers
+  behind on SIGTERM, so :meth:`TrackingServer.stop` signals the whole group (ANCHORS.md).
+* :func:`serve` - what ``mp3rl server`` runs: both of the above until Ctrl-C / SIGTERM, then both stopped.
+
+Sweeps use the server through ``tracking_uri: http://HOST:PORT`` (or ``MLFLOW_TRACKING_URI``); ``mp3rl report
+--tracking-uri http://HOST:PORT`` reads from it.
+"""
+from __future__ import annotations
+
+import contextlib
+import glob
+import os
+import pwd
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+from mp3rl.platform.ui import stop_group
+
+DB_USER = "mp3rl"
+DB_NAME = "mlflow"
+
+
+class ServerError(RuntimeError):
+    """The database or the tracking server could not be started; the message says what to do."""
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port nobody listens on right now."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def postgres_bin_dir() -> Path:
+    """The folder of ``initdb`` / ``pg_ctl`` / ``postgres``: ``$MP3RL_PG_BIN``, else the newest
+    ``/usr/lib/postgresql/<version>/bin`` (Debian), else the folder of ``pg_ctl`` on ``PATH``."""
+    explicit = os.environ.get("MP3RL_PG_BIN")
+    candidates = [Path(explicit)] if explicit else []
+    versions = sorted(glob.glob("/usr/lib/postgresql/*/bin"), key=lambda p: int(Path(p).parent.name)
+                      if Path(p).parent.name.isdigit() else 0)
+    candidates += [Path(p) for p in reversed(versions)]
+    on_path = shutil.which("pg_ctl")
+    if on_path:
+        candidates.append(Path(on_path).parent)
+    for folder in candidates:
+        if (folder / "initdb").is_file() and (folder / "pg_ctl").is_file():
+            return folder
+    raise ServerError("PostgreSQL not found (no initdb/pg_ctl in $MP3RL_PG_BIN, /usr/lib/postgresql/*/bin or on "
+                      "PATH): install it, e.g. `apt-get install -y postgresql`, or pass --backend-store-uri")
+
+
+class LocalPostgres:
+    """A PostgreSQL cluster in ``directory`` on ``127.0.0.1:port`` with database ``mlflow`` of user ``mp3rl``.
+
+    Args:
+        directory: the cluster's folder (``data/``, ``socket/``, ``postgres.log``); created by :meth:`start` with
+            ``initdb`` if it holds no cluster yet, reused otherwise.
+        port: TCP port; ``None`` picks a free one.
+        os_user: the system user running PostgreSQL when this process is root (default ``postgres``); ignored for
+            a non-root process, which runs it itself.
+    """
+
+    def __init__(self, directory: str | Path, port: int | None = None, os_user: str = "postgres"):
+        self.directory = Path(directory).resolve()
+        self.data = self.directory / "data"
+        self.socket_dir = self.directory / "socket"
+        self.log = self.directory / "postgres.log"
+        self.port = port or free_port()
+        self.os_user = os_user if os.geteuid() == 0 else None
+        self.bin = postgres_bin_dir()
+
+    @property
+    def uri(self) -> str:
+        """SQLAlchemy URI of the database (driver psycopg2: ``pip install mp3rl[server]``)."""
+        return f"postgresql+psycopg2://{DB_USER}@127.0.0.1:{self.port}/{DB_NAME}"
+
+    def _run(self, *cmd: str, check: bool = True) -> subprocess.CompletedProcess:
+        argv = list(cmd)
+        if self.os_user is not None:
+            argv = ["runuser", "-u", self.os_user, "--", *argv]
+        proc = subprocess.run(argv, capture_output=True, text=True, cwd="/")
+        if check and proc.returncode != 0:
+            raise ServerError(f"{' '.join(cmd[:2])} failed (exit {proc.returncode}): "
+                              f"{(proc.stderr or proc.stdout).strip()[-1500:]}")
+        return proc
+
+    def _hand_over(self) -> None:
+        """Make the folder the PostgreSQL user's (it must own its data folder)."""
+        if self.os_user is None:
+            return
+        try:
+            entry = pwd.getpwnam(self.os_user)
+        except KeyError:
+            raise ServerError(f"system user {self.os_user!r} does not exist: PostgreSQL refuses to run as root; "
+                              "install the postgresql package (it creates the user) or create one") from None
+        for root, dirs, files in os.walk(self.directory):
+            for name in [root, *(os.path.join(root, d) for d in dirs), *(os.path.join(root, f) for f in files)]:
+                os.chown(name, entry.pw_uid, entry.pw_gid)
+        # the user must reach the folder through its parents: refuse clearly rather than change their modes
+        probe = subprocess.run(["runuser", "-u", self.os_user, "--", "test", "-w", str(self.directory)],
+                               capture_output=True)
+        if probe.returncode != 0:
+            raise ServerError(f"the PostgreSQL user {self.os_user!r} cannot write to {self.directory} (a parent "
+                              "folder is not searchable for it): pick a folder it can reach, e.g. under /var/tmp")
+
+    def start(self, timeout_s: float = 120.0) -> LocalPostgres:
+        """``initdb`` (first time), ``pg_ctl start`` on 127.0.0.1:port, create the database; returns self."""
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.socket_dir.mkdir(exist_ok=True)
+        fresh = not (self.data / "PG_VERSION").is_file()
+        self._hand_over()
+        if fresh:
+            self._run(str(self.bin / "initdb"), "-D", str(self.data), "-U", DB_USER, "--auth=trust",
+                      "-E", "UTF8", "--locale=C.UTF-8" if _has_c_utf8() else "--locale=C", "--no-instructions")
+        options = (f"-c listen_addresses=127.0.0.1 -p {self.port} -k {self.socket_dir} -c max_connections=200 "
+                   "-c fsync=on")
+        self._run(str(self.bin / "pg_ctl"), "-D", str(self.data), "-l", str(self.log), "-o", options,
+                  "-w", "-t", str(int(timeout_s)), "start")
+        exists = self._psql("postgres", f"SELECT 1 FROM pg_database WHERE datname = '{DB_NAME}'").strip()
+        if exists != "1":
+            self._run(str(self.bin / "createdb"), "-h", "127.0.0.1", "-p", str(self.port), "-U", DB_USER, DB_NAME)
+        return self
+
+    def _psql(self, database: str, sql: str) -> str:
+        return self._run(str(self.bin / "psql"), "-h", "127.0.0.1", "-p", str(self.port), "-U", DB_USER, "-d",
+                         database, "-tAc", sql).stdout
+
+    @property
+    def running(self) -> bool:
+        return self._run(str(self.bin / "pg_ctl"), "-D", str(self.data), "status", check=False).returncode == 0
+
+    def stop(self) -> None:
+        """``pg_ctl stop -m fast`` (open connections are closed; committed data is kept)."""
+        if (self.data / "postmaster.pid").is_file():
+            self._run(str(self.bin / "pg_ctl"), "-D", str(self.data), "-m", "fast", "-w", "stop", check=False)
+
+    def __enter__(self) -> LocalPostgres:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+@contextlib.contextmanager
+def throwaway_postgres(port: int | None = None, prefix: str = "mp3rl-pg-"):
+    """A :class:`LocalPostgres` in a new temp folder, started; stopped and deleted on exit (tests, trials)."""
+    directory = tempfile.mkdtemp(prefix=prefix)
+    database = LocalPostgres(directory, port=port)
+    try:
+        yield database.start()
+    finally:
+        database.stop()
+        shutil.rmtree(directory, ignore_errors=True)
+
+
+def _has_c_utf8() -> bool:
+    try:
+        out = subprocess.run(["locale", "-a"], capture_output=True, text=True).stdout.lower()
+    except OSError:
+        return False
+    return "c.utf8" in out or "c.utf-8" in out
+
+
+def server_command(backend_uri: str, artifacts: str | Path, host: str = "127.0.0.1", port: int = 5000,
+                   workers: int = 1) -> list[str]:
+    """The ``mlflow server`` command line (artifacts proxied by the server from ``artifacts``)."""
+    return [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", backend_uri, "--serve-artifacts",
+            "--artifacts-destination", str(Path(artifacts).resolve()), "--host", host, "--port", str(port),
+            "--workers", str(workers)]
+
+
+class TrackingServer:
+    """``mlflow server`` in its own process group; :meth:`start` waits until ``/health`` answers.
+
+    Args:
+        backend_uri: the database (``postgresql://...``; any SQLAlchemy URI MLflow accepts).
+        artifacts: the folder the server stores artifacts in (clients reach it through the server).
+        host: bind address (127.0.0.1 by default: the server has no authentication); port: TCP port.
+        log_path: where the server's output goes (default ``<artifacts>/../mlflow-server.log``).
+    """
+
+    def __init__(self, backend_uri: str, artifacts: str | Path, host: str = "127.0.0.1", port: int | None = None,
+                 log_path: str | Path | None = None):
+        self.backend_uri, self.artifacts, self.host = backend_uri, Path(artifacts).resolve(), host
+        self.port = port or free_port(host if host not in ("0.0.0.0", "::") else "127.0.0.1")
+        self.log_path = Path(log_path) if log_path else self.artifacts.parent / "mlflow-server.log"
+        self.proc: subprocess.Popen | None = None
+
+    @property
+    def uri(self) -> str:
+        """The tracking URI clients use (``http://HOST:PORT``; 127.0.0.1 for a server bound to every interface)."""
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
+        return f"http://{host}:{self.port}"
+
+    def start(self, timeout_s: float = 300.0) -> TrackingServer:
+        """Start the server, wait for ``GET /health`` = OK (the first start also creates MLflow's tables)."""
+        if "postgresql" in self.backend_uri.split(":", 1)[0]:
+            try:
+                import psycopg2  # noqa: F401
+            except ImportError:
+                raise ServerError("the PostgreSQL driver is missing: pip install 'mp3rl[server]' "
+                                  "(psycopg2-binary)") from None
+        self.artifacts.mkdir(parents=True, exist_ok=True)
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        log = open(self.log_path, "ab")
+        try:
+            self.proc = subprocess.Popen(server_command(self.backend_uri, self.artifacts, self.host, self.port),
+                                         stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        finally:
+            log.close()
+        deadline = time.time() + timeout_s
+        while time.time() < deadline:
+            if self.proc.poll() is not None:
+                raise ServerError(f"mlflow server exited with status {self.proc.returncode} while starting; its "
+                                  f"log {self.log_path} ends:\n{_tail(self.log_path)}")
+            if self.healthy():
+                return self
+            time.sleep(0.5)
+        self.stop()
+        raise ServerError(f"mlflow server did not answer on {self.uri}/health within {timeout_s:g} s; its log "
+                          f"{self.log_path} ends:\n{_tail(self.log_path)}")
+
+    def healthy(self) -> bool:
+        try:
+            with urllib.request.urlopen(f"{self.uri}/health", timeout=2) as response:
+                return response.status == 200 and b"OK" in response.read()
+        except OSError:
+            return False
+
+    def stop(self) -> None:
+        """SIGTERM the server's process group, SIGKILL what is left after 10 s."""
+        if self.proc is not None:
+            stop_group(self.proc)
+            self.proc = None
+
+    def restart(self, down_s: float = 0.0, timeout_s: float = 300.0) -> None:
+        """Stop, stay down ``down_s`` seconds, start again on the same port."""
+        self.stop()
+        time.sleep(down_s)
+        self.start(timeout_s)
+
+    def __enter__(self) -> TrackingServer:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def _tail(path: Path, chars: int = 2000) -> str:
+    try:
+        return path.read_text(errors="replace")[-chars:]
+    except OSError:
+        return "(no log)"
+
+
+def serve(backend_uri: str | None, postgres_dir: str | Path, artifacts: str | Path, host: str = "127.0.0.1",
+          port: int = 5000, postgres_port: int | None = None) -> int:
+    """``mp3rl server``: the database (``backend_uri``, or a :class:`LocalPostgres` in ``postgres_dir``) and the
+    tracking server until Ctrl-C / SIGTERM; then both are stopped. Returns the exit status."""
+    stopping = {"flag": False}
+
+    def on_signal(signum, frame):
+        stopping["flag"] = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    database = None
+    server = None
+    try:
+        if backend_uri is None:
+            database = LocalPostgres(postgres_dir, port=postgres_port).start()
+            print(f"mp3rl server: PostgreSQL in {database.directory} on 127.0.0.1:{database.port}", flush=True)
+        uri = backend_uri or database.uri
+        server = TrackingServer(uri, artifacts, host, port, log_path=Path(artifacts).resolve().parent
+                                / "mlflow-server.log").start()
+        shown = server.uri if host not in ("0.0.0.0", "::") else f"http://{socket.gethostname()}:{server.port}"
+        print(f"mp3rl server: MLflow tracking server on {server.uri} (store {_redact(uri)}, artifacts "
+              f"{server.artifacts}, log {server.log_path}); sweeps: tracking_uri: {shown}; Ctrl-C stops it",
+              flush=True)
+        while not stopping["flag"] and server.proc is not None and server.proc.poll() is None:
+            time.sleep(0.2)
+        crashed = not stopping["flag"]
+        if crashed:
+            print(f"mp3rl server: mlflow server exited; its log {server.log_path} ends:\n{_tail(server.log_path)}",
+                  file=sys.stderr, flush=True)
+        return 1 if crashed else 0
+    except ServerError as err:
+        print(f"mp3rl server: error: {err}", file=sys.stderr, flush=True)
+        return 1
+    finally:
+        if server is not None:
+            server.stop()
+        if database is not None:
+            database.stop()
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        print("mp3rl server: stopped", flush=True)
+
+
+def _redact(uri: str) -> str:
+    """The URI without a password (``user:secret@`` -> ``user:***@``)."""
+    scheme, sep, rest = uri.partition("://")
+    if sep and "@" in rest:
+        creds, at, host = rest.partition("@")
+        if ":" in creds:
+            creds = creds.split(":", 1)[0] + ":***"
+        return f"{scheme}://{creds}@{host}"
+    return uri
