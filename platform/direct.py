@@ -1,7 +1,7 @@
 """``mp3rl train``: one trial in this process, without Tune (same :class:`TrialSession` as a Tune trial).
 
 Checkpoints go to ``<storage_path>/<name>/<trial_id>/checkpoint_<iteration>`` every ``checkpoint.every``
-iterations (the newest ``checkpoint.keep`` are kept); metrics reach MLflow with each checkpoint and at the end.
+iterations (the newest ``checkpoint.keep`` are kept); metrics reach MLflow at the end of every iteration.
 
 The same command run again continues its trial: an unfinished MLflow run (found by sweep name + trial id) with a
 checkpoint of that run under the trial's folder resumes from its newest checkpoint (metrics already in MLflow are

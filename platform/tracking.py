@@ -4,10 +4,12 @@ One experiment per sweep (named the sweep name), one run per trial (run name ``<
 ``mp3rl.*``, the resolved config flattened as params and whole as ``config.yaml``, metrics with ``step`` = env steps,
 the final checkpoint as artifacts under ``checkpoint/``, run status FINISHED / FAILED / RUNNING.
 
-Exactly-once metric steps: the trial buffers its metrics and commits them here only together with a checkpoint
-(and at the end), so MLflow holds only history that a retry or resume continues from. :meth:`RunTracker.log`
-additionally drops every step at or below the last committed one, so a crash between a commit and the checkpoint
-write cannot duplicate a step.
+Live and exactly-once metric steps: the trial logs every iteration's metrics as soon as the iteration ends (the
+dashboard lags by at most one iteration), and :meth:`RunTracker.log` drops every step at or below the largest step
+already in the run. A retry or resume continues from its checkpoint at env step S while the run may already hold
+steps up to M > S from the attempt that failed: those stay (MLflow cannot delete metric steps), the continuing
+attempt logs nothing until it passes M, and the run's tag ``mp3rl.superseded_steps`` records ``S-M`` (comma-separated
+if it happens more than once), so no step is ever logged twice and the superseded range is known.
 
 Every process (driver, trainables) talks to MLflow through an explicit tracking URI: Tune changes a trainable's
 working directory, and Ray's own MLflow helper defaults to a local path inside trials (ray #36257).
@@ -35,24 +37,34 @@ def resolve_tracking_uri(sweep_uri: str | None) -> str:
 
 
 def client(uri: str):
-    """An ``MlflowClient`` whose calls wait out a restarting server or a locked store (:mod:`.mlflow_retry`)."""
     from mlflow.tracking import MlflowClient
 
-    from mp3rl.platform.mlflow_retry import RetryingClient
+    return MlflowClient(tracking_uri=uri)
 
-    return RetryingClient(MlflowClient(tracking_uri=uri))
+
+#: MLflow's experiment-kind tag: "custom_model_development" marks a model-training experiment (its runs and charts),
+#: without it MLflow treats an experiment as GenAI. (MLflow 3.18's UI itself follows its global GenAI / Model training
+#: switch instead: see :mod:`mp3rl.platform.ui`.)
+EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
+EXPERIMENT_KIND = "custom_model_development"
 
 
 def ensure_experiment(uri: str, name: str) -> str:
-    """The experiment id for sweep ``name``, created if needed (also initialises a new sqlite store)."""
+    """The experiment id for sweep ``name``, created if needed (also initialises a new sqlite store).
+
+    The experiment is a model-training one (tag :data:`EXPERIMENT_KIND_TAG` = :data:`EXPERIMENT_KIND`), set also on
+    an existing experiment that lacks it (stores written before the tag was set).
+    """
     c = client(uri)
     exp = c.get_experiment_by_name(name)
     if exp is not None:
         if exp.lifecycle_stage == "deleted":
             c.restore_experiment(exp.experiment_id)
+        if exp.tags.get(EXPERIMENT_KIND_TAG) != EXPERIMENT_KIND:
+            c.set_experiment_tag(exp.experiment_id, EXPERIMENT_KIND_TAG, EXPERIMENT_KIND)
         return exp.experiment_id
     try:
-        return c.create_experiment(name)
+        return c.create_experiment(name, tags={EXPERIMENT_KIND_TAG: EXPERIMENT_KIND})
     except Exception:  # another process created it meanwhile
         exp = c.get_experiment_by_name(name)
         if exp is None:
@@ -110,11 +122,6 @@ class RunTracker:
         if existing is not None:
             self.run_id = existing.info.run_id
             self.last_step = self.committed_step()
-            if existing.info.status == "RUNNING":
-                # the attempt before ended without a word (its node was lost, its process or driver killed): a
-                # failed attempt too, counted here since it could not count itself (a raising one did, in fail())
-                failures = int(existing.data.tags.get(f"{TAG}failures", "0")) + 1
-                self.client.set_tag(self.run_id, f"{TAG}failures", str(failures))
             self.client.update_run(self.run_id, status="RUNNING")
             if f"{TAG}error" in existing.data.tags:
                 self.client.delete_tag(self.run_id, f"{TAG}error")

@@ -243,8 +243,9 @@ class TrialLoop:
 class TrialSession:
     """A :class:`TrialLoop` with its MLflow run and checkpoints (what Tune's trainable and ``mp3rl train`` use).
 
-    Metrics are buffered and committed to MLflow together with each checkpoint and at the end (see
-    :mod:`mp3rl.platform.tracking` for why).
+    Every iteration's metrics go to MLflow when the iteration ends (a live dashboard); after a restore, steps the
+    failed attempt logged beyond the checkpoint are not logged again (see :mod:`mp3rl.platform.tracking`, tag
+    ``mp3rl.superseded_steps``).
 
     Args:
         sweep: sweep name; trial: the trial; settings: the sweep sections (dicts); tracking_uri: resolved URI;
@@ -291,12 +292,13 @@ class TrialSession:
         metrics = self.loop.step()
         self.pending.append((self.loop.env_steps, metrics))
         self.last_metrics = metrics
+        self.commit()  # live: visible in MLflow before the next iteration starts
         if self.loop.done:
             self.finalize()
         return metrics
 
     def commit(self) -> None:
-        """Write the buffered metrics to MLflow."""
+        """Write the metrics not yet written to MLflow (steps already in the run are dropped by the tracker)."""
         if self.pending:
             self.tracker.log(self.pending)
             self.pending = []
@@ -328,6 +330,14 @@ class TrialSession:
         self.last_metrics = dict(state["last_metrics"])
         self.pending = []
         self.tracker.set_tag("restored_iteration", self.loop.iteration)
+        restored, logged = self.loop.env_steps, self.tracker.last_step
+        if logged > restored:
+            # the failed attempt logged steps (restored, logged] after this checkpoint; they stay, and the tracker
+            # drops this attempt's records up to `logged`, so no step is logged twice
+            tags = self.tracker.client.get_run(self.tracker.run_id).data.tags
+            before = tags.get("mp3rl.superseded_steps")
+            span = f"{restored}-{logged}"
+            self.tracker.set_tag("superseded_steps", f"{before},{span}" if before else span)
 
     def finalize(self) -> None:
         """Commit everything, attach the final checkpoint as artifacts ``checkpoint/``, mark the run FINISHED."""
