@@ -210,6 +210,23 @@ def test_kl_cov_equals_scipy_dual_solution_full(d):
                                        atol=REL_TOL * np.abs(ref).max() ** 0.5)
 
 
+@pytest.mark.parametrize("diag", [False, True], ids=["full", "diag"])
+@pytest.mark.parametrize("d", DIMS)
+def test_kl_cov_equals_scipy_to_1e10(d, diag):
+    """Issue 17's exactness bar: projected covariances equal the independent per-state scipy dual solution to 1e-10
+    of their largest entry (float64, both regimes; measured <= 6e-14)."""
+    for regime in ("far", "just"):
+        _, scale, _, old_scale = gaussians(4, d, diag, regime, seed=40 + d)
+        proj = project_kl_cov(scale, old_scale, EPS_COV, diag=diag)
+        covs, old_covs, proj_covs = to_cov(scale, diag), to_cov(old_scale, diag), to_cov(proj, diag)
+        for i in range(len(covs)):
+            if diag:
+                ref = np.diag(kl_var_projection_scipy(np.diag(covs[i]), np.diag(old_covs[i]), EPS_COV)[0])
+            else:
+                ref = kl_cov_projection_scipy(covs[i], old_covs[i], EPS_COV)[0]
+            np.testing.assert_allclose(proj_covs[i], ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
 @pytest.mark.parametrize("d", [1, 7, 35, 63])
 def test_kl_cov_equals_scipy_dual_solution_diag(d):
     _, scale, _, old_scale = gaussians(6, d, True, "far", seed=20 + d)
@@ -618,10 +635,12 @@ def test_kl_float32_sweep(d):
 
 def test_benchmark_runs_and_prints_rows(capsys):
     from mp3rl.algorithms.projections import bench
-    bench.main(["--batches", "1,4", "--dims", "3", "--repeats", "1", "--scipy-states", "2"])
+    bench.main(["--batches", "1,4", "--dims", "3", "--repeats", "1", "--rounds", "2", "--scipy-states", "2"])
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith(("full ", "diag "))]
     assert len(rows) == 4 and all("x" in row for row in rows)
+    # full rows carry the eigvalsh floor ratios (forward, forward+backward, chain, Newton evaluation)
+    assert all(row.count("x") >= 6 for row in rows if row.startswith("full "))
     assert "single covariance forward+backward d=3" in out
     with pytest.raises(ValueError, match="--kinds"):
         bench.main(["--kinds", "dense"])
