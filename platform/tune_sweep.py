@@ -11,7 +11,10 @@
 """
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import re
 import sys
 import time
 from dataclasses import asdict
@@ -271,13 +274,51 @@ def resume_sweep(name: str, storage_path: str = "runs") -> dict[str, int]:
     check_cluster_fits(sweep)  # e.g. resumed on a smaller cluster than the one it started on
     _init_ray()
     trainable, run_config = _tuner_parts(sweep)
-    tuner = tune.Tuner.restore(str(run_dir), trainable=trainable, resume_unfinished=True, resume_errored=False)
+    with _unsaved_results_note(name):
+        tuner = tune.Tuner.restore(str(run_dir), trainable=trainable, resume_unfinished=True, resume_errored=False)
     # the restored run config has no callbacks; the progress printer comes back through this private hook
     try:
         tuner._local_tuner._run_config.callbacks = run_config.callbacks
     except AttributeError:
         pass
     return _summarise(tuner.fit())
+
+
+@contextlib.contextmanager
+def _unsaved_results_note(sweep_name: str):
+    """While Tune restores an experiment: its warning "Failed to fetch metrics for N trial(s)" with one
+    ``FileNotFoundError('Could not fetch metrics ...')`` per trial (a trial whose result files Tune had not written
+    out when the driver died) becomes one line saying those trials are pending. Nothing is lost: a trial's metrics
+    live in MLflow, its state in its checkpoints."""
+    found: list[str] = []
+
+    class Note(logging.Filter):
+        def filter(self, record: logging.LogRecord) -> bool:
+            text = record.getMessage()
+            if not text.startswith("Failed to fetch metrics for"):
+                return True
+            lines = [line for line in text.splitlines()[1:] if "Could not fetch metrics" in line]
+            if len(lines) != len(text.splitlines()) - 1:
+                return True  # some other failure among them: let Tune's message through
+            for line in lines:
+                ours = re.search(r"trial_id_(t\d+)", line)
+                found.append(ours.group(1) if ours else line.split(":", 1)[0].lstrip("- ").strip())
+            return False
+
+    note = Note()
+    logger = logging.getLogger("ray.tune.analysis.experiment_analysis")
+    logger.addFilter(note)
+    try:
+        yield
+    finally:
+        logger.removeFilter(note)
+    if found:
+        ids = ", ".join(sorted(found))
+        if len(found) == 1:
+            what = f"1 trial ({ids}) had no results written out by Tune when the driver stopped: it is pending"
+        else:
+            what = f"{len(found)} trials ({ids}) had no results written out by Tune when the driver stopped: pending"
+        print(f"[{sweep_name}] {what}, continuing from the last checkpoint if any (metrics are in MLflow)", flush=True)
 
 
 def _summarise(results) -> dict[str, int]:

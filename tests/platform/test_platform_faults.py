@@ -173,3 +173,75 @@ def test_train_default_name_separates_tasks_and_overrides():
     assert with_set.startswith(prefix) and len(with_set) == len(prefix) + 8
     long = name("mp3", "x" * 200, 12, {"lr": 1})
     assert len(long) == 100 and long.startswith("train-mp3-xxx") and long[-21:-8] == "xx-seed12-set"
+
+
+def test_resume_says_in_one_line_that_trials_without_results_are_pending(ray_address, workdir):
+    """Driver killed while trial 1 of 2 runs (one at a time), before Tune wrote out its result files (removed here
+    to make that certain): Tune's restore logs FileNotFoundError('Could not fetch metrics ...') for it; resume says
+    in one line that it is pending, and finishes both trials."""
+    doc = sweep_doc("pending", [
+        {"algorithm": "test-linear", "label": name, "overrides": {"num_samples": 20, "step_sleep_s": 0.01}}
+        for name in ("first", "second")], env_steps=6 * PER_ITERATION, checkpoint_every=2)
+    doc["resources"]["max_concurrent_trials"] = 1
+    path = write_sweep(workdir, doc)
+    exe = Path(sys.executable).parent / "mp3rl"
+    env = {**os.environ, "RAY_ADDRESS": ray_address}
+    with open(workdir / "driver.log", "w") as log:
+        driver = subprocess.Popen([str(exe), "sweep", str(path)], cwd=workdir, stdout=log, stderr=subprocess.STDOUT,
+                                  env=env, start_new_session=True)
+        client = mlflow_client(workdir)
+
+        def started():
+            if not (workdir / "mlflow.db").exists():
+                return None
+            try:
+                first = runs_by_label(client, "pending").get("first", [])
+            except Exception:
+                return None
+            return first and first[0].data.metrics.get("env_steps", 0) >= 2 * PER_ITERATION
+
+        try:
+            _wait_for(started, 240, "the first trial's first checkpoint")
+        finally:
+            os.kill(driver.pid, signal.SIGKILL)  # the driver only, by PID
+            driver.wait(timeout=30)
+    assert set(runs_by_label(client, "pending")) == {"first"}  # the second never started
+    for name in ("result.json", "progress.csv"):
+        for f in (workdir / "runs" / "pending").glob(f"*/{name}"):
+            f.unlink()
+    time.sleep(2.0)
+
+    proc = subprocess.run([str(exe), "resume", "pending"], cwd=workdir, capture_output=True, text=True, env=env,
+                          timeout=600)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out
+    assert "Could not fetch metrics" not in out and "FileNotFoundError" not in out, out
+    assert [line for line in out.splitlines() if "pending" in line and "had no results" in line] == [
+        "[pending] 1 trial (t0000) had no results written out by Tune when the driver stopped: it is pending, "
+        "continuing from the last checkpoint if any (metrics are in MLflow)"], out
+    runs = runs_by_label(client, "pending")
+    assert {k: len(v) for k, v in runs.items()} == {"first": 1, "second": 1}
+    assert all(v[0].info.status == "FINISHED" for v in runs.values())
+    assert_clean_steps(step_history(client, runs["first"][0].info.run_id), PER_ITERATION)
+
+
+def test_unsaved_results_note_replaces_tunes_warning_only(capsys, caplog):
+    """Tune's exact warning format (ray/tune/analysis/experiment_analysis.py): only an all-FileNotFoundError
+    warning is replaced; any other failure is let through."""
+    import logging
+
+    from mp3rl.platform.tune_sweep import _unsaved_results_note
+
+    logger = logging.getLogger("ray.tune.analysis.experiment_analysis")
+    trial = "MP3Trainable_9f314_{0:05d}"
+    path = "/x/runs/s/MP3Trainable_9f314_{0:05d}_{0}_trial=trial_id_t{0:04d}_label_a_2026"
+    missing = "\n".join(f"- {trial.format(i)}: FileNotFoundError('Could not fetch metrics for {trial.format(i)}: both "
+                        f"result.json and progress.csv were not found at {path.format(i)}')" for i in (3, 1))
+    with caplog.at_level(logging.WARNING, logger=logger.name), _unsaved_results_note("s"):
+        logger.warning(f"Failed to fetch metrics for 2 trial(s):\n{missing}")
+        logger.warning("Failed to fetch metrics for 1 trial(s):\n- T_00002: JSONDecodeError('Expecting value')")
+    assert [r.getMessage().splitlines()[1] for r in caplog.records] == ["- T_00002: JSONDecodeError('Expecting value')"]
+    assert capsys.readouterr().out == ("[s] 2 trials (t0001, t0003) had no results written out by Tune when the driver "
+                                       "stopped: pending, continuing from the last checkpoint if any (metrics are in "
+                                       "MLflow)\n")
+    assert not logger.filters
