@@ -192,12 +192,56 @@ table.table td,table.table th{padding:2px 8px;border-bottom:1px solid #ddd;text-
 .partial{background:#fff3cd;border:1px solid #e0c060;padding:.6em}.complete{background:#e6f4ea;padding:.6em}"""
 
 
+VIDEO_ARTIFACT = "evaluation/video.mp4"
+TRAJECTORY_ARTIFACT = "evaluation/trajectory.png"
+
+
+def _videos_html(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> str:
+    """One evaluation video per (label, task): that of the lowest-seed finished run that logged one (the platform's
+    ``evaluation/video.mp4``, with ``evaluation/trajectory.png`` for MP policies), copied into ``out/videos/``."""
+    from mlflow.tracking import MlflowClient
+
+    from mp3rl.analysis.loading import resolve_tracking_uri
+
+    client = MlflowClient(tracking_uri=resolve_tracking_uri(tracking_uri))
+    parts = []
+    candidates = runs[runs["excluded"].isna() & ~runs["failed"]].sort_values(["label", "task", "seed"])
+    for (label, task), group in candidates.groupby(["label", "task"], sort=True):
+        for _, run in group.iterrows():
+            try:
+                logged = {a.path for a in client.list_artifacts(run["run_id"], "evaluation")}
+            except Exception:
+                logged = set()
+            if VIDEO_ARTIFACT not in logged:
+                continue
+            target = out / "videos" / f"{_slug(str(label))}_{_slug(str(task))}"
+            target.mkdir(parents=True, exist_ok=True)
+            video = Path(client.download_artifacts(run["run_id"], VIDEO_ARTIFACT, str(target)))
+            caption = f"{label} on {task}, seed {run['seed']} (evaluation episode 0, deterministic policy)"
+            block = (f'<figure><video src="{html.escape(video.relative_to(out).as_posix())}" controls loop muted '
+                     f'width="320"></video><figcaption>{html.escape(caption)}</figcaption></figure>')
+            if TRAJECTORY_ARTIFACT in logged:
+                fig = Path(client.download_artifacts(run["run_id"], TRAJECTORY_ARTIFACT, str(target)))
+                block += _figure_html(fig.relative_to(out).as_posix(), fig.relative_to(out).as_posix(),
+                                      f"{label} on {task}: desired vs. tracked joint positions, replanning times "
+                                      "dotted")
+            parts.append(block)
+            break
+    if not parts:
+        return ""
+    return "<h2>Policies: evaluation videos</h2>" + "\n".join(parts)
+
+
 def write_report(data: RunData, out_dir: str | Path, metric: str = DEFAULT_METRIC, reps: int = DEFAULT_REPS,
                  seed: int = 0, confidence: float = DEFAULT_CONFIDENCE, grid_points: int = DEFAULT_GRID_POINTS,
                  compare: Sequence[tuple[str, str]] | None = None, poi_reps: int | None = DEFAULT_POI_REPS,
-                 title: str | None = None) -> Path:
+                 title: str | None = None, videos: bool = False, tracking_uri: str | None = None) -> Path:
     """Compute the tables (:func:`compute_tables`), draw the figures and write ``out_dir/index.html`` with the
-    figures as PNG and SVG and the tables as CSV beside it. Returns the path of ``index.html``."""
+    figures as PNG and SVG and the tables as CSV beside it. Returns the path of ``index.html``.
+
+    ``videos``: embed one evaluation video per label and task (the runs' ``evaluation/video.mp4`` artifacts, see
+    ``mp3rl render``, read from ``tracking_uri``, the store of ``data``), with the trajectory figure of MP policies.
+    """
     from mp3rl.analysis import plots
 
     tables = compute_tables(data, metric, reps=reps, seed=seed, confidence=confidence, grid_points=grid_points,
@@ -276,6 +320,9 @@ def write_report(data: RunData, out_dir: str | Path, metric: str = DEFAULT_METRI
         parts.append(_figure_html(*plots.save_figure(fig, out, "ablation"),
                                   f"Median final {metric} (± std over seeds) per k x N"))
         parts.append(_table_html(tables.ablation))
+
+    if videos and len(runs):
+        parts.append(_videos_html(runs, tracking_uri, out))
 
     parts.append("<h2>Runs</h2>")
     failed = usable[usable["failed"]]
@@ -369,7 +416,8 @@ def main(argv: list[str] | None = None) -> int:
             return fail(f"--compare: unknown labels {unknown}; labels in the sweeps: {labels}")
     out = Path(args.out) if args.out else Path("reports") / "+".join(_slug(s) for s in args.sweeps)
     index = write_report(data, out, args.metric, reps=args.reps, seed=args.seed, confidence=args.confidence,
-                         grid_points=args.grid_points, compare=args.compare, poi_reps=args.poi_reps)
+                         grid_points=args.grid_points, compare=args.compare, poi_reps=args.poi_reps,
+                         videos=True, tracking_uri=args.tracking_uri)
     print(f"mp3rl report: wrote {index}{' (partial sweep)' if data.partial else ''}")
     return 0
 

@@ -22,7 +22,35 @@ BENCHMARKS = {
     "rollout": "mp3rl.platform.bench_rollout",
     "analysis": "mp3rl.analysis.bench",
 }
-DEMO_SWEEP = Path(__file__).resolve().parent.parent / "sweeps" / "demo.yaml"
+
+
+def shipped_sweep(name: str) -> Path:
+    """Path of a shipped sweep file (``"demo.yaml"``, ``"small/metaworld5.yaml"``): package data ``mp3rl.sweeps``
+    (the repository's ``sweeps/`` folder, mapped by setup.py), read through ``importlib.resources``."""
+    import importlib.util
+    from importlib.resources import as_file, files
+
+    try:
+        with as_file(files("mp3rl.sweeps").joinpath(*name.split("/"))) as path:  # plain files: the path itself
+            return Path(path)
+    except (ModuleNotFoundError, NotADirectoryError):
+        # an editable install: its namespace path holds a placeholder entry that importlib.resources refuses
+        spec = importlib.util.find_spec("mp3rl.sweeps")
+        dirs = [Path(p) for p in ((spec.submodule_search_locations or []) if spec else []) if Path(p).is_dir()]
+        return (dirs[0] if dirs else Path(__file__).resolve().parent.parent / "sweeps") / name
+
+
+def sweep_file(arg: str) -> str:
+    """A sweep-file argument: the path if it exists, else the shipped sweep of that name (``demo.yaml``,
+    ``sweeps/demo.yaml``), else the argument unchanged (the loader then reports it missing)."""
+    if Path(arg).exists():
+        return arg
+    name = arg[len("sweeps/"):] if arg.startswith("sweeps/") else arg
+    shipped = shipped_sweep(name)
+    return str(shipped) if shipped.is_file() else arg
+
+
+DEMO_SWEEP = shipped_sweep("demo.yaml")
 
 
 class UsageError(Exception):
@@ -40,6 +68,7 @@ def _fail_input(message: str) -> int:
 def cmd_validate(args: argparse.Namespace) -> int:
     from mp3rl.platform.sweep_spec import load_sweep_file
 
+    args.file = sweep_file(args.file)
     sweep = load_sweep_file(args.file)
     spec = sweep.spec
     variants = sorted({t.label for t in sweep.trials})
@@ -57,6 +86,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from mp3rl.platform.sweep_spec import load_sweep_file
     from mp3rl.platform.tune_sweep import run_sweep
 
+    args.file = sweep_file(args.file)
     sweep = load_sweep_file(args.file)
     summary = run_sweep(sweep)
     print(f"[{sweep.spec.name}] finished {summary['finished']}, failed {summary['failed']} of {len(sweep.trials)}")
@@ -176,6 +206,12 @@ def cmd_ui(args: argparse.Namespace) -> int:
     return serve_ui(args.tracking_uri, args.host, args.port)
 
 
+def cmd_render(rest: list[str]) -> int:
+    from mp3rl.platform.render import main as render_main
+
+    return render_main(rest)
+
+
 def cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
     report = importlib.import_module("mp3rl.analysis.report")
     return int(report.main(rest) or 0)
@@ -200,7 +236,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from mp3rl.platform.sweep_spec import load_sweep_file
     from mp3rl.platform.tune_sweep import run_sweep
 
-    sweep = load_sweep_file(args.file)
+    sweep = load_sweep_file(sweep_file(args.file))
     summary = run_sweep(sweep)
     print(f"[{sweep.spec.name}] finished {summary['finished']}, failed {summary['failed']} of {len(sweep.trials)}")
     report = importlib.import_module("mp3rl.analysis.report")
@@ -221,12 +257,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("validate", help="check a sweep file (nothing runs, nothing is written)",
                        description="Check a sweep file completely; print its trials and total env steps.")
-    p.add_argument("file", help="sweep YAML file")
+    p.add_argument("file", help="sweep YAML file (a path, or the name of a shipped one: demo.yaml, "
+                   "box_pushing_dense.yaml, small/metaworld5.yaml, ...)")
 
     p = sub.add_parser("sweep", help="run a sweep file under Ray Tune",
                        description="Run every trial of a sweep (Ray Tune; RAY_ADDRESS selects a cluster); MLflow "
                        "experiment = sweep name.")
-    p.add_argument("file", help="sweep YAML file")
+    p.add_argument("file", help="sweep YAML file (a path, or the name of a shipped one: demo.yaml, "
+                   "box_pushing_dense.yaml, small/metaworld5.yaml, ...)")
 
     p = sub.add_parser("train", help="run one trial without a sweep file",
                        description="One trial in this process (no Tune): e.g. mp3rl train --algorithm mp3-bb "
@@ -270,6 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="loopback bind address: localhost, 127.x.x.x or ::1 (default 127.0.0.1)")
     p.add_argument("--tracking-uri", default=None)
 
+    sub.add_parser("render", help="video of a trained policy (mp3rl render --help)", add_help=False,
+                   description="mp3rl render RUN_ID_OR_CHECKPOINT [--episodes N] [--out FILE]: deterministic "
+                   "evaluation episodes to MP4 / GIF; see `mp3rl render --help`.")
     sub.add_parser("report", help="rliable report of sweeps (mp3rl report --help)", add_help=False,
                    description="See `mp3rl report --help`.")
 
@@ -289,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "report":
         return cmd_report(argparse.Namespace(), argv[1:])
+    if argv and argv[0] == "render":
+        return cmd_render(argv[1:])
     parser = build_parser()
     if argv and argv[0] == "bench":
         args, rest = parser.parse_known_args(argv)

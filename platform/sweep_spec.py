@@ -82,11 +82,14 @@ class Evaluation(_Strict):
         every: evaluate after every ``every``-th iteration (and after the last one).
         episodes: episodes per evaluation.
         deterministic: act with the mean (ES: unperturbed) policy.
+        video: at the end of the trial, render evaluation episode 0 into the MLflow artifact
+            ``evaluation/video.mp4`` (MP policies also ``evaluation/trajectory.png``); see ``mp3rl render``.
     """
 
     every: StrictInt = Field(default=1, ge=1)
     episodes: StrictInt = Field(default=10, ge=1)
     deterministic: StrictBool = True
+    video: StrictBool = True
 
 
 class Resources(_Strict):

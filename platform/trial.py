@@ -340,15 +340,51 @@ class TrialSession:
             self.tracker.set_tag("superseded_steps", f"{before},{span}" if before else span)
 
     def finalize(self) -> None:
-        """Commit everything, attach the final checkpoint as artifacts ``checkpoint/``, mark the run FINISHED."""
+        """Commit everything, attach the final checkpoint as artifacts ``checkpoint/``, the evaluation video (sweep
+        key ``evaluation.video``, see :meth:`log_video`), mark the run FINISHED."""
         self.commit()
         tmp = tempfile.mkdtemp(prefix="mp3rl-final-")
         try:
             self.save(tmp)
             self.tracker.log_artifacts(tmp, "checkpoint")
+            if self.settings["evaluation"].get("video", True):
+                self.log_video(tmp)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         self.tracker.finish()
+
+    def log_video(self, checkpoint_dir: str) -> None:
+        """Render evaluation episode 0 of the final policy (``python -m mp3rl.platform.render`` in a subprocess with
+        ``MUJOCO_GL=egl`` unless set) and log ``evaluation/video.mp4`` (+ ``evaluation/trajectory.png`` for MP
+        policies). Never fails the trial: the tag ``mp3rl.video`` says what happened (the artifact path, "not
+        available: ..." for a task without a MuJoCo scene, or "failed: <the renderer's error line>")."""
+        import subprocess
+        import sys
+
+        from mp3rl.platform.render import renderable
+
+        why_not = renderable(self.trial.task)
+        if why_not:
+            self.tracker.set_tag("video", f"not available: {why_not}")
+            return
+        out = Path(tempfile.mkdtemp(prefix="mp3rl-video-"))
+        try:
+            env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+            cmd = [sys.executable, "-m", "mp3rl.platform.render", checkpoint_dir, "--out", str(out / "video.mp4"),
+                   "--trajectory-out", str(out / "trajectory.png")]
+            try:
+                proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900)
+                error = None if proc.returncode == 0 else ((proc.stderr or proc.stdout).strip().splitlines() or
+                                                           [f"exit status {proc.returncode}"])[-1]
+            except subprocess.TimeoutExpired:
+                error = "rendering took longer than 900 s"
+            if error is None and (out / "video.mp4").is_file():
+                self.tracker.log_artifacts(str(out), "evaluation")
+                self.tracker.set_tag("video", "evaluation/video.mp4")
+            else:
+                self.tracker.set_tag("video", f"failed: {error or 'no video written'}"[:500])
+        finally:
+            shutil.rmtree(out, ignore_errors=True)
 
     def fail(self, error: BaseException) -> None:
         """Record the error in MLflow and mark the run FAILED (a Tune retry re-opens it)."""
