@@ -44,6 +44,9 @@ from mp3rl.envs.primitives.phase import make_phase, scaled_time
 DEFAULT_SCALED_STEP = 1e-4
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(4)
 QUADRATURES = ("gauss", "trapezoid")
+# CPU tensors of these dtypes take the numpy forward (ProDMP.trajectory)
+_NUMPY_ROUTE_DTYPES = (torch.float32, torch.float64)
+_NUMPY_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 @functools.lru_cache(maxsize=32)
@@ -224,6 +227,25 @@ class ProDMP(MovementPrimitive):
         goal = xp.broadcast_to(goal, (*w.shape[:-1], 1)) if goal.shape[:-1] != w.shape[:-1] else goal
         return (xp.concatenate if not torch_ else xp.cat)([w, goal], -1)
 
+    def _weights_goal_numpy(self, dof_params: np.ndarray, init_pos: np.ndarray) -> np.ndarray:
+        """:meth:`_weights_goal` for numpy arrays (same arithmetic, without the backend dispatch)."""
+        key = ("scale", dof_params.dtype.str)
+        scale = self._tables.get(key)
+        if scale is None:
+            scale = self._tables[key] = self.column_scale.astype(dof_params.dtype)
+        if self.disable_goal:
+            w = dof_params * scale[:-1]
+            goal = init_pos[..., None]
+        else:
+            w = dof_params[..., :-1] * scale[:-1]
+            goal = dof_params[..., -1:] * scale[-1]
+            if self.relative_goal:
+                goal = goal + init_pos[..., None]
+        if w.shape[:-1] != goal.shape[:-1]:
+            batch = np.broadcast_shapes(w.shape[:-1], goal.shape[:-1])
+            w, goal = np.broadcast_to(w, (*batch, w.shape[-1])), np.broadcast_to(goal, (*batch, 1))
+        return np.concatenate([w, goal], -1)
+
     # ----- trajectories -----------------------------------------------------------------------------------------
     def trajectory(self, params, times, init_time=0.0, init_pos=None, init_vel=None):
         """See :meth:`MovementPrimitive.trajectory`.
@@ -237,14 +259,22 @@ class ProDMP(MovementPrimitive):
         if init_pos is None or init_vel is None:
             raise ValueError("ProDMP.trajectory needs init_pos and init_vel (the state at init_time)")
         args = (params, times, init_time, init_pos, init_vel)
-        tensors = [x for x in args if isinstance(x, torch.Tensor)]
-        if not tensors:
+        views, any_tensor, needs_grad = [], False, False
+        for x in args:
+            if isinstance(x, torch.Tensor):
+                if not x.is_cpu or x.dtype not in _NUMPY_ROUTE_DTYPES:
+                    return self._trajectory_torch(*args)
+                any_tensor = True
+                if x.requires_grad:
+                    needs_grad = True
+                    x = x.detach()
+                x = x.numpy()
+            views.append(x)
+        if not any_tensor:
             return self._trajectory_numpy(*args)
-        if not all(t.device.type == "cpu" and t.dtype in (torch.float32, torch.float64) for t in tensors):
-            return self._trajectory_torch(*args)
-        if torch.is_grad_enabled() and any(t.requires_grad for t in tensors):
+        if needs_grad and torch.is_grad_enabled():
             return _NumpyForwardTrajectory.apply(self, *args)
-        pos, vel = self._trajectory_numpy(*_to_numpy(args))
+        pos, vel = self._trajectory_numpy(*views)
         return torch.from_numpy(pos), torch.from_numpy(vel)
 
     def _ivp_coefficients(self, params, init_time, init_pos, init_vel, xp):
@@ -269,14 +299,19 @@ class ProDMP(MovementPrimitive):
         (B dof, K + 2) x (K + 2, 2T) product per call. Other grids build E^T [..., K + 2, T] row by row (one gather
         of the interpolation table) and multiply per sample.
         """
-        _, _, params, times, init_time, init_pos, init_vel = self._inputs(params, times, init_time, init_pos,
-                                                                         init_vel)
+        dtype = params.dtype if isinstance(params, np.ndarray) and params.dtype in _NUMPY_FLOATS else self.dtype
+        params, times, init_time, init_pos, init_vel = (np.asarray(x, dtype=dtype) for x in (
+            params, times, init_time, init_pos, init_vel))
+        if init_pos.shape[-1] != self.num_dof or init_vel.shape[-1] != self.num_dof:
+            raise ValueError(f"init_pos / init_vel: last dimension must be num_dof={self.num_dof}, got "
+                             f"{tuple(init_pos.shape)} / {tuple(init_vel.shape)}")
         tau, delay, dof_params = self.split_params(params)
         s = scaled_time(times, tau, delay)                               # [T] or [..., T]
         s_b = scaled_time(init_time[..., None], tau, delay)[..., 0]       # [] or [...]
-        wg = self._weights_goal(dof_params, init_pos)                   # [..., dof, K]
+        wg = self._weights_goal_numpy(dof_params, init_pos)             # [..., dof, K]
         scalar_tau = not getattr(tau, "ndim", 0)
-        if s.ndim > 1 and scalar_tau and np.broadcast_shapes(s.shape[:-1], wg.shape[:-2]) == wg.shape[:-2]:
+        if s.ndim > 1 and scalar_tau and (s.shape[:-1] == wg.shape[:-2] or
+                                          np.broadcast_shapes(s.shape[:-1], wg.shape[:-2]) == wg.shape[:-2]):
             rows = s.reshape(-1, s.shape[-1])
             if (rows == rows[0]).all() and (s_b.ndim == 0 or (s_b == s_b.flat[0]).all()):
                 # one time grid and one t_b for the whole batch, given per sample: the shared-grid product
