@@ -1,13 +1,15 @@
 """Maps the repository's top-level folders onto the ``mp3rl`` namespace.
 
 ``envs/`` becomes ``mp3rl.envs``, ``envs/primitives/`` becomes ``mp3rl.envs.primitives`` and so on, so that a new
-subfolder needs no edit here. Metadata lives in pyproject.toml.
+subfolder needs no edit here. ``sweeps/`` (data only: the shipped sweep files) becomes the package-data folder
+``mp3rl.sweeps``, read through ``importlib.resources`` (``mp3rl.platform.cli.shipped_sweep``), so that a
+non-editable install (``pip install .``) carries them. Metadata lives in pyproject.toml.
 """
 from pathlib import Path
 
 from setuptools import setup
 
-ROOTS = ("envs", "algorithms", "platform", "analysis")
+ROOTS = ("envs", "algorithms", "platform", "analysis", "sweeps")
 DATA_SUFFIXES = ("*.xml", "*.stl", "*.obj", "*.png", "*.json", "*.yaml", "*.html", "*.css")
 here = Path(__file__).parent
 
