@@ -206,6 +206,34 @@ def _metric_history(client, run_id: str, metric: str) -> list[tuple[int, float]]
     return [(step, value) for step, (_, value) in sorted(latest.items())]
 
 
+#: URI schemes of MLflow's SQL stores, whose metric table :func:`_metric_histories_sql` reads in bulk.
+SQL_SCHEMES = ("sqlite", "postgresql", "mysql", "mssql")
+
+
+def _metric_histories_sql(uri: str, run_ids: Sequence[str], metric: str,
+                          chunk: int = 500) -> dict[str, list[tuple[int, float]]]:
+    """What :func:`_metric_history` returns, for many runs at once, read from the SQL store's ``metrics`` table (one
+    query per ``chunk`` runs instead of one MLflow call per run: 8,000 runs of a Meta-World sweep load in seconds).
+    Same rule: per step the value with the latest timestamp; a NaN is stored as ``is_nan``."""
+    import sqlalchemy as sa
+
+    engine = sa.create_engine(uri)
+    out: dict[str, dict[int, tuple[int, float]]] = {run_id: {} for run_id in run_ids}
+    query = sa.text("SELECT run_uuid, step, timestamp, value, is_nan FROM metrics WHERE key = :key AND run_uuid IN "
+                    ":ids ORDER BY run_uuid, step, timestamp").bindparams(sa.bindparam("ids", expanding=True))
+    try:
+        with engine.connect() as conn:
+            for i in range(0, len(run_ids), chunk):
+                for run_id, step, timestamp, value, is_nan in conn.execute(
+                        query, {"key": metric, "ids": list(run_ids[i:i + chunk])}):
+                    latest = out[run_id]
+                    if step not in latest or timestamp >= latest[step][0]:
+                        latest[int(step)] = (timestamp, float("nan") if is_nan else float(value))
+    finally:
+        engine.dispose()
+    return {run_id: [(step, value) for step, (_, value) in sorted(latest.items())] for run_id, latest in out.items()}
+
+
 def load_runs(sweeps: str | Sequence[str], metrics: str | Iterable[str] = ("eval/success_rate",),
               tracking_uri: str | None = None, max_workers: int = 8) -> RunData:
     """Load every run of the given sweeps and the full history of the requested metrics.
@@ -214,7 +242,8 @@ def load_runs(sweeps: str | Sequence[str], metrics: str | Iterable[str] = ("eval
         experiments in the store.
     metrics: metric keys, e.g. ``"eval/success_rate"``.
     tracking_uri: any MLflow tracking URI (SQLite file, http server); None = the contract's default.
-    max_workers: threads fetching metric histories (one request per run and metric; helps with an http server).
+    max_workers: threads fetching metric histories from a tracking server (one request per run and metric); a SQL
+        store's histories are read in bulk (:func:`_metric_histories_sql`).
     """
     from mlflow.tracking import MlflowClient
 
@@ -224,7 +253,8 @@ def load_runs(sweeps: str | Sequence[str], metrics: str | Iterable[str] = ("eval
         raise AnalysisInputError("sweeps: give at least one sweep name")
     if not metrics:
         raise AnalysisInputError("metrics: give at least one metric name, e.g. 'eval/success_rate'")
-    client = MlflowClient(tracking_uri=resolve_tracking_uri(tracking_uri))
+    uri = resolve_tracking_uri(tracking_uri)
+    client = MlflowClient(tracking_uri=uri)
     rows, runs_by_id = [], {}
     for sweep in dict.fromkeys(sweeps):
         experiment = client.get_experiment_by_name(sweep)
@@ -253,8 +283,13 @@ def load_runs(sweeps: str | Sequence[str], metrics: str | Iterable[str] = ("eval
     usable = runs[runs["excluded"].isna()]
     jobs = [(row, metric) for row in usable.itertuples(index=False) for metric in metrics
             if metric in runs_by_id[row.run_id].data.metrics]
-    with ThreadPoolExecutor(max_workers=max(1, max_workers)) as pool:
-        histories = list(pool.map(lambda job: _metric_history(client, job[0].run_id, job[1]), jobs))
+    if uri.split(":", 1)[0].split("+", 1)[0] in SQL_SCHEMES:  # a database: one query per metric and 500 runs
+        bulk = {metric: _metric_histories_sql(uri, [row.run_id for row, m in jobs if m == metric], metric)
+                for metric in metrics}
+        histories = [bulk[metric][row.run_id] for row, metric in jobs]
+    else:  # a tracking server: one request per run and metric, in threads
+        with ThreadPoolExecutor(max_workers=max(1, max_workers)) as pool:
+            histories = list(pool.map(lambda job: _metric_history(client, job[0].run_id, job[1]), jobs))
     records = []
     for (row, metric), history in zip(jobs, histories):
         for step, value in history:
