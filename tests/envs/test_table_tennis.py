@@ -84,9 +84,10 @@ def test_spec_facts():
     np.testing.assert_allclose(bb.controller_config.d_gains, 0.5 * np.array([0.1, 0.4, 0.2, 0.4, 0.1, 0.4, 0.1]))
     assert bb.controller.bias is None  # no gravity compensation (D.5)
     promp = E.make("mp3rl/TableTennis-v0", mp="promp")
-    assert promp.action_space.shape == (23,)  # tau, delay, 3 basis (+1 zero-start, +1 zero-goal basis: not learned)
-    # 4.4: fancy_gym's table-tennis ProMP where table 6 is silent: one zero-goal basis, weights scale 1.
-    assert (promp.primitive.rbf.num_basis_zero_start, promp.primitive.rbf.num_basis_zero_goal) == (1, 1)
+    assert promp.action_space.shape == (23,)  # tau, delay, 3 basis (+1 zero-start basis: not learned)
+    # 4.4: fancy_gym's table-tennis ProMP weights scale 1 where table 6 is silent; the table's 1 zero basis at the
+    # start and no zero-goal one (fancy_gym's, which with a learned duration pins the racket back around the hit).
+    assert (promp.primitive.rbf.num_basis_zero_start, promp.primitive.rbf.num_basis_zero_goal) == (1, 0)
     assert np.all(promp.primitive.weights_scale == 1.0) and np.all(bb.primitive.weights_scale == 0.7)
     # 4.3: table 6's 3 basis functions (+ goal) and k = 50; the authors' replanning wrapper's per-plan tau / delay
     # and at most 3 plans.
