@@ -12,12 +12,12 @@ processes hits all alike); ratios are taken within each round and printed as med
 Floor (full covariance): ``eigvalsh`` = ``torch.linalg.eigvalsh`` of the float64 Gram matrices B^T B of the same
 states (B = L_old^-1 L; the relative spectrum the dual needs). ``chain`` = the dense linear algebra any exact
 projection with a Cholesky-factor output and its gradient needs besides the dual solve, timed on the same batch in
-the input dtype: one Cholesky of M, one triangular inverse, three triangular solves and nine batched products
-(forward: B, B^T B, chol M, L U^-T; backward: U^-1, the Cholesky-factor adjoint, M^-2, the solves with B^T and
-L_old^T). ``newton`` = one evaluation of the dual without eigenvalues (float64 Cholesky of M and its
-triangular inverse: log|M| and tr M^-1), what each iteration of a Cholesky-based Newton would cost. The scipy
-baseline (brentq on the dual, explicit inverses per evaluation; ``reference.py``) is timed on at most
-``--scipy-states`` states per configuration and scaled to the batch size (marked "~" when scaled).
+the input dtype: one Cholesky of M, one triangular inverse, three triangular solves and ten batched products
+(forward: B, B^T B, chol M, U^-1, L U^-T; backward: the Cholesky-factor adjoint, M^-2, the solves with B^T and
+L_old^T, the two output gradients). ``newton`` = one evaluation of the dual without eigenvalues (float64
+Cholesky of M and its triangular inverse: log|M| and tr M^-1), what each iteration of a Cholesky-based Newton
+would cost. The scipy baseline (brentq on the dual, explicit inverses per evaluation; ``reference.py``) is timed
+on at most ``--scipy-states`` states per configuration and scaled to the batch size (marked "~" when scaled).
 """
 from __future__ import annotations
 
@@ -95,15 +95,15 @@ def _chain_floor(scale: torch.Tensor, old_scale: torch.Tensor):
         whitened = torch.linalg.solve_triangular(old_scale, scale, upper=False)
         m = whitened.mT @ whitened
         upper = torch.linalg.cholesky(gram)
-        projected = torch.linalg.solve_triangular(upper.mT, scale, upper=False, left=False)
         inv = torch.linalg.solve_triangular(upper, eye, upper=True)
+        projected = scale @ inv.mT
         x = inv.mT @ (projected.mT @ scale) @ inv
         m_inv = inv.mT @ inv
         m_inv_sq = m_inv @ m_inv
         y = whitened @ (x + m_inv_sq + m)
         y = y - torch.linalg.solve_triangular(whitened.mT, m_inv_sq, upper=True)
         back = torch.linalg.solve_triangular(old_scale.mT, y, upper=True)
-        return back @ whitened.mT
+        return back @ whitened.mT, back + projected @ inv
 
     return chain
 
@@ -141,7 +141,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--dims", default="7,35,63", help="comma-separated Gaussian dimensions")
     parser.add_argument("--dtype", default="float32", choices=("float32", "float64"))
     parser.add_argument("--eps", type=float, default=0.001, help="covariance bound (nats, 1/2 convention)")
-    parser.add_argument("--repeats", type=int, default=3, help="calls per candidate and round (times up to 20 for small batches)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="calls per candidate and round (times up to 20 for small batches)")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds")
     parser.add_argument("--scipy-states", type=int, default=128,
                         help="states the scipy loop is timed on per configuration (0: skip scipy)")

@@ -169,7 +169,8 @@ def solve_tau(lam: torch.Tensor, eps: float, max_iterations: int = MAX_ITERATION
 class _KLCovProjectFull(torch.autograd.Function):
     """Full-covariance KL projection ``(L [N,d,d], L_old [N,d,d]) -> L~ [N,d,d]`` with a hand-derived backward.
 
-    Forward: B = L_old^-1 L, A = B^T B, tau* from eig(A), M = tau I + (1 - tau) A = U U^T, L~ = L U^-T.
+    Forward: B = L_old^-1 L, A = B^T B, tau* from eig(A), M = tau I + (1 - tau) A = U U^T, L~ = L U^-T (U^-1 kept
+    for the backward).
     Backward (reverse mode through the same chain; only lower-triangular entries are parameters):
         L~ = L U^-T          ->  Lbar = Gbar U^-1,   Ubar = -U^-T Gbar^T L~
         M = U U^T            ->  Mbar = U^-T sym(Psi(U^T Ubar)) U^-1   (Psi: upper triangle, halved diagonal)
@@ -213,10 +214,15 @@ class _KLCovProjectFull(torch.autograd.Function):
         m_flipped = gram.flip(-2, -1) * (1.0 - tau)[:, None, None]
         m_flipped.diagonal(dim1=-2, dim2=-1).add_(tau[:, None])
         upper = torch.linalg.cholesky(m_flipped).flip(-2, -1)
-        # L U^-T: solve X U^T = L with U^T lower triangular; exactly lower triangular (L lower, U^-T lower).
-        projected = torch.linalg.solve_triangular(upper.mT, scale, upper=False, left=False)
-        projected = torch.where((tau64 < 1.0)[:, None, None], projected, scale)
-        ctx.save_for_backward(old_scale, whitened, gram, upper, projected, tau64, dfdtau)
+        # U^-1 once (the backward needs it too), then L U^-T as a product: exactly lower triangular (every entry
+        # above the diagonal is a sum of products with a structural zero factor)
+        eye = torch.eye(upper.shape[-1], dtype=upper.dtype, device=upper.device)
+        upper_inv = torch.linalg.solve_triangular(upper, eye, upper=True)
+        projected = scale @ upper_inv.mT
+        projected_mask = tau64 < 1.0
+        if not bool(projected_mask.all()):
+            projected = torch.where(projected_mask[:, None, None], projected, scale)
+        ctx.save_for_backward(old_scale, whitened, gram, upper_inv, projected, tau64, dfdtau)
         return projected
 
     @staticmethod
@@ -224,12 +230,9 @@ class _KLCovProjectFull(torch.autograd.Function):
     def backward(ctx, grad_projected: torch.Tensor):
         if ctx.all_inside:   # identity map: the projection returned its input
             return grad_projected.tril(), None, None
-        old_scale, whitened, gram, upper, projected, tau64, df = ctx.saved_tensors
-        d = whitened.shape[-1]
-        eye = torch.eye(d, dtype=whitened.dtype, device=whitened.device)
+        old_scale, whitened, gram, upper_inv, projected, tau64, df = ctx.saved_tensors
         tau = tau64.to(whitened.dtype)[:, None, None]
         g = grad_projected.tril()
-        upper_inv = torch.linalg.solve_triangular(upper, eye, upper=True)
         # U^T Ubar = -Gbar^T L~; Mbar = U^-T sym(Psi(U^T Ubar)) U^-1 = -1/2 U^-T (psi + psi^T) U^-1, psi = Psi(Gbar^T L~)
         psi = (g.mT @ projected).triu_()
         psi.diagonal(dim1=-2, dim2=-1).mul_(0.5)
