@@ -24,9 +24,16 @@ C = sum_i (lambda_i - 1)^2 / (lambda_i min(lambda_i, 1)), where f <= eps is guar
 x - log(1+x) <= x^2 / (1+x)), and at tau_hi = 1; the returned tau is the largest iterate known to be feasible (or
 converged to a relative 1e-12).
 
-Projected factor without forming any inverse: S = L M^-1 L^T with M = tau I + (1 - tau) B^T B (M >= tau I). With the
-"upper" Cholesky M = U U^T (U upper triangular, from the Cholesky of the flipped matrix), S = (L U^-T)(L U^-T)^T and
-L U^-T is lower triangular with positive diagonal: it is the projected Cholesky factor.
+Projected factor without inverting a covariance: S = L M^-1 L^T with M = tau I + (1 - tau) B^T B (M >= tau I). With
+the "upper" Cholesky M = U U^T (U upper triangular, from the Cholesky of the flipped matrix), S = (L U^-T)(L U^-T)^T
+and L U^-T is lower triangular with positive diagonal: it is the projected Cholesky factor, formed as the product
+L (U^-1)^T with the triangular inverse U^-1, which the backward reuses.
+
+Cost floor (issue 17; ``mp3rl bench projections`` prints it): forward+backward cannot reach one batched float64
+``eigvalsh`` of the same states. The dual needs the relative spectrum (that eigvalsh itself), or, without
+eigenvalues, a Cholesky and a triangular inverse of M per Newton evaluation (measured ~0.45x eigvalsh each at
+256 x 35, and a safeguarded Newton needs 3-6); and the Cholesky, triangular inverse, solves and products for the
+factor and its gradient alone cost ~1.5-1.9x eigvalsh on one CPU thread.
 
 Backward: the full-covariance projection is one custom autograd Function with a hand-derived reverse pass through
 that chain (see `_KLCovProjectFull`); tau* is differentiated implicitly through the active constraint
