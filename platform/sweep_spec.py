@@ -19,6 +19,14 @@ Example (see ``sweeps/demo.yaml``)::
     budget: {env_steps: 40000}                  # per trial
     evaluation: {every: 1, episodes: 10, deterministic: true}
     resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 1.0, learner_cpus: 1.0}
+
+Event-triggered replanning is an axis like ``replan_every``: the replanning methods (mp3, mp3-ppo) take the preset
+keys ``replan_on_obs_change`` (an observation group the task declares, e.g. ``goal``, or a list of observation
+indices), ``tracking_error_threshold`` (rad or m) and ``max_plans``, in ``overrides`` or ``grid``
+(``grid: {replan_on_obs_change: [null, goal]}`` gives the labels ``mp3 replan_on_obs_change=None`` / ``=goal``);
+black-box methods refuse them. Validation builds the task's MP env once per trigger setting (the group name and
+the indices are the task's); each run is tagged ``mp3rl.replan_trigger`` (:func:`replan_trigger`), e.g.
+``"fixed: k=10"`` or ``"event: replan_on_obs_change=goal, k=50"``. See ``sweeps/small/event_trigger_goal_switch.yaml``.
 """
 from __future__ import annotations
 
