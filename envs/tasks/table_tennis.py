@@ -344,18 +344,19 @@ _MP_DEFAULTS = {
     # Black-box (table 6, BBRL/MP3-BB): 3 basis functions per joint, 1 zero basis (ProMP; ignored by the ProDMP); the
     # start time t0 in [0.05, 0.15] s and the duration T in [0.8, 1.5] s are learned (D.5). ProDMP settings from the
     # authors' code: alpha_phase 3, alpha 25, bandwidth 3, weights scale 0.7, auto-scaled basis, goal = position at
-    # the planning time. The ProMP (the table's BBRL columns; no weight scale given) takes fancy_gym's
-    # table-tennis ProMP weights scale 1 (``mp_by_type["promp"]``; docs/deviations.md 4.4) but not its extra
-    # zero-goal basis: the table's "number zero basis" 1 is the start padding (beer pong's 2 are fancy_gym's
-    # num_basis_zero_start 2), and with the duration learned in [0.8, 1.5] s (D.5; fancy_gym's ProMP keeps the
-    # episode duration) a zero-goal basis pulls the racket back to its start posture within 0.8-1.5 s, around the
-    # hit: a cross-entropy search then finds no return (tests/envs/test_table_tennis.py, full test).
+    # the planning time. The ProMP (the table's BBRL columns; no weight scale given) adds fancy_gym's table-tennis
+    # ProMP zero-goal basis beside the table's zero basis at the start (``mp_by_type["promp"]``; the table's
+    # "number zero basis" is the start padding: beer pong's 2 are fancy_gym's num_basis_zero_start 2). It keeps the
+    # weights scale 0.7, not fancy_gym's ProMP scale 1 (docs/deviations.md 4.4): that scale goes with its ProMP's
+    # fixed 2.8 s duration, while D.5 learns the duration in [0.8, 1.5] s, which compresses the same weights into
+    # faster, larger strokes; a cross-entropy search over one context (the full test's, 1500 episodes) returned
+    # the ball 33 times within 0.2 m of the goal with 0.7 and never with 1.
     "black_box": {
         "mp": {"num_basis": 3, "num_basis_zero_start": 1, "learn_tau": True, "tau_bound": (0.8, 1.5),
                "learn_delay": True, "delay_bound": (0.05, 0.15), "alpha_phase": 3.0, "alpha": 25.0,
                "basis_bandwidth_factor": 3.0, "weights_scale": 0.7, "auto_scale_basis": True,
                "relative_goal": True, "disable_goal": True},
-        "mp_by_type": {"promp": {"weights_scale": 1.0}},
+        "mp_by_type": {"promp": {"num_basis_zero_goal": 1}},
         "controller": _CONTROLLER,
         "segment": {},
     },

@@ -84,11 +84,11 @@ def test_spec_facts():
     np.testing.assert_allclose(bb.controller_config.d_gains, 0.5 * np.array([0.1, 0.4, 0.2, 0.4, 0.1, 0.4, 0.1]))
     assert bb.controller.bias is None  # no gravity compensation (D.5)
     promp = E.make("mp3rl/TableTennis-v0", mp="promp")
-    assert promp.action_space.shape == (23,)  # tau, delay, 3 basis (+1 zero-start basis: not learned)
-    # 4.4: fancy_gym's table-tennis ProMP weights scale 1 where table 6 is silent; the table's 1 zero basis at the
-    # start and no zero-goal one (fancy_gym's, which with a learned duration pins the racket back around the hit).
-    assert (promp.primitive.rbf.num_basis_zero_start, promp.primitive.rbf.num_basis_zero_goal) == (1, 0)
-    assert np.all(promp.primitive.weights_scale == 1.0) and np.all(bb.primitive.weights_scale == 0.7)
+    assert promp.action_space.shape == (23,)  # tau, delay, 3 basis (+1 zero-start, +1 zero-goal basis: not learned)
+    # 4.4: the table's zero basis at the start plus fancy_gym's zero-goal one; weights scale 0.7 (not fancy_gym's
+    # ProMP 1, which belongs with its fixed 2.8 s duration; see the full CEM test and docs/deviations.md).
+    assert (promp.primitive.rbf.num_basis_zero_start, promp.primitive.rbf.num_basis_zero_goal) == (1, 1)
+    assert np.all(promp.primitive.weights_scale == 0.7) and np.all(bb.primitive.weights_scale == 0.7)
     # 4.3: table 6's 3 basis functions (+ goal) and k = 50; the authors' replanning wrapper's per-plan tau / delay
     # and at most 3 plans.
     replan = E.make("mp3rl/TableTennis-v0", mp="prodmp", replan_every=50)
@@ -452,7 +452,11 @@ def test_replanning_learns_tau_and_delay_per_plan_and_stops_at_3_plans():
 @pytest.mark.full
 def test_black_box_search_returns_the_ball_to_the_goal():
     """The task is solvable with its physics and MP settings: a cross-entropy search over the black-box ProMP
-    parameters of one context (25 x 60 episodes, about 30 s) finds a return within 0.2 m of the goal."""
+    parameters of one context (25 x 60 episodes, about 45 s of CPU) finds a return within 0.2 m of the goal.
+
+    Measured (the authors' physics, 2026-12-15): 33 successes with the defaults (zero-start + zero-goal basis,
+    weights scale 0.7); 6 without the zero-goal basis; none with fancy_gym's ProMP weights scale 1 (with or
+    without it): docs/deviations.md 4.4."""
     env = E.make("mp3rl/TableTennis-v0", mp="promp")
     rng = np.random.default_rng(0)
     low, high = env.action_space.low, env.action_space.high
