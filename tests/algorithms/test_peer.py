@@ -5,9 +5,9 @@ out here from the paper, appendix F table 1, not read from the presets), refuses
 criterion's arithmetic; the SB3 evaluation adapter (needs the ``peer`` extra, skipped without it in the default
 run) acts as SB3's own ``predict`` on ``VecNormalize``-normalised observations.
 
-``full``: a reduced peer run (PPO and SAC on Pendulum-v1, 2 seeds each, small budgets) must meet issue 12's
-criterion, and SB3 must have learned in it (so the comparison means something). It imports SB3 unconditionally: in
-``make test-full`` (which installs the ``peer`` extra) it runs, never skips.
+``full``: peer runs on Pendulum-v1 (PPO: the README's row, 3 seeds; SAC: table 1's column, 2 seeds) must meet
+issue 12's criterion, and SB3 must have learned in them (so the comparison means something). It imports SB3
+unconditionally: in ``make test-full`` (which installs the ``peer`` extra) it runs, never skips.
 """
 
 import math
@@ -159,24 +159,28 @@ def test_sb3_actor_matches_sb3_predict_on_normalised_observations():
 
 
 @pytest.mark.full
+@pytest.mark.timeout(3600)
 @pytest.mark.parametrize(
-    "algorithm, config_from, env_steps, eval_every",
+    "algorithm, config_from, env_steps, seeds, eval_every",
     [
-        ("ppo", "mp3rl/PointReach-v0", 40_960, 5),  # the CI column (table 1's needs far more steps on Pendulum)
-        ("sac", None, 16_000, 3),  # table 1's column: 10k random steps, then 6 iterations of 1000 updates
+        # The README's PPO Pendulum-v1 row exactly (the CI column: table 1's needs far more steps on Pendulum);
+        # about 10 CPU-minutes.
+        ("ppo", "mp3rl/PointReach-v0", 61_440, [0, 1, 2], 5),
+        # Table 1's SAC column (10k random steps, then 10 iterations of 1000 updates), two seeds; about 8 CPU-minutes.
+        ("sac", None, 20_000, [0, 1], 2),
     ],
 )
-def test_reduced_peer_run_meets_the_criterion(algorithm, config_from, env_steps, eval_every):
+def test_reduced_peer_run_meets_the_criterion(algorithm, config_from, env_steps, seeds, eval_every):
     import stable_baselines3  # noqa: F401  (no importorskip: test-full installs the peer extra; a skip would hide it)
 
-    report = peer.compare(algorithm, "Pendulum-v1", env_steps, [0, 1], eval_every=eval_every, config_from=config_from)
+    report = peer.compare(algorithm, "Pendulum-v1", env_steps, seeds, eval_every=eval_every, config_from=config_from)
     print(peer.format_table(report))
     sb3_curve = report["curves"]["sb3"]["mean_eval_return"]
-    assert sb3_curve[0] < -900 and sb3_curve[-1] > sb3_curve[0] + 300  # SB3 learned: the comparison means something
+    assert sb3_curve[0] < -900 and sb3_curve[-1] > sb3_curve[0] + 600  # SB3 learned: the comparison means something
     verdict = report["verdict"]
     assert verdict["final_ok"], verdict
     assert verdict["curve_ok"], verdict
     for side in ("mp3rl", "sb3"):
         for run in report["runs"][side].values():
             assert run["total_env_steps"] == env_steps  # same budget (whole iterations)
-            assert run["env_steps"] == report["runs"]["sb3"]["0"]["env_steps"]  # same evaluation points
+            assert run["env_steps"] == report["runs"]["sb3"][str(seeds[0])]["env_steps"]  # same evaluation points
