@@ -26,7 +26,7 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 test-full: $(STAMP)
-	$(PY) -m pip install -q -e ".[test,peer]"  # the peer extra (Stable-Baselines3) that the peer full tests need
+	$(PY) -m pip install -q -e ".[test,peer,server]"  # peer (Stable-Baselines3) and server (psycopg2) extras of the full tests
 	$(PY) -m pytest -m "full or not full"
 
 # ruff (lint + format check) on every Python file; mypy on the typed core. mypy cannot see setup.py's package-dir

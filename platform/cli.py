@@ -21,6 +21,7 @@ BENCHMARKS = {
     "metaworld": "mp3rl.envs.bench_metaworld",
     "rollout": "mp3rl.platform.bench_rollout",
     "analysis": "mp3rl.analysis.bench",
+    "sweep-overhead": "mp3rl.platform.bench_sweep",
 }
 
 
@@ -206,6 +207,16 @@ def cmd_ui(args: argparse.Namespace) -> int:
     return serve_ui(args.tracking_uri, args.host, args.port)
 
 
+def cmd_server(args: argparse.Namespace) -> int:
+    from mp3rl.platform.tracking_server import serve
+
+    if not _is_loopback(args.host):
+        print(f"mp3rl server: warning: --host {args.host} serves MLflow without authentication to every machine "
+              "that reaches this one", file=sys.stderr, flush=True)
+    return serve(args.backend_store_uri, args.postgres_dir, args.artifacts_destination, args.host, args.port,
+                 args.postgres_port)
+
+
 def cmd_render(rest: list[str]) -> int:
     from mp3rl.platform.render import main as render_main
 
@@ -308,6 +319,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="loopback bind address: localhost, 127.x.x.x or ::1 (default 127.0.0.1)")
     p.add_argument("--tracking-uri", default=None)
 
+    p = sub.add_parser("server", help="MLflow tracking server on PostgreSQL (for sweeps on a cluster)",
+                       description="Start an MLflow tracking server (one worker, own process group) on a PostgreSQL "
+                       "database, serving artifacts to every node; Ctrl-C stops it (and the database it started). "
+                       "Sweeps use it with tracking_uri: http://HOST:PORT.")
+    p.add_argument("--backend-store-uri", default=None,
+                   help="database URI, e.g. postgresql+psycopg2://user@dbhost/mlflow (default: a PostgreSQL cluster "
+                   "of its own in --postgres-dir on 127.0.0.1)")
+    p.add_argument("--postgres-dir", default="mlflow-postgres",
+                   help="folder of the PostgreSQL cluster started when no --backend-store-uri is given (kept: the "
+                   "runs survive a restart; default mlflow-postgres/)")
+    p.add_argument("--postgres-port", type=int, default=None, help="its port on 127.0.0.1 (default: a free one)")
+    p.add_argument("--artifacts-destination", default="mlflow-artifacts",
+                   help="folder where the server stores artifacts; clients up- and download through the server "
+                   "(default mlflow-artifacts/)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="bind address (default 127.0.0.1; give this machine's address or 0.0.0.0 for a cluster: "
+                   "the server has no authentication)")
+    p.add_argument("--port", type=int, default=5000)
+
     sub.add_parser("render", help="video of a trained policy (mp3rl render --help)", add_help=False,
                    description="mp3rl render RUN_ID_OR_CHECKPOINT [--episodes N] [--out FILE]: deterministic "
                    "evaluation episodes to MP4 / GIF; see `mp3rl render --help`.")
@@ -343,7 +373,7 @@ def main(argv: list[str] | None = None) -> int:
     from mp3rl.platform.sweep_spec import SweepError
 
     commands = {"validate": cmd_validate, "sweep": cmd_sweep, "train": cmd_train, "resume": cmd_resume,
-                "envs": cmd_envs, "ui": cmd_ui, "demo": cmd_demo}
+                "envs": cmd_envs, "ui": cmd_ui, "demo": cmd_demo, "server": cmd_server}
     try:
         if args.command == "bench":
             return cmd_bench(args, rest)
