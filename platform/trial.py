@@ -29,7 +29,41 @@ from mp3rl.platform.rollout import peak_rss_mb
 from mp3rl.platform.sweep_spec import TrialSpec, replan_trigger
 
 STATE_FILE = "trial_state.pt"
+UNREADABLE_SUFFIX = ".unreadable"  # a checkpoint's state file that failed to load is set aside under this name
 PLATFORM_TRAIN_KEYS = ("train/return", "train/success_rate", "train/episode_length")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be used: no state file, truncated, not an mp3rl trial checkpoint, or another
+    trial's."""
+
+
+def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[str, Any]:
+    """The trial state saved in ``directory`` (:meth:`TrialSession.save`), checked before anything uses it.
+
+    Raises :class:`CheckpointError` naming the file and what is wrong with it. ``trial_id``: also refuse the
+    checkpoint of another trial. (The file is a pickle: only load checkpoints this platform wrote.)
+    """
+    import torch
+
+    path = Path(directory) / STATE_FILE
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such file (not an mp3rl trial checkpoint)")
+    try:
+        state = torch.load(path, weights_only=False, map_location="cpu")
+    except Exception as err:  # truncated zip, random bytes, a pickle of something else, ...
+        raise CheckpointError(f"{path} is unreadable, truncated or not a checkpoint "
+                              f"({type(err).__name__}: {' '.join(str(err).split())[:300]})") from None
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{path} holds a {type(state).__name__}, not an mp3rl trial checkpoint")
+    if not state.get("already_finished"):
+        missing = sorted({"loop", "run_id", "trial", "last_metrics"} - set(state))
+        if missing:
+            raise CheckpointError(f"{path} is not an mp3rl trial checkpoint: keys {missing} missing")
+        owner = (state.get("trial") or {}).get("trial_id")
+        if trial_id is not None and owner != trial_id:
+            raise CheckpointError(f"{path} belongs to trial {owner}, not {trial_id}")
+    return state
 
 
 def bundles_for(resources: dict[str, Any]) -> list[dict[str, float]]:
@@ -321,9 +355,8 @@ class TrialSession:
         os.replace(tmp, Path(directory) / STATE_FILE)
 
     def load(self, directory: str | Path) -> None:
-        import torch
-
-        state = torch.load(Path(directory) / STATE_FILE, weights_only=False)
+        """Continue from the checkpoint in ``directory`` (:class:`CheckpointError` if it is not a usable one)."""
+        state = read_checkpoint(directory, self.trial.trial_id)
         if state.get("already_finished") or self.already_finished:
             return
         self.loop.load_state_dict(state["loop"])

@@ -61,25 +61,76 @@ def _make_trainable():
             self.session.save(checkpoint_dir)
 
         def load_checkpoint(self, checkpoint: str) -> None:
-            self.session.load(checkpoint)
+            """Load a checkpoint; one that is truncated or not a checkpoint fails the trial with a clear
+            ``mp3rl.error`` and is set aside (``trial_state.pt.unreadable``), so that Tune's retry continues from
+            the previous one (``checkpoint.keep`` >= 2 keeps it)."""
+            from mp3rl.platform.trial import CheckpointError
+
+            try:
+                self.session.load(checkpoint)
+            except CheckpointError as err:
+                raise self._unusable(Path(checkpoint), err) from None
+
+        def _unusable(self, folder: Path, err: Exception) -> Exception:
+            from mp3rl.platform.trial import STATE_FILE, UNREADABLE_SUFFIX, CheckpointError
+
+            state_file = folder / STATE_FILE
+            if folder.name.startswith("checkpoint_") and state_file.is_file():  # a checkpoint of the trial's folder
+                state_file.replace(state_file.with_name(STATE_FILE + UNREADABLE_SUFFIX))
+                previous = _newest_checkpoint(folder.parent)
+                then = (f"set aside as {STATE_FILE}{UNREADABLE_SUFFIX}; a retry continues from "
+                        f"{previous.name if previous else 'nothing (no other readable checkpoint is kept)'}")
+                tracker = self.session.tracker
+                if tracker.run_id is not None:
+                    bad = tracker.client.get_run(tracker.run_id).data.tags.get("mp3rl.unreadable_checkpoints")
+                    tracker.set_tag("unreadable_checkpoints", f"{bad},{folder.name}" if bad else folder.name)
+            else:
+                then = "not set aside (not a checkpoint folder of the trial)"
+            error = CheckpointError(f"{err}; {then}")
+            self.session.fail(error)
+            return error
 
         def restore(self, checkpoint_path):
-            """Tune's restore, made safe for a resume after the driver died: Tune's saved experiment state may be
-            older than the trial, pointing at a checkpoint that the trial has since replaced (``checkpoint.keep``)
-            or belonging to a trial that has finished since (its MLflow run says FINISHED)."""
+            """Tune's restore, made safe for a resume after the driver died and for unusable checkpoints: Tune's
+            saved experiment state may be older than the trial, pointing at a checkpoint that the trial has since
+            replaced (``checkpoint.keep``) or belonging to a trial that has finished since (its MLflow run says
+            FINISHED); the checkpoint Tune names may have been set aside as unreadable (see
+            :meth:`load_checkpoint`). Then the newest readable checkpoint of the trial is used."""
             if self.session.already_finished:
                 return None  # step() reports done at once; nothing is trained again
+            from mp3rl.platform.trial import STATE_FILE, CheckpointError
+
             ckpt = getattr(checkpoint_path, "checkpoint", None)
-            if ckpt is not None and ckpt.filesystem.type_name == "local" and not Path(ckpt.path).exists():
+            if ckpt is not None and ckpt.filesystem.type_name == "local" and \
+                    not (Path(ckpt.path) / STATE_FILE).is_file():
                 newest = _newest_checkpoint(Path(ckpt.path).parent)
-                if newest is not None:
-                    checkpoint_path = str(newest)
+                if newest is None:
+                    error = CheckpointError(f"{Path(ckpt.path) / STATE_FILE} is gone (set aside or removed) and no "
+                                            f"other readable checkpoint of the trial is kept in {Path(ckpt.path).parent}")
+                    self.session.fail(error)
+                    raise error
+                checkpoint_path = _checkpoint_result(newest)
             return super().restore(checkpoint_path)
 
         def cleanup(self) -> None:
             self.session.close()
 
     return MP3Trainable
+
+
+def _checkpoint_result(folder: Path):
+    """Tune's handle of checkpoint ``folder`` with its iteration (Tune's iteration count continues from it)."""
+    from ray import tune
+    from ray.train._internal.checkpoint_manager import _TrainingResult
+
+    from mp3rl.platform.trial import CheckpointError, read_checkpoint
+
+    try:
+        iteration = int(read_checkpoint(folder).get("loop", {}).get("iteration", 0))
+    except CheckpointError:
+        iteration = 0  # load_checkpoint reports it
+    return _TrainingResult(checkpoint=tune.Checkpoint.from_directory(str(folder)),
+                           metrics={"training_iteration": iteration})
 
 
 def _newest_checkpoint(trial_dir: Path) -> Path | None:

@@ -75,6 +75,10 @@ class LinearConfig:
     fail_times: int = 1  # ... on this many attempts (counted in files under fail_marker_dir)
     fail_marker_dir: str = ""
     nan_at_update: int | None = None  # report a NaN loss at this update number (every attempt)
+    # with the injected failure, damage this trial's checkpoints under the sweep's Tune folder checkpoint_root:
+    # "truncate-newest" (the newest state file cut to half its bytes) or "garbage-all" (every one random bytes)
+    corrupt_checkpoints: str = ""
+    checkpoint_root: str = ""
 
 
 class LinearPolicy:
@@ -130,7 +134,26 @@ class LinearAlgorithm(Algorithm):
             done = len(list(marker_dir.glob("failed-*")))
             if done < c.fail_times:
                 (marker_dir / f"failed-{done}-{os.getpid()}").write_text(str(self.updates))
+                if c.corrupt_checkpoints:
+                    self._corrupt_checkpoints()
                 raise RuntimeError(f"injected failure at update {self.updates}")
+
+    def _corrupt_checkpoints(self) -> None:
+        c = self.config
+        # this trial's Tune folder: the one whose params.json names this trial's (unique) fail_marker_dir
+        folders = [d for d in Path(c.checkpoint_root).glob("*/") if (d / "params.json").is_file()
+                   and c.fail_marker_dir in (d / "params.json").read_text()]
+        assert len(folders) == 1, folders
+        files = sorted(folders[0].glob("checkpoint_*/trial_state.pt"))
+        assert len(files) >= 2, files  # the test needs a previous checkpoint
+        if c.corrupt_checkpoints == "truncate-newest":
+            data = files[-1].read_bytes()
+            files[-1].write_bytes(data[: len(data) // 2])
+        elif c.corrupt_checkpoints == "garbage-all":
+            for f in files:
+                f.write_bytes(np.random.default_rng(0).bytes(4096))
+        else:
+            raise ValueError(f"corrupt_checkpoints {c.corrupt_checkpoints!r}")
 
     def update(self, batch: Transitions) -> dict[str, float]:
         self.updates += 1

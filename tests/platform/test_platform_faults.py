@@ -245,3 +245,81 @@ def test_unsaved_results_note_replaces_tunes_warning_only(capsys, caplog):
                                        "stopped: pending, continuing from the last checkpoint if any (metrics are in "
                                        "MLflow)\n")
     assert not logger.filters
+
+
+def test_unreadable_checkpoint_fails_the_trial_and_the_retry_uses_the_previous_one(ray_address, workdir):
+    """At update 5 (checkpoints after iterations 2 and 4, keep 2) the trial fails and its newest checkpoint is
+    damaged. "truncated": the retry finds checkpoint 2 of 2 cut in half, fails with a clear error, sets it aside,
+    and the next retry continues from the previous checkpoint (iteration 2) to the end. "garbage": both
+    checkpoints are random bytes, the retries are used up, the run is FAILED with the checkpoint error."""
+    marker, root = workdir / "markers", workdir / "runs" / "corrupt"
+
+    def entry(label, mode):
+        return {"algorithm": "test-linear", "label": label, "overrides": {
+            "num_samples": 20, "fail_at_update": 5, "fail_times": 1, "fail_marker_dir": str(marker / label),
+            "corrupt_checkpoints": mode, "checkpoint_root": str(root)}}
+
+    doc = sweep_doc("corrupt", [entry("truncated", "truncate-newest"), entry("garbage", "garbage-all")],
+                    env_steps=6 * PER_ITERATION, checkpoint_every=2, max_failures=2)
+    assert cli.main(["sweep", str(write_sweep(workdir, doc))]) == 1  # "garbage" failed for good
+
+    client = mlflow_client(workdir)
+    runs = {label: v for label, v in runs_by_label(client, "corrupt").items()}
+    assert {k: len(v) for k, v in runs.items()} == {"truncated": 1, "garbage": 1}
+
+    ok = runs["truncated"][0]
+    assert ok.info.status == "FINISHED" and "mp3rl.error" not in ok.data.tags
+    assert ok.data.tags["mp3rl.failures"] == "2"  # the injected failure, then the unreadable checkpoint
+    assert ok.data.tags["mp3rl.unreadable_checkpoints"] == "checkpoint_000001"
+    assert ok.data.tags["mp3rl.restored_iteration"] == "2"  # the previous checkpoint, kept by checkpoint.keep
+    steps = step_history(client, ok.info.run_id)
+    assert_clean_steps(steps, PER_ITERATION)
+    assert steps[-1] == 6 * PER_ITERATION
+    assert len(list(root.glob("*/checkpoint_000001/trial_state.pt.unreadable"))) == 1
+
+    bad = runs["garbage"][0]
+    assert bad.info.status == "FAILED"
+    assert bad.data.tags["mp3rl.failures"] == "3"
+    assert bad.data.tags["mp3rl.unreadable_checkpoints"] == "checkpoint_000001,checkpoint_000000"
+    error = bad.data.tags["mp3rl.error"]
+    assert error.startswith("CheckpointError: ") and "checkpoint_000000/trial_state.pt is unreadable, truncated or " \
+        "not a checkpoint (UnpicklingError: " in error, error
+    assert error.endswith("set aside as trial_state.pt.unreadable; a retry continues from nothing (no other readable "
+                          "checkpoint is kept)"), error
+
+
+def test_read_checkpoint_names_what_is_wrong(tmp_path):
+    import numpy as np
+    import pytest
+    import torch
+
+    from mp3rl.platform.trial import STATE_FILE, CheckpointError, read_checkpoint
+
+    good = {"loop": {"iteration": 3}, "run_id": "r", "trial": {"trial_id": "t0001"}, "last_metrics": {}}
+    cases = {"missing": None, "truncated": "truncate", "garbage": np.random.default_rng(0).bytes(4096), "list": [1, 2],
+             "keys": {"loop": {}}, "other": {**good, "trial": {"trial_id": "t0002"}}, "good": good,
+             "finished": {"already_finished": True, "run_id": "r"}}
+    for name, content in cases.items():
+        folder = tmp_path / name
+        folder.mkdir()
+        if content is None:
+            continue
+        if isinstance(content, bytes):
+            (folder / STATE_FILE).write_bytes(content)
+        elif content == "truncate":
+            torch.save(good, folder / STATE_FILE)
+            data = (folder / STATE_FILE).read_bytes()
+            (folder / STATE_FILE).write_bytes(data[: len(data) // 2])
+        else:
+            torch.save(content, folder / STATE_FILE)
+    expected = {"missing": r"trial_state.pt: no such file \(not an mp3rl trial checkpoint\)",
+                "truncated": r"trial_state.pt is unreadable, truncated or not a checkpoint \(RuntimeError: ",
+                "garbage": r"trial_state.pt is unreadable, truncated or not a checkpoint \(UnpicklingError: ",
+                "list": "holds a list, not an mp3rl trial checkpoint",
+                "keys": r"is not an mp3rl trial checkpoint: keys \['last_metrics', 'run_id', 'trial'\] missing",
+                "other": "belongs to trial t0002, not t0001"}
+    for name, message in expected.items():
+        with pytest.raises(CheckpointError, match=message):
+            read_checkpoint(tmp_path / name, "t0001")
+    assert read_checkpoint(tmp_path / "good", "t0001") == good
+    assert read_checkpoint(tmp_path / "finished", "t0001")["already_finished"] is True
