@@ -80,11 +80,12 @@ def _log(client, run_id, final, budget, steps, timestamp=1_000_000):
     client.log_batch(run_id, metrics=metrics)
 
 
-def build_store(tmp_dir) -> SyntheticStore:
+def build_store(tmp_dir, uri: str | None = None) -> SyntheticStore:
+    """The store in ``tmp_dir`` (SQLite), or at ``uri`` (e.g. an MLflow server on PostgreSQL)."""
     from mlflow.entities import Metric
     from mlflow.tracking import MlflowClient
 
-    uri = f"sqlite:///{tmp_dir}/mlflow.db"
+    uri = uri or f"sqlite:///{tmp_dir}/mlflow.db"
     client = MlflowClient(tracking_uri=uri)
     store = SyntheticStore(uri=uri)
 

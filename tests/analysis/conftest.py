@@ -10,10 +10,19 @@ import pytest
 from analysis_store import METRIC, build_store
 
 
-@pytest.fixture(scope="session")
-def synthetic_store(tmp_path_factory):
-    """Built once per session, in /dev/shm where there is one: SQLite's fsync per MLflow call makes a disk-backed
-    store ~4x slower to write (measured 20 s vs 5 s for these 58 runs on a busy 2-core machine)."""
+@pytest.fixture(scope="session", params=["sqlite", pytest.param("postgres", marks=pytest.mark.full)])
+def synthetic_store(request, tmp_path_factory):
+    """Built once per session and backend: SQLite, and (``full``) an MLflow tracking server on a throwaway PostgreSQL
+    (``platform/tracking_server.py``), so every analysis check runs against both. SQLite in /dev/shm where there
+    is one: SQLite's fsync per MLflow call makes a disk-backed store ~4x slower to write (measured 20 s vs 5 s for
+    these 58 runs on a busy 2-core machine)."""
+    if request.param == "postgres":
+        from mp3rl.platform.tracking_server import TrackingServer, throwaway_postgres
+
+        with throwaway_postgres() as database:
+            with TrackingServer(database.uri, tmp_path_factory.mktemp("artifacts") / "store") as server:
+                yield build_store(None, uri=server.uri)
+        return
     shm = Path("/dev/shm")
     if shm.is_dir() and os.access(shm, os.W_OK):
         folder = tempfile.mkdtemp(prefix="mp3rl-analysis-store-", dir=shm)

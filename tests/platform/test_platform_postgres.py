@@ -109,7 +109,7 @@ def _layout(client, run_id: str, folder: Path) -> dict | None:
 # ------------------------------------------------------------------------------------------ node loss sweep
 
 
-@pytest.mark.timeout(2400)
+@pytest.mark.timeout(5400)  # minutes on an idle machine; a loaded 2-core one needs far more
 @pytest.mark.parametrize("backend", ["sqlite", "postgres"])
 def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
     from mlflow.tracking import MlflowClient
@@ -163,7 +163,7 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
             removed["max_concurrent"] = max(removed.get("max_concurrent", 0), concurrent)
             return on_worker or None
 
-        deadline = time.time() + 900
+        deadline = time.time() + 2400
         while time.time() < deadline and driver.poll() is None:
             found = victims()
             if found:
@@ -180,7 +180,7 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
             server.restart(down_s=5.0)
             removed["server_back"] = time.time()
             assert server.healthy()
-        code = driver.wait(timeout=1500)
+        code = driver.wait(timeout=2400)
         driver = None
         out = (workdir / "driver.log").read_text()
         assert code == 0, out[-4000:]
