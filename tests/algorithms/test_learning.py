@@ -1,24 +1,58 @@
 """Each method improves well beyond its initial return on a small problem, within a CI-sized budget.
 
 Fixed seeds; every evaluation is 10 deterministic episodes on the same contexts (``loop.train``, which drives the
-production rollout worker: clipped actions, the platform's seeding). Reference
-numbers for the PointReach tasks (group "test", dense reward, return = -sum_t ||p_t - g|| over 50 steps): the
-untrained policies (MP weights ~ 0: the point stays at the origin) score about -27.8 with a final distance of
-0.56 m; MP parameters with the goal set to the context goal (what a perfect black-box policy can do) score -10.1 and
-end 0.001 m from the goal. Pendulum-v1: a random policy scores about -1200, swinging up and balancing > -200.
-
-Thresholds are set well clear of the untrained score and below what the runs reach, and stated next to each
-assert with why they mean learning. Longer runs that reach near-optimal performance are under ``@pytest.mark.full``.
+production rollout worker: clipped actions, the platform's seeding, evaluation contexts from ``EVAL_STREAM``).
+PointReach tasks (group "test", dense reward, return = -sum_t ||p_t - g|| over 50 steps): :func:`references`
+measures, on exactly those 10 evaluation contexts, the untrained policy (all MP parameters 0: the point stays at the
+origin; seed 0: return -41.5, final distance 0.83 m) and the goal-reaching one (ProDMP weights 0, goal = the context
+goal: what a perfect black-box policy can do; seed 0: -15.1, 0.003 m). Thresholds are stated as the fraction of the
+way from the untrained to the goal-reaching return (:func:`progress`) and as a fraction of the untrained final
+distance; the fractions are those of the earlier absolute thresholds (on other contexts: untrained -27.8 / 0.56 m,
+goal-reaching -10.1), set well clear of the untrained score and below what the runs reach. Pendulum-v1: a random
+policy scores about -1200, swinging up and balancing > -200. Longer runs are under ``@pytest.mark.full``.
 """
+
+import functools
 
 import numpy as np
 import pytest
 
 from mp3rl.algorithms.loop import train
 from mp3rl.algorithms.registry import env_kwargs, make_algorithm, resolve_config
-from mp3rl.algorithms.sampling import make_env
+from mp3rl.algorithms.sampling import EVAL_STREAM, derived_seed, make_env
 
-UNTRAINED_POINT_REACH = -27.8
+
+@functools.lru_cache
+def references(task="mp3rl/PointReach-v0", seed=0, episodes=10):
+    """``{"untrained": (return, final distance), "goal": (...)}``: means over the evaluation contexts of
+    ``loop.train(seed=seed)`` of the black-box ProDMP with all parameters 0, and with weights 0 and the goal
+    parameters (the last of each DoF's N + 1) set to the context goal."""
+    env = make_env(task, env_kwargs("mp3-bb", resolve_config("mp3-bb", task, {})))
+    out = {}
+    for name in ("untrained", "goal"):
+        returns, distances = [], []
+        for e in range(episodes):
+            context, _ = env.reset(seed=derived_seed(seed, EVAL_STREAM, e))  # black-box observation = the goal
+            params = np.zeros(env.action_space.shape[0])
+            if name == "goal":
+                per_dof = params.size // 2
+                params[per_dof - 1], params[2 * per_dof - 1] = context
+            _, reward, _, _, info = env.step(params)
+            returns.append(reward)
+            distances.append(info["episode_metrics"]["final_distance"])
+        out[name] = (float(np.mean(returns)), float(np.mean(distances)))
+    assert out["goal"][1] < 0.01  # the reference does reach the goals
+    return out
+
+
+def progress(log):
+    """Fraction of the way from the untrained return (0) to the goal-reaching one (1) of the last evaluation."""
+    (untrained, _), (goal, _) = references()["untrained"], references()["goal"]
+    return (log.eval_return[-1] - untrained) / (goal - untrained)
+
+
+def untrained_distance():
+    return references()["untrained"][1]
 
 
 def run(algorithm, task, env_steps, overrides=None, num_envs=8, seed=0, eval_every=1000):
@@ -60,26 +94,26 @@ def test_sac_learns_pendulum():
 # ---- black-box methods on the contextual reaching task -------------------------------------------------------
 def test_mp3_bb_learns_point_reach():
     log = run("mp3-bb", "mp3rl/PointReach-v0", 64_000)  # 20 iterations of 64 episodes
-    assert log.eval_return[0] == pytest.approx(UNTRAINED_POINT_REACH, abs=0.5)
-    assert log.eval_return[-1] > -20.0  # more than 40 % of the way from doing nothing (-27.8) to the goal (-10.1)
-    assert final_distance(log) < 0.35  # untrained 0.56 m: the policy maps the context (goal) to the MP's goal
+    assert log.eval_return[0] == pytest.approx(references()["untrained"][0], abs=0.5)
+    assert progress(log) > 0.44  # well on the way from doing nothing to the goal (measured 0.78)
+    assert final_distance(log) < 0.625 * untrained_distance()  # the policy maps the context (goal) to the MP's goal
 
 
 def test_mp3_bb_ppo_learns_point_reach():
     log = run("mp3-bb-ppo", "mp3rl/PointReach-v0", 64_000)
-    assert log.eval_return[-1] > -20.0
-    assert final_distance(log) < 0.35
+    assert progress(log) > 0.44  # measured 0.84
+    assert final_distance(log) < 0.625 * untrained_distance()
 
 
 def test_cmore_learns_point_reach():
     log = run("cmore", "mp3rl/PointReach-v0", 60_000)  # 20 iterations of 60 episodes
-    assert log.eval_return[-1] > -13.0  # within 3 of the goal-reaching reference (-10.1)
-    assert final_distance(log) < 0.1
+    assert progress(log) > 0.84  # close to the goal-reaching reference (measured 0.99)
+    assert final_distance(log) < 0.18 * untrained_distance()  # measured 0.07 m of 0.83 m
 
 
 def test_es_learns_point_reach():
     log = run("es", "mp3rl/PointReach-v0", 64_000)  # 20 iterations of 32 antithetic pairs
-    assert log.eval_return[-1] > -23.0  # about 30 % of the way from doing nothing to the goal
+    assert progress(log) > 0.27  # measured 0.58
 
 
 # ---- replanning ------------------------------------------------------------------------------------------------
@@ -96,19 +130,19 @@ def test_mp3_replanning_beats_black_box_when_the_goal_switches():
 
 def test_ndp_learns_point_reach():
     log = run("ndp", "mp3rl/PointReach-v0", 40_000)
-    assert log.eval_return[-1] > -24.0
+    assert progress(log) > 0.21
 
 
 def test_mp3_learns_point_reach_dense():
     log = run("mp3", "mp3rl/PointReach-v0", 64_000)  # 40 iterations of 160 segments of 10 steps
-    assert log.eval_return[-1] > -21.0  # about 40 % of the way from doing nothing to the goal-reaching reference
-    assert final_distance(log) < 0.25
+    assert progress(log) > 0.38  # about 40 % of the way from doing nothing to the goal-reaching reference
+    assert final_distance(log) < 0.45 * untrained_distance()
 
 
 def test_mp3_ppo_learns_point_reach_dense():
     log = run("mp3-ppo", "mp3rl/PointReach-v0", 64_000)
-    assert log.eval_return[-1] > -21.0
-    assert final_distance(log) < 0.3
+    assert progress(log) > 0.38
+    assert final_distance(log) < 0.54 * untrained_distance()
 
 
 # ---- longer runs -------------------------------------------------------------------------------------------------
