@@ -109,11 +109,27 @@ def _layout(client, run_id: str, folder: Path) -> dict | None:
 # ------------------------------------------------------------------------------------------ node loss sweep
 
 
+def _two_node_cluster(attempts: int = 3):
+    """Head (2 CPUs) + worker (2 CPUs). Ray gives a node 30 s to register (fixed in ray/_private/node.py): on a
+    loaded machine that can run out, so the start is tried again, after stopping what the failed try left."""
+    from ray.cluster_utils import Cluster
+
+    for attempt in range(attempts):
+        cluster = Cluster(initialize_head=False, connect=False)
+        try:
+            cluster.add_node(num_cpus=2, include_dashboard=False)
+            return cluster, cluster.add_node(num_cpus=2)
+        except Exception as err:
+            cluster.shutdown()
+            if "timed out during startup" not in str(err) or attempt == attempts - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
 @pytest.mark.timeout(5400)  # minutes on an idle machine; a loaded 2-core one needs far more
 @pytest.mark.parametrize("backend", ["sqlite", "postgres"])
 def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
     from mlflow.tracking import MlflowClient
-    from ray.cluster_utils import Cluster
 
     server = request.getfixturevalue("postgres_server") if backend == "postgres" else None
     uri = server.uri if server else f"sqlite:///{workdir / 'mlflow.db'}"
@@ -130,13 +146,12 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
     path = write_sweep(workdir, doc)
 
     # 2 + 2 CPUs, 0.5 CPU per trial: all 6 trials run at once, on both nodes
-    cluster = Cluster(initialize_head=True, connect=False, head_node_args={"num_cpus": 2, "include_dashboard": False})
+    cluster, worker = _two_node_cluster()
     log = open(workdir / "driver.log", "w")
     driver = None
     client = MlflowClient(uri)
     removed: dict = {}
     try:
-        worker = cluster.add_node(num_cpus=2)
         head_id, worker_id = cluster.head_node.node_id, worker.node_id
         exe = Path(sys.executable).parent / "mp3rl"
         driver = subprocess.Popen([str(exe), "sweep", str(path)], cwd=workdir, stdout=log, stderr=subprocess.STDOUT,
