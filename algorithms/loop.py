@@ -19,8 +19,8 @@ Example::
 
 from __future__ import annotations
 
+import copy
 import math
-import pickle
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -108,8 +108,8 @@ def train(
             f"eval_episodes={eval_episodes}"
         )
     start = time.perf_counter()
-    # The policy crosses a pickle boundary as it does to a Ray actor: nothing is shared with the learner.
-    policy = pickle.loads(pickle.dumps(algorithm.make_policy()))
+    # A copy, as a Ray actor gets its own (cloudpickled) one: nothing is shared with the learner.
+    policy = copy.deepcopy(algorithm.make_policy())
     worker = RolloutWorker(env, env_kwargs, algorithm.sample_kind, num_envs, 0, seed, policy, num_threads=None)
     decisions_per_env = max(1, math.ceil(algorithm.samples_per_iteration / num_envs))
     log = TrainLog()
