@@ -72,7 +72,9 @@ class OnPolicyConfig(BaseConfig):
             TCE_RL configs (docs/deviations.md, item 4.1).
         bootstrap_truncated: a time-limit truncation bootstraps from V(final observation) (step-based envs, whose
             observation lacks the time); ``False`` treats it as terminal (MP3's observation contains t / T, so
-            the time limit is part of the state). Black-box decisions are whole episodes and never bootstrap.
+            the time limit is part of the state). Ignored with ``gamma = 1``: there a time limit is always terminal
+            (``mp3rl.algorithms.gae.bootstraps_time_limit``; docs/deviations.md row 4.2). Black-box decisions are whole
+            episodes and never bootstrap.
     """
 
     num_samples: int = 16000
