@@ -204,6 +204,7 @@ def _videos_html(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> str
     from mp3rl.analysis.loading import resolve_tracking_uri
 
     client = MlflowClient(tracking_uri=resolve_tracking_uri(tracking_uri))
+    out = out.resolve()  # MLflow returns absolute download paths; the page links them relative to out
     parts = []
     candidates = runs[runs["excluded"].isna() & ~runs["failed"]].sort_values(["label", "task", "seed"])
     for (label, task), group in candidates.groupby(["label", "task"], sort=True):
