@@ -17,4 +17,4 @@ evaluation: {every: 5, episodes: 10, deterministic: true}
 resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 0.5, learner_cpus: 0.5}
 checkpoint: {every: 5, keep: 2}
 failure: {max_failures: 2}
-estimate: {total_env_steps: 300000}
+estimate: {total_env_steps: 300000, cpu_hours: 1.0}
