@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from typing import Literal, Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -176,3 +177,157 @@ class QNet(nn.Module):
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
+
+
+# ------------------------------------------------------------------------------------ numpy actor-side inference
+#
+# The rollout workers evaluate the tiny policy MLPs once per env step on a batch of M observations; torch's per-call
+# overhead (module dispatch, tensor wrapping) costs more than the arithmetic there. The actors therefore copy the
+# weights once per ``load_weights`` into float64 numpy arrays and evaluate the same function as the torch modules:
+# same layers, same activations, softplus with torch's threshold, the same Gaussian formulas. float64 makes the
+# result the exact value of the float32 weights' function up to float64 rounding (torch's float32 forward agrees to
+# float32 rounding, ~1e-7 relative).
+
+_SOFTPLUS_THRESHOLD = 20.0  # torch.nn.functional.softplus(x) = x above it (beta = 1)
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+def np_softplus(x):
+    """torch's softplus (beta 1, threshold 20) on a float64 array: log(1 + e^x), and x itself where x > 20."""
+    return np.where(x > _SOFTPLUS_THRESHOLD, x, np.log1p(np.exp(np.minimum(x, _SOFTPLUS_THRESHOLD))))
+
+
+def _np_tanh(h):
+    return np.tanh(h, out=h)
+
+
+def _np_relu(h):
+    return np.maximum(h, 0.0, out=h)
+
+
+class _NpELU:
+    """ELU with torch's ``alpha`` (a class, not a closure: the actors are pickled to the rollout workers)."""
+
+    def __init__(self, alpha: float) -> None:
+        self.alpha = alpha
+
+    def __call__(self, h):
+        return np.where(h > 0.0, h, self.alpha * np.expm1(np.minimum(h, 0.0)))
+
+
+def _np_activation(module: nn.Module):
+    if isinstance(module, nn.Tanh):
+        return _np_tanh
+    if isinstance(module, nn.ReLU):
+        return _np_relu
+    if isinstance(module, nn.ELU):
+        return _NpELU(float(module.alpha))
+    raise ValueError(f"no numpy form of activation {type(module).__name__}; known: Tanh, ReLU, ELU")
+
+
+class NumpyMLP:
+    """Float64 numpy copy of an :func:`mlp` (``nn.Sequential`` of ``Linear`` and activation modules).
+
+    ``__call__(x [B, in_dim]) -> [B, out_dim]`` float64; the copy does not follow later changes of the module.
+    """
+
+    def __init__(self, seq: nn.Sequential) -> None:
+        self.layers: list = []  # (W^T [in, out], b [out], activation or None)
+        for module in seq:
+            if isinstance(module, nn.Linear):
+                w = module.weight.detach().to(torch.float64).numpy().T.copy()
+                b = module.bias.detach().to(torch.float64).numpy().copy()
+                self.layers.append([w, b, None])
+            elif self.layers and self.layers[-1][2] is None:
+                self.layers[-1][2] = _np_activation(module)
+            else:
+                raise ValueError(f"unexpected module {type(module).__name__} in an mlp")
+
+    def __call__(self, x):
+        h = x
+        for w, b, act in self.layers:
+            h = h @ w
+            h += b
+            if act is not None:
+                h = act(h)
+        return h
+
+
+class NumpyGaussianPolicy:
+    """Float64 numpy snapshot of a :class:`GaussianPolicyNet`: ``forward``, ``log_prob``, ``sample`` in numpy.
+
+    The same functions as ``GaussianPolicyNet.forward``, :func:`gaussian_log_prob` and :func:`gaussian_sample`. A
+    state-independent covariance is evaluated once at construction (std ``[d]`` or Cholesky factor ``[d, d]`` and
+    its inverse); ``scale`` is then returned unbatched and broadcasts against ``[B, d]``.
+    """
+
+    def __init__(self, net: GaussianPolicyNet) -> None:
+        self.full, self.act_dim, self.min_std = net.full, net.act_dim, net.min_std
+        self.contextual_std = net.contextual_std
+        self.mean_net = NumpyMLP(net.mean_net)
+        d = self.act_dim
+        self._tril = tuple(i.numpy() for i in net._tril_index)
+        if self.contextual_std:
+            self.std_net = NumpyMLP(net.std_net)
+            self.shared_scale = None
+        else:
+            raw_std = net.raw_std.detach().to(torch.float64).numpy()
+            std = self.min_std + np_softplus(raw_std)
+            if self.full:
+                lower = np.zeros((d, d))
+                lower[self._tril] = net.raw_tril.detach().to(torch.float64).numpy()
+                self.shared_scale = lower + np.diag(std)
+                # row j of the identity solved is column j of L^-1, so this is L^-T: z = (x - mu) L^-T per call
+                self._shared_inv_t = self._solve_lower(self.shared_scale, np.eye(d))
+                self._shared_log_det_half = float(np.log(std).sum())
+            else:
+                self.shared_scale = std
+                self._shared_log_det_half = float(np.log(std).sum())
+
+    def forward(self, obs):
+        """``obs [B, obs_dim]`` (normalised) -> ``mean [B, d]``, ``scale`` (std or Cholesky; ``[d]``/``[d, d]`` when
+        state-independent, else ``[B, d]``/``[B, d, d]``), float64."""
+        mean = self.mean_net(obs)
+        if self.shared_scale is not None:
+            return mean, self.shared_scale
+        raw = self.std_net(obs)
+        d = self.act_dim
+        std = self.min_std + np_softplus(raw[:, :d])
+        if not self.full:
+            return mean, std
+        lower = np.zeros((obs.shape[0], d, d))
+        lower[:, self._tril[0], self._tril[1]] = raw[:, d:]
+        idx = np.arange(d)
+        lower[:, idx, idx] = std
+        return mean, lower
+
+    @staticmethod
+    def _solve_lower(lower, rhs):
+        """Forward substitution: z ``[..., d]`` with ``L z = rhs`` for lower-triangular ``L [..., d, d]`` and
+        ``rhs [..., d]`` (broadcast over the batch dimensions)."""
+        z = np.zeros(np.broadcast_shapes(rhs.shape, lower.shape[:-1]))
+        for i in range(lower.shape[-1]):
+            z[..., i] = (rhs[..., i] - (lower[..., i, :i] * z[..., :i]).sum(-1)) / lower[..., i, i]
+        return z
+
+    def log_prob(self, x, mean, scale):
+        """log N(x | mean, Sigma) ``[B]`` for ``x, mean [B, d]`` and ``scale`` from :meth:`forward`."""
+        diff = x - mean
+        if self.shared_scale is not None:
+            log_det_half = self._shared_log_det_half
+            z = diff @ self._shared_inv_t if self.full else diff / scale
+        elif self.full:
+            z = self._solve_lower(scale, diff)
+            log_det_half = np.log(np.diagonal(scale, axis1=-2, axis2=-1)).sum(-1)
+        else:
+            z = diff / scale
+            log_det_half = np.log(scale).sum(-1)
+        return -0.5 * (z * z).sum(-1) - log_det_half - 0.5 * self.act_dim * _LOG_2PI
+
+    def sample(self, mean, scale, noise):
+        """mean + L eps for standard-normal ``noise [B, d]``."""
+        if not self.full:
+            return mean + scale * noise
+        if scale.ndim == 2:
+            return mean + noise @ scale.T
+        return mean + (scale @ noise[..., None])[..., 0]

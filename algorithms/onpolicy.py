@@ -36,10 +36,10 @@ from mp3rl.algorithms.config import OnPolicyConfig
 from mp3rl.algorithms.gae import bootstraps_time_limit, minibatches, segment_gae
 from mp3rl.algorithms.networks import (
     GaussianPolicyNet,
+    NumpyGaussianPolicy,
     ValueNet,
     gaussian_entropy,
     gaussian_log_prob,
-    gaussian_sample,
 )
 from mp3rl.algorithms.normalization import ObservationNormalizer, RewardNormalizer
 from mp3rl.algorithms.projections import gaussian_kl
@@ -58,33 +58,56 @@ class GaussianActor:
 
     ``act`` returns raw samples of the unbounded Gaussian (unclipped: the rollout worker clips what the env receives
     and keeps the raw sample, ``mp3rl.algorithms.base`` "Action semantics") and, in ``policy_info``,
-    ``log_prob [B]`` of that raw sample and ``mean [B, d]``.
+    ``log_prob [B]`` of that raw sample and ``mean [B, d]`` (float64 arrays).
+
+    Inference runs in numpy (:class:`mp3rl.algorithms.networks.NumpyGaussianPolicy`: float64 copies of the weights,
+    made once per :meth:`load_weights`) on the observation normalised exactly as the learner normalises it (the
+    normaliser's float32 output). The noise is standard normal from the actor's own ``numpy.random.Generator``
+    (PCG64 seeded by :meth:`seed`: one stream per seed, ``[B, d]`` drawn per call). ``self.net`` keeps the torch
+    module with the same weights.
     """
 
     def __init__(self, net: GaussianPolicyNet, obs_norm: ObservationNormalizer, seed: int = 0) -> None:
         self.net = copy.deepcopy(net).requires_grad_(False)
         self.obs_norm = copy.deepcopy(obs_norm)
-        self.generator = torch.Generator().manual_seed(seed)
+        self.seed(seed)
+        self._snapshot()
+
+    def _snapshot(self) -> None:
+        """Copy the torch weights and the normaliser statistics into the numpy inference path."""
+        self.np_net = NumpyGaussianPolicy(self.net)
+        norm = self.obs_norm
+        rms = norm.rms
+        self._norm = (rms.mean.copy(), np.sqrt(rms.var + norm.eps), norm.clip) if norm.enabled else None
+
+    def normalize(self, obs) -> np.ndarray:
+        """``ObservationNormalizer.__call__`` (same arithmetic, statistics cached at load time), rounded to float32
+        as there and returned as float64 ``[B, obs_dim]``."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if self._norm is not None:
+            mean, denom, clip = self._norm
+            obs = (obs - mean) / denom
+            if clip is not None:
+                np.minimum(np.maximum(obs, -clip, out=obs), clip, out=obs)
+        return obs.astype(np.float32).astype(np.float64)
 
     def seed(self, seed: int) -> None:
         """Seed the sampling noise (each rollout actor seeds its policy from the trial seed)."""
-        self.generator.manual_seed(seed)
+        self.rng = np.random.Generator(np.random.PCG64(int(seed)))
 
-    @torch.no_grad()
     def act(self, obs, *, deterministic=False, episode_start=None, sample_index=None):
-        obs_t = torch.as_tensor(self.obs_norm(obs))
-        mean, scale = self.net(obs_t)
+        net = self.np_net
+        mean, scale = net.forward(self.normalize(obs))
         if deterministic:
             action = mean
         else:
-            noise = torch.randn(mean.shape, generator=self.generator)
-            action = gaussian_sample(mean, scale, self.net.full, noise)
-        log_prob = gaussian_log_prob(action, mean, scale, self.net.full)
-        return action.numpy(), {"log_prob": log_prob.numpy(), "mean": mean.numpy()}
+            action = net.sample(mean, scale, self.rng.standard_normal(mean.shape))
+        return action, {"log_prob": net.log_prob(action, mean, scale), "mean": mean}
 
     def load_weights(self, weights: dict[str, Any]) -> None:
         self.net.load_state_dict(weights["policy"])
         self.obs_norm.load_state_dict(weights["obs_norm"])
+        self._snapshot()
 
 
 class OnPolicyAlgorithm(Algorithm):

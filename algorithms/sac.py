@@ -23,7 +23,7 @@ import torch
 
 from mp3rl.algorithms.base import Algorithm, SampleKind, Transitions
 from mp3rl.algorithms.config import SACConfig
-from mp3rl.algorithms.networks import GaussianPolicyNet, QNet
+from mp3rl.algorithms.networks import GaussianPolicyNet, NumpyGaussianPolicy, QNet
 from mp3rl.algorithms.onpolicy import space_dims
 
 LOG_STD_MIN_STD = 1e-3  # lower bound of the pre-squash std (keeps log pi finite)
@@ -43,32 +43,38 @@ def squashed_sample(net: GaussianPolicyNet, obs: torch.Tensor, noise: torch.Tens
 
 
 class SACActor:
-    """Actor-side SAC policy (implements :class:`mp3rl.algorithms.base.Policy`)."""
+    """Actor-side SAC policy (implements :class:`mp3rl.algorithms.base.Policy`).
+
+    Inference in numpy (:class:`mp3rl.algorithms.networks.NumpyGaussianPolicy`, float64 copies of the weights made
+    once per :meth:`load_weights`) on the observation rounded to float32 as the learner sees it: the same function
+    as :func:`squashed_sample`. Noise (uniform for the random warm-up actions, standard normal otherwise) comes from
+    the actor's own ``numpy.random.Generator`` (PCG64 seeded by :meth:`seed`). Actions ``[B, d]`` float64.
+    """
 
     def __init__(self, net: GaussianPolicyNet, low: np.ndarray, high: np.ndarray, seed: int = 0) -> None:
         self.net = copy.deepcopy(net).requires_grad_(False)
+        self.np_net = NumpyGaussianPolicy(self.net)
         self.low, self.high = low, high
         self.random_actions = True
-        self.generator = torch.Generator().manual_seed(seed)
+        self.seed(seed)
 
     def seed(self, seed: int) -> None:
-        self.generator.manual_seed(seed)
+        self.rng = np.random.Generator(np.random.PCG64(int(seed)))
 
-    @torch.no_grad()
     def act(self, obs, *, deterministic=False, episode_start=None, sample_index=None):
-        obs_t = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
-        batch, d = obs_t.shape[0], self.low.shape[0]
-        if deterministic:
-            unit, _ = squashed_sample(self.net, obs_t, None)
-        elif self.random_actions:
-            unit = torch.rand((batch, d), generator=self.generator) * 2 - 1
+        obs = np.asarray(obs, dtype=np.float32).astype(np.float64)
+        batch, d = obs.shape[0], self.low.shape[0]
+        if self.random_actions and not deterministic:
+            unit = self.rng.random((batch, d)) * 2 - 1
         else:
-            unit, _ = squashed_sample(self.net, obs_t, torch.randn((batch, d), generator=self.generator))
-        action = self.low + (unit.numpy() + 1) * 0.5 * (self.high - self.low)
+            mean, std = self.np_net.forward(obs)
+            unit = np.tanh(mean if deterministic else mean + std * self.rng.standard_normal((batch, d)))
+        action = self.low + (unit + 1) * 0.5 * (self.high - self.low)
         return action, {}
 
     def load_weights(self, weights: dict[str, Any]) -> None:
         self.net.load_state_dict(weights["policy"])
+        self.np_net = NumpyGaussianPolicy(self.net)
         self.random_actions = weights["random_actions"]
 
 

@@ -190,22 +190,27 @@ class RolloutWorker:
         self._load(weights, version)
         T, M = decisions_per_env, self.num_envs
         column = self.worker_index * M + np.arange(M)
-        rows: dict[str, list] = {
-            k: [] for k in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated", "lengths")
-        }
-        infos: dict[str, list] = {"success": []}
+        envs, episodes = self.envs, self.kind is SampleKind.EPISODES
+        # [T, M, ...] buffers written in place (one decision per row); the policy's outputs are stacked at the end
+        obs_rows = np.empty((T, *self.obs.shape), dtype=self.obs.dtype)
+        next_obs_rows = np.empty_like(obs_rows)
+        rewards = np.zeros((T, M), dtype=np.float64)
+        terminated = np.zeros((T, M), dtype=bool)
+        truncated = np.zeros((T, M), dtype=bool)
+        lengths = np.ones((T, M), dtype=np.int64)
+        success = np.full((T, M), np.nan)
+        actions_rows: list = []
         policy_info: dict[str, list] = {}
         finished_returns: list[float] = []
         finished_lengths: list[int] = []
         finished_success: list[float] = []
         for t in range(T):
-            if self.kind is SampleKind.EPISODES:
+            if episodes:
                 # one decision per episode: a fresh context each time (the env's own seeded RNG stream)
-                self.obs = np.stack(
-                    [self.obs[i] if self._fresh[i] else env.reset()[0] for i, env in enumerate(self.envs)]
-                )
+                self.obs = np.stack([self.obs[i] if self._fresh[i] else env.reset()[0] for i, env in enumerate(envs)])
                 self._fresh[:] = False
                 self.episode_start[:] = True
+            obs_rows[t] = self.obs
             actions, info = self.policy.act(
                 self.obs,
                 deterministic=False,
@@ -213,53 +218,42 @@ class RolloutWorker:
                 sample_index=t * total_envs + column,
             )
             env_actions = self.env_action(actions)  # the raw sample stays in the batch (its log-prob)
-            step = [env.step(env_actions[i]) for i, env in enumerate(self.envs)]
-            next_obs = np.stack([s[0] for s in step])
-            rewards = np.array([s[1] for s in step], dtype=np.float64)
-            terminated = np.array([s[2] for s in step], dtype=bool)
-            truncated = np.array([s[3] for s in step], dtype=bool)
-            lengths = np.array([int(s[4].get("segment_length", 1)) for s in step], dtype=np.int64)
-            success = np.array([float(s[4].get("success", np.nan)) for s in step])
-            for key, value in (
-                ("obs", self.obs),
-                ("actions", actions),
-                ("rewards", rewards),
-                ("next_obs", next_obs),
-                ("terminated", terminated),
-                ("truncated", truncated),
-                ("lengths", lengths),
-            ):
-                rows[key].append(value)
-            infos["success"].append(success)
+            next_obs, rew, term, trunc = next_obs_rows[t], rewards[t], terminated[t], truncated[t]
+            for i, env in enumerate(envs):
+                next_obs[i], rew[i], term[i], trunc[i], step_info = env.step(env_actions[i])
+                if step_info:
+                    if "segment_length" in step_info:
+                        lengths[t, i] = int(step_info["segment_length"])
+                    if "success" in step_info:
+                        success[t, i] = float(step_info["success"])
+            actions_rows.append(actions)
             for key, value in info.items():
                 policy_info.setdefault(key, []).append(np.asarray(value))
-            self.episode_return += rewards
-            self.episode_length += lengths
-            done = terminated | truncated
-            if self.kind is SampleKind.EPISODES:
-                done[:] = True  # the wrapper ran the whole episode
-            self.episode_start = done.copy()
+            self.episode_return += rew
+            self.episode_length += lengths[t]
+            done = np.ones(M, dtype=bool) if episodes else term | trunc
+            self.episode_start = done
             obs = next_obs.copy()
             for i in np.flatnonzero(done):
                 finished_returns.append(float(self.episode_return[i]))
                 finished_lengths.append(int(self.episode_length[i]))
-                if not np.isnan(success[i]):
-                    finished_success.append(float(success[i]))
+                if not np.isnan(success[t, i]):
+                    finished_success.append(float(success[t, i]))
                 self.episode_return[i] = 0.0
                 self.episode_length[i] = 0
-                if self.kind is not SampleKind.EPISODES:
-                    obs[i] = self.envs[i].reset()[0]
+                if not episodes:
+                    obs[i] = envs[i].reset()[0]
             self.obs = obs
         batch = Transitions(
-            obs=np.stack(rows["obs"]),
-            actions=np.stack(rows["actions"]),
-            rewards=np.stack(rows["rewards"]),
-            next_obs=np.stack(rows["next_obs"]),
-            terminated=np.stack(rows["terminated"]),
-            truncated=np.stack(rows["truncated"]),
-            lengths=np.stack(rows["lengths"]),
+            obs=obs_rows,
+            actions=np.stack(actions_rows),
+            rewards=rewards,
+            next_obs=next_obs_rows,
+            terminated=terminated,
+            truncated=truncated,
+            lengths=lengths,
             policy_info={k: np.stack(v) for k, v in policy_info.items()},
-            infos={k: np.stack(v) for k, v in infos.items()},
+            infos={"success": success},
         )
         stats = {
             "env_steps": batch.env_steps,

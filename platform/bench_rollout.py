@@ -11,6 +11,13 @@ Throughput (env steps/s, wall clock) on an MP task with segment rollouts (MP3, r
 Reported: the 2-vs-1 actor speed-up (target >= 1.7x on 2 cores) and the platform overhead per env step of 1 actor
 over the single-process loop (target <= 15%).
 
+Step-based sampling (``--step-based``, also in the default run; ``--step-only`` runs just it): the rollout worker's
+``sample()`` (``mp3rl.algorithms.sampling.RolloutWorker``, PPO's actor-side policy, M envs of
+``mp3rl/Reacher5d-v0``) against the bare env loop on other M envs of the same task (each stepped in a plain loop
+with uniform random in-bound actions, reset when done), as env steps per CPU second of this process
+(``time.process_time``: the machine is shared) in interleaved rounds, median; printed as the ratio worker / bare
+(target >= 75%).
+
 Memory (``--memory``, the default; ``--skip-memory`` leaves it out): runs ``sweeps/demo.yaml`` in a temporary
 folder, samples the memory (PSS) of this process and all its descendants (Ray's GCS, raylet, workers, the
 trials' actors) every 0.5 s, and prints the peak of the whole tree, the tree's memory after each finished trial (it
@@ -38,6 +45,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--decisions", type=int, default=32, help="decisions per env per sample call (32)")
     p.add_argument("--repeats", type=int, default=5, help="timed sample calls per setting (5; first is warm-up)")
     p.add_argument("--skip-memory", action="store_true", help="leave out the demo-sweep memory measurement")
+    p.add_argument("--step-only", action="store_true", help="run only the step-based sampling measurement")
+    p.add_argument("--step-task", default="mp3rl/Reacher5d-v0", help="task of the step-based measurement")
+    p.add_argument("--step-algorithm", default="ppo", help="algorithm of the step-based measurement (ppo)")
+    p.add_argument("--step-decisions", type=int, default=250, help="env steps per env per step-based round (250)")
+    p.add_argument("--step-rounds", type=int, default=7, help="step-based rounds (7; first is warm-up)")
     p.add_argument("--memory-budget", type=int, default=None,
                    help="env steps per trial of the demo sweep for the memory run (default: the file's budget)")
     return p
@@ -158,6 +170,65 @@ def throughput(args) -> None:
           f"(the most 2 actors can gain here; load average now {os.getloadavg()[0]:.1f})")
 
 
+def step_sampling(args) -> dict[str, float]:
+    """Step-based sampling rate of the rollout worker vs the bare env loop (env steps per CPU second, interleaved
+    rounds, median of all but the first); prints both and their ratio, returns ``{"bare", "worker", "ratio"}``."""
+    from mp3rl.algorithms.sampling import RolloutWorker, make_env
+
+    algo, policy, kwargs = _step_policy(args.step_algorithm, args.step_task)
+    worker = RolloutWorker(args.step_task, kwargs, algo.sample_kind.value, args.envs, 0, 0, policy, 1)
+    weights = algo.policy_weights()
+    envs = [make_env(args.step_task, kwargs) for _ in range(args.envs)]
+    for i, env in enumerate(envs):
+        env.reset(seed=1000 + i)
+    space = envs[0].action_space
+    low, high = np.asarray(space.low, np.float64), np.asarray(space.high, np.float64)
+    rng = np.random.default_rng(0)
+    T, M = args.step_decisions, args.envs
+
+    def bare() -> float:
+        t0 = time.process_time()
+        for _ in range(T):
+            actions = rng.uniform(low, high, (M, low.shape[0]))
+            for i, env in enumerate(envs):
+                _, _, term, trunc, _ = env.step(actions[i])
+                if term or trunc:
+                    env.reset()
+        return T * M / (time.process_time() - t0)
+
+    def sample() -> float:
+        t0 = time.process_time()
+        _, stats = worker.sample(weights, 0, T, M)
+        return stats["env_steps"] / (time.process_time() - t0)
+
+    rates: dict[str, list[float]] = {"bare": [], "worker": []}
+    for r in range(args.step_rounds):
+        b, w = bare(), sample()
+        if r:
+            rates["bare"].append(b), rates["worker"].append(w)
+    worker.close()
+    for env in envs:
+        env.close()
+    b, w = float(np.median(rates["bare"])), float(np.median(rates["worker"]))
+    print(f"step-based sampling, {args.step_task}, {args.step_algorithm} policy, M = {M} envs, {T} steps per env per "
+          f"round, median of {args.step_rounds - 1} interleaved rounds, env steps per CPU second of this process:")
+    print(f"  bare env loop (random in-bound actions): {b:10,.0f}")
+    print(f"  RolloutWorker.sample (policy included)  : {w:10,.0f}   ratio {w / b:.2f} (target >= 0.75)")
+    return {"bare": b, "worker": w, "ratio": w / b}
+
+
+def _step_policy(algorithm: str, task: str):
+    from mp3rl.algorithms.sampling import make_env
+    from mp3rl.platform import algorithm_api
+
+    config = algorithm_api.resolve_config(algorithm, task, {})
+    kwargs = algorithm_api.env_kwargs(algorithm, config)
+    env = make_env(task, kwargs)
+    algo = algorithm_api.make_algorithm(algorithm, env.observation_space, env.action_space, config, 0)
+    env.close()
+    return algo, algo.make_policy(), kwargs
+
+
 class _TreeSampler(threading.Thread):
     """Samples the total PSS (proportional set size) of this process and all descendants every ``period_s``."""
 
@@ -250,6 +321,9 @@ def main(argv: list[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     args = _parser().parse_args(argv)
+    step_sampling(args)
+    if args.step_only:
+        return
     throughput(args)
     if not args.skip_memory:
         memory(args)
