@@ -32,7 +32,10 @@ def shipped_sweep(name: str) -> Path:
     from importlib.resources import as_file, files
 
     try:
-        with as_file(files("mp3rl.sweeps").joinpath(*name.split("/"))) as path:  # plain files: the path itself
+        resource = files("mp3rl.sweeps")
+        for part in name.split("/"):  # one part per joinpath: Python 3.11's MultiplexedPath takes one
+            resource = resource.joinpath(part)
+        with as_file(resource) as path:  # plain files: the path itself
             return Path(path)
     except (ModuleNotFoundError, NotADirectoryError):
         # an editable install: its namespace path holds a placeholder entry that importlib.resources refuses
