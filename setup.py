@@ -5,6 +5,7 @@ subfolder needs no edit here. ``sweeps/`` (data only: the shipped sweep files) b
 ``mp3rl.sweeps``, read through ``importlib.resources`` (``mp3rl.platform.cli.shipped_sweep``), so that a
 non-editable install (``pip install .``) carries them. Metadata lives in pyproject.toml.
 """
+
 from pathlib import Path
 
 from setuptools import setup

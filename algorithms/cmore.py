@@ -18,6 +18,7 @@ context), one full covariance. One iteration (``SampleKind.EPISODES``, one episo
    beta = gamma (H_old - H0) + H0.
 4. Back to theta: K += L [2 F D S^-1, F a - 2 F D S^-1 c_mean] (S = context std), Sigma = L (eta + omega) F L^T.
 """
+
 from __future__ import annotations
 
 import copy
@@ -114,8 +115,13 @@ class CMORE(Algorithm):
     def update(self, batch: Transitions) -> dict[str, float]:
         c = self.config
         contexts = batch.obs.reshape(-1, self.ctx_dim).astype(np.float64)
-        self.pool.append((contexts, batch.actions.reshape(-1, self.act_dim).astype(np.float64),
-                          batch.rewards.reshape(-1).astype(np.float64)))
+        self.pool.append(
+            (
+                contexts,
+                batch.actions.reshape(-1, self.act_dim).astype(np.float64),
+                batch.rewards.reshape(-1).astype(np.float64),
+            )
+        )
         self.pool = self.pool[-c.reuse_iterations :]
         ctx = np.concatenate([p[0] for p in self.pool])
         theta = np.concatenate([p[1] for p in self.pool])
@@ -132,7 +138,7 @@ class CMORE(Algorithm):
         log_det_l = float(np.log(np.diag(chol)).sum())
         h_old = gaussian_entropy(self.cov)
         beta_u = c.entropy_gamma * (h_old - c.min_entropy) + c.min_entropy - log_det_l
-        f_all = lin[None, :] + 2 * (ctx_std[-len(contexts):] @ cross.T)  # f_c of this iteration's contexts
+        f_all = lin[None, :] + 2 * (ctx_std[-len(contexts) :] @ cross.T)  # f_c of this iteration's contexts
         eta_min = max(0.0, 2 * float(np.linalg.eigvalsh(quad).max()))
 
         def dual(x: np.ndarray) -> float:
@@ -144,8 +150,13 @@ class CMORE(Algorithm):
             f_cov = np.linalg.inv(prec)
             quad_term = np.mean(np.einsum("ni,ij,nj->n", f_all, f_cov, f_all))
             log_det = d * np.log(2 * np.pi * (eta + omega)) - log_det_prec
-            return float(eta * c.kl_bound - omega * beta_u + 0.5 * quad_term + 0.5 * (eta + omega) * log_det
-                         - 0.5 * eta * d * np.log(2 * np.pi))
+            return float(
+                eta * c.kl_bound
+                - omega * beta_u
+                + 0.5 * quad_term
+                + 0.5 * (eta + omega) * log_det
+                - 0.5 * eta * d * np.log(2 * np.pi)
+            )
 
         x0 = np.array([max(1.0, 2 * eta_min + 1.0), 1.0])
         res = minimize(dual, x0, method="L-BFGS-B", bounds=[(eta_min + 1e-6, 1e8), (0.0, 1e8)])
@@ -160,9 +171,14 @@ class CMORE(Algorithm):
         self.cov = chol @ new_cov_u @ chol.T
         self.cov = 0.5 * (self.cov + self.cov.T)
         kl = self.kl(old_mean, old_cov, contexts)
-        return {"trust_region/kl": kl, "trust_region/entropy": gaussian_entropy(self.cov),
-                "trust_region/eta": float(eta), "trust_region/omega": float(omega),
-                "train/return_mean": float(batch.rewards.mean()), "loss/dual_success": float(res.success)}
+        return {
+            "trust_region/kl": kl,
+            "trust_region/entropy": gaussian_entropy(self.cov),
+            "trust_region/eta": float(eta),
+            "trust_region/omega": float(omega),
+            "train/return_mean": float(batch.rewards.mean()),
+            "loss/dual_success": float(res.success),
+        }
 
     def kl(self, old_mean: np.ndarray, old_cov: np.ndarray, contexts: np.ndarray) -> float:
         """Mean over ``contexts`` of KL(pi_new(.|c) || pi_old(.|c))."""
@@ -179,5 +195,3 @@ class CMORE(Algorithm):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.gain, self.cov = state["gain"].copy(), state["cov"].copy()
         self.pool = copy.deepcopy(state["pool"])
-
-

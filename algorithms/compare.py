@@ -11,6 +11,7 @@ iterations) and at the end a table of the final evaluation return and episode me
 mean and standard deviation over seeds, and the wall time. ``--set key=value`` overrides a config field for every
 algorithm that has it (YAML values, e.g. ``--set num_samples=32``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,8 +27,9 @@ from mp3rl.algorithms.loop import train
 from mp3rl.algorithms.registry import ALGORITHM_NAMES, CONFIG_CLASSES, env_kwargs, make_algorithm, resolve_config
 
 
-def run_one(algorithm: str, task: str, seed: int, env_steps: int, num_envs: int, eval_every: int,
-            overrides: dict[str, Any]) -> dict[str, Any]:
+def run_one(
+    algorithm: str, task: str, seed: int, env_steps: int, num_envs: int, eval_every: int, overrides: dict[str, Any]
+) -> dict[str, Any]:
     from mp3rl.envs import make
 
     known = {f for f in CONFIG_CLASSES[algorithm].__dataclass_fields__}
@@ -37,9 +39,16 @@ def run_one(algorithm: str, task: str, seed: int, env_steps: int, num_envs: int,
     env = env_fn()
     algo = make_algorithm(algorithm, env.observation_space, env.action_space, config, seed=seed)
     log = train(algo, env_fn, env_steps=env_steps, num_envs=num_envs, seed=seed, eval_every=eval_every)
-    return {"algorithm": algorithm, "task": task, "seed": seed, "env_steps": log.env_steps,
-            "eval_return": log.eval_return, "eval_metrics": log.eval_metrics, "wall_s": log.wall_s,
-            "preset": config.preset}
+    return {
+        "algorithm": algorithm,
+        "task": task,
+        "seed": seed,
+        "env_steps": log.env_steps,
+        "eval_return": log.eval_return,
+        "eval_metrics": log.eval_metrics,
+        "wall_s": log.wall_s,
+        "preset": config.preset,
+    }
 
 
 def summarize(runs: list[dict[str, Any]]) -> str:
@@ -80,8 +89,7 @@ def main(argv: list[str] | None = None) -> None:
             run = run_one(algorithm, args.task, seed, args.env_steps, args.num_envs, args.eval_every, overrides)
             runs.append(run)
             curve = ", ".join(f"{s}:{r:.2f}" for s, r in zip(run["env_steps"], run["eval_return"]))
-            print(f"[{algorithm} seed {seed}] {run['wall_s']:.0f} s, eval return by env steps: {curve}",
-                  flush=True)
+            print(f"[{algorithm} seed {seed}] {run['wall_s']:.0f} s, eval return by env steps: {curve}", flush=True)
             if args.out:
                 with open(args.out, "w") as f:
                     json.dump(runs, f)

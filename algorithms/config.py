@@ -19,13 +19,14 @@ for the values of every column):
 Fields the tables do not give keep the reference implementations' value (documented per field). MP fields left at
 ``None`` keep the task's own MP defaults (the tables' "n.a.").
 """
+
 from __future__ import annotations
 
 import dataclasses
 import types
 import typing
 from dataclasses import dataclass
-from typing import Any, Literal, Optional
+from typing import Any, Literal
 
 Activation = Literal["tanh", "relu", "elu"]
 Covariance = Literal["diag", "full"]
@@ -88,8 +89,8 @@ class OnPolicyConfig(BaseConfig):
     num_minibatches: int = 32
     normalize_obs: bool = True
     normalize_rewards: bool = False
-    obs_clip: Optional[float] = 10.0
-    reward_clip: Optional[float] = 10.0
+    obs_clip: float | None = 10.0
+    reward_clip: float | None = 10.0
     hidden_layers: tuple[int, ...] = (32, 32)
     hidden_layers_critic: tuple[int, ...] = (32, 32)
     activation: Activation = "tanh"
@@ -98,7 +99,7 @@ class OnPolicyConfig(BaseConfig):
     covariance: Covariance = "diag"
     contextual_std: bool = False
     normalize_advantages: bool = True
-    max_grad_norm: Optional[float] = 0.5
+    max_grad_norm: float | None = 0.5
     bootstrap_truncated: bool = True
 
     def __post_init__(self) -> None:
@@ -109,14 +110,17 @@ class OnPolicyConfig(BaseConfig):
         for name in ("epochs", "lr", "num_minibatches", "init_std", "epochs_critic", "lr_critic"):
             _check_positive(self, name)
         if self.max_grad_norm is not None and self.max_grad_norm < 0:
-            raise ValueError(f"{type(self).__name__}.max_grad_norm must be > 0, or 0 / null for no clipping, "
-                             f"got {self.max_grad_norm}")
+            raise ValueError(
+                f"{type(self).__name__}.max_grad_norm must be > 0, or 0 / null for no clipping, "
+                f"got {self.max_grad_norm}"
+            )
         _grad_clip_off_as_none(self)
         _check_range(self, "gamma", 0.0, 1.0)
         _check_range(self, "gae_lambda", 0.0, 1.0)
         if self.min_std < 0 or self.min_std >= self.init_std:
-            raise ValueError(f"{type(self).__name__}.min_std must be in [0, init_std={self.init_std}), "
-                             f"got {self.min_std}")
+            raise ValueError(
+                f"{type(self).__name__}.min_std must be in [0, init_std={self.init_std}), got {self.min_std}"
+            )
 
 
 @dataclass
@@ -131,7 +135,7 @@ class PPOConfig(OnPolicyConfig):
 
     normalize_rewards: bool = True
     ratio_clip: float = 0.2
-    critic_clip: Optional[float] = 0.2
+    critic_clip: float | None = 0.2
     entropy_coef: float = 0.0
 
     def validate(self) -> None:
@@ -152,7 +156,7 @@ class TRPLConfig(OnPolicyConfig):
     """
 
     num_minibatches: int = 64
-    max_grad_norm: Optional[float] = None
+    max_grad_norm: float | None = None
     epochs: int = 20
     lr: float = 5e-5
     projection: Literal["kl", "w2", "frob"] = "kl"
@@ -186,14 +190,14 @@ class MPFields:
         The three are the segment wrapper's ``SegmentConfig`` fields of the same names (``mp3rl.envs``).
     """
 
-    mp_type: Optional[MPType] = "prodmp"
-    num_basis: Optional[int] = None
-    num_zero_basis: Optional[int] = None
-    weights_scale: Optional[float] = None
-    replan_every: Optional[int] = None
-    tracking_error_threshold: Optional[float] = None
-    replan_on_obs_change: Optional[typing.Union[str, list[int]]] = None
-    max_plans: Optional[int] = None
+    mp_type: MPType | None = "prodmp"
+    num_basis: int | None = None
+    num_zero_basis: int | None = None
+    weights_scale: float | None = None
+    replan_every: int | None = None
+    tracking_error_threshold: float | None = None
+    replan_on_obs_change: str | list[int] | None = None
+    max_plans: int | None = None
 
     def validate(self) -> None:
         # Last in every MRO that uses it: BaseConfig's chain ends here.
@@ -290,7 +294,7 @@ class SACConfig(BaseConfig):
     activation: Activation = "relu"
     init_std: float = 1.0
     init_alpha: float = 1.0
-    target_entropy: Optional[float] = None
+    target_entropy: float | None = None
 
     def validate(self) -> None:
         super().validate()
@@ -320,7 +324,7 @@ class ESConfig(BaseConfig, MPFields):
     """
 
     num_samples: int = 200
-    mp_type: Optional[MPType] = None
+    mp_type: MPType | None = None
     lr: float = 1e-2
     noise_std: float = 0.02
     weight_decay: float = 0.005
@@ -351,7 +355,7 @@ class CMOREConfig(BaseConfig, MPFields):
     """
 
     num_samples: int = 120
-    mp_type: Optional[MPType] = "promp"
+    mp_type: MPType | None = "promp"
     kl_bound: float = 0.1
     entropy_gamma: float = 0.99
     min_entropy: float = -75.0
@@ -410,8 +414,9 @@ def _check_type(cls_name: str, name: str, value: Any, tp: Any) -> None:
             raise ValueError(f"{where} = {value!r} not allowed; allowed: {list(args)}")
         return
     if origin is tuple:
-        if not isinstance(value, tuple) or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0
-                                                   for v in value):
+        if not isinstance(value, tuple) or not all(
+            isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value
+        ):
             raise ValueError(f"{where} must be a list of positive ints (layer widths), got {value!r}")
         return
     if tp is bool:
@@ -460,8 +465,15 @@ def check_mp_fields(config: Any) -> None:
         _check_positive(config, name)
     watch = config.replan_on_obs_change
     if watch is not None and not (
-            (isinstance(watch, str) and watch) or (isinstance(watch, (list, tuple)) and watch and all(
-                isinstance(i, int) and not isinstance(i, bool) for i in watch))):
-        raise ValueError(f"{type(config).__name__}.replan_on_obs_change must be the name of an observation group "
-                         f"of the task (e.g. 'goal'), a non-empty list of observation indices, or null; got "
-                         f"{watch!r}")
+        (isinstance(watch, str) and watch)
+        or (
+            isinstance(watch, (list, tuple))
+            and watch
+            and all(isinstance(i, int) and not isinstance(i, bool) for i in watch)
+        )
+    ):
+        raise ValueError(
+            f"{type(config).__name__}.replan_on_obs_change must be the name of an observation group "
+            f"of the task (e.g. 'goal'), a non-empty list of observation indices, or null; got "
+            f"{watch!r}"
+        )

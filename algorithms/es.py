@@ -12,6 +12,7 @@ theta of the network's weights and biases; sigma = ``ESConfig.noise_std`` (defau
 the tables' "initial std" of 1.0 belongs to the Gaussian policies and is not used here, docs/deviations.md 4.6). The perturbations are regenerated
 on each actor from a per-iteration seed, so the weights sent to actors stay small.
 """
+
 from __future__ import annotations
 
 import copy
@@ -130,13 +131,20 @@ class ES(Algorithm):
         self.theta.grad = -(grad - c.weight_decay * self.theta.detach())
         self.optimizer.step()
         self.noise_seed = int(self.seed_generator.integers(2**31))
-        return {"train/return_mean": float(returns.mean()), "train/return_max": float(returns.max()),
-                "loss/grad_norm": float(grad.norm()), "train/theta_norm": float(self.theta.detach().norm())}
+        return {
+            "train/return_mean": float(returns.mean()),
+            "train/return_max": float(returns.max()),
+            "loss/grad_norm": float(grad.norm()),
+            "train/theta_norm": float(self.theta.detach().norm()),
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {"theta": self.theta.detach().clone(), "optimizer": copy.deepcopy(self.optimizer.state_dict()),
-                "seed_generator": copy.deepcopy(self.seed_generator.bit_generator.state),
-                "noise_seed": self.noise_seed}
+        return {
+            "theta": self.theta.detach().clone(),
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
+            "seed_generator": copy.deepcopy(self.seed_generator.bit_generator.state),
+            "noise_seed": self.noise_seed,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         with torch.no_grad():

@@ -16,6 +16,7 @@ The update itself (epochs over minibatches, projection of every minibatch's Gaus
 the old policy, ratio of the projected policy, trust-region loss) is step-based TRPL's (:mod:`.trpl`). Neither the
 MP nor the controller appears here: the policy update never needs them (section 3.3).
 """
+
 from __future__ import annotations
 
 from mp3rl.algorithms.base import SampleKind

@@ -4,6 +4,7 @@ the trust-region projection.
 Samples and advantages are MP3's (:mod:`.mp3`): segments with GAE over their own lengths, or whole episodes; the
 loss is PPO's (:mod:`.ppo`), including the clipped critic loss when a critic is used.
 """
+
 from __future__ import annotations
 
 from mp3rl.algorithms.base import SampleKind

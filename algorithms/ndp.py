@@ -32,6 +32,7 @@ per step, the observation the plan was made on (``plan_obs``), the DMP start sta
 the step index inside the plan (``plan_step``) in ``policy_info``; gradients flow through the DMP into the network
 (the start state is data: the previous plan's output is not differentiated through).
 """
+
 from __future__ import annotations
 
 import copy
@@ -47,6 +48,7 @@ from mp3rl.algorithms.networks import gaussian_log_prob, inverse_softplus, mlp
 from mp3rl.algorithms.normalization import ObservationNormalizer
 from mp3rl.algorithms.ppo import PPO
 from mp3rl.envs.primitives import DMP
+
 
 class NDPNet(nn.Module):
     """Observation -> DMP parameters ``[B, act_dim, num_basis + 1]`` (weights, goal), and the plan's rollout.
@@ -65,12 +67,20 @@ class NDPNet(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, config: NDPConfig) -> None:
         super().__init__()
         self.act_dim, self.k, self.num_basis = act_dim, config.replan_every, config.num_basis
-        self.params_net = mlp(obs_dim, config.hidden_layers, act_dim * (config.num_basis + 1), config.activation,
-                              out_gain=0.01)
+        self.params_net = mlp(
+            obs_dim, config.hidden_layers, act_dim * (config.num_basis + 1), config.activation, out_gain=0.01
+        )
         self.min_std = config.min_std
         self.raw_std = nn.Parameter(torch.full((act_dim,), inverse_softplus(config.init_std - config.min_std)))
-        self.dmp = DMP(num_dof=1, num_basis=config.num_basis, tau=1.0, alpha=config.dmp_alpha, phase="exp",
-                       alpha_phase=config.dmp_alpha_phase, weights_scale=config.weights_scale)
+        self.dmp = DMP(
+            num_dof=1,
+            num_basis=config.num_basis,
+            tau=1.0,
+            alpha=config.dmp_alpha,
+            phase="exp",
+            alpha_phase=config.dmp_alpha_phase,
+            weights_scale=config.weights_scale,
+        )
         pos_map, vel_map = self.unit_responses()
         self.register_buffer("pos_map", pos_map, persistent=False)
         self.register_buffer("vel_map", vel_map, persistent=False)
@@ -81,9 +91,11 @@ class NDPNet(nn.Module):
         eye = np.eye(n)
         params, y0, dy0 = eye[:, : self.num_basis + 1], eye[:, -2:-1], eye[:, -1:]
         times = np.broadcast_to((np.arange(self.k) + 1.0) / self.k, (n, self.k))
-        pos, vel = self.dmp.trajectory(params, times, np.zeros(n), y0, dy0)   # [n, k, 1]
-        return (torch.as_tensor(pos[..., 0].T, dtype=torch.float32),
-                torch.as_tensor(vel[..., 0].T, dtype=torch.float32))
+        pos, vel = self.dmp.trajectory(params, times, np.zeros(n), y0, dy0)  # [n, k, 1]
+        return (
+            torch.as_tensor(pos[..., 0].T, dtype=torch.float32),
+            torch.as_tensor(vel[..., 0].T, dtype=torch.float32),
+        )
 
     def std(self) -> torch.Tensor:
         return self.min_std + nn.functional.softplus(self.raw_std)
@@ -92,7 +104,7 @@ class NDPNet(nn.Module):
         """DMP positions and velocities ``[B, k, act_dim]`` of the k steps of a plan made on ``obs [B, obs_dim]``
         from the DMP state ``y0, dy0 [B, act_dim]`` (time unit: one plan, tau = 1)."""
         params = self.params_net(obs).view(-1, self.act_dim, self.num_basis + 1)
-        z = torch.cat([params, y0[..., None], dy0[..., None]], dim=-1)      # [B, d, N + 3]
+        z = torch.cat([params, y0[..., None], dy0[..., None]], dim=-1)  # [B, d, N + 3]
         return (torch.einsum("kj,bdj->bkd", self.pos_map, z), torch.einsum("kj,bdj->bkd", self.vel_map, z))
 
 
@@ -110,10 +122,16 @@ class NDPActor:
 
     def _reset_state(self, batch: int, obs_dim: int) -> None:
         d, k = self.net.act_dim, self.net.k
-        self.state = {"y": np.zeros((batch, d), np.float32), "dy": np.zeros((batch, d), np.float32),
-                      "pos": np.zeros((batch, k, d), np.float32), "vel": np.zeros((batch, k, d), np.float32),
-                      "step": np.zeros(batch, np.int64), "plan_obs": np.zeros((batch, obs_dim)),
-                      "plan_y0": np.zeros((batch, d), np.float32), "plan_dy0": np.zeros((batch, d), np.float32)}
+        self.state = {
+            "y": np.zeros((batch, d), np.float32),
+            "dy": np.zeros((batch, d), np.float32),
+            "pos": np.zeros((batch, k, d), np.float32),
+            "vel": np.zeros((batch, k, d), np.float32),
+            "step": np.zeros(batch, np.int64),
+            "plan_obs": np.zeros((batch, obs_dim)),
+            "plan_y0": np.zeros((batch, d), np.float32),
+            "plan_dy0": np.zeros((batch, d), np.float32),
+        }
 
     @torch.no_grad()
     def act(self, obs, *, deterministic=False, episode_start=None, sample_index=None):
@@ -130,8 +148,9 @@ class NDPActor:
         if replan.any():
             idx = np.flatnonzero(replan)
             s["plan_obs"][idx], s["plan_y0"][idx], s["plan_dy0"][idx] = obs[idx], s["y"][idx], s["dy"][idx]
-            pos, vel = self.net.plan(torch.as_tensor(self.obs_norm(obs[idx])), torch.as_tensor(s["y"][idx]),
-                                     torch.as_tensor(s["dy"][idx]))
+            pos, vel = self.net.plan(
+                torch.as_tensor(self.obs_norm(obs[idx])), torch.as_tensor(s["y"][idx]), torch.as_tensor(s["dy"][idx])
+            )
             s["pos"][idx], s["vel"][idx] = pos.numpy(), vel.numpy()
             s["step"][idx] = 0
         i = s["step"].copy()
@@ -139,9 +158,14 @@ class NDPActor:
         mean = torch.as_tensor(s["pos"][rows, i])
         std = self.net.std().expand_as(mean)
         action = mean if deterministic else mean + std * torch.randn(mean.shape, generator=self.generator)
-        info = {"log_prob": gaussian_log_prob(action, mean, std, False).numpy(), "mean": mean.numpy(),
-                "plan_obs": s["plan_obs"].copy(), "plan_y0": s["plan_y0"].copy(),
-                "plan_dy0": s["plan_dy0"].copy(), "plan_step": i}
+        info = {
+            "log_prob": gaussian_log_prob(action, mean, std, False).numpy(),
+            "mean": mean.numpy(),
+            "plan_obs": s["plan_obs"].copy(),
+            "plan_y0": s["plan_y0"].copy(),
+            "plan_dy0": s["plan_dy0"].copy(),
+            "plan_step": i,
+        }
         # The DMP state advances along the plan (exploration noise does not feed back into it).
         s["y"], s["dy"] = s["pos"][rows, i].copy(), s["vel"][rows, i].copy()
         s["step"] = i + 1
@@ -171,4 +195,3 @@ class NDP(PPO):
         step = data["info/plan_step"].long()
         mean = pos[torch.arange(pos.shape[0]), step]
         return mean, self.policy.std().expand_as(mean)
-

@@ -4,6 +4,7 @@
 The learner owns the statistics and updates them from each batch at the start of ``update``; rollout actors receive
 a copy with the policy weights, so sampling and learning normalise identically.
 """
+
 from __future__ import annotations
 
 from typing import Any

@@ -6,6 +6,7 @@ The whole update loop lives in :class:`mp3rl.algorithms.onpolicy.OnPolicyAlgorit
 
 and the clipped critic loss (``critic_clip``, table rows "critic clip" / "importance ratio clip").
 """
+
 from __future__ import annotations
 
 import torch

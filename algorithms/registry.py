@@ -10,6 +10,7 @@ Nothing here touches Ray or builds envs (``experiment_of`` only reads the task r
 registered). A (task table, algorithm) pair the paper does not give (e.g. MP3 on the reacher, table 1) falls back to
 the algorithm's config defaults; the resolved config's ``preset`` field says which one was used.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -32,8 +33,16 @@ from mp3rl.algorithms.presets import EXPERIMENTS, PRESETS
 ALGORITHM_NAMES = ("mp3", "mp3-bb", "mp3-ppo", "mp3-bb-ppo", "ppo", "trpl", "sac", "ndp", "es", "cmore")
 
 CONFIG_CLASSES: dict[str, type] = {
-    "mp3": MP3Config, "mp3-bb": MP3Config, "mp3-ppo": MP3PPOConfig, "mp3-bb-ppo": MP3PPOConfig,
-    "ppo": PPOConfig, "trpl": TRPLConfig, "sac": SACConfig, "ndp": NDPConfig, "es": ESConfig, "cmore": CMOREConfig,
+    "mp3": MP3Config,
+    "mp3-bb": MP3Config,
+    "mp3-ppo": MP3PPOConfig,
+    "mp3-bb-ppo": MP3PPOConfig,
+    "ppo": PPOConfig,
+    "trpl": TRPLConfig,
+    "sac": SACConfig,
+    "ndp": NDPConfig,
+    "es": ESConfig,
+    "cmore": CMOREConfig,
 }
 
 # Algorithms acting through a movement primitive on the MP env; ``REPLANNING`` ones replan every k steps.
@@ -55,8 +64,15 @@ _EXPERIMENT_STEMS = (
 )
 
 
-_TABLE_NAMES = {"reacher5d": "table1", "box_pushing": "table2", "metaworld": "table3", "hopper_jump": "table4",
-                "beer_pong": "table5", "table_tennis": "table6", "test": "test"}
+_TABLE_NAMES = {
+    "reacher5d": "table1",
+    "box_pushing": "table2",
+    "metaworld": "table3",
+    "hopper_jump": "table4",
+    "beer_pong": "table5",
+    "table_tennis": "table6",
+    "test": "test",
+}
 
 
 def _check_algorithm(algorithm: str) -> None:
@@ -78,8 +94,10 @@ def experiment_of(task_id: str) -> str:
     if group in ("test", "metaworld"):
         return group
     stems = ", ".join(stem + "*" for stem, _ in _EXPERIMENT_STEMS)
-    raise ValueError(f"task {task_id!r} belongs to no experiment of appendix F; known task ids: {stems}, or a "
-                     f"registered task of group 'test'")
+    raise ValueError(
+        f"task {task_id!r} belongs to no experiment of appendix F; known task ids: {stems}, or a "
+        f"registered task of group 'test'"
+    )
 
 
 def preset(algorithm: str, experiment: str) -> dict[str, Any]:
@@ -110,17 +128,21 @@ def resolve_config(algorithm: str, task_id: str, overrides: dict[str, Any] | Non
         values["replan_every"] = _task_replan_every(task_id)  # no table value: the task's own k
     config = build_config(cls, values, f"{algorithm} on {task_id}")
     if algorithm in ("mp3-bb", "mp3-bb-ppo") and config.replan_every is not None:
-        raise ValueError(f"{algorithm}: replan_every must be null (black-box, k = T), got {config.replan_every}; "
-                         f"use {algorithm.replace('-bb', '')} to replan")
+        raise ValueError(
+            f"{algorithm}: replan_every must be null (black-box, k = T), got {config.replan_every}; "
+            f"use {algorithm.replace('-bb', '')} to replan"
+        )
     if algorithm in REPLANNING and config.replan_every is None:
         black_box = algorithm.replace("mp3", "mp3-bb")
         raise ValueError(f"{algorithm}: replan_every (k) must be a positive int; use {black_box} for black-box")
     if algorithm not in REPLANNING:
         for key in REPLANNING_KEYS:
             if getattr(config, key, None) is not None:
-                raise ValueError(f"{algorithm}: {key} is a replanning setting, for {' and '.join(REPLANNING)} only: "
-                                 f"{algorithm} makes one decision per episode, so an event trigger would cut its "
-                                 f"episodes after the first segment; set {key} to null or use a replanning method")
+                raise ValueError(
+                    f"{algorithm}: {key} is a replanning setting, for {' and '.join(REPLANNING)} only: "
+                    f"{algorithm} makes one decision per episode, so an event trigger would cut its "
+                    f"episodes after the first segment; set {key} to null or use a replanning method"
+                )
     return config
 
 
@@ -199,6 +221,5 @@ def make_algorithm(algorithm: str, obs_space: Any, action_space: Any, config: An
     cls = algorithm_class(algorithm)
     expected = CONFIG_CLASSES[algorithm]
     if not isinstance(config, expected):
-        raise ValueError(f"{algorithm} needs a {expected.__name__} (from resolve_config), got "
-                         f"{type(config).__name__}")
+        raise ValueError(f"{algorithm} needs a {expected.__name__} (from resolve_config), got {type(config).__name__}")
     return cls(obs_space, action_space, config, seed)

@@ -13,6 +13,7 @@ the bounds (approximately; the projected policy respects them exactly). A state-
 projected once (batch of 1) instead of once per state: all states share it; it is not regressed but set to its
 projection after the policy epochs (as in the authors' code), so it respects eps_cov exactly.
 """
+
 from __future__ import annotations
 
 import torch
@@ -31,9 +32,13 @@ class TRPL(OnPolicyAlgorithm):
 
     def __init__(self, obs_space, action_space, config: TRPLConfig, seed: int) -> None:
         super().__init__(obs_space, action_space, config, seed)
-        self.projection = TrustRegionProjection(config.projection, config.eps_mean, config.eps_cov,
-                                                diag=not self.policy.full,
-                                                loss_weight=config.trust_region_loss_weight)
+        self.projection = TrustRegionProjection(
+            config.projection,
+            config.eps_mean,
+            config.eps_cov,
+            diag=not self.policy.full,
+            loss_weight=config.trust_region_loss_weight,
+        )
 
     def project(self, mean, scale, old_mean, old_scale) -> tuple[torch.Tensor, torch.Tensor]:
         """Projected (mean, scale) for a batch; a shared covariance is projected once and broadcast back."""
@@ -50,8 +55,9 @@ class TRPL(OnPolicyAlgorithm):
         surrogate = -(ratio * data["advantages"]).mean()
         # A shared covariance is not regressed: after the epochs it is set to its projection (after_policy_epochs),
         # as in the authors' code. A contextual one is pulled towards its projection by the loss.
-        tr_loss = self.projection.trust_region_loss(mean, scale, proj_mean, proj_scale,
-                                                    include_cov=self.config.contextual_std)
+        tr_loss = self.projection.trust_region_loss(
+            mean, scale, proj_mean, proj_scale, include_cov=self.config.contextual_std
+        )
         return surrogate + tr_loss, {"loss/surrogate": surrogate.detach(), "loss/trust_region": tr_loss.detach()}
 
     @torch.no_grad()
@@ -71,4 +77,3 @@ class TRPL(OnPolicyAlgorithm):
         mean, scale = self.distribution(data)
         proj_mean, proj_scale = self.project(mean, scale, data["old_mean"], data["old_scale"])
         return self.projection.metrics(mean, scale, data["old_mean"], data["old_scale"], proj_mean, proj_scale)
-

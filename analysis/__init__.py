@@ -14,16 +14,38 @@ Notebook use, the same functions the report uses::
     A.sample_efficiency(aligned[aligned.task_group == "metaworld"])  # IQM vs env steps, with CI bands
     A.write_report(data, "reports/mw")                               # the HTML page
 """
+
 from mp3rl.analysis.alignment import align, env_step_grid, final_scores
 from mp3rl.analysis.loading import AnalysisInputError, RunData, load_runs, resolve_tracking_uri
-from mp3rl.analysis.metrics import (aggregate_metrics, iqm_per_step, performance_profiles,
-                                    probability_of_improvement, sample_efficiency, seeded_global_numpy)
+from mp3rl.analysis.metrics import (
+    aggregate_metrics,
+    iqm_per_step,
+    performance_profiles,
+    probability_of_improvement,
+    sample_efficiency,
+    seeded_global_numpy,
+)
 from mp3rl.analysis.report import ReportTables, compute_tables, write_report
 from mp3rl.analysis.scores import ScoreMatrix, ablation_table, score_matrix
 
 __all__ = [
-    "AnalysisInputError", "ReportTables", "RunData", "ScoreMatrix", "ablation_table", "aggregate_metrics", "align",
-    "compute_tables", "env_step_grid", "final_scores", "iqm_per_step", "load_runs", "performance_profiles",
-    "probability_of_improvement", "resolve_tracking_uri", "sample_efficiency", "score_matrix",
-    "seeded_global_numpy", "write_report",
+    "AnalysisInputError",
+    "ReportTables",
+    "RunData",
+    "ScoreMatrix",
+    "ablation_table",
+    "aggregate_metrics",
+    "align",
+    "compute_tables",
+    "env_step_grid",
+    "final_scores",
+    "iqm_per_step",
+    "load_runs",
+    "performance_profiles",
+    "probability_of_improvement",
+    "resolve_tracking_uri",
+    "sample_efficiency",
+    "score_matrix",
+    "seeded_global_numpy",
+    "write_report",
 ]

@@ -5,18 +5,31 @@ curves are compared on a grid: the value of a run at grid step g is its latest e
 g: what the agent had achieved with g env steps). Beyond the last step a run logged it has no value (NaN, so
 absent from the aligned frame): an unfinished run is never extrapolated.
 """
+
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 import pandas as pd
 
-from mp3rl.analysis.loading import RunData, TIDY_COLUMNS
+from mp3rl.analysis.loading import TIDY_COLUMNS, RunData
 
 DEFAULT_GRID_POINTS = 50
-FINAL_COLUMNS = ("sweep", "run_id", "algorithm", "label", "task", "task_group", "seed", "status", "complete",
-                 "env_steps", "metric", "value")
+FINAL_COLUMNS = (
+    "sweep",
+    "run_id",
+    "algorithm",
+    "label",
+    "task",
+    "task_group",
+    "seed",
+    "status",
+    "complete",
+    "env_steps",
+    "metric",
+    "value",
+)
 
 
 def env_step_grid(runs: pd.DataFrame, num_points: int = DEFAULT_GRID_POINTS) -> np.ndarray:
@@ -38,8 +51,9 @@ def _as_of(steps: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarra
     return np.where(grid > steps[-1], np.nan, out)
 
 
-def align(data: RunData, num_points: int = DEFAULT_GRID_POINTS,
-          grids: Mapping[str, np.ndarray] | None = None) -> pd.DataFrame:
+def align(
+    data: RunData, num_points: int = DEFAULT_GRID_POINTS, grids: Mapping[str, np.ndarray] | None = None
+) -> pd.DataFrame:
     """Tidy frame of all loaded metrics on a per-task-group env-step grid.
 
     Every task group gets its own grid (:func:`env_step_grid` over that group's runs, or ``grids[group]``), so
@@ -57,8 +71,9 @@ def align(data: RunData, num_points: int = DEFAULT_GRID_POINTS,
             grid = env_step_grid(group_runs, num_points)
         else:
             continue  # no budget and nothing logged yet: nothing to align
-        group_history = history[history["task_group"] == group].sort_values(["run_id", "metric", "env_steps"],
-                                                                              kind="stable")
+        group_history = history[history["task_group"] == group].sort_values(
+            ["run_id", "metric", "env_steps"], kind="stable"
+        )
         if group_history.empty:
             continue
         steps = group_history["env_steps"].to_numpy()
@@ -111,8 +126,13 @@ def final_scores(data: RunData, metric: str, include_failed: bool = False) -> pd
             points = within if not within.empty else points.iloc[:1]
         last = points.iloc[-1]
         row = {c: run[c] for c in FINAL_COLUMNS if c in run}
-        row.update(seed=int(run["seed"]), complete=bool(run["complete"]), env_steps=int(last["env_steps"]),
-                   metric=metric, value=float(last["value"]))
+        row.update(
+            seed=int(run["seed"]),
+            complete=bool(run["complete"]),
+            env_steps=int(last["env_steps"]),
+            metric=metric,
+            value=float(last["value"]),
+        )
         row.update({c: run[c] for c in grid_columns})
         rows.append(row)
     frame = pd.DataFrame(rows, columns=list(FINAL_COLUMNS) + grid_columns)

@@ -5,6 +5,7 @@ server) of L labels x 50 tasks x 20 seeds with 50 evaluations each, then times e
 whole report, and prints the figures. The bootstrap dominates: arch runs one Python call of the statistic per
 replication.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,8 +20,9 @@ from mp3rl.analysis.loading import RUN_COLUMNS, TIDY_COLUMNS, RunData
 METRIC = "eval/success_rate"
 
 
-def synthetic_run_data(num_labels: int, num_tasks: int, num_seeds: int, num_evals: int,
-                       budget: int = 1_000_000, seed: int = 0) -> RunData:
+def synthetic_run_data(
+    num_labels: int, num_tasks: int, num_seeds: int, num_evals: int, budget: int = 1_000_000, seed: int = 0
+) -> RunData:
     """Success rates rising along a logistic curve per (label, task, seed), complete runs, group "metaworld"."""
     rng = np.random.default_rng(seed)
     runs, history = [], []
@@ -34,18 +36,58 @@ def synthetic_run_data(num_labels: int, num_tasks: int, num_seeds: int, num_eval
                 run_id = f"{li}-{ti}-{s}"
                 ceiling = np.clip(rng.normal(1.0 - difficulty * (0.5 + 0.2 * li), 0.15), 0.0, 1.0)
                 values = ceiling / (1 + np.exp(-10 * (steps / budget - 0.4)))
-                runs.append(("bench", run_id, f"{label}/{task}/seed{s}", "FINISHED", label, label, task, "metaworld",
-                             s, float(budget), float(budget), True, False, None, None, 0))
-                history.extend(("bench", run_id, label, label, task, "metaworld", s, "FINISHED", int(step), METRIC,
-                                float(np.round(value * 10) / 10)) for step, value in zip(steps, values))
+                runs.append(
+                    (
+                        "bench",
+                        run_id,
+                        f"{label}/{task}/seed{s}",
+                        "FINISHED",
+                        label,
+                        label,
+                        task,
+                        "metaworld",
+                        s,
+                        float(budget),
+                        float(budget),
+                        True,
+                        False,
+                        None,
+                        None,
+                        0,
+                    )
+                )
+                history.extend(
+                    (
+                        "bench",
+                        run_id,
+                        label,
+                        label,
+                        task,
+                        "metaworld",
+                        s,
+                        "FINISHED",
+                        int(step),
+                        METRIC,
+                        float(np.round(value * 10) / 10),
+                    )
+                    for step, value in zip(steps, values)
+                )
     runs_frame = pd.DataFrame(runs, columns=list(RUN_COLUMNS))
     runs_frame["seed"] = runs_frame["seed"].astype("Int64")
     return RunData(runs=runs_frame, history=pd.DataFrame(history, columns=list(TIDY_COLUMNS)), metrics=(METRIC,))
 
 
 def main(argv: list[str] | None = None) -> None:
-    from mp3rl.analysis import (aggregate_metrics, align, final_scores, performance_profiles,
-                                probability_of_improvement, sample_efficiency, score_matrix, write_report)
+    from mp3rl.analysis import (
+        aggregate_metrics,
+        align,
+        final_scores,
+        performance_profiles,
+        probability_of_improvement,
+        sample_efficiency,
+        score_matrix,
+        write_report,
+    )
 
     parser = argparse.ArgumentParser(prog="mp3rl bench analysis", description=__doc__.splitlines()[0])
     parser.add_argument("--labels", type=int, default=3)
@@ -55,28 +97,37 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reps", type=int, default=2000)
     args = parser.parse_args(argv)
     data = synthetic_run_data(args.labels, args.tasks, args.seeds, args.evals)
-    print(f"analysis bench: {args.labels} labels x {args.tasks} tasks x {args.seeds} seeds, {args.evals} evaluations "
-          f"per run, {args.reps} bootstrap replications", flush=True)
+    print(
+        f"analysis bench: {args.labels} labels x {args.tasks} tasks x {args.seeds} seeds, {args.evals} evaluations "
+        f"per run, {args.reps} bootstrap replications",
+        flush=True,
+    )
 
     def timed(name, fn):
         wall, cpu = time.perf_counter(), time.process_time()
         result = fn()
-        print(f"  {name:<46s} {time.perf_counter() - wall:8.2f} s wall {time.process_time() - cpu:8.2f} s cpu",
-              flush=True)
+        print(
+            f"  {name:<46s} {time.perf_counter() - wall:8.2f} s wall {time.process_time() - cpu:8.2f} s cpu", flush=True
+        )
         return result
 
     aligned = timed("align (50-point grid)", lambda: align(data))
     final = timed("final_scores", lambda: final_scores(data, METRIC))
     matrix = timed("score_matrix", lambda: score_matrix(final))
-    table = timed("aggregate_metrics (IQM, mean, median, OG)",
-                  lambda: aggregate_metrics(matrix, reps=args.reps, seed=0))
+    table = timed(
+        "aggregate_metrics (IQM, mean, median, OG)", lambda: aggregate_metrics(matrix, reps=args.reps, seed=0)
+    )
     timed("sample_efficiency (aggregate IQM curve)", lambda: sample_efficiency(aligned, reps=args.reps, seed=0))
     timed("performance_profiles (101 taus)", lambda: performance_profiles(matrix, reps=args.reps, seed=0))
-    timed(f"probability_of_improvement (1 pair, {args.reps} reps)",
-          lambda: probability_of_improvement(matrix, [("algo0", "algo1")], reps=args.reps, seed=0))
+    timed(
+        f"probability_of_improvement (1 pair, {args.reps} reps)",
+        lambda: probability_of_improvement(matrix, [("algo0", "algo1")], reps=args.reps, seed=0),
+    )
     with tempfile.TemporaryDirectory() as out:
-        timed(f"write_report (all; {args.labels - 1} PoI pairs at 500 reps)",
-              lambda: write_report(data, out, METRIC, reps=args.reps, seed=0))
+        timed(
+            f"write_report (all; {args.labels - 1} PoI pairs at 500 reps)",
+            lambda: write_report(data, out, METRIC, reps=args.reps, seed=0),
+        )
     iqm = table[table["metric"] == "IQM"]
     for row in iqm.itertuples(index=False):
         print(f"  IQM {row.label}: {row.point:.3f} [{row.lower:.3f}, {row.upper:.3f}]")

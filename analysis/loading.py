@@ -10,13 +10,14 @@ reached its budget, and (in ``excluded``) why it is left out of the metrics if i
 another run of the same label/task/seed). A label found on the same task in two loaded sweeps is shown per sweep in
 that task group, ``"<label> [<sweep>]"``.
 """
+
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -37,10 +38,37 @@ REQUIRED_TAGS = (TAG_ALGORITHM, TAG_TASK, TAG_TASK_GROUP, TAG_SEED)
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 FAILED_STATUSES = ("FAILED", "KILLED")
 # Columns of the tidy frames (history and aligned); the aligned frame has the same columns.
-TIDY_COLUMNS = ("sweep", "run_id", "algorithm", "label", "task", "task_group", "seed", "status",
-                "env_steps", "metric", "value")
-RUN_COLUMNS = ("sweep", "run_id", "run_name", "status", "algorithm", "label", "task", "task_group", "seed",
-               "budget_env_steps", "reached_env_steps", "complete", "failed", "error", "excluded", "start_time")
+TIDY_COLUMNS = (
+    "sweep",
+    "run_id",
+    "algorithm",
+    "label",
+    "task",
+    "task_group",
+    "seed",
+    "status",
+    "env_steps",
+    "metric",
+    "value",
+)
+RUN_COLUMNS = (
+    "sweep",
+    "run_id",
+    "run_name",
+    "status",
+    "algorithm",
+    "label",
+    "task",
+    "task_group",
+    "seed",
+    "budget_env_steps",
+    "reached_env_steps",
+    "complete",
+    "failed",
+    "error",
+    "excluded",
+    "start_time",
+)
 
 
 class AnalysisInputError(ValueError):
@@ -70,7 +98,7 @@ class RunData:
     @property
     def grid_keys(self) -> tuple[str, ...]:
         """The grid axes found in the tags, e.g. ``("num_basis", "replan_every")``."""
-        return tuple(c[len("grid."):] for c in self.runs.columns if c.startswith("grid."))
+        return tuple(c[len("grid.") :] for c in self.runs.columns if c.startswith("grid."))
 
     @property
     def partial(self) -> bool:
@@ -85,10 +113,12 @@ def resolve_tracking_uri(tracking_uri: str | None) -> str:
     empty store there)."""
     uri = tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
     if uri.startswith("sqlite:///"):
-        path = Path(uri[len("sqlite:///"):])
+        path = Path(uri[len("sqlite:///") :])
         if not path.is_file():
-            raise AnalysisInputError(f"tracking_uri: no MLflow SQLite store at {str(path)!r} (from {uri!r}); "
-                                     "pass --tracking-uri or set MLFLOW_TRACKING_URI")
+            raise AnalysisInputError(
+                f"tracking_uri: no MLflow SQLite store at {str(path)!r} (from {uri!r}); "
+                "pass --tracking-uri or set MLFLOW_TRACKING_URI"
+            )
     return uri
 
 
@@ -161,7 +191,7 @@ def _run_row(sweep: str, run) -> dict:
     }
     for key, value in tags.items():
         if key.startswith(GRID_TAG_PREFIX):
-            row["grid." + key[len(GRID_TAG_PREFIX):]] = _parse_number(value)
+            row["grid." + key[len(GRID_TAG_PREFIX) :]] = _parse_number(value)
     return row
 
 
@@ -192,8 +222,10 @@ def _mark_duplicates(runs: pd.DataFrame) -> pd.DataFrame:
             continue
         kept = group.iloc[0]
         for index in group.index[1:]:
-            runs.loc[index, "excluded"] = (f"duplicate of run {kept['run_id']} ({kept['sweep']}/{kept['run_name']}) "
-                                           "for the same label, task and seed")
+            runs.loc[index, "excluded"] = (
+                f"duplicate of run {kept['run_id']} ({kept['sweep']}/{kept['run_name']}) "
+                "for the same label, task and seed"
+            )
     return runs
 
 
@@ -210,8 +242,9 @@ def _metric_history(client, run_id: str, metric: str) -> list[tuple[int, float]]
 SQL_SCHEMES = ("sqlite", "postgresql", "mysql", "mssql")
 
 
-def _metric_histories_sql(uri: str, run_ids: Sequence[str], metric: str,
-                          chunk: int = 500) -> dict[str, list[tuple[int, float]]]:
+def _metric_histories_sql(
+    uri: str, run_ids: Sequence[str], metric: str, chunk: int = 500
+) -> dict[str, list[tuple[int, float]]]:
     """What :func:`_metric_history` returns, for many runs at once, read from the SQL store's ``metrics`` table (one
     query per ``chunk`` runs instead of one MLflow call per run: 8,000 runs of a Meta-World sweep load in seconds).
     Same rule: per step the value with the latest timestamp; a NaN is stored as ``is_nan``."""
@@ -219,13 +252,16 @@ def _metric_histories_sql(uri: str, run_ids: Sequence[str], metric: str,
 
     engine = sa.create_engine(uri)
     out: dict[str, dict[int, tuple[int, float]]] = {run_id: {} for run_id in run_ids}
-    query = sa.text("SELECT run_uuid, step, timestamp, value, is_nan FROM metrics WHERE key = :key AND run_uuid IN "
-                    ":ids ORDER BY run_uuid, step, timestamp").bindparams(sa.bindparam("ids", expanding=True))
+    query = sa.text(
+        "SELECT run_uuid, step, timestamp, value, is_nan FROM metrics WHERE key = :key AND run_uuid IN "
+        ":ids ORDER BY run_uuid, step, timestamp"
+    ).bindparams(sa.bindparam("ids", expanding=True))
     try:
         with engine.connect() as conn:
             for i in range(0, len(run_ids), chunk):
                 for run_id, step, timestamp, value, is_nan in conn.execute(
-                        query, {"key": metric, "ids": list(run_ids[i:i + chunk])}):
+                    query, {"key": metric, "ids": list(run_ids[i : i + chunk])}
+                ):
                     latest = out[run_id]
                     if step not in latest or timestamp >= latest[step][0]:
                         latest[int(step)] = (timestamp, float("nan") if is_nan else float(value))
@@ -234,8 +270,12 @@ def _metric_histories_sql(uri: str, run_ids: Sequence[str], metric: str,
     return {run_id: [(step, value) for step, (_, value) in sorted(latest.items())] for run_id, latest in out.items()}
 
 
-def load_runs(sweeps: str | Sequence[str], metrics: str | Iterable[str] = ("eval/success_rate",),
-              tracking_uri: str | None = None, max_workers: int = 8) -> RunData:
+def load_runs(
+    sweeps: str | Sequence[str],
+    metrics: str | Iterable[str] = ("eval/success_rate",),
+    tracking_uri: str | None = None,
+    max_workers: int = 8,
+) -> RunData:
     """Load every run of the given sweeps and the full history of the requested metrics.
 
     sweeps: sweep (= MLflow experiment) names; an unknown name raises :class:`AnalysisInputError` listing the
@@ -260,8 +300,9 @@ def load_runs(sweeps: str | Sequence[str], metrics: str | Iterable[str] = ("eval
         experiment = client.get_experiment_by_name(sweep)
         if experiment is None:
             names = sorted(e.name for e in client.search_experiments())
-            raise AnalysisInputError(f"sweep {sweep!r}: no MLflow experiment of that name; experiments in the store: "
-                                     f"{names}")
+            raise AnalysisInputError(
+                f"sweep {sweep!r}: no MLflow experiment of that name; experiments in the store: {names}"
+            )
         for run in _search_all_runs(client, experiment.experiment_id):
             rows.append(_run_row(sweep, run))
             runs_by_id[run.info.run_id] = run
@@ -277,15 +318,22 @@ def load_runs(sweeps: str | Sequence[str], metrics: str | Iterable[str] = ("eval
         if parsed and all(isinstance(v, int) for v in parsed):
             runs[column] = runs[column].astype("Int64")
     runs = _mark_duplicates(_qualify_colliding_labels(runs))
-    runs = runs.sort_values(["sweep", "task_group", "label", "task", "seed", "run_id"], na_position="last",
-                            kind="stable").reset_index(drop=True)
+    runs = runs.sort_values(
+        ["sweep", "task_group", "label", "task", "seed", "run_id"], na_position="last", kind="stable"
+    ).reset_index(drop=True)
 
     usable = runs[runs["excluded"].isna()]
-    jobs = [(row, metric) for row in usable.itertuples(index=False) for metric in metrics
-            if metric in runs_by_id[row.run_id].data.metrics]
+    jobs = [
+        (row, metric)
+        for row in usable.itertuples(index=False)
+        for metric in metrics
+        if metric in runs_by_id[row.run_id].data.metrics
+    ]
     if uri.split(":", 1)[0].split("+", 1)[0] in SQL_SCHEMES:  # a database: one query per metric and 500 runs
-        bulk = {metric: _metric_histories_sql(uri, [row.run_id for row, m in jobs if m == metric], metric)
-                for metric in metrics}
+        bulk = {
+            metric: _metric_histories_sql(uri, [row.run_id for row, m in jobs if m == metric], metric)
+            for metric in metrics
+        }
         histories = [bulk[metric][row.run_id] for row, metric in jobs]
     else:  # a tracking server: one request per run and metric, in threads
         with ThreadPoolExecutor(max_workers=max(1, max_workers)) as pool:
@@ -293,8 +341,21 @@ def load_runs(sweeps: str | Sequence[str], metrics: str | Iterable[str] = ("eval
     records = []
     for (row, metric), history in zip(jobs, histories):
         for step, value in history:
-            records.append((row.sweep, row.run_id, row.algorithm, row.label, row.task, row.task_group, int(row.seed),
-                            row.status, int(step), metric, float(value)))
+            records.append(
+                (
+                    row.sweep,
+                    row.run_id,
+                    row.algorithm,
+                    row.label,
+                    row.task,
+                    row.task_group,
+                    int(row.seed),
+                    row.status,
+                    int(step),
+                    metric,
+                    float(value),
+                )
+            )
     history = pd.DataFrame.from_records(records, columns=list(TIDY_COLUMNS))
     history["env_steps"] = history["env_steps"].astype("int64")
     history["seed"] = history["seed"].astype("int64")

@@ -6,12 +6,13 @@ draws from numpy's global generator. Every function here therefore seeds that gl
 seed give the same interval, (b) one label's interval does not depend on which other labels are in the call, and
 (c) the caller's numpy global state is left as it was.
 """
+
 from __future__ import annotations
 
 import zlib
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from functools import partial
-from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -66,14 +67,23 @@ def _score_dict(scores: ScoreMatrix | Mapping[str, np.ndarray]) -> dict[str, np.
 def aggregate_functions(gamma: float = 1.0) -> dict[str, callable]:
     """rliable's aggregate estimators by display name; ``gamma`` is the optimality gap's target score (1 for a
     success rate)."""
-    return {"IQM": rly_metrics.aggregate_iqm, "Mean": rly_metrics.aggregate_mean,
-            "Median": rly_metrics.aggregate_median,
-            "Optimality Gap": partial(rly_metrics.aggregate_optimality_gap, gamma=gamma)}
+    return {
+        "IQM": rly_metrics.aggregate_iqm,
+        "Mean": rly_metrics.aggregate_mean,
+        "Median": rly_metrics.aggregate_median,
+        "Optimality Gap": partial(rly_metrics.aggregate_optimality_gap, gamma=gamma),
+    }
 
 
-def aggregate_metrics(scores: ScoreMatrix | Mapping[str, np.ndarray], metrics: Sequence[str] = AGGREGATE_METRICS,
-                      reps: int = DEFAULT_REPS, seed: int = 0, confidence: float = DEFAULT_CONFIDENCE,
-                      task_bootstrap: bool = False, gamma: float = 1.0) -> pd.DataFrame:
+def aggregate_metrics(
+    scores: ScoreMatrix | Mapping[str, np.ndarray],
+    metrics: Sequence[str] = AGGREGATE_METRICS,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    confidence: float = DEFAULT_CONFIDENCE,
+    task_bootstrap: bool = False,
+    gamma: float = 1.0,
+) -> pd.DataFrame:
     """IQM / mean / median / optimality gap over all runs and tasks of each label, with stratified bootstrap CIs.
 
     scores: ``{label: [runs, tasks]}`` (or a :class:`ScoreMatrix`), e.g. final success rates of 20 seeds on the 50
@@ -95,12 +105,25 @@ def aggregate_metrics(scores: ScoreMatrix | Mapping[str, np.ndarray], metrics: S
     rows = []
     for label, array in _score_dict(scores).items():
         with seeded_global_numpy(seed, "aggregate", label):
-            point, interval = rly.get_interval_estimates({label: array}, all_metrics, reps=reps,
-                                                         confidence_interval_size=confidence,
-                                                         task_bootstrap=task_bootstrap)
+            point, interval = rly.get_interval_estimates(
+                {label: array},
+                all_metrics,
+                reps=reps,
+                confidence_interval_size=confidence,
+                task_bootstrap=task_bootstrap,
+            )
         for i, name in enumerate(metrics):
-            rows.append((label, name, float(point[label][i]), float(interval[label][0, i]),
-                         float(interval[label][1, i]), array.shape[0], array.shape[1]))
+            rows.append(
+                (
+                    label,
+                    name,
+                    float(point[label][i]),
+                    float(interval[label][0, i]),
+                    float(interval[label][1, i]),
+                    array.shape[0],
+                    array.shape[1],
+                )
+            )
     return pd.DataFrame(rows, columns=list(AGGREGATE_COLUMNS))
 
 
@@ -136,8 +159,13 @@ def _curve_blocks(values: list[np.ndarray]) -> list[tuple[np.ndarray, list[np.nd
     return [(np.array(steps), choices[key]) for key, steps in blocks.items()]
 
 
-def sample_efficiency(aligned: pd.DataFrame, labels: Sequence[str] | None = None, reps: int = DEFAULT_REPS,
-                      seed: int = 0, confidence: float = DEFAULT_CONFIDENCE) -> pd.DataFrame:
+def sample_efficiency(
+    aligned: pd.DataFrame,
+    labels: Sequence[str] | None = None,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    confidence: float = DEFAULT_CONFIDENCE,
+) -> pd.DataFrame:
     """IQM vs env steps with stratified bootstrap bands (rliable's sample-efficiency curves).
 
     aligned: tidy frame on a common grid (:func:`~mp3rl.analysis.alignment.align`), one metric, filtered to the
@@ -164,18 +192,32 @@ def sample_efficiency(aligned: pd.DataFrame, labels: Sequence[str] | None = None
         with seeded_global_numpy(seed, "curve", label):
             for steps, chosen in _curve_blocks(values):
                 cube = np.stack([v[c][:, steps] for v, c in zip(values, chosen)], axis=1)
-                point, interval = rly.get_interval_estimates({label: cube}, iqm_per_step, reps=reps,
-                                                             confidence_interval_size=confidence)
+                point, interval = rly.get_interval_estimates(
+                    {label: cube}, iqm_per_step, reps=reps, confidence_interval_size=confidence
+                )
                 for j, step in enumerate(steps):
-                    rows.append((label, int(grid[step]), float(point[label][j]), float(interval[label][0, j]),
-                                 float(interval[label][1, j]), cube.shape[0], cube.shape[1]))
+                    rows.append(
+                        (
+                            label,
+                            int(grid[step]),
+                            float(point[label][j]),
+                            float(interval[label][0, j]),
+                            float(interval[label][1, j]),
+                            cube.shape[0],
+                            cube.shape[1],
+                        )
+                    )
     out = pd.DataFrame(rows, columns=list(CURVE_COLUMNS))
     return out.sort_values(["label", "env_steps"], kind="stable").reset_index(drop=True)
 
 
-def performance_profiles(scores: ScoreMatrix | Mapping[str, np.ndarray], taus: np.ndarray | None = None,
-                         reps: int = DEFAULT_REPS, seed: int = 0,
-                         confidence: float = DEFAULT_CONFIDENCE) -> pd.DataFrame:
+def performance_profiles(
+    scores: ScoreMatrix | Mapping[str, np.ndarray],
+    taus: np.ndarray | None = None,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    confidence: float = DEFAULT_CONFIDENCE,
+) -> pd.DataFrame:
     """Score distributions (fraction of runs with score > tau) with stratified bootstrap bands, by rliable's
     ``create_performance_profile``.
 
@@ -187,16 +229,29 @@ def performance_profiles(scores: ScoreMatrix | Mapping[str, np.ndarray], taus: n
     rows = []
     for label, array in _score_dict(scores).items():
         with seeded_global_numpy(seed, "profile", label):
-            profile, interval = rly.create_performance_profile({label: array}, taus, reps=reps,
-                                                               confidence_interval_size=confidence)
+            profile, interval = rly.create_performance_profile(
+                {label: array}, taus, reps=reps, confidence_interval_size=confidence
+            )
         for i, tau in enumerate(taus):
-            rows.append((label, float(tau), float(profile[label][i]), float(interval[label][0, i]),
-                         float(interval[label][1, i])))
+            rows.append(
+                (
+                    label,
+                    float(tau),
+                    float(profile[label][i]),
+                    float(interval[label][0, i]),
+                    float(interval[label][1, i]),
+                )
+            )
     return pd.DataFrame(rows, columns=list(PROFILE_COLUMNS))
 
 
-def probability_of_improvement(scores: ScoreMatrix, pairs: Sequence[tuple[str, str]], reps: int = DEFAULT_REPS,
-                               seed: int = 0, confidence: float = DEFAULT_CONFIDENCE) -> pd.DataFrame:
+def probability_of_improvement(
+    scores: ScoreMatrix,
+    pairs: Sequence[tuple[str, str]],
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    confidence: float = DEFAULT_CONFIDENCE,
+) -> pd.DataFrame:
     """P(X > Y) (Mann-Whitney U / (n_x n_y), averaged over the tasks both labels ran) with a stratified bootstrap CI
     resampling the runs of X and Y independently within each task, by rliable.
 
@@ -212,9 +267,12 @@ def probability_of_improvement(scores: ScoreMatrix, pairs: Sequence[tuple[str, s
         scores_x, scores_y, tasks = common_tasks(scores, x, y)
         key = f"{x} > {y}"
         with seeded_global_numpy(seed, "improvement", x, y):
-            point, interval = rly.get_interval_estimates({key: [scores_x, scores_y]},
-                                                         rly_metrics.probability_of_improvement, reps=reps,
-                                                         confidence_interval_size=confidence)
+            point, interval = rly.get_interval_estimates(
+                {key: [scores_x, scores_y]},
+                rly_metrics.probability_of_improvement,
+                reps=reps,
+                confidence_interval_size=confidence,
+            )
         low, high = np.ravel(interval[key])
         rows.append((x, y, float(point[key]), float(low), float(high), len(tasks)))
     return pd.DataFrame(rows, columns=list(IMPROVEMENT_COLUMNS))

@@ -5,11 +5,12 @@ Figures are :class:`matplotlib.figure.Figure` objects rendered by the Agg canvas
 handles: rliable's ``plot_performance_profiles`` draws a CI band after each line, so a legend given plain names
 labels the bands instead of the lines.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -49,8 +50,9 @@ def legend_from_lines(fig: Figure, axes: Sequence) -> None:
             if label and not label.startswith("_") and label not in handles:
                 handles[label] = line
     if handles:
-        fig.legend(list(handles.values()), list(handles), loc="outside lower center",
-                   ncols=min(len(handles), 5), frameon=False)
+        fig.legend(
+            list(handles.values()), list(handles), loc="outside lower center", ncols=min(len(handles), 5), frameon=False
+        )
 
 
 def _curve_on_axis(ax, curves: pd.DataFrame, colors: Mapping[str, tuple], xlabel: str, ylabel: str) -> None:
@@ -63,13 +65,27 @@ def _curve_on_axis(ax, curves: pd.DataFrame, colors: Mapping[str, tuple], xlabel
         frame = curves[curves["label"] == label].set_index("env_steps").reindex(steps)
         point[label] = frame["iqm"].to_numpy(float)
         interval[label] = np.stack([frame["lower"].to_numpy(float), frame["upper"].to_numpy(float)])
-    plot_utils.plot_sample_efficiency_curve(steps, point, interval, algorithms=labels, colors=dict(colors), ax=ax,
-                                            xlabel=xlabel, ylabel=ylabel, labelsize="medium",
-                                            ticklabelsize="small", marker="", linewidth=1.8, wrect=4, hrect=4)
+    plot_utils.plot_sample_efficiency_curve(
+        steps,
+        point,
+        interval,
+        algorithms=labels,
+        colors=dict(colors),
+        ax=ax,
+        xlabel=xlabel,
+        ylabel=ylabel,
+        labelsize="medium",
+        ticklabelsize="small",
+        marker="",
+        linewidth=1.8,
+        wrect=4,
+        hrect=4,
+    )
 
 
-def plot_learning_curves(curves_by_task: Mapping[str, pd.DataFrame], colors: Mapping[str, tuple], title: str,
-                         ylabel: str) -> Figure:
+def plot_learning_curves(
+    curves_by_task: Mapping[str, pd.DataFrame], colors: Mapping[str, tuple], title: str, ylabel: str
+) -> Figure:
     """Figures 3, 4, 6: one panel per task, IQM over seeds vs env steps with its bootstrap band, one line per
     label. ``curves_by_task``: task id -> :func:`~mp3rl.analysis.metrics.sample_efficiency` frame of that task."""
     fig, axes = _new_figure(len(curves_by_task))
@@ -90,8 +106,7 @@ def plot_aggregate_curve(curves: pd.DataFrame, colors: Mapping[str, tuple], titl
     return fig
 
 
-def plot_performance_profile(profiles: pd.DataFrame, colors: Mapping[str, tuple], title: str,
-                             xlabel: str) -> Figure:
+def plot_performance_profile(profiles: pd.DataFrame, colors: Mapping[str, tuple], title: str, xlabel: str) -> Figure:
     """Figure 5b: fraction of runs with score > tau, with bootstrap bands, by rliable's
     ``plot_performance_profiles``; legend from the line handles."""
     labels = [label for label in colors if label in set(profiles["label"])]
@@ -102,17 +117,27 @@ def plot_performance_profile(profiles: pd.DataFrame, colors: Mapping[str, tuple]
         point[label] = frame["fraction"].to_numpy(float)
         interval[label] = np.stack([frame["lower"].to_numpy(float), frame["upper"].to_numpy(float)])
     fig, axes = _new_figure(1)
-    plot_utils.plot_performance_profiles(point, taus, performance_profile_cis=interval,
-                                         colors={label: colors[label] for label in labels}, ax=axes[0],
-                                         xlabel=xlabel, ylabel=r"fraction of runs with score > $\tau$",
-                                         labelsize="medium", ticklabelsize="small", wrect=4, hrect=4)
+    plot_utils.plot_performance_profiles(
+        point,
+        taus,
+        performance_profile_cis=interval,
+        colors={label: colors[label] for label in labels},
+        ax=axes[0],
+        xlabel=xlabel,
+        ylabel=r"fraction of runs with score > $\tau$",
+        labelsize="medium",
+        ticklabelsize="small",
+        wrect=4,
+        hrect=4,
+    )
     fig.suptitle(title)
     legend_from_lines(fig, axes)
     return fig
 
 
-def plot_ablation_heatmaps(table: pd.DataFrame, metric: str, rows: str = "replan_every",
-                           cols: str = "num_basis") -> Figure:
+def plot_ablation_heatmaps(
+    table: pd.DataFrame, metric: str, rows: str = "replan_every", cols: str = "num_basis"
+) -> Figure:
     """Figure 7: per (task, algorithm) a heat map of the median final score over k (rows) x N (columns), each
     cell annotated with median and standard deviation; empty cells are grid points without runs."""
     panels = list(table.groupby(["task", "algorithm"], sort=True))
@@ -133,8 +158,15 @@ def plot_ablation_heatmaps(table: pd.DataFrame, metric: str, rows: str = "replan
         for i in range(len(ks)):
             for j in range(len(ns)):
                 if not np.isnan(median[i, j]):
-                    ax.text(j, i, f"{median[i, j]:.2f}\n±{std[i, j]:.2f}", ha="center", va="center",
-                            fontsize="x-small", color="white" if median[i, j] < (low + high) / 2 else "black")
+                    ax.text(
+                        j,
+                        i,
+                        f"{median[i, j]:.2f}\n±{std[i, j]:.2f}",
+                        ha="center",
+                        va="center",
+                        fontsize="x-small",
+                        color="white" if median[i, j] < (low + high) / 2 else "black",
+                    )
         ax.set_xticks(range(len(ns)), [str(n) for n in ns])
         ax.set_yticks(range(len(ks)), [str(k) for k in ks])
         ax.set_xlabel(f"number of basis functions N ({cols})")

@@ -10,15 +10,16 @@ Which runs enter which part: FAILED/KILLED runs enter no metric (listed); runs c
 ``mp3rl.grid.replan_every`` and ``mp3rl.grid.num_basis`` form the Figure 7 grid and are kept out of the curves
 (their dozens of variants would bury the comparison); every other run enters its task group's curves and tables.
 """
+
 from __future__ import annotations
 
 import argparse
 import html
 import re
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -26,16 +27,32 @@ from rliable import metrics as rly_metrics
 
 from mp3rl.analysis.alignment import DEFAULT_GRID_POINTS, align, final_scores
 from mp3rl.analysis.loading import AnalysisInputError, RunData, load_runs, logged_metric_names
-from mp3rl.analysis.metrics import (AGGREGATE_METRICS, DEFAULT_CONFIDENCE, DEFAULT_REPS, aggregate_metrics,
-                                    performance_profiles, probability_of_improvement, sample_efficiency)
+from mp3rl.analysis.metrics import (
+    AGGREGATE_METRICS,
+    DEFAULT_CONFIDENCE,
+    DEFAULT_REPS,
+    aggregate_metrics,
+    performance_profiles,
+    probability_of_improvement,
+    sample_efficiency,
+)
 from mp3rl.analysis.scores import ablation_table, is_ablation_run, score_matrix
 
 DEFAULT_METRIC = "eval/success_rate"
 DEFAULT_POI_REPS = 500  # one Mann-Whitney test per task and replication: 50 tasks x 2000 reps is ~45 s cpu a pair
 MAX_TASK_PANELS = 12  # groups with more tasks (Meta-World's 50) get the aggregate view only, as in Figure 5
 AGGREGATE_TASK = "(all tasks)"
-RUN_LIST_COLUMNS = ["sweep", "run_name", "status", "label", "task", "seed", "reached_env_steps", "budget_env_steps",
-                    "error"]
+RUN_LIST_COLUMNS = [
+    "sweep",
+    "run_name",
+    "status",
+    "label",
+    "task",
+    "seed",
+    "reached_env_steps",
+    "budget_env_steps",
+    "error",
+]
 
 
 @dataclass
@@ -84,10 +101,17 @@ def _default_pairs(final_metrics: pd.DataFrame) -> list[tuple[str, str]]:
     return [(labels[0], other) for other in labels[1:]]
 
 
-def compute_tables(data: RunData, metric: str = DEFAULT_METRIC, reps: int = DEFAULT_REPS, seed: int = 0,
-                   confidence: float = DEFAULT_CONFIDENCE, grid_points: int = DEFAULT_GRID_POINTS,
-                   compare: Sequence[tuple[str, str]] | None = None, poi_reps: int | None = DEFAULT_POI_REPS,
-                   max_task_panels: int = MAX_TASK_PANELS) -> ReportTables:
+def compute_tables(
+    data: RunData,
+    metric: str = DEFAULT_METRIC,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    confidence: float = DEFAULT_CONFIDENCE,
+    grid_points: int = DEFAULT_GRID_POINTS,
+    compare: Sequence[tuple[str, str]] | None = None,
+    poi_reps: int | None = DEFAULT_POI_REPS,
+    max_task_panels: int = MAX_TASK_PANELS,
+) -> ReportTables:
     """All numbers of the report (no files). ``compare``: label pairs for the probability of improvement
     (default: in each task group, the best label by final IQM against every other); ``poi_reps``: its bootstrap
     replications (None: ``reps``), fewer by default because each costs one Mann-Whitney test per task."""
@@ -105,45 +129,67 @@ def compute_tables(data: RunData, metric: str = DEFAULT_METRIC, reps: int = DEFA
         tasks = sorted(group_final["task"].unique())
         matrix = score_matrix(group_final)
         values = group_final["value"].to_numpy(float)
-        names = AGGREGATE_METRICS if _is_rate(values) else tuple(m for m in AGGREGATE_METRICS
-                                                                  if m != "Optimality Gap")
+        names = AGGREGATE_METRICS if _is_rate(values) else tuple(m for m in AGGREGATE_METRICS if m != "Optimality Gap")
         if "Optimality Gap" not in names:
-            notes.append(f"{group}: {metric} is not within [0, 1], so no optimality gap (it needs a target score)"
-                         + ("; the aggregates over tasks mix the tasks' raw scales (not normalised)"
-                            if len(tasks) >= 2 else ""))
+            notes.append(
+                f"{group}: {metric} is not within [0, 1], so no optimality gap (it needs a target score)"
+                + ("; the aggregates over tasks mix the tasks' raw scales (not normalised)" if len(tasks) >= 2 else "")
+            )
         table = aggregate_metrics(matrix, names, reps=reps, seed=seed, confidence=confidence)
         finals.append(table.assign(task_group=group))
         task_counts = {label: len(t) for label, t in matrix.tasks.items()}
         if len(set(matrix.tasks.values())) > 1:
-            notes.append(f"{group}: the labels ran different task sets (tasks per label: {task_counts}); each "
-                         "aggregate is over its own tasks, probability of improvement over the shared ones")
+            notes.append(
+                f"{group}: the labels ran different task sets (tasks per label: {task_counts}); each "
+                "aggregate is over its own tasks, probability of improvement over the shared ones"
+            )
         if len(matrix.dropped):
-            notes.append(f"{group}: {len(matrix.dropped)} run(s) of tasks with more seeds than others left out of "
-                         "the aggregate (rliable needs as many runs on every task): "
-                         + ", ".join(f"{r.label}/{r.task}/seed{r.seed}" for r in matrix.dropped.itertuples()))
+            notes.append(
+                f"{group}: {len(matrix.dropped)} run(s) of tasks with more seeds than others left out of "
+                "the aggregate (rliable needs as many runs on every task): "
+                + ", ".join(f"{r.label}/{r.task}/seed{r.seed}" for r in matrix.dropped.itertuples())
+            )
         for (task, label), cell in group_final.groupby(["task", "label"], sort=True):
             v = cell["value"].to_numpy(float)
-            per_task.append({"task_group": group, "task": task, "label": label,
-                             "iqm": float(rly_metrics.aggregate_iqm(v[:, None])), "mean": float(np.mean(v)),
-                             "median": float(np.median(v)), "std": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
-                             "n_runs": len(v)})
+            per_task.append(
+                {
+                    "task_group": group,
+                    "task": task,
+                    "label": label,
+                    "iqm": float(rly_metrics.aggregate_iqm(v[:, None])),
+                    "mean": float(np.mean(v)),
+                    "median": float(np.median(v)),
+                    "std": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
+                    "n_runs": len(v),
+                }
+            )
         if len(tasks) <= max_task_panels:
             for task in tasks:
-                task_curve = sample_efficiency(group_aligned[group_aligned["task"] == task], reps=reps, seed=seed,
-                                               confidence=confidence)
+                task_curve = sample_efficiency(
+                    group_aligned[group_aligned["task"] == task], reps=reps, seed=seed, confidence=confidence
+                )
                 curves.append(task_curve.assign(task_group=group, task=task))
         if len(tasks) >= 2:
-            curves.append(sample_efficiency(group_aligned, reps=reps, seed=seed, confidence=confidence)
-                          .assign(task_group=group, task=AGGREGATE_TASK))
-            profiles.append(performance_profiles(matrix, _taus(values), reps=reps, seed=seed, confidence=confidence)
-                            .assign(task_group=group))
+            curves.append(
+                sample_efficiency(group_aligned, reps=reps, seed=seed, confidence=confidence).assign(
+                    task_group=group, task=AGGREGATE_TASK
+                )
+            )
+            profiles.append(
+                performance_profiles(matrix, _taus(values), reps=reps, seed=seed, confidence=confidence).assign(
+                    task_group=group
+                )
+            )
         labels = set(matrix.labels)
-        pairs = ([p for p in compare if p[0] in labels and p[1] in labels] if compare is not None
-                 else _default_pairs(table))
+        pairs = (
+            [p for p in compare if p[0] in labels and p[1] in labels] if compare is not None else _default_pairs(table)
+        )
         if pairs:
-            improvement.append(probability_of_improvement(matrix, pairs, reps=poi_reps or reps, seed=seed,
-                                                          confidence=confidence)
-                               .assign(task_group=group))
+            improvement.append(
+                probability_of_improvement(
+                    matrix, pairs, reps=poi_reps or reps, seed=seed, confidence=confidence
+                ).assign(task_group=group)
+            )
 
     runs = data.runs.copy()
     final_by_run = final.set_index("run_id")["value"]
@@ -151,17 +197,17 @@ def compute_tables(data: RunData, metric: str = DEFAULT_METRIC, reps: int = DEFA
     runs["in_metrics"] = runs["run_id"].isin(final["run_id"])
 
     def frame(parts, columns):
-        return (pd.concat(parts, ignore_index=True)[columns] if parts
-                else pd.DataFrame(columns=columns))
+        return pd.concat(parts, ignore_index=True)[columns] if parts else pd.DataFrame(columns=columns)
 
     return ReportTables(
         runs=runs,
-        final_metrics=frame(finals, ["task_group", "label", "metric", "point", "lower", "upper", "n_runs",
-                                     "n_tasks"]),
-        final_per_task=pd.DataFrame(per_task, columns=["task_group", "task", "label", "iqm", "mean", "median", "std",
-                                                       "n_runs"]),
-        curves=frame(curves, ["task_group", "task", "label", "env_steps", "iqm", "lower", "upper", "n_runs",
-                              "n_tasks"]),
+        final_metrics=frame(finals, ["task_group", "label", "metric", "point", "lower", "upper", "n_runs", "n_tasks"]),
+        final_per_task=pd.DataFrame(
+            per_task, columns=["task_group", "task", "label", "iqm", "mean", "median", "std", "n_runs"]
+        ),
+        curves=frame(
+            curves, ["task_group", "task", "label", "env_steps", "iqm", "lower", "upper", "n_runs", "n_tasks"]
+        ),
         profiles=frame(profiles, ["task_group", "label", "tau", "fraction", "lower", "upper"]),
         improvement=frame(improvement, ["task_group", "x", "y", "point", "lower", "upper", "n_tasks"]),
         ablation=ablation,
@@ -177,13 +223,16 @@ def _table_html(frame: pd.DataFrame, columns: Sequence[str] | None = None) -> st
     for column in shown.columns:  # None (e.g. no error message) shows as empty, not "None"; floats keep their format
         if shown[column].dtype == object:
             shown[column] = shown[column].where(shown[column].notna(), "")
-    return shown.to_html(index=False, na_rep="", float_format=lambda x: f"{x:.4g}", border=0, classes="table",
-                         escape=True)
+    return shown.to_html(
+        index=False, na_rep="", float_format=lambda x: f"{x:.4g}", border=0, classes="table", escape=True
+    )
 
 
 def _figure_html(png: str, svg: str, caption: str) -> str:
-    return (f'<figure><img src="{html.escape(png)}" alt="{html.escape(caption)}">'
-            f'<figcaption>{html.escape(caption)} (<a href="{html.escape(svg)}">SVG</a>)</figcaption></figure>')
+    return (
+        f'<figure><img src="{html.escape(png)}" alt="{html.escape(caption)}">'
+        f'<figcaption>{html.escape(caption)} (<a href="{html.escape(svg)}">SVG</a>)</figcaption></figure>'
+    )
 
 
 _STYLE = """body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em}
@@ -219,13 +268,17 @@ def _videos_html(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> str
             target.mkdir(parents=True, exist_ok=True)
             video = Path(client.download_artifacts(run["run_id"], VIDEO_ARTIFACT, str(target)))
             caption = f"{label} on {task}, seed {run['seed']} (evaluation episode 0, deterministic policy)"
-            block = (f'<figure><video src="{html.escape(video.relative_to(out).as_posix())}" controls loop muted '
-                     f'width="320"></video><figcaption>{html.escape(caption)}</figcaption></figure>')
+            block = (
+                f'<figure><video src="{html.escape(video.relative_to(out).as_posix())}" controls loop muted '
+                f'width="320"></video><figcaption>{html.escape(caption)}</figcaption></figure>'
+            )
             if TRAJECTORY_ARTIFACT in logged:
                 fig = Path(client.download_artifacts(run["run_id"], TRAJECTORY_ARTIFACT, str(target)))
-                block += _figure_html(fig.relative_to(out).as_posix(), fig.relative_to(out).as_posix(),
-                                      f"{label} on {task}: desired vs. tracked joint positions, replanning times "
-                                      "dotted")
+                block += _figure_html(
+                    fig.relative_to(out).as_posix(),
+                    fig.relative_to(out).as_posix(),
+                    f"{label} on {task}: desired vs. tracked joint positions, replanning times dotted",
+                )
             parts.append(block)
             break
     if not parts:
@@ -233,10 +286,20 @@ def _videos_html(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> str
     return "<h2>Policies: evaluation videos</h2>" + "\n".join(parts)
 
 
-def write_report(data: RunData, out_dir: str | Path, metric: str = DEFAULT_METRIC, reps: int = DEFAULT_REPS,
-                 seed: int = 0, confidence: float = DEFAULT_CONFIDENCE, grid_points: int = DEFAULT_GRID_POINTS,
-                 compare: Sequence[tuple[str, str]] | None = None, poi_reps: int | None = DEFAULT_POI_REPS,
-                 title: str | None = None, videos: bool = False, tracking_uri: str | None = None) -> Path:
+def write_report(
+    data: RunData,
+    out_dir: str | Path,
+    metric: str = DEFAULT_METRIC,
+    reps: int = DEFAULT_REPS,
+    seed: int = 0,
+    confidence: float = DEFAULT_CONFIDENCE,
+    grid_points: int = DEFAULT_GRID_POINTS,
+    compare: Sequence[tuple[str, str]] | None = None,
+    poi_reps: int | None = DEFAULT_POI_REPS,
+    title: str | None = None,
+    videos: bool = False,
+    tracking_uri: str | None = None,
+) -> Path:
     """Compute the tables (:func:`compute_tables`), draw the figures and write ``out_dir/index.html`` with the
     figures as PNG and SVG and the tables as CSV beside it. Returns the path of ``index.html``.
 
@@ -245,13 +308,27 @@ def write_report(data: RunData, out_dir: str | Path, metric: str = DEFAULT_METRI
     """
     from mp3rl.analysis import plots
 
-    tables = compute_tables(data, metric, reps=reps, seed=seed, confidence=confidence, grid_points=grid_points,
-                            compare=compare, poi_reps=poi_reps)
+    tables = compute_tables(
+        data,
+        metric,
+        reps=reps,
+        seed=seed,
+        confidence=confidence,
+        grid_points=grid_points,
+        compare=compare,
+        poi_reps=poi_reps,
+    )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    csv_files = {"runs": tables.runs, "final_metrics": tables.final_metrics, "final_per_task": tables.final_per_task,
-                 "curves": tables.curves, "profiles": tables.profiles,
-                 "probability_of_improvement": tables.improvement, "ablation": tables.ablation}
+    csv_files = {
+        "runs": tables.runs,
+        "final_metrics": tables.final_metrics,
+        "final_per_task": tables.final_per_task,
+        "curves": tables.curves,
+        "profiles": tables.profiles,
+        "probability_of_improvement": tables.improvement,
+        "ablation": tables.ablation,
+    }
     for name, frame in csv_files.items():
         frame.to_csv(out / f"{name}.csv", index=False)
 
@@ -263,22 +340,28 @@ def write_report(data: RunData, out_dir: str | Path, metric: str = DEFAULT_METRI
     usable = runs[runs["excluded"].isna()]
     unfinished = usable[~usable["complete"]]
     heading = (title or "mp3rl report: " + ", ".join(sweeps)) + (" (partial)" if data.partial else "")
-    parts = [f"<h1>{html.escape(heading)}</h1>",
-             f"<p>Sweeps: {html.escape(', '.join(sweeps))}. Metric: <code>{html.escape(metric)}</code>. "
-             f"IQM and other aggregates with {ci} stratified bootstrap CIs (rliable, {reps} replications, seed "
-             f"{seed}); learning curves are IQMs over seeds on a common env-step grid.</p>"]
+    parts = [
+        f"<h1>{html.escape(heading)}</h1>",
+        f"<p>Sweeps: {html.escape(', '.join(sweeps))}. Metric: <code>{html.escape(metric)}</code>. "
+        f"IQM and other aggregates with {ci} stratified bootstrap CIs (rliable, {reps} replications, seed "
+        f"{seed}); learning curves are IQMs over seeds on a common env-step grid.</p>",
+    ]
     if data.partial:
-        parts.append(f'<p class="partial"><strong>PARTIAL</strong>: {len(unfinished)} of {len(usable)} runs have not '
-                     f"completed their budget ({int((unfinished['status'] == 'RUNNING').sum())} running, "
-                     f"{int(unfinished['failed'].sum())} failed, "
-                     f"{int(((unfinished['status'] == 'FINISHED')).sum())} finished under budget). Unfinished runs "
-                     "enter with their latest evaluation; failed runs enter no metric. See the run lists at the "
-                     "end.</p>")
+        parts.append(
+            f'<p class="partial"><strong>PARTIAL</strong>: {len(unfinished)} of {len(usable)} runs have not '
+            f"completed their budget ({int((unfinished['status'] == 'RUNNING').sum())} running, "
+            f"{int(unfinished['failed'].sum())} failed, "
+            f"{int((unfinished['status'] == 'FINISHED').sum())} finished under budget). Unfinished runs "
+            "enter with their latest evaluation; failed runs enter no metric. See the run lists at the "
+            "end.</p>"
+        )
     else:
         parts.append(f'<p class="complete">All {len(usable)} runs completed their budget.</p>')
     if len(usable) < len(runs):
-        parts.append(f"<p>{len(runs) - len(usable)} run(s) excluded (missing mp3rl tags, or superseded by another "
-                     "run of the same label, task and seed): see Excluded runs.</p>")
+        parts.append(
+            f"<p>{len(runs) - len(usable)} run(s) excluded (missing mp3rl tags, or superseded by another "
+            "run of the same label, task and seed): see Excluded runs.</p>"
+        )
     for note in tables.notes:
         parts.append(f"<p><em>{html.escape(note)}</em></p>")
 
@@ -288,38 +371,53 @@ def write_report(data: RunData, out_dir: str | Path, metric: str = DEFAULT_METRI
         group_curves = tables.curves[tables.curves["task_group"] == group]
         per_task = {task: c for task, c in group_curves.groupby("task", sort=True) if task != AGGREGATE_TASK}
         if per_task:
-            fig = plots.plot_learning_curves(per_task, colors, f"{group}: IQM of {metric} over seeds ({ci} CI)",
-                                             metric)
-            parts.append(_figure_html(*plots.save_figure(fig, out, f"learning_curves_{slug}"),
-                                      f"Learning curves, {group} (one panel per task)"))
+            fig = plots.plot_learning_curves(per_task, colors, f"{group}: IQM of {metric} over seeds ({ci} CI)", metric)
+            parts.append(
+                _figure_html(
+                    *plots.save_figure(fig, out, f"learning_curves_{slug}"),
+                    f"Learning curves, {group} (one panel per task)",
+                )
+            )
         aggregate = group_curves[group_curves["task"] == AGGREGATE_TASK]
         if len(aggregate):
             n_tasks = int(aggregate["n_tasks"].max())
-            fig = plots.plot_aggregate_curve(aggregate, colors, f"{group}: IQM over {n_tasks} tasks ({ci} CI)",
-                                             f"IQM {metric}")
-            parts.append(_figure_html(*plots.save_figure(fig, out, f"aggregate_{slug}"),
-                                      f"Aggregate IQM vs env steps, {group}"))
+            fig = plots.plot_aggregate_curve(
+                aggregate, colors, f"{group}: IQM over {n_tasks} tasks ({ci} CI)", f"IQM {metric}"
+            )
+            parts.append(
+                _figure_html(*plots.save_figure(fig, out, f"aggregate_{slug}"), f"Aggregate IQM vs env steps, {group}")
+            )
         group_profiles = tables.profiles[tables.profiles["task_group"] == group]
         if len(group_profiles):
-            fig = plots.plot_performance_profile(group_profiles, colors, f"{group}: performance profile ({ci} CI)",
-                                                 rf"final {metric} ($\tau$)")
-            parts.append(_figure_html(*plots.save_figure(fig, out, f"profile_{slug}"),
-                                      f"Performance profile (fraction of runs above tau), {group}"))
+            fig = plots.plot_performance_profile(
+                group_profiles, colors, f"{group}: performance profile ({ci} CI)", rf"final {metric} ($\tau$)"
+            )
+            parts.append(
+                _figure_html(
+                    *plots.save_figure(fig, out, f"profile_{slug}"),
+                    f"Performance profile (fraction of runs above tau), {group}",
+                )
+            )
         parts.append(f"<h3>Final {html.escape(metric)}, aggregate over tasks (final_metrics.csv)</h3>")
         parts.append(_table_html(tables.final_metrics[tables.final_metrics["task_group"] == group]))
         parts.append("<h3>Final score per task (final_per_task.csv)</h3>")
         parts.append(_table_html(tables.final_per_task[tables.final_per_task["task_group"] == group]))
         improvement = tables.improvement[tables.improvement["task_group"] == group]
         if len(improvement):
-            parts.append("<h3>Probability of improvement P(X &gt; Y) (probability_of_improvement.csv; "
-                         f"{poi_reps or reps} bootstrap replications)</h3>")
+            parts.append(
+                "<h3>Probability of improvement P(X &gt; Y) (probability_of_improvement.csv; "
+                f"{poi_reps or reps} bootstrap replications)</h3>"
+            )
             parts.append(_table_html(improvement))
 
     if len(tables.ablation):
         fig = plots.plot_ablation_heatmaps(tables.ablation, metric)
         parts.append("<h2>Planning horizon x number of basis functions (Figure 7)</h2>")
-        parts.append(_figure_html(*plots.save_figure(fig, out, "ablation"),
-                                  f"Median final {metric} (± std over seeds) per k x N"))
+        parts.append(
+            _figure_html(
+                *plots.save_figure(fig, out, "ablation"), f"Median final {metric} (± std over seeds) per k x N"
+            )
+        )
         parts.append(_table_html(tables.ablation))
 
     if videos and len(runs):
@@ -329,19 +427,29 @@ def write_report(data: RunData, out_dir: str | Path, metric: str = DEFAULT_METRI
     failed = usable[usable["failed"]]
     running = unfinished[~unfinished["failed"]]
     parts.append(f"<h3>Failed runs ({len(failed)})</h3>" + _table_html(failed, RUN_LIST_COLUMNS))
-    parts.append(f"<h3>Incomplete runs: running or under budget ({len(running)})</h3>"
-                 + _table_html(running, RUN_LIST_COLUMNS))
+    parts.append(
+        f"<h3>Incomplete runs: running or under budget ({len(running)})</h3>" + _table_html(running, RUN_LIST_COLUMNS)
+    )
     no_data = usable[~usable["failed"] & ~usable["in_metrics"]]
-    parts.append(f"<h3>Runs without any {html.escape(metric)} ({len(no_data)})</h3>"
-                 + _table_html(no_data, RUN_LIST_COLUMNS))
+    parts.append(
+        f"<h3>Runs without any {html.escape(metric)} ({len(no_data)})</h3>" + _table_html(no_data, RUN_LIST_COLUMNS)
+    )
     excluded = runs[runs["excluded"].notna()]
-    parts.append(f"<h3>Excluded runs ({len(excluded)})</h3>"
-                 + _table_html(excluded, ["sweep", "run_name", "run_id", "status", "excluded"]))
-    parts.append('<p>All runs: <a href="runs.csv">runs.csv</a>. Tables: '
-                 + ", ".join(f'<a href="{name}.csv">{name}.csv</a>' for name in csv_files) + ".</p>")
-    page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>"
-            f"{html.escape(title or 'mp3rl report')}</title><style>{_STYLE}</style></head><body>"
-            + "\n".join(parts) + "</body></html>\n")
+    parts.append(
+        f"<h3>Excluded runs ({len(excluded)})</h3>"
+        + _table_html(excluded, ["sweep", "run_name", "run_id", "status", "excluded"])
+    )
+    parts.append(
+        '<p>All runs: <a href="runs.csv">runs.csv</a>. Tables: '
+        + ", ".join(f'<a href="{name}.csv">{name}.csv</a>' for name in csv_files)
+        + ".</p>"
+    )
+    page = (
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>"
+        f"{html.escape(title or 'mp3rl report')}</title><style>{_STYLE}</style></head><body>"
+        + "\n".join(parts)
+        + "</body></html>\n"
+    )
     index = out / "index.html"
     index.write_text(page, encoding="utf-8")
     return index
@@ -359,19 +467,36 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("sweeps", nargs="+", metavar="SWEEP", help="sweep names (= MLflow experiment names)")
     parser.add_argument("--metric", default=DEFAULT_METRIC, help=f"metric to report (default {DEFAULT_METRIC})")
     parser.add_argument("--out", default=None, help="output folder (default reports/<sweeps joined by +>)")
-    parser.add_argument("--tracking-uri", default=None,
-                        help="MLflow tracking URI (default $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)")
+    parser.add_argument(
+        "--tracking-uri",
+        default=None,
+        help="MLflow tracking URI (default $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)",
+    )
     parser.add_argument("--reps", type=int, default=DEFAULT_REPS, help=f"bootstrap replications ({DEFAULT_REPS})")
     parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (0)")
     parser.add_argument("--confidence", type=float, default=DEFAULT_CONFIDENCE, help="CI size (0.95)")
-    parser.add_argument("--grid-points", type=int, default=DEFAULT_GRID_POINTS,
-                        help=f"env-step grid points of the learning curves ({DEFAULT_GRID_POINTS})")
-    parser.add_argument("--compare", type=_parse_pair, action="append", default=None, metavar="X:Y",
-                        help="label pair for the probability of improvement (repeatable; default: best label by "
-                             "final IQM against every other, per task group)")
-    parser.add_argument("--poi-reps", type=int, default=DEFAULT_POI_REPS,
-                        help=f"bootstrap replications of the probability of improvement ({DEFAULT_POI_REPS}; each "
-                             "costs one Mann-Whitney test per task)")
+    parser.add_argument(
+        "--grid-points",
+        type=int,
+        default=DEFAULT_GRID_POINTS,
+        help=f"env-step grid points of the learning curves ({DEFAULT_GRID_POINTS})",
+    )
+    parser.add_argument(
+        "--compare",
+        type=_parse_pair,
+        action="append",
+        default=None,
+        metavar="X:Y",
+        help="label pair for the probability of improvement (repeatable; default: best label by "
+        "final IQM against every other, per task group)",
+    )
+    parser.add_argument(
+        "--poi-reps",
+        type=int,
+        default=DEFAULT_POI_REPS,
+        help=f"bootstrap replications of the probability of improvement ({DEFAULT_POI_REPS}; each "
+        "costs one Mann-Whitney test per task)",
+    )
     return parser
 
 
@@ -416,9 +541,19 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             return fail(f"--compare: unknown labels {unknown}; labels in the sweeps: {labels}")
     out = Path(args.out) if args.out else Path("reports") / "+".join(_slug(s) for s in args.sweeps)
-    index = write_report(data, out, args.metric, reps=args.reps, seed=args.seed, confidence=args.confidence,
-                         grid_points=args.grid_points, compare=args.compare, poi_reps=args.poi_reps,
-                         videos=True, tracking_uri=args.tracking_uri)
+    index = write_report(
+        data,
+        out,
+        args.metric,
+        reps=args.reps,
+        seed=args.seed,
+        confidence=args.confidence,
+        grid_points=args.grid_points,
+        compare=args.compare,
+        poi_reps=args.poi_reps,
+        videos=True,
+        tracking_uri=args.tracking_uri,
+    )
     print(f"mp3rl report: wrote {index}{' (partial sweep)' if data.partial else ''}")
     return 0
 

@@ -1,4 +1,5 @@
 """Score matrices in rliable's layout, ``{label: scores[runs, tasks]}``, and the ablation grid table (Figure 7)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -94,10 +95,17 @@ def ablation_table(final: pd.DataFrame, rows: str = ABLATION_AXES[0], cols: str 
     out = []
     for (task, algorithm, k, n), group in cells.groupby(["task", "algorithm", rows, cols], sort=True):
         values = group["value"].to_numpy(float)
-        out.append({"task": task, "algorithm": algorithm, row_name: k, col_name: n,
-                    "median": float(np.median(values)),
-                    "std": float(np.std(values, ddof=1)) if len(values) > 1 else 0.0,
-                    "n_runs": len(values)})
+        out.append(
+            {
+                "task": task,
+                "algorithm": algorithm,
+                row_name: k,
+                col_name: n,
+                "median": float(np.median(values)),
+                "std": float(np.std(values, ddof=1)) if len(values) > 1 else 0.0,
+                "n_runs": len(values),
+            }
+        )
     return pd.DataFrame(out, columns=["task", "algorithm", row_name, col_name, "median", "std", "n_runs"])
 
 

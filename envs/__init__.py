@@ -8,6 +8,7 @@ after ``import mp3rl.envs``; no task module is imported until an env is made.
 ``make("mp3rl/Reacher5dSparse-v0", mp="prodmp")`` its black-box MP variant (k = T) and
 ``make(..., mp="prodmp", replan_every=25)`` the replanning variant, with the paper's per-task MP settings.
 """
+
 from mp3rl.envs.registry import TaskSpec, env_ids, list_tasks, make, register_task, task_spec, variant_info
 
 __all__ = ["TaskSpec", "env_ids", "list_tasks", "make", "register_task", "task_spec", "variant_info"]

@@ -15,12 +15,13 @@ variants take turns round by round and the best of ``--repeats`` rounds is repor
 
 Run: ``python -m mp3rl.envs.bench_metaworld [--tasks reach-v3 pick-place-v3] [--episodes 4] [--repeats 3]``.
 """
+
 from __future__ import annotations
 
 import argparse
 import time
 import warnings
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -92,8 +93,10 @@ def bench_task(task_name: str, episodes: int, repeats: int, seed: int = 0) -> di
     adapter.reset(seed=seed)
     runners["adapter"] = _step_based(adapter, actions)
 
-    for label, kwargs, segments in (("MP black-box (promp)", {"mp": "promp"}, 1),
-                                    ("MP replan k=100 (prodmp)", {"mp": "prodmp", "replan_every": 100}, 5)):
+    for label, kwargs, segments in (
+        ("MP black-box (promp)", {"mp": "promp"}, 1),
+        ("MP replan k=100 (prodmp)", {"mp": "prodmp", "replan_every": 100}, 5),
+    ):
         env = mp3rl.envs.make(env_id, **kwargs)
         env.reset(seed=seed)
         params = rng.normal(0.0, 1.0, size=(episodes, segments, env.action_space.shape[0]))
@@ -122,8 +125,10 @@ def main(argv: list[str] | None = None) -> None:
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover - torch is a dependency; the benchmark itself does not need it
         pass
-    print(f"Meta-World env steps per CPU second, whole {EPISODE_STEPS}-step episodes incl. reset, one process, "
-          f"best of {args.repeats} rounds of {args.episodes} episodes")
+    print(
+        f"Meta-World env steps per CPU second, whole {EPISODE_STEPS}-step episodes incl. reset, one process, "
+        f"best of {args.repeats} rounds of {args.episodes} episodes"
+    )
     print(f"{'task':16s} {'variant':26s} {'steps/s':>9s} {'vs raw MT1':>10s}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # gymnasium's env checker on Meta-World's constant goal coordinates

@@ -8,9 +8,10 @@ action bounds into ``out``, one call per step). Both write the action into a pre
 allocation); the returned array is that buffer, valid until the next call. Gains per task come from the task's
 ``mp_defaults``.
 """
+
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -44,8 +45,13 @@ class PDController:
             (box pushing, paper D.2: "gravity compensation in each time step, that does not have to be learnt").
     """
 
-    def __init__(self, p_gains: float | list[float], d_gains: float | list[float], num_dof: int,
-                 bias: Callable[[], np.ndarray] | None = None):
+    def __init__(
+        self,
+        p_gains: float | list[float],
+        d_gains: float | list[float],
+        num_dof: int,
+        bias: Callable[[], np.ndarray] | None = None,
+    ):
         self.p_gains = _gains("p_gains", p_gains, num_dof)
         self.d_gains = _gains("d_gains", d_gains, num_dof)
         # Fixed at construction (prepare caches tiled copies): read-only, so an in-place change fails loudly.
@@ -86,8 +92,9 @@ class PDController:
             out += self.bias()
         return out
 
-    def step_clipped(self, i: int, pos: np.ndarray, vel: np.ndarray, low: np.ndarray, high: np.ndarray,
-                     out: np.ndarray) -> np.ndarray:
+    def step_clipped(
+        self, i: int, pos: np.ndarray, vel: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray
+    ) -> np.ndarray:
         """``clip(step(i, pos, vel), low, high)`` written into ``out`` ([num_dof]); one call per env step."""
         tmp, torque = self._tmp, self._out
         if self._unit_p:

@@ -16,6 +16,7 @@ Run all three on every task (about 7 minutes of CPU time on one core)::
 
 Exit status 0 if everything agrees, 1 otherwise.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -139,7 +140,7 @@ def trace_digests_in_subprocess(runs: list[dict]) -> list[str]:
         "    print(trace_digest(*episode_trace(a['env_id'], a['seed'], a['episodes'], **a.get('kwargs', {}))))\n"
     )
     done = subprocess.run([sys.executable, "-c", code, json.dumps(runs)], check=True, capture_output=True, text=True)
-    return done.stdout.strip().splitlines()[-len(runs):]
+    return done.stdout.strip().splitlines()[-len(runs) :]
 
 
 def determinism_holds(env_id: str, seed: int, episodes: int = 1, **make_kwargs) -> tuple[bool, bool]:
@@ -149,8 +150,9 @@ def determinism_holds(env_id: str, seed: int, episodes: int = 1, **make_kwargs) 
     np.random.seed(2)
     np.random.uniform(size=17)
     second = trace_digest(*episode_trace(env_id, seed, episodes, **make_kwargs))
-    (other,) = trace_digests_in_subprocess([{"env_id": env_id, "seed": seed, "episodes": episodes,
-                                             "kwargs": make_kwargs}])
+    (other,) = trace_digests_in_subprocess(
+        [{"env_id": env_id, "seed": seed, "episodes": episodes, "kwargs": make_kwargs}]
+    )
     return first == second, first == other
 
 
@@ -160,8 +162,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--task-sets", action="store_true", help="MT1 task sets: ours vs metaworld.MT1")
     parser.add_argument("--determinism", action="store_true", help="same seed -> identical episodes")
     parser.add_argument("--all", action="store_true", help="all three checks")
-    parser.add_argument("--tasks", nargs="+", default=list(METAWORLD_TASK_NAMES), metavar="NAME",
-                        help="Meta-World task names (default: all 50)")
+    parser.add_argument(
+        "--tasks",
+        nargs="+",
+        default=list(METAWORLD_TASK_NAMES),
+        metavar="NAME",
+        help="Meta-World task names (default: all 50)",
+    )
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="seeds (default: 0 1)")
     parser.add_argument("--episodes", type=int, default=3, help="expert episodes per task and seed (default: 3)")
     args = parser.parse_args(argv)
@@ -174,33 +181,50 @@ def main(argv: list[str] | None = None) -> None:
     ok = True
     if args.task_sets:
         bad = [(n, s) for n in args.tasks for s in args.seeds if not task_set_matches_mt1(n, s)]
-        print(f"task sets: {len(args.tasks) * len(args.seeds) - len(bad)}/{len(args.tasks) * len(args.seeds)} "
-              f"(task, seed) pairs equal to metaworld.MT1, global RNG untouched" + (f"; MISMATCH {bad}" if bad else ""))
+        print(
+            f"task sets: {len(args.tasks) * len(args.seeds) - len(bad)}/{len(args.tasks) * len(args.seeds)} "
+            f"(task, seed) pairs equal to metaworld.MT1, global RNG untouched" + (f"; MISMATCH {bad}" if bad else "")
+        )
         ok = ok and not bad
     if args.determinism:
-        runs = [{"env_id": env_id_of(n), "seed": args.seeds[0], "episodes": 2, "kwargs": mode}
-                for n in args.tasks for mode in ({}, {"task_instances": None})]
+        runs = [
+            {"env_id": env_id_of(n), "seed": args.seeds[0], "episodes": 2, "kwargs": mode}
+            for n in args.tasks
+            for mode in ({}, {"task_instances": None})
+        ]
         np.random.seed(1)
         first = [trace_digest(*episode_trace(r["env_id"], r["seed"], r["episodes"], **r["kwargs"])) for r in runs]
         np.random.seed(2)
         second = [trace_digest(*episode_trace(r["env_id"], r["seed"], r["episodes"], **r["kwargs"])) for r in runs]
         other = trace_digests_in_subprocess(runs)
         bad = [(r["env_id"], r["kwargs"]) for r, a, b, c in zip(runs, first, second, other) if not a == b == c]
-        print(f"determinism: {len(runs) - len(bad)}/{len(runs)} (task, task-set mode) pairs bit-identical over 2 "
-              f"full episodes, twice in-process and in a second process" + (f"; FAILED {bad}" if bad else ""))
+        print(
+            f"determinism: {len(runs) - len(bad)}/{len(runs)} (task, task-set mode) pairs bit-identical over 2 "
+            f"full episodes, twice in-process and in a second process" + (f"; FAILED {bad}" if bad else "")
+        )
         ok = ok and not bad
     if args.experts:
-        print(f"{'task':30s} {'episodes':>8s} {'raw succ':>8s} {'ours succ':>9s} {'agree':>6s} {'identical':>9s} "
-              f"{'s':>6s}")
+        print(
+            f"{'task':30s} {'episodes':>8s} {'raw succ':>8s} {'ours succ':>9s} {'agree':>6s} {'identical':>9s} "
+            f"{'s':>6s}"
+        )
         totals = [0, 0, 0, 0, 0]
         for n in args.tasks:
             t0 = time.perf_counter()
             rows = [r for s in args.seeds for r in compare_expert(n, s, args.episodes)]
-            vals = [len(rows), sum(r.raw_success for r in rows), sum(r.adapter_success for r in rows),
-                    sum(r.agrees for r in rows), sum(r.identical for r in rows)]
+            vals = [
+                len(rows),
+                sum(r.raw_success for r in rows),
+                sum(r.adapter_success for r in rows),
+                sum(r.agrees for r in rows),
+                sum(r.identical for r in rows),
+            ]
             totals = [a + b for a, b in zip(totals, vals)]
-            print(f"{n:30s} {vals[0]:8d} {vals[1]:8d} {vals[2]:9d} {vals[3]:6d} {vals[4]:9d} "
-                  f"{time.perf_counter() - t0:6.1f}", flush=True)
+            print(
+                f"{n:30s} {vals[0]:8d} {vals[1]:8d} {vals[2]:9d} {vals[3]:6d} {vals[4]:9d} "
+                f"{time.perf_counter() - t0:6.1f}",
+                flush=True,
+            )
         print(f"{'total':30s} {totals[0]:8d} {totals[1]:8d} {totals[2]:9d} {totals[3]:6d} {totals[4]:9d}")
         ok = ok and totals[3] == totals[0]
     print("OK" if ok else "FAILED")

@@ -39,6 +39,7 @@ gripper command (-1 open .. +1 closed). ``mp_state`` velocities are the finite d
 (units/s). The black-box context (``context_mask``) is the initial hand position ``[0:3]``, the object positions
 ``[4:7]`` and ``[11:14]`` and the goal ``[36:39]``.
 """
+
 from __future__ import annotations
 
 import threading
@@ -52,15 +53,56 @@ from mp3rl.envs.registry import TaskSpec, register_task
 #: Meta-World 3.1.1's 50 task names in its own order (``metaworld.MT1.ENV_NAMES``; a test asserts the equality).
 #: Written out so that importing the registry does not import Meta-World (0.6 s).
 METAWORLD_TASK_NAMES: tuple[str, ...] = (
-    "assembly-v3", "basketball-v3", "bin-picking-v3", "box-close-v3", "button-press-topdown-v3",
-    "button-press-topdown-wall-v3", "button-press-v3", "button-press-wall-v3", "coffee-button-v3", "coffee-pull-v3",
-    "coffee-push-v3", "dial-turn-v3", "disassemble-v3", "door-close-v3", "door-lock-v3", "door-open-v3",
-    "door-unlock-v3", "hand-insert-v3", "drawer-close-v3", "drawer-open-v3", "faucet-open-v3", "faucet-close-v3",
-    "hammer-v3", "handle-press-side-v3", "handle-press-v3", "handle-pull-side-v3", "handle-pull-v3", "lever-pull-v3",
-    "pick-place-wall-v3", "pick-out-of-hole-v3", "pick-place-v3", "plate-slide-v3", "plate-slide-side-v3",
-    "plate-slide-back-v3", "plate-slide-back-side-v3", "peg-insert-side-v3", "peg-unplug-side-v3", "soccer-v3",
-    "stick-push-v3", "stick-pull-v3", "push-v3", "push-wall-v3", "push-back-v3", "reach-v3", "reach-wall-v3",
-    "shelf-place-v3", "sweep-into-v3", "sweep-v3", "window-open-v3", "window-close-v3",
+    "assembly-v3",
+    "basketball-v3",
+    "bin-picking-v3",
+    "box-close-v3",
+    "button-press-topdown-v3",
+    "button-press-topdown-wall-v3",
+    "button-press-v3",
+    "button-press-wall-v3",
+    "coffee-button-v3",
+    "coffee-pull-v3",
+    "coffee-push-v3",
+    "dial-turn-v3",
+    "disassemble-v3",
+    "door-close-v3",
+    "door-lock-v3",
+    "door-open-v3",
+    "door-unlock-v3",
+    "hand-insert-v3",
+    "drawer-close-v3",
+    "drawer-open-v3",
+    "faucet-open-v3",
+    "faucet-close-v3",
+    "hammer-v3",
+    "handle-press-side-v3",
+    "handle-press-v3",
+    "handle-pull-side-v3",
+    "handle-pull-v3",
+    "lever-pull-v3",
+    "pick-place-wall-v3",
+    "pick-out-of-hole-v3",
+    "pick-place-v3",
+    "plate-slide-v3",
+    "plate-slide-side-v3",
+    "plate-slide-back-v3",
+    "plate-slide-back-side-v3",
+    "peg-insert-side-v3",
+    "peg-unplug-side-v3",
+    "soccer-v3",
+    "stick-push-v3",
+    "stick-pull-v3",
+    "push-v3",
+    "push-wall-v3",
+    "push-back-v3",
+    "reach-v3",
+    "reach-wall-v3",
+    "shelf-place-v3",
+    "sweep-into-v3",
+    "sweep-v3",
+    "window-open-v3",
+    "window-close-v3",
 )
 
 ENV_ID_PREFIX = "mp3rl/MetaWorld-"
@@ -198,8 +240,9 @@ class MetaWorldTask(gym.Env):
         self.task_name = task_name
         self.task_instances = task_instances
         self.render_mode = render_mode
-        self.raw = raw_cls(render_mode=render_mode, camera_name=camera_name, camera_id=camera_id, width=width,
-                           height=height)
+        self.raw = raw_cls(
+            render_mode=render_mode, camera_name=camera_name, camera_id=camera_id, width=width, height=height
+        )
         # The MT1 setting (goal visible). Meta-World caches its observation space on first use; the constructor
         # computed the goal-hidden one, so drop it before asking again.
         self.raw._partially_observable = False
@@ -336,14 +379,26 @@ _CONTROLLER = {"type": "metaworld", "gain": 1.0}
 _PRODMP_CODE = {"alpha": 10.0, "auto_scale_basis": True, "disable_goal": True}
 _MP_DEFAULTS: dict[str, dict[str, Any]] = {
     "black_box": {
-        "mp": {"mp_type": "promp", "phase": "linear", "num_basis": 5, "num_basis_zero_start": 1,
-               "weights_scale": 10.0, **_PRODMP_CODE},
+        "mp": {
+            "mp_type": "promp",
+            "phase": "linear",
+            "num_basis": 5,
+            "num_basis_zero_start": 1,
+            "weights_scale": 10.0,
+            **_PRODMP_CODE,
+        },
         "controller": dict(_CONTROLLER),
         "segment": {},
     },
     "replan": {
-        "mp": {"mp_type": "prodmp", "phase": "exp", "num_basis": 3, "num_basis_zero_start": 0,
-               "weights_scale": 10.0, **_PRODMP_CODE},
+        "mp": {
+            "mp_type": "prodmp",
+            "phase": "exp",
+            "num_basis": 3,
+            "num_basis_zero_start": 0,
+            "weights_scale": 10.0,
+            **_PRODMP_CODE,
+        },
         "controller": dict(_CONTROLLER),
         "segment": {"replan_every": 100},
     },

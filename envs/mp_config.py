@@ -4,6 +4,7 @@ These are the keys of a task's ``mp_defaults`` (see :mod:`mp3rl.envs.registry`) 
 has the paper's (or, where the paper is silent, the authors' code's) value as default; the per-task values live in
 the task modules. Units: seconds for times, env steps for ``replan_every``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields

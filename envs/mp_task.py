@@ -12,6 +12,7 @@ Episode-level conventions shared by every task (the platform and analysis rely o
 * ``info["episode_metrics"]``: optional dict of floats on the last step of an episode (e.g. ``final_distance``,
   ``max_height``); the platform logs them as ``eval/<name>``.
 """
+
 from __future__ import annotations
 
 from typing import Protocol, runtime_checkable

@@ -36,6 +36,7 @@ need. Per-task MP defaults are nested dicts with the keys of :mod:`mp3rl.envs.mp
 ``make(env_id, mp="prodmp")`` uses the "black_box" setting (k = T); ``make(env_id, mp="prodmp",
 replan_every=k)`` uses "replan" (falling back to "black_box" values) with k overridden.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -83,15 +84,56 @@ class CatalogEntry(NamedTuple):
 #: Meta-World 3.1.1's 50 task names in its order (as ``mp3rl.envs.metaworld_tasks.METAWORLD_TASK_NAMES``; a test
 #: asserts the equality). Written out here so that registration does not import that module.
 _METAWORLD_NAMES = (
-    "assembly-v3", "basketball-v3", "bin-picking-v3", "box-close-v3", "button-press-topdown-v3",
-    "button-press-topdown-wall-v3", "button-press-v3", "button-press-wall-v3", "coffee-button-v3", "coffee-pull-v3",
-    "coffee-push-v3", "dial-turn-v3", "disassemble-v3", "door-close-v3", "door-lock-v3", "door-open-v3",
-    "door-unlock-v3", "hand-insert-v3", "drawer-close-v3", "drawer-open-v3", "faucet-open-v3", "faucet-close-v3",
-    "hammer-v3", "handle-press-side-v3", "handle-press-v3", "handle-pull-side-v3", "handle-pull-v3", "lever-pull-v3",
-    "pick-place-wall-v3", "pick-out-of-hole-v3", "pick-place-v3", "plate-slide-v3", "plate-slide-side-v3",
-    "plate-slide-back-v3", "plate-slide-back-side-v3", "peg-insert-side-v3", "peg-unplug-side-v3", "soccer-v3",
-    "stick-push-v3", "stick-pull-v3", "push-v3", "push-wall-v3", "push-back-v3", "reach-v3", "reach-wall-v3",
-    "shelf-place-v3", "sweep-into-v3", "sweep-v3", "window-open-v3", "window-close-v3",
+    "assembly-v3",
+    "basketball-v3",
+    "bin-picking-v3",
+    "box-close-v3",
+    "button-press-topdown-v3",
+    "button-press-topdown-wall-v3",
+    "button-press-v3",
+    "button-press-wall-v3",
+    "coffee-button-v3",
+    "coffee-pull-v3",
+    "coffee-push-v3",
+    "dial-turn-v3",
+    "disassemble-v3",
+    "door-close-v3",
+    "door-lock-v3",
+    "door-open-v3",
+    "door-unlock-v3",
+    "hand-insert-v3",
+    "drawer-close-v3",
+    "drawer-open-v3",
+    "faucet-open-v3",
+    "faucet-close-v3",
+    "hammer-v3",
+    "handle-press-side-v3",
+    "handle-press-v3",
+    "handle-pull-side-v3",
+    "handle-pull-v3",
+    "lever-pull-v3",
+    "pick-place-wall-v3",
+    "pick-out-of-hole-v3",
+    "pick-place-v3",
+    "plate-slide-v3",
+    "plate-slide-side-v3",
+    "plate-slide-back-v3",
+    "plate-slide-back-side-v3",
+    "peg-insert-side-v3",
+    "peg-unplug-side-v3",
+    "soccer-v3",
+    "stick-push-v3",
+    "stick-pull-v3",
+    "push-v3",
+    "push-wall-v3",
+    "push-back-v3",
+    "reach-v3",
+    "reach-wall-v3",
+    "shelf-place-v3",
+    "sweep-into-v3",
+    "sweep-v3",
+    "window-open-v3",
+    "window-close-v3",
 )
 
 
@@ -102,24 +144,62 @@ def _entries(entry_point: str, T: int, group: str, k: int | None, ids_kwargs) ->
 #: Every task of TASK_MODULES, as its module registers it (checked by :func:`register_task` and by
 #: tests/envs/test_registration.py).
 CATALOG: tuple[CatalogEntry, ...] = (
-    *_entries("mp3rl.envs.tasks.point_reach:PointReachEnv", 50, "test", 10, (
-        ("mp3rl/PointReach-v0", {}), ("mp3rl/PointReachSparse-v0", {"sparse": True}),
-        ("mp3rl/PointReachGoalSwitch-v0", {"goal_switch": True}))),
-    *_entries("mp3rl.envs.tasks.reacher5d:Reacher5dEnv", 200, "paper", 25, (
-        ("mp3rl/Reacher5d-v0", {"sparse": False}), ("mp3rl/Reacher5dSparse-v0", {"sparse": True}))),
-    *_entries("mp3rl.envs.tasks.box_pushing:BoxPushingEnv", 100, "paper", 25, (
-        ("mp3rl/BoxPushingDense-v0", {"reward": "dense"}),
-        ("mp3rl/BoxPushingTemporalSparse-v0", {"reward": "temporal_sparse"}),
-        ("mp3rl/BoxPushingGoalSwitch-v0", {"reward": "dense", "goal_switching": True}),
-        ("mp3rl/BoxPushingGoalSwitchSparse-v0", {"reward": "temporal_sparse", "goal_switching": True}))),
-    *_entries("mp3rl.envs.tasks.hopper_jump:HopperJumpEnv", 250, "paper", 50, (
-        ("mp3rl/HopperJump-v0", {"reward": "non_markovian"}), ("mp3rl/HopperJumpStepReward-v0", {"reward": "step"}))),
+    *_entries(
+        "mp3rl.envs.tasks.point_reach:PointReachEnv",
+        50,
+        "test",
+        10,
+        (
+            ("mp3rl/PointReach-v0", {}),
+            ("mp3rl/PointReachSparse-v0", {"sparse": True}),
+            ("mp3rl/PointReachGoalSwitch-v0", {"goal_switch": True}),
+        ),
+    ),
+    *_entries(
+        "mp3rl.envs.tasks.reacher5d:Reacher5dEnv",
+        200,
+        "paper",
+        25,
+        (("mp3rl/Reacher5d-v0", {"sparse": False}), ("mp3rl/Reacher5dSparse-v0", {"sparse": True})),
+    ),
+    *_entries(
+        "mp3rl.envs.tasks.box_pushing:BoxPushingEnv",
+        100,
+        "paper",
+        25,
+        (
+            ("mp3rl/BoxPushingDense-v0", {"reward": "dense"}),
+            ("mp3rl/BoxPushingTemporalSparse-v0", {"reward": "temporal_sparse"}),
+            ("mp3rl/BoxPushingGoalSwitch-v0", {"reward": "dense", "goal_switching": True}),
+            ("mp3rl/BoxPushingGoalSwitchSparse-v0", {"reward": "temporal_sparse", "goal_switching": True}),
+        ),
+    ),
+    *_entries(
+        "mp3rl.envs.tasks.hopper_jump:HopperJumpEnv",
+        250,
+        "paper",
+        50,
+        (("mp3rl/HopperJump-v0", {"reward": "non_markovian"}), ("mp3rl/HopperJumpStepReward-v0", {"reward": "step"})),
+    ),
     *_entries("mp3rl.envs.tasks.beer_pong:BeerPongEnv", 300, "paper", None, (("mp3rl/BeerPong-v0", {}),)),
-    *_entries("mp3rl.envs.tasks.table_tennis:TableTennisEnv", 350, "paper", 50, (
-        ("mp3rl/TableTennis-v0", {}), ("mp3rl/TableTennisGoalSwitch-v0", {"goal_switching": True}),
-        ("mp3rl/TableTennisWind-v0", {"wind": True}))),
-    *_entries("mp3rl.envs.metaworld_tasks:MetaWorldTask", 500, "metaworld", 100,
-              tuple(("mp3rl/MetaWorld-" + n, {"task_name": n}) for n in _METAWORLD_NAMES)),
+    *_entries(
+        "mp3rl.envs.tasks.table_tennis:TableTennisEnv",
+        350,
+        "paper",
+        50,
+        (
+            ("mp3rl/TableTennis-v0", {}),
+            ("mp3rl/TableTennisGoalSwitch-v0", {"goal_switching": True}),
+            ("mp3rl/TableTennisWind-v0", {"wind": True}),
+        ),
+    ),
+    *_entries(
+        "mp3rl.envs.metaworld_tasks:MetaWorldTask",
+        500,
+        "metaworld",
+        100,
+        tuple(("mp3rl/MetaWorld-" + n, {"task_name": n}) for n in _METAWORLD_NAMES),
+    ),
 )
 _CATALOG: dict[str, CatalogEntry] = {e.env_id: e for e in CATALOG}
 
@@ -173,21 +253,30 @@ def variants_of(env_id: str, replan_every: int | None, has_mp: bool = True) -> d
         return {}
     out = {variant_id(env_id, s): VariantInfo(env_id, t, None) for s, t in BLACK_BOX_VARIANTS.items()}
     if replan_every is not None:
-        out.update({variant_id(env_id, s): VariantInfo(env_id, t, int(replan_every))
-                    for s, t in REPLAN_VARIANTS.items()})
+        out.update(
+            {variant_id(env_id, s): VariantInfo(env_id, t, int(replan_every)) for s, t in REPLAN_VARIANTS.items()}
+        )
     return out
 
 
-def _gym_specs(env_id: str, entry_point: Any, max_episode_steps: int, kwargs: dict[str, Any], group: str,
-               variants: dict[str, VariantInfo]) -> list:
+def _gym_specs(
+    env_id: str,
+    entry_point: Any,
+    max_episode_steps: int,
+    kwargs: dict[str, Any],
+    group: str,
+    variants: dict[str, VariantInfo],
+) -> list:
     """The gymnasium specs of ``env_id`` and its MP ``variants`` (recorded in ``_GROUPS`` / ``_VARIANTS``)."""
     from gymnasium.envs.registration import EnvSpec
 
     _GROUPS[env_id] = group
     _VARIANTS.update(variants)
     out = [EnvSpec(id=env_id, entry_point=entry_point, max_episode_steps=max_episode_steps, kwargs=dict(kwargs))]
-    out += [EnvSpec(id=vid, entry_point=MP_ENTRY_POINT, max_episode_steps=None, kwargs=info._asdict())
-            for vid, info in variants.items()]
+    out += [
+        EnvSpec(id=vid, entry_point=MP_ENTRY_POINT, max_episode_steps=None, kwargs=info._asdict())
+        for vid, info in variants.items()
+    ]
     return out
 
 
@@ -204,8 +293,9 @@ def _gym_register(specs: list) -> None:
     unversioned = {(s.namespace, s.name) for s in gym.registry.values() if s.version is None}
     for s in new:
         if s.version is None or (s.namespace, s.name) in unversioned:
-            raise gym.error.RegistrationError(f"{s.id}: mp3rl registers versioned ids only, and none whose name an "
-                                              "unversioned id already has")
+            raise gym.error.RegistrationError(
+                f"{s.id}: mp3rl registers versioned ids only, and none whose name an unversioned id already has"
+            )
         gym.registry[s.id] = s
 
 
@@ -224,21 +314,41 @@ def register_task(spec: TaskSpec) -> None:
         return
     entry = _CATALOG.get(spec.env_id)
     if entry is not None:
-        actual = CatalogEntry(spec.env_id, spec.entry_point, spec.max_episode_steps, dict(spec.kwargs), spec.group,
-                              _default_k(spec))
-        diff = [f"{name}: catalog {a!r}, task module {b!r}" for name, a, b in zip(entry._fields, entry, actual)
-                if a != b]
+        actual = CatalogEntry(
+            spec.env_id, spec.entry_point, spec.max_episode_steps, dict(spec.kwargs), spec.group, _default_k(spec)
+        )
+        diff = [
+            f"{name}: catalog {a!r}, task module {b!r}" for name, a, b in zip(entry._fields, entry, actual) if a != b
+        ]
         if diff:
-            raise ValueError(f"{spec.env_id}: the task module and mp3rl.envs.registry.CATALOG disagree ("
-                             + "; ".join(diff) + "): update CATALOG")
+            raise ValueError(
+                f"{spec.env_id}: the task module and mp3rl.envs.registry.CATALOG disagree ("
+                + "; ".join(diff)
+                + "): update CATALOG"
+            )
     _TASKS[spec.env_id] = spec
-    _gym_register(_gym_specs(spec.env_id, spec.entry_point, spec.max_episode_steps, spec.kwargs, spec.group,
-                             variants_of(spec.env_id, _default_k(spec), has_mp=bool(spec.mp_defaults))))
+    _gym_register(
+        _gym_specs(
+            spec.env_id,
+            spec.entry_point,
+            spec.max_episode_steps,
+            spec.kwargs,
+            spec.group,
+            variants_of(spec.env_id, _default_k(spec), has_mp=bool(spec.mp_defaults)),
+        )
+    )
 
 
 def _register_catalog() -> None:
-    _gym_register([s for e in CATALOG for s in _gym_specs(e.env_id, e.entry_point, e.max_episode_steps, e.kwargs,
-                                                          e.group, variants_of(e.env_id, e.replan_every))])
+    _gym_register(
+        [
+            s
+            for e in CATALOG
+            for s in _gym_specs(
+                e.env_id, e.entry_point, e.max_episode_steps, e.kwargs, e.group, variants_of(e.env_id, e.replan_every)
+            )
+        ]
+    )
 
 
 def _load_all() -> None:
@@ -301,8 +411,13 @@ def task_spec(env_id: str) -> TaskSpec:
     return _TASKS[env_id]
 
 
-def make_mp_env(task: str, mp: str | dict[str, Any], replan_every: int | None = None,
-                render_mode: str | None = None, **overrides: Any) -> gym.Env:
+def make_mp_env(
+    task: str,
+    mp: str | dict[str, Any],
+    replan_every: int | None = None,
+    render_mode: str | None = None,
+    **overrides: Any,
+) -> gym.Env:
     """Entry point of the MP variant ids: :func:`make` ``(task, mp=mp, replan_every=replan_every, **overrides)``.
 
     ``render_mode`` (as ``gymnasium.make`` passes it) goes to the task env's constructor (``env_kwargs``).

@@ -41,6 +41,7 @@ The wrapper drives the task env directly (no gymnasium wrapper stack between the
 itself (truncated at step T), so its per-step overhead is one controller call (command clipped into the action
 record, ``step_clipped``) and a few in-place updates.
 """
+
 from __future__ import annotations
 
 import math
@@ -78,16 +79,24 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             event trigger).
     """
 
-    def __init__(self, env: gym.Env, mp: MPConfig, controller: ControllerConfig, segment: SegmentConfig,
-                 episode_steps: int | None = None):
-        gym.utils.RecordConstructorArgs.__init__(self, mp=mp, controller=controller, segment=segment,
-                                                 episode_steps=episode_steps)
+    def __init__(
+        self,
+        env: gym.Env,
+        mp: MPConfig,
+        controller: ControllerConfig,
+        segment: SegmentConfig,
+        episode_steps: int | None = None,
+    ):
+        gym.utils.RecordConstructorArgs.__init__(
+            self, mp=mp, controller=controller, segment=segment, episode_steps=episode_steps
+        )
         gym.Wrapper.__init__(self, env)
         task = env.unwrapped
         for member in ("dt", "mp_num_dof", "context_mask", "mp_state"):
             if not hasattr(task, member):
-                raise TypeError(f"{type(task).__name__} lacks {member!r}: it does not implement mp3rl.envs.mp_task"
-                                f".MPTaskEnv")
+                raise TypeError(
+                    f"{type(task).__name__} lacks {member!r}: it does not implement mp3rl.envs.mp_task.MPTaskEnv"
+                )
         if episode_steps is None:
             episode_steps = getattr(getattr(env, "spec", None), "max_episode_steps", None)
         if not episode_steps or episode_steps < 1:
@@ -107,25 +116,33 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if not 0.0 < segment.gamma <= 1.0:
             raise ValueError(f"segment.gamma must be in (0, 1], got {segment.gamma}")
         if segment.tracking_error_threshold is not None and not segment.tracking_error_threshold > 0:
-            raise ValueError(f"segment.tracking_error_threshold must be > 0 or None, got "
-                             f"{segment.tracking_error_threshold}")
+            raise ValueError(
+                f"segment.tracking_error_threshold must be > 0 or None, got {segment.tracking_error_threshold}"
+            )
         obs_dim = int(np.prod(env.observation_space.shape))
         self._obs_change_idx = None
         watch = segment.replan_on_obs_change
         if isinstance(watch, str):
             groups = getattr(task, "observation_groups", {}) or {}
             if watch not in groups:
-                raise ValueError(f"segment.replan_on_obs_change: {type(task).__name__} has no observation group "
-                                 f"{watch!r}; its groups: {sorted(groups)}")
+                raise ValueError(
+                    f"segment.replan_on_obs_change: {type(task).__name__} has no observation group "
+                    f"{watch!r}; its groups: {sorted(groups)}"
+                )
             watch = groups[watch]
         if watch is not None and len(watch):
             idx = np.asarray(watch, dtype=np.intp)
             if idx.ndim != 1 or idx.min() < -obs_dim or idx.max() >= obs_dim:
-                raise ValueError(f"segment.replan_on_obs_change: indices must lie in [0, {obs_dim}), got "
-                                 f"{segment.replan_on_obs_change!r}")
+                raise ValueError(
+                    f"segment.replan_on_obs_change: indices must lie in [0, {obs_dim}), got "
+                    f"{segment.replan_on_obs_change!r}"
+                )
             self._obs_change_idx = idx
-        self.black_box = (self.replan_every >= self.episode_steps and self._obs_change_idx is None
-                          and segment.tracking_error_threshold is None)
+        self.black_box = (
+            self.replan_every >= self.episode_steps
+            and self._obs_change_idx is None
+            and segment.tracking_error_threshold is None
+        )
 
         self.primitive = build_primitive(mp, num_dof=self.num_dof, duration=self.episode_steps * self.dt)
         self.primitive.bind_time_grid(self.dt, self.episode_steps)
@@ -137,14 +154,17 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
             def track(i, pos, vel, low, high, out):
                 return _clip(controller_step(i, pos, vel), low, high, out)
+
             self._track = track
         self._check_trajectory = getattr(task, "check_trajectory", None)
         self._on_plan = getattr(task, "on_plan", None)
 
         self._num_params = self.primitive.num_params
         if self._num_params == 0:
-            raise ValueError("mp_config: the primitive has no parameters (num_basis 0 with disable_goal and nothing "
-                             "learned): the policy would have nothing to choose")
+            raise ValueError(
+                "mp_config: the primitive has no parameters (num_basis 0 with disable_goal and nothing "
+                "learned): the policy would have nothing to choose"
+            )
         low, high = self.primitive.param_bounds()
         self.action_space = gym.spaces.Box(low=low, high=high, dtype=np.float64)
         self._param_low, self._param_high = low, high
@@ -157,19 +177,26 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # carries it (position, velocity: 2 dof entries before t / T) so that the policy sees what the plan depends on.
         self._observe_desired = bool(segment.condition_on_desired) and not self.black_box
         if self.black_box:
-            self.observation_space = gym.spaces.Box(low=base.low.reshape(-1)[self._context_mask],
-                                                    high=base.high.reshape(-1)[self._context_mask], dtype=base.dtype)
+            self.observation_space = gym.spaces.Box(
+                low=base.low.reshape(-1)[self._context_mask],
+                high=base.high.reshape(-1)[self._context_mask],
+                dtype=base.dtype,
+            )
         else:
             extra = np.full(2 * self.num_dof if self._observe_desired else 0, np.inf)
-            self.observation_space = gym.spaces.Box(low=np.concatenate([base.low.reshape(-1), -extra, [0.0]]),
-                                                    high=np.concatenate([base.high.reshape(-1), extra, [1.0]]),
-                                                    dtype=base.dtype)
+            self.observation_space = gym.spaces.Box(
+                low=np.concatenate([base.low.reshape(-1), -extra, [0.0]]),
+                high=np.concatenate([base.high.reshape(-1), extra, [1.0]]),
+                dtype=base.dtype,
+            )
         act = env.action_space
         self._act_low = np.asarray(act.low, dtype=np.float64).reshape(-1)
         self._act_high = np.asarray(act.high, dtype=np.float64).reshape(-1)
         if self._act_low.shape[0] != self.num_dof:
-            raise ValueError(f"{type(task).__name__}: the controller gives {self.num_dof} commands (mp_num_dof) but "
-                             f"the action space has {self._act_low.shape[0]} entries")
+            raise ValueError(
+                f"{type(task).__name__}: the controller gives {self.num_dof} commands (mp_num_dof) but "
+                f"the action space has {self._act_low.shape[0]} entries"
+            )
         # Per-episode buffers, written in place every step (no per-step allocation).
         T = self.episode_steps
         self._actions = np.empty((T, self._act_low.shape[0]))
@@ -251,12 +278,23 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             valid, penalty = self._check_trajectory(des_pos, des_vel)
             if not valid:
                 self._episode_over = True
-                info = {"segment_length": 0, "segment_start": t0, "trigger": "invalid_trajectory", "success": False,
-                        "tracking_error": 0.0, "control_cost": 0.0,
-                        "episode_metrics": {"plans_per_episode": float(self._plans)}}
+                info = {
+                    "segment_length": 0,
+                    "segment_start": t0,
+                    "trigger": "invalid_trajectory",
+                    "success": False,
+                    "tracking_error": 0.0,
+                    "control_cost": 0.0,
+                    "episode_metrics": {"plans_per_episode": float(self._plans)},
+                }
                 if seg.return_trajectories:
-                    info.update(step_rewards=np.zeros(0), desired_pos=np.array(des_pos), desired_vel=np.array(des_vel),
-                                actual_pos=np.zeros((0, self.num_dof)), actual_vel=np.zeros((0, self.num_dof)))
+                    info.update(
+                        step_rewards=np.zeros(0),
+                        desired_pos=np.array(des_pos),
+                        desired_vel=np.array(des_vel),
+                        actual_pos=np.zeros((0, self.num_dof)),
+                        actual_vel=np.zeros((0, self.num_dof)),
+                    )
                 return self._observe(self._last_obs), float(penalty), True, False, info
         if self._on_plan is not None:
             tau, delay = self._phase_values(params)
@@ -324,16 +362,21 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         control = float(executed_actions @ executed_actions)
 
         out = dict(info)
-        out.update(segment_length=executed, segment_start=t0, trigger=trigger, tracking_error=tracking,
-                   control_cost=control)
+        out.update(
+            segment_length=executed, segment_start=t0, trigger=trigger, tracking_error=tracking, control_cost=control
+        )
         if self._episode_over:  # merged into the task's own metrics (a new dict: the task's is left as it was)
             out["episode_metrics"] = {**(info.get("episode_metrics") or {}), "plans_per_episode": float(self._plans)}
         if "success" in info:  # only tasks with a success rule report one (the reacher has none)
             out["success"] = bool(info["success"])
         if record:
-            out.update(step_rewards=step_rewards.copy(), desired_pos=np.array(des_pos[:executed]),
-                       desired_vel=np.array(des_vel[:executed]), actual_pos=measured_pos[:executed].copy(),
-                       actual_vel=self._measured_vel[:executed].copy())
+            out.update(
+                step_rewards=step_rewards.copy(),
+                desired_pos=np.array(des_pos[:executed]),
+                desired_vel=np.array(des_vel[:executed]),
+                actual_pos=measured_pos[:executed].copy(),
+                actual_vel=self._measured_vel[:executed].copy(),
+            )
         return self._observe(obs), total, terminated, truncated, out
 
     def _phase_values(self, params: np.ndarray) -> tuple[float, float]:
@@ -359,8 +402,9 @@ def _merged(defaults: dict[str, Any], setting: str, part: str) -> dict[str, Any]
     return out
 
 
-def build_mp_env(spec, mp: str | dict[str, Any] = "prodmp", replan_every: int | None = None,
-                 **overrides: Any) -> SegmentWrapper:
+def build_mp_env(
+    spec, mp: str | dict[str, Any] = "prodmp", replan_every: int | None = None, **overrides: Any
+) -> SegmentWrapper:
     """The MP variant of a registered task (called by :func:`mp3rl.envs.registry.make`).
 
     Args:
@@ -377,8 +421,10 @@ def build_mp_env(spec, mp: str | dict[str, Any] = "prodmp", replan_every: int | 
     """
     unknown = sorted(set(overrides) - set(_OVERRIDE_KEYS))
     if unknown:
-        raise ValueError(f"make({spec.env_id!r}, mp=...): unknown keyword(s) {unknown}; allowed: "
-                         f"{list(_OVERRIDE_KEYS)} (and mp, replan_every)")
+        raise ValueError(
+            f"make({spec.env_id!r}, mp=...): unknown keyword(s) {unknown}; allowed: "
+            f"{list(_OVERRIDE_KEYS)} (and mp, replan_every)"
+        )
     setting = "black_box" if replan_every is None else "replan"
     defaults = spec.mp_defaults or {}
     mp_values = _merged(defaults, setting, "mp")
@@ -416,6 +462,9 @@ def build_mp_env(spec, mp: str | dict[str, Any] = "prodmp", replan_every: int | 
     segment_cfg = from_dict(SegmentConfig, segment_values, f"{spec.env_id} segment")
     env = gym.make(spec.env_id, **dict(overrides.get("env_kwargs") or {})).unwrapped
     wrapper = SegmentWrapper(env, mp_cfg, controller_cfg, segment_cfg, episode_steps=spec.max_episode_steps)
-    wrapper.resolved_config = {"mp": asdict(mp_cfg), "controller": asdict(controller_cfg),
-                               "segment": asdict(segment_cfg)}
+    wrapper.resolved_config = {
+        "mp": asdict(mp_cfg),
+        "controller": asdict(controller_cfg),
+        "segment": asdict(segment_cfg),
+    }
     return wrapper

@@ -8,6 +8,7 @@ instances. By default everything comes from ``mp3rl.algorithms.registry`` (the c
 variable is read in every process (driver, Tune trainables, Ray actors inherit the driver's environment), so a
 plugin works everywhere an algorithm is built. The platform's fault-injection tests use this.
 """
+
 from __future__ import annotations
 
 import dataclasses

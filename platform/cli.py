@@ -3,14 +3,15 @@
 Exit status: 0 success, 1 a run ended with failed trials or an error while running, 2 bad input (a sweep file, a
 flag, an unknown name): checked before Ray or MLflow start, nothing written.
 """
+
 from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import yaml
 
@@ -49,7 +50,7 @@ def sweep_file(arg: str) -> str:
     ``sweeps/demo.yaml``), else the argument unchanged (the loader then reports it missing)."""
     if Path(arg).exists():
         return arg
-    name = arg[len("sweeps/"):] if arg.startswith("sweeps/") else arg
+    name = arg[len("sweeps/") :] if arg.startswith("sweeps/") else arg
     shipped = shipped_sweep(name)
     return str(shipped) if shipped.is_file() else arg
 
@@ -77,10 +78,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
     spec = sweep.spec
     variants = sorted({t.label for t in sweep.trials})
     print(f"{args.file}: valid sweep {spec.name!r}")
-    print(f"  tasks {len(sweep.episode_lengths)}, variants {len(variants)}, seeds {len({t.seed for t in sweep.trials})}"
-          f" -> {len(sweep.trials)} trials x {spec.budget.env_steps:,} env steps = {sweep.total_env_steps:,} env steps")
-    print(f"  per trial: {spec.resources.rollout_actors} rollout actors x {spec.resources.envs_per_actor} envs, "
-          f"{spec.resources.cpus_per_trial:g} CPUs")
+    print(
+        f"  tasks {len(sweep.episode_lengths)}, variants {len(variants)}, seeds {len({t.seed for t in sweep.trials})}"
+        f" -> {len(sweep.trials)} trials x {spec.budget.env_steps:,} env steps = {sweep.total_env_steps:,} env steps"
+    )
+    print(
+        f"  per trial: {spec.resources.rollout_actors} rollout actors x {spec.resources.envs_per_actor} envs, "
+        f"{spec.resources.cpus_per_trial:g} CPUs"
+    )
     if spec.estimate.cpu_hours is not None:
         print(f"  stated estimate: {spec.estimate.cpu_hours:g} CPU-hours")
     return 0
@@ -127,26 +132,44 @@ def default_train_name(algorithm: str, task: str, seed: int, overrides: dict[str
     if overrides:
         suffix += "-set" + hashlib.sha1(json.dumps(overrides, sort_keys=True, default=str).encode()).hexdigest()[:8]
     name = f"train-{algorithm}-{re.sub(r'[^A-Za-z0-9_.-]', '_', task)}"
-    return name[:100 - len(suffix)] + suffix  # sweep names are at most 100 characters
+    return name[: 100 - len(suffix)] + suffix  # sweep names are at most 100 characters
 
 
 def train_sweep_document(args: argparse.Namespace) -> dict[str, Any]:
     """The one-trial sweep that ``mp3rl train`` flags describe."""
-    resources = {"rollout_actors": args.rollout_actors, "envs_per_actor": args.envs_per_actor,
-                 "cpus_per_actor": args.cpus_per_actor, "learner_cpus": args.learner_cpus}
+    resources = {
+        "rollout_actors": args.rollout_actors,
+        "envs_per_actor": args.envs_per_actor,
+        "cpus_per_actor": args.cpus_per_actor,
+        "learner_cpus": args.learner_cpus,
+    }
     overrides = _parse_set(args.set)
-    return {"name": args.name or default_train_name(args.algorithm, args.task, args.seed, overrides),
-            "tasks": [args.task], "algorithms": [{"algorithm": args.algorithm, "overrides": overrides}],
-            "seeds": [args.seed], "budget": {"env_steps": args.env_steps},
-            "evaluation": {"every": args.eval_every, "episodes": args.eval_episodes},
-            "resources": resources, "checkpoint": {"every": args.checkpoint_every},
-            "tracking_uri": args.tracking_uri, "storage_path": args.storage_path}
+    return {
+        "name": args.name or default_train_name(args.algorithm, args.task, args.seed, overrides),
+        "tasks": [args.task],
+        "algorithms": [{"algorithm": args.algorithm, "overrides": overrides}],
+        "seeds": [args.seed],
+        "budget": {"env_steps": args.env_steps},
+        "evaluation": {"every": args.eval_every, "episodes": args.eval_episodes},
+        "resources": resources,
+        "checkpoint": {"every": args.checkpoint_every},
+        "tracking_uri": args.tracking_uri,
+        "storage_path": args.storage_path,
+    }
 
 
-_FLAG_OF_FIELD = {"tasks[0]": "--task", "algorithms[0].algorithm": "--algorithm", "seeds": "--seed",
-                  "seeds[0]": "--seed", "budget.env_steps": "--env-steps", "name": "--name",
-                  "algorithms[0].overrides": "--set", "evaluation.every": "--eval-every",
-                  "evaluation.episodes": "--eval-episodes", "checkpoint.every": "--checkpoint-every"}
+_FLAG_OF_FIELD = {
+    "tasks[0]": "--task",
+    "algorithms[0].algorithm": "--algorithm",
+    "seeds": "--seed",
+    "seeds[0]": "--seed",
+    "budget.env_steps": "--env-steps",
+    "name": "--name",
+    "algorithms[0].overrides": "--set",
+    "evaluation.every": "--eval-every",
+    "evaluation.episodes": "--eval-episodes",
+    "checkpoint.every": "--checkpoint-every",
+}
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -205,8 +228,10 @@ def cmd_ui(args: argparse.Namespace) -> int:
 
     # the MLflow UI has no authentication: it is served on this machine only (ssh -L to see it from elsewhere)
     if not _is_loopback(args.host):
-        raise UsageError(f"--host: {args.host!r} is not a loopback address; allowed: localhost, 127.0.0.0/8, ::1 "
-                         "(use ssh -L to reach the UI from another machine)")
+        raise UsageError(
+            f"--host: {args.host!r} is not a loopback address; allowed: localhost, 127.0.0.0/8, ::1 "
+            "(use ssh -L to reach the UI from another machine)"
+        )
     return serve_ui(args.tracking_uri, args.host, args.port)
 
 
@@ -214,10 +239,15 @@ def cmd_server(args: argparse.Namespace) -> int:
     from mp3rl.platform.tracking_server import serve
 
     if not _is_loopback(args.host):
-        print(f"mp3rl server: warning: --host {args.host} serves MLflow without authentication to every machine "
-              "that reaches this one", file=sys.stderr, flush=True)
-    return serve(args.backend_store_uri, args.postgres_dir, args.artifacts_destination, args.host, args.port,
-                 args.postgres_port)
+        print(
+            f"mp3rl server: warning: --host {args.host} serves MLflow without authentication to every machine "
+            "that reaches this one",
+            file=sys.stderr,
+            flush=True,
+        )
+    return serve(
+        args.backend_store_uri, args.postgres_dir, args.artifacts_destination, args.host, args.port, args.postgres_port
+    )
 
 
 def cmd_render(rest: list[str]) -> int:
@@ -265,33 +295,58 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="mp3rl", description="MP3 experiment platform: sweeps on Ray Tune, "
-                                     "MLflow tracking, rliable reports.")
+    parser = argparse.ArgumentParser(
+        prog="mp3rl", description="MP3 experiment platform: sweeps on Ray Tune, MLflow tracking, rliable reports."
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("validate", help="check a sweep file (nothing runs, nothing is written)",
-                       description="Check a sweep file completely; print its trials and total env steps.")
-    p.add_argument("file", help="sweep YAML file (a path, or the name of a shipped one: demo.yaml, "
-                   "box_pushing_dense.yaml, small/metaworld5.yaml, ...)")
+    p = sub.add_parser(
+        "validate",
+        help="check a sweep file (nothing runs, nothing is written)",
+        description="Check a sweep file completely; print its trials and total env steps.",
+    )
+    p.add_argument(
+        "file",
+        help="sweep YAML file (a path, or the name of a shipped one: demo.yaml, "
+        "box_pushing_dense.yaml, small/metaworld5.yaml, ...)",
+    )
 
-    p = sub.add_parser("sweep", help="run a sweep file under Ray Tune",
-                       description="Run every trial of a sweep (Ray Tune; RAY_ADDRESS selects a cluster); MLflow "
-                       "experiment = sweep name.")
-    p.add_argument("file", help="sweep YAML file (a path, or the name of a shipped one: demo.yaml, "
-                   "box_pushing_dense.yaml, small/metaworld5.yaml, ...)")
+    p = sub.add_parser(
+        "sweep",
+        help="run a sweep file under Ray Tune",
+        description="Run every trial of a sweep (Ray Tune; RAY_ADDRESS selects a cluster); MLflow "
+        "experiment = sweep name.",
+    )
+    p.add_argument(
+        "file",
+        help="sweep YAML file (a path, or the name of a shipped one: demo.yaml, "
+        "box_pushing_dense.yaml, small/metaworld5.yaml, ...)",
+    )
 
-    p = sub.add_parser("train", help="run one trial without a sweep file",
-                       description="One trial in this process (no Tune): e.g. mp3rl train --algorithm mp3-bb "
-                       "--task mp3rl/Reacher5dSparse-v0 --seed 0 --env-steps 200000")
+    p = sub.add_parser(
+        "train",
+        help="run one trial without a sweep file",
+        description="One trial in this process (no Tune): e.g. mp3rl train --algorithm mp3-bb "
+        "--task mp3rl/Reacher5dSparse-v0 --seed 0 --env-steps 200000",
+    )
     p.add_argument("--algorithm", required=True, help="preset name (see algorithms/registry.py)")
     p.add_argument("--task", required=True, help="env id (see mp3rl envs)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--env-steps", type=int, required=True, help="training budget in env steps")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a preset key (value parsed as YAML); repeatable")
-    p.add_argument("--name", default=None, help="MLflow experiment name (default train-<algorithm>-<task>-seed<seed>"
-                   "[-set<hash of --set>]); the same command run again continues its unfinished run from its "
-                   "newest checkpoint")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a preset key (value parsed as YAML); repeatable",
+    )
+    p.add_argument(
+        "--name",
+        default=None,
+        help="MLflow experiment name (default train-<algorithm>-<task>-seed<seed>"
+        "[-set<hash of --set>]); the same command run again continues its unfinished run from its "
+        "newest checkpoint",
+    )
     p.add_argument("--rollout-actors", type=int, default=1)
     p.add_argument("--envs-per-actor", type=int, default=8)
     p.add_argument("--cpus-per-actor", type=float, default=1.0)
@@ -302,60 +357,104 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tracking-uri", default=None)
     p.add_argument("--storage-path", default="runs", help="checkpoint folder root (default runs/)")
 
-    p = sub.add_parser("resume", help="finish a sweep whose driver died",
-                       description="Tuner.restore the sweep NAME: unfinished trials continue from their last "
-                       "checkpoints, finished ones are not rerun.")
+    p = sub.add_parser(
+        "resume",
+        help="finish a sweep whose driver died",
+        description="Tuner.restore the sweep NAME: unfinished trials continue from their last "
+        "checkpoints, finished ones are not rerun.",
+    )
     p.add_argument("name", help="sweep name (its folder under --storage-path)")
     p.add_argument("--storage-path", default="runs")
 
-    p = sub.add_parser("envs", help="list env ids", description="List the registered env ids: step-based and MP "
-                       "variants (<Task>-ProDMP/-ProMP/-DMP-vN black-box, <Task>-ProDMPReplan-vN the task's default "
-                       "k), each usable with gymnasium.make after `import mp3rl.envs`.")
+    p = sub.add_parser(
+        "envs",
+        help="list env ids",
+        description="List the registered env ids: step-based and MP "
+        "variants (<Task>-ProDMP/-ProMP/-DMP-vN black-box, <Task>-ProDMPReplan-vN the task's default "
+        "k), each usable with gymnasium.make after `import mp3rl.envs`.",
+    )
     p.add_argument("--group", default=None, help="only this group (paper, metaworld, test)")
-    p.add_argument("--kind", default="all", choices=["all", "step", "mp"],
-                   help="step-based ids, MP variant ids, or all (default)")
+    p.add_argument(
+        "--kind", default="all", choices=["all", "step", "mp"], help="step-based ids, MP variant ids, or all (default)"
+    )
 
-    p = sub.add_parser("ui", help="MLflow UI on 127.0.0.1",
-                       description="Start the MLflow UI on 127.0.0.1 in its own process group; Ctrl-C stops it.")
+    p = sub.add_parser(
+        "ui",
+        help="MLflow UI on 127.0.0.1",
+        description="Start the MLflow UI on 127.0.0.1 in its own process group; Ctrl-C stops it.",
+    )
     p.add_argument("--port", type=int, default=5000)
-    p.add_argument("--host", default="127.0.0.1",
-                   help="loopback bind address: localhost, 127.x.x.x or ::1 (default 127.0.0.1)")
+    p.add_argument(
+        "--host", default="127.0.0.1", help="loopback bind address: localhost, 127.x.x.x or ::1 (default 127.0.0.1)"
+    )
     p.add_argument("--tracking-uri", default=None)
 
-    p = sub.add_parser("server", help="MLflow tracking server on PostgreSQL (for sweeps on a cluster)",
-                       description="Start an MLflow tracking server (one worker, own process group) on a PostgreSQL "
-                       "database, serving artifacts to every node; Ctrl-C stops it (and the database it started). "
-                       "Sweeps use it with tracking_uri: http://HOST:PORT.")
-    p.add_argument("--backend-store-uri", default=None,
-                   help="database URI, e.g. postgresql+psycopg2://user@dbhost/mlflow (default: a PostgreSQL cluster "
-                   "of its own in --postgres-dir on 127.0.0.1)")
-    p.add_argument("--postgres-dir", default="mlflow-postgres",
-                   help="folder of the PostgreSQL cluster started when no --backend-store-uri is given (kept: the "
-                   "runs survive a restart; default mlflow-postgres/)")
+    p = sub.add_parser(
+        "server",
+        help="MLflow tracking server on PostgreSQL (for sweeps on a cluster)",
+        description="Start an MLflow tracking server (one worker, own process group) on a PostgreSQL "
+        "database, serving artifacts to every node; Ctrl-C stops it (and the database it started). "
+        "Sweeps use it with tracking_uri: http://HOST:PORT.",
+    )
+    p.add_argument(
+        "--backend-store-uri",
+        default=None,
+        help="database URI, e.g. postgresql+psycopg2://user@dbhost/mlflow (default: a PostgreSQL cluster "
+        "of its own in --postgres-dir on 127.0.0.1)",
+    )
+    p.add_argument(
+        "--postgres-dir",
+        default="mlflow-postgres",
+        help="folder of the PostgreSQL cluster started when no --backend-store-uri is given (kept: the "
+        "runs survive a restart; default mlflow-postgres/)",
+    )
     p.add_argument("--postgres-port", type=int, default=None, help="its port on 127.0.0.1 (default: a free one)")
-    p.add_argument("--artifacts-destination", default="mlflow-artifacts",
-                   help="folder where the server stores artifacts; clients up- and download through the server "
-                   "(default mlflow-artifacts/)")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="bind address (default 127.0.0.1; give this machine's address or 0.0.0.0 for a cluster: "
-                   "the server has no authentication)")
+    p.add_argument(
+        "--artifacts-destination",
+        default="mlflow-artifacts",
+        help="folder where the server stores artifacts; clients up- and download through the server "
+        "(default mlflow-artifacts/)",
+    )
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="bind address (default 127.0.0.1; give this machine's address or 0.0.0.0 for a cluster: "
+        "the server has no authentication)",
+    )
     p.add_argument("--port", type=int, default=5000)
 
-    sub.add_parser("render", help="video of a trained policy (mp3rl render --help)", add_help=False,
-                   description="mp3rl render RUN_ID_OR_CHECKPOINT [--episodes N] [--out FILE]: deterministic "
-                   "evaluation episodes to MP4 / GIF; see `mp3rl render --help`.")
-    sub.add_parser("report", help="rliable report of sweeps (mp3rl report --help)", add_help=False,
-                   description="See `mp3rl report --help`.")
+    sub.add_parser(
+        "render",
+        help="video of a trained policy (mp3rl render --help)",
+        add_help=False,
+        description="mp3rl render RUN_ID_OR_CHECKPOINT [--episodes N] [--out FILE]: deterministic "
+        "evaluation episodes to MP4 / GIF; see `mp3rl render --help`.",
+    )
+    sub.add_parser(
+        "report",
+        help="rliable report of sweeps (mp3rl report --help)",
+        add_help=False,
+        description="See `mp3rl report --help`.",
+    )
 
-    p = sub.add_parser("bench", help="run a benchmark", description="Benchmarks: " + ", ".join(BENCHMARKS) + ", all."
-                       " Extra arguments go to the benchmark.")
+    p = sub.add_parser(
+        "bench",
+        help="run a benchmark",
+        description="Benchmarks: " + ", ".join(BENCHMARKS) + ", all. Extra arguments go to the benchmark.",
+    )
     p.add_argument("name", choices=[*BENCHMARKS, "all"])
 
-    p = sub.add_parser("demo", help="the demo: sweeps/demo.yaml, then its report",
-                       description="Run sweeps/demo.yaml (MP3-BB vs PPO on sparse Reacher5d) and write its report.")
+    p = sub.add_parser(
+        "demo",
+        help="the demo: sweeps/demo.yaml, then its report",
+        description="Run sweeps/demo.yaml (MP3-BB vs PPO on sparse Reacher5d) and write its report.",
+    )
     p.add_argument("--file", default=str(DEMO_SWEEP), help="sweep file (default sweeps/demo.yaml)")
-    p.add_argument("--metric", default="eval/return",
-                   help="metric of the report (default eval/return: the 5D reacher has no success rule)")
+    p.add_argument(
+        "--metric",
+        default="eval/return",
+        help="metric of the report (default eval/return: the 5D reacher has no success rule)",
+    )
     return parser
 
 
@@ -375,8 +474,16 @@ def main(argv: list[str] | None = None) -> int:
             return int(exc.code or 0)
     from mp3rl.platform.sweep_spec import SweepError
 
-    commands = {"validate": cmd_validate, "sweep": cmd_sweep, "train": cmd_train, "resume": cmd_resume,
-                "envs": cmd_envs, "ui": cmd_ui, "demo": cmd_demo, "server": cmd_server}
+    commands = {
+        "validate": cmd_validate,
+        "sweep": cmd_sweep,
+        "train": cmd_train,
+        "resume": cmd_resume,
+        "envs": cmd_envs,
+        "ui": cmd_ui,
+        "demo": cmd_demo,
+        "server": cmd_server,
+    }
     try:
         if args.command == "bench":
             return cmd_bench(args, rest)

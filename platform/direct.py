@@ -7,6 +7,7 @@ The same command run again continues its trial: an unfinished MLflow run (found 
 checkpoint of that run under the trial's folder resumes from its newest checkpoint (metrics already in MLflow are
 not logged again); a FINISHED run is not trained again.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -27,8 +28,12 @@ def run_direct(sweep: ValidatedSweep) -> int:
     uri = resolve_tracking_uri(spec.tracking_uri)
     ensure_experiment(uri, spec.name)
     _init_ray()
-    settings = {"evaluation": spec.evaluation.model_dump(), "resources": spec.resources.model_dump(),
-                "failure": spec.failure.model_dump(), "checkpoint": spec.checkpoint.model_dump()}
+    settings = {
+        "evaluation": spec.evaluation.model_dump(),
+        "resources": spec.resources.model_dump(),
+        "failure": spec.failure.model_dump(),
+        "checkpoint": spec.checkpoint.model_dump(),
+    }
     ckpt_root = Path(spec.storage_path).resolve() / spec.name / trial.trial_id
     session = TrialSession(spec.name, trial, settings, uri)
     kept = _continue_from_checkpoint(session, ckpt_root, spec.name)
@@ -37,9 +42,13 @@ def run_direct(sweep: ValidatedSweep) -> int:
             metrics = session.step()
             it = int(metrics.get("iteration", 0))
             success = metrics.get("eval/success_rate")
-            print(f"[{spec.name}] {trial.run_name}: iteration {it}, env steps {session.env_steps:,}/"
-                  f"{trial.budget_env_steps:,}" + (f", eval success {success:.2f}" if success is not None else "")
-                  + (f", eval return {metrics['eval/return']:.2f}" if "eval/return" in metrics else ""), flush=True)
+            print(
+                f"[{spec.name}] {trial.run_name}: iteration {it}, env steps {session.env_steps:,}/"
+                f"{trial.budget_env_steps:,}"
+                + (f", eval success {success:.2f}" if success is not None else "")
+                + (f", eval return {metrics['eval/return']:.2f}" if "eval/return" in metrics else ""),
+                flush=True,
+            )
             if not session.done and it % spec.checkpoint.every == 0:
                 path = ckpt_root / f"checkpoint_{it:06d}"
                 session.save(path)
@@ -71,10 +80,15 @@ def _continue_from_checkpoint(session, ckpt_root: Path, sweep_name: str) -> list
     saved_run = torch.load(newest / STATE_FILE, weights_only=False).get("run_id")
     if saved_run != session.tracker.run_id:
         # a checkpoint of another MLflow run (e.g. the tracking store was replaced): starting afresh is honest
-        print(f"[{sweep_name}] {newest} belongs to MLflow run {saved_run}, not {session.tracker.run_id}: "
-              "not resuming from it", flush=True)
+        print(
+            f"[{sweep_name}] {newest} belongs to MLflow run {saved_run}, not {session.tracker.run_id}: "
+            "not resuming from it",
+            flush=True,
+        )
         return existing
     session.load(newest)
-    print(f"[{sweep_name}] {session.trial.run_name}: continuing from {newest.name} "
-          f"(env steps {session.env_steps:,})", flush=True)
+    print(
+        f"[{sweep_name}] {session.trial.run_name}: continuing from {newest.name} (env steps {session.env_steps:,})",
+        flush=True,
+    )
     return existing

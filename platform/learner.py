@@ -4,6 +4,7 @@ A Ray actor in the trial (``ray.remote(Learner)``). Rollout batches arrive as ob
 straight into this process; the new policy weights leave through the object store (``policy_weights`` is called
 as a remote task, the rollout actors receive its ref), so neither passes through the trial driver.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -21,8 +22,9 @@ class Learner:
         kwargs; seed: the trial seed; num_threads: torch threads (the learner's CPU share).
     """
 
-    def __init__(self, algorithm: str, config: Any, task: str, env_kwargs: dict[str, Any], seed: int,
-                 num_threads: int = 1):
+    def __init__(
+        self, algorithm: str, config: Any, task: str, env_kwargs: dict[str, Any], seed: int, num_threads: int = 1
+    ):
         import torch
 
         torch.set_num_threads(max(1, int(num_threads)))
@@ -40,9 +42,12 @@ class Learner:
 
         import ray
 
-        return {"sample_kind": self.algorithm.sample_kind.value,
-                "samples_per_iteration": int(self.algorithm.samples_per_iteration),
-                "node_id": ray.get_runtime_context().get_node_id(), "pid": os.getpid()}
+        return {
+            "sample_kind": self.algorithm.sample_kind.value,
+            "samples_per_iteration": int(self.algorithm.samples_per_iteration),
+            "node_id": ray.get_runtime_context().get_node_id(),
+            "pid": os.getpid(),
+        }
 
     def make_policy(self) -> Any:
         return self.algorithm.make_policy()

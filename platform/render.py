@@ -16,6 +16,7 @@ The platform calls :func:`render_checkpoint` in a subprocess at the end of a tri
 mp3rl.platform.render``), so that the trial's process, whose MuJoCo may already be imported without a GL backend,
 never loads one.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -107,8 +108,10 @@ def _renderer(model: Any, width: int, height: int):
     finally:
         sys.unraisablehook = hook
     backend = os.environ.get("MUJOCO_GL", "(unset: glfw, needs a display)")
-    raise RenderError(f"no OpenGL backend for offscreen rendering (MUJOCO_GL={backend}: {message}); on headless "
-                      "Linux: apt-get install -y libegl1 libegl-mesa0, MUJOCO_GL=egl")
+    raise RenderError(
+        f"no OpenGL backend for offscreen rendering (MUJOCO_GL={backend}: {message}); on headless "
+        "Linux: apt-get install -y libegl1 libegl-mesa0, MUJOCO_GL=egl"
+    )
 
 
 def check_gl() -> None:
@@ -119,8 +122,10 @@ def check_gl() -> None:
 
         model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
     except Exception as err:
-        raise RenderError(f"MuJoCo cannot start (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {type(err).__name__}: "
-                          f"{str(err).strip().splitlines()[0] if str(err).strip() else ''}") from None
+        raise RenderError(
+            f"MuJoCo cannot start (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {type(err).__name__}: "
+            f"{str(err).strip().splitlines()[0] if str(err).strip() else ''}"
+        ) from None
     renderer = _renderer(model, 16, 16)
     try:
         renderer.update_scene(mujoco.MjData(model))
@@ -155,8 +160,13 @@ class _Recorder:
             out = env_step(action)
             info = out[4]
             if "desired_pos" in info:
-                self.segments.append({"start": int(info["segment_start"]), "desired_pos": np.asarray(info["desired_pos"]),
-                                      "actual_pos": np.asarray(info["actual_pos"])})
+                self.segments.append(
+                    {
+                        "start": int(info["segment_start"]),
+                        "desired_pos": np.asarray(info["desired_pos"]),
+                        "actual_pos": np.asarray(info["actual_pos"]),
+                    }
+                )
             return out
 
         def env_reset_recorded(**kwargs):
@@ -198,8 +208,9 @@ def load_checkpoint_state(path: str | Path) -> dict[str, Any]:
     return state
 
 
-def record_episodes(state: dict[str, Any], episodes: int = 1, size: tuple[int, int] = DEFAULT_SIZE,
-                    max_fps: float = MAX_FPS) -> list[EpisodeRecording]:
+def record_episodes(
+    state: dict[str, Any], episodes: int = 1, size: tuple[int, int] = DEFAULT_SIZE, max_fps: float = MAX_FPS
+) -> list[EpisodeRecording]:
     """Run evaluation episodes ``0 .. episodes-1`` of the checkpoint's policy, deterministic, and record them."""
     from mp3rl.algorithms import sampling
     from mp3rl.platform import algorithm_api
@@ -229,9 +240,18 @@ def record_episodes(state: dict[str, Any], episodes: int = 1, size: tuple[int, i
         results = worker.evaluate(algo.policy_weights(), 0, list(range(episodes)), deterministic=True)
         out = []
         for rec, res in zip(recorders, results):
-            out.append(EpisodeRecording(episode=res["episode"], frames=rec.frames, fps=rec.fps, ret=res["return"],
-                                        length=res["length"], success=res["success"], segments=rec.segments,
-                                        dt=rec.dt))
+            out.append(
+                EpisodeRecording(
+                    episode=res["episode"],
+                    frames=rec.frames,
+                    fps=rec.fps,
+                    ret=res["return"],
+                    length=res["length"],
+                    success=res["success"],
+                    segments=rec.segments,
+                    dt=rec.dt,
+                )
+            )
         return out
     finally:
         for rec in recorders:
@@ -253,8 +273,9 @@ def write_video(frames: list[np.ndarray], fps: float, out: str | Path) -> Path:
     if suffix == ".gif":
         imageio.mimsave(out, frames, duration=1000.0 / fps, loop=0)
     else:
-        with imageio.get_writer(out, fps=fps, codec="libx264", quality=7, macro_block_size=16,
-                                ffmpeg_log_level="error") as writer:
+        with imageio.get_writer(
+            out, fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error"
+        ) as writer:
             for frame in frames:
                 writer.append_data(frame)
     return out
@@ -285,8 +306,7 @@ def plot_trajectory(recording: EpisodeRecording, out: str | Path, title: str = "
             t = (seg["start"] + 1 + np.arange(n)) * recording.dt  # desired / measured after env steps start+1 ..
             ax.plot(t, seg["desired_pos"][:, d], "--", color="C0", lw=1.2, label="desired" if i == 0 else None)
             ax.plot(t, seg["actual_pos"][:, d], "-", color="C1", lw=1.0, label="tracked" if i == 0 else None)
-            ax.axvline(seg["start"] * recording.dt, color="0.5", lw=0.8, ls=":",
-                       label="replanning" if i == 0 else None)
+            ax.axvline(seg["start"] * recording.dt, color="0.5", lw=0.8, ls=":", label="replanning" if i == 0 else None)
         ax.set_title(f"DoF {d}", fontsize=9)
         if d // cols == rows - 1:
             ax.set_xlabel("time (s)")
@@ -300,8 +320,13 @@ def plot_trajectory(recording: EpisodeRecording, out: str | Path, title: str = "
     return out
 
 
-def render_checkpoint(checkpoint: str | Path, out: str | Path, episodes: int = 1,
-                      size: tuple[int, int] = DEFAULT_SIZE, trajectory_out: str | Path | None = None) -> dict:
+def render_checkpoint(
+    checkpoint: str | Path,
+    out: str | Path,
+    episodes: int = 1,
+    size: tuple[int, int] = DEFAULT_SIZE,
+    trajectory_out: str | Path | None = None,
+) -> dict:
     """Render ``episodes`` evaluation episodes of a checkpoint into one video ``out`` (episodes one after the other);
     for an MP policy also the trajectory figure of episode 0 (``trajectory_out``, default ``<out>-trajectory.png``).
 
@@ -316,12 +341,20 @@ def render_checkpoint(checkpoint: str | Path, out: str | Path, episodes: int = 1
     figure = None
     if recordings[0].segments:
         trial = state["trial"]
-        figure = plot_trajectory(recordings[0], trajectory_out or Path(out).with_name(Path(out).stem + "-trajectory.png"),
-                                 f"{trial['label']} on {trial['task']}, seed {trial['seed']}: evaluation episode 0, "
-                                 f"{len(recordings[0].segments)} plan(s)")
-    return {"video": str(video), "trajectory": None if figure is None else str(figure),
-            "episodes": [{"episode": r.episode, "return": r.ret, "length": r.length, "success": r.success,
-                          "frames": len(r.frames)} for r in recordings]}
+        figure = plot_trajectory(
+            recordings[0],
+            trajectory_out or Path(out).with_name(Path(out).stem + "-trajectory.png"),
+            f"{trial['label']} on {trial['task']}, seed {trial['seed']}: evaluation episode 0, "
+            f"{len(recordings[0].segments)} plan(s)",
+        )
+    return {
+        "video": str(video),
+        "trajectory": None if figure is None else str(figure),
+        "episodes": [
+            {"episode": r.episode, "return": r.ret, "length": r.length, "success": r.success, "frames": len(r.frames)}
+            for r in recordings
+        ],
+    }
 
 
 def checkpoint_of_run(run_id: str, tracking_uri: str | None, into: str | Path) -> Path:
@@ -335,23 +368,30 @@ def checkpoint_of_run(run_id: str, tracking_uri: str | None, into: str | Path) -
     c = client(resolve_tracking_uri(tracking_uri))
     try:
         c.get_run(run_id)
-    except Exception:
-        raise FileNotFoundError(f"{run_id!r} is neither a checkpoint path nor a run of {tracking_uri or 'the store'}")
+    except Exception as error:
+        raise FileNotFoundError(
+            f"{run_id!r} is neither a checkpoint path nor a run of {tracking_uri or 'the store'}"
+        ) from error
     return Path(c.download_artifacts(run_id, "checkpoint", str(into)))
 
 
 def main(argv: list[str] | None = None) -> int:
     """``mp3rl render RUN_ID_OR_CHECKPOINT [--episodes N] [--out FILE]`` (also ``python -m mp3rl.platform.render``)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    parser = argparse.ArgumentParser(prog="mp3rl render", description="Render deterministic evaluation episodes of a "
-                                     "trained policy (MuJoCo offscreen, MUJOCO_GL=egl by default) to MP4 or GIF; for "
-                                     "MP policies also the desired vs. tracked trajectory figure.")
-    parser.add_argument("source", help="checkpoint folder (holding trial_state.pt) or MLflow run id (its final "
-                        "checkpoint)")
+    parser = argparse.ArgumentParser(
+        prog="mp3rl render",
+        description="Render deterministic evaluation episodes of a "
+        "trained policy (MuJoCo offscreen, MUJOCO_GL=egl by default) to MP4 or GIF; for "
+        "MP policies also the desired vs. tracked trajectory figure.",
+    )
+    parser.add_argument(
+        "source", help="checkpoint folder (holding trial_state.pt) or MLflow run id (its final checkpoint)"
+    )
     parser.add_argument("--episodes", type=int, default=1, help="evaluation episodes 0..N-1 (default 1)")
     parser.add_argument("--out", default=None, help="video file, .mp4 or .gif (default video-<name>.mp4)")
-    parser.add_argument("--trajectory-out", default=None, help="trajectory figure of an MP policy (default "
-                        "<out>-trajectory.png)")
+    parser.add_argument(
+        "--trajectory-out", default=None, help="trajectory figure of an MP policy (default <out>-trajectory.png)"
+    )
     parser.add_argument("--size", default=f"{DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}", help="WIDTHxHEIGHT (default 320x240)")
     parser.add_argument("--tracking-uri", default=None, help="MLflow store of a run id")
     args = parser.parse_args(argv)
@@ -375,8 +415,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mp3rl render: error: {err}", file=sys.stderr)
         return 1
     for ep in result["episodes"]:
-        print(f"episode {ep['episode']}: return {ep['return']:.3f}, {ep['length']} env steps, success "
-              f"{ep['success']}, {ep['frames']} frames")
+        print(
+            f"episode {ep['episode']}: return {ep['return']:.3f}, {ep['length']} env steps, success "
+            f"{ep['success']}, {ep['frames']} frames"
+        )
     print(f"video: {result['video']}")
     if result["trajectory"]:
         print(f"trajectory: {result['trajectory']}")

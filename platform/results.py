@@ -15,6 +15,7 @@ ordering the paper reports), in order:
 
 ``--only NAME`` restricts steps 1-2 to some experiments; ``--no-run`` only rewrites the page from what is committed.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -23,9 +24,9 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 REPO = Path(__file__).resolve().parent.parent
 SMALL_SWEEPS = REPO / "sweeps" / "small"
@@ -53,29 +54,56 @@ class Experiment:
 
 
 EXPERIMENTS: tuple[Experiment, ...] = (
-    Experiment("reacher5d_dense.yaml", "5D reacher, dense reward (Figure 3a)", "eval/return",
-               "Figure 3a: on the dense reacher the step-based methods (PPO, TRPL, SAC) reach returns comparable to "
-               "MP3-BB (\"SRL algorithms demonstrate competitive performance in dense rewards\"); no ordering claimed.", (),
-               extra_sweeps=("reacher5d_dense_sac.yaml",)),
-    Experiment("reacher5d_sparse.yaml", "5D reacher, sparse reward (Figure 3b)", "eval/return",
-               "Figure 3b: with the sparse reward MP3-BB outperforms every step-based method (PPO, TRPL, SAC), "
-               "whose performance degrades substantially.", (("MP3-BB", "PPO"), ("MP3-BB", "TRPL"), ("MP3-BB", "SAC")),
-               extra_sweeps=("reacher5d_sparse_sac.yaml",)),
-    Experiment("point_reach_goal_switch.yaml", "Goal switching, point mass (the replanning claim)",
-               "eval/success_rate",
-               "Section 5 / Figure 4: when the goal changes during the episode, replanning (MP3) succeeds where "
-               "the black-box policy (MP3-BB), committed to its first plan, cannot.", (("MP3", "MP3-BB"),)),
-    Experiment("box_pushing_dense.yaml", "Box pushing, dense reward (Figure 3c)", "eval/success_rate",
-               "Figure 3c: MP3 and MP3-BB reach high success on dense box pushing, replanning with the better asymptote "
-               "(section 5); step-based PPO stays far below.", (("MP3", "MP3-BB"), ("MP3-BB", "PPO"))),
-    Experiment("metaworld5.yaml", "Five Meta-World tasks (Figure 5's direction)", "eval/success_rate",
-               "Figure 5: over the 50 Meta-World tasks MP3-BB reaches a higher IQM success rate than PPO.",
-               (("MP3-BB", "PPO"),)),
-    Experiment("event_trigger_goal_switch.yaml", "Beyond the paper: event-triggered replanning",
-               "eval/success_rate",
-               "The paper replans on a fixed clock (every k steps) and names this as a limitation; it makes no "
-               "claim about event triggers. Question asked here: at equal env steps, does replanning when the "
-               "observed goal changes match or beat a fixed k?", ()),
+    Experiment(
+        "reacher5d_dense.yaml",
+        "5D reacher, dense reward (Figure 3a)",
+        "eval/return",
+        "Figure 3a: on the dense reacher the step-based methods (PPO, TRPL, SAC) reach returns comparable to "
+        'MP3-BB ("SRL algorithms demonstrate competitive performance in dense rewards"); no ordering claimed.',
+        (),
+        extra_sweeps=("reacher5d_dense_sac.yaml",),
+    ),
+    Experiment(
+        "reacher5d_sparse.yaml",
+        "5D reacher, sparse reward (Figure 3b)",
+        "eval/return",
+        "Figure 3b: with the sparse reward MP3-BB outperforms every step-based method (PPO, TRPL, SAC), "
+        "whose performance degrades substantially.",
+        (("MP3-BB", "PPO"), ("MP3-BB", "TRPL"), ("MP3-BB", "SAC")),
+        extra_sweeps=("reacher5d_sparse_sac.yaml",),
+    ),
+    Experiment(
+        "point_reach_goal_switch.yaml",
+        "Goal switching, point mass (the replanning claim)",
+        "eval/success_rate",
+        "Section 5 / Figure 4: when the goal changes during the episode, replanning (MP3) succeeds where "
+        "the black-box policy (MP3-BB), committed to its first plan, cannot.",
+        (("MP3", "MP3-BB"),),
+    ),
+    Experiment(
+        "box_pushing_dense.yaml",
+        "Box pushing, dense reward (Figure 3c)",
+        "eval/success_rate",
+        "Figure 3c: MP3 and MP3-BB reach high success on dense box pushing, replanning with the better asymptote "
+        "(section 5); step-based PPO stays far below.",
+        (("MP3", "MP3-BB"), ("MP3-BB", "PPO")),
+    ),
+    Experiment(
+        "metaworld5.yaml",
+        "Five Meta-World tasks (Figure 5's direction)",
+        "eval/success_rate",
+        "Figure 5: over the 50 Meta-World tasks MP3-BB reaches a higher IQM success rate than PPO.",
+        (("MP3-BB", "PPO"),),
+    ),
+    Experiment(
+        "event_trigger_goal_switch.yaml",
+        "Beyond the paper: event-triggered replanning",
+        "eval/success_rate",
+        "The paper replans on a fixed clock (every k steps) and names this as a limitation; it makes no "
+        "claim about event triggers. Question asked here: at equal env steps, does replanning when the "
+        "observed goal changes match or beat a fixed k?",
+        (),
+    ),
 )
 
 
@@ -132,10 +160,14 @@ def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
     for table in ("final_metrics.csv", "curves.csv", "final_per_task.csv"):
         shutil.copy2(report_dir / table, out / table)
     previous = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
-    summary = {"sweeps": names, "files": [str(f.relative_to(REPO)) for f in files], "metric": exp.metric,
-               "complete": all(c == 0 for c in codes) and "(partial)" not in (report_dir / "index.html").read_text(),
-               "wall_s": previous.get("wall_s", 0.0) + wall_s,
-               "figures": sorted(p.name for p in out.glob("learning_curves_*.png"))}
+    summary = {
+        "sweeps": names,
+        "files": [str(f.relative_to(REPO)) for f in files],
+        "metric": exp.metric,
+        "complete": all(c == 0 for c in codes) and "(partial)" not in (report_dir / "index.html").read_text(),
+        "wall_s": previous.get("wall_s", 0.0) + wall_s,
+        "figures": sorted(p.name for p in out.glob("learning_curves_*.png")),
+    }
     summary_file.write_text(json.dumps(summary, indent=1) + "\n")
     return summary
 
@@ -143,8 +175,9 @@ def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
 def _iqm_table(rows: list[dict]) -> list[str]:
     lines = ["| label | IQM | 95% CI | runs |", "|---|---:|---|---:|"]
     for row in rows:
-        lines.append(f"| {row['label']} | {row['point']:.3f} | [{row['lower']:.3f}, {row['upper']:.3f}] | "
-                     f"{int(row['n_runs'])} |")
+        lines.append(
+            f"| {row['label']} | {row['point']:.3f} | [{row['lower']:.3f}, {row['upper']:.3f}] | {int(row['n_runs'])} |"
+        )
     return lines
 
 
@@ -152,19 +185,31 @@ def write_page(docs: Path) -> Path:
     """Step 3: ``docs/results.md`` from the summaries and tables under ``docs/results/``."""
     import pandas as pd
 
-    lines = ["# Results at laptop scale", "",
-             "What mp3rl measured on the laptop-scale sweeps of `sweeps/small/` (each sized for about an hour on 2 "
-             "cores, 3 seeds), beside what the paper claims for the same comparison. Budgets are far below the "
-             "paper's: an ordering that 'cannot be told apart' here says nothing against the paper, and one that "
-             "does not hold is reported as measured. Final scores are the last evaluation of each run (10 "
-             "deterministic episodes on fixed contexts); IQM over runs with 95% stratified-bootstrap CIs (rliable).",
-             "", "Regenerate everything with `make results` (resumable: finished sweeps are not rerun; "
-             "`.venv/bin/mp3rl results --no-run` only rewrites this page).", ""]
+    lines = [
+        "# Results at laptop scale",
+        "",
+        "What mp3rl measured on the laptop-scale sweeps of `sweeps/small/` (each sized for about an hour on 2 "
+        "cores, 3 seeds), beside what the paper claims for the same comparison. Budgets are far below the "
+        "paper's: an ordering that 'cannot be told apart' here says nothing against the paper, and one that "
+        "does not hold is reported as measured. Final scores are the last evaluation of each run (10 "
+        "deterministic episodes on fixed contexts); IQM over runs with 95% stratified-bootstrap CIs (rliable).",
+        "",
+        "Regenerate everything with `make results` (resumable: finished sweeps are not rerun; "
+        "`.venv/bin/mp3rl results --no-run` only rewrites this page).",
+        "",
+    ]
     for exp in EXPERIMENTS:
         name = _sweep_name(SMALL_SWEEPS / exp.sweep_file)
-        lines += [f"## {exp.title}", "", f"Sweep `sweeps/small/{exp.sweep_file}`"
-                  + "".join(f" + `sweeps/small/{f}`" for f in exp.extra_sweeps)
-                  + f"; metric `{exp.metric}`.", "", f"**Paper:** {exp.claim}", ""]
+        lines += [
+            f"## {exp.title}",
+            "",
+            f"Sweep `sweeps/small/{exp.sweep_file}`"
+            + "".join(f" + `sweeps/small/{f}`" for f in exp.extra_sweeps)
+            + f"; metric `{exp.metric}`.",
+            "",
+            f"**Paper:** {exp.claim}",
+            "",
+        ]
         rerun = f"`.venv/bin/mp3rl results --only {name}`"
         summary_file = _summary_path(docs, name)
         if not summary_file.is_file():
@@ -195,8 +240,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="mp3rl results", description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="sweep names to run (default all)")
     parser.add_argument("--no-run", action="store_true", help="only rewrite docs/results.md")
-    parser.add_argument("--workdir", default=str(REPO / ".results"),
-                        help="where the MLflow store, Tune state and full reports go (default .results/)")
+    parser.add_argument(
+        "--workdir",
+        default=str(REPO / ".results"),
+        help="where the MLflow store, Tune state and full reports go (default .results/)",
+    )
     parser.add_argument("--docs", default=str(REPO / "docs"), help="docs folder (default docs/)")
     args = parser.parse_args(argv)
     docs, workdir = Path(args.docs), Path(args.workdir)

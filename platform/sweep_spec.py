@@ -28,6 +28,7 @@ black-box methods refuse them. Validation builds the task's MP env once per trig
 the indices are the task's); each run is tagged ``mp3rl.replan_trigger`` (:func:`replan_trigger`), e.g.
 ``"fixed: k=10"`` or ``"event: replan_on_obs_change=goal, k=50"``. See ``sweeps/small/event_trigger_goal_switch.yaml``.
 """
+
 from __future__ import annotations
 
 import functools
@@ -303,8 +304,9 @@ def load_sweep_file(path: str | Path) -> ValidatedSweep:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
-        raise SweepError("(file)", f"not UTF-8 text (byte 0x{raw[err.start]:02x} at offset {err.start}): a sweep "
-                         f"file is YAML text") from None
+        raise SweepError(
+            "(file)", f"not UTF-8 text (byte 0x{raw[err.start]:02x} at offset {err.start}): a sweep file is YAML text"
+        ) from None
     return validate_sweep(parse_sweep_text(text))
 
 
@@ -317,16 +319,20 @@ def parse_sweep_text(text: str) -> Any:
         mark = err.problem_mark or err.context_mark
         what = " ".join(str(err.problem or err.context or "syntax error").split())
         if err.context and err.problem and err.context_mark is not None and err.context_mark is not mark:
-            what += (f" ({' '.join(err.context.split())} at line {err.context_mark.line + 1}, column "
-                     f"{err.context_mark.column + 1})")
+            what += (
+                f" ({' '.join(err.context.split())} at line {err.context_mark.line + 1}, column "
+                f"{err.context_mark.column + 1})"
+            )
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         raise SweepError("(file)", f"not valid YAML{where}: {what}") from None
     except yaml.reader.ReaderError as err:  # a control character: a character position, no mark
         line = text.count("\n", 0, err.position) + 1
         column = err.position - (text.rfind("\n", 0, err.position) + 1) + 1
         char = err.character if isinstance(err.character, int) else ord(err.character[:1] or "\0")
-        raise SweepError("(file)", f"not valid YAML at line {line}, column {column}: character #x{char:04x} is "
-                         f"not allowed in YAML text") from None
+        raise SweepError(
+            "(file)",
+            f"not valid YAML at line {line}, column {column}: character #x{char:04x} is not allowed in YAML text",
+        ) from None
     except yaml.YAMLError as err:
         raise SweepError("(file)", f"not valid YAML: {' '.join(str(err).split())}") from None
 
@@ -351,13 +357,19 @@ def validate_sweep(data: Any) -> ValidatedSweep:
     for task in tasks:
         for label, algorithm, overrides, grid in variants:
             for seed in seeds:
-                trials.append(TrialSpec(f"t{len(trials):04d}", label, algorithm, task, seed, overrides, grid,
-                                        spec.budget.env_steps))
+                trials.append(
+                    TrialSpec(
+                        f"t{len(trials):04d}", label, algorithm, task, seed, overrides, grid, spec.budget.env_steps
+                    )
+                )
     sweep = ValidatedSweep(spec, tuple(trials), lengths)
     stated = spec.estimate.total_env_steps
     if stated is not None and stated != sweep.total_env_steps:
-        raise SweepError("estimate.total_env_steps", f"states {stated} but the sweep has {len(trials)} trials x "
-                         f"{spec.budget.env_steps} env steps = {sweep.total_env_steps}")
+        raise SweepError(
+            "estimate.total_env_steps",
+            f"states {stated} but the sweep has {len(trials)} trials x "
+            f"{spec.budget.env_steps} env steps = {sweep.total_env_steps}",
+        )
     return sweep
 
 
@@ -375,8 +387,11 @@ def _resolve_tasks(entries: list[str]) -> list[str]:
             metaworld = [t for t in known if t.startswith("mp3rl/MetaWorld-")]
             others = [t for t in known if t not in metaworld]
             mw = f"; and {len(metaworld)} Meta-World ids such as {metaworld[0]} (see `mp3rl envs`)" if metaworld else ""
-            raise SweepError(f"tasks[{i}]", f"unknown env id or group {entry!r}; groups: {', '.join(TASK_GROUPS)}; "
-                             f"env ids: {', '.join(others)}{mw}")
+            raise SweepError(
+                f"tasks[{i}]",
+                f"unknown env id or group {entry!r}; groups: {', '.join(TASK_GROUPS)}; "
+                f"env ids: {', '.join(others)}{mw}",
+            )
         tasks.extend(t for t in ids if t not in tasks)
     return tasks
 
@@ -402,8 +417,10 @@ def _resolve_variants(spec: SweepSpec, tasks: list[str], lengths: dict[str, int]
     for i, entry in enumerate(spec.algorithms):
         where = f"algorithms[{i}]"
         if entry.algorithm not in names:
-            raise SweepError(f"{where}.algorithm", f"unknown algorithm {entry.algorithm!r}; allowed: "
-                             f"{', '.join(names) or '(no algorithm registered)'}")
+            raise SweepError(
+                f"{where}.algorithm",
+                f"unknown algorithm {entry.algorithm!r}; allowed: {', '.join(names) or '(no algorithm registered)'}",
+            )
         for key, values in entry.grid.items():
             if not values:
                 raise SweepError(f"{where}.grid.{key}", "a grid axis needs at least one value")
@@ -437,8 +454,10 @@ def _check_preset(where: str, algorithm: str, task: str, overrides: dict, grid: 
     if k is not None and not (isinstance(k, int) and 1 <= k <= episode_length):
         key = next((name for name in ("replan_every", "k") if name in overrides), "replan_every")
         part = "grid" if key in grid else "overrides"
-        raise SweepError(f"{where}.{part}.{key}", f"planning horizon k={k!r} is impossible for task {task}: allowed "
-                         f"1..{episode_length} (its episode length)")
+        raise SweepError(
+            f"{where}.{part}.{key}",
+            f"planning horizon k={k!r} is impossible for task {task}: allowed 1..{episode_length} (its episode length)",
+        )
     if any(key in (kwargs.get("segment") or {}) for key in TRIGGER_KEYS):
         # what only the task knows (its observation groups and size): build its MP env once and drop it
         message = _mp_env_error(task, yaml.safe_dump(kwargs, sort_keys=True))

@@ -11,6 +11,7 @@ both the Tune trainable (:mod:`mp3rl.platform.tune_sweep`) and ``mp3rl train`` d
 Placement: inside Tune the trial's placement group holds bundles ``[driver?, learner, actor 0, ..., actor N-1]``
 (the driver bundle is dropped when ``driver_cpus`` is 0); every actor is pinned to its bundle.
 """
+
 from __future__ import annotations
 
 import math
@@ -52,8 +53,10 @@ def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[
     try:
         state = torch.load(path, weights_only=False, map_location="cpu")
     except Exception as err:  # truncated zip, random bytes, a pickle of something else, ...
-        raise CheckpointError(f"{path} is unreadable, truncated or not a checkpoint "
-                              f"({type(err).__name__}: {' '.join(str(err).split())[:300]})") from None
+        raise CheckpointError(
+            f"{path} is unreadable, truncated or not a checkpoint "
+            f"({type(err).__name__}: {' '.join(str(err).split())[:300]})"
+        ) from None
     if not isinstance(state, dict):
         raise CheckpointError(f"{path} holds a {type(state).__name__}, not an mp3rl trial checkpoint")
     if not state.get("already_finished"):
@@ -68,8 +71,9 @@ def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[
 
 def bundles_for(resources: dict[str, Any]) -> list[dict[str, float]]:
     """The trial's placement-group bundles: ``[{CPU: driver}, {CPU: learner}, {CPU: actor} x N]``."""
-    return ([{"CPU": float(resources["driver_cpus"])}, {"CPU": float(resources["learner_cpus"])}]
-            + [{"CPU": float(resources["cpus_per_actor"])} for _ in range(resources["rollout_actors"])])
+    return [{"CPU": float(resources["driver_cpus"])}, {"CPU": float(resources["learner_cpus"])}] + [
+        {"CPU": float(resources["cpus_per_actor"])} for _ in range(resources["rollout_actors"])
+    ]
 
 
 def _mean(values) -> float:
@@ -103,9 +107,11 @@ class TrialLoop:
         from mp3rl.platform.learner import Learner
 
         learner_cpus = float(self.res["learner_cpus"])
-        self.learner = ray.remote(Learner).options(
-            num_cpus=learner_cpus, max_restarts=0, **self._placement(0)
-        ).remote(trial.algorithm, self.config, trial.task, self.env_kwargs, trial.seed, max(1, int(learner_cpus)))
+        self.learner = (
+            ray.remote(Learner)
+            .options(num_cpus=learner_cpus, max_restarts=0, **self._placement(0))
+            .remote(trial.algorithm, self.config, trial.task, self.env_kwargs, trial.seed, max(1, int(learner_cpus)))
+        )
         info = ray.get(self.learner.describe.remote())
         self.sample_kind, self.samples_per_iteration = info["sample_kind"], info["samples_per_iteration"]
         self.learner_node = info["node_id"]
@@ -128,23 +134,40 @@ class TrialLoop:
             return {}
         from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
 
-        return {"scheduling_strategy": PlacementGroupSchedulingStrategy(
-            placement_group=self.pg, placement_group_bundle_index=self._bundle_offset + slot)}
+        return {
+            "scheduling_strategy": PlacementGroupSchedulingStrategy(
+                placement_group=self.pg, placement_group_bundle_index=self._bundle_offset + slot
+            )
+        }
 
     def _start_actor(self, j: int, generation: int):
         from mp3rl.platform.rollout import RolloutWorker
 
         cpus = float(self.res["cpus_per_actor"])
-        return self.ray.remote(RolloutWorker).options(num_cpus=cpus, max_restarts=0, **self._placement(1 + j)).remote(
-            self.trial.task, self.env_kwargs, self.sample_kind, self.envs_per_actor, j, self.trial.seed,
-            self.policy, max(1, int(cpus)), generation)
+        return (
+            self.ray.remote(RolloutWorker)
+            .options(num_cpus=cpus, max_restarts=0, **self._placement(1 + j))
+            .remote(
+                self.trial.task,
+                self.env_kwargs,
+                self.sample_kind,
+                self.envs_per_actor,
+                j,
+                self.trial.seed,
+                self.policy,
+                max(1, int(cpus)),
+                generation,
+            )
+        )
 
     def _replace_actor(self, j: int, err: Exception) -> None:
         """Start a fresh rollout actor j (same bundle) after it died; too many restarts fail the trial."""
         self.actor_restarts += 1
         if self.actor_restarts > self.max_restarts:
-            raise RuntimeError(f"rollout actor {j} died and the restart limit failure.max_actor_restarts="
-                               f"{self.max_restarts} is used up: {err}") from err
+            raise RuntimeError(
+                f"rollout actor {j} died and the restart limit failure.max_actor_restarts="
+                f"{self.max_restarts} is used up: {err}"
+            ) from err
         self.ray.kill(self.actors[j], no_restart=True)
         self.actors[j] = self._start_actor(j, generation=self.iteration + 1000 * self.actor_restarts)
 
@@ -176,8 +199,13 @@ class TrialLoop:
         """One iteration: sample, update, (evaluate). Returns its metrics; ``env_steps`` is the metric step."""
         t0 = time.perf_counter()
         restarts_before = self.actor_restarts
-        out = self._on_all_actors(lambda actor, j: list(actor.sample.options(num_returns=2).remote(
-            self.weights_ref, self.iteration, self.decisions_per_env, self.total_envs)))
+        out = self._on_all_actors(
+            lambda actor, j: list(
+                actor.sample.options(num_returns=2).remote(
+                    self.weights_ref, self.iteration, self.decisions_per_env, self.total_envs
+                )
+            )
+        )
         batch_refs = [r[0] for r in out]
         stats = self.ray.get([r[1] for r in out])
         t1 = time.perf_counter()
@@ -186,8 +214,10 @@ class TrialLoop:
         bad = sorted(k for k, v in alg_metrics.items() if not math.isfinite(v))
         sampled = sum(s["env_steps"] for s in stats)
         if bad:
-            raise FloatingPointError(f"non-finite update metrics {bad} at iteration {self.iteration + 1} "
-                                     f"(env step {self.env_steps + sampled})")
+            raise FloatingPointError(
+                f"non-finite update metrics {bad} at iteration {self.iteration + 1} "
+                f"(env step {self.env_steps + sampled})"
+            )
         self.iteration += 1
         self.env_steps += sampled
         self.weights_ref = self.learner.policy_weights.remote()
@@ -222,12 +252,18 @@ class TrialLoop:
         """``evaluation.episodes`` episodes of the current policy, spread over the rollout actors."""
         n_eps = int(self.eval_cfg["episodes"])
         ids = [[e for e in range(n_eps) if e % self.num_actors == j] for j in range(self.num_actors)]
-        out = self._on_all_actors(lambda actor, j: actor.evaluate.remote(
-            self.weights_ref, self.iteration, ids[j], bool(self.eval_cfg["deterministic"])) if ids[j]
-            else self.ray.put([]))
+        out = self._on_all_actors(
+            lambda actor, j: (
+                actor.evaluate.remote(self.weights_ref, self.iteration, ids[j], bool(self.eval_cfg["deterministic"]))
+                if ids[j]
+                else self.ray.put([])
+            )
+        )
         episodes = [e for chunk in self.ray.get(out) for e in chunk]
-        metrics = {"eval/return": _mean([e["return"] for e in episodes]),
-                   "eval/episode_length": _mean([e["length"] for e in episodes])}
+        metrics = {
+            "eval/return": _mean([e["return"] for e in episodes]),
+            "eval/episode_length": _mean([e["length"] for e in episodes]),
+        }
         successes = [e["success"] for e in episodes if e["success"] is not None]
         if successes:
             metrics["eval/success_rate"] = _mean(successes)
@@ -247,14 +283,23 @@ class TrialLoop:
         """Where the trial's processes run: node ids and pids of the learner and the rollout actors."""
         nodes = self.ray.get([a.node_id.remote() for a in self.actors])
         pids = self.ray.get([a.pid.remote() for a in self.actors])
-        return {"learner_node": self.learner_node, "rollout_nodes": nodes, "rollout_pids": pids,
-                "driver_node": self.ray.get_runtime_context().get_node_id(), "driver_pid": os.getpid()}
+        return {
+            "learner_node": self.learner_node,
+            "rollout_nodes": nodes,
+            "rollout_pids": pids,
+            "driver_node": self.ray.get_runtime_context().get_node_id(),
+            "driver_pid": os.getpid(),
+        }
 
     # ------------------------------------------------------------------------------------------------- state
 
     def state_dict(self) -> dict[str, Any]:
-        return {"algorithm": self.ray.get(self.learner.state_dict.remote()), "iteration": self.iteration,
-                "env_steps": self.env_steps, "actor_restarts": self.actor_restarts}
+        return {
+            "algorithm": self.ray.get(self.learner.state_dict.remote()),
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "actor_restarts": self.actor_restarts,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Continue from ``state``: learner restored, rollout actors restarted with fresh env seeds."""
@@ -286,8 +331,9 @@ class TrialSession:
         placement_group: the trial's placement group or ``None``.
     """
 
-    def __init__(self, sweep: str, trial: TrialSpec, settings: dict[str, Any], tracking_uri: str,
-                 placement_group: Any = None):
+    def __init__(
+        self, sweep: str, trial: TrialSpec, settings: dict[str, Any], tracking_uri: str, placement_group: Any = None
+    ):
         from mp3rl.platform.tracking import RunTracker
 
         self.sweep, self.trial, self.settings = sweep, trial, settings
@@ -347,8 +393,13 @@ class TrialSession:
             torch.save({"already_finished": True, "run_id": self.tracker.run_id}, Path(directory) / STATE_FILE)
             return
         self.commit()
-        state = {"loop": self.loop.state_dict(), "run_id": self.tracker.run_id, "trial": asdict(self.trial),
-                 "metric_step": self.tracker.last_step, "last_metrics": self.last_metrics}
+        state = {
+            "loop": self.loop.state_dict(),
+            "run_id": self.tracker.run_id,
+            "trial": asdict(self.trial),
+            "metric_step": self.tracker.last_step,
+            "last_metrics": self.last_metrics,
+        }
         Path(directory).mkdir(parents=True, exist_ok=True)
         tmp = Path(directory) / (STATE_FILE + ".tmp")
         torch.save(state, tmp)
@@ -403,12 +454,23 @@ class TrialSession:
         out = Path(tempfile.mkdtemp(prefix="mp3rl-video-"))
         try:
             env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-            cmd = [sys.executable, "-m", "mp3rl.platform.render", checkpoint_dir, "--out", str(out / "video.mp4"),
-                   "--trajectory-out", str(out / "trajectory.png")]
+            cmd = [
+                sys.executable,
+                "-m",
+                "mp3rl.platform.render",
+                checkpoint_dir,
+                "--out",
+                str(out / "video.mp4"),
+                "--trajectory-out",
+                str(out / "trajectory.png"),
+            ]
             try:
                 proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900)
-                error = None if proc.returncode == 0 else ((proc.stderr or proc.stdout).strip().splitlines() or
-                                                           [f"exit status {proc.returncode}"])[-1]
+                error = (
+                    None
+                    if proc.returncode == 0
+                    else ((proc.stderr or proc.stdout).strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+                )
             except subprocess.TimeoutExpired:
                 error = "rendering took longer than 900 s"
             if error is None and (out / "video.mp4").is_file():

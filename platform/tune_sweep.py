@@ -9,6 +9,7 @@
   state is older than MLflow's).
 * The experiment state is saved at most every second (``TUNE_GLOBAL_CHECKPOINT_S``), so a killed driver loses little.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -43,8 +44,13 @@ def _make_trainable():
 
             torch.set_num_threads(1)
             os.environ.setdefault("MP3RL_TRIAL", config["trial"]["trial_id"])
-            self.session = TrialSession(config["sweep"], TrialSpec(**config["trial"]), config["settings"],
-                                        config["tracking_uri"], ray.util.get_current_placement_group())
+            self.session = TrialSession(
+                config["sweep"],
+                TrialSpec(**config["trial"]),
+                config["settings"],
+                config["tracking_uri"],
+                ray.util.get_current_placement_group(),
+            )
 
         def step(self) -> dict[str, Any]:
             try:
@@ -78,8 +84,10 @@ def _make_trainable():
             if folder.name.startswith("checkpoint_") and state_file.is_file():  # a checkpoint of the trial's folder
                 state_file.replace(state_file.with_name(STATE_FILE + UNREADABLE_SUFFIX))
                 previous = _newest_checkpoint(folder.parent)
-                then = (f"set aside as {STATE_FILE}{UNREADABLE_SUFFIX}; a retry continues from "
-                        f"{previous.name if previous else 'nothing (no other readable checkpoint is kept)'}")
+                then = (
+                    f"set aside as {STATE_FILE}{UNREADABLE_SUFFIX}; a retry continues from "
+                    f"{previous.name if previous else 'nothing (no other readable checkpoint is kept)'}"
+                )
                 tracker = self.session.tracker
                 if tracker.run_id is not None:
                     bad = tracker.client.get_run(tracker.run_id).data.tags.get("mp3rl.unreadable_checkpoints")
@@ -101,12 +109,17 @@ def _make_trainable():
             from mp3rl.platform.trial import STATE_FILE, CheckpointError
 
             ckpt = getattr(checkpoint_path, "checkpoint", None)
-            if ckpt is not None and ckpt.filesystem.type_name == "local" and \
-                    not (Path(ckpt.path) / STATE_FILE).is_file():
+            if (
+                ckpt is not None
+                and ckpt.filesystem.type_name == "local"
+                and not (Path(ckpt.path) / STATE_FILE).is_file()
+            ):
                 newest = _newest_checkpoint(Path(ckpt.path).parent)
                 if newest is None:
-                    error = CheckpointError(f"{Path(ckpt.path) / STATE_FILE} is gone (set aside or removed) and no "
-                                            f"other readable checkpoint of the trial is kept in {Path(ckpt.path).parent}")
+                    error = CheckpointError(
+                        f"{Path(ckpt.path) / STATE_FILE} is gone (set aside or removed) and no "
+                        f"other readable checkpoint of the trial is kept in {Path(ckpt.path).parent}"
+                    )
                     self.session.fail(error)
                     raise error
                 checkpoint_path = _checkpoint_result(newest)
@@ -129,8 +142,9 @@ def _checkpoint_result(folder: Path):
         iteration = int(read_checkpoint(folder).get("loop", {}).get("iteration", 0))
     except CheckpointError:
         iteration = 0  # load_checkpoint reports it
-    return _TrainingResult(checkpoint=tune.Checkpoint.from_directory(str(folder)),
-                           metrics={"training_iteration": iteration})
+    return _TrainingResult(
+        checkpoint=tune.Checkpoint.from_directory(str(folder)), metrics={"training_iteration": iteration}
+    )
 
 
 def _newest_checkpoint(trial_dir: Path) -> Path | None:
@@ -158,16 +172,22 @@ def _progress_callback(sweep_name: str, total: int):
             steps = sum(int(r.get("env_steps", 0)) for r in self.latest.values())
             succ = [r["eval/success_rate"] for r in self.latest.values() if "eval/success_rate" in r]
             success = f" | latest eval success {succ[-1]:.2f}" if succ else ""
-            print(f"[{sweep_name}] trials done {done}/{total}, running {running}, failed {failed} | "
-                  f"env steps {steps:,}{success}{note}", file=sys.stdout, flush=True)  # looked up per call: the callback is pickled
+            print(
+                f"[{sweep_name}] trials done {done}/{total}, running {running}, failed {failed} | "
+                f"env steps {steps:,}{success}{note}",
+                file=sys.stdout,
+                flush=True,
+            )  # looked up per call: the callback is pickled
             self.last_print = time.time()
 
         def on_trial_result(self, iteration, trials, trial, result, **info):
             name = trial.config["trial"]
             self.latest[trial.trial_id] = result
             if time.time() - self.last_print > 2.0:
-                self._line(trials, f" | {name['label']}/{name['task']}/seed{name['seed']} at "
-                                   f"{int(result.get('env_steps', 0)):,}")
+                self._line(
+                    trials,
+                    f" | {name['label']}/{name['task']}/seed{name['seed']} at {int(result.get('env_steps', 0)):,}",
+                )
 
         def on_trial_complete(self, iteration, trials, trial, **info):
             self._line(trials)
@@ -195,8 +215,13 @@ def _init_ray() -> None:
     address = os.environ.get("RAY_ADDRESS")
     # "local", not None: None would attach to whatever cluster `ray start` (or a test cluster) last recorded in
     # /tmp/ray/ray_current_cluster
-    ray.init(address=address or "local", include_dashboard=False, log_to_driver=False,
-             configure_logging=True, logging_level="WARNING")
+    ray.init(
+        address=address or "local",
+        include_dashboard=False,
+        log_to_driver=False,
+        configure_logging=True,
+        logging_level="WARNING",
+    )
 
 
 def _node_cpus() -> list[float]:
@@ -221,31 +246,49 @@ def check_cluster_fits(sweep: ValidatedSweep, node_cpus: list[float] | None = No
     nodes = sorted(_node_cpus() if node_cpus is None else node_cpus, reverse=True)
     total, largest = sum(nodes), (nodes[0] if nodes else 0.0)
     need = res.cpus_per_trial
-    parts = (f"driver_cpus {res.driver_cpus:g} + learner_cpus {res.learner_cpus:g} + rollout_actors "
-             f"{res.rollout_actors} x cpus_per_actor {res.cpus_per_actor:g}")
-    where = f"the Ray cluster has {total:g} CPUs" + (f" on {len(nodes)} nodes (largest {largest:g})"
-                                                     if len(nodes) > 1 else "")
+    parts = (
+        f"driver_cpus {res.driver_cpus:g} + learner_cpus {res.learner_cpus:g} + rollout_actors "
+        f"{res.rollout_actors} x cpus_per_actor {res.cpus_per_actor:g}"
+    )
+    where = f"the Ray cluster has {total:g} CPUs" + (
+        f" on {len(nodes)} nodes (largest {largest:g})" if len(nodes) > 1 else ""
+    )
     if need > total + 1e-9:
-        raise SweepError("resources", f"one trial needs {need:g} CPUs ({parts}) but {where}; lower the trial's "
-                         f"resources or add nodes")
+        raise SweepError(
+            "resources",
+            f"one trial needs {need:g} CPUs ({parts}) but {where}; lower the trial's resources or add nodes",
+        )
     bundle = max(float(res.driver_cpus), float(res.learner_cpus), float(res.cpus_per_actor))
     if bundle > largest + 1e-9:
         raise SweepError("resources", f"a {bundle:g}-CPU actor of the trial fits on no node: {where}")
     if res.placement_strategy == "STRICT_PACK" and need > largest + 1e-9:
-        raise SweepError("resources.placement_strategy", f"STRICT_PACK puts the whole trial ({need:g} CPUs: {parts})"
-                         f" on one node but {where}")
+        raise SweepError(
+            "resources.placement_strategy",
+            f"STRICT_PACK puts the whole trial ({need:g} CPUs: {parts}) on one node but {where}",
+        )
     bundles = 1 + res.rollout_actors + (1 if res.driver_cpus > 0 else 0)
     if res.placement_strategy == "STRICT_SPREAD" and bundles > len(nodes):
-        raise SweepError("resources.placement_strategy", f"STRICT_SPREAD puts each of the trial's {bundles} actors on "
-                         f"its own node but the Ray cluster has {len(nodes)} node(s)")
+        raise SweepError(
+            "resources.placement_strategy",
+            f"STRICT_SPREAD puts each of the trial's {bundles} actors on "
+            f"its own node but the Ray cluster has {len(nodes)} node(s)",
+        )
 
 
 def tune_config_of(sweep: ValidatedSweep, tracking_uri: str) -> dict[str, Any]:
     spec = sweep.spec
-    settings = {"evaluation": spec.evaluation.model_dump(), "resources": spec.resources.model_dump(),
-                "failure": spec.failure.model_dump(), "checkpoint": spec.checkpoint.model_dump()}
-    return {"sweep": spec.name, "settings": settings, "tracking_uri": tracking_uri,
-            "trials": [asdict(t) for t in sweep.trials]}
+    settings = {
+        "evaluation": spec.evaluation.model_dump(),
+        "resources": spec.resources.model_dump(),
+        "failure": spec.failure.model_dump(),
+        "checkpoint": spec.checkpoint.model_dump(),
+    }
+    return {
+        "sweep": spec.name,
+        "settings": settings,
+        "tracking_uri": tracking_uri,
+        "trials": [asdict(t) for t in sweep.trials],
+    }
 
 
 def _tuner_parts(sweep: ValidatedSweep):
@@ -254,15 +297,18 @@ def _tuner_parts(sweep: ValidatedSweep):
     from mp3rl.platform.trial import bundles_for
 
     spec = sweep.spec
-    resources = tune.PlacementGroupFactory(bundles_for(spec.resources.model_dump()),
-                                           strategy=spec.resources.placement_strategy)
+    resources = tune.PlacementGroupFactory(
+        bundles_for(spec.resources.model_dump()), strategy=spec.resources.placement_strategy
+    )
     trainable = tune.with_resources(_make_trainable(), resources)
     run_config = tune.RunConfig(
-        name=spec.name, storage_path=str(Path(spec.storage_path).resolve()), verbose=0,
+        name=spec.name,
+        storage_path=str(Path(spec.storage_path).resolve()),
+        verbose=0,
         failure_config=tune.FailureConfig(max_failures=spec.failure.max_failures),
-        checkpoint_config=tune.CheckpointConfig(num_to_keep=spec.checkpoint.keep,
-                                                checkpoint_frequency=spec.checkpoint.every,
-                                                checkpoint_at_end=True),
+        checkpoint_config=tune.CheckpointConfig(
+            num_to_keep=spec.checkpoint.keep, checkpoint_frequency=spec.checkpoint.every, checkpoint_at_end=True
+        ),
         callbacks=[_progress_callback(spec.name, len(sweep.trials))],
     )
     return trainable, run_config
@@ -281,8 +327,11 @@ def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dic
     if (run_dir / SWEEP_COPY).is_file():
         saved = yaml.safe_load((run_dir / SWEEP_COPY).read_text())
         if saved.get("spec") != spec.model_dump(mode="json"):
-            raise SweepError("name", f"a different sweep named {spec.name!r} already ran in {run_dir}; give this one "
-                             f"another name, or remove {run_dir} (its MLflow experiment keeps the old runs)")
+            raise SweepError(
+                "name",
+                f"a different sweep named {spec.name!r} already ran in {run_dir}; give this one "
+                f"another name, or remove {run_dir} (its MLflow experiment keeps the old runs)",
+            )
         if tune.Tuner.can_restore(str(run_dir)):
             print(f"[{spec.name}] this sweep ran here before: continuing it (finished trials are kept)", flush=True)
             return resume_sweep(spec.name, spec.storage_path)
@@ -290,17 +339,21 @@ def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dic
     uri = resolve_tracking_uri(spec.tracking_uri)
     ensure_experiment(uri, spec.name)  # creates the sqlite store once, before trials race to do it
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / SWEEP_COPY).write_text(yaml.safe_dump(
-        {"spec": spec.model_dump(mode="json"), "tracking_uri": uri}, sort_keys=False))
+    (run_dir / SWEEP_COPY).write_text(
+        yaml.safe_dump({"spec": spec.model_dump(mode="json"), "tracking_uri": uri}, sort_keys=False)
+    )
     _init_ray()
     cfg = tune_config_of(sweep, uri)
     trials = cfg.pop("trials")
     param_space = {**cfg, "trial": tune.grid_search(trials)}
     trainable, run_config = _tuner_parts(sweep)
     run_config.callbacks = list(run_config.callbacks) + list(extra_callbacks or [])
-    tuner = tune.Tuner(trainable, param_space=param_space, run_config=run_config,
-                       tune_config=tune.TuneConfig(max_concurrent_trials=spec.resources.max_concurrent_trials,
-                                                   reuse_actors=False))
+    tuner = tune.Tuner(
+        trainable,
+        param_space=param_space,
+        run_config=run_config,
+        tune_config=tune.TuneConfig(max_concurrent_trials=spec.resources.max_concurrent_trials, reuse_actors=False),
+    )
     return _summarise(tuner.fit())
 
 
@@ -315,8 +368,10 @@ def resume_sweep(name: str, storage_path: str = "runs") -> dict[str, int]:
     copy = run_dir / SWEEP_COPY
     if not copy.is_file():
         known = sorted(p.name for p in Path(storage_path).resolve().glob("*") if (p / SWEEP_COPY).is_file())
-        raise SweepError("NAME", f"no sweep {name!r} under {Path(storage_path).resolve()}; known sweeps: "
-                         f"{', '.join(known) or '(none)'}")
+        raise SweepError(
+            "NAME",
+            f"no sweep {name!r} under {Path(storage_path).resolve()}; known sweeps: {', '.join(known) or '(none)'}",
+        )
     saved = yaml.safe_load(copy.read_text())
     sweep = validate_sweep(saved["spec"])
     # every check on the input comes before Ray starts: a bad NAME costs nothing and leaves nothing running

@@ -9,6 +9,7 @@ MLflow 3.18's UI shows every experiment either as "GenAI" or as "Model training"
 experiment tag ``mlflow.experimentKind`` that the platform sets is not consulted by this version. So ``mp3rl ui``
 prints, for every experiment, the link that opens its runs: ``.../#/experiments/<id>?workflowType=machine_learning``.
 """
+
 from __future__ import annotations
 
 import os
@@ -21,8 +22,20 @@ from mp3rl.platform.tracking import resolve_tracking_uri
 
 
 def ui_command(uri: str, host: str, port: int) -> list[str]:
-    return [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port),
-            "--workers", "1"]
+    return [
+        sys.executable,
+        "-m",
+        "mlflow",
+        "ui",
+        "--backend-store-uri",
+        uri,
+        "--host",
+        host,
+        "--port",
+        str(port),
+        "--workers",
+        "1",
+    ]
 
 
 MODEL_TRAINING_QUERY = "workflowType=machine_learning"
@@ -33,8 +46,11 @@ def experiment_urls(uri: str, base_url: str) -> list[tuple[str, str]]:
     from mp3rl.platform.tracking import client
 
     exps = client(uri).search_experiments(order_by=["creation_time DESC"])
-    return [(e.name, f"{base_url}/#/experiments/{e.experiment_id}?{MODEL_TRAINING_QUERY}") for e in exps
-            if e.name != "Default" or e.experiment_id != "0"]
+    return [
+        (e.name, f"{base_url}/#/experiments/{e.experiment_id}?{MODEL_TRAINING_QUERY}")
+        for e in exps
+        if e.name != "Default" or e.experiment_id != "0"
+    ]
 
 
 def stop_group(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:

@@ -5,6 +5,7 @@ Two checks: a clean interpreter imports every module of a package and reports wh
 forbidden module (catches indirect imports through third-party code), and a static scan of every import statement
 in the folders (catches imports inside functions that the first check never runs).
 """
+
 from __future__ import annotations
 
 import ast
@@ -44,12 +45,20 @@ print("RESULT" + json.dumps({"imported": imported, "forbidden_loaded": bad(), "c
 
 @pytest.mark.parametrize("folder", sorted(FORBIDDEN))
 def test_importing_every_module_pulls_in_no_forbidden_package(folder):
-    proc = subprocess.run([sys.executable, "-c", IMPORT_ALL, f"mp3rl.{folder}", json.dumps(FORBIDDEN[folder])],
-                          capture_output=True, text=True, timeout=600, cwd=ROOT)
+    proc = subprocess.run(
+        [sys.executable, "-c", IMPORT_ALL, f"mp3rl.{folder}", json.dumps(FORBIDDEN[folder])],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    result = json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")][-1][len("RESULT"):])
-    expected = {f"mp3rl.{folder}." + ".".join(p.relative_to(ROOT / folder).with_suffix("").parts)
-                for p in (ROOT / folder).rglob("*.py") if p.name != "__init__.py" and "__pycache__" not in p.parts}
+    result = json.loads([ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")][-1][len("RESULT") :])
+    expected = {
+        f"mp3rl.{folder}." + ".".join(p.relative_to(ROOT / folder).with_suffix("").parts)
+        for p in (ROOT / folder).rglob("*.py")
+        if p.name != "__init__.py" and "__pycache__" not in p.parts
+    }
     assert expected <= set(result["imported"]), f"modules not imported: {sorted(expected - set(result['imported']))}"
     assert result["forbidden_loaded"] == [], f"first imported by: {result['culprits']}"
 
@@ -86,8 +95,15 @@ def test_no_import_statement_names_a_forbidden_package(folder):
 def test_the_static_check_sees_function_level_relative_and_from_imports(tmp_path):
     probe = tmp_path / "analysis" / "sub" / "probe.py"
     probe.parent.mkdir(parents=True)
-    probe.write_text("def f():\n    import ray.tune\n    from .. import loading\n"
-                     "from mp3rl import platform\nfrom mp3rl.platform.cli import main\n")
+    probe.write_text(
+        "def f():\n    import ray.tune\n    from .. import loading\n"
+        "from mp3rl import platform\nfrom mp3rl.platform.cli import main\n"
+    )
     found = _imports(probe, root=tmp_path)
-    assert found == [(4, "mp3rl"), (4, "mp3rl.platform"), (5, "mp3rl.platform.cli"), (2, "ray.tune"),
-                     (3, "mp3rl.analysis")]
+    assert found == [
+        (4, "mp3rl"),
+        (4, "mp3rl.platform"),
+        (5, "mp3rl.platform.cli"),
+        (2, "ray.tune"),
+        (3, "mp3rl.analysis"),
+    ]

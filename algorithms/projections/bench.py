@@ -19,6 +19,7 @@ Cholesky of M and its triangular inverse: log|M| and tr M^-1), what each iterati
 would cost. The scipy baseline (brentq on the dual, explicit inverses per evaluation; ``reference.py``) is timed
 on at most ``--scipy-states`` states per configuration and scaled to the batch size (marked "~" when scaled).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,7 +40,7 @@ def _random_inputs(n: int, d: int, diag: bool, dtype: torch.dtype, seed: int = 0
     gen = torch.Generator().manual_seed(seed)
 
     def spd():
-        x = torch.randn(n, d, d, generator=gen, dtype=torch.float64) / d ** 0.5
+        x = torch.randn(n, d, d, generator=gen, dtype=torch.float64) / d**0.5
         return x @ x.mT + 0.2 * torch.eye(d, dtype=torch.float64)
 
     old, new = spd(), spd()
@@ -48,8 +49,10 @@ def _random_inputs(n: int, d: int, diag: bool, dtype: torch.dtype, seed: int = 0
     inside = int(round(inside_fraction * n))
     new[:inside] = old[:inside]
     if diag:
-        return (torch.diagonal(new, dim1=-2, dim2=-1).sqrt().to(dtype),
-                torch.diagonal(old, dim1=-2, dim2=-1).sqrt().to(dtype))
+        return (
+            torch.diagonal(new, dim1=-2, dim2=-1).sqrt().to(dtype),
+            torch.diagonal(old, dim1=-2, dim2=-1).sqrt().to(dtype),
+        )
     return torch.linalg.cholesky(new).to(dtype), torch.linalg.cholesky(old).to(dtype)
 
 
@@ -112,7 +115,7 @@ def _one_blas_thread():
     """Limit numpy's BLAS to one thread for the scipy baseline (threadpoolctl, if installed)."""
     try:
         from threadpoolctl import threadpool_limits
-    except ImportError:   # optional: without it numpy keeps its default thread count
+    except ImportError:  # optional: without it numpy keeps its default thread count
         return contextlib.nullcontext()
     return threadpool_limits(limits=1)
 
@@ -135,20 +138,30 @@ def _scipy_ms_per_state(scale: torch.Tensor, old_scale: torch.Tensor, diag: bool
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="mp3rl bench projections", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="mp3rl bench projections", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--batches", default="1,256,4096", help="comma-separated batch sizes (states)")
     parser.add_argument("--dims", default="7,35,63", help="comma-separated Gaussian dimensions")
     parser.add_argument("--dtype", default="float32", choices=("float32", "float64"))
     parser.add_argument("--eps", type=float, default=0.001, help="covariance bound (nats, 1/2 convention)")
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="calls per candidate and round (times up to 20 for small batches)")
+    parser.add_argument(
+        "--repeats", type=int, default=3, help="calls per candidate and round (times up to 20 for small batches)"
+    )
     parser.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds")
-    parser.add_argument("--scipy-states", type=int, default=128,
-                        help="states the scipy loop is timed on per configuration (0: skip scipy)")
+    parser.add_argument(
+        "--scipy-states",
+        type=int,
+        default=128,
+        help="states the scipy loop is timed on per configuration (0: skip scipy)",
+    )
     parser.add_argument("--kinds", default="full,diag", help="full and/or diag")
-    parser.add_argument("--inside-fraction", type=float, default=0.0,
-                        help="fraction of states already inside the bound (they skip the eigendecomposition)")
+    parser.add_argument(
+        "--inside-fraction",
+        type=float,
+        default=0.0,
+        help="fraction of states already inside the bound (they skip the eigendecomposition)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     dtype = getattr(torch, args.dtype)
@@ -160,15 +173,21 @@ def main(argv: list[str] | None = None) -> None:
             raise ValueError(f"--kinds entries must be 'full' or 'diag', got {kind!r}")
     rounds = max(1, args.rounds)
 
-    print(f"KL covariance projection, {args.dtype}, eps_cov={args.eps}, 1 thread, "
-          f"{args.inside_fraction:.0%} of the states inside the bound")
-    print(f"CPU ms per call (this thread), median of {rounds} interleaved rounds; eig = batched float64 eigvalsh of "
-          f"the same states, chain = the linear algebra besides the dual solve (module docstring); '/eig' = ratio "
-          f"to eig in the same round, median (min-max); scipy loop = per-state brentq on the dual (CPU ms; '~' = "
-          f"timed on {args.scipy_states} states and scaled), ratio = scipy / ours")
-    header = (f"{'cov':5s} {'batch':>6s} {'dim':>4s} | {'forward':>8s} {'fwd+bwd':>8s} | {'eig':>8s} "
-              f"{'fwd/eig':>16s} {'fwd+bwd/eig':>16s} {'chain/eig':>10s} {'newton/eig':>11s} | "
-              f"{'scipy loop':>11s} {'/fwd':>7s} {'/fwd+bwd':>8s}")
+    print(
+        f"KL covariance projection, {args.dtype}, eps_cov={args.eps}, 1 thread, "
+        f"{args.inside_fraction:.0%} of the states inside the bound"
+    )
+    print(
+        f"CPU ms per call (this thread), median of {rounds} interleaved rounds; eig = batched float64 eigvalsh of "
+        f"the same states, chain = the linear algebra besides the dual solve (module docstring); '/eig' = ratio "
+        f"to eig in the same round, median (min-max); scipy loop = per-state brentq on the dual (CPU ms; '~' = "
+        f"timed on {args.scipy_states} states and scaled), ratio = scipy / ours"
+    )
+    header = (
+        f"{'cov':5s} {'batch':>6s} {'dim':>4s} | {'forward':>8s} {'fwd+bwd':>8s} | {'eig':>8s} "
+        f"{'fwd/eig':>16s} {'fwd+bwd/eig':>16s} {'chain/eig':>10s} {'newton/eig':>11s} | "
+        f"{'scipy loop':>11s} {'/fwd':>7s} {'/fwd+bwd':>8s}"
+    )
     print(header)
     print("-" * len(header))
     results: dict[tuple, object] = {}
@@ -189,8 +208,9 @@ def main(argv: list[str] | None = None) -> None:
 
                 candidates = {"fwd": forward, "fwd+bwd": forward_backward}
                 if not diag:
-                    whitened = torch.linalg.solve_triangular(old_scale.to(torch.float64), scale.to(torch.float64),
-                                                             upper=False)
+                    whitened = torch.linalg.solve_triangular(
+                        old_scale.to(torch.float64), scale.to(torch.float64), upper=False
+                    )
                     gram64 = whitened.mT @ whitened
                     candidates["eig"] = functools.partial(torch.linalg.eigvalsh, gram64)
                     candidates["chain"] = _chain_floor(scale, old_scale)
@@ -203,8 +223,10 @@ def main(argv: list[str] | None = None) -> None:
                 if not diag:
                     ratio = {name: np.asarray(timing[name]) / np.asarray(timing["eig"]) for name in timing}
                     fmt = lambda r: f"{np.median(r):5.2f}x ({r.min():.2f}-{r.max():.2f})"  # noqa: E731
-                    line += (f" {med['eig']:8.2f} {fmt(ratio['fwd']):>16s} {fmt(ratio['fwd+bwd']):>16s} "
-                             f"{np.median(ratio['chain']):9.2f}x {np.median(ratio['newton']):10.2f}x |")
+                    line += (
+                        f" {med['eig']:8.2f} {fmt(ratio['fwd']):>16s} {fmt(ratio['fwd+bwd']):>16s} "
+                        f"{np.median(ratio['chain']):9.2f}x {np.median(ratio['newton']):10.2f}x |"
+                    )
                     results[(kind, n, d, "ratio")] = ratio["fwd+bwd"]
                     results[(kind, n, d, "chain")] = ratio["chain"]
                     results[(kind, n, d, "newton")] = ratio["newton"]
@@ -231,20 +253,27 @@ def _print_targets(results: dict) -> None:
             r, chain = results[("full", n, 35, "ratio")], results[("full", n, 35, "chain")]
             newton = float(np.median(results[("full", n, 35, "newton")]))
             value = float(np.median(r))
-            lines.append(f"full {n} x 35 forward+backward {value:.2f}x one float64 eigvalsh ({r.min():.2f}-"
-                         f"{r.max():.2f}; target <= 1.0x, issue 17): {'met' if value <= 1.0 else 'NOT met'}; the "
-                         f"chain besides the dual solve alone costs {float(np.median(chain)):.2f}x eigvalsh, one "
-                         f"eigenvalue-free Newton evaluation (float64 Cholesky + inverse) {newton:.2f}x")
+            lines.append(
+                f"full {n} x 35 forward+backward {value:.2f}x one float64 eigvalsh ({r.min():.2f}-"
+                f"{r.max():.2f}; target <= 1.0x, issue 17): {'met' if value <= 1.0 else 'NOT met'}; the "
+                f"chain besides the dual solve alone costs {float(np.median(chain)):.2f}x eigvalsh, one "
+                f"eigenvalue-free Newton evaluation (float64 Cholesky + inverse) {newton:.2f}x"
+            )
     if ("full", 4096, 35, "scipy") in results:
         fwd = results[("full", 4096, 35, "scipy")] / results[("full", 4096, 35, "fwd")]
         bwd = results[("full", 4096, 35, "scipy")] / results[("full", 4096, 35, "fwd+bwd")]
-        lines.append(f"full 4096 x 35 vs scipy loop: forward {fwd:.1f}x, forward+backward {bwd:.1f}x "
-                     f"(target >= 20x): forward {'met' if fwd >= 20 else 'NOT met'}")
+        lines.append(
+            f"full 4096 x 35 vs scipy loop: forward {fwd:.1f}x, forward+backward {bwd:.1f}x "
+            f"(target >= 20x): forward {'met' if fwd >= 20 else 'NOT met'}"
+        )
     singles = {d: v for (kind, n, d, what), v in results.items() if kind == "full" and n == 1 and what == "fwd+bwd"}
     if singles:
         worst = max(singles.values())
-        lines.append("single covariance forward+backward " + ", ".join(f"d={d}: {v:.2f} ms" for d, v in singles.items())
-                     + f" (target <= 1 ms): {'met' if worst <= 1.0 else 'NOT met for the largest'}")
+        lines.append(
+            "single covariance forward+backward "
+            + ", ".join(f"d={d}: {v:.2f} ms" for d, v in singles.items())
+            + f" (target <= 1 ms): {'met' if worst <= 1.0 else 'NOT met for the largest'}"
+        )
     if lines:
         print("\ntargets (CPU time, one thread):")
         for line in lines:

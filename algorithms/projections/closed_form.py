@@ -5,17 +5,26 @@ each constraint is a (weighted) squared norm of the difference: with part = dist
     eta = sqrt(part / eps) - 1,   projected = (new + eta old) / (1 + eta),
 so distance(projected, old) = part / (1 + eta)^2 = eps. States inside their bound pass through bitwise.
 """
+
 from __future__ import annotations
 
 import torch
 
 from .distances import frobenius_cov_part, sqrt_of_scale, w2_cov_part_from_sqrt
-from .gaussian import (broadcast_scales, check_bound, check_mean, check_scale, covariance, mahalanobis,
-                       raise_for_non_finite)
+from .gaussian import (
+    broadcast_scales,
+    check_bound,
+    check_mean,
+    check_scale,
+    covariance,
+    mahalanobis,
+    raise_for_non_finite,
+)
 
 
-def interpolate_mean(mean: torch.Tensor, old_mean: torch.Tensor, mean_part: torch.Tensor,
-                     eps_mean: float) -> torch.Tensor:
+def interpolate_mean(
+    mean: torch.Tensor, old_mean: torch.Tensor, mean_part: torch.Tensor, eps_mean: float
+) -> torch.Tensor:
     """Move ``mean [..., d]`` towards ``old_mean`` so that a quadratic ``mean_part [...]`` (of ``mean - old_mean``)
     drops to ``eps_mean``; states with ``mean_part <= eps_mean`` are unchanged."""
     active = mean_part > eps_mean
@@ -26,8 +35,9 @@ def interpolate_mean(mean: torch.Tensor, old_mean: torch.Tensor, mean_part: torc
     return torch.where(active.unsqueeze(-1), projected, mean.expand_as(projected))
 
 
-def project_mean(mean: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor, eps_mean: float,
-                 diag: bool) -> torch.Tensor:
+def project_mean(
+    mean: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor, eps_mean: float, diag: bool
+) -> torch.Tensor:
     """KL mean projection: argmin_m (mu - m)^T Sigma_old^-1 (mu - m) s.t. 1/2 (m - mu_old)^T Sigma_old^-1 (m - mu_old)
     <= eps_mean (the KL mean part with its factor 1/2, authors' convention).
 
@@ -57,8 +67,9 @@ def _check_pair(scale, old_scale, eps_cov, diag) -> int:
     return d
 
 
-def project_w2_cov(scale: torch.Tensor, old_scale: torch.Tensor, eps_cov: float, diag: bool,
-                   scale_prec: bool = True) -> torch.Tensor:
+def project_w2_cov(
+    scale: torch.Tensor, old_scale: torch.Tensor, eps_cov: float, diag: bool, scale_prec: bool = True
+) -> torch.Tensor:
     """Commutative W2 covariance projection in the square-root parameterisation (TRPL).
 
     Constraint: ``||S_old^-1 S - I||_F^2 <= eps_cov`` (``scale_prec``, authors' default) or ``||S - S_old||_F^2``,

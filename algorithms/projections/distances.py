@@ -3,6 +3,7 @@
 The first Gaussian is the new policy pi, the second the reference ("old") one; see ``gaussian.py`` for the
 parameterisation (lower Cholesky factor or std vector, batch dims broadcast).
 """
+
 from __future__ import annotations
 
 import torch
@@ -33,8 +34,9 @@ def kl_cov_part(scale: torch.Tensor, old_scale: torch.Tensor, diag: bool) -> tor
     return 0.5 * (trace - d + log_det(old_scale, diag) - log_det(scale, diag))
 
 
-def gaussian_kl(mean: torch.Tensor, scale: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor,
-                diag: bool) -> tuple[torch.Tensor, torch.Tensor]:
+def gaussian_kl(
+    mean: torch.Tensor, scale: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor, diag: bool
+) -> tuple[torch.Tensor, torch.Tensor]:
     """KL(pi || pi_old) split as in the TRPL authors' code, both parts with the factor 1/2 (the convention the
     epsilon values of the paper's appendix F were tuned with):
 
@@ -70,8 +72,14 @@ def w2_cov_part_from_sqrt(sqrt: torch.Tensor, old_sqrt: torch.Tensor, diag: bool
     return diff.square().sum((-2, -1))
 
 
-def w2_distance(mean: torch.Tensor, scale: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor,
-                diag: bool, scale_prec: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+def w2_distance(
+    mean: torch.Tensor,
+    scale: torch.Tensor,
+    old_mean: torch.Tensor,
+    old_scale: torch.Tensor,
+    diag: bool,
+    scale_prec: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Commutative 2-Wasserstein distance of the TRPL paper in the square-root parameterisation, no factor 1/2.
 
     With ``scale_prec`` (the authors' default) both parts are measured in the old policy's metric:
@@ -97,8 +105,14 @@ def frobenius_cov_part(scale: torch.Tensor, old_scale: torch.Tensor, diag: bool)
     return diff.square().sum(-1) if diag else diff.square().sum((-2, -1))
 
 
-def frobenius_distance(mean: torch.Tensor, scale: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor,
-                       diag: bool, scale_prec: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+def frobenius_distance(
+    mean: torch.Tensor,
+    scale: torch.Tensor,
+    old_mean: torch.Tensor,
+    old_scale: torch.Tensor,
+    diag: bool,
+    scale_prec: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Frobenius distance of the TRPL paper, no factor 1/2:
         mean part = (mu - mu_old)^T Sigma_old^-1 (mu - mu_old)   (``||mu - mu_old||^2`` without ``scale_prec``)
         cov part  = ||Sigma - Sigma_old||_F^2

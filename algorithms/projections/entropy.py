@@ -6,6 +6,7 @@ entropy of the first old policy the projection sees unless given. The inequality
 every state whose entropy is below beta by alpha = exp((beta - H) / d), which raises its entropy to exactly beta
 (entropy changes by d log alpha).
 """
+
 from __future__ import annotations
 
 import math
@@ -29,8 +30,9 @@ class EntropySchedule:
         initial: initial entropy H0; ``None`` takes the mean entropy of the first old policy projected.
     """
 
-    def __init__(self, kind: str, target: float, total_steps: int, temperature: float = 0.5,
-                 initial: float | None = None):
+    def __init__(
+        self, kind: str, target: float, total_steps: int, temperature: float = 0.5, initial: float | None = None
+    ):
         if kind not in ENTROPY_SCHEDULE_KINDS:
             raise ValueError(f"entropy_schedule kind must be one of {ENTROPY_SCHEDULE_KINDS}, got {kind!r}")
         if int(total_steps) <= 0:

@@ -7,6 +7,7 @@ Parameterisation (every function of this package):
 Leading dims are batch dims (one per state) and broadcast against each other, so a single non-contextual
 covariance is a batch of one (``[1, d, d]`` or ``[1, d]``) beside a mean of shape ``[N, d]``.
 """
+
 from __future__ import annotations
 
 import math
@@ -23,8 +24,9 @@ def check_scale(scale: torch.Tensor, diag: bool, name: str = "scale") -> int:
             raise ValueError(f"{name}: diagonal scale (std) must have shape [..., d], got {tuple(scale.shape)}")
         return scale.shape[-1]
     if scale.dim() < 2 or scale.shape[-1] != scale.shape[-2]:
-        raise ValueError(f"{name}: full scale (lower Cholesky factor) must have shape [..., d, d], "
-                         f"got {tuple(scale.shape)}")
+        raise ValueError(
+            f"{name}: full scale (lower Cholesky factor) must have shape [..., d, d], got {tuple(scale.shape)}"
+        )
     return scale.shape[-1]
 
 
@@ -77,8 +79,9 @@ def mahalanobis(mean: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Ten
     if diag:
         return (diff / old_scale).square().sum(-1)
     shape = torch.broadcast_shapes(diff.shape[:-1], old_scale.shape[:-2])
-    whitened = torch.linalg.solve_triangular(old_scale.expand(shape + old_scale.shape[-2:]),
-                                             diff.expand(shape + diff.shape[-1:]).unsqueeze(-1), upper=False)
+    whitened = torch.linalg.solve_triangular(
+        old_scale.expand(shape + old_scale.shape[-2:]), diff.expand(shape + diff.shape[-1:]).unsqueeze(-1), upper=False
+    )
     return whitened.squeeze(-1).square().sum(-1)
 
 

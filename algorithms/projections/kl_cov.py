@@ -46,6 +46,7 @@ Accuracy: the bound holds to ~1e-12 relative in float64 for well-conditioned inp
 both sides (condition numbers ~1e8) the relative eigenvalues are only accurate to ~cond * 1e-16 and the bound holds
 to ~1e-5.
 """
+
 from __future__ import annotations
 
 import math
@@ -123,8 +124,10 @@ def solve_tau(lam: torch.Tensor, eps: float, max_iterations: int = MAX_ITERATION
     lam_np = np.maximum(lam.detach().cpu().to(torch.float64).numpy(), _TINY)
     if lam_np.shape[0] == 1:
         tau_one, df_one = _solve_tau_one(lam_np[0], eps, max_iterations)
-        return (torch.tensor([tau_one], dtype=torch.float64, device=lam.device),
-                torch.tensor([df_one], dtype=torch.float64, device=lam.device))
+        return (
+            torch.tensor([tau_one], dtype=torch.float64, device=lam.device),
+            torch.tensor([df_one], dtype=torch.float64, device=lam.device),
+        )
     tau = np.ones(lam_np.shape[0])
     dfdtau = np.zeros(lam_np.shape[0])
     active = np.nonzero(0.5 * (lam_np - 1.0 - np.log(lam_np)).sum(-1) > eps)[0]
@@ -136,10 +139,10 @@ def solve_tau(lam: torch.Tensor, eps: float, max_iterations: int = MAX_ITERATION
         # working set (shrinks as states converge); w_index maps it back into the active states
         w_index = np.arange(active.size)
         w_lam, w_oml = lam_a, oml_a
-        lo = np.log(np.minimum(np.sqrt(2.0 * eps / spread), 1.0))   # log tau with f <= eps
-        hi = np.zeros_like(lo)                                        # log 1, where f > eps
+        lo = np.log(np.minimum(np.sqrt(2.0 * eps / spread), 1.0))  # log tau with f <= eps
+        hi = np.zeros_like(lo)  # log 1, where f > eps
         u = lo.copy()
-        feasible = lo.copy()                                          # per active state
+        feasible = lo.copy()  # per active state
         w_feasible = lo.copy()
         for _ in range(max_iterations):
             tau_u = np.exp(u)
@@ -204,8 +207,9 @@ class _KLCovProjectFull(torch.autograd.Function):
         # KL_cov(Sigma || Sigma_old) = 1/2 (||B||_F^2 - d - 2 log|det B|) needs no eigenvalues: states inside the
         # bound skip the eigendecomposition (the dominant cost) and the solver
         diag64 = torch.diagonal(whitened64, dim1=-2, dim2=-1)
-        full_step = 0.5 * (torch.diagonal(gram64, dim1=-2, dim2=-1).sum(-1) - gram64.shape[-1]
-                           - 2.0 * torch.log(diag64.abs()).sum(-1))
+        full_step = 0.5 * (
+            torch.diagonal(gram64, dim1=-2, dim2=-1).sum(-1) - gram64.shape[-1] - 2.0 * torch.log(diag64.abs()).sum(-1)
+        )
         active = full_step > eps
         ctx.all_inside = not bool(active.any())
         if ctx.all_inside:
@@ -235,7 +239,7 @@ class _KLCovProjectFull(torch.autograd.Function):
     @staticmethod
     @once_differentiable
     def backward(ctx, grad_projected: torch.Tensor):
-        if ctx.all_inside:   # identity map: the projection returned its input
+        if ctx.all_inside:  # identity map: the projection returned its input
             return grad_projected.tril(), None, None
         old_scale, whitened, gram, upper_inv, projected, tau64, df = ctx.saved_tensors
         tau = tau64.to(whitened.dtype)[:, None, None]
@@ -249,8 +253,9 @@ class _KLCovProjectFull(torch.autograd.Function):
         coeff = -(1.0 - tau)
         if bool(active.any()):
             # taubar = tr(Mbar) - <Mbar, B^T B>
-            grad_tau = -0.5 * (torch.diagonal(minus_2_grad_m, dim1=-2, dim2=-1).sum(-1)
-                               - (minus_2_grad_m * gram).sum((-2, -1)))
+            grad_tau = -0.5 * (
+                torch.diagonal(minus_2_grad_m, dim1=-2, dim2=-1).sum(-1) - (minus_2_grad_m * gram).sum((-2, -1))
+            )
             weight = torch.where(active, -grad_tau.to(torch.float64) / torch.where(active, df, 1.0), 0.0)
             weight = weight.to(whitened.dtype)[:, None, None] * tau.square()
             m_inv = upper_inv.mT @ upper_inv

@@ -1,5 +1,6 @@
 """Trust-region projection layer: projects a Gaussian policy's output into the trust region around the old policy,
 provides the trust-region (regression) loss and the logging metrics."""
+
 from __future__ import annotations
 
 import torch
@@ -31,8 +32,16 @@ class TrustRegionProjection:
             (authors' default True). KL always uses it.
     """
 
-    def __init__(self, kind: str, eps_mean: float, eps_cov: float, diag: bool, loss_weight: float = 10.0,
-                 entropy_schedule: EntropySchedule | None = None, scale_prec: bool = True):
+    def __init__(
+        self,
+        kind: str,
+        eps_mean: float,
+        eps_cov: float,
+        diag: bool,
+        loss_weight: float = 10.0,
+        entropy_schedule: EntropySchedule | None = None,
+        scale_prec: bool = True,
+    ):
         if kind not in PROJECTION_KINDS:
             raise ValueError(f"projection kind must be one of {PROJECTION_KINDS}, got {kind!r}")
         self.kind = kind
@@ -72,8 +81,14 @@ class TrustRegionProjection:
             return project_w2_cov(scale, old_scale, self.eps_cov, self.diag, self.scale_prec)
         return project_frobenius_cov(scale, old_scale, self.eps_cov, self.diag)
 
-    def __call__(self, mean: torch.Tensor, scale: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor,
-                 step: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def __call__(
+        self,
+        mean: torch.Tensor,
+        scale: torch.Tensor,
+        old_mean: torch.Tensor,
+        old_scale: torch.Tensor,
+        step: int | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Project (mean, scale) into the trust region around (old_mean, old_scale).
 
         Args: ``mean``/``old_mean`` ``[..., d]``; scales Cholesky ``[..., d, d]`` or std ``[..., d]`` (a single
@@ -91,8 +106,14 @@ class TrustRegionProjection:
             proj_scale = project_entropy(proj_scale, self.entropy_schedule(step), self.diag)
         return proj_mean, proj_scale
 
-    def trust_region_loss(self, mean: torch.Tensor, scale: torch.Tensor, proj_mean: torch.Tensor,
-                          proj_scale: torch.Tensor, include_cov: bool = True) -> torch.Tensor:
+    def trust_region_loss(
+        self,
+        mean: torch.Tensor,
+        scale: torch.Tensor,
+        proj_mean: torch.Tensor,
+        proj_scale: torch.Tensor,
+        include_cov: bool = True,
+    ) -> torch.Tensor:
         """``loss_weight * mean_states(d_mean(pi, sg(pi~)) + d_cov(pi, sg(pi~)))`` with this kind's distance and the
         projected policy (gradient stopped) as the reference. Scalar tensor.
 
@@ -103,20 +124,31 @@ class TrustRegionProjection:
         return self.loss_weight * total.mean()
 
     @torch.no_grad()
-    def metrics(self, mean: torch.Tensor, scale: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor,
-                proj_mean: torch.Tensor, proj_scale: torch.Tensor) -> dict[str, float]:
+    def metrics(
+        self,
+        mean: torch.Tensor,
+        scale: torch.Tensor,
+        old_mean: torch.Tensor,
+        old_scale: torch.Tensor,
+        proj_mean: torch.Tensor,
+        proj_scale: torch.Tensor,
+    ) -> dict[str, float]:
         """KL parts (1/2 convention) before and after projection, this kind's constraint parts, entropies and the
         fraction of states that were projected, as floats named ``trust_region/...``."""
         kl_mean, kl_cov = gaussian_kl(mean, scale, old_mean, old_scale, self.diag)
         kl_mean_p, kl_cov_p = gaussian_kl(proj_mean, proj_scale, old_mean, old_scale, self.diag)
         c_mean, c_cov = self.distance(mean, scale, old_mean, old_scale)
         out = {
-            "trust_region/kl_mean": kl_mean.mean(), "trust_region/kl_cov": kl_cov.mean(),
-            "trust_region/kl_mean_max": kl_mean.max(), "trust_region/kl_cov_max": kl_cov.max(),
-            "trust_region/kl_mean_projected": kl_mean_p.mean(), "trust_region/kl_cov_projected": kl_cov_p.mean(),
+            "trust_region/kl_mean": kl_mean.mean(),
+            "trust_region/kl_cov": kl_cov.mean(),
+            "trust_region/kl_mean_max": kl_mean.max(),
+            "trust_region/kl_cov_max": kl_cov.max(),
+            "trust_region/kl_mean_projected": kl_mean_p.mean(),
+            "trust_region/kl_cov_projected": kl_cov_p.mean(),
             "trust_region/kl_mean_projected_max": kl_mean_p.max(),
             "trust_region/kl_cov_projected_max": kl_cov_p.max(),
-            "trust_region/mean_constraint": c_mean.mean(), "trust_region/cov_constraint": c_cov.mean(),
+            "trust_region/mean_constraint": c_mean.mean(),
+            "trust_region/cov_constraint": c_cov.mean(),
             "trust_region/mean_projected_fraction": (c_mean > self.eps_mean).to(mean.dtype).mean(),
             "trust_region/cov_projected_fraction": (c_cov > self.eps_cov).to(mean.dtype).mean(),
             "trust_region/entropy": entropy(scale, self.diag).mean(),

@@ -5,6 +5,7 @@ KL covariance projection on the dual: eta* >= 0 is the root of g'(eta) = eps - K
 S(eta) = ((eta Sigma_old^-1 + Sigma^-1) / (eta + 1))^-1, found by scipy's brentq on an expanding bracket; every
 evaluation forms S(eta) with explicit inverses and log-determinants (no eigendecomposition).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -18,8 +19,9 @@ def _kl_cov(cov: np.ndarray, old_cov: np.ndarray, old_prec: np.ndarray) -> float
     return 0.5 * (float(np.trace(old_prec @ cov)) - d + logdet_old - logdet)
 
 
-def kl_cov_projection_scipy(cov: np.ndarray, old_cov: np.ndarray, eps: float,
-                            xtol: float = 1e-14) -> tuple[np.ndarray, float]:
+def kl_cov_projection_scipy(
+    cov: np.ndarray, old_cov: np.ndarray, eps: float, xtol: float = 1e-14
+) -> tuple[np.ndarray, float]:
     """One state: returns (projected covariance ``[d, d]``, eta*). eta* = 0 and the input when inside the bound."""
     old_prec = np.linalg.inv(old_cov)
     prec = np.linalg.inv(cov)
@@ -50,6 +52,7 @@ def kl_cov_projection_scipy_batch(covs: np.ndarray, old_covs: np.ndarray, eps: f
 
 def kl_var_projection_scipy(var: np.ndarray, old_var: np.ndarray, eps: float) -> tuple[np.ndarray, float]:
     """Diagonal version for one state, variances ``[d]``: returns (projected variances, eta*)."""
+
     def projected(eta: float) -> np.ndarray:
         return (eta + 1.0) / (eta / old_var + 1.0 / var)
 

@@ -4,6 +4,7 @@ The eigh backward has 1/(lambda_i - lambda_j) terms and is infinite for a covari
 initial policy). The square root's own derivative solves the Sylvester equation S dS + dS S = dSigma, which in the
 eigenbasis is dS_ij = dSigma_ij / (sqrt(lambda_i) + sqrt(lambda_j)): always finite for positive-definite inputs.
 """
+
 from __future__ import annotations
 
 import torch

@@ -9,6 +9,7 @@ Typical use::
 The env side binds the env's time grid once and calls :meth:`~.base.MovementPrimitive.plan` (batch 1, numpy,
 pre-computed basis at the segment's query times).
 """
+
 from mp3rl.envs.primitives.base import MovementPrimitive
 from mp3rl.envs.primitives.basis import NormalizedRBFBasis
 from mp3rl.envs.primitives.dmp import DMP
@@ -17,5 +18,16 @@ from mp3rl.envs.primitives.phase import ExpDecayPhase, LinearPhase, make_phase, 
 from mp3rl.envs.primitives.prodmp import ProDMP
 from mp3rl.envs.primitives.promp import ProMP
 
-__all__ = ["DMP", "ExpDecayPhase", "LinearPhase", "MP_TYPES", "MovementPrimitive", "NormalizedRBFBasis", "ProDMP",
-           "ProMP", "build_primitive", "make_phase", "scaled_time"]
+__all__ = [
+    "DMP",
+    "ExpDecayPhase",
+    "LinearPhase",
+    "MP_TYPES",
+    "MovementPrimitive",
+    "NormalizedRBFBasis",
+    "ProDMP",
+    "ProMP",
+    "build_primitive",
+    "make_phase",
+    "scaled_time",
+]

@@ -4,6 +4,7 @@ The primitives are written once against the small set of operations below. The e
 arrays (no torch per-op overhead at batch 1); the training side may call them with torch tensors, and then every
 operation stays a torch operation, so gradients flow (the NDP baseline backpropagates through a DMP / ProDMP).
 """
+
 from __future__ import annotations
 
 from typing import Any

@@ -6,6 +6,7 @@ primitive has one): ``[w_1^1 .. w_N^1, g^1, w_1^2 .. w_N^2, g^2, ...]``.
 
 Times are in seconds. The trajectory starts at t0 = delay and lasts tau (scaled time s = (t - delay) / tau).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -33,21 +34,36 @@ class MovementPrimitive:
 
     has_goal = False
 
-    def __init__(self, num_dof: int, num_basis: int, tau: float = 1.0, delay: float = 0.0, phase: str = "exp",
-                 alpha_phase: float = 3.0, learn_tau: bool = False, learn_delay: bool = False,
-                 tau_bound: tuple[float, float] = (0.5, 1.5), delay_bound: tuple[float, float] = (0.0, 0.0),
-                 weights_scale: float | list[float] = 1.0, dtype: Any = np.float64):
+    def __init__(
+        self,
+        num_dof: int,
+        num_basis: int,
+        tau: float = 1.0,
+        delay: float = 0.0,
+        phase: str = "exp",
+        alpha_phase: float = 3.0,
+        learn_tau: bool = False,
+        learn_delay: bool = False,
+        tau_bound: tuple[float, float] = (0.5, 1.5),
+        delay_bound: tuple[float, float] = (0.0, 0.0),
+        weights_scale: float | list[float] = 1.0,
+        dtype: Any = np.float64,
+    ):
         if int(num_dof) != num_dof or num_dof < 1:
             raise ValueError(f"num_dof must be a positive integer, got {num_dof!r}")
         if not tau > 0:
             raise ValueError(f"tau must be > 0 s, got {tau}")
         if delay < 0:
             raise ValueError(f"delay must be >= 0 s, got {delay}")
-        for name, bound, low_ok in (("tau_bound", tau_bound, lambda v: v > 0), ("delay_bound", delay_bound,
-                                                                                lambda v: v >= 0)):
+        for name, bound, low_ok in (
+            ("tau_bound", tau_bound, lambda v: v > 0),
+            ("delay_bound", delay_bound, lambda v: v >= 0),
+        ):
             if len(bound) != 2 or not low_ok(bound[0]) or bound[1] < bound[0]:
-                raise ValueError(f"{name} must be (low, high) with low {'> 0' if name == 'tau_bound' else '>= 0'}"
-                                 f" and high >= low, got {bound!r}")
+                raise ValueError(
+                    f"{name} must be (low, high) with low {'> 0' if name == 'tau_bound' else '>= 0'}"
+                    f" and high >= low, got {bound!r}"
+                )
         self.num_dof = int(num_dof)
         self.num_basis = int(num_basis)
         self.tau = float(tau)
@@ -59,8 +75,9 @@ class MovementPrimitive:
         self.delay_bound = (float(delay_bound[0]), float(delay_bound[1]))
         ws = np.asarray(weights_scale, dtype=np.float64)
         if ws.ndim > 1 or (ws.ndim == 1 and ws.shape[0] != self.num_basis):
-            raise ValueError(f"weights_scale must be a scalar or a list of num_basis={self.num_basis} values, "
-                             f"got shape {ws.shape}")
+            raise ValueError(
+                f"weights_scale must be a scalar or a list of num_basis={self.num_basis} values, got shape {ws.shape}"
+            )
         self.weights_scale = ws
         self.dtype = numpy_dtype(dtype)
         self._grid: dict[str, Any] | None = None
@@ -107,9 +124,11 @@ class MovementPrimitive:
     def split_params(self, params: Array) -> tuple[Array | float, Array | float, Array]:
         """tau ([...] or float), delay ([...] or float), per-DoF parameters [..., num_dof, params_per_dof]."""
         if params.shape[-1] != self.num_params:
-            raise ValueError(f"params: last dimension must be {self.num_params} (learned tau/delay "
-                             f"{self.num_phase_params} + {self.num_dof} DoF x {self.params_per_dof}), "
-                             f"got shape {tuple(params.shape)}")
+            raise ValueError(
+                f"params: last dimension must be {self.num_params} (learned tau/delay "
+                f"{self.num_phase_params} + {self.num_dof} DoF x {self.params_per_dof}), "
+                f"got shape {tuple(params.shape)}"
+            )
         i = 0
         tau: Array | float = self.tau
         delay: Array | float = self.delay
@@ -136,12 +155,20 @@ class MovementPrimitive:
         conv = [as_array(x, torch_, dtype) for x in (params, times, init_time, init_pos, init_vel)]
         params, times, init_time, init_pos, init_vel = conv
         if init_pos.shape[-1] != self.num_dof or init_vel.shape[-1] != self.num_dof:
-            raise ValueError(f"init_pos / init_vel: last dimension must be num_dof={self.num_dof}, got "
-                             f"{tuple(init_pos.shape)} / {tuple(init_vel.shape)}")
+            raise ValueError(
+                f"init_pos / init_vel: last dimension must be num_dof={self.num_dof}, got "
+                f"{tuple(init_pos.shape)} / {tuple(init_vel.shape)}"
+            )
         return torch_, dtype, params, times, init_time, init_pos, init_vel
 
-    def trajectory(self, params: Array, times: Array, init_time: Array | float = 0.0, init_pos: Array | None = None,
-                   init_vel: Array | None = None) -> tuple[Array, Array]:
+    def trajectory(
+        self,
+        params: Array,
+        times: Array,
+        init_time: Array | float = 0.0,
+        init_pos: Array | None = None,
+        init_vel: Array | None = None,
+    ) -> tuple[Array, Array]:
         """Desired positions and velocities at ``times``.
 
         Args:
@@ -159,11 +186,15 @@ class MovementPrimitive:
         """Fix the env's time grid t_i = i * dt, i = 0..num_steps, for :meth:`plan`."""
         if not dt > 0 or num_steps < 1:
             raise ValueError(f"bind_time_grid: need dt > 0 and num_steps >= 1, got {dt}, {num_steps}")
-        self._grid = {"dt": float(dt), "num_steps": int(num_steps),
-                      "times": np.arange(num_steps + 1, dtype=np.float64) * dt}
+        self._grid = {
+            "dt": float(dt),
+            "num_steps": int(num_steps),
+            "times": np.arange(num_steps + 1, dtype=np.float64) * dt,
+        }
 
-    def plan(self, params: np.ndarray, start_step: int, num_steps: int, init_pos: np.ndarray,
-             init_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def plan(
+        self, params: np.ndarray, start_step: int, num_steps: int, init_pos: np.ndarray, init_vel: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One desired segment for the env: times t_{start+1} .. t_{start+num_steps}, planned at t_start.
 
         Args:
@@ -178,7 +209,9 @@ class MovementPrimitive:
             raise RuntimeError("plan: call bind_time_grid(dt, num_steps) first")
         times = self._grid["times"]
         if start_step < 0 or start_step + num_steps > self._grid["num_steps"]:
-            raise ValueError(f"plan: steps {start_step}+{num_steps} outside the bound grid of "
-                             f"{self._grid['num_steps']} steps")
-        return self.trajectory(params, times[start_step + 1:start_step + 1 + num_steps], times[start_step],
-                               init_pos, init_vel)
+            raise ValueError(
+                f"plan: steps {start_step}+{num_steps} outside the bound grid of {self._grid['num_steps']} steps"
+            )
+        return self.trajectory(
+            params, times[start_step + 1 : start_step + 1 + num_steps], times[start_step], init_pos, init_vel
+        )

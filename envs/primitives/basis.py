@@ -10,6 +10,7 @@ Zero padding adds ``num_basis_zero_start`` / ``num_basis_zero_goal`` basis funct
 weights are fixed to 0: they take part in the normalisation but return no column, so the trajectory is pinned
 near the initial position at the start (and held at the end).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -29,11 +30,21 @@ class NormalizedRBFBasis:
         num_basis_zero_start / num_basis_zero_goal: zero-weight basis functions at the start / end.
     """
 
-    def __init__(self, phase: PhaseGenerator, num_basis: int, basis_bandwidth_factor: float = 3.0,
-                 num_basis_outside: int = 0, num_basis_zero_start: int = 0, num_basis_zero_goal: int = 0):
-        for name, value in (("num_basis", num_basis), ("num_basis_outside", num_basis_outside),
-                            ("num_basis_zero_start", num_basis_zero_start),
-                            ("num_basis_zero_goal", num_basis_zero_goal)):
+    def __init__(
+        self,
+        phase: PhaseGenerator,
+        num_basis: int,
+        basis_bandwidth_factor: float = 3.0,
+        num_basis_outside: int = 0,
+        num_basis_zero_start: int = 0,
+        num_basis_zero_goal: int = 0,
+    ):
+        for name, value in (
+            ("num_basis", num_basis),
+            ("num_basis_outside", num_basis_outside),
+            ("num_basis_zero_start", num_basis_zero_start),
+            ("num_basis_zero_goal", num_basis_zero_goal),
+        ):
             if int(value) != value or value < 0:
                 raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
         if not basis_bandwidth_factor > 0:
@@ -63,7 +74,7 @@ class NormalizedRBFBasis:
         gaps = np.diff(centers_p)
         if isinstance(self.phase, ExpDecayPhase) and n == 2:
             gaps[-1] *= 2.0
-        return centers_p[:-1], self.basis_bandwidth_factor / gaps ** 2
+        return centers_p[:-1], self.basis_bandwidth_factor / gaps**2
 
     def _params(self, like: Array):
         torch_ = is_torch(like)
@@ -83,7 +94,7 @@ class NormalizedRBFBasis:
         xp = namespace(x)
         centers, bandwidths = self._params(x)
         diff = x[..., None] - centers
-        phi = xp.exp(-0.5 * bandwidths * diff ** 2)
+        phi = xp.exp(-0.5 * bandwidths * diff**2)
         if self.num_total == 1:
             return phi, (-bandwidths * diff * phi if with_derivative else None)
         total = phi.sum(-1, keepdims=True) if not is_torch(x) else phi.sum(-1, keepdim=True)
@@ -96,7 +107,7 @@ class NormalizedRBFBasis:
 
     def _learned(self, values: Array) -> Array:
         start = self.num_basis_zero_start
-        return values[..., start:start + self.num_basis]
+        return values[..., start : start + self.num_basis]
 
     def basis(self, s: Array) -> Array:
         """Learned basis columns at scaled times ``s`` [...] -> [..., num_basis]."""

@@ -16,6 +16,7 @@ and ours with the default basis: MP_PyTorch's trapezoid error).
 
 Run: ``python -m mp3rl.envs.primitives.bench`` (or ``mp3rl bench primitives``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -29,7 +30,7 @@ import torch
 from mp3rl.envs.primitives.prodmp import ProDMP
 
 NUM_DOF, NUM_BASIS, NUM_STEPS, DT, TAU, T_B = 7, 5, 100, 0.01, 1.0, 0.5
-TARGETS = {1: 30.0, 1024: 8.0}   # issue 17: speed-up over MP_PyTorch at these batch sizes
+TARGETS = {1: 30.0, 1024: 8.0}  # issue 17: speed-up over MP_PyTorch at these batch sizes
 
 
 def _median_time(fn, min_seconds: float, min_calls: int = 5) -> float:
@@ -69,10 +70,24 @@ def _mp_pytorch_prodmp(dtype):
     from mp_pytorch.mp import MPFactory
 
     return MPFactory.init_mp(
-        mp_type="prodmp", num_dof=NUM_DOF, tau=TAU, dtype=dtype,
-        mp_args=dict(num_basis=NUM_BASIS, basis_bandwidth_factor=3, num_basis_outside=0, alpha=25, alpha_phase=3,
-                     dt=DT, weights_scale=1, goal_scale=1, auto_scale_basis=False, relative_goal=False,
-                     disable_goal=False))
+        mp_type="prodmp",
+        num_dof=NUM_DOF,
+        tau=TAU,
+        dtype=dtype,
+        mp_args=dict(
+            num_basis=NUM_BASIS,
+            basis_bandwidth_factor=3,
+            num_basis_outside=0,
+            alpha=25,
+            alpha_phase=3,
+            dt=DT,
+            weights_scale=1,
+            goal_scale=1,
+            auto_scale_basis=False,
+            relative_goal=False,
+            disable_goal=False,
+        ),
+    )
 
 
 def _call_reference(reference, args):
@@ -82,8 +97,9 @@ def _call_reference(reference, args):
     return reference.get_traj_pos(), reference.get_traj_vel()
 
 
-def run(batches=(1, 64, 1024), min_seconds: float = 0.5, dtype=np.float64, rounds: int = 5,
-        t_b: float = T_B) -> list[dict]:
+def run(
+    batches=(1, 64, 1024), min_seconds: float = 0.5, dtype=np.float64, rounds: int = 5, t_b: float = T_B
+) -> list[dict]:
     """Measure every batch size; returns one dict of figures per batch.
 
     Keys: ``batch``; ``<name>_s`` (median over rounds of CPU seconds per call) and ``<name>_rounds`` (per round)
@@ -95,8 +111,9 @@ def run(batches=(1, 64, 1024), min_seconds: float = 0.5, dtype=np.float64, round
     torch.set_num_threads(1)
     tdtype = torch.float64 if dtype == np.float64 else torch.float32
     ours = ProDMP(NUM_DOF, NUM_BASIS, tau=TAU, alpha=25.0, alpha_phase=3.0, dtype=dtype)
-    same_grid = ProDMP(NUM_DOF, NUM_BASIS, tau=TAU, alpha=25.0, alpha_phase=3.0, basis_dt=DT,
-                       basis_quadrature="trapezoid", dtype=dtype)
+    same_grid = ProDMP(
+        NUM_DOF, NUM_BASIS, tau=TAU, alpha=25.0, alpha_phase=3.0, basis_dt=DT, basis_quadrature="trapezoid", dtype=dtype
+    )
     ours.bind_time_grid(DT, int(round(t_b / DT)) + NUM_STEPS)
     start_step = int(round(t_b / DT))
     times = (t_b + np.arange(1, NUM_STEPS + 1) * DT).astype(dtype)
@@ -115,12 +132,19 @@ def run(batches=(1, 64, 1024), min_seconds: float = 0.5, dtype=np.float64, round
         np_args = (params, times_b, init_b, pos0, vel0)
         t_args = tuple(torch.as_tensor(x) for x in np_args)
         row: dict = {"batch": batch}
-        candidates = {"numpy": functools.partial(ours.trajectory, *np_args),
-                      "torch": functools.partial(ours.trajectory, *t_args),
-                      "numpy_shared": functools.partial(ours.trajectory, params, times, t_b, pos0, vel0)}
+        candidates = {
+            "numpy": functools.partial(ours.trajectory, *np_args),
+            "torch": functools.partial(ours.trajectory, *t_args),
+            "numpy_shared": functools.partial(ours.trajectory, params, times, t_b, pos0, vel0),
+        }
         if batch == 1:
-            plan_args = (params[0].astype(np.float64), start_step, NUM_STEPS, pos0[0].astype(np.float64),
-                         vel0[0].astype(np.float64))
+            plan_args = (
+                params[0].astype(np.float64),
+                start_step,
+                NUM_STEPS,
+                pos0[0].astype(np.float64),
+                vel0[0].astype(np.float64),
+            )
             candidates["plan"] = functools.partial(ours.plan, *plan_args)
         if reference is not None:
             call_reference = functools.partial(_call_reference, reference, t_args)
@@ -137,11 +161,15 @@ def run(batches=(1, 64, 1024), min_seconds: float = 0.5, dtype=np.float64, round
             ref_pos, ref_vel = (x.detach().numpy() for x in call_reference())
             row["range"] = float(np.ptp(ref_pos))
             diffs = []
-            for out in (same_grid.trajectory(*np_args),
-                        [x.numpy() for x in same_grid.trajectory(*t_args)],
-                        same_grid.trajectory(params, times, t_b, pos0, vel0)):
-                diffs += [np.abs(out[0] - ref_pos).max() / np.ptp(ref_pos), np.abs(out[1] - ref_vel).max() /
-                          np.ptp(ref_vel)]
+            for out in (
+                same_grid.trajectory(*np_args),
+                [x.numpy() for x in same_grid.trajectory(*t_args)],
+                same_grid.trajectory(params, times, t_b, pos0, vel0),
+            ):
+                diffs += [
+                    np.abs(out[0] - ref_pos).max() / np.ptp(ref_pos),
+                    np.abs(out[1] - ref_vel).max() / np.ptp(ref_vel),
+                ]
             row["rel_same_grid"] = float(max(diffs))
             sg_pos, sg_vel = same_grid.trajectory(*np_args)
             row["diff_same_grid"] = float(max(np.abs(sg_pos - ref_pos).max(), np.abs(sg_vel - ref_vel).max()))
@@ -183,8 +211,13 @@ def wrapper_overhead(ks=(1, 5, 25, 100), episodes: int = 100, episode_steps: int
 
     out = {}
     for k in ks:
-        env = SegmentWrapper(NullTask(), MPConfig(num_basis=NUM_BASIS), ControllerConfig(p_gains=1.0, d_gains=0.1),
-                             SegmentConfig(replan_every=k), episode_steps=episode_steps)
+        env = SegmentWrapper(
+            NullTask(),
+            MPConfig(num_basis=NUM_BASIS),
+            ControllerConfig(p_gains=1.0, d_gains=0.1),
+            SegmentConfig(replan_every=k),
+            episode_steps=episode_steps,
+        )
         params = np.zeros(env.action_space.shape)
         best = np.inf
         for _ in range(rounds):
@@ -212,39 +245,53 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     dtype = np.float32 if args.float32 else np.float64
     rows = run(tuple(args.batches), args.seconds, dtype, max(1, args.rounds), args.t_b)
-    print(f"ProDMP generation: {NUM_DOF} DoF, {NUM_BASIS} basis, {NUM_STEPS} steps, replanning from t_b = "
-          f"{args.t_b} s (non-zero velocity), {np.dtype(dtype).name}, 1 thread; CPU ms per call, median of "
-          f"{args.rounds} interleaved rounds; inputs as MP_PyTorch takes them (times [B, T], t_b [B])")
-    print(f"{'batch':>6} {'mp_pytorch':>11} {'numpy':>9} {'x (range)':>18} {'torch':>9} {'x (range)':>18} "
-          f"{'numpy [T]':>10} {'plan (env)':>11} {'rel |diff|':>11} {'|diff| dflt':>12}")
+    print(
+        f"ProDMP generation: {NUM_DOF} DoF, {NUM_BASIS} basis, {NUM_STEPS} steps, replanning from t_b = "
+        f"{args.t_b} s (non-zero velocity), {np.dtype(dtype).name}, 1 thread; CPU ms per call, median of "
+        f"{args.rounds} interleaved rounds; inputs as MP_PyTorch takes them (times [B, T], t_b [B])"
+    )
+    print(
+        f"{'batch':>6} {'mp_pytorch':>11} {'numpy':>9} {'x (range)':>18} {'torch':>9} {'x (range)':>18} "
+        f"{'numpy [T]':>10} {'plan (env)':>11} {'rel |diff|':>11} {'|diff| dflt':>12}"
+    )
     for r in rows:
         plan = f"{r['plan_s'] * 1e3:11.4f}" if "plan_s" in r else f"{'':>11}"
         if "mp_pytorch_s" not in r:
-            print(f"{r['batch']:>6} {'n/a':>11} {r['numpy_s'] * 1e3:9.4f} {'':>18} {r['torch_s'] * 1e3:9.4f} "
-                  f"{'':>18} {r['numpy_shared_s'] * 1e3:10.4f} {plan} (mp_pytorch not installed)")
+            print(
+                f"{r['batch']:>6} {'n/a':>11} {r['numpy_s'] * 1e3:9.4f} {'':>18} {r['torch_s'] * 1e3:9.4f} "
+                f"{'':>18} {r['numpy_shared_s'] * 1e3:10.4f} {plan} (mp_pytorch not installed)"
+            )
             continue
         ratio = {name: "{:6.1f}x ({:4.1f}-{:4.1f})".format(*r[f"speedup_{name}"]) for name in ("numpy", "torch")}
-        print(f"{r['batch']:>6} {r['mp_pytorch_s'] * 1e3:11.4f} {r['numpy_s'] * 1e3:9.4f} {ratio['numpy']:>18} "
-              f"{r['torch_s'] * 1e3:9.4f} {ratio['torch']:>18} {r['numpy_shared_s'] * 1e3:10.4f} {plan} "
-              f"{r['rel_same_grid']:11.2e} {max(r['diff_default_pos'], r['diff_default_vel']):12.2e}")
-    print("x = mp_pytorch CPU time / ours in the same round (median, min-max over rounds). rel |diff|: max abs "
-          "difference to MP_PyTorch / the trajectory range, positions and velocities, numpy, torch and shared-grid "
-          "calls of mp3rl with basis_dt=0.01, basis_quadrature='trapezoid' (MP_PyTorch's scheme); |diff| dflt: "
-          "mp3rl's exact default basis (the difference is MP_PyTorch's trapezoid error).")
+        print(
+            f"{r['batch']:>6} {r['mp_pytorch_s'] * 1e3:11.4f} {r['numpy_s'] * 1e3:9.4f} {ratio['numpy']:>18} "
+            f"{r['torch_s'] * 1e3:9.4f} {ratio['torch']:>18} {r['numpy_shared_s'] * 1e3:10.4f} {plan} "
+            f"{r['rel_same_grid']:11.2e} {max(r['diff_default_pos'], r['diff_default_vel']):12.2e}"
+        )
+    print(
+        "x = mp_pytorch CPU time / ours in the same round (median, min-max over rounds). rel |diff|: max abs "
+        "difference to MP_PyTorch / the trajectory range, positions and velocities, numpy, torch and shared-grid "
+        "calls of mp3rl with basis_dt=0.01, basis_quadrature='trapezoid' (MP_PyTorch's scheme); |diff| dflt: "
+        "mp3rl's exact default basis (the difference is MP_PyTorch's trapezoid error)."
+    )
     checks = []
     for r in rows:
         target = TARGETS.get(r["batch"])
         if target is not None and "speedup_numpy" in r:
             for name in ("numpy", "torch"):
                 got = r[f"speedup_{name}"][0]
-                checks.append(f"batch {r['batch']} {name} {got:.1f}x (target >= {target:.0f}x): "
-                              f"{'met' if got >= target else 'NOT met'}")
+                checks.append(
+                    f"batch {r['batch']} {name} {got:.1f}x (target >= {target:.0f}x): "
+                    f"{'met' if got >= target else 'NOT met'}"
+                )
     if checks:
         print("targets (issue 17): " + "; ".join(checks))
     if not args.no_wrapper:
         overhead = wrapper_overhead()
-        print("segment wrapper overhead (ProDMP + PD, 7 DoF, T = 100, env step of zero cost), CPU us per env step: "
-              + ", ".join(f"k={k}: {us:.2f}" for k, us in overhead.items()))
+        print(
+            "segment wrapper overhead (ProDMP + PD, 7 DoF, T = 100, env step of zero cost), CPU us per env step: "
+            + ", ".join(f"k={k}: {us:.2f}" for k, us in overhead.items())
+        )
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ query-time spacing. Before the start time t0 = delay the state is held. The same
 is then differentiable (the NDP baseline backpropagates through it). This is the reference the ProDMP's closed
 form is checked against; MP_PyTorch 0.1.4 uses one semi-implicit Euler step per time step instead.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -14,7 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from mp3rl.envs.primitives._backend import is_torch, namespace, table
+from mp3rl.envs.primitives._backend import namespace, table
 from mp3rl.envs.primitives.base import MovementPrimitive
 from mp3rl.envs.primitives.basis import NormalizedRBFBasis
 from mp3rl.envs.primitives.phase import scaled_time
@@ -32,14 +33,42 @@ class DMP(MovementPrimitive):
 
     has_goal = True
 
-    def __init__(self, num_dof: int, num_basis: int = 5, tau: float = 1.0, delay: float = 0.0, alpha: float = 25.0,
-                 phase: str = "exp", alpha_phase: float = 3.0, basis_bandwidth_factor: float = 3.0,
-                 num_basis_outside: int = 0, weights_scale: float | list[float] = 1.0, goal_scale: float = 1.0,
-                 relative_goal: bool = False, disable_goal: bool = False, learn_tau: bool = False,
-                 learn_delay: bool = False, tau_bound: tuple[float, float] = (0.5, 1.5),
-                 delay_bound: tuple[float, float] = (0.0, 0.0), substeps: int = 10, dtype: Any = np.float64):
-        super().__init__(num_dof, num_basis, tau, delay, phase, alpha_phase, learn_tau, learn_delay, tau_bound,
-                         delay_bound, weights_scale, dtype)
+    def __init__(
+        self,
+        num_dof: int,
+        num_basis: int = 5,
+        tau: float = 1.0,
+        delay: float = 0.0,
+        alpha: float = 25.0,
+        phase: str = "exp",
+        alpha_phase: float = 3.0,
+        basis_bandwidth_factor: float = 3.0,
+        num_basis_outside: int = 0,
+        weights_scale: float | list[float] = 1.0,
+        goal_scale: float = 1.0,
+        relative_goal: bool = False,
+        disable_goal: bool = False,
+        learn_tau: bool = False,
+        learn_delay: bool = False,
+        tau_bound: tuple[float, float] = (0.5, 1.5),
+        delay_bound: tuple[float, float] = (0.0, 0.0),
+        substeps: int = 10,
+        dtype: Any = np.float64,
+    ):
+        super().__init__(
+            num_dof,
+            num_basis,
+            tau,
+            delay,
+            phase,
+            alpha_phase,
+            learn_tau,
+            learn_delay,
+            tau_bound,
+            delay_bound,
+            weights_scale,
+            dtype,
+        )
         if not alpha > 0:
             raise ValueError(f"alpha must be > 0, got {alpha}")
         if int(substeps) != substeps or substeps < 1:
@@ -67,7 +96,8 @@ class DMP(MovementPrimitive):
         if init_pos is None or init_vel is None:
             raise ValueError("DMP.trajectory needs init_pos and init_vel (the state at init_time)")
         torch_, dtype, params, times, init_time, init_pos, init_vel = self._inputs(
-            params, times, init_time, init_pos, init_vel)
+            params, times, init_time, init_pos, init_vel
+        )
         xp = namespace(params)
         tau, delay, dof_params = self.split_params(params)
         scale = table(self.column_scale, torch_, params.dtype, self._tables)
@@ -86,7 +116,7 @@ class DMP(MovementPrimitive):
         lead_steps = np.unique(np.round(np.asarray(lead.detach().cpu() if torch_ else lead)).astype(int))
         if lead_steps.size != 1 or lead_steps[0] < 0:
             raise ValueError("DMP.trajectory: times must start at init_time + m * spacing with one integer m >= 0")
-        h = spacing / self.substeps                                       # [..., 1] or [1]
+        h = spacing / self.substeps  # [..., 1] or [1]
         tau_ = tau[..., None] if getattr(tau, "ndim", 0) else tau
         delay_ = delay[..., None] if getattr(delay, "ndim", 0) else delay
 
@@ -94,14 +124,15 @@ class DMP(MovementPrimitive):
         record_from = int(lead_steps[0]) * self.substeps
         # The forcing term depends on time only: evaluate it at every RK4 stage time (step starts, midpoints, ends)
         # at once, before the loop; the loop then only does the linear spring-damper part.
-        half_steps = xp.arange(2 * total + 1, dtype=h.dtype) if not torch_ else torch.arange(
-            2 * total + 1, dtype=h.dtype)
-        stage_times = t_b + 0.5 * h * half_steps                           # [..., 2 total + 1]
+        half_steps = (
+            xp.arange(2 * total + 1, dtype=h.dtype) if not torch_ else torch.arange(2 * total + 1, dtype=h.dtype)
+        )
+        stage_times = t_b + 0.5 * h * half_steps  # [..., 2 total + 1]
         s = scaled_time(stage_times, tau, delay)
         forcing = self.phase.phase(s)[..., None] * xp.einsum("...tk,...dk->...td", self.rbf.basis(s), w)
         # A whole step is held or integrated (by its midpoint), so a start time on the step grid is exact.
-        active = stage_times[..., 1::2] > delay_                           # [..., total]
-        inv_tau2 = 1.0 / (tau_ * tau_)                                     # [..., 1] or float, against [..., dof]
+        active = stage_times[..., 1::2] > delay_  # [..., total]
+        inv_tau2 = 1.0 / (tau_ * tau_)  # [..., 1] or float, against [..., dof]
         stiffness = self.alpha * self.beta * inv_tau2
         damping = self.alpha / tau_
 
@@ -116,7 +147,7 @@ class DMP(MovementPrimitive):
         for step in range(1, total + 1):
             j = 2 * (step - 1)
             f0, f1, f2 = forcing[..., j, :], forcing[..., j + 1, :], forcing[..., j + 2, :]
-            on = active[..., step - 1:step]
+            on = active[..., step - 1 : step]
             a1, d1 = accel(y, v, f0), v
             a2, d2 = accel(y + 0.5 * h * d1, v + 0.5 * h * a1, f1), v + 0.5 * h * a1
             a3, d3 = accel(y + 0.5 * h * d2, v + 0.5 * h * a2, f1), v + 0.5 * h * a2

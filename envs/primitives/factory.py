@@ -9,6 +9,7 @@ type, e.g. a ProMP's zero basis under a ProDMP):
 * ProDMP only: auto_scale_basis, basis_dt;
 * ProMP only: num_basis_zero_start, num_basis_zero_goal.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -18,14 +19,15 @@ import numpy as np
 from mp3rl.envs.mp_config import MPConfig
 from mp3rl.envs.primitives.base import MovementPrimitive
 from mp3rl.envs.primitives.dmp import DMP
-from mp3rl.envs.primitives.promp import ProMP
 from mp3rl.envs.primitives.prodmp import ProDMP
+from mp3rl.envs.primitives.promp import ProMP
 
 MP_TYPES = ("prodmp", "promp", "dmp")
 
 
-def build_primitive(config: MPConfig, num_dof: int | None = None, duration: float | None = None,
-                    dtype: Any = np.float64) -> MovementPrimitive:
+def build_primitive(
+    config: MPConfig, num_dof: int | None = None, duration: float | None = None, dtype: Any = np.float64
+) -> MovementPrimitive:
     """The primitive of ``config``.
 
     Args:
@@ -42,10 +44,20 @@ def build_primitive(config: MPConfig, num_dof: int | None = None, duration: floa
     tau = config.tau if config.tau is not None else duration
     if tau is None:
         raise ValueError("mp.tau is None and no episode duration was given")
-    common = dict(num_dof=num_dof if num_dof is not None else config.num_dof, num_basis=config.num_basis, tau=tau,
-                  delay=config.delay, phase=phase, alpha_phase=config.alpha_phase,
-                  learn_tau=config.learn_tau, learn_delay=config.learn_delay, tau_bound=tuple(config.tau_bound),
-                  delay_bound=tuple(config.delay_bound), weights_scale=config.weights_scale, dtype=dtype)
+    common = dict(
+        num_dof=num_dof if num_dof is not None else config.num_dof,
+        num_basis=config.num_basis,
+        tau=tau,
+        delay=config.delay,
+        phase=phase,
+        alpha_phase=config.alpha_phase,
+        learn_tau=config.learn_tau,
+        learn_delay=config.learn_delay,
+        tau_bound=tuple(config.tau_bound),
+        delay_bound=tuple(config.delay_bound),
+        weights_scale=config.weights_scale,
+        dtype=dtype,
+    )
     rbf = dict(basis_bandwidth_factor=config.basis_bandwidth_factor, num_basis_outside=config.num_basis_outside)
     if config.mp_type == "prodmp":
         # Pre-compute the basis over the whole episode even for the shortest learnable tau (MP_PyTorch's fixed
@@ -55,11 +67,30 @@ def build_primitive(config: MPConfig, num_dof: int | None = None, duration: floa
             tau_low = config.tau_bound[0] if config.learn_tau else tau
             delay_low = config.delay_bound[0] if config.learn_delay else config.delay
             length = max(length, float(np.ceil(max(duration - delay_low, 0.0) / tau_low)) + 1.0)
-        return ProDMP(**common, **rbf, alpha=config.alpha, goal_scale=config.goal_scale,
-                      auto_scale_basis=config.auto_scale_basis, relative_goal=config.relative_goal,
-                      disable_goal=config.disable_goal, basis_dt=config.basis_dt, basis_length=length)
+        return ProDMP(
+            **common,
+            **rbf,
+            alpha=config.alpha,
+            goal_scale=config.goal_scale,
+            auto_scale_basis=config.auto_scale_basis,
+            relative_goal=config.relative_goal,
+            disable_goal=config.disable_goal,
+            basis_dt=config.basis_dt,
+            basis_length=length,
+        )
     if config.mp_type == "dmp":
-        return DMP(**common, **rbf, alpha=config.alpha, goal_scale=config.goal_scale,
-                   relative_goal=config.relative_goal, disable_goal=config.disable_goal)
-    return ProMP(**common, **rbf, num_basis_zero_start=config.num_basis_zero_start,
-                 num_basis_zero_goal=config.num_basis_zero_goal, relative_goal=config.relative_goal)
+        return DMP(
+            **common,
+            **rbf,
+            alpha=config.alpha,
+            goal_scale=config.goal_scale,
+            relative_goal=config.relative_goal,
+            disable_goal=config.disable_goal,
+        )
+    return ProMP(
+        **common,
+        **rbf,
+        num_basis_zero_start=config.num_basis_zero_start,
+        num_basis_zero_goal=config.num_basis_zero_goal,
+        relative_goal=config.relative_goal,
+    )

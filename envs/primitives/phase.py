@@ -4,6 +4,7 @@ Scaled time s is 0 at the start time t0 = delay and 1 at t0 + tau. Before t0 it 
 holds its initial state). The phase generators are functions of s only, so they work unchanged for a learned,
 per-sample tau and delay; :func:`scaled_time` does the mapping from seconds.
 """
+
 from __future__ import annotations
 
 from mp3rl.envs.primitives._backend import Array, clip, clip_min, namespace

@@ -22,6 +22,7 @@ The initial-value problem at the replanning time t_b (eq. 17) is solved in the e
 which is eq. (17) with the determinant y1_b dy2_b - y2_b dy1_b = e^{-2 a s_b} divided out analytically
 (tests check it against eq. 17 evaluated literally in float64).
 """
+
 from __future__ import annotations
 
 import functools
@@ -50,9 +51,17 @@ _NUMPY_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 @functools.lru_cache(maxsize=32)
-def prodmp_weight_tables(phase: str, alpha_phase: float, num_basis: int, basis_bandwidth_factor: float,
-                         num_basis_outside: int, alpha: float, num_intervals_per_tau: int, length: float,
-                         quadrature: str) -> tuple[np.ndarray, np.ndarray]:
+def prodmp_weight_tables(
+    phase: str,
+    alpha_phase: float,
+    num_basis: int,
+    basis_bandwidth_factor: float,
+    num_basis_outside: int,
+    alpha: float,
+    num_intervals_per_tau: int,
+    length: float,
+    quadrature: str,
+) -> tuple[np.ndarray, np.ndarray]:
     """Position and scaled-velocity basis of the weights on the grid s_j = j / num_intervals_per_tau.
 
     Returns:
@@ -85,9 +94,9 @@ def prodmp_weight_tables(phase: str, alpha_phase: float, num_basis: int, basis_b
         pos.flags.writeable = vel.flags.writeable = False  # shared through the cache
         return pos, vel
 
-    sigma = 0.5 * h * (1.0 + _GAUSS_NODES)                     # node offsets inside an interval
-    nodes = s[:-1, None] + sigma[None, :]                         # [n, 4]
-    u = forcing(nodes)                                            # [n, 4, N]
+    sigma = 0.5 * h * (1.0 + _GAUSS_NODES)  # node offsets inside an interval
+    nodes = s[:-1, None] + sigma[None, :]  # [n, 4]
+    u = forcing(nodes)  # [n, 4, N]
     kernel = np.exp(-a * (h - sigma)) * (0.5 * h) * _GAUSS_WEIGHTS  # [4]
     local_a = np.einsum("m,jmk->jk", kernel, u)
     local_b = np.einsum("m,jmk->jk", kernel * (h - sigma), u)
@@ -121,16 +130,45 @@ class ProDMP(MovementPrimitive):
 
     has_goal = True
 
-    def __init__(self, num_dof: int, num_basis: int = 5, tau: float = 1.0, delay: float = 0.0,
-                 alpha: float = 25.0, phase: str = "exp", alpha_phase: float = 3.0,
-                 basis_bandwidth_factor: float = 3.0, num_basis_outside: int = 0,
-                 weights_scale: float | list[float] = 1.0, goal_scale: float = 1.0, auto_scale_basis: bool = False,
-                 relative_goal: bool = False, disable_goal: bool = False, learn_tau: bool = False,
-                 learn_delay: bool = False, tau_bound: tuple[float, float] = (0.5, 1.5),
-                 delay_bound: tuple[float, float] = (0.0, 0.0), basis_dt: float | None = None,
-                 basis_quadrature: str = "gauss", basis_length: float = 6.0, dtype: Any = np.float64):
-        super().__init__(num_dof, num_basis, tau, delay, phase, alpha_phase, learn_tau, learn_delay, tau_bound,
-                         delay_bound, weights_scale, dtype)
+    def __init__(
+        self,
+        num_dof: int,
+        num_basis: int = 5,
+        tau: float = 1.0,
+        delay: float = 0.0,
+        alpha: float = 25.0,
+        phase: str = "exp",
+        alpha_phase: float = 3.0,
+        basis_bandwidth_factor: float = 3.0,
+        num_basis_outside: int = 0,
+        weights_scale: float | list[float] = 1.0,
+        goal_scale: float = 1.0,
+        auto_scale_basis: bool = False,
+        relative_goal: bool = False,
+        disable_goal: bool = False,
+        learn_tau: bool = False,
+        learn_delay: bool = False,
+        tau_bound: tuple[float, float] = (0.5, 1.5),
+        delay_bound: tuple[float, float] = (0.0, 0.0),
+        basis_dt: float | None = None,
+        basis_quadrature: str = "gauss",
+        basis_length: float = 6.0,
+        dtype: Any = np.float64,
+    ):
+        super().__init__(
+            num_dof,
+            num_basis,
+            tau,
+            delay,
+            phase,
+            alpha_phase,
+            learn_tau,
+            learn_delay,
+            tau_bound,
+            delay_bound,
+            weights_scale,
+            dtype,
+        )
         if not alpha > 0:
             raise ValueError(f"alpha must be > 0, got {alpha}")
         if basis_quadrature not in QUADRATURES:
@@ -150,8 +188,16 @@ class ProDMP(MovementPrimitive):
             self.intervals_per_tau = max(1, int(round(self.tau / basis_dt)))
         self.basis_step = 1.0 / self.intervals_per_tau
         self._pos_w, self._vel_w = prodmp_weight_tables(
-            self.phase.name, getattr(self.phase, "alpha_phase", 0.0), self.num_basis, float(basis_bandwidth_factor),
-            int(num_basis_outside), self.alpha, self.intervals_per_tau, self.basis_length, basis_quadrature)
+            self.phase.name,
+            getattr(self.phase, "alpha_phase", 0.0),
+            self.num_basis,
+            float(basis_bandwidth_factor),
+            int(num_basis_outside),
+            self.alpha,
+            self.intervals_per_tau,
+            self.basis_length,
+            basis_quadrature,
+        )
         self._last_row = self._pos_w.shape[0] - 1
         # Scale of every basis column [N + 1] (weights..., goal).
         scale = np.empty(self.num_basis + 1)
@@ -195,8 +241,10 @@ class ProDMP(MovementPrimitive):
     def _basis(self, s: Array, torch_: bool) -> tuple[Array, Array]:
         xp = namespace(s)
         if (s.max() if not torch_ else s.detach().max()) > self.basis_length + 1e-9:
-            raise ValueError(f"scaled time {float(s.max()):.3f} beyond the pre-computed ProDMP range "
-                             f"[0, {self.basis_length}] tau; raise basis_length")
+            raise ValueError(
+                f"scaled time {float(s.max()):.3f} beyond the pre-computed ProDMP range "
+                f"[0, {self.basis_length}] tau; raise basis_length"
+            )
         pos_w = table(self._pos_w, torch_, s.dtype, self._tables)
         vel_w = table(self._vel_w, torch_, s.dtype, self._tables)
         idx = s / self.basis_step
@@ -281,13 +329,13 @@ class ProDMP(MovementPrimitive):
         """(s-independent part) tau, delay, s_b [...], coeff [..., dof, K + 2] = [r_b, v_b, w_g] per DoF."""
         cat = torch.cat if xp is torch else np.concatenate
         tau, delay, dof_params = self.split_params(params)
-        s_b = scaled_time(init_time[..., None], tau, delay)[..., 0]       # [] or [...]
-        wg = self._weights_goal(dof_params, init_pos)                   # [..., dof, K]
-        phi_b, dphi_b = self.basis(s_b)                                 # [(...), K]
+        s_b = scaled_time(init_time[..., None], tau, delay)[..., 0]  # [] or [...]
+        wg = self._weights_goal(dof_params, init_pos)  # [..., dof, K]
+        phi_b, dphi_b = self.basis(s_b)  # [(...), K]
         tau_ = tau[..., None] if getattr(tau, "ndim", 0) else tau
-        r_b = init_pos - (wg @ phi_b[..., None])[..., 0]                # [..., dof]
+        r_b = init_pos - (wg @ phi_b[..., None])[..., 0]  # [..., dof]
         v_b = init_vel * tau_ - (wg @ dphi_b[..., None])[..., 0]
-        coeff = cat([r_b[..., None], v_b[..., None], wg], -1)            # [..., dof, K + 2]
+        coeff = cat([r_b[..., None], v_b[..., None], wg], -1)  # [..., dof, K + 2]
         return tau, delay, s_b, coeff
 
     def _trajectory_numpy(self, params, times, init_time, init_pos, init_vel):
@@ -300,39 +348,45 @@ class ProDMP(MovementPrimitive):
         of the interpolation table) and multiply per sample.
         """
         dtype = params.dtype if isinstance(params, np.ndarray) and params.dtype in _NUMPY_FLOATS else self.dtype
-        params, times, init_time, init_pos, init_vel = (np.asarray(x, dtype=dtype) for x in (
-            params, times, init_time, init_pos, init_vel))
+        params, times, init_time, init_pos, init_vel = (
+            np.asarray(x, dtype=dtype) for x in (params, times, init_time, init_pos, init_vel)
+        )
         if init_pos.shape[-1] != self.num_dof or init_vel.shape[-1] != self.num_dof:
-            raise ValueError(f"init_pos / init_vel: last dimension must be num_dof={self.num_dof}, got "
-                             f"{tuple(init_pos.shape)} / {tuple(init_vel.shape)}")
+            raise ValueError(
+                f"init_pos / init_vel: last dimension must be num_dof={self.num_dof}, got "
+                f"{tuple(init_pos.shape)} / {tuple(init_vel.shape)}"
+            )
         tau, delay, dof_params = self.split_params(params)
-        s = scaled_time(times, tau, delay)                               # [T] or [..., T]
-        s_b = scaled_time(init_time[..., None], tau, delay)[..., 0]       # [] or [...]
-        wg = self._weights_goal_numpy(dof_params, init_pos)             # [..., dof, K]
+        s = scaled_time(times, tau, delay)  # [T] or [..., T]
+        s_b = scaled_time(init_time[..., None], tau, delay)[..., 0]  # [] or [...]
+        wg = self._weights_goal_numpy(dof_params, init_pos)  # [..., dof, K]
         scalar_tau = not getattr(tau, "ndim", 0)
-        if s.ndim > 1 and scalar_tau and (s.shape[:-1] == wg.shape[:-2] or
-                                          np.broadcast_shapes(s.shape[:-1], wg.shape[:-2]) == wg.shape[:-2]):
+        if (
+            s.ndim > 1
+            and scalar_tau
+            and (s.shape[:-1] == wg.shape[:-2] or np.broadcast_shapes(s.shape[:-1], wg.shape[:-2]) == wg.shape[:-2])
+        ):
             rows = s.reshape(-1, s.shape[-1])
             if (rows == rows[0]).all() and (s_b.ndim == 0 or (s_b == s_b.flat[0]).all()):
                 # one time grid and one t_b for the whole batch, given per sample: the shared-grid product
                 # below on the first row (the same numbers)
                 s, s_b = rows[0], s_b.reshape(-1)[0]
         if s.ndim == 1 and s_b.ndim == 0:
-            folded = self._folded_matrix(s, s_b, tau)                   # [2T, K + 2]
+            folded = self._folded_matrix(s, s_b, tau)  # [2T, K + 2]
             k = wg.shape[-1] + 2
-            coeff = np.empty((*wg.shape[:-1], k), dtype=wg.dtype)       # [..., dof, K + 2]
+            coeff = np.empty((*wg.shape[:-1], k), dtype=wg.dtype)  # [..., dof, K + 2]
             coeff[..., 0] = init_pos
             np.multiply(init_vel, tau, out=coeff[..., 1])
             coeff[..., 2:] = wg
             out = (coeff.reshape(-1, k) @ folded.T).reshape(*wg.shape[:-1], folded.shape[0])
             steps = s.shape[0]
-            return out[..., :steps].swapaxes(-1, -2), out[..., steps:].swapaxes(-1, -2)   # [..., T, dof] views
-        phi_b, dphi_b = self.basis(s_b)                                 # [(...), K]
+            return out[..., :steps].swapaxes(-1, -2), out[..., steps:].swapaxes(-1, -2)  # [..., T, dof] views
+        phi_b, dphi_b = self.basis(s_b)  # [(...), K]
         tau_ = tau if scalar_tau else tau[..., None]
-        r_b = init_pos - (wg @ phi_b[..., None])[..., 0]                # [..., dof]
+        r_b = init_pos - (wg @ phi_b[..., None])[..., 0]  # [..., dof]
         v_b = init_vel * tau_ - (wg @ dphi_b[..., None])[..., 0]
         coeff = np.concatenate([r_b[..., None], v_b[..., None], wg], -1)  # [..., dof, K + 2]
-        e_pos, e_vel = self._design_matrices(s, s_b)                    # [..., K + 2, T]
+        e_pos, e_vel = self._design_matrices(s, s_b)  # [..., K + 2, T]
         tau_ = tau if scalar_tau else tau[..., None, None]
         return np.matmul(coeff, e_pos).swapaxes(-1, -2), np.matmul(coeff / tau_, e_vel).swapaxes(-1, -2)
 
@@ -344,8 +398,8 @@ class ProDMP(MovementPrimitive):
         hit = self._folded_memo.get(key)
         if hit is not None:
             return hit
-        phi, dphi = self.basis(s)                                       # [T, K]
-        phi_b, dphi_b = self.basis(s_b)                                 # [K]
+        phi, dphi = self.basis(s)  # [T, K]
+        phi_b, dphi_b = self.basis(s_b)  # [K]
         a, steps = self.a, s.shape[0]
         sigma = s - s_b
         decay = np.exp(-a * sigma)
@@ -373,29 +427,32 @@ class ProDMP(MovementPrimitive):
         laid out column-major so every step is one long contiguous ufunc call.
         """
         if s.max() > self.basis_length + 1e-9:
-            raise ValueError(f"scaled time {float(s.max()):.3f} beyond the pre-computed ProDMP range "
-                             f"[0, {self.basis_length}] tau; raise basis_length")
+            raise ValueError(
+                f"scaled time {float(s.max()):.3f} beyond the pre-computed ProDMP range "
+                f"[0, {self.basis_length}] tau; raise basis_length"
+            )
         a, n = self.a, self.num_basis
         key = ("interp", s.dtype.str)
         interp = self._tables.get(key)
         if interp is None:
             # per grid interval i: rows pos_i, pos_{i+1} - pos_i, vel_i, vel_{i+1} - vel_i (as _basis computes)
             pos_w, vel_w = self._pos_w.astype(s.dtype), self._vel_w.astype(s.dtype)
-            interp = np.ascontiguousarray(np.concatenate(
-                [pos_w[:-1], pos_w[1:] - pos_w[:-1], vel_w[:-1], vel_w[1:] - vel_w[:-1]], -1).T)   # [4 N, grid]
+            interp = np.ascontiguousarray(
+                np.concatenate([pos_w[:-1], pos_w[1:] - pos_w[:-1], vel_w[:-1], vel_w[1:] - vel_w[:-1]], -1).T
+            )  # [4 N, grid]
             self._tables[key] = interp
-        s = np.broadcast_to(s, np.broadcast_shapes(s.shape, (*s_b.shape, 1)))   # per-sample t_b, shared grid
+        s = np.broadcast_to(s, np.broadcast_shapes(s.shape, (*s_b.shape, 1)))  # per-sample t_b, shared grid
         flat = s.reshape(-1)
         idx = flat / self.basis_step
         i0 = floor_index(idx, self._last_row - 1)
         frac = idx - i0.astype(idx.dtype)
         e_pos, e_vel = np.empty((n + 3, flat.shape[0]), s.dtype), np.empty((n + 3, flat.shape[0]), s.dtype)
         if n:
-            rows = np.take(interp, i0, axis=1)                           # [4 N, points]
-            np.multiply(frac, rows[n:2 * n], out=e_pos[2:2 + n])
-            e_pos[2:2 + n] += rows[:n]
-            np.multiply(frac, rows[3 * n:], out=e_vel[2:2 + n])
-            e_vel[2:2 + n] += rows[2 * n:3 * n]
+            rows = np.take(interp, i0, axis=1)  # [4 N, points]
+            np.multiply(frac, rows[n : 2 * n], out=e_pos[2 : 2 + n])
+            e_pos[2 : 2 + n] += rows[:n]
+            np.multiply(frac, rows[3 * n :], out=e_vel[2 : 2 + n])
+            e_vel[2 : 2 + n] += rows[2 * n : 3 * n]
         decay = np.exp(-a * flat)
         e_pos[-1] = 1.0 - (1.0 + a * flat) * decay
         e_vel[-1] = a * a * flat * decay
@@ -410,27 +467,26 @@ class ProDMP(MovementPrimitive):
 
     def _trajectory_torch(self, params, times, init_time, init_pos, init_vel):
         """Torch trajectory (differentiable in every input; any device). Same maths as :meth:`_trajectory_numpy`."""
-        _, _, params, times, init_time, init_pos, init_vel = self._inputs(params, times, init_time, init_pos,
-                                                                         init_vel)
+        _, _, params, times, init_time, init_pos, init_vel = self._inputs(params, times, init_time, init_pos, init_vel)
         tau, delay, s_b, coeff = self._ivp_coefficients(params, init_time, init_pos, init_vel, torch)
-        s = scaled_time(times, tau, delay)                               # [T] or [..., T]
-        phi, dphi = self.basis(s)                                       # [(...), T, K]
+        s = scaled_time(times, tau, delay)  # [T] or [..., T]
+        phi, dphi = self.basis(s)  # [(...), T, K]
         tau_ = tau[..., None] if getattr(tau, "ndim", 0) else tau
         sigma = s - s_b[..., None]
         decay = torch.exp(-self.a * sigma)
-        if sigma.shape != s.shape:   # a shared grid planned at per-sample t_b
+        if sigma.shape != s.shape:  # a shared grid planned at per-sample t_b
             phi, dphi = (x.expand(*sigma.shape, x.shape[-1]) for x in (phi, dphi))
         e_pos = torch.cat([((1.0 + self.a * sigma) * decay)[..., None], (sigma * decay)[..., None], phi], -1)
-        e_vel = torch.cat([(-self.a * self.a * sigma * decay)[..., None],
-                           ((1.0 - self.a * sigma) * decay)[..., None], dphi], -1) / (
-            tau_[..., None] if getattr(tau_, "ndim", 0) else tau_)
+        e_vel = torch.cat(
+            [(-self.a * self.a * sigma * decay)[..., None], ((1.0 - self.a * sigma) * decay)[..., None], dphi], -1
+        ) / (tau_[..., None] if getattr(tau_, "ndim", 0) else tau_)
         if e_pos.ndim == 2:  # time grid shared by the whole batch: a single (B dof, K+2) x (K+2, T) product
             flat = coeff.reshape(-1, coeff.shape[-1])
             shape = (*coeff.shape[:-1], e_pos.shape[0])
             pos, vel = (flat @ e_pos.T).reshape(shape), (flat @ e_vel.T).reshape(shape)
         else:
             pos, vel = coeff @ e_pos.swapaxes(-1, -2), coeff @ e_vel.swapaxes(-1, -2)
-        return pos.swapaxes(-1, -2), vel.swapaxes(-1, -2)                # [..., T, dof] (views)
+        return pos.swapaxes(-1, -2), vel.swapaxes(-1, -2)  # [..., T, dof] (views)
 
     # ----- env side fast path -----------------------------------------------------------------------------------
     def bind_time_grid(self, dt: float, num_steps: int) -> None:
@@ -443,13 +499,27 @@ class ProDMP(MovementPrimitive):
         phi, dphi = self.basis(s)
         # coeff [K + 3, dof] = rows y_b, tau dy_b, w_g (the segment matrix times it gives the trajectory).
         coeff = np.empty((self.num_basis + 3, self.num_dof))
-        self._grid.update(s=s, phi=phi, dphi=dphi, coeff=coeff, param_shape=(self.num_params,),
-                          dof_shape=(self.num_dof, self.params_per_dof), out=np.empty((2 * num_steps, self.num_dof)))
+        self._grid.update(
+            s=s,
+            phi=phi,
+            dphi=dphi,
+            coeff=coeff,
+            param_shape=(self.num_params,),
+            dof_shape=(self.num_dof, self.params_per_dof),
+            out=np.empty((2 * num_steps, self.num_dof)),
+        )
         scale = self.column_scale if not self.disable_goal else self.column_scale[:-1]
         # What plan() reads on every call, unpacked in one go (it runs once per segment); the column scale as a
         # [K + 1, 1] column and tau as a [dof] vector make the products plain same-shape / broadcast ufunc calls.
-        self._plan_fast = (num_steps, self._grid["param_shape"], self._grid["dof_shape"], coeff, self._grid["out"],
-                           np.ascontiguousarray(scale[:, None]), np.full(self.num_dof, self.tau))
+        self._plan_fast = (
+            num_steps,
+            self._grid["param_shape"],
+            self._grid["dof_shape"],
+            coeff,
+            self._grid["out"],
+            np.ascontiguousarray(scale[:, None]),
+            np.full(self.num_dof, self.tau),
+        )
 
     def _segment_matrices(self, start: int, length: int) -> np.ndarray:
         """[2 L, K + 3]: rows 0..L-1 give positions, L..2L-1 velocities of t_{start+1..start+L} from coeff.
@@ -491,7 +561,7 @@ class ProDMP(MovementPrimitive):
             raise ValueError(f"params: expected shape {param_shape}, got {params.shape}")
         coeff[0] = init_pos
         np.multiply(init_vel, tau, coeff[1])
-        dof_params = params.reshape(dof_shape).T         # [K + 1, dof] (K without a goal column)
+        dof_params = params.reshape(dof_shape).T  # [K + 1, dof] (K without a goal column)
         if self.disable_goal:
             np.multiply(dof_params, scale, coeff[2:-1])
             coeff[-1] = init_pos
@@ -499,7 +569,7 @@ class ProDMP(MovementPrimitive):
             np.multiply(dof_params, scale, coeff[2:])
             if self.relative_goal:
                 coeff[-1] += init_pos
-        out = out[:2 * num_steps]
+        out = out[: 2 * num_steps]
         np.matmul(self._segment_matrices(start_step, num_steps), coeff, out)
         return out[:num_steps], out[num_steps:]
 

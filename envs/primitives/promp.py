@@ -8,13 +8,14 @@ Velocity: the analytic derivative dy/dt = (db/ds) w / tau (MP_PyTorch uses a for
 instead; the tests show its difference to ours vanishing with the time step). A ProMP is not conditioned on the
 measured velocity, so replanning with it can jump (paper Figure 8a/b: why MP3 uses ProDMPs).
 """
+
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
 
-from mp3rl.envs.primitives._backend import namespace, table, is_torch
+from mp3rl.envs.primitives._backend import namespace, table
 from mp3rl.envs.primitives.base import MovementPrimitive
 from mp3rl.envs.primitives.basis import NormalizedRBFBasis
 from mp3rl.envs.primitives.phase import scaled_time
@@ -29,18 +30,45 @@ class ProMP(MovementPrimitive):
         relative_goal: weights are offsets from y_b even without zero padding.
     """
 
-    def __init__(self, num_dof: int, num_basis: int = 5, tau: float = 1.0, delay: float = 0.0, phase: str = "linear",
-                 alpha_phase: float = 3.0, basis_bandwidth_factor: float = 3.0, num_basis_outside: int = 0,
-                 num_basis_zero_start: int = 0, num_basis_zero_goal: int = 0,
-                 weights_scale: float | list[float] = 1.0, relative_goal: bool = False, learn_tau: bool = False,
-                 learn_delay: bool = False, tau_bound: tuple[float, float] = (0.5, 1.5),
-                 delay_bound: tuple[float, float] = (0.0, 0.0), dtype: Any = np.float64):
-        super().__init__(num_dof, num_basis, tau, delay, phase, alpha_phase, learn_tau, learn_delay, tau_bound,
-                         delay_bound, weights_scale, dtype)
+    def __init__(
+        self,
+        num_dof: int,
+        num_basis: int = 5,
+        tau: float = 1.0,
+        delay: float = 0.0,
+        phase: str = "linear",
+        alpha_phase: float = 3.0,
+        basis_bandwidth_factor: float = 3.0,
+        num_basis_outside: int = 0,
+        num_basis_zero_start: int = 0,
+        num_basis_zero_goal: int = 0,
+        weights_scale: float | list[float] = 1.0,
+        relative_goal: bool = False,
+        learn_tau: bool = False,
+        learn_delay: bool = False,
+        tau_bound: tuple[float, float] = (0.5, 1.5),
+        delay_bound: tuple[float, float] = (0.0, 0.0),
+        dtype: Any = np.float64,
+    ):
+        super().__init__(
+            num_dof,
+            num_basis,
+            tau,
+            delay,
+            phase,
+            alpha_phase,
+            learn_tau,
+            learn_delay,
+            tau_bound,
+            delay_bound,
+            weights_scale,
+            dtype,
+        )
         if num_basis < 1:
             raise ValueError(f"ProMP needs num_basis >= 1, got {num_basis}")
-        self.rbf = NormalizedRBFBasis(self.phase, num_basis, basis_bandwidth_factor, num_basis_outside,
-                                      num_basis_zero_start, num_basis_zero_goal)
+        self.rbf = NormalizedRBFBasis(
+            self.phase, num_basis, basis_bandwidth_factor, num_basis_outside, num_basis_zero_start, num_basis_zero_goal
+        )
         self.relative = bool(relative_goal) or num_basis_zero_start > 0 or num_basis_zero_goal > 0
         self.column_scale = np.broadcast_to(self.weights_scale, (self.num_basis,)).astype(np.float64)
         self._tables: dict = {}
@@ -53,14 +81,15 @@ class ProMP(MovementPrimitive):
         if init_vel is None:
             init_vel = np.zeros(self.num_dof)
         torch_, dtype, params, times, init_time, init_pos, init_vel = self._inputs(
-            params, times, init_time, init_pos, init_vel)
+            params, times, init_time, init_pos, init_vel
+        )
         xp = namespace(params)
         tau, delay, w = self.split_params(params)
         w = w * table(self.column_scale, torch_, params.dtype, self._tables)
         s = scaled_time(times, tau, delay)
-        b, db = self.rbf.basis_and_derivative(s)                              # [..., T, N]
+        b, db = self.rbf.basis_and_derivative(s)  # [..., T, N]
         delay_ = delay[..., None] if getattr(delay, "ndim", 0) else delay
-        db = db * (times >= delay_)[..., None]                                # held before the start time
+        db = db * (times >= delay_)[..., None]  # held before the start time
         pos = xp.einsum("...tk,...dk->...td", b, w)
         tau_ = tau[..., None, None] if getattr(tau, "ndim", 0) else tau
         vel = xp.einsum("...tk,...dk->...td", db, w) / tau_
@@ -79,11 +108,19 @@ class ProMP(MovementPrimitive):
         if self.learn_tau or self.learn_delay:
             return
         times = self._grid["times"]
-        b, db = self.rbf.basis_and_derivative(scaled_time(times, self.tau, self.delay))   # [T + 1, N]
+        b, db = self.rbf.basis_and_derivative(scaled_time(times, self.tau, self.delay))  # [T + 1, N]
         db = db * (times >= self.delay)[:, None]
-        weights_t = np.empty((b.shape[1], self.num_dof))                                   # scaled w^T [N, dof]
-        self._plan_fast = (num_steps, (self.num_params,), (self.num_dof, self.params_per_dof), b, db, weights_t,
-                           np.ascontiguousarray(self.column_scale[:, None]), np.empty((2 * num_steps, self.num_dof)))
+        weights_t = np.empty((b.shape[1], self.num_dof))  # scaled w^T [N, dof]
+        self._plan_fast = (
+            num_steps,
+            (self.num_params,),
+            (self.num_dof, self.params_per_dof),
+            b,
+            db,
+            weights_t,
+            np.ascontiguousarray(self.column_scale[:, None]),
+            np.empty((2 * num_steps, self.num_dof)),
+        )
 
     def plan(self, params, start_step, num_steps, init_pos, init_vel):
         fast = self._plan_fast
@@ -102,7 +139,7 @@ class ProMP(MovementPrimitive):
                 self._plan_cache.clear()
             basis = self._plan_cache[key] = np.concatenate([b[rows], db[rows]])
         np.multiply(params.reshape(dof_shape).T, scale, weights_t)
-        out = out[:2 * num_steps]
+        out = out[: 2 * num_steps]
         np.matmul(basis, weights_t, out)
         pos, vel = out[:num_steps], out[num_steps:]
         vel /= self.tau

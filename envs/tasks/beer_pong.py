@@ -57,6 +57,7 @@ index  entry                                            context
 and at T ``episode_metrics``: ``ball_in_cup``, ``table_contact``, ``floor_contact_first``, ``final_bottom_distance``
 (m), ``min_top_distance`` (m), ``release_time`` (s).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -104,8 +105,7 @@ class BeerPongEnv(MujocoTaskEnv):
     """
 
     def __init__(self, render_mode: str | None = None) -> None:
-        super().__init__("beer_pong.xml", frame_skip=FRAME_SKIP, mp_qpos_idx=slice(0, NUM_DOF),
-                         render_mode=render_mode)
+        super().__init__("beer_pong.xml", frame_skip=FRAME_SKIP, mp_qpos_idx=slice(0, NUM_DOF), render_mode=render_mode)
         m = self.model
         geom = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
         self._ball_geom = geom("ball")
@@ -301,7 +301,10 @@ class BeerPongEnv(MujocoTaskEnv):
         bottom = d.site_xpos[self._bottom_site]
         final_sq = float((bottom - ball) @ (bottom - ball))
         terms = {
-            "offset": 0.0, "min_top_distance": 0.0, "final_bottom_distance": 0.0, "floor_contact_distance": 0.0,
+            "offset": 0.0,
+            "min_top_distance": 0.0,
+            "final_bottom_distance": 0.0,
+            "floor_contact_distance": 0.0,
             "mean_action_cost": -FINAL_ACTION_COST_WEIGHT * self._tau_sum / self._steps,
             "release_time_penalty": release_time_penalty(self.release_time),
         }
@@ -329,8 +332,13 @@ _MP_DEFAULTS = {
     # "zero_rbf" with num_basis_zero_start = 2, linear phase), and the learned duration tau = the release time: 15
     # parameters. The paper runs no replanning on this task; make(..., replan_every=k) falls back to these values.
     "black_box": {
-        "mp": {"num_basis": 2, "num_basis_zero_start": 2, "phase": "linear", "learn_tau": True,
-               "tau_bound": MP_TAU_BOUND},
+        "mp": {
+            "num_basis": 2,
+            "num_basis_zero_start": 2,
+            "phase": "linear",
+            "learn_tau": True,
+            "tau_bound": MP_TAU_BOUND,
+        },
         "controller": {"type": "pd", "p_gains": PD_P_GAINS, "d_gains": PD_D_GAINS},
         "segment": {},
     },

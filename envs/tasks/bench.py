@@ -21,12 +21,14 @@ MP episodes and their replays alternate episode by episode. Each variant is meas
 with the others; the best round is reported. fancy_gym
 0.3.0 reference figures (mujoco 2.3.3, one thread, ANCHORS.md) are printed where known, with our multiple.
 """
+
 from __future__ import annotations
 
 import argparse
 import os
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -86,8 +88,9 @@ def _mp_episode(env, params: np.ndarray, seed: int, index: int) -> tuple[int, in
     return steps, segments
 
 
-def _run_mp(env_id: str, mp: str, replan_every: int | None, seconds: float, seed: int,
-            distinct_episodes: int = 10) -> dict[str, float]:
+def _run_mp(
+    env_id: str, mp: str, replan_every: int | None, seconds: float, seed: int, distinct_episodes: int = 10
+) -> dict[str, float]:
     """MP variant steps/s, episodes/s, segments/s, and the step-based env's steps/s on the same trajectories.
 
     The same-trajectory figure replays the actions the MP variant's controller produced (recorded in an untimed
@@ -159,8 +162,9 @@ def _fmt(x: float | None, spec: str = ".0f") -> str:
     return "-" if x is None else format(x, spec)
 
 
-def measure(task_ids: list[str], mp: str, seconds: float, rounds: int, seed: int = 0,
-            log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
+def measure(
+    task_ids: list[str], mp: str, seconds: float, rounds: int, seed: int = 0, log: Callable[[str], None] = print
+) -> dict[str, dict[str, Any]]:
     """Figures per task: ``{"step": {...}, "black_box": {...}, "replan": {...}, "replan_every": k}``.
 
     A variant that raises is reported as ``{"error": message}`` and the others still run.
@@ -196,8 +200,10 @@ def measure(task_ids: list[str], mp: str, seconds: float, rounds: int, seed: int
 
 def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], None] = print) -> None:
     """Print the table of :func:`measure`'s figures."""
-    header = (f"{'task':36s} {'step steps/s':>12s} | {mp + ' BB eps/s':>15s} {'steps/s':>8s} {'ratio':>6s} | "
-              f"{'k':>3s} {'replan seg/s':>12s} {'eps/s':>7s} {'steps/s':>8s} {'ratio':>6s}")
+    header = (
+        f"{'task':36s} {'step steps/s':>12s} | {mp + ' BB eps/s':>15s} {'steps/s':>8s} {'ratio':>6s} | "
+        f"{'k':>3s} {'replan seg/s':>12s} {'eps/s':>7s} {'steps/s':>8s} {'ratio':>6s}"
+    )
     log(header)
     log("-" * len(header))
     errors = []
@@ -211,10 +217,13 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
         def ratio(r: dict[str, float]) -> float | None:
             ref = r.get("same_trajectory_step_based_steps_per_s")
             return r["steps_per_s"] / ref if ref and "steps_per_s" in r else None
-        log(f"{env_id:36s} {_fmt(base):>12s} | {_fmt(bb.get('episodes_per_s'), '.1f'):>15s} "
+
+        log(
+            f"{env_id:36s} {_fmt(base):>12s} | {_fmt(bb.get('episodes_per_s'), '.1f'):>15s} "
             f"{_fmt(bb.get('steps_per_s')):>8s} {_fmt(ratio(bb), '.2f'):>6s} | {res['replan_every']:>3d} "
             f"{_fmt(rp.get('segments_per_s'), '.1f'):>12s} {_fmt(rp.get('episodes_per_s'), '.1f'):>7s} "
-            f"{_fmt(rp.get('steps_per_s')):>8s} {_fmt(ratio(rp), '.2f'):>6s}")
+            f"{_fmt(rp.get('steps_per_s')):>8s} {_fmt(ratio(rp), '.2f'):>6s}"
+        )
     refs = [(e, FANCY_GYM[e]) for e in results if e in FANCY_GYM]
     if refs:
         log("")
@@ -222,9 +231,11 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
         for env_id, ref in refs:
             res = results[env_id]
             parts = []
-            pairs = (("step", "steps_per_s", "step", "step-based steps/s"),
-                     ("black_box_eps", "episodes_per_s", "black_box", "black-box episodes/s"),
-                     ("replan_segs", "segments_per_s", "replan", "replanning segments/s"))
+            pairs = (
+                ("step", "steps_per_s", "step", "step-based steps/s"),
+                ("black_box_eps", "episodes_per_s", "black_box", "black-box episodes/s"),
+                ("replan_segs", "segments_per_s", "replan", "replanning segments/s"),
+            )
             for key, field, kind, label in pairs:
                 if key in ref:
                     ours = res.get(kind, {}).get(field)

@@ -67,6 +67,7 @@ MP variants: ``mp3rl.envs.make("mp3rl/BoxPushingDense-v0", mp="promp")`` is Tabl
 alpha 10, tau 1.5 s, k = 25, i.e. 4 plans, each plan starting from the measured state). The settings are in ``_MP_DEFAULTS`` below; any
 of them can be overridden with ``mp_config={...}``, ``controller={...}``, ``segment={...}``.
 """
+
 from __future__ import annotations
 
 import math
@@ -322,8 +323,14 @@ class BoxPushingEnv(MujocoTaskEnv):
         last = self._steps >= EPISODE_STEPS
 
         terms, pos_err, rot_err = self._evaluate(a, last)
-        reward = (terms["rod_distance"] + terms["rod_rotation"] + terms["energy"] + terms["joint_limit"]
-                  + terms["goal_distance"] + terms["goal_rotation"])
+        reward = (
+            terms["rod_distance"]
+            + terms["rod_rotation"]
+            + terms["energy"]
+            + terms["joint_limit"]
+            + terms["goal_distance"]
+            + terms["goal_rotation"]
+        )
         self._energy += TORQUE_SCALE * TORQUE_SCALE * float(a @ a)
         info: dict[str, Any] = {
             "reward_terms": terms,

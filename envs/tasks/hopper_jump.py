@@ -55,6 +55,7 @@ The black-box context is the initial joint angles and the goal x, indices 3, 4, 
 MP variants: ``mp3rl.envs.make("mp3rl/HopperJump-v0", mp="promp")`` is Table 4's MP3-BB (ProMP, 5 basis + 1 zero
 basis per joint: 15 parameters, k = T = 250); ``replan_every=k`` gives a replanning variant (not in the paper).
 """
+
 from __future__ import annotations
 
 from typing import Any

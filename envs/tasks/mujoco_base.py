@@ -13,6 +13,7 @@ A subclass sets its spaces and implements :meth:`MujocoTaskEnv.reset_model` (pla
 context, return the first observation) and ``step``. Why not gymnasium's ``MujocoEnv``: it re-validates and copies on
 every step and builds a renderer stack; the tasks here are stepped millions of times by the segment wrapper.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterator

@@ -16,6 +16,7 @@ uniformly from [-goal_range, goal_range]^2 at every reset (the context).
 * ``info["success"]``: distance to the current goal < 0.05 m; at the last step it is the episode's success.
   ``info["episode_metrics"] = {"final_distance": ...}`` at the last step.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -49,10 +50,20 @@ class PointReachEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, sparse: bool = False, goal_switch: bool = False, episode_steps: int = EPISODE_STEPS,
-                 dt: float = DT, goal_range: float = 1.0, max_force: float = 10.0, mass: float = 1.0,
-                 action_cost: float = 1e-3, sparse_distance_weight: float = 10.0,
-                 sparse_velocity_weight: float = 1.0, switch_step: int | None = None):
+    def __init__(
+        self,
+        sparse: bool = False,
+        goal_switch: bool = False,
+        episode_steps: int = EPISODE_STEPS,
+        dt: float = DT,
+        goal_range: float = 1.0,
+        max_force: float = 10.0,
+        mass: float = 1.0,
+        action_cost: float = 1e-3,
+        sparse_distance_weight: float = 10.0,
+        sparse_velocity_weight: float = 1.0,
+        switch_step: int | None = None,
+    ):
         if episode_steps < 1:
             raise ValueError(f"episode_steps must be >= 1, got {episode_steps}")
         for name, value in (("dt", dt), ("goal_range", goal_range), ("max_force", max_force), ("mass", mass)):
@@ -121,7 +132,8 @@ class PointReachEnv(gym.Env):
             final = 0.0
             if last:
                 final = self.sparse_distance_weight * distance + self.sparse_velocity_weight * float(
-                    self.vel @ self.vel)
+                    self.vel @ self.vel
+                )
             reward = -action_cost - final
             terms = {"action_cost": -action_cost, "final": -final}
         else:
@@ -151,7 +163,18 @@ _MP_DEFAULTS = {
     },
 }
 
-for _env_id, _kwargs in (("mp3rl/PointReach-v0", {}), ("mp3rl/PointReachSparse-v0", {"sparse": True}),
-                         ("mp3rl/PointReachGoalSwitch-v0", {"goal_switch": True})):
-    register_task(TaskSpec(env_id=_env_id, entry_point="mp3rl.envs.tasks.point_reach:PointReachEnv",
-                           max_episode_steps=EPISODE_STEPS, kwargs=_kwargs, mp_defaults=_MP_DEFAULTS, group="test"))
+for _env_id, _kwargs in (
+    ("mp3rl/PointReach-v0", {}),
+    ("mp3rl/PointReachSparse-v0", {"sparse": True}),
+    ("mp3rl/PointReachGoalSwitch-v0", {"goal_switch": True}),
+):
+    register_task(
+        TaskSpec(
+            env_id=_env_id,
+            entry_point="mp3rl.envs.tasks.point_reach:PointReachEnv",
+            max_episode_steps=EPISODE_STEPS,
+            kwargs=_kwargs,
+            mp_defaults=_MP_DEFAULTS,
+            group="test",
+        )
+    )

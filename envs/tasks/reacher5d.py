@@ -42,6 +42,7 @@ MP variants: ``mp3rl.envs.make("mp3rl/Reacher5d-v0", mp="promp")`` (black-box, k
 functions + 1 zero basis, 25 parameters), ``mp="prodmp"`` likewise with the ProDMP, and ``replan_every=k`` for
 replanning (not used by the paper on this task).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -71,9 +72,7 @@ class Reacher5dEnv(MujocoTaskEnv):
     """
 
     def __init__(self, sparse: bool = False, render_mode: str | None = None) -> None:
-        super().__init__(
-            "reacher5d.xml", frame_skip=2, mp_qpos_idx=slice(0, N_LINKS), render_mode=render_mode
-        )
+        super().__init__("reacher5d.xml", frame_skip=2, mp_qpos_idx=slice(0, N_LINKS), render_mode=render_mode)
         self.sparse = bool(sparse)
         self._tip_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "fingertip")
         self._target_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "target")

@@ -67,6 +67,7 @@ step whose start moved the goal), and at the last step ``episode_metrics``: ``hi
 ``returned`` (landed on the opponent's half), ``landing_distance`` (d_lg, m; for an episode without a hit the distance
 of the floor landing point to the goal), ``min_racket_ball_distance`` (d_rb, m), ``episode_steps``.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -137,8 +138,9 @@ class TableTennisEnv(MujocoTaskEnv):
     """
 
     def __init__(self, goal_switching: bool = False, wind: bool = False, render_mode: str | None = None) -> None:
-        super().__init__("table_tennis.xml", frame_skip=FRAME_SKIP, mp_qpos_idx=slice(0, NUM_DOF),
-                         render_mode=render_mode)
+        super().__init__(
+            "table_tennis.xml", frame_skip=FRAME_SKIP, mp_qpos_idx=slice(0, NUM_DOF), render_mode=render_mode
+        )
         self.goal_switching = bool(goal_switching)
         self.wind = bool(wind)
         m = self.model
@@ -237,8 +239,9 @@ class TableTennisEnv(MujocoTaskEnv):
         self._switch_goal = None
         if self.goal_switching:
             switch = rng.uniform() < GOAL_SWITCH_PROBABILITY
-            new_goal = rng.uniform([GOAL_X_RANGE[0], SWITCH_NEW_GOAL_Y_RANGE[0]],
-                                   [GOAL_X_RANGE[1], SWITCH_NEW_GOAL_Y_RANGE[1]])
+            new_goal = rng.uniform(
+                [GOAL_X_RANGE[0], SWITCH_NEW_GOAL_Y_RANGE[0]], [GOAL_X_RANGE[1], SWITCH_NEW_GOAL_Y_RANGE[1]]
+            )
             self._switch_goal = new_goal if switch else None
         self.wind_force = float(rng.uniform(*WIND_FORCE_RANGE)) if self.wind else 0.0
 
@@ -300,8 +303,12 @@ class TableTennisEnv(MujocoTaskEnv):
 
         terms, success, landing_distance = self._task_reward(done)
         reward = terms["base"] + terms["racket_ball_distance"] + terms["landing_distance"]
-        info: dict[str, Any] = {"reward_terms": terms, "success": success, "hit": self._hit,
-                                "goal_switched": goal_switched}
+        info: dict[str, Any] = {
+            "reward_terms": terms,
+            "success": success,
+            "hit": self._hit,
+            "goal_switched": goal_switched,
+        }
         if done:
             info["episode_metrics"] = {
                 "hit": float(self._hit),
@@ -352,10 +359,21 @@ _MP_DEFAULTS = {
     # faster, larger strokes; a cross-entropy search over one context (the full test's, 1500 episodes) returned
     # the ball 33 times within 0.2 m of the goal with 0.7 and never with 1.
     "black_box": {
-        "mp": {"num_basis": 3, "num_basis_zero_start": 1, "learn_tau": True, "tau_bound": (0.8, 1.5),
-               "learn_delay": True, "delay_bound": (0.05, 0.15), "alpha_phase": 3.0, "alpha": 25.0,
-               "basis_bandwidth_factor": 3.0, "weights_scale": 0.7, "auto_scale_basis": True,
-               "relative_goal": True, "disable_goal": True},
+        "mp": {
+            "num_basis": 3,
+            "num_basis_zero_start": 1,
+            "learn_tau": True,
+            "tau_bound": (0.8, 1.5),
+            "learn_delay": True,
+            "delay_bound": (0.05, 0.15),
+            "alpha_phase": 3.0,
+            "alpha": 25.0,
+            "basis_bandwidth_factor": 3.0,
+            "weights_scale": 0.7,
+            "auto_scale_basis": True,
+            "relative_goal": True,
+            "disable_goal": True,
+        },
         "mp_by_type": {"promp": {"num_basis_zero_goal": 1}},
         "controller": _CONTROLLER,
         "segment": {},
@@ -368,10 +386,21 @@ _MP_DEFAULTS = {
     # paper-era registry had auto_scale_basis False). Every black-box key is restated because the registry merges
     # "replan" over "black_box".
     "replan": {
-        "mp": {"num_basis": 3, "num_basis_zero_start": 0, "learn_tau": True, "tau_bound": (0.8, 1.5),
-               "learn_delay": True, "delay_bound": (0.05, 0.15), "alpha_phase": 3.0, "alpha": 25.0,
-               "basis_bandwidth_factor": 3.0, "weights_scale": 1.0, "auto_scale_basis": True,
-               "relative_goal": False, "disable_goal": False},
+        "mp": {
+            "num_basis": 3,
+            "num_basis_zero_start": 0,
+            "learn_tau": True,
+            "tau_bound": (0.8, 1.5),
+            "learn_delay": True,
+            "delay_bound": (0.05, 0.15),
+            "alpha_phase": 3.0,
+            "alpha": 25.0,
+            "basis_bandwidth_factor": 3.0,
+            "weights_scale": 1.0,
+            "auto_scale_basis": True,
+            "relative_goal": False,
+            "disable_goal": False,
+        },
         "controller": _CONTROLLER,
         "segment": {"replan_every": 50, "max_plans": 3},
     },

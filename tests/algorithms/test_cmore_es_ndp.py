@@ -1,5 +1,6 @@
 """Unit checks of the baselines' building blocks: CMORE's surrogate and bounded update, ES's antithetic sampling
 and gradient estimate, NDP's DMP rollout and plan bookkeeping."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -16,9 +17,16 @@ from mp3rl.envs.primitives import DMP
 def episode_batch(obs, actions, rewards, policy_info=None):
     """``[T=1, N]`` one-decision episodes."""
     n = len(rewards)
-    return Transitions(obs=obs[None], actions=actions[None], rewards=rewards[None], next_obs=obs[None],
-                       terminated=np.zeros((1, n), bool), truncated=np.ones((1, n), bool),
-                       lengths=np.full((1, n), 50), policy_info={k: v[None] for k, v in (policy_info or {}).items()})
+    return Transitions(
+        obs=obs[None],
+        actions=actions[None],
+        rewards=rewards[None],
+        next_obs=obs[None],
+        terminated=np.zeros((1, n), bool),
+        truncated=np.ones((1, n), bool),
+        lengths=np.full((1, n), 50),
+        policy_info={k: v[None] for k, v in (policy_info or {}).items()},
+    )
 
 
 # ---- CMORE ---------------------------------------------------------------------------------------------------
@@ -29,8 +37,14 @@ def test_surrogate_regression_recovers_a_quadratic_exactly():
     quad = -(m @ m.T)
     lin, cross = rng.normal(size=d), rng.normal(size=(d, dc))
     u, c = rng.normal(size=(n, d)), rng.normal(size=(n, dc))
-    y = (np.einsum("ni,ij,nj->n", u, quad, u) + u @ lin + 2 * np.einsum("ni,ij,nj->n", u, cross, c)
-         + (c**2).sum(1) + c @ [0.3, -0.2] + 1.5)
+    y = (
+        np.einsum("ni,ij,nj->n", u, quad, u)
+        + u @ lin
+        + 2 * np.einsum("ni,ij,nj->n", u, cross, c)
+        + (c**2).sum(1)
+        + c @ [0.3, -0.2]
+        + 1.5
+    )
     q_hat, l_hat, d_hat = fit_surrogate(u, c, y, ridge=1e-12)
     np.testing.assert_allclose(q_hat, quad, atol=1e-6)
     np.testing.assert_allclose(l_hat, lin, atol=1e-6)
@@ -61,8 +75,9 @@ def test_cmore_update_meets_the_kl_bound_and_moves_towards_the_optimum():
 
 # ---- ES ------------------------------------------------------------------------------------------------------
 def linear_es(num_samples=400, **kw):
-    config = build_config(ESConfig, dict(num_samples=num_samples, hidden_layers=(), noise_std=0.1, lr=0.01, **kw),
-                          "test")
+    config = build_config(
+        ESConfig, dict(num_samples=num_samples, hidden_layers=(), noise_std=0.1, lr=0.01, **kw), "test"
+    )
     return ES(gym.spaces.Box(-1, 1, (1,)), gym.spaces.Box(-np.inf, np.inf, (3,)), config, seed=0)
 
 
@@ -98,8 +113,9 @@ def test_es_step_follows_the_fitness_gradient():
 
 # ---- NDP -----------------------------------------------------------------------------------------------------
 def ndp_config(**kw):
-    return build_config(NDPConfig, dict(num_basis=3, replan_every=4, weights_scale=5.0, hidden_layers=(8,), **kw),
-                        "test")
+    return build_config(
+        NDPConfig, dict(num_basis=3, replan_every=4, weights_scale=5.0, hidden_layers=(8,), **kw), "test"
+    )
 
 
 def test_ndp_rollout_equals_integrating_the_dmp():
@@ -110,8 +126,14 @@ def test_ndp_rollout_equals_integrating_the_dmp():
         net.params_net[-1].weight.normal_()  # non-trivial DMP parameters
         pos, vel = net.plan(obs, y0, dy0)
         params = net.params_net(obs).double()
-    dmp = DMP(num_dof=2, num_basis=3, tau=1.0, alpha=config.dmp_alpha, alpha_phase=config.dmp_alpha_phase,
-              weights_scale=config.weights_scale)
+    dmp = DMP(
+        num_dof=2,
+        num_basis=3,
+        tau=1.0,
+        alpha=config.dmp_alpha,
+        alpha_phase=config.dmp_alpha_phase,
+        weights_scale=config.weights_scale,
+    )
     times = torch.arange(1, 5, dtype=torch.float64).expand(5, 4) / 4
     ref_pos, ref_vel = dmp.trajectory(params, times, torch.zeros(5, dtype=torch.float64), y0.double(), dy0.double())
     np.testing.assert_allclose(pos, ref_pos, rtol=1e-4, atol=1e-4)
@@ -139,10 +161,11 @@ def test_ndp_actor_chains_plans_and_resets_at_episode_start():
     np.testing.assert_array_equal(infos[6]["plan_y0"][1], 0.0)
     np.testing.assert_array_equal(infos[6]["plan_obs"][1], obs[6, 1])
     # the learner recomputes the same means from policy_info, differentiably
-    data = {"info/" + k: torch.as_tensor(np.stack([i[k] for i in infos]).reshape(18, *infos[0][k].shape[1:]))
-            for k in ("plan_obs", "plan_y0", "plan_dy0", "plan_step")}
+    data = {
+        "info/" + k: torch.as_tensor(np.stack([i[k] for i in infos]).reshape(18, *infos[0][k].shape[1:]))
+        for k in ("plan_obs", "plan_y0", "plan_dy0", "plan_step")
+    }
     mean, _ = algo.distribution(data)
-    np.testing.assert_allclose(mean.detach(), np.stack([i["mean"] for i in infos]).reshape(18, 2), rtol=1e-5,
-                               atol=1e-6)
+    np.testing.assert_allclose(mean.detach(), np.stack([i["mean"] for i in infos]).reshape(18, 2), rtol=1e-5, atol=1e-6)
     mean.sum().backward()
     assert algo.policy.params_net[0].weight.grad.abs().sum() > 0

@@ -1,6 +1,7 @@
 """Paper / authors'-code fidelity choices of issue 12 section 4 (docs/deviations.md), each pinned by behaviour:
 4.1 no gradient clipping for the TRPL family, 4.6 ES's own parameter noise, 4.7 MP3's lambda = 1 (eq. 5),
 4.12 the contextual-std network of networks.py."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -17,9 +18,13 @@ from mp3rl.algorithms.registry import resolve_config
 from mp3rl.algorithms.trpl import TRPL
 
 TASK_OF = {
-    "reacher5d": "mp3rl/Reacher5dSparse-v0", "box_pushing": "mp3rl/BoxPushingDense-v0",
-    "metaworld": "mp3rl/MetaWorld-reach-v3", "hopper_jump": "mp3rl/HopperJump-v0",
-    "beer_pong": "mp3rl/BeerPong-v0", "table_tennis": "mp3rl/TableTennis-v0", "test": "mp3rl/PointReach-v0",
+    "reacher5d": "mp3rl/Reacher5dSparse-v0",
+    "box_pushing": "mp3rl/BoxPushingDense-v0",
+    "metaworld": "mp3rl/MetaWorld-reach-v3",
+    "hopper_jump": "mp3rl/HopperJump-v0",
+    "beer_pong": "mp3rl/BeerPong-v0",
+    "table_tennis": "mp3rl/TableTennis-v0",
+    "test": "mp3rl/PointReach-v0",
 }
 PAPER_TABLES = [e for e in TASK_OF if e != "test"]
 
@@ -65,9 +70,15 @@ def synthetic_batch(algo_cls, obs_dim, act_dim, rng):
     actions = rng.normal(size=(t, n, act_dim))
     truncated = np.zeros((t, n), bool)
     truncated[-1] = True
-    return Transitions(obs=obs, actions=actions, rewards=1000.0 * rng.normal(size=(t, n)),
-                       next_obs=rng.normal(size=(t, n, obs_dim)), terminated=np.zeros((t, n), bool),
-                       truncated=truncated, lengths=lengths)
+    return Transitions(
+        obs=obs,
+        actions=actions,
+        rewards=1000.0 * rng.normal(size=(t, n)),
+        next_obs=rng.normal(size=(t, n, obs_dim)),
+        terminated=np.zeros((t, n), bool),
+        truncated=truncated,
+        lengths=lengths,
+    )
 
 
 @pytest.mark.parametrize("algo_cls,config_cls", [(TRPL, TRPLConfig), (MP3BB, MP3Config)])
@@ -77,8 +88,16 @@ def test_update_without_clipping_equals_the_unclipped_update(algo_cls, config_cl
     obs_dim, act_dim = 3, 2
     space_o = gym.spaces.Box(-np.inf, np.inf, (obs_dim,))
     space_a = gym.spaces.Box(-np.inf, np.inf, (act_dim,))
-    kwargs = dict(num_samples=64, num_minibatches=2, epochs=2, epochs_critic=2, hidden_layers=(8,),
-                  hidden_layers_critic=(8,), use_critic=True, normalize_advantages=False)
+    kwargs = dict(
+        num_samples=64,
+        num_minibatches=2,
+        epochs=2,
+        epochs_critic=2,
+        hidden_layers=(8,),
+        hidden_layers_critic=(8,),
+        use_critic=True,
+        normalize_advantages=False,
+    )
 
     norms: list[float] = []
     real_clip = torch.nn.utils.clip_grad_norm_
@@ -149,13 +168,14 @@ def test_mp3_lambda_gives_eq5_advantage_g_minus_v():
     """With MP3's lambda and gamma = 1 over segments of unequal length, A_t = G_t^k - V(s_t) (eq. 5) with G the sum
     of the remaining segment rewards of the episode (eq. 2) and the critic target G (eq. 7)."""
     rng = np.random.default_rng(3)
-    lengths = np.array([[25], [25], [30], [20]])          # one episode of 4 segments, T = 100
+    lengths = np.array([[25], [25], [30], [20]])  # one episode of 4 segments, T = 100
     rewards, values = rng.normal(size=(4, 1)), rng.normal(size=(4, 1))
     next_values = np.r_[values[1:], rng.normal(size=(1, 1))]
     terminated = np.array([[False], [False], [False], [True]])  # MP3: the time limit is terminal (t / T observed)
     config = MP3Config()
-    adv, ret = segment_gae(rewards, values, next_values, terminated, np.zeros_like(terminated), lengths,
-                           config.gamma, config.gae_lambda)
+    adv, ret = segment_gae(
+        rewards, values, next_values, terminated, np.zeros_like(terminated), lengths, config.gamma, config.gae_lambda
+    )
     g = np.cumsum(rewards[::-1, 0])[::-1]
     np.testing.assert_allclose(ret[:, 0], g, rtol=1e-12)
     np.testing.assert_allclose(adv[:, 0], g - values[:, 0], rtol=1e-12)
@@ -166,7 +186,6 @@ def test_contextual_std_is_a_separate_network_sharing_no_layers():
     net = GaussianPolicyNet(3, 2, (16, 16), "tanh", "diag", contextual_std=True, init_std=0.7)
     mean_ids = {id(p) for p in net.mean_net.parameters()}
     assert mean_ids.isdisjoint(id(p) for p in net.std_net.parameters())
-    std_only = torch.autograd.grad(net(torch.randn(4, 3))[1].sum(), list(net.mean_net.parameters()),
-                                   allow_unused=True)
+    std_only = torch.autograd.grad(net(torch.randn(4, 3))[1].sum(), list(net.mean_net.parameters()), allow_unused=True)
     assert all(g is None for g in std_only)  # the std does not depend on the mean network's layers
     torch.testing.assert_close(net(torch.randn(5, 3))[1], torch.full((5, 2), 0.7))

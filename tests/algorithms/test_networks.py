@@ -1,4 +1,5 @@
 """Gaussian policy, distribution helpers, critics and normalisers against independent computations."""
+
 import numpy as np
 import pytest
 import torch
@@ -35,8 +36,9 @@ def test_policy_initial_std_and_log_prob_match_torch_distributions(covariance, c
     else:
         reference = torch.distributions.Independent(torch.distributions.Normal(mean, scale), 1)
     x = torch.randn(5, 4)
-    np.testing.assert_allclose(gaussian_log_prob(x, mean, scale, full).detach(), reference.log_prob(x).detach(),
-                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        gaussian_log_prob(x, mean, scale, full).detach(), reference.log_prob(x).detach(), rtol=1e-5, atol=1e-5
+    )
     np.testing.assert_allclose(gaussian_entropy(scale, full).detach(), reference.entropy().detach(), rtol=1e-5)
 
 

@@ -1,4 +1,5 @@
 """The actors' numpy inference against the torch modules it replaces (mean, scale, log-prob, samples), per seed."""
+
 import copy
 
 import numpy as np

@@ -5,6 +5,7 @@ Test Gaussians are built with numpy/scipy only: "far" states are independent ran
 bounds); "just" states lie on a geodesic from the old Gaussian at a point solved (brentq) so that each part is
 1.001 times its bound.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,9 +14,19 @@ import scipy.linalg
 import torch
 from scipy.optimize import brentq, minimize
 
-from mp3rl.algorithms.projections import (EntropySchedule, TrustRegionProjection, entropy, frobenius_distance,
-                                          gaussian_kl, project_entropy, project_frobenius_cov, project_kl_cov,
-                                          project_mean, project_w2_cov, w2_distance)
+from mp3rl.algorithms.projections import (
+    EntropySchedule,
+    TrustRegionProjection,
+    entropy,
+    frobenius_distance,
+    gaussian_kl,
+    project_entropy,
+    project_frobenius_cov,
+    project_kl_cov,
+    project_mean,
+    project_w2_cov,
+    w2_distance,
+)
 from mp3rl.algorithms.projections.reference import kl_cov_projection_scipy, kl_var_projection_scipy
 
 EPS_MEAN, EPS_COV = 0.05, 0.01
@@ -27,6 +38,7 @@ DIMS = (1, 7, 35, 63)
 # ---------------------------------------------------------------------------------------------------------------
 # independent test data (numpy / scipy)
 
+
 def random_spd(rng, d, min_eig=0.05, max_eig=3.0):
     """Random SPD matrix with log-uniform eigenvalues in [min_eig, max_eig] and a random eigenbasis."""
     q, _ = np.linalg.qr(rng.standard_normal((d, d)))
@@ -36,8 +48,9 @@ def random_spd(rng, d, min_eig=0.05, max_eig=3.0):
 
 def kl_cov_np(cov, old_cov):
     d = cov.shape[0]
-    return 0.5 * (np.trace(np.linalg.solve(old_cov, cov)) - d + np.linalg.slogdet(old_cov)[1]
-                  - np.linalg.slogdet(cov)[1])
+    return 0.5 * (
+        np.trace(np.linalg.solve(old_cov, cov)) - d + np.linalg.slogdet(old_cov)[1] - np.linalg.slogdet(cov)[1]
+    )
 
 
 def _geodesic_cov(rng, old_cov, eps, diag):
@@ -96,7 +109,7 @@ def gaussians(n, d, diag, regime, seed=0, dtype=torch.float64, eps_mean=EPS_MEAN
 def to_cov(scale, diag):
     s = scale.detach().to(torch.float64).numpy()
     if diag:
-        return np.stack([np.diag(v ** 2) for v in s.reshape(-1, s.shape[-1])])
+        return np.stack([np.diag(v**2) for v in s.reshape(-1, s.shape[-1])])
     s = s.reshape(-1, s.shape[-1], s.shape[-1])
     return s @ np.swapaxes(s, -1, -2)
 
@@ -116,6 +129,7 @@ def _tril_params(x):
 
 # ---------------------------------------------------------------------------------------------------------------
 # KL: bounds, pass-through, scipy equality
+
 
 @pytest.mark.parametrize("diag", [False, True], ids=["full", "diag"])
 @pytest.mark.parametrize("d", DIMS)
@@ -141,6 +155,7 @@ def test_dual_solver_converges_for_extreme_spectra():
     """The scalar solve on relative eigenvalues spanning up to 1e-8..1e8 and bounds 1e-6..10 nats: every active
     state ends on the bound (relative 1e-10, feasible side), every inactive one has tau = 1."""
     from mp3rl.algorithms.projections.kl_cov import solve_tau
+
     rng = np.random.default_rng(0)
     for _ in range(60):
         d = int(rng.choice([1, 2, 7, 35, 63]))
@@ -163,7 +178,7 @@ def test_single_state_path_equals_batched_path(diag):
     _, scale, _, old_scale = gaussians(6, 35, diag, "far", seed=12)
     batched = project_kl_cov(scale, old_scale, EPS_COV, diag)
     for i in range(6):
-        alone = project_kl_cov(scale[i:i + 1], old_scale[i:i + 1], EPS_COV, diag)
+        alone = project_kl_cov(scale[i : i + 1], old_scale[i : i + 1], EPS_COV, diag)
         torch.testing.assert_close(alone[0], batched[i], rtol=1e-10, atol=1e-12)
 
 
@@ -192,7 +207,7 @@ def test_batch_entirely_inside_is_identity_with_identity_gradient(diag):
     proj = project_kl_cov(scale, old_scale, EPS_COV, diag)
     assert torch.equal(proj, scale)
     weights = torch.randn_like(proj)
-    grad, = torch.autograd.grad((proj * weights).sum(), scale)
+    (grad,) = torch.autograd.grad((proj * weights).sum(), scale)
     torch.testing.assert_close(grad, weights if diag else weights.tril(), rtol=0, atol=0)
 
 
@@ -206,8 +221,9 @@ def test_kl_cov_equals_scipy_dual_solution_full(d):
             ref, eta = kl_cov_projection_scipy(covs[i], old_covs[i], EPS_COV)
             assert eta > 0.0
             np.testing.assert_allclose(proj_covs[i], ref, rtol=0, atol=REL_TOL * np.abs(ref).max())
-            np.testing.assert_allclose(proj[i].numpy(), np.linalg.cholesky(ref), rtol=0,
-                                       atol=REL_TOL * np.abs(ref).max() ** 0.5)
+            np.testing.assert_allclose(
+                proj[i].numpy(), np.linalg.cholesky(ref), rtol=0, atol=REL_TOL * np.abs(ref).max() ** 0.5
+            )
 
 
 @pytest.mark.parametrize("diag", [False, True], ids=["full", "diag"])
@@ -244,22 +260,25 @@ def test_kl_cov_equals_scipy_primal_solution():
     proj = project_kl_cov(scale, old_scale, EPS_COV, diag=False)
     rows, cols = np.tril_indices(d)
     for i in range(3):
-        cov, old_cov = to_cov(scale[i:i + 1], False)[0], to_cov(old_scale[i:i + 1], False)[0]
+        cov, old_cov = to_cov(scale[i : i + 1], False)[0], to_cov(old_scale[i : i + 1], False)[0]
 
         def unpack(x):
             chol = np.zeros((d, d))
             chol[rows, cols] = x
             return chol @ chol.T
 
-        res = minimize(lambda x: kl_cov_np(unpack(x), cov), np.linalg.cholesky(old_cov)[rows, cols],
-                       method="SLSQP", constraints=[{"type": "ineq", "fun": lambda x: EPS_COV - kl_cov_np(unpack(x),
-                                                                                                      old_cov)}],
-                       options={"ftol": 1e-15, "maxiter": 1000})
+        res = minimize(
+            lambda x: kl_cov_np(unpack(x), cov),
+            np.linalg.cholesky(old_cov)[rows, cols],
+            method="SLSQP",
+            constraints=[{"type": "ineq", "fun": lambda x: EPS_COV - kl_cov_np(unpack(x), old_cov)}],
+            options={"ftol": 1e-15, "maxiter": 1000},
+        )
         assert res.success
         ref = unpack(res.x)
-        np.testing.assert_allclose(to_cov(proj[i:i + 1], False)[0], ref, atol=1e-5 * np.abs(ref).max())
+        np.testing.assert_allclose(to_cov(proj[i : i + 1], False)[0], ref, atol=1e-5 * np.abs(ref).max())
         # the torch solution is at least as good as SLSQP's (same constraint, objective not larger)
-        assert kl_cov_np(to_cov(proj[i:i + 1], False)[0], cov) <= res.fun + 1e-9
+        assert kl_cov_np(to_cov(proj[i : i + 1], False)[0], cov) <= res.fun + 1e-9
 
 
 def test_kl_mean_projection_closed_form_matches_scipy():
@@ -267,16 +286,21 @@ def test_kl_mean_projection_closed_form_matches_scipy():
     mean, scale, old_mean, old_scale = gaussians(4, d, False, "far", seed=6)
     proj = project_mean(mean, old_mean, old_scale, EPS_MEAN, diag=False)
     for i in range(4):
-        prec = np.linalg.inv(to_cov(old_scale[i:i + 1], False)[0])
+        prec = np.linalg.inv(to_cov(old_scale[i : i + 1], False)[0])
         mu, mu_old = mean[i].numpy(), old_mean[i].numpy()
-        res = minimize(lambda m: (mu - m) @ prec @ (mu - m), mu_old, method="SLSQP",
-                       constraints=[{"type": "ineq", "fun": lambda m: EPS_MEAN - 0.5 * (m - mu_old) @ prec @ (m - mu_old)}],
-                       options={"ftol": 1e-15, "maxiter": 500})
+        res = minimize(
+            lambda m: (mu - m) @ prec @ (mu - m),
+            mu_old,
+            method="SLSQP",
+            constraints=[{"type": "ineq", "fun": lambda m: EPS_MEAN - 0.5 * (m - mu_old) @ prec @ (m - mu_old)}],
+            options={"ftol": 1e-15, "maxiter": 500},
+        )
         np.testing.assert_allclose(proj[i].numpy(), res.x, atol=1e-5)
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # W2 and Frobenius
+
 
 def _sqrtm_np(cov):
     return np.real(scipy.linalg.sqrtm(cov))
@@ -322,8 +346,8 @@ def test_w2_projection_meets_bound_and_matches_numpy(d, diag, scale_prec):
     eps = 0.05
     proj = project_w2_cov(scale, old_scale, eps, diag, scale_prec=scale_prec)
     for i in range(scale.shape[0]):
-        s = _sqrtm_np(to_cov(scale[i:i + 1], diag)[0])
-        s_old = _sqrtm_np(to_cov(old_scale[i:i + 1], diag)[0])
+        s = _sqrtm_np(to_cov(scale[i : i + 1], diag)[0])
+        s_old = _sqrtm_np(to_cov(old_scale[i : i + 1], diag)[0])
         metric = np.linalg.inv(s_old) if scale_prec else np.eye(d)
         part = np.sum((metric @ (s - s_old)) ** 2)
         if part <= eps:
@@ -332,7 +356,7 @@ def test_w2_projection_meets_bound_and_matches_numpy(d, diag, scale_prec):
         eta = np.sqrt(part / eps) - 1.0
         ref_sqrt = (s + eta * s_old) / (1.0 + eta)
         ref = ref_sqrt @ ref_sqrt
-        got = to_cov(proj[i:i + 1], diag)[0]
+        got = to_cov(proj[i : i + 1], diag)[0]
         np.testing.assert_allclose(got, ref, atol=1e-8 * np.abs(ref).max())
         got_s = _sqrtm_np(got)
         np.testing.assert_allclose(np.sum((metric @ (got_s - s_old)) ** 2), eps, rtol=REL_TOL)
@@ -351,8 +375,9 @@ def test_w2_distance_is_exact_w2_for_commuting_covariances():
     root_old = _sqrtm_np(old_cov)
     w2_sq = np.sum((mean - old_mean) ** 2) + np.trace(cov + old_cov - 2 * _sqrtm_np(root_old @ cov @ root_old))
     t = lambda x: torch.as_tensor(x)[None]
-    m, c = w2_distance(t(mean), t(np.linalg.cholesky(cov)), t(old_mean), t(np.linalg.cholesky(old_cov)), False,
-                       scale_prec=False)
+    m, c = w2_distance(
+        t(mean), t(np.linalg.cholesky(cov)), t(old_mean), t(np.linalg.cholesky(old_cov)), False, scale_prec=False
+    )
     np.testing.assert_allclose(float(m + c), w2_sq, rtol=1e-10)
 
 
@@ -370,7 +395,7 @@ def test_frobenius_projection_meets_bound_and_matches_numpy(d, diag):
             continue
         eta = np.sqrt(part / eps) - 1.0
         ref = (covs[i] + eta * old_covs[i]) / (1.0 + eta)
-        np.testing.assert_allclose(to_cov(proj[i:i + 1], diag)[0], ref, atol=1e-10 * np.abs(ref).max())
+        np.testing.assert_allclose(to_cov(proj[i : i + 1], diag)[0], ref, atol=1e-10 * np.abs(ref).max())
     _, cov_part = frobenius_distance(mean, proj, old_mean, old_scale, diag)
     assert (cov_part.numpy() <= eps * (1 + REL_TOL)).all()
     _, before = frobenius_distance(mean, scale, old_mean, old_scale, diag)
@@ -380,18 +405,22 @@ def test_frobenius_projection_meets_bound_and_matches_numpy(d, diag):
 def test_gaussian_kl_sums_to_torch_kl_divergence():
     mean, scale, old_mean, old_scale = gaussians(5, 6, False, "far", seed=7)
     m, c = gaussian_kl(mean, scale, old_mean, old_scale, diag=False)
-    ref = torch.distributions.kl_divergence(torch.distributions.MultivariateNormal(mean, scale_tril=scale),
-                                            torch.distributions.MultivariateNormal(old_mean, scale_tril=old_scale))
+    ref = torch.distributions.kl_divergence(
+        torch.distributions.MultivariateNormal(mean, scale_tril=scale),
+        torch.distributions.MultivariateNormal(old_mean, scale_tril=old_scale),
+    )
     torch.testing.assert_close(m + c, ref, rtol=1e-10, atol=1e-12)
     md, cd = gaussian_kl(mean, scale.diagonal(dim1=-2, dim2=-1), old_mean, old_scale.diagonal(dim1=-2, dim2=-1), True)
     ref_d = torch.distributions.kl_divergence(
         torch.distributions.Independent(torch.distributions.Normal(mean, scale.diagonal(dim1=-2, dim2=-1)), 1),
-        torch.distributions.Independent(torch.distributions.Normal(old_mean, old_scale.diagonal(dim1=-2, dim2=-1)), 1))
+        torch.distributions.Independent(torch.distributions.Normal(old_mean, old_scale.diagonal(dim1=-2, dim2=-1)), 1),
+    )
     torch.testing.assert_close(md + cd, ref_d, rtol=1e-10, atol=1e-12)
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # gradients
+
 
 def _gradcheck_inputs(diag, d=3, n=4, seed=0):
     mean, scale, old_mean, old_scale = gaussians(n, d, diag, "far", seed=seed)
@@ -416,11 +445,13 @@ def test_cov_projection_gradcheck(kind, diag):
 def test_mean_projection_and_layer_gradcheck(diag):
     mean, scale, old_mean, old_scale = _gradcheck_inputs(diag)
     wrap = (lambda x: x) if diag else _tril_params
-    assert torch.autograd.gradcheck(lambda m, mo, o: project_mean(m, mo, wrap(o), EPS_MEAN, diag),
-                                    (mean, old_mean, old_scale))
+    assert torch.autograd.gradcheck(
+        lambda m, mo, o: project_mean(m, mo, wrap(o), EPS_MEAN, diag), (mean, old_mean, old_scale)
+    )
     layer = TrustRegionProjection("kl", EPS_MEAN, EPS_COV, diag)
-    assert torch.autograd.gradcheck(lambda m, s: layer(m, wrap(s), old_mean.detach(), wrap(old_scale).detach()),
-                                    (mean, scale))
+    assert torch.autograd.gradcheck(
+        lambda m, s: layer(m, wrap(s), old_mean.detach(), wrap(old_scale).detach()), (mean, scale)
+    )
 
 
 def test_kl_full_gradcheck_dim_7_and_repeated_eigenvalues():
@@ -446,6 +477,7 @@ def test_entropy_projection_and_trust_region_loss_gradcheck():
 
 # ---------------------------------------------------------------------------------------------------------------
 # positive definiteness, near-singular inputs, float32
+
 
 @pytest.mark.parametrize("kind", ["kl", "w2", "frob"])
 def test_projected_covariances_positive_definite(kind):
@@ -474,8 +506,11 @@ def _near_singular(n, d, seed, dtype=torch.float64):
 def test_near_singular_inputs_no_nan(kind):
     d = 7
     mean, scale, old_mean, old_scale = gaussians(4, d, False, "far", seed=60)
-    for s, o in ((_near_singular(4, d, 1), old_scale), (scale, _near_singular(4, d, 2)),
-                 (_near_singular(4, d, 3), _near_singular(4, d, 4))):
+    for s, o in (
+        (_near_singular(4, d, 1), old_scale),
+        (scale, _near_singular(4, d, 2)),
+        (_near_singular(4, d, 3), _near_singular(4, d, 4)),
+    ):
         s = s.clone().requires_grad_(True)
         m = mean.clone().requires_grad_(True)
         layer = TrustRegionProjection(kind, EPS_MEAN, EPS_COV, False)
@@ -497,7 +532,7 @@ def test_near_singular_diag_no_nan():
     for kind in ("kl", "w2", "frob"):
         proj = TrustRegionProjection(kind, EPS_MEAN, EPS_COV, True)(torch.zeros(2, 3), std, torch.zeros(2, 3), old)[1]
         assert torch.isfinite(proj).all() and (proj > 0).all()
-        grad, = torch.autograd.grad(proj.sum(), std)
+        (grad,) = torch.autograd.grad(proj.sum(), std)
         assert torch.isfinite(grad).all()
 
 
@@ -512,6 +547,7 @@ def test_kl_float32_meets_bound():
 
 # ---------------------------------------------------------------------------------------------------------------
 # layer: non-contextual covariance, loss, metrics, entropy control, errors
+
 
 def test_non_contextual_covariance_is_projected_once():
     n, d = 10, 5
@@ -557,16 +593,16 @@ def test_entropy_control_keeps_entropy_above_schedule():
     h0 = float(entropy(old_scale, False).mean())
     schedule = EntropySchedule("linear", target=h0 - 4.0, total_steps=100)
     layer = TrustRegionProjection("kl", EPS_MEAN, EPS_COV, False, entropy_schedule=schedule)
-    small = 0.3 * scale   # much lower entropy than the old policy
+    small = 0.3 * scale  # much lower entropy than the old policy
     for step, bound in ((0, h0), (50, h0 - 2.0), (100, h0 - 4.0), (500, h0 - 4.0)):
-        _, ps = layer(mean, small, old_mean, old_scale, step=step)   # the first call fixes H0 = old entropy
+        _, ps = layer(mean, small, old_mean, old_scale, step=step)  # the first call fixes H0 = old entropy
         assert schedule(step) == pytest.approx(bound)
         ent = entropy(ps, False)
         plain = entropy(project_kl_cov(small, old_scale, EPS_COV, False), False)
         assert (ent >= bound - 1e-9).all()
         torch.testing.assert_close(ent, torch.clamp(plain, min=bound))
     exp_schedule = EntropySchedule("exp", target=-1.0, total_steps=10, temperature=0.5, initial=3.0)
-    assert exp_schedule(0) == pytest.approx(3.0) and exp_schedule(10) == pytest.approx(4.0 * 0.5 ** 10 - 1.0)
+    assert exp_schedule(0) == pytest.approx(3.0) and exp_schedule(10) == pytest.approx(4.0 * 0.5**10 - 1.0)
     with pytest.raises(ValueError, match="step"):
         layer(mean, small, old_mean, old_scale)
 
@@ -597,6 +633,7 @@ def test_bad_arguments_raise_clear_errors():
 # ---------------------------------------------------------------------------------------------------------------
 # exhaustive sweeps (make test-full)
 
+
 @pytest.mark.full
 @pytest.mark.parametrize("diag", [False, True], ids=["full", "diag"])
 @pytest.mark.parametrize("d", DIMS)
@@ -618,8 +655,9 @@ def test_kl_sweep_many_states_against_scipy(d, diag):
 def test_kl_full_gradcheck_dim_35():
     _, scale, _, old_scale = gaussians(2, 35, False, "far", seed=7)
     s, o = scale.clone().requires_grad_(True), old_scale.clone().requires_grad_(True)
-    assert torch.autograd.gradcheck(lambda a, b: project_kl_cov(a.tril(), b.tril(), EPS_COV, False), (s, o),
-                                    fast_mode=True)
+    assert torch.autograd.gradcheck(
+        lambda a, b: project_kl_cov(a.tril(), b.tril(), EPS_COV, False), (s, o), fast_mode=True
+    )
 
 
 @pytest.mark.full
@@ -635,6 +673,7 @@ def test_kl_float32_sweep(d):
 
 def test_benchmark_runs_and_prints_rows(capsys):
     from mp3rl.algorithms.projections import bench
+
     bench.main(["--batches", "1,4", "--dims", "3", "--repeats", "1", "--rounds", "2", "--scipy-states", "2"])
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith(("full ", "diag "))]
@@ -656,12 +695,12 @@ def test_projected_gradient_descent_moves_to_target_within_trust_regions(kind):
     target_mean = torch.randn(1, d)
     target_scale = torch.linalg.cholesky(torch.eye(d) * 0.3 + 0.1)
     mean = torch.zeros(1, d, requires_grad=True)
-    raw_scale = torch.eye(d).clone().requires_grad_(True)   # scale = tril(raw) with positive diagonal
+    raw_scale = torch.eye(d).clone().requires_grad_(True)  # scale = tril(raw) with positive diagonal
     eps_mean, eps_cov = 0.05, 0.02
     layer = TrustRegionProjection(kind, eps_mean, eps_cov, diag=False, loss_weight=10.0)
     optimizer = torch.optim.Adam([mean, raw_scale], lr=0.05)
     scale_of = lambda raw: raw.tril(-1) + torch.diag_embed(torch.nn.functional.softplus(raw.diagonal()) + 1e-3)
-    binding_mean = binding_cov = 0   # iterations that ended on the bound: the projection really constrained them
+    binding_mean = binding_cov = 0  # iterations that ended on the bound: the projection really constrained them
     for _ in range(40):
         old_mean, old_scale = mean.detach().clone(), scale_of(raw_scale).detach().clone()
         for _ in range(5):

@@ -1,4 +1,5 @@
 """Presets of tables 1-6, config validation, env kwargs and construction of every algorithm."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -14,9 +15,13 @@ from mp3rl.algorithms.registry import (
 )
 
 TASK_OF = {
-    "reacher5d": "mp3rl/Reacher5dSparse-v0", "box_pushing": "mp3rl/BoxPushingDense-v0",
-    "metaworld": "mp3rl/MetaWorld-reach-v3", "hopper_jump": "mp3rl/HopperJump-v0",
-    "beer_pong": "mp3rl/BeerPong-v0", "table_tennis": "mp3rl/TableTennis-v0", "test": "mp3rl/PointReach-v0",
+    "reacher5d": "mp3rl/Reacher5dSparse-v0",
+    "box_pushing": "mp3rl/BoxPushingDense-v0",
+    "metaworld": "mp3rl/MetaWorld-reach-v3",
+    "hopper_jump": "mp3rl/HopperJump-v0",
+    "beer_pong": "mp3rl/BeerPong-v0",
+    "table_tennis": "mp3rl/TableTennis-v0",
+    "test": "mp3rl/PointReach-v0",
 }
 
 
@@ -87,11 +92,17 @@ def test_overrides_apply_and_bad_input_names_field_and_allowed_values():
 
 def test_env_kwargs_carry_the_tables_mp_settings():
     c = resolve_config("mp3", TASK_OF["box_pushing"], {})
-    assert env_kwargs("mp3", c) == {"mp": {"mp_type": "prodmp", "num_basis": 4, "num_basis_zero_start": 0},
-                                    "replan_every": 25, "segment": {"gamma": 1.0}}
+    assert env_kwargs("mp3", c) == {
+        "mp": {"mp_type": "prodmp", "num_basis": 4, "num_basis_zero_start": 0},
+        "replan_every": 25,
+        "segment": {"gamma": 1.0},
+    }
     c = resolve_config("mp3-bb", TASK_OF["metaworld"], {})
-    assert env_kwargs("mp3-bb", c) == {"mp": {"mp_type": "promp", "num_basis": 5, "num_basis_zero_start": 1,
-                                              "weights_scale": 10.0}, "replan_every": None, "segment": {"gamma": 1.0}}
+    assert env_kwargs("mp3-bb", c) == {
+        "mp": {"mp_type": "promp", "num_basis": 5, "num_basis_zero_start": 1, "weights_scale": 10.0},
+        "replan_every": None,
+        "segment": {"gamma": 1.0},
+    }
     for step_based in ("ppo", "trpl", "sac", "ndp"):
         assert env_kwargs(step_based, resolve_config(step_based, TASK_OF["reacher5d"], {})) == {}
     # the test task's replanning default k when a preset gives none
@@ -107,8 +118,14 @@ def test_make_algorithm_on_the_test_task(algorithm):
     algo = make_algorithm(algorithm, env.observation_space, env.action_space, config, seed=0)
     assert isinstance(algo, Algorithm) and algo.name == algorithm
     assert algo.samples_per_iteration == config.num_samples
-    expected = {"mp3": SampleKind.SEGMENTS, "mp3-ppo": SampleKind.SEGMENTS, "mp3-bb": SampleKind.EPISODES,
-                "mp3-bb-ppo": SampleKind.EPISODES, "es": SampleKind.EPISODES, "cmore": SampleKind.EPISODES}
+    expected = {
+        "mp3": SampleKind.SEGMENTS,
+        "mp3-ppo": SampleKind.SEGMENTS,
+        "mp3-bb": SampleKind.EPISODES,
+        "mp3-bb-ppo": SampleKind.EPISODES,
+        "es": SampleKind.EPISODES,
+        "cmore": SampleKind.EPISODES,
+    }
     assert algo.sample_kind == expected.get(algorithm, SampleKind.STEPS)
     policy = algo.make_policy()
     policy.load_weights(algo.policy_weights())

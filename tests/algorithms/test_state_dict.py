@@ -1,4 +1,5 @@
 """state_dict / load_state_dict round trip: a restored algorithm's next update is bit-identical."""
+
 import copy
 import pickle
 

@@ -1,5 +1,6 @@
 """A TRPL update keeps KL(new || old) within the bounds (projected policy exactly, per state; the network output,
 which the next iteration samples from, approximately: the trust-region loss pulls it onto its projection)."""
+
 import copy
 
 import gymnasium as gym
@@ -23,8 +24,10 @@ def gaussian_kl_parts(mean, scale, old_mean, old_scale, full):
         diff = torch.linalg.solve_triangular(old_scale, (old_mean - mean).unsqueeze(-1), upper=False).squeeze(-1)
         m = torch.linalg.solve_triangular(old_scale, scale, upper=False)
         trace = (m**2).sum((-1, -2))
-        log_det = 2 * (torch.log(torch.diagonal(old_scale, dim1=-2, dim2=-1)).sum(-1)
-                       - torch.log(torch.diagonal(scale, dim1=-2, dim2=-1)).sum(-1))
+        log_det = 2 * (
+            torch.log(torch.diagonal(old_scale, dim1=-2, dim2=-1)).sum(-1)
+            - torch.log(torch.diagonal(scale, dim1=-2, dim2=-1)).sum(-1)
+        )
     else:
         diff = (old_mean - mean) / old_scale
         trace = ((scale / old_scale) ** 2).sum(-1)
@@ -36,8 +39,9 @@ def run_update(algorithm, task, overrides, env_fn):
     config = resolve_config(algorithm, task, overrides)
     env = env_fn(config)
     algo = make_algorithm(algorithm, env.observation_space, env.action_space, config, seed=0)
-    worker = RolloutWorker(lambda: env_fn(config), None, algo.sample_kind, 4, 0, 0, algo.make_policy(),
-                           num_threads=None)
+    worker = RolloutWorker(
+        lambda: env_fn(config), None, algo.sample_kind, 4, 0, 0, algo.make_policy(), num_threads=None
+    )
     batch, _ = worker.sample(algo.policy_weights(), 0, -(-config.num_samples // 4), 4)
     old = copy.deepcopy(algo.policy)
     sampling_norm = copy.deepcopy(algo.obs_norm)
@@ -55,8 +59,9 @@ def run_update(algorithm, task, overrides, env_fn):
 def test_update_respects_the_bounds(case):
     if case == "step_diag_contextual":
         algorithm, task = "trpl", "Pendulum-v1"
-        overrides = dict(num_samples=512, num_minibatches=8, epochs=10, lr=3e-3, contextual_std=True,
-                         eps_mean=0.01, eps_cov=0.001)
+        overrides = dict(
+            num_samples=512, num_minibatches=8, epochs=10, lr=3e-3, contextual_std=True, eps_mean=0.01, eps_cov=0.001
+        )
         env_fn = lambda config: gym.make("Pendulum-v1")  # noqa: E731
         task = "mp3rl/PointReach-v0"  # preset source only; the spaces come from Pendulum
     else:
@@ -79,5 +84,6 @@ def test_update_respects_the_bounds(case):
     if not config.contextual_std:  # a shared covariance is set to its projection: the bound holds exactly
         assert float(kl_cov.max()) <= config.eps_cov * (1 + rel) + 1e-7
     np.testing.assert_allclose(metrics["trust_region/kl_mean"], float(kl_mean.mean()), rtol=1e-4)
-    np.testing.assert_allclose(metrics["trust_region/kl_cov_projected_max"], float(kl_cov_p.max()), rtol=1e-4,
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        metrics["trust_region/kl_cov_projected_max"], float(kl_cov_p.max()), rtol=1e-4, atol=1e-6
+    )

@@ -5,6 +5,7 @@ with known values. (A module of its own, not conftest.py: several test folders h
 Every run logs ``eval/success_rate`` = ``final * step / budget`` at its evaluation steps, so the value of any run at
 any step is known in closed form; ``train/return`` is logged too (a second metric the report must ignore).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -26,9 +27,9 @@ DEMO_FINAL = {
 DEMO_BUDGET = 1000
 DEMO_EVAL_EVERY = {"mp3-bb": 100, "ppo": 125}
 # Deviations from "FINISHED at the budget" in sweep "demo": (label, task, seed) -> (status, last step logged).
-DEMO_RUNNING = ("mp3-bb", TEST_TASKS[1], 3)       # still running, latest eval at step 500
-DEMO_UNDER_BUDGET = ("ppo", TEST_TASKS[1], 3)     # FINISHED but last eval at 875 < 1000
-DEMO_FAILED = ("ppo", TEST_TASKS[0], 4)           # FAILED at step 375, with mp3rl.error
+DEMO_RUNNING = ("mp3-bb", TEST_TASKS[1], 3)  # still running, latest eval at step 500
+DEMO_UNDER_BUDGET = ("ppo", TEST_TASKS[1], 3)  # FINISHED but last eval at 875 < 1000
+DEMO_FAILED = ("ppo", TEST_TASKS[0], 4)  # FAILED at step 375, with mp3rl.error
 DEMO_FAILED_ERROR = "RuntimeError: rollout actor 2 died (synthetic)"
 DEMO_LAST_STEP = {DEMO_RUNNING: 500, DEMO_UNDER_BUDGET: 875, DEMO_FAILED: 375}
 
@@ -51,21 +52,28 @@ DEMO2_FINAL = 0.77
 
 
 def abl_final(k: int, n: int, seed: int) -> float:
-    return round(0.1 + 0.3 * ABL_K.index(k) + 0.2 * ABL_N.index(n) + 0.07 * seed ** 2, 6)
+    return round(0.1 + 0.3 * ABL_K.index(k) + 0.2 * ABL_N.index(n) + 0.07 * seed**2, 6)
 
 
 @dataclass
 class SyntheticStore:
     uri: str
-    run_names: dict = field(default_factory=dict)   # (sweep, label, task, seed) -> run name
+    run_names: dict = field(default_factory=dict)  # (sweep, label, task, seed) -> run name
     duplicate_run_id: str = ""
     untagged_run_id: str = ""
 
 
 def _tags(sweep, algorithm, label, task, group, seed, budget, extra=None):
-    tags = {"mp3rl.sweep": sweep, "mp3rl.algorithm": algorithm, "mp3rl.label": label, "mp3rl.task": task,
-            "mp3rl.task_group": group, "mp3rl.seed": str(seed), "mp3rl.trial_id": f"{label}_{task}_{seed}",
-            "mp3rl.budget_env_steps": str(budget)}
+    tags = {
+        "mp3rl.sweep": sweep,
+        "mp3rl.algorithm": algorithm,
+        "mp3rl.label": label,
+        "mp3rl.task": task,
+        "mp3rl.task_group": group,
+        "mp3rl.seed": str(seed),
+        "mp3rl.trial_id": f"{label}_{task}_{seed}",
+        "mp3rl.budget_env_steps": str(budget),
+    }
     tags.update(extra or {})
     return tags
 
@@ -91,8 +99,9 @@ def build_store(tmp_dir, uri: str | None = None) -> SyntheticStore:
 
     def new_run(sweep, experiment_id, algorithm, label, task, group, seed, budget, extra=None):
         name = f"{label}/{task}/seed{seed}"
-        run = client.create_run(experiment_id, run_name=name,
-                                tags=_tags(sweep, algorithm, label, task, group, seed, budget, extra))
+        run = client.create_run(
+            experiment_id, run_name=name, tags=_tags(sweep, algorithm, label, task, group, seed, budget, extra)
+        )
         store.run_names[(sweep, label, task, seed)] = name
         return run.info.run_id
 
@@ -110,8 +119,11 @@ def build_store(tmp_dir, uri: str | None = None) -> SyntheticStore:
     _log(client, run_id, 0.5, DEMO_BUDGET, range(125, DEMO_LAST_STEP[DEMO_FAILED] + 1, 125))
     client.set_terminated(run_id, "FAILED")
     # An earlier crashed attempt of mp3-bb/PointReach/seed0 (re-run since): a duplicate that must be excluded.
-    dup = client.create_run(demo, run_name="mp3-bb/mp3rl/PointReach-v0/seed0",
-                            tags=_tags("demo", "mp3-bb", "mp3-bb", TEST_TASKS[0], "test", 0, DEMO_BUDGET))
+    dup = client.create_run(
+        demo,
+        run_name="mp3-bb/mp3rl/PointReach-v0/seed0",
+        tags=_tags("demo", "mp3-bb", "mp3-bb", TEST_TASKS[0], "test", 0, DEMO_BUDGET),
+    )
     _log(client, dup.info.run_id, 0.05, DEMO_BUDGET, [100, 200])
     client.set_terminated(dup.info.run_id, "FAILED")
     store.duplicate_run_id = dup.info.run_id
@@ -137,8 +149,17 @@ def build_store(tmp_dir, uri: str | None = None) -> SyntheticStore:
         for n in ABL_N:
             for seed in range(3):
                 label = f"mp3 k={k} N={n}"
-                run_id = new_run("abl", abl, "mp3", label, BOX_TASK, "box_pushing", seed, ABL_BUDGET,
-                                 {"mp3rl.grid.replan_every": str(k), "mp3rl.grid.num_basis": str(n)})
+                run_id = new_run(
+                    "abl",
+                    abl,
+                    "mp3",
+                    label,
+                    BOX_TASK,
+                    "box_pushing",
+                    seed,
+                    ABL_BUDGET,
+                    {"mp3rl.grid.replan_every": str(k), "mp3rl.grid.num_basis": str(n)},
+                )
                 _log(client, run_id, abl_final(k, n, seed), ABL_BUDGET, [500, 1000])
                 client.set_terminated(run_id, "FINISHED")
 

@@ -1,4 +1,5 @@
 """Fixtures of the analysis tests: the synthetic MLflow store of ``analysis_store.py``, built once per session."""
+
 from __future__ import annotations
 
 import os

@@ -1,19 +1,46 @@
 """Loading a synthetic MLflow store (tests/analysis/conftest.py), alignment on the env-step grid, final scores."""
+
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 import pytest
-from analysis_store import (ABL_K, ABL_N, BOX_TASK, DEMO2_FINAL, DEMO_FAILED, DEMO_FAILED_ERROR, DEMO_FINAL, DEMO_RUNNING,
-                      DEMO_UNDER_BUDGET, METRIC, MW_FINAL, MW_TASKS, TEST_TASKS, abl_final, demo_expected_final)
+from analysis_store import (
+    ABL_K,
+    ABL_N,
+    BOX_TASK,
+    DEMO2_FINAL,
+    DEMO_FAILED,
+    DEMO_FAILED_ERROR,
+    DEMO_FINAL,
+    DEMO_RUNNING,
+    DEMO_UNDER_BUDGET,
+    METRIC,
+    MW_FINAL,
+    MW_TASKS,
+    TEST_TASKS,
+    abl_final,
+    demo_expected_final,
+)
 
-from mp3rl.analysis import (AnalysisInputError, ablation_table, align, env_step_grid, final_scores, load_runs,
-                            resolve_tracking_uri)
+from mp3rl.analysis import (
+    AnalysisInputError,
+    ablation_table,
+    align,
+    env_step_grid,
+    final_scores,
+    load_runs,
+    resolve_tracking_uri,
+)
 
 
 def _run(data, label, task, seed):
-    rows = data.runs[(data.runs["label"] == label) & (data.runs["task"] == task) & (data.runs["seed"] == seed)
-                     & data.runs["excluded"].isna()]
+    rows = data.runs[
+        (data.runs["label"] == label)
+        & (data.runs["task"] == task)
+        & (data.runs["seed"] == seed)
+        & data.runs["excluded"].isna()
+    ]
     assert len(rows) == 1
     return rows.iloc[0]
 
@@ -40,8 +67,19 @@ def test_every_run_is_listed_with_status_and_completeness(demo_data, synthetic_s
 
 def test_history_is_tidy_and_a_step_logged_twice_keeps_the_later_value(demo_data):
     history = demo_data.history
-    assert list(history.columns) == ["sweep", "run_id", "algorithm", "label", "task", "task_group", "seed", "status",
-                                     "env_steps", "metric", "value"]
+    assert list(history.columns) == [
+        "sweep",
+        "run_id",
+        "algorithm",
+        "label",
+        "task",
+        "task_group",
+        "seed",
+        "status",
+        "env_steps",
+        "metric",
+        "value",
+    ]
     assert set(history["metric"]) == {METRIC}
     cell = history[(history["label"] == "mp3-bb") & (history["task"] == MW_TASKS[2]) & (history["seed"] == 0)]
     assert list(cell["env_steps"]) == [500, 1000, 1500, 2000]
@@ -58,23 +96,28 @@ def test_alignment_takes_the_latest_evaluation_at_or_before_each_grid_step(demo_
     cell = aligned[(aligned["label"] == "mp3-bb") & (aligned["task"] == TEST_TASKS[0]) & (aligned["seed"] == 1)]
     # mp3-bb evaluates every 100 steps: as of 125 the latest is step 100, as of 250 step 200, ...
     np.testing.assert_allclose(cell["value"], 0.8 * np.array([100, 200, 300, 500, 600, 700, 800, 1000]) / 1000)
-    running = aligned[(aligned["label"] == DEMO_RUNNING[0]) & (aligned["task"] == DEMO_RUNNING[1])
-                      & (aligned["seed"] == DEMO_RUNNING[2])]
+    running = aligned[
+        (aligned["label"] == DEMO_RUNNING[0])
+        & (aligned["task"] == DEMO_RUNNING[1])
+        & (aligned["seed"] == DEMO_RUNNING[2])
+    ]
     assert list(running["env_steps"]) == [125, 250, 375, 500], "an unfinished run is not extrapolated"
     assert set(aligned[aligned["task_group"] == "metaworld"]["env_steps"]) == set(
-        np.round(np.linspace(250, 2000, 8)).astype(int)) - {250}  # mw's first evaluation is at 500
+        np.round(np.linspace(250, 2000, 8)).astype(int)
+    ) - {250}  # mw's first evaluation is at 500
 
 
 def test_final_scores_use_the_budget_and_latest_values_and_skip_failed_runs(demo_data):
     final = final_scores(demo_data, METRIC)
-    for (label, task) in DEMO_FINAL:
+    for label, task in DEMO_FINAL:
         cell = final[(final["label"] == label) & (final["task"] == task)].sort_values("seed")
         np.testing.assert_allclose(cell["value"], demo_expected_final(label, task), atol=1e-12)
     assert not final["run_id"].isin(demo_data.runs.loc[demo_data.runs["failed"], "run_id"]).any()
     with_failed = final_scores(demo_data, METRIC, include_failed=True)
     assert len(with_failed) == len(final) + 1
-    running = final[(final["label"] == DEMO_RUNNING[0]) & (final["task"] == DEMO_RUNNING[1])
-                    & (final["seed"] == DEMO_RUNNING[2])].iloc[0]
+    running = final[
+        (final["label"] == DEMO_RUNNING[0]) & (final["task"] == DEMO_RUNNING[1]) & (final["seed"] == DEMO_RUNNING[2])
+    ].iloc[0]
     assert not running["complete"] and running["env_steps"] == 500
     with pytest.raises(ValueError, match="loaded metrics"):
         final_scores(demo_data, "eval/return")
@@ -112,8 +155,9 @@ def test_a_label_on_the_same_task_in_two_sweeps_is_shown_per_sweep(synthetic_sto
     data = load_runs(["demo", "demo2", "mw"], METRIC, tracking_uri=synthetic_store.uri)
     usable = data.runs[data.runs["excluded"].isna()]
     assert set(usable.loc[usable["task_group"] == "test", "label"]) == {"mp3-bb", "ppo [demo]", "ppo [demo2]"}
-    assert set(usable.loc[usable["task_group"] == "metaworld", "label"]) == {"mp3-bb", "ppo"}, \
+    assert set(usable.loc[usable["task_group"] == "metaworld", "label"]) == {"mp3-bb", "ppo"}, (
         "no collision in metaworld: plain labels there"
+    )
     final = final_scores(data, METRIC)
     rerun = final[final["label"] == "ppo [demo2]"]
     assert len(rerun) == 1 and rerun.iloc[0]["value"] == pytest.approx(DEMO2_FINAL)

@@ -1,14 +1,23 @@
 """rliable metrics as the analysis computes them, checked against independent computations."""
+
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 import pytest
+from rliable import metrics as rly_metrics
 from scipy import integrate, optimize, stats
 
-from mp3rl.analysis import (ScoreMatrix, aggregate_metrics, iqm_per_step, performance_profiles,
-                            probability_of_improvement, sample_efficiency, score_matrix, seeded_global_numpy)
-from rliable import metrics as rly_metrics
+from mp3rl.analysis import (
+    ScoreMatrix,
+    aggregate_metrics,
+    iqm_per_step,
+    performance_profiles,
+    probability_of_improvement,
+    sample_efficiency,
+    score_matrix,
+    seeded_global_numpy,
+)
 
 
 def _known_scores():
@@ -52,8 +61,7 @@ def test_same_seed_same_interval_other_seed_other_interval_and_state_restored():
     assert not np.allclose(first[["lower", "upper"]], other[["lower", "upper"]])
     # One label's interval does not depend on which other labels are in the call.
     alone = aggregate_metrics({"b": scores["b"]}, reps=300, seed=3)
-    pd.testing.assert_frame_equal(alone.reset_index(drop=True),
-                                  first[first["label"] == "b"].reset_index(drop=True))
+    pd.testing.assert_frame_equal(alone.reset_index(drop=True), first[first["label"] == "b"].reset_index(drop=True))
 
 
 def _mixture_iqm(shift: float) -> float:
@@ -75,9 +83,15 @@ def test_iqm_interval_covers_the_true_iqm_at_about_the_nominal_rate():
     shift = 0.5
     true_iqm = _mixture_iqm(shift)
     assert true_iqm == pytest.approx(1.0193, abs=1e-3)
-    assert stats.trim_mean(np.concatenate([np.random.default_rng(0).exponential(size=400_000),
-                                           shift + np.random.default_rng(1).exponential(size=400_000)]),
-                           0.25) == pytest.approx(true_iqm, abs=5e-3)
+    assert stats.trim_mean(
+        np.concatenate(
+            [
+                np.random.default_rng(0).exponential(size=400_000),
+                shift + np.random.default_rng(1).exponential(size=400_000),
+            ]
+        ),
+        0.25,
+    ) == pytest.approx(true_iqm, abs=5e-3)
     rng = np.random.default_rng(2024)
     draws, hits = 200, 0
     for i in range(draws):
@@ -100,8 +114,11 @@ def test_probability_of_improvement_matches_pair_counting_on_shared_tasks():
     rng = np.random.default_rng(3)
     x = np.round(rng.uniform(size=(6, 3)), 1)  # rounding makes ties
     y = np.round(rng.uniform(size=(5, 4)), 1)
-    matrix = ScoreMatrix(scores={"x": x, "y": y}, tasks={"x": ("t0", "t1", "t2"), "y": ("t3", "t2", "t0", "t1")},
-                         seeds={"x": np.zeros_like(x, int), "y": np.zeros_like(y, int)})
+    matrix = ScoreMatrix(
+        scores={"x": x, "y": y},
+        tasks={"x": ("t0", "t1", "t2"), "y": ("t3", "t2", "t0", "t1")},
+        seeds={"x": np.zeros_like(x, int), "y": np.zeros_like(y, int)},
+    )
     table = probability_of_improvement(matrix, [("x", "y"), ("y", "x")], reps=100, seed=0)
     expected = _independent_poi(x, y[:, [2, 3, 1]])  # y's columns of t0, t1, t2
     assert table.loc[0, "point"] == pytest.approx(expected, abs=1e-12)
@@ -124,21 +141,29 @@ def test_performance_profile_is_the_fraction_of_runs_above_tau():
 
 def test_iqm_per_step_is_rliables_iqm_of_each_step():
     cube = np.random.default_rng(0).normal(size=(7, 4, 9))
-    np.testing.assert_allclose(iqm_per_step(cube), [rly_metrics.aggregate_iqm(cube[..., s]) for s in range(9)],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        iqm_per_step(cube), [rly_metrics.aggregate_iqm(cube[..., s]) for s in range(9)], atol=1e-12
+    )
 
 
 def test_sample_efficiency_uses_the_runs_present_at_each_step():
     """Task A: 3 runs to step 300; task B: run 0 and 1 to 300, run 2 only to 200. At 100 and 200 every task gives
     3 runs; at 300 both tasks give their 2 lowest-seed runs with data."""
     rows = []
-    values = {("A", 0): [1, 2, 3], ("A", 1): [2, 4, 6], ("A", 2): [3, 6, 9],
-              ("B", 0): [5, 5, 5], ("B", 1): [7, 8, 9], ("B", 2): [0, 1, None]}
+    values = {
+        ("A", 0): [1, 2, 3],
+        ("A", 1): [2, 4, 6],
+        ("A", 2): [3, 6, 9],
+        ("B", 0): [5, 5, 5],
+        ("B", 1): [7, 8, 9],
+        ("B", 2): [0, 1, None],
+    }
     for (task, seed), series in values.items():
         for step, value in zip((100, 200, 300), series):
             if value is not None:
-                rows.append({"label": "m", "task": task, "seed": seed, "env_steps": step, "metric": "r",
-                             "value": float(value)})
+                rows.append(
+                    {"label": "m", "task": task, "seed": seed, "env_steps": step, "metric": "r", "value": float(value)}
+                )
     curve = sample_efficiency(pd.DataFrame(rows), reps=100, seed=0).set_index("env_steps")
     assert curve.loc[100, "iqm"] == pytest.approx(stats.trim_mean([1, 2, 3, 5, 7, 0], 0.25))
     assert curve.loc[200, "iqm"] == pytest.approx(stats.trim_mean([2, 4, 6, 5, 8, 1], 0.25))
@@ -150,9 +175,15 @@ def test_sample_efficiency_uses_the_runs_present_at_each_step():
 
 
 def test_score_matrix_layout_and_dropped_extra_seeds():
-    final = pd.DataFrame({"label": ["a"] * 5 + ["b"] * 2, "task": ["t1", "t1", "t1", "t2", "t2", "t1", "t2"],
-                          "seed": [2, 0, 1, 5, 3, 0, 0], "value": [0.2, 0.0, 0.1, 0.5, 0.3, 1.0, 2.0],
-                          "metric": "m"})
+    final = pd.DataFrame(
+        {
+            "label": ["a"] * 5 + ["b"] * 2,
+            "task": ["t1", "t1", "t1", "t2", "t2", "t1", "t2"],
+            "seed": [2, 0, 1, 5, 3, 0, 0],
+            "value": [0.2, 0.0, 0.1, 0.5, 0.3, 1.0, 2.0],
+            "metric": "m",
+        }
+    )
     matrix = score_matrix(final)
     np.testing.assert_array_equal(matrix.scores["a"], [[0.0, 0.3], [0.1, 0.5]])
     np.testing.assert_array_equal(matrix.seeds["a"], [[0, 3], [1, 5]])

@@ -1,5 +1,6 @@
 """End to end: ``mp3rl report`` (analysis.report.main) on the synthetic MLflow store; tables hold the expected
 numbers, the HTML references every figure and each is a valid image; failed/incomplete runs are listed."""
+
 from __future__ import annotations
 
 import re
@@ -8,8 +9,21 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pandas as pd
 import pytest
-from analysis_store import (ABL_K, ABL_N, DEMO_FAILED, DEMO_FAILED_ERROR, DEMO_FINAL, DEMO_RUNNING, DEMO_UNDER_BUDGET,
-                      METRIC, MW_FINAL, MW_TASKS, TEST_TASKS, abl_final, demo_expected_final)
+from analysis_store import (
+    ABL_K,
+    ABL_N,
+    DEMO_FAILED,
+    DEMO_FAILED_ERROR,
+    DEMO_FINAL,
+    DEMO_RUNNING,
+    DEMO_UNDER_BUDGET,
+    METRIC,
+    MW_FINAL,
+    MW_TASKS,
+    TEST_TASKS,
+    abl_final,
+    demo_expected_final,
+)
 from matplotlib.lines import Line2D
 from scipy import stats
 
@@ -22,8 +36,25 @@ REPS = "150"
 @pytest.fixture(scope="module")
 def report_dir(synthetic_store, tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "demo"
-    code = main(["demo", "mw", "abl", "--metric", METRIC, "--out", str(out), "--tracking-uri", synthetic_store.uri,
-                 "--reps", REPS, "--poi-reps", "100", "--seed", "3"])
+    code = main(
+        [
+            "demo",
+            "mw",
+            "abl",
+            "--metric",
+            METRIC,
+            "--out",
+            str(out),
+            "--tracking-uri",
+            synthetic_store.uri,
+            "--reps",
+            REPS,
+            "--poi-reps",
+            "100",
+            "--seed",
+            "3",
+        ]
+    )
     assert code == 0
     return out
 
@@ -46,7 +77,7 @@ def test_final_metric_tables_hold_the_expected_values(report_dir):
     assert (table["lower"] <= table["point"] + 1e-12).all() and (table["point"] <= table["upper"] + 1e-12).all()
     assert "box_pushing" not in table.index.get_level_values("task_group"), "the k x N grid is not a curve group"
     per_task = pd.read_csv(report_dir / "final_per_task.csv").set_index(["task", "label"])
-    for (label, task) in DEMO_FINAL:
+    for label, task in DEMO_FINAL:
         values = demo_expected_final(label, task)
         assert per_task.loc[(task, label), "mean"] == pytest.approx(values.mean())
         assert per_task.loc[(task, label), "iqm"] == pytest.approx(stats.trim_mean(values, 0.25))
@@ -61,24 +92,30 @@ def test_curves_profiles_improvement_and_ablation_tables(report_dir):
     assert cell.loc[240, "iqm"] == pytest.approx(stats.trim_mean(finals * 0.125, 0.25))
     assert cell.loc[1000, "iqm"] == pytest.approx(stats.trim_mean(finals, 0.25))
     assert 120 not in cell.index, "no ppo evaluation before step 125"
-    aggregate = curves[(curves["task_group"] == "metaworld") & (curves["task"] == "(all tasks)")
-                       & (curves["label"] == "mp3-bb")].set_index("env_steps")
+    aggregate = curves[
+        (curves["task_group"] == "metaworld") & (curves["task"] == "(all tasks)") & (curves["label"] == "mp3-bb")
+    ].set_index("env_steps")
     mw = np.array([MW_FINAL[("mp3-bb", task)] for task in MW_TASKS]).T
     assert aggregate.loc[2000, "iqm"] == pytest.approx(stats.trim_mean(mw.ravel(), 0.25))
     assert aggregate.loc[1000, "iqm"] == pytest.approx(stats.trim_mean(mw.ravel() * 0.5, 0.25))
     assert aggregate.loc[2000, "n_tasks"] == 3
 
     profiles = pd.read_csv(report_dir / "profiles.csv")
-    row = profiles[(profiles["task_group"] == "metaworld") & (profiles["label"] == "ppo")
-                   & np.isclose(profiles["tau"], 0.5)].iloc[0]
+    row = profiles[
+        (profiles["task_group"] == "metaworld") & (profiles["label"] == "ppo") & np.isclose(profiles["tau"], 0.5)
+    ].iloc[0]
     ppo = np.array([MW_FINAL[("ppo", task)] for task in MW_TASKS])
     assert row["fraction"] == pytest.approx((ppo > 0.5).mean())
     assert row["lower"] <= row["fraction"] <= row["upper"]
 
     improvement = pd.read_csv(report_dir / "probability_of_improvement.csv").set_index(["task_group", "x", "y"])
     x, y = _demo_matrix("mp3-bb"), _demo_matrix("ppo")
-    expected = np.mean([((x[:, j][:, None] > y[:, j][None, :]).mean()
-                         + 0.5 * (x[:, j][:, None] == y[:, j][None, :]).mean()) for j in range(2)])
+    expected = np.mean(
+        [
+            ((x[:, j][:, None] > y[:, j][None, :]).mean() + 0.5 * (x[:, j][:, None] == y[:, j][None, :]).mean())
+            for j in range(2)
+        ]
+    )
     assert improvement.loc[("test", "mp3-bb", "ppo"), "point"] == pytest.approx(expected)
 
     ablation = pd.read_csv(report_dir / "ablation.csv").set_index(["replan_every", "num_basis"])
@@ -93,8 +130,15 @@ def test_html_references_every_figure_and_each_is_a_valid_image(report_dir):
     page = (report_dir / "index.html").read_text()
     images = re.findall(r'src="([^"]+)"', page)
     svgs = re.findall(r'href="([^"]+\.svg)"', page)
-    expected_stems = {"learning_curves_test", "aggregate_test", "profile_test", "learning_curves_metaworld",
-                      "aggregate_metaworld", "profile_metaworld", "ablation"}
+    expected_stems = {
+        "learning_curves_test",
+        "aggregate_test",
+        "profile_test",
+        "learning_curves_metaworld",
+        "aggregate_metaworld",
+        "profile_metaworld",
+        "ablation",
+    }
     assert {name[:-4] for name in images} == expected_stems
     assert {name[:-4] for name in svgs} == expected_stems
     on_disk = {p.name for p in report_dir.iterdir() if p.suffix in (".png", ".svg")}
@@ -107,21 +151,28 @@ def test_html_references_every_figure_and_each_is_a_valid_image(report_dir):
     for name in svgs:
         root = ET.parse(report_dir / name).getroot()
         assert root.tag.endswith("svg") and len(list(root.iter())) > 50
-    for name in ("runs", "final_metrics", "final_per_task", "curves", "profiles", "probability_of_improvement",
-                 "ablation"):
+    for name in (
+        "runs",
+        "final_metrics",
+        "final_per_task",
+        "curves",
+        "profiles",
+        "probability_of_improvement",
+        "ablation",
+    ):
         assert f'href="{name}.csv"' in page and (report_dir / f"{name}.csv").stat().st_size > 0
 
 
 def test_failed_incomplete_and_excluded_runs_are_listed(report_dir, synthetic_store):
     page = (report_dir / "index.html").read_text()
     assert "PARTIAL" in page
-    failed_section = page[page.index("Failed runs (1)"):page.index("Incomplete runs")]
+    failed_section = page[page.index("Failed runs (1)") : page.index("Incomplete runs")]
     assert synthetic_store.run_names[("demo",) + DEMO_FAILED] in failed_section
     assert DEMO_FAILED_ERROR in failed_section
-    incomplete = page[page.index("Incomplete runs: running or under budget (2)"):page.index("Runs without any")]
+    incomplete = page[page.index("Incomplete runs: running or under budget (2)") : page.index("Runs without any")]
     for key in (DEMO_RUNNING, DEMO_UNDER_BUDGET):
         assert synthetic_store.run_names[("demo",) + key] in incomplete
-    excluded = page[page.index("Excluded runs (2)"):]
+    excluded = page[page.index("Excluded runs (2)") :]
     assert synthetic_store.duplicate_run_id in excluded and synthetic_store.untagged_run_id in excluded
     runs = pd.read_csv(report_dir / "runs.csv").set_index("run_id")
     assert len(runs) == 49 and runs["failed"].sum() == 2  # the listed failure and the superseded duplicate
@@ -137,14 +188,19 @@ def test_same_seed_gives_the_same_tables(synthetic_store):
 
 def test_many_task_groups_get_the_aggregate_only_and_compare_picks_the_pairs(synthetic_store):
     data = load_runs("mw", METRIC, tracking_uri=synthetic_store.uri)
-    tables = compute_tables(data, METRIC, reps=20, grid_points=4, max_task_panels=2, compare=[("ppo", "mp3-bb")],
-                            poi_reps=20)
+    tables = compute_tables(
+        data, METRIC, reps=20, grid_points=4, max_task_panels=2, compare=[("ppo", "mp3-bb")], poi_reps=20
+    )
     assert set(tables.curves["task"]) == {"(all tasks)"}, "3 tasks > 2 panels: aggregate curve only (Figure 5)"
     assert list(zip(tables.improvement["x"], tables.improvement["y"])) == [("ppo", "mp3-bb")]
     x = np.array([MW_FINAL[("ppo", task)] for task in MW_TASKS]).T
     y = np.array([MW_FINAL[("mp3-bb", task)] for task in MW_TASKS]).T
-    expected = np.mean([((x[:, j][:, None] > y[:, j][None, :]).mean()
-                         + 0.5 * (x[:, j][:, None] == y[:, j][None, :]).mean()) for j in range(3)])
+    expected = np.mean(
+        [
+            ((x[:, j][:, None] > y[:, j][None, :]).mean() + 0.5 * (x[:, j][:, None] == y[:, j][None, :]).mean())
+            for j in range(3)
+        ]
+    )
     assert tables.improvement.loc[0, "point"] == pytest.approx(expected)
 
 
@@ -153,7 +209,7 @@ def test_a_sweep_without_any_evaluation_yet_gives_a_partial_report(synthetic_sto
     assert main(["fresh", "--out", str(out), "--tracking-uri", synthetic_store.uri, "--reps", "10"]) == 0
     page = (out / "index.html").read_text()
     assert "PARTIAL" in page and "<img" not in page
-    section = page[page.index("Runs without any eval/success_rate (1)"):page.index("Excluded runs")]
+    section = page[page.index("Runs without any eval/success_rate (1)") : page.index("Excluded runs")]
     assert synthetic_store.run_names[("fresh", "mp3-bb", TEST_TASKS[0], 0)] in section
 
 
@@ -161,9 +217,14 @@ def test_profile_legend_is_built_from_line_handles():
     from mp3rl.analysis.plots import label_colors, plot_performance_profile
 
     taus = np.linspace(0, 1, 5)
-    profiles = pd.DataFrame([(label, t, 1 - t * f, 1 - t * f - 0.1, 1 - t * f + 0.1)
-                             for label, f in (("alpha", 0.5), ("beta", 1.0)) for t in taus],
-                            columns=["label", "tau", "fraction", "lower", "upper"])
+    profiles = pd.DataFrame(
+        [
+            (label, t, 1 - t * f, 1 - t * f - 0.1, 1 - t * f + 0.1)
+            for label, f in (("alpha", 0.5), ("beta", 1.0))
+            for t in taus
+        ],
+        columns=["label", "tau", "fraction", "lower", "upper"],
+    )
     colors = label_colors(["alpha", "beta"])
     fig = plot_performance_profile(profiles, colors, "t", "tau")
     legend = fig.legends[0]
@@ -192,8 +253,24 @@ def test_bad_input_exits_2_and_writes_nothing(synthetic_store, tmp_path, capsys)
 
 def test_a_complete_sweep_is_not_marked_partial(synthetic_store, tmp_path):
     out = tmp_path / "mw"
-    assert main(["mw", "--out", str(out), "--tracking-uri", synthetic_store.uri, "--reps", "20",
-                 "--poi-reps", "20", "--grid-points", "4"]) == 0
+    assert (
+        main(
+            [
+                "mw",
+                "--out",
+                str(out),
+                "--tracking-uri",
+                synthetic_store.uri,
+                "--reps",
+                "20",
+                "--poi-reps",
+                "20",
+                "--grid-points",
+                "4",
+            ]
+        )
+        == 0
+    )
     page = (out / "index.html").read_text()
     assert "PARTIAL" not in page and "(partial)" not in page
     assert "All 18 runs completed their budget." in page
@@ -212,7 +289,8 @@ def test_a_metric_outside_0_1_gets_no_optimality_gap_and_profiles_over_its_range
     data = load_runs("mw", "train/return", tracking_uri=synthetic_store.uri)
     tables = compute_tables(data, "train/return", reps=20, poi_reps=20, grid_points=4)
     assert set(tables.final_metrics["metric"]) == {"IQM", "Mean", "Median"}
-    assert tables.final_metrics.loc[tables.final_metrics["metric"] == "Mean", "point"].tolist() == \
-        pytest.approx([-99.0, -99.0])  # train/return = -100 + step / budget, final at the budget
+    assert tables.final_metrics.loc[tables.final_metrics["metric"] == "Mean", "point"].tolist() == pytest.approx(
+        [-99.0, -99.0]
+    )  # train/return = -100 + step / budget, final at the budget
     assert any("no optimality gap" in note and "raw scales" in note for note in tables.notes)
     assert tables.profiles["tau"].min() == pytest.approx(-99.0)

@@ -1,4 +1,5 @@
 """Shared by the MuJoCo task tests: gymnasium's full ``check_env`` including rendering, in a child process."""
+
 from __future__ import annotations
 
 import os
@@ -27,8 +28,13 @@ for env_id in {ids!r}:
 def check_env_with_rendering(ids: list[str]) -> None:
     """Run the render check of ``check_env`` on ``ids`` with MuJoCo's EGL backend; skip where the host has none
     (a child process, because MUJOCO_GL must be set before mujoco is imported)."""
-    proc = subprocess.run([sys.executable, "-c", _CHILD.format(ids=list(ids))],
-                          env={**os.environ, "MUJOCO_GL": "egl"}, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD.format(ids=list(ids))],
+        env={**os.environ, "MUJOCO_GL": "egl"},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     if proc.returncode == 77:
         pytest.skip("no EGL OpenGL context on this host")
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -1,5 +1,6 @@
 """Beer Pong (paper D.4): spec facts, the four reward conditions and the release-time penalty on constructed
 situations, the carried ball and its release, a scripted throw into the cup, seeding, the MP variant."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -144,7 +145,7 @@ def test_ball_is_carried_until_the_release_then_flies_ballistically():
     env.reset(seed=0)
     env.set_release_time(0.2)
     action = np.array([0.0, 0.5, 0.0, 0.5, 0.0, 1.0, 0.0])
-    for step in range(20):
+    for _step in range(20):
         _, _, _, _, info = env.step(action)
         assert not info["ball_released"]
         # Carried: at the hand's site (extrapolated by one physics step, so within |v| * 0.005 s).

@@ -1,5 +1,6 @@
 """Box Pushing (paper D.2): MJCF vs the Panda's DH table, reward terms on constructed states, gravity compensation and
 torque clip, a scripted push, goal switching at step 20, seeding."""
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -7,11 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from render_check import check_env_with_rendering
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import box_pushing as B
 from mp3rl.envs.tasks.mujoco_base import asset_path
-from render_check import check_env_with_rendering
 
 IDS = [
     "mp3rl/BoxPushingDense-v0",
@@ -82,8 +83,12 @@ def test_timing_and_spec_facts():
     spec = E.task_spec("mp3rl/BoxPushingDense-v0")
     assert spec.max_episode_steps == 100
     assert spec.mp_defaults["replan"]["segment"]["replan_every"] == 25
-    np.testing.assert_allclose(spec.mp_defaults["black_box"]["controller"]["p_gains"], [1.2, 1.2, 1.2, 1.2, 0.5, 0.3, 0.1])
-    np.testing.assert_allclose(spec.mp_defaults["black_box"]["controller"]["d_gains"], [0.1, 0.1, 0.1, 0.1, 0.06, 0.05, 0.03])
+    np.testing.assert_allclose(
+        spec.mp_defaults["black_box"]["controller"]["p_gains"], [1.2, 1.2, 1.2, 1.2, 0.5, 0.3, 0.1]
+    )
+    np.testing.assert_allclose(
+        spec.mp_defaults["black_box"]["controller"]["d_gains"], [0.1, 0.1, 0.1, 0.1, 0.06, 0.05, 0.03]
+    )
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -319,8 +324,11 @@ def test_mp_variants_use_the_paper_settings():
         _, _, terminated, truncated, k10_info = k10.step(np.zeros(35))
         plans, done = plans + 1, terminated or truncated
     assert plans == 10 and k10_info["episode_metrics"]["plans_per_episode"] == 10  # k = 10: ten plans of 10 steps
-    assert set(info["episode_metrics"]) == {"final_position_error", "final_rotation_error", "episode_energy",
-                                            "plans_per_episode"} and info["episode_metrics"]["plans_per_episode"] == 4
+    assert (
+        set(info["episode_metrics"])
+        == {"final_position_error", "final_rotation_error", "episode_energy", "plans_per_episode"}
+        and info["episode_metrics"]["plans_per_episode"] == 4
+    )
     assert isinstance(info["success"], bool)
 
 
@@ -328,8 +336,12 @@ def test_mp_variants_use_the_paper_settings():
 def test_replanning_conditioning_state_and_what_the_policy_sees(desired):
     """Measured (default): the 2nd plan starts from the joint state after step 25, obs[0:14]. Desired (override):
     from the 1st plan's desired state at step 25, which the observation then carries at [28:35] and [35:42]."""
-    env = E.make("mp3rl/BoxPushingDense-v0", mp="prodmp", replan_every=25,
-                 segment={"condition_on_desired": desired, "return_trajectories": True})
+    env = E.make(
+        "mp3rl/BoxPushingDense-v0",
+        mp="prodmp",
+        replan_every=25,
+        segment={"condition_on_desired": desired, "return_trajectories": True},
+    )
     assert env.observation_space.shape == ((28 + 14 + 1,) if desired else (28 + 1,))
     obs, _ = env.reset(seed=3)
     if desired:  # before the first plan: the measured start state

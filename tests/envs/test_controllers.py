@@ -1,9 +1,15 @@
 """Tracking controllers: the formulas, per-DoF gains, the bias callback, the Meta-World action, errors."""
+
 import numpy as np
 import pytest
 
-from mp3rl.envs.controllers import (MetaWorldController, PDController, PositionController, VelocityController,
-                                    make_controller)
+from mp3rl.envs.controllers import (
+    MetaWorldController,
+    PDController,
+    PositionController,
+    VelocityController,
+    make_controller,
+)
 from mp3rl.envs.mp_config import ControllerConfig
 
 QD, DQD = np.array([1.0, -2.0, 0.5]), np.array([0.3, 0.0, -1.0])

@@ -1,4 +1,5 @@
 """Hopper Jump (paper D.3): env checker, max-height and landing bookkeeping, both rewards against hand computations."""
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -6,11 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from render_check import check_env_with_rendering
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import hopper_jump as H
 from mp3rl.envs.tasks.mujoco_base import asset_path
-from render_check import check_env_with_rendering
 
 IDS = ["mp3rl/HopperJump-v0", "mp3rl/HopperJumpStepReward-v0"]
 
@@ -144,7 +145,7 @@ def test_landing_distance_recorded_at_first_touchdown_after_leaving_the_floor():
     env.set_state(qpos, np.zeros(6))
     env.step(np.zeros(3))
     assert not env.foot_floor_contact() and env.contact_distance is None
-    for t in range(100):
+    for t in range(100):  # noqa: B007 (t is read after the loop)
         _, _, _, _, info = env.step(np.zeros(3))
         if env.foot_floor_contact():
             break

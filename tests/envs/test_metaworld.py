@@ -1,4 +1,5 @@
 """Meta-World adapter, step-based (default run: a few tasks; tests/envs/test_metaworld_full.py checks all 50)."""
+
 from __future__ import annotations
 
 import warnings

@@ -2,6 +2,7 @@
 
 The same checks as ``python -m mp3rl.envs.metaworld_checks --all`` (which prints a per-task table).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,8 +27,11 @@ def test_task_set_equals_metaworld_mt1(name):
 
 
 def test_all_tasks_deterministic_in_process_and_across_processes():
-    runs = [{"env_id": env_id_of(n), "seed": 3, "episodes": 1, "kwargs": mode}
-            for n in METAWORLD_TASK_NAMES for mode in ({}, {"task_instances": None})]
+    runs = [
+        {"env_id": env_id_of(n), "seed": 3, "episodes": 1, "kwargs": mode}
+        for n in METAWORLD_TASK_NAMES
+        for mode in ({}, {"task_instances": None})
+    ]
     np.random.seed(0)
     first = [checks.trace_digest(*checks.episode_trace(r["env_id"], r["seed"], 1, **r["kwargs"])) for r in runs]
     np.random.seed(1)

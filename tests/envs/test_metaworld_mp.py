@@ -1,5 +1,6 @@
 """Meta-World as MP tasks: table 3 settings, episode structure, and MP plans that solve reach-v3 through the
 "metaworld" controller (action units, gain 1)."""
+
 from __future__ import annotations
 
 import warnings

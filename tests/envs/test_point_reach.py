@@ -1,4 +1,5 @@
 """PointReach test tasks: dynamics, rewards, success, goal switch, and their MP variants."""
+
 import numpy as np
 import pytest
 
@@ -32,7 +33,7 @@ def test_double_integrator_and_dense_reward():
     obs, r, term, trunc, info = env.step(a)
     # semi-implicit Euler: v = a dt, p = v dt
     np.testing.assert_allclose(obs[2:4], a * 0.02)
-    np.testing.assert_allclose(obs[0:2], a * 0.02 ** 2)
+    np.testing.assert_allclose(obs[0:2], a * 0.02**2)
     expected = -np.linalg.norm(obs[0:2] - goal) - 1e-3 * (a @ a)
     assert r == pytest.approx(expected, rel=1e-12)
     assert not term and not trunc and "episode_metrics" not in info

@@ -1,5 +1,6 @@
 """Movement primitives: ProDMP against the DMP ODE it solves, eq. (17), replanning continuity, batching, numpy vs
 torch, float32, the configuration options, and errors on bad input."""
+
 import numpy as np
 import pytest
 import torch
@@ -18,14 +19,17 @@ RNG = np.random.default_rng(1234)
 
 
 # ----- ProDMP == the DMP ODE (eq. 8) it solves in closed form ------------------------------------------------------
-@pytest.mark.parametrize("case", [
-    dict(kw={}, t_b=0.0),
-    dict(kw=dict(tau=2.0, alpha=10.0, alpha_phase=2.0), t_b=0.0),
-    dict(kw=dict(delay=0.2, tau=0.8), t_b=0.0),
-    dict(kw=dict(relative_goal=True, goal_scale=0.5, weights_scale=2.0), t_b=0.3),
-    dict(kw=dict(phase="linear", num_basis=4, num_basis_outside=1), t_b=0.25),
-    dict(kw=dict(disable_goal=True), t_b=0.5),
-])
+@pytest.mark.parametrize(
+    "case",
+    [
+        dict(kw={}, t_b=0.0),
+        dict(kw=dict(tau=2.0, alpha=10.0, alpha_phase=2.0), t_b=0.0),
+        dict(kw=dict(delay=0.2, tau=0.8), t_b=0.0),
+        dict(kw=dict(relative_goal=True, goal_scale=0.5, weights_scale=2.0), t_b=0.3),
+        dict(kw=dict(phase="linear", num_basis=4, num_basis_outside=1), t_b=0.25),
+        dict(kw=dict(disable_goal=True), t_b=0.5),
+    ],
+)
 def test_prodmp_equals_finely_integrated_dmp(case):
     """Same ODE, same parameters, same initial state (non-zero velocity): <= 1e-3 of the range (issue), and in fact
     close to machine precision, because the ProDMP basis integrals are exact per grid interval."""
@@ -50,15 +54,19 @@ def test_prodmp_relative_form_equals_eq17_literally():
 
     a, tau = mp.a, mp.tau
     s, s_b = times / tau, t_b / tau
-    y1, y2 = np.exp(-a * s), s * np.exp(-a * s)              # eq. (12) in scaled time
+    y1, y2 = np.exp(-a * s), s * np.exp(-a * s)  # eq. (12) in scaled time
     dy1, dy2 = -a * y1, (1 - a * s) * np.exp(-a * s)
-    y1b, y2b, dy1b, dy2b = np.exp(-a * s_b), s_b * np.exp(-a * s_b), -a * np.exp(-a * s_b), (1 - a * s_b) * np.exp(
-        -a * s_b)
+    y1b, y2b, dy1b, dy2b = (
+        np.exp(-a * s_b),
+        s_b * np.exp(-a * s_b),
+        -a * np.exp(-a * s_b),
+        (1 - a * s_b) * np.exp(-a * s_b),
+    )
     phi, dphi = mp.basis(s)
     phi_b, dphi_b = mp.basis(np.array(s_b))
     wg = params.reshape(2, 5) * mp.column_scale
     det = y1b * dy2b - y2b * dy1b
-    dyb_scaled = dy_b * tau                                 # the ODE in scaled time takes tau * dy/dt
+    dyb_scaled = dy_b * tau  # the ODE in scaled time takes tau * dy/dt
     c1 = (dy2b * y_b - y2b * dyb_scaled) / det + (y2b * dphi_b - dy2b * phi_b) @ wg.T / det
     c2 = (y1b * dyb_scaled - dy1b * y_b) / det + (dy1b * phi_b - y1b * dphi_b) @ wg.T / det
     pos_ref = c1 * y1[:, None] + c2 * y2[:, None] + phi @ wg.T
@@ -72,7 +80,7 @@ def test_goal_basis_is_eq16_closed_form():
     a = mp.a
     q1 = (a * s - 1) * np.exp(a * s) + 1
     q2 = a * (np.exp(a * s) - 1)
-    goal_col = s * np.exp(-a * s) * q2 - np.exp(-a * s) * q1   # y2 q2 - y1 q1 (eq. 13)
+    goal_col = s * np.exp(-a * s) * q2 - np.exp(-a * s) * q1  # y2 q2 - y1 q1 (eq. 13)
     np.testing.assert_allclose(mp.basis(s)[0][:, -1], goal_col, atol=1e-12)
 
 
@@ -90,7 +98,7 @@ def test_replanning_is_continuous_in_position_and_velocity(dtype, tol):
         scale_p, scale_v = np.ptp(pos1), np.ptp(vel1)
         assert np.abs(pos2[0] - pos1[b]).max() <= tol * max(1.0, scale_p)
         assert np.abs(vel2[0] - vel1[b]).max() <= tol * max(1.0, scale_v)
-        assert not np.allclose(pos2[5:], pos1[b + 5:])  # and it is a different trajectory afterwards
+        assert not np.allclose(pos2[5:], pos1[b + 5 :])  # and it is a different trajectory afterwards
 
 
 def test_plan_fast_path_equals_trajectory():
@@ -111,8 +119,15 @@ def test_plan_fast_path_equals_trajectory():
     np.testing.assert_allclose(p1, p2, atol=1e-12)
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(num_basis_zero_start=1), dict(num_basis_zero_start=2, delay=0.1),
-                                dict(relative_goal=True, weights_scale=10.0, num_basis_outside=1)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(),
+        dict(num_basis_zero_start=1),
+        dict(num_basis_zero_start=2, delay=0.1),
+        dict(relative_goal=True, weights_scale=10.0, num_basis_outside=1),
+    ],
+)
 def test_promp_plan_fast_path_equals_trajectory(kw):
     """ProMP's env-side plan (basis tabulated on the env grid) against the general trajectory(), segment by
     segment; the initial state only matters through relative_goal."""
@@ -129,8 +144,9 @@ def test_promp_plan_fast_path_equals_trajectory(kw):
 
 # ----- batching, numpy vs torch, dtypes --------------------------------------------------------------------------------
 def _batched_case(cls, **kw):
-    mp = cls(num_dof=3, num_basis=4, learn_tau=True, learn_delay=True, tau_bound=(0.5, 1.5), delay_bound=(0.0, 0.3),
-             **kw)
+    mp = cls(
+        num_dof=3, num_basis=4, learn_tau=True, learn_delay=True, tau_bound=(0.5, 1.5), delay_bound=(0.0, 0.3), **kw
+    )
     B = (2, 3)
     params = RNG.normal(size=(*B, mp.num_params)) * 10
     params[..., 0] = RNG.uniform(0.6, 1.4, B)
@@ -141,8 +157,15 @@ def _batched_case(cls, **kw):
     return mp, params, times, t_b, y0, v0
 
 
-@pytest.mark.parametrize("cls,kw", [(ProDMP, {}), (ProDMP, dict(relative_goal=True, auto_scale_basis=True)),
-                                    (ProMP, dict(num_basis_zero_start=1)), (DMP, dict(substeps=3))])
+@pytest.mark.parametrize(
+    "cls,kw",
+    [
+        (ProDMP, {}),
+        (ProDMP, dict(relative_goal=True, auto_scale_basis=True)),
+        (ProMP, dict(num_basis_zero_start=1)),
+        (DMP, dict(substeps=3)),
+    ],
+)
 def test_batched_equals_per_sample(cls, kw):
     mp, params, times, t_b, y0, v0 = _batched_case(cls, **kw)
     pos, vel = mp.trajectory(params, times, t_b, y0, v0)
@@ -181,8 +204,12 @@ def _prodmp_layouts():
     t_b, learned tau and delay, and the goal options / N = 0."""
     rng = np.random.default_rng(77)
     out = []
-    for name, kw in (("plain", {}), ("relative goal", dict(relative_goal=True, auto_scale_basis=True)),
-                     ("disable goal", dict(disable_goal=True)), ("goal only", dict(num_basis=0))):
+    for name, kw in (
+        ("plain", {}),
+        ("relative goal", dict(relative_goal=True, auto_scale_basis=True)),
+        ("disable goal", dict(disable_goal=True)),
+        ("goal only", dict(num_basis=0)),
+    ):
         mp = ProDMP(num_dof=3, **{"num_basis": 4, **kw})
         B = 5
         params = rng.normal(size=(B, mp.num_params)) * 10
@@ -211,8 +238,9 @@ def test_prodmp_numpy_paths_equal_the_torch_path(case):
         assert rel_max_diff(pos, ref_pos) < 1e-13 and rel_max_diff(vel, ref_vel) < 1e-13
 
 
-@pytest.mark.parametrize("case", [c for c in _prodmp_layouts() if c[0].startswith(("plain", "relative", "learned"))],
-                         ids=lambda c: c[0])
+@pytest.mark.parametrize(
+    "case", [c for c in _prodmp_layouts() if c[0].startswith(("plain", "relative", "learned"))], ids=lambda c: c[0]
+)
 def test_prodmp_tensor_route_gradients_equal_the_torch_path(case):
     """CPU tensors with requires_grad go through the numpy forward; the backward recomputes the torch path, so every
     input (parameters incl. tau/delay, times, t_b, initial state) gets the torch path's gradient; gradcheck."""
@@ -265,11 +293,15 @@ def test_goal_options_set_the_attractor():
     long_times = np.array([5.5])  # 5.5 tau: the attractor has converged (exp(-12.5 * 5.5) ~ 1e-30)
     zero_w = lambda mp, g: np.concatenate([np.r_[np.zeros(mp.num_basis), gi] for gi in g])
     absolute = ProDMP(num_dof=2, num_basis=3)
-    np.testing.assert_allclose(absolute.trajectory(zero_w(absolute, [1.0, 2.0]), long_times, 0, y_b, np.zeros(2))[0],
-                               [[1.0, 2.0]], atol=1e-9)
+    np.testing.assert_allclose(
+        absolute.trajectory(zero_w(absolute, [1.0, 2.0]), long_times, 0, y_b, np.zeros(2))[0], [[1.0, 2.0]], atol=1e-9
+    )
     relative = ProDMP(num_dof=2, num_basis=3, relative_goal=True, goal_scale=0.5)
-    np.testing.assert_allclose(relative.trajectory(zero_w(relative, [1.0, 2.0]), long_times, 0, y_b, np.zeros(2))[0],
-                               [y_b + 0.5 * np.array([1.0, 2.0])], atol=1e-9)
+    np.testing.assert_allclose(
+        relative.trajectory(zero_w(relative, [1.0, 2.0]), long_times, 0, y_b, np.zeros(2))[0],
+        [y_b + 0.5 * np.array([1.0, 2.0])],
+        atol=1e-9,
+    )
     disabled = ProDMP(num_dof=2, num_basis=3, disable_goal=True)
     assert disabled.num_params == 2 * 3
     pos, vel = disabled.trajectory(np.zeros(6), np.linspace(0.01, 2.0, 50), 0, y_b, np.zeros(2))
@@ -283,8 +315,9 @@ def test_weights_scale_and_auto_scale_basis():
     w = RNG.normal(size=5)
     times = np.arange(1, 51) * 0.02
     scaled_w = w * np.r_[1.0, 2.0, 3.0, 4.0, 1.0]
-    np.testing.assert_allclose(vec.trajectory(w, times, 0, [0.0], [0.0])[0],
-                               base.trajectory(scaled_w, times, 0, [0.0], [0.0])[0], atol=1e-12)
+    np.testing.assert_allclose(
+        vec.trajectory(w, times, 0, [0.0], [0.0])[0], base.trajectory(scaled_w, times, 0, [0.0], [0.0])[0], atol=1e-12
+    )
     auto = ProDMP(num_dof=1, num_basis=4, auto_scale_basis=True)
     s = np.arange(0, 60001) * 1e-4
     phi, _ = auto.basis(s)
@@ -302,8 +335,9 @@ def test_zero_basis_prodmp_uses_only_the_goal_basis():
 def test_learned_tau_and_delay_equal_the_fixed_ones():
     times = np.arange(1, 61) * 0.02
     fixed = ProDMP(num_dof=2, num_basis=3, tau=0.9, delay=0.1)
-    learned = ProDMP(num_dof=2, num_basis=3, learn_tau=True, learn_delay=True, tau_bound=(0.5, 1.5),
-                     delay_bound=(0.0, 0.3))
+    learned = ProDMP(
+        num_dof=2, num_basis=3, learn_tau=True, learn_delay=True, tau_bound=(0.5, 1.5), delay_bound=(0.0, 0.3)
+    )
     w = RNG.normal(size=8) * 50
     assert learned.num_params == 10
     np.testing.assert_array_equal(learned.param_bounds()[0][:2], [0.5, 0.0])
@@ -317,16 +351,18 @@ def test_learned_tau_and_delay_equal_the_fixed_ones():
 
 def test_rbf_basis_is_normalised_and_zero_padding_drops_columns():
     full = NormalizedRBFBasis(LinearPhase(), num_basis=7, basis_bandwidth_factor=3.0)
-    padded = NormalizedRBFBasis(LinearPhase(), num_basis=4, basis_bandwidth_factor=3.0, num_basis_zero_start=2,
-                                num_basis_zero_goal=1)
+    padded = NormalizedRBFBasis(
+        LinearPhase(), num_basis=4, basis_bandwidth_factor=3.0, num_basis_zero_start=2, num_basis_zero_goal=1
+    )
     s = np.linspace(0.0, 1.0, 21)
     np.testing.assert_allclose(full.basis(s).sum(-1), 1.0, atol=1e-12)
     np.testing.assert_allclose(padded.basis(s), full.basis(s)[:, 2:6], atol=1e-12)
     b, db = NormalizedRBFBasis(ExpDecayPhase(3.0), 5).basis_and_derivative(np.array([0.3, 0.6]))
     h = 1e-6
     basis = NormalizedRBFBasis(ExpDecayPhase(3.0), 5)
-    np.testing.assert_allclose(db, (basis.basis(np.array([0.3, 0.6]) + h) - basis.basis(np.array([0.3, 0.6]) - h))
-                               / (2 * h), atol=1e-7)
+    np.testing.assert_allclose(
+        db, (basis.basis(np.array([0.3, 0.6]) + h) - basis.basis(np.array([0.3, 0.6]) - h)) / (2 * h), atol=1e-7
+    )
 
 
 def test_promp_velocity_is_the_time_derivative():
@@ -380,8 +416,8 @@ def test_benchmark_runs_and_reports_matching_outputs(capsys):
     rows = bench.run(batches=(1, 4), min_seconds=0.0)
     assert [r["batch"] for r in rows] == [1, 4] and "plan_s" in rows[0]
     for r in rows:
-        assert r["diff_same_grid"] < 1e-9 * r["range"]      # MP_PyTorch's scheme on its grid: same numbers
-        assert r["diff_default_pos"] < 1e-4 * r["range"]    # our exact basis: its trapezoid error only
+        assert r["diff_same_grid"] < 1e-9 * r["range"]  # MP_PyTorch's scheme on its grid: same numbers
+        assert r["diff_default_pos"] < 1e-4 * r["range"]  # our exact basis: its trapezoid error only
     bench.main(["--batches", "1", "--seconds", "0", "--no-wrapper"])
     overhead = bench.wrapper_overhead(ks=(10,), episodes=2, rounds=1)
     assert 0 < overhead[10] < 1e4

@@ -10,15 +10,16 @@
   ``relative_goal`` (goal = position at the planning time vs its goal = 0), ProDMP float32 at late replanning times,
   and MP_PyTorch's time-to-grid mapping when tau / dt is not an integer (its bug: off the ODE by ~0.1-0.5 %).
 """
+
 import logging
 
 import numpy as np
 import pytest
 import torch
 from mp_pytorch.mp import MPFactory
+from mpp_reference import mpp_prodmp, mpp_promp, mpp_trajectory, ours_prodmp, rel_max_diff
 
 from mp3rl.envs.primitives import DMP, ProDMP, ProMP
-from mpp_reference import mpp_promp, mpp_prodmp, mpp_trajectory, ours_prodmp, rel_max_diff
 
 logging.getLogger().setLevel(logging.ERROR)  # MP_PyTorch logs a warning per padded / relative primitive
 DOF = 3
@@ -28,12 +29,18 @@ PRODMP_CASES = {
     "default": (dict(num_basis=5, tau=1.0), 100.0, 0.0, False),
     "weights/goal scale, relative goal, auto_scale_basis": (
         dict(num_basis=5, tau=1.0, weights_scale=0.3, goal_scale=0.3, auto_scale_basis=True, relative_goal=True),
-        1.0, 0.0, False),
+        1.0,
+        0.0,
+        False,
+    ),
     "num_basis_outside": (dict(num_basis=6, tau=1.0, outside=1), 100.0, 0.0, False),
     "replanning with non-zero init velocity": (dict(num_basis=5, tau=1.0), 100.0, 0.4, True),
     "disable_goal + relative_goal (box pushing replan)": (
         dict(num_basis=4, tau=1.0, disable_goal=True, relative_goal=True, auto_scale_basis=True, weights_scale=0.3),
-        1.0, 0.3, True),
+        1.0,
+        0.3,
+        True,
+    ),
     "delay (start time)": (dict(num_basis=5, tau=0.8, delay=0.2), 100.0, 0.0, False),
     "two basis, exp phase (bandwidth rule)": (dict(num_basis=2, tau=1.0), 100.0, 0.0, False),
     "tau 2, alpha 10, alpha_phase 2": (dict(num_basis=3, tau=2.0, alpha=10.0, alpha_phase=2.0), 100.0, 0.5, True),
@@ -77,9 +84,12 @@ def test_prodmp_issue_config_matches_mp_pytorch_in_every_call_convention(batch):
     def as_t(*xs):
         return [torch.tensor(x) for x in xs]
 
-    for pos, vel in (ours.trajectory(params, times_b, t_b, y0, v0), ours.trajectory(params, times, 0.5, y0, v0),
-                     ours.trajectory(*as_t(params, times_b, t_b, y0, v0)),
-                     ours.trajectory(*as_t(params, times, 0.5, y0, v0))):
+    for pos, vel in (
+        ours.trajectory(params, times_b, t_b, y0, v0),
+        ours.trajectory(params, times, 0.5, y0, v0),
+        ours.trajectory(*as_t(params, times_b, t_b, y0, v0)),
+        ours.trajectory(*as_t(params, times, 0.5, y0, v0)),
+    ):
         pos, vel = np.asarray(pos), np.asarray(vel)
         assert pos.shape == p_ref.shape
         assert rel_max_diff(pos, p_ref) < 5e-14 and rel_max_diff(vel, v_ref) < 5e-14
@@ -131,9 +141,17 @@ PROMP_CASES = {
 def test_promp_matches_mp_pytorch(name):
     kw = PROMP_CASES[name]
     ref = mpp_promp(DOF, **kw)
-    ours = ProMP(DOF, kw["num_basis"], tau=kw["tau"], delay=kw.get("delay", 0.0), phase="linear",
-                 num_basis_outside=kw.get("outside", 0), num_basis_zero_start=kw.get("zero_start", 0),
-                 num_basis_zero_goal=kw.get("zero_goal", 0), weights_scale=kw.get("weights_scale", 1.0))
+    ours = ProMP(
+        DOF,
+        kw["num_basis"],
+        tau=kw["tau"],
+        delay=kw.get("delay", 0.0),
+        phase="linear",
+        num_basis_outside=kw.get("outside", 0),
+        num_basis_zero_start=kw.get("zero_start", 0),
+        num_basis_zero_goal=kw.get("zero_goal", 0),
+        weights_scale=kw.get("weights_scale", 1.0),
+    )
     rng = np.random.default_rng(5)
     params, y0 = rng.normal(size=ours.num_params), rng.normal(size=DOF)
     p_ref, v_ref = mpp_trajectory(ref, params, TIMES, 0.0, y0, np.zeros(DOF))
@@ -157,8 +175,9 @@ def test_promp_matches_mp_pytorch(name):
 
 def test_promp_learned_tau_and_delay_match_mp_pytorch():
     ref = mpp_promp(DOF, 5, tau=1.0, learn_tau=True, learn_delay=True)
-    ours = ProMP(DOF, 5, tau=1.0, phase="linear", learn_tau=True, learn_delay=True, tau_bound=(0.1, 5.0),
-                 delay_bound=(0.0, 1.0))
+    ours = ProMP(
+        DOF, 5, tau=1.0, phase="linear", learn_tau=True, learn_delay=True, tau_bound=(0.1, 5.0), delay_bound=(0.0, 1.0)
+    )
     rng = np.random.default_rng(8)
     params = rng.normal(size=(3, ours.num_params))
     params[:, 0] = rng.uniform(0.6, 1.4, 3)
@@ -177,18 +196,25 @@ def test_dmp_mp_pytorch_euler_converges_to_our_rk4():
     errs = []
     for dt in (0.01, 0.005, 0.0025):
         times = np.arange(0, int(round(1.0 / dt)) + 1) * dt
-        ref = MPFactory.init_mp(mp_type="dmp", num_dof=DOF, tau=1.0, dtype=torch.float64, mp_args=dict(
-            num_basis=5, basis_bandwidth_factor=3, num_basis_outside=0, alpha=25.0, alpha_phase=3.0))
+        ref = MPFactory.init_mp(
+            mp_type="dmp",
+            num_dof=DOF,
+            tau=1.0,
+            dtype=torch.float64,
+            mp_args=dict(num_basis=5, basis_bandwidth_factor=3, num_basis_outside=0, alpha=25.0, alpha_phase=3.0),
+        )
         p_ref, _ = mpp_trajectory(ref, params, times, 0.0, y0, v0)
         pos, _ = ours.trajectory(params, times, 0.0, y0, v0)
         errs.append(rel_max_diff(p_ref, pos))
-    assert errs[0] > 1e-3                      # its Euler error is visible at the env's step size
+    assert errs[0] > 1e-3  # its Euler error is visible at the env's step size
     assert errs[1] < errs[0] / 1.7 and errs[2] < errs[1] / 1.7  # first order: a factor ~2 per halving
     # and our DMP is the ODE's solution: it agrees with the ProDMP closed form
     prodmp = ProDMP(DOF, 5, tau=1.0, alpha=25.0)
     times = np.arange(0, 101) * 0.01
-    assert rel_max_diff(ours.trajectory(params, times, 0.0, y0, v0)[0],
-                        prodmp.trajectory(params, times, 0.0, y0, v0)[0]) < 1e-8
+    assert (
+        rel_max_diff(ours.trajectory(params, times, 0.0, y0, v0)[0], prodmp.trajectory(params, times, 0.0, y0, v0)[0])
+        < 1e-8
+    )
 
 
 def test_disable_goal_without_relative_goal_differs_on_purpose():
@@ -202,14 +228,25 @@ def test_disable_goal_without_relative_goal_differs_on_purpose():
     p_ref, _ = mpp_trajectory(ref, np.zeros(ours.num_params), TIMES, 0.0, y0, np.zeros(DOF))
     pos, _ = ours.trajectory(np.zeros(ours.num_params), TIMES, 0.0, y0, np.zeros(DOF))
     np.testing.assert_allclose(pos, np.broadcast_to(y0, pos.shape), atol=1e-12)  # ours holds y0
-    assert np.abs(p_ref[-1]).max() < 0.05 * np.abs(y0).max()                       # theirs converges to 0
+    assert np.abs(p_ref[-1]).max() < 0.05 * np.abs(y0).max()  # theirs converges to 0
 
 
 def test_prodmp_float32_where_mp_pytorch_loses_digits():
     """At a late replanning time MP_PyTorch's float32 ProDMP is off by about 1 % (its eq.-17 determinant
     exp(-2 a s_b) and the exp(+a s) integrals); ours stays within 1e-5 of the float64 result."""
-    args = dict(num_basis=5, basis_bandwidth_factor=3, num_basis_outside=0, alpha=25, alpha_phase=3, dt=0.01,
-                weights_scale=1, goal_scale=1, auto_scale_basis=False, relative_goal=False, disable_goal=False)
+    args = dict(
+        num_basis=5,
+        basis_bandwidth_factor=3,
+        num_basis_outside=0,
+        alpha=25,
+        alpha_phase=3,
+        dt=0.01,
+        weights_scale=1,
+        goal_scale=1,
+        auto_scale_basis=False,
+        relative_goal=False,
+        disable_goal=False,
+    )
     rng = np.random.default_rng(2)
     params, y0, v0 = rng.normal(size=DOF * 6) * 100, rng.normal(size=DOF), rng.normal(size=DOF)
     t_b = 4.0
@@ -251,11 +288,18 @@ def test_prodmp_matches_mp_pytorch_on_random_configurations():
     worst = 0.0
     for _ in range(40):
         num_basis = int(rng.integers(1, 7))
-        kw = dict(num_basis=num_basis, outside=int(rng.integers(0, 2)) if num_basis >= 4 else 0,
-                  alpha=float(rng.uniform(10, 30)), alpha_phase=float(rng.uniform(1, 5)),
-                  tau=float(rng.integers(50, 200)) * 0.01, delay=float(rng.integers(0, 20)) * 0.01,
-                  weights_scale=float(rng.uniform(0.2, 2)), goal_scale=float(rng.uniform(0.2, 2)),
-                  auto_scale_basis=bool(rng.integers(0, 2)), relative_goal=bool(rng.integers(0, 2)))
+        kw = dict(
+            num_basis=num_basis,
+            outside=int(rng.integers(0, 2)) if num_basis >= 4 else 0,
+            alpha=float(rng.uniform(10, 30)),
+            alpha_phase=float(rng.uniform(1, 5)),
+            tau=float(rng.integers(50, 200)) * 0.01,
+            delay=float(rng.integers(0, 20)) * 0.01,
+            weights_scale=float(rng.uniform(0.2, 2)),
+            goal_scale=float(rng.uniform(0.2, 2)),
+            auto_scale_basis=bool(rng.integers(0, 2)),
+            relative_goal=bool(rng.integers(0, 2)),
+        )
         kw["disable_goal"] = kw["relative_goal"] and bool(rng.integers(0, 2))
         ours = ours_prodmp(DOF, dt=0.01, quadrature="trapezoid", **kw)
         t_b = kw["delay"] + float(rng.integers(0, 50)) * 0.01

@@ -1,4 +1,5 @@
 """Reacher5d (paper D.1): env checker, reward terms against hand computations, goal range, IK + PD solves it."""
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -6,11 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from render_check import check_env_with_rendering
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import reacher5d as R
 from mp3rl.envs.tasks.mujoco_base import asset_path
-from render_check import check_env_with_rendering
 
 IDS = ["mp3rl/Reacher5d-v0", "mp3rl/Reacher5dSparse-v0"]
 LINKS = np.array([0.1, 0.1, 0.1, 0.1, 0.11])  # joint-to-joint lengths, the last one to the fingertip

@@ -4,6 +4,7 @@ that imports nothing but ``gymnasium`` and ``mp3rl.envs``.
 The reference for what an MP variant id must build is :func:`mp3rl.envs.make` with the MP arguments spelled out
 (the path the platform uses); the fresh interpreter goes through ``gymnasium.make`` / ``gymnasium.make_vec`` only.
 """
+
 from __future__ import annotations
 
 import json
@@ -58,8 +59,10 @@ CASES = [
     (("mp3rl/BoxPushingDense-ProDMPReplan-v0", {}, 2), ("mp3rl/BoxPushingDense-v0", "prodmp", 25, {})),
     (("mp3rl/PointReachSparse-DMP-v0", {}, 3), ("mp3rl/PointReachSparse-v0", "dmp", None, {})),
     (("mp3rl/PointReach-ProDMPReplan-v0", {"replan_every": 7}, 4), ("mp3rl/PointReach-v0", "prodmp", 7, {})),
-    (("mp3rl/PointReach-ProDMP-v0", {"mp_config": {"num_basis": 4}, "segment": {"gamma": 0.9}}, 5),
-     ("mp3rl/PointReach-v0", "prodmp", None, {"mp_config": {"num_basis": 4}, "segment": {"gamma": 0.9}})),
+    (
+        ("mp3rl/PointReach-ProDMP-v0", {"mp_config": {"num_basis": 4}, "segment": {"gamma": 0.9}}, 5),
+        ("mp3rl/PointReach-v0", "prodmp", None, {"mp_config": {"num_basis": 4}, "segment": {"gamma": 0.9}}),
+    ),
     (("mp3rl/MetaWorld-reach-ProDMPReplan-v3", {}, 6), ("mp3rl/MetaWorld-reach-v3", "prodmp", 100, {})),
 ]
 
@@ -72,17 +75,24 @@ def _reference(task, mp, k, overrides, seed):
     obs2, reward, _, _, info = env.step(action)
     cfg = json.loads(json.dumps(getattr(env, "resolved_config", None), default=str))
     env.close()
-    return {"action_shape": list(space.shape), "obs0": obs.tolist(), "obs1": obs2.tolist(), "reward": float(reward),
-            "segment_length": info.get("segment_length"), "config": cfg}
+    return {
+        "action_shape": list(space.shape),
+        "obs0": obs.tolist(),
+        "obs1": obs2.tolist(),
+        "reward": float(reward),
+        "segment_length": info.get("segment_length"),
+        "config": cfg,
+    }
 
 
 @pytest.fixture(scope="module")
 def fresh():
-    proc = subprocess.run([sys.executable, "-c", FRESH, json.dumps([c[0] for c in CASES])], capture_output=True,
-                          text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", FRESH, json.dumps([c[0] for c in CASES])], capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")][-1]
-    return json.loads(line[len("RESULT"):])
+    return json.loads(line[len("RESULT") :])
 
 
 def _expected_ids() -> set[str]:
@@ -104,9 +114,14 @@ def test_import_registers_every_id_and_imports_no_task_module(fresh):
     assert fresh["heavy_after_import"] == []
     ids = set(fresh["ids"])
     assert _expected_ids() <= ids
-    assert {"mp3rl/BoxPushingDense-ProDMPReplan-v0", "mp3rl/BoxPushingDense-ProMP-v0",
-            "mp3rl/MetaWorld-reach-ProDMPReplan-v3", "mp3rl/MetaWorld-pick-place-ProMP-v3",
-            "mp3rl/TableTennisWind-ProDMPReplan-v0", "mp3rl/BeerPong-ProMP-v0"} <= ids
+    assert {
+        "mp3rl/BoxPushingDense-ProDMPReplan-v0",
+        "mp3rl/BoxPushingDense-ProMP-v0",
+        "mp3rl/MetaWorld-reach-ProDMPReplan-v3",
+        "mp3rl/MetaWorld-pick-place-ProMP-v3",
+        "mp3rl/TableTennisWind-ProDMPReplan-v0",
+        "mp3rl/BeerPong-ProMP-v0",
+    } <= ids
     assert "mp3rl/BeerPong-ProDMPReplan-v0" not in ids  # the paper does not replan Beer Pong: no default k
     # 65 tasks (15 own + 50 Meta-World): 65 step-based, 3 x 65 black-box, 64 replanning ids
     assert len([i for i in ids if i in set(R.env_ids())]) == 65 + 3 * 65 + 64 == len(R.env_ids())
@@ -129,13 +144,17 @@ def test_gymnasium_make_builds_the_papers_setting(fresh, index):
 
 def test_registered_settings_are_the_tasks_defaults():
     assert E.make("mp3rl/BoxPushingDense-ProDMPReplan-v0").resolved_config["segment"] == {
-        **E.make("mp3rl/BoxPushingDense-v0", mp="prodmp", replan_every=25).resolved_config["segment"]}
+        **E.make("mp3rl/BoxPushingDense-v0", mp="prodmp", replan_every=25).resolved_config["segment"]
+    }
     seg = E.make("mp3rl/BoxPushingDense-ProDMPReplan-v0").resolved_config["segment"]
     assert (seg["replan_every"], seg["max_plans"]) == (25, None)  # table 2's k; T / k = 4 plans (code: at most 4)
     mp = E.make("mp3rl/MetaWorld-reach-ProMP-v3").resolved_config["mp"]
     assert (mp["mp_type"], mp["num_basis"], mp["num_basis_zero_start"], mp["weights_scale"]) == ("promp", 5, 1, 10.0)
-    assert gym.spec("mp3rl/TableTennis-ProDMPReplan-v0").kwargs == {"task": "mp3rl/TableTennis-v0",
-                                                                   "mp": "prodmp", "replan_every": 50}
+    assert gym.spec("mp3rl/TableTennis-ProDMPReplan-v0").kwargs == {
+        "task": "mp3rl/TableTennis-v0",
+        "mp": "prodmp",
+        "replan_every": 50,
+    }
     with pytest.raises(ValueError, match="MP variant"):
         E.make("mp3rl/Reacher5d-ProDMP-v0", mp="promp")
     with pytest.raises(KeyError, match="MP variant of 'mp3rl/Reacher5d-v0'"):

@@ -1,6 +1,7 @@
 """Segment wrapper on the PointReach test env: segment lengths, eq. (1) with the algorithm's gamma, termination, event
 triggers, black-box, max_plans (also under triggers), plans_per_episode, conditioning state (measured after the last
 step, or the last desired one, then observed; reset on reset()), validity callback, hooks, errors."""
+
 import numpy as np
 import pytest
 
@@ -15,8 +16,9 @@ GAINS = dict(p_gains=200.0, d_gains=28.0)
 def wrap(env=None, k=None, mp=None, **segment):
     env = env or PointReachEnv()
     mp = mp or MPConfig(num_basis=3, auto_scale_basis=True)
-    return SegmentWrapper(env, mp, ControllerConfig(type="pd", **GAINS), SegmentConfig(replan_every=k, **segment),
-                          episode_steps=50)
+    return SegmentWrapper(
+        env, mp, ControllerConfig(type="pd", **GAINS), SegmentConfig(replan_every=k, **segment), episode_steps=50
+    )
 
 
 def random_params(env, rng, scale=1.0):
@@ -98,7 +100,7 @@ def test_segment_reward_is_eq1_of_the_replayed_steps(gamma):
             actions.append(a)
         rewards = np.array(rewards)
         np.testing.assert_allclose(info["step_rewards"], rewards, rtol=1e-12)
-        assert R == pytest.approx(sum(gamma ** i * r for i, r in enumerate(rewards)), rel=1e-12)
+        assert R == pytest.approx(sum(gamma**i * r for i, r in enumerate(rewards)), rel=1e-12)
         np.testing.assert_allclose(info["actual_pos"][-1], replay.pos, rtol=1e-12)
         err = np.linalg.norm(info["desired_pos"] - info["actual_pos"], axis=1).mean()
         assert info["tracking_error"] == pytest.approx(err, rel=1e-12)
@@ -284,8 +286,9 @@ def test_plans_per_episode_for_black_box_replanning_and_rejected_plans():
     assert info["trigger"] == "invalid_trajectory" and info["episode_metrics"] == {"plans_per_episode": 2.0}
 
 
-@pytest.mark.parametrize("env_id", ["mp3rl/BoxPushingDense-v0", "mp3rl/TableTennis-v0", "mp3rl/HopperJump-v0",
-                                    "mp3rl/Reacher5d-v0"])  # (Beer Pong: the same wrapper path, 9 s to build)
+@pytest.mark.parametrize(
+    "env_id", ["mp3rl/BoxPushingDense-v0", "mp3rl/TableTennis-v0", "mp3rl/HopperJump-v0", "mp3rl/Reacher5d-v0"]
+)  # (Beer Pong: the same wrapper path, 9 s to build)
 def test_every_paper_mp_env_reports_plans_per_episode_with_its_task_metrics(env_id):
     env = envs.make(env_id, mp="prodmp")
     env.reset(seed=0)
@@ -338,8 +341,14 @@ def test_learned_duration_is_clipped_and_passed_to_on_plan():
 
 
 def test_make_overrides_and_errors():
-    env = envs.make("mp3rl/PointReach-v0", mp="prodmp", replan_every=5, segment={"gamma": 0.5},
-                    controller={"p_gains": [100.0, 50.0]}, mp_config={"num_basis": 4})
+    env = envs.make(
+        "mp3rl/PointReach-v0",
+        mp="prodmp",
+        replan_every=5,
+        segment={"gamma": 0.5},
+        controller={"p_gains": [100.0, 50.0]},
+        mp_config={"num_basis": 4},
+    )
     assert env.replan_every == 5 and env.segment_config.gamma == 0.5 and env.action_space.shape == (10,)
     np.testing.assert_array_equal(env.controller.p_gains, [100.0, 50.0])
     assert envs.make("mp3rl/PointReach-v0", mp={"mp_type": "promp", "num_basis": 4}).action_space.shape == (8,)
@@ -357,8 +366,9 @@ def test_make_overrides_and_errors():
         envs.make("mp3rl/PointReach-v0", mp="prodmp", replan_every=5, segment={"replan_on_obs_change": [9]})
     with pytest.raises(ValueError, match="no observation group 'ball'"):
         envs.make("mp3rl/PointReach-v0", mp="prodmp", replan_every=5, segment={"replan_on_obs_change": "ball"})
-    indices = envs.make("mp3rl/PointReachGoalSwitch-v0", mp="prodmp", replan_every=5,
-                        segment={"replan_on_obs_change": [4, 5]})
+    indices = envs.make(
+        "mp3rl/PointReachGoalSwitch-v0", mp="prodmp", replan_every=5, segment={"replan_on_obs_change": [4, 5]}
+    )
     assert indices._obs_change_idx.tolist() == [4, 5]
     with pytest.raises(ValueError, match="expected 8 MP parameters"):
         e = envs.make("mp3rl/PointReach-v0", mp="prodmp")

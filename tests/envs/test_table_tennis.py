@@ -1,5 +1,6 @@
 """Table Tennis (paper D.5): the WAM MJCF against its DH table, spec facts, reward conditions on constructed
 situations, a scripted stroke that hits, r_traj, goal switching statistics, wind, seeding, replanning."""
+
 from __future__ import annotations
 
 import mujoco
@@ -205,8 +206,9 @@ def racket_ik(env: TT.TableTennisEnv, target: np.ndarray, normal: np.ndarray, q0
 def hold_action(env: TT.TableTennisEnv, q_hold: np.ndarray) -> np.ndarray:
     """The test's own holding controller: gravity compensation plus a stiff PD on the motor command."""
     d = env.data
-    return np.clip(d.qfrc_bias[:7] / env.model.actuator_gear[:, 0] + 5.0 * (q_hold - d.qpos[:7]) - 0.5 * d.qvel[:7],
-                   -1.0, 1.0)
+    return np.clip(
+        d.qfrc_bias[:7] / env.model.actuator_gear[:, 0] + 5.0 * (q_hold - d.qpos[:7]) - 0.5 * d.qvel[:7], -1.0, 1.0
+    )
 
 
 BALL_START, BALL_VEL = np.array([0.6, 0.0, 1.0]), np.array([2.5, 0.0, 3.0])  # just after a bounce on the robot's half

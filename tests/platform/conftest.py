@@ -3,6 +3,7 @@
 ``plugin_algorithms`` (beside this file) is made importable and named in ``MP3RL_ALGORITHM_PLUGINS`` at import
 time, before any Ray worker or CLI subprocess starts, so all of them inherit it.
 """
+
 from __future__ import annotations
 
 import os

@@ -4,6 +4,7 @@ dashboard tests: 2 labels x 3 seeds on one task, ``eval/success_rate`` and ``eva
 Run as a script (``python dashboard_store.py TRACKING_URI``) it writes the store and prints the experiment id and
 the run names as JSON.
 """
+
 from __future__ import annotations
 
 import json
@@ -29,12 +30,32 @@ def write_store(uri: str) -> dict:
 
     names = []
     for i, (label, seed) in enumerate((lb, s) for lb in LABELS for s in SEEDS):
-        trial = TrialSpec(trial_id=f"t{i:04d}", label=label, algorithm=label.lower(), task=TASK, seed=seed,
-                          overrides={}, grid={}, budget_env_steps=BUDGET)
+        trial = TrialSpec(
+            trial_id=f"t{i:04d}",
+            label=label,
+            algorithm=label.lower(),
+            task=TASK,
+            seed=seed,
+            overrides={},
+            grid={},
+            budget_env_steps=BUDGET,
+        )
         tracker = RunTracker(uri, SWEEP, trial, config={"lr": 3e-4}, extra_tags={"mp3rl.task_group": "test"})
         tracker.start()
-        tracker.log([(step, {"env_steps": step, "iteration": step // 1000, "eval/success_rate": success(label, seed, step),
-                             "eval/return": -10.0 + 10 * success(label, seed, step)}) for step in EVAL_STEPS])
+        tracker.log(
+            [
+                (
+                    step,
+                    {
+                        "env_steps": step,
+                        "iteration": step // 1000,
+                        "eval/success_rate": success(label, seed, step),
+                        "eval/return": -10.0 + 10 * success(label, seed, step),
+                    },
+                )
+                for step in EVAL_STEPS
+            ]
+        )
         tracker.finish()
         names.append(trial.run_name)
     return {"experiment_id": ensure_experiment(uri, SWEEP), "run_names": names}

@@ -1,4 +1,5 @@
 """Shared helpers of the platform tests: small sweep documents and MLflow read-back."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,13 +10,29 @@ from mlflow.tracking import MlflowClient
 TASK = "mp3rl/PlatformTestLine-v0"
 
 
-def sweep_doc(name: str, algorithms: list[dict], *, seeds=1, env_steps=120, checkpoint_every=2, eval_every=3,
-              max_failures=1, resources: dict | None = None) -> dict:
-    return {"name": name, "tasks": [TASK], "algorithms": algorithms, "seeds": seeds,
-            "budget": {"env_steps": env_steps}, "evaluation": {"every": eval_every, "episodes": 4},
-            "resources": resources or {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5,
-                                       "learner_cpus": 0.5},
-            "checkpoint": {"every": checkpoint_every, "keep": 2}, "failure": {"max_failures": max_failures}}
+def sweep_doc(
+    name: str,
+    algorithms: list[dict],
+    *,
+    seeds=1,
+    env_steps=120,
+    checkpoint_every=2,
+    eval_every=3,
+    max_failures=1,
+    resources: dict | None = None,
+) -> dict:
+    return {
+        "name": name,
+        "tasks": [TASK],
+        "algorithms": algorithms,
+        "seeds": seeds,
+        "budget": {"env_steps": env_steps},
+        "evaluation": {"every": eval_every, "episodes": 4},
+        "resources": resources
+        or {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        "checkpoint": {"every": checkpoint_every, "keep": 2},
+        "failure": {"max_failures": max_failures},
+    }
 
 
 def write_sweep(directory: Path, doc: dict) -> Path:

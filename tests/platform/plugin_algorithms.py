@@ -11,6 +11,7 @@ distance is below 0.1. ``decision_steps`` > 1 holds each action for that many st
 Algorithm ``test-linear`` (kinds ``steps`` / ``segments`` / ``episodes`` via config): a linear Gaussian policy
 trained by REINFORCE with a mean baseline and Adam; fault knobs in the config.
 """
+
 from __future__ import annotations
 
 import os
@@ -141,8 +142,11 @@ class LinearAlgorithm(Algorithm):
     def _corrupt_checkpoints(self) -> None:
         c = self.config
         # this trial's Tune folder: the one whose params.json names this trial's (unique) fail_marker_dir
-        folders = [d for d in Path(c.checkpoint_root).glob("*/") if (d / "params.json").is_file()
-                   and c.fail_marker_dir in (d / "params.json").read_text()]
+        folders = [
+            d
+            for d in Path(c.checkpoint_root).glob("*/")
+            if (d / "params.json").is_file() and c.fail_marker_dir in (d / "params.json").read_text()
+        ]
         assert len(folders) == 1, folders
         files = sorted(folders[0].glob("checkpoint_*/trial_state.pt"))
         assert len(files) >= 2, files  # the test needs a previous checkpoint
@@ -173,9 +177,15 @@ class LinearAlgorithm(Algorithm):
         return {"loss/policy": value, "train/updates": float(self.updates)}
 
     def state_dict(self) -> dict[str, Any]:
-        return {"w": self.w.detach().clone(), "b": self.b.detach().clone(), "log_std": self.log_std.detach().clone(),
-                "opt": self.opt.state_dict(), "obs_mean": self.obs_mean.copy(), "updates": self.updates,
-                "rng": self.rng.bit_generator.state}
+        return {
+            "w": self.w.detach().clone(),
+            "b": self.b.detach().clone(),
+            "log_std": self.log_std.detach().clone(),
+            "opt": self.opt.state_dict(),
+            "obs_mean": self.obs_mean.copy(),
+            "updates": self.updates,
+            "rng": self.rng.bit_generator.state,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         with torch.no_grad():

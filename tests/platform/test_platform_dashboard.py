@@ -1,5 +1,6 @@
 """The MLflow dashboard (issue 14 item 2): experiments are model-training experiments and ``mp3rl ui`` links each
 experiment's runs page; the ``full`` test opens that page in headless Chromium and finds every run on it."""
+
 from __future__ import annotations
 
 import json
@@ -55,14 +56,24 @@ def test_ui_experiment_page_lists_the_runs_in_chromium(tmp_path):
     if browser is None:
         pytest.skip("needs Debian's chromium (apt-get install -y chromium)")
     uri = f"sqlite:///{tmp_path}/mlflow.db"
-    made = subprocess.run([sys.executable, str(HERE / "dashboard_store.py"), uri], capture_output=True, text=True,
-                          cwd=tmp_path, timeout=600)
+    made = subprocess.run(
+        [sys.executable, str(HERE / "dashboard_store.py"), uri],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
     assert made.returncode == 0, made.stderr[-3000:]
     store = json.loads(made.stdout.strip().splitlines()[-1])
     port = _free_port()
     exe = Path(sys.executable).parent / "mp3rl"
-    ui = subprocess.Popen([str(exe), "ui", "--port", str(port), "--tracking-uri", uri], cwd=tmp_path,
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ui = subprocess.Popen(
+        [str(exe), "ui", "--port", str(port), "--tracking-uri", uri],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     lines: list[str] = []
     try:
         url = None
@@ -82,8 +93,15 @@ def test_ui_experiment_page_lists_the_runs_in_chromium(tmp_path):
                 pass
             assert time.time() < deadline and ui.poll() is None, "".join(lines)
             time.sleep(1.0)
-        flags = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--window-size=1400,900",
-                 "--virtual-time-budget=30000"]
+        flags = [
+            browser,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--window-size=1400,900",
+            "--virtual-time-budget=30000",
+        ]
         dom = subprocess.run(flags + ["--dump-dom", url], capture_output=True, text=True, timeout=300).stdout
         text = _visible_text(dom)
         missing = [name for name in store["run_names"] if name not in text]

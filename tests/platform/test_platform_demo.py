@@ -1,5 +1,6 @@
 """The demo sweep end to end on a reduced budget: real algorithms (MP3-BB episodes, PPO steps) on sparse Reacher5d
 under Tune, MLflow runs per the contract, read back by the analysis, and its report."""
+
 from __future__ import annotations
 
 import yaml
@@ -30,7 +31,8 @@ def test_demo_sweep_reduced(ray_address, workdir):
     exp = client.get_experiment_by_name("demo")
     runs = client.search_runs([exp.experiment_id])
     assert sorted(r.info.run_name for r in runs) == sorted(
-        f"{label}/mp3rl/Reacher5dSparse-v0/seed{s}" for label in ("MP3-BB", "PPO") for s in (0, 1))
+        f"{label}/mp3rl/Reacher5dSparse-v0/seed{s}" for label in ("MP3-BB", "PPO") for s in (0, 1)
+    )
     for run in runs:
         tags, params = run.data.tags, run.data.params
         assert run.info.status == "FINISHED"

@@ -1,4 +1,5 @@
 """Faults under Tune: retry from checkpoint, retries used up (FAILED in MLflow), NaN, dead driver + resume."""
+
 from __future__ import annotations
 
 import os
@@ -17,13 +18,34 @@ PER_ITERATION = 20  # num_samples 20 on 2 envs: 10 decisions x 2 envs x 1 env st
 
 def test_retry_from_checkpoint_and_failed_runs(ray_address, workdir):
     marker = workdir / "markers"
-    doc = sweep_doc("faults", [
-        {"algorithm": "test-linear", "label": "flaky",
-         "overrides": {"num_samples": 20, "fail_at_update": 3, "fail_times": 1, "fail_marker_dir": str(marker / "a")}},
-        {"algorithm": "test-linear", "label": "broken",
-         "overrides": {"num_samples": 20, "fail_at_update": 3, "fail_times": 99, "fail_marker_dir": str(marker / "b")}},
-        {"algorithm": "test-linear", "label": "nan", "overrides": {"num_samples": 20, "nan_at_update": 2}},
-    ], env_steps=6 * PER_ITERATION, max_failures=1)
+    doc = sweep_doc(
+        "faults",
+        [
+            {
+                "algorithm": "test-linear",
+                "label": "flaky",
+                "overrides": {
+                    "num_samples": 20,
+                    "fail_at_update": 3,
+                    "fail_times": 1,
+                    "fail_marker_dir": str(marker / "a"),
+                },
+            },
+            {
+                "algorithm": "test-linear",
+                "label": "broken",
+                "overrides": {
+                    "num_samples": 20,
+                    "fail_at_update": 3,
+                    "fail_times": 99,
+                    "fail_marker_dir": str(marker / "b"),
+                },
+            },
+            {"algorithm": "test-linear", "label": "nan", "overrides": {"num_samples": 20, "nan_at_update": 2}},
+        ],
+        env_steps=6 * PER_ITERATION,
+        max_failures=1,
+    )
     code = cli.main(["sweep", str(write_sweep(workdir, doc))])
     assert code == 1  # two trials failed for good
 
@@ -67,16 +89,27 @@ def _wait_for(predicate, timeout_s: float, what: str):
 
 def test_driver_killed_then_resume(ray_address, workdir):
     """SIGKILL the sweep driver mid-sweep; `mp3rl resume` finishes it without rerunning finished trials."""
-    doc = sweep_doc("resumable", [
-        {"algorithm": "test-linear", "label": "quick", "overrides": {"num_samples": 20}},
-        {"algorithm": "test-linear", "label": "slow", "overrides": {"num_samples": 20, "step_sleep_s": 0.01}},
-    ], env_steps=8 * PER_ITERATION, checkpoint_every=2)
+    doc = sweep_doc(
+        "resumable",
+        [
+            {"algorithm": "test-linear", "label": "quick", "overrides": {"num_samples": 20}},
+            {"algorithm": "test-linear", "label": "slow", "overrides": {"num_samples": 20, "step_sleep_s": 0.01}},
+        ],
+        env_steps=8 * PER_ITERATION,
+        checkpoint_every=2,
+    )
     doc["resources"]["max_concurrent_trials"] = 2
     path = write_sweep(workdir, doc)
     exe = Path(sys.executable).parent / "mp3rl"
     log = open(workdir / "driver.log", "w")
-    driver = subprocess.Popen([str(exe), "sweep", str(path)], cwd=workdir, stdout=log, stderr=subprocess.STDOUT,
-                              env={**os.environ, "RAY_ADDRESS": ray_address}, start_new_session=True)
+    driver = subprocess.Popen(
+        [str(exe), "sweep", str(path)],
+        cwd=workdir,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env={**os.environ, "RAY_ADDRESS": ray_address},
+        start_new_session=True,
+    )
     client = mlflow_client(workdir)
 
     def state():
@@ -87,8 +120,12 @@ def test_driver_killed_then_resume(ray_address, workdir):
         except Exception:
             return None
         quick, slow = runs.get("quick", []), runs.get("slow", [])
-        if quick and quick[0].info.status == "FINISHED" and slow and \
-                slow[0].data.metrics.get("env_steps", 0) >= 2 * PER_ITERATION:
+        if (
+            quick
+            and quick[0].info.status == "FINISHED"
+            and slow
+            and slow[0].data.metrics.get("env_steps", 0) >= 2 * PER_ITERATION
+        ):
             return quick[0], slow[0]
         return None
 
@@ -105,8 +142,10 @@ def test_driver_killed_then_resume(ray_address, workdir):
     assert cli.main(["resume", "resumable"]) == 0
 
     runs = runs_by_label(client, "resumable")
-    assert {k: [r.info.run_id for r in v] for k, v in runs.items()} == \
-        {"quick": [quick.info.run_id], "slow": [slow.info.run_id]}
+    assert {k: [r.info.run_id for r in v] for k, v in runs.items()} == {
+        "quick": [quick.info.run_id],
+        "slow": [slow.info.run_id],
+    }
     assert all(r.info.status == "FINISHED" for v in runs.values() for r in v)
     assert step_history(client, quick.info.run_id) == quick_history  # not rerun: not one more metric
     slow_steps = step_history(client, slow.info.run_id)
@@ -116,16 +155,44 @@ def test_driver_killed_then_resume(ray_address, workdir):
     # the same sweep file started again continues the (finished) sweep: nothing is rerun
     assert cli.main(["sweep", str(path)]) == 0
     again = runs_by_label(client, "resumable")
-    assert {k: [r.info.run_id for r in v] for k, v in again.items()} == \
-        {"quick": [quick.info.run_id], "slow": [slow.info.run_id]}
+    assert {k: [r.info.run_id for r in v] for k, v in again.items()} == {
+        "quick": [quick.info.run_id],
+        "slow": [slow.info.run_id],
+    }
     assert step_history(client, slow.info.run_id) == slow_steps
 
 
 def _train_args(marker: Path, *extra: str) -> list[str]:
-    return ["train", "--algorithm", "test-linear", "--task", "mp3rl/PlatformTestLine-v0", "--seed", "0",
-            "--env-steps", str(6 * PER_ITERATION), "--set", "num_samples=20", "--set", "fail_at_update=3",
-            "--set", f"fail_marker_dir={marker}", "--envs-per-actor", "2", "--cpus-per-actor", "0.5",
-            "--learner-cpus", "0.5", "--checkpoint-every", "2", "--eval-every", "3", "--eval-episodes", "4", *extra]
+    return [
+        "train",
+        "--algorithm",
+        "test-linear",
+        "--task",
+        "mp3rl/PlatformTestLine-v0",
+        "--seed",
+        "0",
+        "--env-steps",
+        str(6 * PER_ITERATION),
+        "--set",
+        "num_samples=20",
+        "--set",
+        "fail_at_update=3",
+        "--set",
+        f"fail_marker_dir={marker}",
+        "--envs-per-actor",
+        "2",
+        "--cpus-per-actor",
+        "0.5",
+        "--learner-cpus",
+        "0.5",
+        "--checkpoint-every",
+        "2",
+        "--eval-every",
+        "3",
+        "--eval-episodes",
+        "4",
+        *extra,
+    ]
 
 
 def test_train_rerun_continues_from_its_checkpoint(ray_address, workdir, capsys):
@@ -141,8 +208,9 @@ def test_train_rerun_continues_from_its_checkpoint(ray_address, workdir, capsys)
     assert cli.main(_train_args(marker)) == 0
     second = capsys.readouterr().out
     assert "continuing from checkpoint_000002 (env steps 40)" in second
-    iterations = [int(line.split("iteration ")[1].split(",")[0]) for line in second.splitlines()
-                  if ": iteration " in line]
+    iterations = [
+        int(line.split("iteration ")[1].split(",")[0]) for line in second.splitlines() if ": iteration " in line
+    ]
     assert iterations == [3, 4, 5, 6]  # iterations 1-2 are not trained again
 
     client = mlflow_client(workdir)
@@ -179,16 +247,28 @@ def test_resume_says_in_one_line_that_trials_without_results_are_pending(ray_add
     """Driver killed while trial 1 of 2 runs (one at a time), before Tune wrote out its result files (removed here
     to make that certain): Tune's restore logs FileNotFoundError('Could not fetch metrics ...') for it; resume says
     in one line that it is pending, and finishes both trials."""
-    doc = sweep_doc("pending", [
-        {"algorithm": "test-linear", "label": name, "overrides": {"num_samples": 20, "step_sleep_s": 0.01}}
-        for name in ("first", "second")], env_steps=6 * PER_ITERATION, checkpoint_every=2)
+    doc = sweep_doc(
+        "pending",
+        [
+            {"algorithm": "test-linear", "label": name, "overrides": {"num_samples": 20, "step_sleep_s": 0.01}}
+            for name in ("first", "second")
+        ],
+        env_steps=6 * PER_ITERATION,
+        checkpoint_every=2,
+    )
     doc["resources"]["max_concurrent_trials"] = 1
     path = write_sweep(workdir, doc)
     exe = Path(sys.executable).parent / "mp3rl"
     env = {**os.environ, "RAY_ADDRESS": ray_address}
     with open(workdir / "driver.log", "w") as log:
-        driver = subprocess.Popen([str(exe), "sweep", str(path)], cwd=workdir, stdout=log, stderr=subprocess.STDOUT,
-                                  env=env, start_new_session=True)
+        driver = subprocess.Popen(
+            [str(exe), "sweep", str(path)],
+            cwd=workdir,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
         client = mlflow_client(workdir)
 
         def started():
@@ -211,14 +291,16 @@ def test_resume_says_in_one_line_that_trials_without_results_are_pending(ray_add
             f.unlink()
     time.sleep(2.0)
 
-    proc = subprocess.run([str(exe), "resume", "pending"], cwd=workdir, capture_output=True, text=True, env=env,
-                          timeout=600)
+    proc = subprocess.run(
+        [str(exe), "resume", "pending"], cwd=workdir, capture_output=True, text=True, env=env, timeout=600
+    )
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out
     assert "Could not fetch metrics" not in out and "FileNotFoundError" not in out, out
     assert [line for line in out.splitlines() if "pending" in line and "had no results" in line] == [
         "[pending] 1 trial (t0000) had no results written out by Tune when the driver stopped: it is pending, "
-        "continuing from the last checkpoint if any (metrics are in MLflow)"], out
+        "continuing from the last checkpoint if any (metrics are in MLflow)"
+    ], out
     runs = runs_by_label(client, "pending")
     assert {k: len(v) for k, v in runs.items()} == {"first": 1, "second": 1}
     assert all(v[0].info.status == "FINISHED" for v in runs.values())
@@ -235,15 +317,20 @@ def test_unsaved_results_note_replaces_tunes_warning_only(capsys, caplog):
     logger = logging.getLogger("ray.tune.analysis.experiment_analysis")
     trial = "MP3Trainable_9f314_{0:05d}"
     path = "/x/runs/s/MP3Trainable_9f314_{0:05d}_{0}_trial=trial_id_t{0:04d}_label_a_2026"
-    missing = "\n".join(f"- {trial.format(i)}: FileNotFoundError('Could not fetch metrics for {trial.format(i)}: both "
-                        f"result.json and progress.csv were not found at {path.format(i)}')" for i in (3, 1))
+    missing = "\n".join(
+        f"- {trial.format(i)}: FileNotFoundError('Could not fetch metrics for {trial.format(i)}: both "
+        f"result.json and progress.csv were not found at {path.format(i)}')"
+        for i in (3, 1)
+    )
     with caplog.at_level(logging.WARNING, logger=logger.name), _unsaved_results_note("s"):
         logger.warning(f"Failed to fetch metrics for 2 trial(s):\n{missing}")
         logger.warning("Failed to fetch metrics for 1 trial(s):\n- T_00002: JSONDecodeError('Expecting value')")
     assert [r.getMessage().splitlines()[1] for r in caplog.records] == ["- T_00002: JSONDecodeError('Expecting value')"]
-    assert capsys.readouterr().out == ("[s] 2 trials (t0001, t0003) had no results written out by Tune when the driver "
-                                       "stopped: pending, continuing from the last checkpoint if any (metrics are in "
-                                       "MLflow)\n")
+    assert capsys.readouterr().out == (
+        "[s] 2 trials (t0001, t0003) had no results written out by Tune when the driver "
+        "stopped: pending, continuing from the last checkpoint if any (metrics are in "
+        "MLflow)\n"
+    )
     assert not logger.filters
 
 
@@ -255,12 +342,26 @@ def test_unreadable_checkpoint_fails_the_trial_and_the_retry_uses_the_previous_o
     marker, root = workdir / "markers", workdir / "runs" / "corrupt"
 
     def entry(label, mode):
-        return {"algorithm": "test-linear", "label": label, "overrides": {
-            "num_samples": 20, "fail_at_update": 5, "fail_times": 1, "fail_marker_dir": str(marker / label),
-            "corrupt_checkpoints": mode, "checkpoint_root": str(root)}}
+        return {
+            "algorithm": "test-linear",
+            "label": label,
+            "overrides": {
+                "num_samples": 20,
+                "fail_at_update": 5,
+                "fail_times": 1,
+                "fail_marker_dir": str(marker / label),
+                "corrupt_checkpoints": mode,
+                "checkpoint_root": str(root),
+            },
+        }
 
-    doc = sweep_doc("corrupt", [entry("truncated", "truncate-newest"), entry("garbage", "garbage-all")],
-                    env_steps=6 * PER_ITERATION, checkpoint_every=2, max_failures=2)
+    doc = sweep_doc(
+        "corrupt",
+        [entry("truncated", "truncate-newest"), entry("garbage", "garbage-all")],
+        env_steps=6 * PER_ITERATION,
+        checkpoint_every=2,
+        max_failures=2,
+    )
     assert cli.main(["sweep", str(write_sweep(workdir, doc))]) == 1  # "garbage" failed for good
 
     client = mlflow_client(workdir)
@@ -282,10 +383,13 @@ def test_unreadable_checkpoint_fails_the_trial_and_the_retry_uses_the_previous_o
     assert bad.data.tags["mp3rl.failures"] == "3"
     assert bad.data.tags["mp3rl.unreadable_checkpoints"] == "checkpoint_000001,checkpoint_000000"
     error = bad.data.tags["mp3rl.error"]
-    assert error.startswith("CheckpointError: ") and "checkpoint_000000/trial_state.pt is unreadable, truncated or " \
-        "not a checkpoint (UnpicklingError: " in error, error
-    assert error.endswith("set aside as trial_state.pt.unreadable; a retry continues from nothing (no other readable "
-                          "checkpoint is kept)"), error
+    assert (
+        error.startswith("CheckpointError: ")
+        and "checkpoint_000000/trial_state.pt is unreadable, truncated or not a checkpoint (UnpicklingError: " in error
+    ), error
+    assert error.endswith(
+        "set aside as trial_state.pt.unreadable; a retry continues from nothing (no other readable checkpoint is kept)"
+    ), error
 
 
 def test_read_checkpoint_names_what_is_wrong(tmp_path):
@@ -296,9 +400,16 @@ def test_read_checkpoint_names_what_is_wrong(tmp_path):
     from mp3rl.platform.trial import STATE_FILE, CheckpointError, read_checkpoint
 
     good = {"loop": {"iteration": 3}, "run_id": "r", "trial": {"trial_id": "t0001"}, "last_metrics": {}}
-    cases = {"missing": None, "truncated": "truncate", "garbage": np.random.default_rng(0).bytes(4096), "list": [1, 2],
-             "keys": {"loop": {}}, "other": {**good, "trial": {"trial_id": "t0002"}}, "good": good,
-             "finished": {"already_finished": True, "run_id": "r"}}
+    cases = {
+        "missing": None,
+        "truncated": "truncate",
+        "garbage": np.random.default_rng(0).bytes(4096),
+        "list": [1, 2],
+        "keys": {"loop": {}},
+        "other": {**good, "trial": {"trial_id": "t0002"}},
+        "good": good,
+        "finished": {"already_finished": True, "run_id": "r"},
+    }
     for name, content in cases.items():
         folder = tmp_path / name
         folder.mkdir()
@@ -312,12 +423,14 @@ def test_read_checkpoint_names_what_is_wrong(tmp_path):
             (folder / STATE_FILE).write_bytes(data[: len(data) // 2])
         else:
             torch.save(content, folder / STATE_FILE)
-    expected = {"missing": r"trial_state.pt: no such file \(not an mp3rl trial checkpoint\)",
-                "truncated": r"trial_state.pt is unreadable, truncated or not a checkpoint \(RuntimeError: ",
-                "garbage": r"trial_state.pt is unreadable, truncated or not a checkpoint \(UnpicklingError: ",
-                "list": "holds a list, not an mp3rl trial checkpoint",
-                "keys": r"is not an mp3rl trial checkpoint: keys \['last_metrics', 'run_id', 'trial'\] missing",
-                "other": "belongs to trial t0002, not t0001"}
+    expected = {
+        "missing": r"trial_state.pt: no such file \(not an mp3rl trial checkpoint\)",
+        "truncated": r"trial_state.pt is unreadable, truncated or not a checkpoint \(RuntimeError: ",
+        "garbage": r"trial_state.pt is unreadable, truncated or not a checkpoint \(UnpicklingError: ",
+        "list": "holds a list, not an mp3rl trial checkpoint",
+        "keys": r"is not an mp3rl trial checkpoint: keys \['last_metrics', 'run_id', 'trial'\] missing",
+        "other": "belongs to trial t0002, not t0001",
+    }
     for name, message in expected.items():
         with pytest.raises(CheckpointError, match=message):
             read_checkpoint(tmp_path / name, "t0001")

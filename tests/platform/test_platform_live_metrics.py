@@ -1,5 +1,6 @@
 """Live metrics (issue 14 item 6): every iteration reaches MLflow when it ends, not with the next checkpoint, and a
 rerun from an older checkpoint still logs no step twice (the failed attempt's later steps are kept and marked)."""
+
 from __future__ import annotations
 
 from platform_helpers import assert_clean_steps, mlflow_client, runs_by_label, step_history
@@ -11,11 +12,37 @@ PER_ITERATION = 20  # num_samples 20 on 2 envs
 
 def _train_args(marker, name: str) -> list[str]:
     # checkpoints after iterations 2, 4, 6; the first attempt raises in update 4, one iteration after a checkpoint
-    return ["train", "--algorithm", "test-linear", "--task", "mp3rl/PlatformTestLine-v0", "--seed", "0",
-            "--env-steps", str(6 * PER_ITERATION), "--set", "num_samples=20", "--set", "fail_at_update=4",
-            "--set", f"fail_marker_dir={marker}", "--envs-per-actor", "2", "--cpus-per-actor", "0.5",
-            "--learner-cpus", "0.5", "--checkpoint-every", "2", "--eval-every", "1", "--eval-episodes", "2",
-            "--name", name]
+    return [
+        "train",
+        "--algorithm",
+        "test-linear",
+        "--task",
+        "mp3rl/PlatformTestLine-v0",
+        "--seed",
+        "0",
+        "--env-steps",
+        str(6 * PER_ITERATION),
+        "--set",
+        "num_samples=20",
+        "--set",
+        "fail_at_update=4",
+        "--set",
+        f"fail_marker_dir={marker}",
+        "--envs-per-actor",
+        "2",
+        "--cpus-per-actor",
+        "0.5",
+        "--learner-cpus",
+        "0.5",
+        "--checkpoint-every",
+        "2",
+        "--eval-every",
+        "1",
+        "--eval-episodes",
+        "2",
+        "--name",
+        name,
+    ]
 
 
 def test_each_iteration_is_logged_when_it_ends_and_a_rerun_logs_no_step_twice(ray_address, workdir, capsys):
@@ -26,8 +53,9 @@ def test_each_iteration_is_logged_when_it_ends_and_a_rerun_logs_no_step_twice(ra
     run = runs_by_label(client, "live")["test-linear"][0]
     # iteration 3 is in MLflow although the last checkpoint was iteration 2's: metrics do not wait for checkpoints
     assert step_history(client, run.info.run_id) == [20, 40, 60]
-    stamps = [m.timestamp for m in sorted(client.get_metric_history(run.info.run_id, "env_steps"),
-                                          key=lambda m: m.step)]
+    stamps = [
+        m.timestamp for m in sorted(client.get_metric_history(run.info.run_id, "env_steps"), key=lambda m: m.step)
+    ]
     assert stamps == sorted(set(stamps)), "each iteration is its own write (one per iteration, not per checkpoint)"
     assert sorted(m.step for m in client.get_metric_history(run.info.run_id, "eval/return")) == [20, 40, 60]
 

@@ -4,6 +4,7 @@ the report embedding it.
 
 Rendering needs an offscreen GL backend: EGL (Debian ``libegl1`` + ``libegl-mesa0``, installed by ``.ci/run``).
 """
+
 from __future__ import annotations
 
 import ctypes.util
@@ -19,8 +20,9 @@ import numpy as np
 import pytest
 
 TASK = "mp3rl/BoxPushingDense-v0"  # T = 100 env steps of 0.01 s: a short episode
-needs_egl = pytest.mark.skipif(ctypes.util.find_library("EGL") is None,
-                               reason="no EGL library (apt-get install -y libegl1 libegl-mesa0)")
+needs_egl = pytest.mark.skipif(
+    ctypes.util.find_library("EGL") is None, reason="no EGL library (apt-get install -y libegl1 libegl-mesa0)"
+)
 
 
 def write_checkpoint(directory: Path, algorithm: str, task: str, seed: int = 0) -> Path:
@@ -38,9 +40,16 @@ def write_checkpoint(directory: Path, algorithm: str, task: str, seed: int = 0) 
     algo = algorithm_api.make_algorithm(algorithm, env.observation_space, env.action_space, config, seed)
     env.close()
     directory.mkdir(parents=True, exist_ok=True)
-    torch.save({"loop": {"algorithm": algo.state_dict(), "iteration": 0, "env_steps": 0, "actor_restarts": 0},
-                "run_id": None, "trial": asdict(trial), "metric_step": -1, "last_metrics": {}},
-               directory / STATE_FILE)
+    torch.save(
+        {
+            "loop": {"algorithm": algo.state_dict(), "iteration": 0, "env_steps": 0, "actor_restarts": 0},
+            "run_id": None,
+            "trial": asdict(trial),
+            "metric_step": -1,
+            "last_metrics": {},
+        },
+        directory / STATE_FILE,
+    )
     return directory
 
 
@@ -55,12 +64,14 @@ def reference_evaluation(checkpoint: Path) -> dict:
     config = algorithm_api.resolve_config(trial["algorithm"], trial["task"], trial["overrides"])
     kwargs = algorithm_api.env_kwargs(trial["algorithm"], config)
     env = sampling.make_env(trial["task"], kwargs)
-    algo = algorithm_api.make_algorithm(trial["algorithm"], env.observation_space, env.action_space, config,
-                                        trial["seed"])
+    algo = algorithm_api.make_algorithm(
+        trial["algorithm"], env.observation_space, env.action_space, config, trial["seed"]
+    )
     env.close()
     algo.load_state_dict(state["loop"]["algorithm"])
-    worker = sampling.RolloutWorker(trial["task"], kwargs, algo.sample_kind, 1, 0, trial["seed"], algo.make_policy(),
-                                    num_threads=None)
+    worker = sampling.RolloutWorker(
+        trial["task"], kwargs, algo.sample_kind, 1, 0, trial["seed"], algo.make_policy(), num_threads=None
+    )
     try:
         return worker.evaluate(algo.policy_weights(), 0, [0], deterministic=True)[0]
     finally:
@@ -69,8 +80,14 @@ def reference_evaluation(checkpoint: Path) -> dict:
 
 def _render(*args: str, gl: str = "egl", cwd: Path | None = None) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).parent / "mp3rl"
-    return subprocess.run([str(exe), "render", *args], capture_output=True, text=True, timeout=600,
-                          env={**os.environ, "MUJOCO_GL": gl}, cwd=cwd or Path(args[0]).parent)
+    return subprocess.run(
+        [str(exe), "render", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "MUJOCO_GL": gl},
+        cwd=cwd or Path(args[0]).parent,
+    )
 
 
 def _episode_line(stdout: str) -> dict:
@@ -134,8 +151,9 @@ def test_render_without_a_gl_backend_fails_in_one_line(tmp_path):
     proc = _render(str(ckpt), "--out", str(tmp_path / "x.mp4"), gl="osmesa")
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("mp3rl render: error: no OpenGL backend for offscreen rendering "
-                                                   "(MUJOCO_GL=osmesa")
+    assert len(lines) == 1 and lines[0].startswith(
+        "mp3rl render: error: no OpenGL backend for offscreen rendering (MUJOCO_GL=osmesa"
+    )
     assert "apt-get install -y libegl1 libegl-mesa0" in lines[0]
     assert not (tmp_path / "x.mp4").exists()
 
@@ -155,9 +173,29 @@ def test_trial_logs_its_video_and_the_report_embeds_it(ray_address, workdir):
     from mp3rl.analysis import report
     from mp3rl.platform import cli
 
-    args = ["train", "--algorithm", "mp3", "--task", TASK, "--seed", "0", "--env-steps", "1", "--name", "video",
-            "--rollout-actors", "1", "--envs-per-actor", "2", "--cpus-per-actor", "0.5", "--learner-cpus", "0.5",
-            "--eval-episodes", "2"]
+    args = [
+        "train",
+        "--algorithm",
+        "mp3",
+        "--task",
+        TASK,
+        "--seed",
+        "0",
+        "--env-steps",
+        "1",
+        "--name",
+        "video",
+        "--rollout-actors",
+        "1",
+        "--envs-per-actor",
+        "2",
+        "--cpus-per-actor",
+        "0.5",
+        "--learner-cpus",
+        "0.5",
+        "--eval-episodes",
+        "2",
+    ]
     assert cli.main(args) == 0
     client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
     exp = client.get_experiment_by_name("video")
@@ -165,8 +203,12 @@ def test_trial_logs_its_video_and_the_report_embeds_it(ray_address, workdir):
     assert run.data.tags["mp3rl.video"] == "evaluation/video.mp4"
     logged = {a.path for a in client.list_artifacts(run.info.run_id, "evaluation")}
     assert logged == {"evaluation/video.mp4", "evaluation/trajectory.png"}
-    assert report.main(["video", "--metric", "eval/return", "--out", str(workdir / "rep"), "--reps", "20",
-                        "--poi-reps", "20"]) == 0
+    assert (
+        report.main(
+            ["video", "--metric", "eval/return", "--out", str(workdir / "rep"), "--reps", "20", "--poi-reps", "20"]
+        )
+        == 0
+    )
     page = (workdir / "rep" / "index.html").read_text()
     assert '<video src="videos/' in page and "trajectory.png" in page
     src = page.split('<video src="')[1].split('"')[0]

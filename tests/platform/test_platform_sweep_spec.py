@@ -1,4 +1,5 @@
 """Sweep validation: the bad-input corpus, the shipped sweep files, trial expansion."""
+
 from __future__ import annotations
 
 import os
@@ -29,9 +30,21 @@ def test_corpus_is_large_enough():
 
 def test_every_paper_experiment_has_a_sweep_file():
     names = {p.stem for p in SWEEPS}
-    assert {"demo", "reacher5d_dense", "reacher5d_sparse", "box_pushing_dense", "box_pushing_sparse",
-            "box_pushing_goal_switching", "hopper_jump", "beer_pong", "table_tennis", "table_tennis_goal_switch",
-            "table_tennis_wind", "metaworld50", "ablation_planning_horizon"} <= names
+    assert {
+        "demo",
+        "reacher5d_dense",
+        "reacher5d_sparse",
+        "box_pushing_dense",
+        "box_pushing_sparse",
+        "box_pushing_goal_switching",
+        "hopper_jump",
+        "beer_pong",
+        "table_tennis",
+        "table_tennis_goal_switch",
+        "table_tennis_wind",
+        "metaworld50",
+        "ablation_planning_horizon",
+    } <= names
 
 
 def test_metaworld_sweep_is_table3_on_all_50_tasks_with_20_seeds():
@@ -83,8 +96,10 @@ def test_yaml_syntax_error_is_one_line_with_line_and_column(workdir, nothing_may
     # invalid_yaml.yaml: line 3 opens "[" that is never closed; the parser stops at the end (line 4, column 1)
     assert cli.main(["validate", str(HERE / "bad_sweeps" / "invalid_yaml.yaml")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.endswith("(file): not valid YAML at line 4, column 1: expected ',' or ']', but got '<stream end>' "
-                        "(while parsing a flow sequence at line 3, column 8)"), err
+    assert err.endswith(
+        "(file): not valid YAML at line 4, column 1: expected ',' or ']', but got '<stream end>' "
+        "(while parsing a flow sequence at line 3, column 8)"
+    ), err
     bad = workdir / "indent.yaml"
     bad.write_text("name: x\n  tasks: [a]\n")  # an indented key under a scalar
     assert cli.main(["validate", str(bad)]) == 2
@@ -117,8 +132,13 @@ def test_bad_sweep_exit_status_of_the_installed_command(workdir):
     exe = Path(sys.executable).parent / "mp3rl"
     for name in ("budget_negative", "unknown_task", "unknown_override_key"):
         path = HERE / "bad_sweeps" / f"{name}.yaml"
-        proc = subprocess.run([str(exe), "sweep", str(path)], capture_output=True, text=True, timeout=120,
-                              env={**os.environ, "RAY_ADDRESS": ""})
+        proc = subprocess.run(
+            [str(exe), "sweep", str(path)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "RAY_ADDRESS": ""},
+        )
         assert proc.returncode == 2, proc.stderr
         assert _expected_field(path) in proc.stderr
         assert "Started a local Ray instance" not in proc.stderr + proc.stdout
@@ -126,11 +146,21 @@ def test_bad_sweep_exit_status_of_the_installed_command(workdir):
 
 
 def test_train_flags_rejected_with_flag_name(workdir, nothing_may_start, capsys):
-    code = cli.main(["train", "--algorithm", "test-linear", "--task", "mp3rl/PlatformTestLine-v0",
-                     "--env-steps", "-5"])
+    code = cli.main(["train", "--algorithm", "test-linear", "--task", "mp3rl/PlatformTestLine-v0", "--env-steps", "-5"])
     assert code == 2 and "--env-steps" in capsys.readouterr().err
-    code = cli.main(["train", "--algorithm", "test-linear", "--task", "mp3rl/PlatformTestLine-v0",
-                     "--env-steps", "100", "--set", "num_sample=3"])
+    code = cli.main(
+        [
+            "train",
+            "--algorithm",
+            "test-linear",
+            "--task",
+            "mp3rl/PlatformTestLine-v0",
+            "--env-steps",
+            "100",
+            "--set",
+            "num_sample=3",
+        ]
+    )
     assert code == 2 and "--set num_sample" in capsys.readouterr().err
     code = cli.main(["train", "--algorithm", "nope", "--task", "mp3rl/PlatformTestLine-v0", "--env-steps", "100"])
     err = capsys.readouterr().err
@@ -139,16 +169,31 @@ def test_train_flags_rejected_with_flag_name(workdir, nothing_may_start, capsys)
 
 
 def _doc(**changes):
-    doc = {"name": "x", "tasks": ["mp3rl/PlatformTestLine-v0"], "algorithms": [{"algorithm": "test-linear"}],
-           "seeds": 2, "budget": {"env_steps": 400}}
+    doc = {
+        "name": "x",
+        "tasks": ["mp3rl/PlatformTestLine-v0"],
+        "algorithms": [{"algorithm": "test-linear"}],
+        "seeds": 2,
+        "budget": {"env_steps": 400},
+    }
     doc.update(changes)
     return doc
 
 
 def test_expansion_grid_labels_and_ids():
-    sweep = validate_sweep(_doc(algorithms=[
-        {"algorithm": "test-linear", "label": "lin", "grid": {"num_samples": [8, 16], "learning_rate": [0.1, 0.2]}},
-        {"algorithm": "test-linear"}], seeds=[3, 5]))
+    sweep = validate_sweep(
+        _doc(
+            algorithms=[
+                {
+                    "algorithm": "test-linear",
+                    "label": "lin",
+                    "grid": {"num_samples": [8, 16], "learning_rate": [0.1, 0.2]},
+                },
+                {"algorithm": "test-linear"},
+            ],
+            seeds=[3, 5],
+        )
+    )
     trials = sweep.trials
     assert len(trials) == (4 + 1) * 2
     assert [t.trial_id for t in trials] == [f"t{i:04d}" for i in range(10)]
@@ -250,8 +295,13 @@ def test_resume_of_a_sweep_without_tune_state_fails_before_ray(workdir, ray_may_
 
 
 def _trigger_doc(algorithms):
-    return {"name": "x", "tasks": ["mp3rl/PointReachGoalSwitch-v0"], "algorithms": algorithms, "seeds": 1,
-            "budget": {"env_steps": 400}}
+    return {
+        "name": "x",
+        "tasks": ["mp3rl/PointReachGoalSwitch-v0"],
+        "algorithms": algorithms,
+        "seeds": 1,
+        "budget": {"env_steps": 400},
+    }
 
 
 def test_trigger_grid_gives_distinct_labels_env_kwargs_and_tags():
@@ -259,19 +309,45 @@ def test_trigger_grid_gives_distinct_labels_env_kwargs_and_tags():
     from mp3rl.platform import algorithm_api
     from mp3rl.platform.sweep_spec import replan_trigger
 
-    sweep = validate_sweep(_trigger_doc([
-        {"algorithm": "mp3", "label": "MP3", "overrides": {"replan_every": 50},
-         "grid": {"replan_on_obs_change": [None, "goal", [4, 5]]}},
-        {"algorithm": "mp3", "label": "MP3 err", "overrides": {"replan_every": 50, "max_plans": 3},
-         "grid": {"tracking_error_threshold": [0.05, 0.2]}},
-        {"algorithm": "mp3-bb", "label": "BB"}, {"algorithm": "ppo", "label": "PPO"}]))
+    sweep = validate_sweep(
+        _trigger_doc(
+            [
+                {
+                    "algorithm": "mp3",
+                    "label": "MP3",
+                    "overrides": {"replan_every": 50},
+                    "grid": {"replan_on_obs_change": [None, "goal", [4, 5]]},
+                },
+                {
+                    "algorithm": "mp3",
+                    "label": "MP3 err",
+                    "overrides": {"replan_every": 50, "max_plans": 3},
+                    "grid": {"tracking_error_threshold": [0.05, 0.2]},
+                },
+                {"algorithm": "mp3-bb", "label": "BB"},
+                {"algorithm": "ppo", "label": "PPO"},
+            ]
+        )
+    )
     labels = [t.label for t in sweep.trials]
-    assert labels == ["MP3 replan_on_obs_change=None", "MP3 replan_on_obs_change=goal",
-                      "MP3 replan_on_obs_change=[4, 5]", "MP3 err tracking_error_threshold=0.05",
-                      "MP3 err tracking_error_threshold=0.2", "BB", "PPO"]
-    expected = ["fixed: k=50", "event: replan_on_obs_change=goal, k=50", "event: replan_on_obs_change=[4, 5], k=50",
-                "event: tracking_error_threshold=0.05, k=50, max_plans=3",
-                "event: tracking_error_threshold=0.2, k=50, max_plans=3", "black-box", None]
+    assert labels == [
+        "MP3 replan_on_obs_change=None",
+        "MP3 replan_on_obs_change=goal",
+        "MP3 replan_on_obs_change=[4, 5]",
+        "MP3 err tracking_error_threshold=0.05",
+        "MP3 err tracking_error_threshold=0.2",
+        "BB",
+        "PPO",
+    ]
+    expected = [
+        "fixed: k=50",
+        "event: replan_on_obs_change=goal, k=50",
+        "event: replan_on_obs_change=[4, 5], k=50",
+        "event: tracking_error_threshold=0.05, k=50, max_plans=3",
+        "event: tracking_error_threshold=0.2, k=50, max_plans=3",
+        "black-box",
+        None,
+    ]
     for trial, tag in zip(sweep.trials, expected):
         config = algorithm_api.resolve_config(trial.algorithm, trial.task, trial.overrides)
         kwargs = algorithm_api.env_kwargs(trial.algorithm, config)
@@ -295,21 +371,27 @@ def test_trigger_tag_counts_the_tasks_own_plan_limit(monkeypatch):
     defaults = {"black_box": {"segment": {}}, "replan": {"segment": {"replan_every": 50, "max_plans": 3}}}
     monkeypatch.setattr(mp3rl.envs, "task_spec", lambda task: SimpleNamespace(mp_defaults=defaults))
     assert replan_trigger("any", {"mp": {}, "replan_every": 50}) == "fixed: k=50, max_plans=3"
-    assert replan_trigger("any", {"mp": {}, "replan_every": 25, "segment": {
-        "max_plans": 2, "tracking_error_threshold": 0.1}}) == "event: tracking_error_threshold=0.1, k=25, max_plans=2"
+    assert (
+        replan_trigger(
+            "any", {"mp": {}, "replan_every": 25, "segment": {"max_plans": 2, "tracking_error_threshold": 0.1}}
+        )
+        == "event: tracking_error_threshold=0.1, k=25, max_plans=2"
+    )
     assert replan_trigger("any", {"mp": {}, "replan_every": None}) == "black-box"  # black-box defaults: no limit
     assert replan_trigger("any", {}) is None  # step-based
 
 
 @pytest.mark.parametrize("algorithm", ["mp3-bb", "mp3-bb-ppo", "es", "cmore"])
-@pytest.mark.parametrize("key,value", [("replan_on_obs_change", "goal"), ("tracking_error_threshold", 0.1),
-                                       ("max_plans", 2)])
+@pytest.mark.parametrize(
+    "key,value", [("replan_on_obs_change", "goal"), ("tracking_error_threshold", 0.1), ("max_plans", 2)]
+)
 def test_black_box_methods_refuse_replanning_keys(algorithm, key, value):
     with pytest.raises(SweepError) as info:
         validate_sweep(_trigger_doc([{"algorithm": algorithm, "overrides": {key: value}}]))
     assert info.value.field == f"algorithms[0].overrides.{key}"
     assert "one decision per episode" in str(info.value) and "cut its episodes after the first segment" in str(
-        info.value)
+        info.value
+    )
 
 
 # ---- resources against the cluster ----------------------------------------------------------------------------
@@ -325,8 +407,10 @@ def test_sweep_larger_than_the_cluster_is_refused_before_it_starts(ray_address, 
     assert cli.main(["sweep", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
-    assert ("resources: one trial needs 3.5 CPUs (driver_cpus 0 + learner_cpus 1.5 + rollout_actors 2 x "
-            "cpus_per_actor 1) but the Ray cluster has 2 CPUs") in err
+    assert (
+        "resources: one trial needs 3.5 CPUs (driver_cpus 0 + learner_cpus 1.5 + rollout_actors 2 x "
+        "cpus_per_actor 1) but the Ray cluster has 2 CPUs"
+    ) in err
     assert [p.name for p in workdir.iterdir()] == ["big.yaml"]  # no MLflow store, no run folder
 
 
@@ -340,8 +424,11 @@ def test_cluster_fit_rules():
     check([1.0, 1.0, 1.0], rollout_actors=2, cpus_per_actor=1.0, learner_cpus=1.0)  # PACK may spread over nodes
     with pytest.raises(SweepError, match=r"needs 2.5 CPUs .* but the Ray cluster has 2 CPUs on 2 nodes \(largest 1\)"):
         check([1.0, 1.0], rollout_actors=1, cpus_per_actor=1.0, learner_cpus=1.5)
-    with pytest.raises(SweepError, match="a 3-CPU actor of the trial fits on no node: the Ray cluster has 4 CPUs on "
-                                         r"2 nodes \(largest 2\)"):
+    with pytest.raises(
+        SweepError,
+        match="a 3-CPU actor of the trial fits on no node: the Ray cluster has 4 CPUs on "
+        r"2 nodes \(largest 2\)",
+    ):
         check([2.0, 2.0], cpus_per_actor=3.0, learner_cpus=0.5)
     with pytest.raises(SweepError) as info:
         check([2.0, 2.0], rollout_actors=2, cpus_per_actor=1.0, learner_cpus=1.0, placement_strategy="STRICT_PACK")

@@ -1,10 +1,10 @@
 """The trial loop without Tune: a rollout actor SIGKILLed mid-sample, determinism, checkpoint contents."""
+
 from __future__ import annotations
 
 import os
 import signal
 import threading
-import time
 
 import numpy as np
 import torch
@@ -17,18 +17,29 @@ from mp3rl.platform.trial import STATE_FILE, TrialLoop, TrialSession
 
 def _settings(sweep):
     spec = sweep.spec
-    return {"evaluation": spec.evaluation.model_dump(), "resources": spec.resources.model_dump(),
-            "failure": spec.failure.model_dump(), "checkpoint": spec.checkpoint.model_dump()}
+    return {
+        "evaluation": spec.evaluation.model_dump(),
+        "resources": spec.resources.model_dump(),
+        "failure": spec.failure.model_dump(),
+        "checkpoint": spec.checkpoint.model_dump(),
+    }
 
 
 def test_rollout_actor_killed_mid_sample(ray_address, workdir):
     per_iteration = 40
-    sweep = validate_sweep({
-        "name": "actor-kill", "tasks": ["mp3rl/PlatformTestLine-v0"], "seeds": [0],
-        "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": per_iteration,
-                                                                    "step_sleep_s": 0.01}}],
-        "budget": {"env_steps": 5 * per_iteration}, "evaluation": {"every": 5, "episodes": 2},
-        "resources": {"rollout_actors": 2, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5}})
+    sweep = validate_sweep(
+        {
+            "name": "actor-kill",
+            "tasks": ["mp3rl/PlatformTestLine-v0"],
+            "seeds": [0],
+            "algorithms": [
+                {"algorithm": "test-linear", "overrides": {"num_samples": per_iteration, "step_sleep_s": 0.01}}
+            ],
+            "budget": {"env_steps": 5 * per_iteration},
+            "evaluation": {"every": 5, "episodes": 2},
+            "resources": {"rollout_actors": 2, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        }
+    )
     session = TrialSession("actor-kill", sweep.trials[0], _settings(sweep), resolve_tracking_uri(None))
     try:
         session.step()
@@ -63,11 +74,17 @@ def test_rollout_actor_killed_mid_sample(ray_address, workdir):
 
 
 def _history(algorithm: str, overrides: dict, iterations: int) -> list[dict]:
-    sweep = validate_sweep({
-        "name": "det", "tasks": ["mp3rl/PointReach-v0"], "seeds": [3],
-        "algorithms": [{"algorithm": algorithm, "overrides": overrides}], "budget": {"env_steps": 10**9},
-        "evaluation": {"every": 1, "episodes": 4},
-        "resources": {"rollout_actors": 2, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 1.0}})
+    sweep = validate_sweep(
+        {
+            "name": "det",
+            "tasks": ["mp3rl/PointReach-v0"],
+            "seeds": [3],
+            "algorithms": [{"algorithm": algorithm, "overrides": overrides}],
+            "budget": {"env_steps": 10**9},
+            "evaluation": {"every": 1, "episodes": 4},
+            "resources": {"rollout_actors": 2, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 1.0},
+        }
+    )
     loop = TrialLoop(sweep.trials[0], _settings(sweep))
     try:
         out = []

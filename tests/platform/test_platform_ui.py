@@ -1,4 +1,5 @@
 """``mp3rl ui``: serves the MLflow UI on 127.0.0.1 and, on SIGTERM/SIGINT, stops its whole process group."""
+
 from __future__ import annotations
 
 import os
@@ -24,8 +25,9 @@ def _free_port() -> int:
 def test_ui_starts_on_localhost_and_stops_its_group(workdir):
     port = _free_port()
     exe = Path(sys.executable).parent / "mp3rl"
-    proc = subprocess.Popen([str(exe), "ui", "--port", str(port)], cwd=workdir, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [str(exe), "ui", "--port", str(port)], cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     group = None
     try:
         deadline = time.time() + 180
@@ -41,8 +43,11 @@ def test_ui_starts_on_localhost_and_stops_its_group(workdir):
         assert children, "the UI server runs as a child process"
         group = os.getpgid(children[0].pid)
         assert group != os.getpgid(proc.pid)  # its own process group
-        listening = [c for c in psutil.net_connections("tcp") if c.laddr and c.laddr.port == port
-                     and c.status == psutil.CONN_LISTEN]
+        listening = [
+            c
+            for c in psutil.net_connections("tcp")
+            if c.laddr and c.laddr.port == port and c.status == psutil.CONN_LISTEN
+        ]
         assert listening and all(c.laddr.ip == "127.0.0.1" for c in listening)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=60) == 0

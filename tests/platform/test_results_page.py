@@ -1,4 +1,5 @@
 """The results page machinery (``mp3rl results``): experiment table, verdicts, page rendering."""
+
 from __future__ import annotations
 
 import json
@@ -36,14 +37,43 @@ def test_page_lists_unrun_experiments_and_renders_a_finished_one(tmp_path) -> No
     name = results._sweep_name(results.SMALL_SWEEPS / exp.sweep_file)
     folder = tmp_path / "results" / name
     folder.mkdir(parents=True)
-    pd.DataFrame([{"task_group": "paper", "label": "MP3-BB", "metric": "IQM", "point": -150.0, "lower": -180.0,
-                   "upper": -120.0, "n_runs": 3, "n_tasks": 1},
-                  {"task_group": "paper", "label": "PPO", "metric": "IQM", "point": -900.0, "lower": -1000.0,
-                   "upper": -800.0, "n_runs": 3, "n_tasks": 1},
-                  {"task_group": "paper", "label": "PPO", "metric": "Mean", "point": 1.0, "lower": 0.0,
-                   "upper": 2.0, "n_runs": 3, "n_tasks": 1}]).to_csv(folder / "final_metrics.csv", index=False)
-    (folder / "summary.json").write_text(json.dumps({"complete": False, "wall_s": 600.0,
-                                                     "figures": ["learning_curves_paper.png"]}))
+    pd.DataFrame(
+        [
+            {
+                "task_group": "paper",
+                "label": "MP3-BB",
+                "metric": "IQM",
+                "point": -150.0,
+                "lower": -180.0,
+                "upper": -120.0,
+                "n_runs": 3,
+                "n_tasks": 1,
+            },
+            {
+                "task_group": "paper",
+                "label": "PPO",
+                "metric": "IQM",
+                "point": -900.0,
+                "lower": -1000.0,
+                "upper": -800.0,
+                "n_runs": 3,
+                "n_tasks": 1,
+            },
+            {
+                "task_group": "paper",
+                "label": "PPO",
+                "metric": "Mean",
+                "point": 1.0,
+                "lower": 0.0,
+                "upper": 2.0,
+                "n_runs": 3,
+                "n_tasks": 1,
+            },
+        ]
+    ).to_csv(folder / "final_metrics.csv", index=False)
+    (folder / "summary.json").write_text(
+        json.dumps({"complete": False, "wall_s": 600.0, "figures": ["learning_curves_paper.png"]})
+    )
     page = results.write_page(tmp_path).read_text()
     section = page.split(f"## {exp.title}")[1].split("\n## ")[0]
     assert "PARTIAL" in section and "10 min wall" in section
