@@ -19,6 +19,7 @@ report on a Meta-World-sized MLflow store.
 Everything lands in ``--out`` (default a temp folder, deleted unless ``--keep``). ``--skip sweep,parts,report``
 leaves parts out.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,12 +52,19 @@ def _rss_mb() -> float:
 def sweep_document(name: str, trials: int, out: Path, tracking_uri: str, cpus: float) -> dict[str, Any]:
     """The benchmark's sweep: ``trials`` seeds of one-iteration PPO on the test task; ``cpus`` per trial (learner
     and rollout actor take half each)."""
-    return {"name": name, "tasks": [TASK], "algorithms": [{"algorithm": ALGORITHM, "overrides": OVERRIDES}],
-            "seeds": trials, "budget": {"env_steps": ENV_STEPS}, "evaluation": {"every": 1, "episodes": 1},
-            "resources": {"rollout_actors": 1, "envs_per_actor": 1, "cpus_per_actor": cpus / 2,
-                          "learner_cpus": cpus / 2},
-            "checkpoint": {"every": 1, "keep": 1}, "failure": {"max_failures": 0},
-            "tracking_uri": tracking_uri, "storage_path": str(out / "runs")}
+    return {
+        "name": name,
+        "tasks": [TASK],
+        "algorithms": [{"algorithm": ALGORITHM, "overrides": OVERRIDES}],
+        "seeds": trials,
+        "budget": {"env_steps": ENV_STEPS},
+        "evaluation": {"every": 1, "episodes": 1},
+        "resources": {"rollout_actors": 1, "envs_per_actor": 1, "cpus_per_actor": cpus / 2, "learner_cpus": cpus / 2},
+        "checkpoint": {"every": 1, "keep": 1},
+        "failure": {"max_failures": 0},
+        "tracking_uri": tracking_uri,
+        "storage_path": str(out / "runs"),
+    }
 
 
 def bench_sweep(trials: int, out: Path, tracking_uri: str | None, cpus: float, rss_at: int) -> dict[str, float]:
@@ -87,8 +95,11 @@ def bench_sweep(trials: int, out: Path, tracking_uri: str | None, cpus: float, r
             state["done"] += 1
             if state["done"] in (rss_at, trials_total) or state["done"] % 50 == 0:
                 state["rss"][state["done"]] = _rss_mb()
-                print(f"  [bench] {state['done']}/{trials_total} trials, driver RSS {_rss_mb():.0f} MiB, "
-                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+                print(
+                    f"  [bench] {state['done']}/{trials_total} trials, driver RSS {_rss_mb():.0f} MiB, "
+                    f"{time.perf_counter() - t0:.0f} s",
+                    flush=True,
+                )
 
     trials_total = trials
     t0 = time.perf_counter()
@@ -99,10 +110,23 @@ def bench_sweep(trials: int, out: Path, tracking_uri: str | None, cpus: float, r
     per_trial = wall / trials
     compute = sum(state["iteration_s"]) / concurrency / trials
     rss_first, rss_last = state["rss"].get(rss_at, float("nan")), state["rss"].get(trials, float("nan"))
-    return {"trials": trials, "finished": summary["finished"], "failed": summary["failed"], "wall_s": wall,
-            "per_trial_s": per_trial, "iteration_s_per_trial": compute, "overhead_s_per_trial": per_trial - compute,
-            "concurrency": concurrency, "cluster_cpus": cluster_cpus, "rss_at": rss_at, "rss_first_mb": rss_first,
-            "rss_last_mb": rss_last, "rss_growth": rss_last / rss_first - 1.0, "uri": uri, "name": name}
+    return {
+        "trials": trials,
+        "finished": summary["finished"],
+        "failed": summary["failed"],
+        "wall_s": wall,
+        "per_trial_s": per_trial,
+        "iteration_s_per_trial": compute,
+        "overhead_s_per_trial": per_trial - compute,
+        "concurrency": concurrency,
+        "cluster_cpus": cluster_cpus,
+        "rss_at": rss_at,
+        "rss_first_mb": rss_first,
+        "rss_last_mb": rss_last,
+        "rss_growth": rss_last / rss_first - 1.0,
+        "uri": uri,
+        "name": name,
+    }
 
 
 def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
@@ -118,12 +142,20 @@ def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
     uri = f"sqlite:///{out / 'parts-mlflow.db'}"
     sweep = validate_sweep(sweep_document("bench-parts", 1, out, uri, cpus))
     spec = sweep.spec
-    settings = {"evaluation": spec.evaluation.model_dump(), "resources": spec.resources.model_dump(),
-                "failure": spec.failure.model_dump(), "checkpoint": spec.checkpoint.model_dump()}
+    settings = {
+        "evaluation": spec.evaluation.model_dump(),
+        "resources": spec.resources.model_dump(),
+        "failure": spec.failure.model_dump(),
+        "checkpoint": spec.checkpoint.model_dump(),
+    }
     trial: TrialSpec = sweep.trials[0]
     bundles = [b for b in bundles_for(settings["resources"]) if b["CPU"] > 0]
-    times: dict[str, list[float]] = {"placement_group_s": [], "actor_start_s": [], "mlflow_run_s": [],
-                                     "checkpoint_s": []}
+    times: dict[str, list[float]] = {
+        "placement_group_s": [],
+        "actor_start_s": [],
+        "mlflow_run_s": [],
+        "checkpoint_s": [],
+    }
     for i in range(repeats):
         t = time.perf_counter()
         pg = placement_group(bundles, strategy="PACK")
@@ -157,10 +189,12 @@ def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
         setattr(cls, method, wrapper)
         return original
 
-    originals = [(tracking.RunTracker, "start", timed(tracking.RunTracker, "start", "mlflow_run_s")),
-                 (tracking.RunTracker, "log_dict", timed(tracking.RunTracker, "log_dict", "mlflow_run_s")),
-                 (tracking.RunTracker, "log_artifacts", timed(tracking.RunTracker, "log_artifacts", "checkpoint_s")),
-                 (trial_module.TrialSession, "save", timed(trial_module.TrialSession, "save", "checkpoint_s"))]
+    originals = [
+        (tracking.RunTracker, "start", timed(tracking.RunTracker, "start", "mlflow_run_s")),
+        (tracking.RunTracker, "log_dict", timed(tracking.RunTracker, "log_dict", "mlflow_run_s")),
+        (tracking.RunTracker, "log_artifacts", timed(tracking.RunTracker, "log_artifacts", "checkpoint_s")),
+        (trial_module.TrialSession, "save", timed(trial_module.TrialSession, "save", "checkpoint_s")),
+    ]
     tracking.ensure_experiment(uri, "bench-parts")
     try:
         for i in range(repeats):
@@ -181,8 +215,9 @@ def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
 # ------------------------------------------------------------------------------------------------------ report
 
 
-def write_synthetic_store(path: Path, runs: int, evals: int, labels: int = 8, tasks: int = 50,
-                          budget: int = 1_000_000, seed: int = 0) -> tuple[str, str]:
+def write_synthetic_store(
+    path: Path, runs: int, evals: int, labels: int = 8, tasks: int = 50, budget: int = 1_000_000, seed: int = 0
+) -> tuple[str, str]:
     """A SQLite MLflow store at ``path`` with one experiment of ``runs`` FINISHED runs (``labels`` x ``tasks`` x
     seeds), each with the platform's tags and ``evals`` points of ``eval/success_rate`` and ``env_steps`` (step =
     env steps, the last at ``budget``). Rows go straight into MLflow's tables (runs, tags, metrics, latest_metrics)
@@ -213,31 +248,67 @@ def write_synthetic_store(path: Path, runs: int, evals: int, labels: int = 8, ta
                 run_id = uuid.uuid4().hex
                 label = f"algo{li}"
                 run_name = f"{label}/{task}/seed{s}"
-                run_rows.append({"run_uuid": run_id, "name": run_name, "source_type": "LOCAL", "source_name": "",
-                                 "entry_point_name": "", "user_id": "bench", "status": "FINISHED",
-                                 "start_time": now, "end_time": now + 1, "source_version": "",
-                                 "lifecycle_stage": "active", "artifact_uri": f"{artifact_root}/{run_id}/artifacts",
-                                 "experiment_id": int(experiment_id)})
-                tags = {"mlflow.runName": run_name, "mp3rl.sweep": name, "mp3rl.algorithm": label,
-                        "mp3rl.label": label, "mp3rl.task": task, "mp3rl.task_group": "metaworld",
-                        "mp3rl.seed": str(s), "mp3rl.trial_id": f"{li}_{ti}_{s}",
-                        "mp3rl.budget_env_steps": str(budget), "mp3rl.failures": "0"}
+                run_rows.append(
+                    {
+                        "run_uuid": run_id,
+                        "name": run_name,
+                        "source_type": "LOCAL",
+                        "source_name": "",
+                        "entry_point_name": "",
+                        "user_id": "bench",
+                        "status": "FINISHED",
+                        "start_time": now,
+                        "end_time": now + 1,
+                        "source_version": "",
+                        "lifecycle_stage": "active",
+                        "artifact_uri": f"{artifact_root}/{run_id}/artifacts",
+                        "experiment_id": int(experiment_id),
+                    }
+                )
+                tags = {
+                    "mlflow.runName": run_name,
+                    "mp3rl.sweep": name,
+                    "mp3rl.algorithm": label,
+                    "mp3rl.label": label,
+                    "mp3rl.task": task,
+                    "mp3rl.task_group": "metaworld",
+                    "mp3rl.seed": str(s),
+                    "mp3rl.trial_id": f"{li}_{ti}_{s}",
+                    "mp3rl.budget_env_steps": str(budget),
+                    "mp3rl.failures": "0",
+                }
                 tag_rows.extend({"key": k, "value": v, "run_uuid": run_id} for k, v in tags.items())
                 ceiling = float(np.clip(rng.normal(1.0 - difficulty * (0.5 + 0.05 * li), 0.15), 0.0, 1.0))
                 values = np.round(ceiling / (1 + np.exp(-10 * (steps / budget - 0.4))) * 10) / 10
                 for i, (step, value) in enumerate(zip(steps, values)):
                     for key, v in ((REPORT_METRIC, float(value)), ("env_steps", float(step))):
-                        metric_rows.append({"key": key, "value": v, "timestamp": now + i, "step": int(step),
-                                            "is_nan": False, "run_uuid": run_id})
+                        metric_rows.append(
+                            {
+                                "key": key,
+                                "value": v,
+                                "timestamp": now + i,
+                                "step": int(step),
+                                "is_nan": False,
+                                "run_uuid": run_id,
+                            }
+                        )
                 for key, v in ((REPORT_METRIC, float(values[-1])), ("env_steps", float(steps[-1]))):
-                    latest_rows.append({"key": key, "value": v, "timestamp": now + evals - 1, "step": int(steps[-1]),
-                                        "is_nan": False, "run_uuid": run_id})
+                    latest_rows.append(
+                        {
+                            "key": key,
+                            "value": v,
+                            "timestamp": now + evals - 1,
+                            "step": int(steps[-1]),
+                            "is_nan": False,
+                            "run_uuid": run_id,
+                        }
+                    )
     engine = sa.create_engine(uri)
     with engine.begin() as conn:
         conn.execute(sa.insert(SqlRun.__table__), run_rows)
         conn.execute(sa.insert(SqlTag.__table__), tag_rows)
         for i in range(0, len(metric_rows), 50_000):
-            conn.execute(sa.insert(SqlMetric.__table__), metric_rows[i:i + 50_000])
+            conn.execute(sa.insert(SqlMetric.__table__), metric_rows[i : i + 50_000])
         conn.execute(sa.insert(SqlLatestMetric.__table__), latest_rows)
     engine.dispose()
     return uri, name
@@ -272,8 +343,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="mp3rl bench sweep-overhead", description=__doc__.split("\n\n")[0])
     parser.add_argument("--trials", type=int, default=500, help="one-iteration trials in the sweep (default 500)")
     parser.add_argument("--rss-at", type=int, default=100, help="the trial after which the first RSS is taken")
-    parser.add_argument("--cpus-per-trial", type=float, default=0.5,
-                        help="CPUs per trial (learner + rollout actor; default 0.5: 4 trials at once on 2 CPUs)")
+    parser.add_argument(
+        "--cpus-per-trial",
+        type=float,
+        default=0.5,
+        help="CPUs per trial (learner + rollout actor; default 0.5: 4 trials at once on 2 CPUs)",
+    )
     parser.add_argument("--tracking-uri", default=None, help="tracking store of the sweep (default: SQLite in --out)")
     parser.add_argument("--parts-repeats", type=int, default=5)
     parser.add_argument("--report-runs", type=int, default=8000)
@@ -286,12 +361,16 @@ def main(argv: list[str] | None = None) -> int:
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     unknown = skip - {"sweep", "parts", "report"}
     if unknown:
-        print(f"mp3rl bench sweep-overhead: error: --skip: unknown parts {sorted(unknown)}; allowed: sweep, parts, "
-              "report", file=sys.stderr)
+        print(
+            f"mp3rl bench sweep-overhead: error: --skip: unknown parts {sorted(unknown)}; allowed: sweep, parts, "
+            "report",
+            file=sys.stderr,
+        )
         return 2
     if args.trials < 1 or not 1 <= args.rss_at <= args.trials:
-        print("mp3rl bench sweep-overhead: error: --trials must be >= 1 and --rss-at within 1..--trials",
-              file=sys.stderr)
+        print(
+            "mp3rl bench sweep-overhead: error: --trials must be >= 1 and --rss-at within 1..--trials", file=sys.stderr
+        )
         return 2
     out = Path(args.out).resolve() if args.out else Path(tempfile.mkdtemp(prefix="mp3rl-bench-sweep-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -299,26 +378,39 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if "sweep" not in skip:
             r = bench_sweep(args.trials, out, args.tracking_uri, args.cpus_per_trial, args.rss_at)
-            print(f"sweep: {r['finished']} finished, {r['failed']} failed of {r['trials']} one-iteration trials in "
-                  f"{r['wall_s']:.0f} s on {r['cluster_cpus']:g} Ray CPUs ({r['concurrency']:g} at once); load "
-                  f"{os.getloadavg()[0]:.2f}")
-            print(f"  per trial amortised: {r['per_trial_s']:.2f} s wall, of which the iteration "
-                  f"{r['iteration_s_per_trial']:.2f} s, platform overhead {r['overhead_s_per_trial']:.2f} s "
-                  f"(goal <= 1.5 s)")
-            print(f"  driver RSS after trial {r['rss_at']}: {r['rss_first_mb']:.0f} MiB, after trial {r['trials']}: "
-                  f"{r['rss_last_mb']:.0f} MiB, growth {100 * r['rss_growth']:+.1f} % (goal <= 10 %)", flush=True)
+            print(
+                f"sweep: {r['finished']} finished, {r['failed']} failed of {r['trials']} one-iteration trials in "
+                f"{r['wall_s']:.0f} s on {r['cluster_cpus']:g} Ray CPUs ({r['concurrency']:g} at once); load "
+                f"{os.getloadavg()[0]:.2f}"
+            )
+            print(
+                f"  per trial amortised: {r['per_trial_s']:.2f} s wall, of which the iteration "
+                f"{r['iteration_s_per_trial']:.2f} s, platform overhead {r['overhead_s_per_trial']:.2f} s "
+                f"(goal <= 1.5 s)"
+            )
+            print(
+                f"  driver RSS after trial {r['rss_at']}: {r['rss_first_mb']:.0f} MiB, after trial {r['trials']}: "
+                f"{r['rss_last_mb']:.0f} MiB, growth {100 * r['rss_growth']:+.1f} % (goal <= 10 %)",
+                flush=True,
+            )
         if "parts" in skip and "report" in skip:
             return 0
         if "parts" not in skip:
             p = bench_parts(args.parts_repeats, out, args.cpus_per_trial)
-            print(f"parts (median of {args.parts_repeats}, alone): placement group {p['placement_group_s']:.2f} s, "
-                  f"actor start (learner + rollout actor) {p['actor_start_s']:.2f} s, MLflow run creation "
-                  f"{p['mlflow_run_s']:.2f} s, checkpoint (save + upload) {p['checkpoint_s']:.2f} s", flush=True)
+            print(
+                f"parts (median of {args.parts_repeats}, alone): placement group {p['placement_group_s']:.2f} s, "
+                f"actor start (learner + rollout actor) {p['actor_start_s']:.2f} s, MLflow run creation "
+                f"{p['mlflow_run_s']:.2f} s, checkpoint (save + upload) {p['checkpoint_s']:.2f} s",
+                flush=True,
+            )
         if "report" not in skip:
             r = bench_report(args.report_runs, args.report_evals, out, args.report_reps)
-            print(f"report: {r['runs']:,} synthetic runs x {r['evals']} evaluations: store written in "
-                  f"{r['write_s']:.0f} s; loading {r['load_s']:.1f} s; mp3rl report {r['report_s']:.1f} s in all "
-                  f"(goal <= 120 s); load {os.getloadavg()[0]:.2f}", flush=True)
+            print(
+                f"report: {r['runs']:,} synthetic runs x {r['evals']} evaluations: store written in "
+                f"{r['write_s']:.0f} s; loading {r['load_s']:.1f} s; mp3rl report {r['report_s']:.1f} s in all "
+                f"(goal <= 120 s); load {os.getloadavg()[0]:.2f}",
+                flush=True,
+            )
     finally:
         if not args.out and not args.keep:
             shutil.rmtree(out, ignore_errors=True)

@@ -23,6 +23,7 @@ it), and this one repeats the whole call. Repeating a whole call is safe for the
 Settings (environment, read at each call): ``MP3RL_MLFLOW_RETRY_S`` (``total_s``, default 600 s),
 ``MP3RL_MLFLOW_RETRY_BASE_S`` (default 1 s), ``MP3RL_MLFLOW_RETRY_MAX_S`` (default 30 s).
 """
+
 from __future__ import annotations
 
 import os
@@ -37,11 +38,30 @@ TRIAL_ID_TAG = "mp3rl.trial_id"
 
 # MLflow error codes that a repeat can cure (server busy, database unreachable, rate limit, internal error while
 # the database restarts); everything else (INVALID_PARAMETER_VALUE, RESOURCE_DOES_NOT_EXIST, ...) is permanent.
-TRANSIENT_CODES = frozenset({"TEMPORARILY_UNAVAILABLE", "INTERNAL_ERROR", "REQUEST_LIMIT_EXCEEDED",
-                             "DEADLINE_EXCEEDED", "SERVICE_UNDER_MAINTENANCE", "ABORTED", "UNAVAILABLE"})
-TRANSIENT_TEXT = ("database is locked", "connection refused", "failed with exception", "max retries exceeded",
-                  "could not connect", "server closed the connection", "connection reset", "timed out",
-                  "remote end closed", "temporarily unavailable", "terminating connection")
+TRANSIENT_CODES = frozenset(
+    {
+        "TEMPORARILY_UNAVAILABLE",
+        "INTERNAL_ERROR",
+        "REQUEST_LIMIT_EXCEEDED",
+        "DEADLINE_EXCEEDED",
+        "SERVICE_UNDER_MAINTENANCE",
+        "ABORTED",
+        "UNAVAILABLE",
+    }
+)
+TRANSIENT_TEXT = (
+    "database is locked",
+    "connection refused",
+    "failed with exception",
+    "max retries exceeded",
+    "could not connect",
+    "server closed the connection",
+    "connection reset",
+    "timed out",
+    "remote end closed",
+    "temporarily unavailable",
+    "terminating connection",
+)
 
 
 @dataclass(frozen=True)
@@ -67,8 +87,11 @@ class RetryPolicy:
                 raise ValueError(f"{name}: expected seconds >= 0, got {text!r}")
             return value
 
-        return cls(read("MP3RL_MLFLOW_RETRY_S", cls.total_s), read("MP3RL_MLFLOW_RETRY_BASE_S", cls.base_s),
-                   read("MP3RL_MLFLOW_RETRY_MAX_S", cls.max_s))
+        return cls(
+            read("MP3RL_MLFLOW_RETRY_S", cls.total_s),
+            read("MP3RL_MLFLOW_RETRY_BASE_S", cls.base_s),
+            read("MP3RL_MLFLOW_RETRY_MAX_S", cls.max_s),
+        )
 
     def wait_s(self, attempt: int) -> float:
         """The wait before attempt ``attempt + 1`` (``attempt`` >= 1 failed attempts so far), without jitter."""
@@ -111,10 +134,14 @@ class RetriesExhausted(RuntimeError):
     """A transient error outlasted the retry budget; the message says which call, how often, for how long."""
 
 
-def call_with_retry(fn: Callable[[], Any], what: str, policy: RetryPolicy | None = None,
-                    before_retry: Callable[[], tuple[bool, Any]] | None = None,
-                    after_transient: Callable[[BaseException], tuple[bool, Any]] | None = None,
-                    sleep: Callable[[float], None] = time.sleep) -> Any:
+def call_with_retry(
+    fn: Callable[[], Any],
+    what: str,
+    policy: RetryPolicy | None = None,
+    before_retry: Callable[[], tuple[bool, Any]] | None = None,
+    after_transient: Callable[[BaseException], tuple[bool, Any]] | None = None,
+    sleep: Callable[[float], None] = time.sleep,
+) -> Any:
     """``fn()``, repeated on transient errors (see the module docstring).
 
     before_retry: called before each repeat; ``(True, value)`` ends the call with ``value`` (the earlier attempt
@@ -140,11 +167,17 @@ def call_with_retry(fn: Callable[[], Any], what: str, policy: RetryPolicy | None
             elapsed = time.monotonic() - start
             wait = policy.wait_s(attempt) * (1.0 + 0.25 * random.random())
             if elapsed + wait > policy.total_s:
-                raise RetriesExhausted(f"MLflow {what}: still failing after {attempt} attempts over {elapsed:.0f} s "
-                                       f"(MP3RL_MLFLOW_RETRY_S={policy.total_s:g}): {type(err).__name__}: "
-                                       f"{str(err)[:500]}") from err
-            print(f"mp3rl: MLflow {what} failed ({type(err).__name__}: {str(err)[:200]}); attempt {attempt + 1} "
-                  f"in {wait:.1f} s", file=sys.stderr, flush=True)
+                raise RetriesExhausted(
+                    f"MLflow {what}: still failing after {attempt} attempts over {elapsed:.0f} s "
+                    f"(MP3RL_MLFLOW_RETRY_S={policy.total_s:g}): {type(err).__name__}: "
+                    f"{str(err)[:500]}"
+                ) from err
+            print(
+                f"mp3rl: MLflow {what} failed ({type(err).__name__}: {str(err)[:200]}); attempt {attempt + 1} "
+                f"in {wait:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
             sleep(wait)
             if before_retry is not None:
                 try:
@@ -184,8 +217,13 @@ class RetryingClient:
 
     # ------------------------------------------------------------------------ calls that are not idempotent
 
-    def create_run(self, experiment_id: str, start_time: int | None = None, tags: dict[str, str] | None = None,
-                   run_name: str | None = None):
+    def create_run(
+        self,
+        experiment_id: str,
+        start_time: int | None = None,
+        tags: dict[str, str] | None = None,
+        run_name: str | None = None,
+    ):
         """``MlflowClient.create_run``; a repeat first looks for the run an earlier attempt may have created (same
         experiment, same ``mp3rl.trial_id`` tag) and returns that one."""
         trial_id = (tags or {}).get(TRIAL_ID_TAG)
@@ -193,13 +231,17 @@ class RetryingClient:
         def already_created() -> tuple[bool, Any]:
             if trial_id is None:
                 return False, None
-            runs = self.inner.search_runs([experiment_id], filter_string=f"tags.`{TRIAL_ID_TAG}` = '{trial_id}'",
-                                          max_results=1)
+            runs = self.inner.search_runs(
+                [experiment_id], filter_string=f"tags.`{TRIAL_ID_TAG}` = '{trial_id}'", max_results=1
+            )
             return (True, runs[0]) if runs else (False, None)
 
-        return call_with_retry(lambda: self.inner.create_run(experiment_id, start_time=start_time, tags=tags,
-                                                             run_name=run_name),
-                               "create_run", self.policy, before_retry=already_created)
+        return call_with_retry(
+            lambda: self.inner.create_run(experiment_id, start_time=start_time, tags=tags, run_name=run_name),
+            "create_run",
+            self.policy,
+            before_retry=already_created,
+        )
 
     def create_experiment(self, name: str, *args, **kwargs) -> str:
         def exists(err: BaseException) -> tuple[bool, Any]:
@@ -208,12 +250,17 @@ class RetryingClient:
             exp = self.inner.get_experiment_by_name(name)
             return (True, exp.experiment_id) if exp is not None else (False, None)
 
-        return call_with_retry(lambda: self.inner.create_experiment(name, *args, **kwargs), "create_experiment",
-                               self.policy, after_transient=exists)
+        return call_with_retry(
+            lambda: self.inner.create_experiment(name, *args, **kwargs),
+            "create_experiment",
+            self.policy,
+            after_transient=exists,
+        )
 
     def delete_tag(self, run_id: str, key: str) -> None:
         def gone(err: BaseException) -> tuple[bool, Any]:
             return _error_code(err) == "RESOURCE_DOES_NOT_EXIST", None
 
-        return call_with_retry(lambda: self.inner.delete_tag(run_id, key), "delete_tag", self.policy,
-                               after_transient=gone)
+        return call_with_retry(
+            lambda: self.inner.delete_tag(run_id, key), "delete_tag", self.policy, after_transient=gone
+        )

@@ -14,6 +14,7 @@ if it happens more than once), so no step is ever logged twice and the supersede
 Every process (driver, trainables) talks to MLflow through an explicit tracking URI: Tune changes a trainable's
 working directory, and Ray's own MLflow helper defaults to a local path inside trials (ray #36257).
 """
+
 from __future__ import annotations
 
 import math
@@ -32,14 +33,17 @@ def resolve_tracking_uri(sweep_uri: str | None) -> str:
     """Sweep field, else ``MLFLOW_TRACKING_URI``, else ``sqlite:///<cwd>/mlflow.db`` (made absolute)."""
     uri = sweep_uri or os.environ.get("MLFLOW_TRACKING_URI") or "sqlite:///mlflow.db"
     if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
-        uri = "sqlite:///" + str(Path(uri[len("sqlite:///"):]).resolve())
+        uri = "sqlite:///" + str(Path(uri[len("sqlite:///") :]).resolve())
     return uri
 
 
 def client(uri: str):
+    """An ``MlflowClient`` whose calls wait out a restarting server or a locked store (:mod:`.mlflow_retry`)."""
     from mlflow.tracking import MlflowClient
 
-    return MlflowClient(tracking_uri=uri)
+    from mp3rl.platform.mlflow_retry import RetryingClient
+
+    return RetryingClient(MlflowClient(tracking_uri=uri))
 
 
 #: MLflow's experiment-kind tag: "custom_model_development" marks a model-training experiment (its runs and charts),
@@ -82,8 +86,9 @@ def runs_of(uri: str, sweep: str) -> list:
 
 
 def _param_value(value: Any) -> str:
-    text = yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(value, (list, tuple, dict)) \
-        else str(value)
+    text = (
+        yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(value, (list, tuple, dict)) else str(value)
+    )
     if text.endswith("\n..."):
         text = text[:-4]
     return text[:6000]
@@ -109,8 +114,9 @@ class RunTracker:
     def find_existing(self) -> Any | None:
         """The run already made for this trial (same sweep, same ``mp3rl.trial_id``), if any."""
         exp_id = ensure_experiment(self.uri, self.sweep)
-        runs = self.client.search_runs([exp_id], filter_string=f"tags.`{TAG}trial_id` = '{self.trial.trial_id}'",
-                                       max_results=10)
+        runs = self.client.search_runs(
+            [exp_id], filter_string=f"tags.`{TAG}trial_id` = '{self.trial.trial_id}'", max_results=10
+        )
         return runs[0] if runs else None
 
     def start(self, run_id: str | None = None) -> str:
@@ -122,23 +128,37 @@ class RunTracker:
         if existing is not None:
             self.run_id = existing.info.run_id
             self.last_step = self.committed_step()
+            if existing.info.status == "RUNNING":
+                # the attempt before ended without a word (its node was lost, its process or driver killed): a
+                # failed attempt too, counted here since it could not count itself (a raising one did, in fail())
+                failures = int(existing.data.tags.get(f"{TAG}failures", "0")) + 1
+                self.client.set_tag(self.run_id, f"{TAG}failures", str(failures))
             self.client.update_run(self.run_id, status="RUNNING")
             if f"{TAG}error" in existing.data.tags:
                 self.client.delete_tag(self.run_id, f"{TAG}error")
             return self.run_id
         exp_id = ensure_experiment(self.uri, self.sweep)
         t = self.trial
-        tags = {MLFLOW_RUN_NAME: t.run_name, f"{TAG}sweep": self.sweep, f"{TAG}algorithm": t.algorithm,
-                f"{TAG}label": t.label, f"{TAG}task": t.task, f"{TAG}seed": str(t.seed),
-                f"{TAG}trial_id": t.trial_id, f"{TAG}budget_env_steps": str(t.budget_env_steps), f"{TAG}failures": "0",
-                **{f"{TAG}grid.{k}": str(v) for k, v in t.grid.items()}, **self.extra_tags}
+        tags = {
+            MLFLOW_RUN_NAME: t.run_name,
+            f"{TAG}sweep": self.sweep,
+            f"{TAG}algorithm": t.algorithm,
+            f"{TAG}label": t.label,
+            f"{TAG}task": t.task,
+            f"{TAG}seed": str(t.seed),
+            f"{TAG}trial_id": t.trial_id,
+            f"{TAG}budget_env_steps": str(t.budget_env_steps),
+            f"{TAG}failures": "0",
+            **{f"{TAG}grid.{k}": str(v) for k, v in t.grid.items()},
+            **self.extra_tags,
+        }
         run = self.client.create_run(exp_id, tags=tags, run_name=t.run_name)
         self.run_id = run.info.run_id
         from mp3rl.platform.algorithm_api import flatten
 
         params = [Param(k[:250], _param_value(v)) for k, v in sorted(flatten(self.config).items())]
         for i in range(0, len(params), 100):
-            self.client.log_batch(self.run_id, params=params[i:i + 100])
+            self.client.log_batch(self.run_id, params=params[i : i + 100])
         self.client.log_text(self.run_id, yaml.safe_dump(self.config, sort_keys=True), "config.yaml")
         self.client.log_batch(self.run_id, tags=[RunTag(f"{TAG}overrides", _param_value(t.overrides))])
         return self.run_id
@@ -174,7 +194,7 @@ class RunTracker:
                 if isinstance(value, (int, float)) and math.isfinite(value):
                     metrics.append(Metric(name, float(value), now, int(step)))
         for i in range(0, len(metrics), 1000):
-            self.client.log_batch(self.run_id, metrics=metrics[i:i + 1000])
+            self.client.log_batch(self.run_id, metrics=metrics[i : i + 1000])
         return written
 
     def set_tag(self, key: str, value: Any) -> None:

@@ -18,6 +18,7 @@ nodes; MLflow's guidance is a tracking server in front of a database. This modul
 Sweeps use the server through ``tracking_uri: http://HOST:PORT`` (or ``MLFLOW_TRACKING_URI``); ``mp3rl report
 --tracking-uri http://HOST:PORT`` reads from it.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -56,8 +57,10 @@ def postgres_bin_dir() -> Path:
     ``/usr/lib/postgresql/<version>/bin`` (Debian), else the folder of ``pg_ctl`` on ``PATH``."""
     explicit = os.environ.get("MP3RL_PG_BIN")
     candidates = [Path(explicit)] if explicit else []
-    versions = sorted(glob.glob("/usr/lib/postgresql/*/bin"), key=lambda p: int(Path(p).parent.name)
-                      if Path(p).parent.name.isdigit() else 0)
+    versions = sorted(
+        glob.glob("/usr/lib/postgresql/*/bin"),
+        key=lambda p: int(Path(p).parent.name) if Path(p).parent.name.isdigit() else 0,
+    )
     candidates += [Path(p) for p in reversed(versions)]
     on_path = shutil.which("pg_ctl")
     if on_path:
@@ -65,8 +68,10 @@ def postgres_bin_dir() -> Path:
     for folder in candidates:
         if (folder / "initdb").is_file() and (folder / "pg_ctl").is_file():
             return folder
-    raise ServerError("PostgreSQL not found (no initdb/pg_ctl in $MP3RL_PG_BIN, /usr/lib/postgresql/*/bin or on "
-                      "PATH): install it, e.g. `apt-get install -y postgresql`, or pass --backend-store-uri")
+    raise ServerError(
+        "PostgreSQL not found (no initdb/pg_ctl in $MP3RL_PG_BIN, /usr/lib/postgresql/*/bin or on "
+        "PATH): install it, e.g. `apt-get install -y postgresql`, or pass --backend-store-uri"
+    )
 
 
 class LocalPostgres:
@@ -100,8 +105,9 @@ class LocalPostgres:
             argv = ["runuser", "-u", self.os_user, "--", *argv]
         proc = subprocess.run(argv, capture_output=True, text=True, cwd="/")
         if check and proc.returncode != 0:
-            raise ServerError(f"{' '.join(cmd[:2])} failed (exit {proc.returncode}): "
-                              f"{(proc.stderr or proc.stdout).strip()[-1500:]}")
+            raise ServerError(
+                f"{' '.join(cmd[:2])} failed (exit {proc.returncode}): {(proc.stderr or proc.stdout).strip()[-1500:]}"
+            )
         return proc
 
     def _hand_over(self) -> None:
@@ -111,17 +117,22 @@ class LocalPostgres:
         try:
             entry = pwd.getpwnam(self.os_user)
         except KeyError:
-            raise ServerError(f"system user {self.os_user!r} does not exist: PostgreSQL refuses to run as root; "
-                              "install the postgresql package (it creates the user) or create one") from None
+            raise ServerError(
+                f"system user {self.os_user!r} does not exist: PostgreSQL refuses to run as root; "
+                "install the postgresql package (it creates the user) or create one"
+            ) from None
         for root, dirs, files in os.walk(self.directory):
             for name in [root, *(os.path.join(root, d) for d in dirs), *(os.path.join(root, f) for f in files)]:
                 os.chown(name, entry.pw_uid, entry.pw_gid)
         # the user must reach the folder through its parents: refuse clearly rather than change their modes
-        probe = subprocess.run(["runuser", "-u", self.os_user, "--", "test", "-w", str(self.directory)],
-                               capture_output=True)
+        probe = subprocess.run(
+            ["runuser", "-u", self.os_user, "--", "test", "-w", str(self.directory)], capture_output=True
+        )
         if probe.returncode != 0:
-            raise ServerError(f"the PostgreSQL user {self.os_user!r} cannot write to {self.directory} (a parent "
-                              "folder is not searchable for it): pick a folder it can reach, e.g. under /var/tmp")
+            raise ServerError(
+                f"the PostgreSQL user {self.os_user!r} cannot write to {self.directory} (a parent "
+                "folder is not searchable for it): pick a folder it can reach, e.g. under /var/tmp"
+            )
 
     def start(self, timeout_s: float = 120.0) -> LocalPostgres:
         """``initdb`` (first time), ``pg_ctl start`` on 127.0.0.1:port, create the database; returns self."""
@@ -130,20 +141,43 @@ class LocalPostgres:
         fresh = not (self.data / "PG_VERSION").is_file()
         self._hand_over()
         if fresh:
-            self._run(str(self.bin / "initdb"), "-D", str(self.data), "-U", DB_USER, "--auth=trust",
-                      "-E", "UTF8", "--locale=C.UTF-8" if _has_c_utf8() else "--locale=C", "--no-instructions")
-        options = (f"-c listen_addresses=127.0.0.1 -p {self.port} -k {self.socket_dir} -c max_connections=200 "
-                   "-c fsync=on")
-        self._run(str(self.bin / "pg_ctl"), "-D", str(self.data), "-l", str(self.log), "-o", options,
-                  "-w", "-t", str(int(timeout_s)), "start")
+            self._run(
+                str(self.bin / "initdb"),
+                "-D",
+                str(self.data),
+                "-U",
+                DB_USER,
+                "--auth=trust",
+                "-E",
+                "UTF8",
+                "--locale=C.UTF-8" if _has_c_utf8() else "--locale=C",
+                "--no-instructions",
+            )
+        options = (
+            f"-c listen_addresses=127.0.0.1 -p {self.port} -k {self.socket_dir} -c max_connections=200 -c fsync=on"
+        )
+        self._run(
+            str(self.bin / "pg_ctl"),
+            "-D",
+            str(self.data),
+            "-l",
+            str(self.log),
+            "-o",
+            options,
+            "-w",
+            "-t",
+            str(int(timeout_s)),
+            "start",
+        )
         exists = self._psql("postgres", f"SELECT 1 FROM pg_database WHERE datname = '{DB_NAME}'").strip()
         if exists != "1":
             self._run(str(self.bin / "createdb"), "-h", "127.0.0.1", "-p", str(self.port), "-U", DB_USER, DB_NAME)
         return self
 
     def _psql(self, database: str, sql: str) -> str:
-        return self._run(str(self.bin / "psql"), "-h", "127.0.0.1", "-p", str(self.port), "-U", DB_USER, "-d",
-                         database, "-tAc", sql).stdout
+        return self._run(
+            str(self.bin / "psql"), "-h", "127.0.0.1", "-p", str(self.port), "-U", DB_USER, "-d", database, "-tAc", sql
+        ).stdout
 
     @property
     def running(self) -> bool:
@@ -181,12 +215,27 @@ def _has_c_utf8() -> bool:
     return "c.utf8" in out or "c.utf-8" in out
 
 
-def server_command(backend_uri: str, artifacts: str | Path, host: str = "127.0.0.1", port: int = 5000,
-                   workers: int = 1) -> list[str]:
+def server_command(
+    backend_uri: str, artifacts: str | Path, host: str = "127.0.0.1", port: int = 5000, workers: int = 1
+) -> list[str]:
     """The ``mlflow server`` command line (artifacts proxied by the server from ``artifacts``)."""
-    return [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", backend_uri, "--serve-artifacts",
-            "--artifacts-destination", str(Path(artifacts).resolve()), "--host", host, "--port", str(port),
-            "--workers", str(workers)]
+    return [
+        sys.executable,
+        "-m",
+        "mlflow",
+        "server",
+        "--backend-store-uri",
+        backend_uri,
+        "--serve-artifacts",
+        "--artifacts-destination",
+        str(Path(artifacts).resolve()),
+        "--host",
+        host,
+        "--port",
+        str(port),
+        "--workers",
+        str(workers),
+    ]
 
 
 class TrackingServer:
@@ -199,8 +248,14 @@ class TrackingServer:
         log_path: where the server's output goes (default ``<artifacts>/../mlflow-server.log``).
     """
 
-    def __init__(self, backend_uri: str, artifacts: str | Path, host: str = "127.0.0.1", port: int | None = None,
-                 log_path: str | Path | None = None):
+    def __init__(
+        self,
+        backend_uri: str,
+        artifacts: str | Path,
+        host: str = "127.0.0.1",
+        port: int | None = None,
+        log_path: str | Path | None = None,
+    ):
         self.backend_uri, self.artifacts, self.host = backend_uri, Path(artifacts).resolve(), host
         self.port = port or free_port(host if host not in ("0.0.0.0", "::") else "127.0.0.1")
         self.log_path = Path(log_path) if log_path else self.artifacts.parent / "mlflow-server.log"
@@ -218,27 +273,36 @@ class TrackingServer:
             try:
                 import psycopg2  # noqa: F401
             except ImportError:
-                raise ServerError("the PostgreSQL driver is missing: pip install 'mp3rl[server]' "
-                                  "(psycopg2-binary)") from None
+                raise ServerError(
+                    "the PostgreSQL driver is missing: pip install 'mp3rl[server]' (psycopg2-binary)"
+                ) from None
         self.artifacts.mkdir(parents=True, exist_ok=True)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(self.log_path, "ab")
         try:
-            self.proc = subprocess.Popen(server_command(self.backend_uri, self.artifacts, self.host, self.port),
-                                         stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+            self.proc = subprocess.Popen(
+                server_command(self.backend_uri, self.artifacts, self.host, self.port),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
         finally:
             log.close()
         deadline = time.time() + timeout_s
         while time.time() < deadline:
             if self.proc.poll() is not None:
-                raise ServerError(f"mlflow server exited with status {self.proc.returncode} while starting; its "
-                                  f"log {self.log_path} ends:\n{_tail(self.log_path)}")
+                raise ServerError(
+                    f"mlflow server exited with status {self.proc.returncode} while starting; its "
+                    f"log {self.log_path} ends:\n{_tail(self.log_path)}"
+                )
             if self.healthy():
                 return self
             time.sleep(0.5)
         self.stop()
-        raise ServerError(f"mlflow server did not answer on {self.uri}/health within {timeout_s:g} s; its log "
-                          f"{self.log_path} ends:\n{_tail(self.log_path)}")
+        raise ServerError(
+            f"mlflow server did not answer on {self.uri}/health within {timeout_s:g} s; its log "
+            f"{self.log_path} ends:\n{_tail(self.log_path)}"
+        )
 
     def healthy(self) -> bool:
         try:
@@ -273,8 +337,14 @@ def _tail(path: Path, chars: int = 2000) -> str:
         return "(no log)"
 
 
-def serve(backend_uri: str | None, postgres_dir: str | Path, artifacts: str | Path, host: str = "127.0.0.1",
-          port: int = 5000, postgres_port: int | None = None) -> int:
+def serve(
+    backend_uri: str | None,
+    postgres_dir: str | Path,
+    artifacts: str | Path,
+    host: str = "127.0.0.1",
+    port: int = 5000,
+    postgres_port: int | None = None,
+) -> int:
     """``mp3rl server``: the database (``backend_uri``, or a :class:`LocalPostgres` in ``postgres_dir``) and the
     tracking server until Ctrl-C / SIGTERM; then both are stopped. Returns the exit status."""
     stopping = {"flag": False}
@@ -290,18 +360,24 @@ def serve(backend_uri: str | None, postgres_dir: str | Path, artifacts: str | Pa
             database = LocalPostgres(postgres_dir, port=postgres_port).start()
             print(f"mp3rl server: PostgreSQL in {database.directory} on 127.0.0.1:{database.port}", flush=True)
         uri = backend_uri or database.uri
-        server = TrackingServer(uri, artifacts, host, port, log_path=Path(artifacts).resolve().parent
-                                / "mlflow-server.log").start()
+        server = TrackingServer(
+            uri, artifacts, host, port, log_path=Path(artifacts).resolve().parent / "mlflow-server.log"
+        ).start()
         shown = server.uri if host not in ("0.0.0.0", "::") else f"http://{socket.gethostname()}:{server.port}"
-        print(f"mp3rl server: MLflow tracking server on {server.uri} (store {_redact(uri)}, artifacts "
-              f"{server.artifacts}, log {server.log_path}); sweeps: tracking_uri: {shown}; Ctrl-C stops it",
-              flush=True)
+        print(
+            f"mp3rl server: MLflow tracking server on {server.uri} (store {_redact(uri)}, artifacts "
+            f"{server.artifacts}, log {server.log_path}); sweeps: tracking_uri: {shown}; Ctrl-C stops it",
+            flush=True,
+        )
         while not stopping["flag"] and server.proc is not None and server.proc.poll() is None:
             time.sleep(0.2)
         crashed = not stopping["flag"]
         if crashed:
-            print(f"mp3rl server: mlflow server exited; its log {server.log_path} ends:\n{_tail(server.log_path)}",
-                  file=sys.stderr, flush=True)
+            print(
+                f"mp3rl server: mlflow server exited; its log {server.log_path} ends:\n{_tail(server.log_path)}",
+                file=sys.stderr,
+                flush=True,
+            )
         return 1 if crashed else 0
     except ServerError as err:
         print(f"mp3rl server: error: {err}", file=sys.stderr, flush=True)

@@ -1,6 +1,7 @@
 """The MLflow retry layer (``platform/mlflow_retry.py``): which errors are retried, the backoff, the bound, and that a
 repeated ``create_run`` never makes a second run. The end-to-end case (a tracking server restarted under a running
 sweep) is in ``test_platform_postgres.py`` (``full``)."""
+
 from __future__ import annotations
 
 import os
@@ -22,8 +23,11 @@ def store(tmp_path_factory):
     """One SQLite store for the module (creating one runs MLflow's migrations: seconds), in /dev/shm where there is
     one (no fsync per call)."""
     shm = Path("/dev/shm")
-    folder = Path(tempfile.mkdtemp(prefix="mp3rl-retry-", dir=shm)) if shm.is_dir() and os.access(shm, os.W_OK) \
+    folder = (
+        Path(tempfile.mkdtemp(prefix="mp3rl-retry-", dir=shm))
+        if shm.is_dir() and os.access(shm, os.W_OK)
         else tmp_path_factory.mktemp("retry")
+    )
     try:
         yield MlflowClient(f"sqlite:///{folder / 'mlflow.db'}")
     finally:

@@ -8,6 +8,7 @@ metric history strictly increasing without a step twice, ``mp3rl.failures`` coun
 ``mp3rl report`` reading the store. Everything here is ``full``: PostgreSQL (Debian ``postgresql``), psycopg2
 (``pip install 'mp3rl[server]'``) and minutes of a loaded machine.
 """
+
 from __future__ import annotations
 
 import json
@@ -36,8 +37,9 @@ def postgres_server(tmp_path_factory):
         postgres_bin_dir()
         import psycopg2  # noqa: F401
     except Exception as err:  # the test cannot run here: say why (it is never silently green)
-        pytest.fail(f"the PostgreSQL tests need `apt-get install -y postgresql` and `pip install 'mp3rl[server]'`: "
-                    f"{err}")
+        pytest.fail(
+            f"the PostgreSQL tests need `apt-get install -y postgresql` and `pip install 'mp3rl[server]'`: {err}"
+        )
     with throwaway_postgres() as database:
         server = TrackingServer(database.uri, tmp_path_factory.mktemp("artifacts") / "store")
         server.start()
@@ -52,8 +54,11 @@ def test_server_is_bound_to_loopback_in_its_own_group(postgres_server):
 
     proc = psutil.Process(postgres_server.proc.pid)
     assert os.getpgid(proc.pid) == proc.pid != os.getpgid(os.getpid())  # a process group of its own
-    listening = [c for c in psutil.net_connections("tcp") if c.laddr and c.laddr.port == postgres_server.port
-                 and c.status == psutil.CONN_LISTEN]
+    listening = [
+        c
+        for c in psutil.net_connections("tcp")
+        if c.laddr and c.laddr.port == postgres_server.port and c.status == psutil.CONN_LISTEN
+    ]
     assert listening and all(c.laddr.ip == "127.0.0.1" for c in listening)
     from mlflow.tracking import MlflowClient
 
@@ -84,15 +89,15 @@ def check_contract(client, sweep: str, per_iteration: int, budget: int, seeds: i
         assert tags["mp3rl.task_group"] == "test" and tags["mp3rl.budget_env_steps"] == str(budget)
         assert "mp3rl.error" not in tags
         assert params["num_samples"] == "10"
-        assert {a.path for a in client.list_artifacts(run.info.run_id)} >= {"config.yaml", "checkpoint",
-                                                                           "layout.json"}
+        assert {a.path for a in client.list_artifacts(run.info.run_id)} >= {"config.yaml", "checkpoint", "layout.json"}
         steps = step_history(client, run.info.run_id)
         assert_clean_steps(steps, per_iteration)
         assert steps[-1] == budget
         # the algorithm continued from each checkpoint: its update counter never restarts or repeats
         updates = client.get_metric_history(run.info.run_id, "train/updates")
-        assert [int(m.value) for m in sorted(updates, key=lambda m: m.step)] == list(range(1, budget // per_iteration
-                                                                                            + 1))
+        assert [int(m.value) for m in sorted(updates, key=lambda m: m.step)] == list(
+            range(1, budget // per_iteration + 1)
+        )
         for metric in ("iteration", "loss/policy", "eval/return"):
             history = step_history(client, run.info.run_id, metric)
             assert history == sorted(set(history)), (metric, history)  # no step logged twice
@@ -137,11 +142,16 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
     monkeypatch.setenv("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "0")
     monkeypatch.setenv("MP3RL_MLFLOW_RETRY_MAX_S", "5")
     name = f"nodeloss-{backend}"
-    doc = sweep_doc(name, [{"algorithm": "test-linear", "overrides": {"num_samples": 10, "step_sleep_s": 0.02}}],
-                    seeds=SEEDS, env_steps=ITERATIONS * PER_ITERATION, checkpoint_every=2, eval_every=5,
-                    max_failures=3,
-                    resources={"rollout_actors": 1, "envs_per_actor": 1, "cpus_per_actor": 0.25,
-                               "learner_cpus": 0.25})
+    doc = sweep_doc(
+        name,
+        [{"algorithm": "test-linear", "overrides": {"num_samples": 10, "step_sleep_s": 0.02}}],
+        seeds=SEEDS,
+        env_steps=ITERATIONS * PER_ITERATION,
+        checkpoint_every=2,
+        eval_every=5,
+        max_failures=3,
+        resources={"rollout_actors": 1, "envs_per_actor": 1, "cpus_per_actor": 0.25, "learner_cpus": 0.25},
+    )
     doc["tracking_uri"] = uri
     path = write_sweep(workdir, doc)
 
@@ -154,8 +164,13 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
     try:
         head_id, worker_id = cluster.head_node.node_id, worker.node_id
         exe = Path(sys.executable).parent / "mp3rl"
-        driver = subprocess.Popen([str(exe), "sweep", str(path)], cwd=workdir, stdout=log, stderr=subprocess.STDOUT,
-                                  env={**os.environ, "RAY_ADDRESS": cluster.address})
+        driver = subprocess.Popen(
+            [str(exe), "sweep", str(path)],
+            cwd=workdir,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, "RAY_ADDRESS": cluster.address},
+        )
 
         def victims() -> dict | None:
             """Runs with a process on the worker and a committed checkpoint, not yet finished."""
@@ -184,8 +199,9 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
             if found:
                 break
             time.sleep(1.0)
-        assert driver.poll() is None, "the sweep ended before any trial ran on the worker node: " + \
-            (workdir / "driver.log").read_text()[-3000:]
+        assert driver.poll() is None, (
+            "the sweep ended before any trial ran on the worker node: " + (workdir / "driver.log").read_text()[-3000:]
+        )
         assert found, "no trial with a checkpoint ran on the worker node"
         removed["victims"] = found
         cluster.remove_node(worker, allow_graceful=False)
@@ -225,8 +241,25 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
     # the report reads the same store
     report_dir = workdir / "report"
     exe = Path(sys.executable).parent / "mp3rl"
-    proc = subprocess.run([str(exe), "report", name, "--metric", "eval/return", "--tracking-uri", uri, "--reps", "50",
-                           "--out", str(report_dir)], cwd=workdir, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [
+            str(exe),
+            "report",
+            name,
+            "--metric",
+            "eval/return",
+            "--tracking-uri",
+            uri,
+            "--reps",
+            "50",
+            "--out",
+            str(report_dir),
+        ],
+        cwd=workdir,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert (report_dir / "index.html").is_file()
     from mp3rl.analysis.loading import load_runs
