@@ -25,7 +25,8 @@ def synthetic_run_data(
 ) -> RunData:
     """Success rates rising along a logistic curve per (label, task, seed), complete runs, group "metaworld"."""
     rng = np.random.default_rng(seed)
-    runs, history = [], []
+    runs: list[tuple] = []
+    history: list[tuple] = []
     steps = np.linspace(budget / num_evals, budget, num_evals).astype(np.int64)
     for li in range(num_labels):
         label = f"algo{li}"

@@ -10,7 +10,7 @@ seed give the same interval, (b) one label's interval does not depend on which o
 from __future__ import annotations
 
 import zlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from functools import partial
 
@@ -64,7 +64,7 @@ def _score_dict(scores: ScoreMatrix | Mapping[str, np.ndarray]) -> dict[str, np.
     return out
 
 
-def aggregate_functions(gamma: float = 1.0) -> dict[str, callable]:
+def aggregate_functions(gamma: float = 1.0) -> dict[str, Callable[[np.ndarray], float]]:
     """rliable's aggregate estimators by display name; ``gamma`` is the optimality gap's target score (1 for a
     success rate)."""
     return {

@@ -50,7 +50,10 @@ def score_matrix(final: pd.DataFrame, labels: list[str] | None = None) -> ScoreM
     unknown = [label for label in labels if label not in present]
     if unknown:
         raise ValueError(f"labels: {unknown} have no scores; labels present: {present}")
-    scores, tasks, seeds, dropped = {}, {}, {}, []
+    scores: dict[str, np.ndarray] = {}
+    tasks: dict[str, tuple[str, ...]] = {}
+    seeds: dict[str, np.ndarray] = {}
+    dropped: list[pd.DataFrame] = []
     for label in labels:
         rows = final[final["label"] == label].sort_values(["task", "seed"], kind="stable")
         task_ids = tuple(sorted(rows["task"].unique()))

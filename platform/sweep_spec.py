@@ -353,7 +353,7 @@ def validate_sweep(data: Any) -> ValidatedSweep:
     seeds = _resolve_seeds(spec.seeds)
     variants = _resolve_variants(spec, tasks, lengths)
 
-    trials = []
+    trials: list[TrialSpec] = []
     for task in tasks:
         for label, algorithm, overrides, grid in variants:
             for seed in seeds:

@@ -61,7 +61,7 @@ def _interleaved(candidates: dict, rounds: int, repeats: int) -> dict:
     one warm-up call each). This thread's CPU time: on a shared machine, what the call costs on an idle core."""
     for fn in candidates.values():
         fn()
-    out = {name: [] for name in candidates}
+    out: dict[str, list[float]] = {name: [] for name in candidates}
     for _ in range(rounds):
         for name, fn in candidates.items():
             samples = []

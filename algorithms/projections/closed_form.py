@@ -82,6 +82,7 @@ def project_w2_cov(
         return _project_w2_cov(scale, old_scale, eps_cov, diag, scale_prec)
     except torch.linalg.LinAlgError as error:
         raise_for_non_finite(error, scale=scale, old_scale=old_scale)
+        raise  # not reached: raise_for_non_finite always raises
 
 
 def _project_w2_cov(scale, old_scale, eps_cov, diag, scale_prec):
@@ -107,6 +108,7 @@ def project_frobenius_cov(scale: torch.Tensor, old_scale: torch.Tensor, eps_cov:
         return _project_frobenius_cov(scale, old_scale, eps_cov, diag)
     except torch.linalg.LinAlgError as error:
         raise_for_non_finite(error, scale=scale, old_scale=old_scale)
+        raise  # not reached: raise_for_non_finite always raises
 
 
 def _project_frobenius_cov(scale, old_scale, eps_cov, diag):

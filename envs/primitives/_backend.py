@@ -14,9 +14,9 @@ import torch
 
 Array = Any  # np.ndarray | torch.Tensor
 try:  # the clip ufunc itself (np.clip's Python wrapper costs more than clipping a few entries)
-    from numpy._core.umath import clip as _clip_ufunc
+    from numpy._core.umath import clip as _clip_ufunc  # type: ignore[attr-defined]  # numpy's stubs omit this ufunc
 except ImportError:  # pragma: no cover - numpy < 2
-    from numpy.core.umath import clip as _clip_ufunc
+    from numpy.core.umath import clip as _clip_ufunc  # type: ignore[no-redef]  # same ufunc, numpy < 2 location
 
 
 def is_torch(*arrays: Any) -> bool:
@@ -54,7 +54,8 @@ def torch_dtype(dtype: Any) -> torch.dtype:
 def numpy_dtype(dtype: Any) -> np.dtype:
     """The numpy dtype of a numpy or torch float dtype."""
     if isinstance(dtype, torch.dtype):
-        return {torch.float32: np.dtype(np.float32), torch.float64: np.dtype(np.float64)}[dtype]
+        table: dict[torch.dtype, np.dtype] = {torch.float32: np.dtype(np.float32), torch.float64: np.dtype(np.float64)}
+        return table[dtype]
     d = np.dtype(dtype)
     if d not in (np.dtype(np.float32), np.dtype(np.float64)):
         raise ValueError(f"dtype must be float32 or float64, got {d}")

@@ -40,7 +40,7 @@ def _median_time(fn, min_seconds: float, min_calls: int = 5) -> float:
     on a shared machine.
     """
     fn()
-    samples = []
+    samples: list[float] = []
     start = time.process_time()
     while len(samples) < min_calls or time.process_time() - start < min_seconds:
         t0 = time.process_time()
@@ -51,7 +51,7 @@ def _median_time(fn, min_seconds: float, min_calls: int = 5) -> float:
 
 def _interleaved(candidates: dict, rounds: int, min_seconds: float) -> dict:
     """{name: [median CPU seconds per call, one per round]}: every candidate timed once per round, in turn."""
-    out = {name: [] for name in candidates}
+    out: dict[str, list[float]] = {name: [] for name in candidates}
     for _ in range(rounds):
         for name, fn in candidates.items():
             out[name].append(_median_time(fn, min_seconds / rounds, 3))
@@ -218,7 +218,9 @@ def wrapper_overhead(ks=(1, 5, 25, 100), episodes: int = 100, episode_steps: int
             SegmentConfig(replan_every=k),
             episode_steps=episode_steps,
         )
-        params = np.zeros(env.action_space.shape)
+        action_shape = env.action_space.shape
+        assert action_shape is not None  # a Box space always has a shape
+        params = np.zeros(action_shape)
         best = np.inf
         for _ in range(rounds):
             steps, t0 = 0, time.process_time()

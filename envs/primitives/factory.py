@@ -44,7 +44,7 @@ def build_primitive(
     tau = config.tau if config.tau is not None else duration
     if tau is None:
         raise ValueError("mp.tau is None and no episode duration was given")
-    common = dict(
+    common: dict[str, Any] = dict(
         num_dof=num_dof if num_dof is not None else config.num_dof,
         num_basis=config.num_basis,
         tau=tau,
@@ -58,7 +58,9 @@ def build_primitive(
         weights_scale=config.weights_scale,
         dtype=dtype,
     )
-    rbf = dict(basis_bandwidth_factor=config.basis_bandwidth_factor, num_basis_outside=config.num_basis_outside)
+    rbf: dict[str, Any] = dict(
+        basis_bandwidth_factor=config.basis_bandwidth_factor, num_basis_outside=config.num_basis_outside
+    )
     if config.mp_type == "prodmp":
         # Pre-compute the basis over the whole episode even for the shortest learnable tau (MP_PyTorch's fixed
         # 6 tau would fail, e.g., for table tennis: a 0.8 s tau in a 7 s episode).

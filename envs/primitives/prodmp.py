@@ -495,11 +495,13 @@ class ProDMP(MovementPrimitive):
         self._plan_fast = None
         if self.learn_tau or self.learn_delay:
             return
-        s = scaled_time(self._grid["times"], self.tau, self.delay)
+        grid = self._grid
+        assert grid is not None  # set by super().bind_time_grid
+        s = scaled_time(grid["times"], self.tau, self.delay)
         phi, dphi = self.basis(s)
         # coeff [K + 3, dof] = rows y_b, tau dy_b, w_g (the segment matrix times it gives the trajectory).
         coeff = np.empty((self.num_basis + 3, self.num_dof))
-        self._grid.update(
+        grid.update(
             s=s,
             phi=phi,
             dphi=dphi,
@@ -513,10 +515,10 @@ class ProDMP(MovementPrimitive):
         # [K + 1, 1] column and tau as a [dof] vector make the products plain same-shape / broadcast ufunc calls.
         self._plan_fast = (
             num_steps,
-            self._grid["param_shape"],
-            self._grid["dof_shape"],
+            grid["param_shape"],
+            grid["dof_shape"],
             coeff,
-            self._grid["out"],
+            grid["out"],
             np.ascontiguousarray(scale[:, None]),
             np.full(self.num_dof, self.tau),
         )
@@ -532,6 +534,7 @@ class ProDMP(MovementPrimitive):
         mats = self._plan_cache.get(key)
         if mats is None:
             g = self._grid
+            assert g is not None  # reached from the fast path of plan(), which bind_time_grid sets up
             rows = slice(start + 1, start + 1 + length)
             sigma = g["s"][rows] - g["s"][start]
             decay = np.exp(-self.a * sigma)

@@ -107,6 +107,7 @@ class ProMP(MovementPrimitive):
         self._plan_cache = {}
         if self.learn_tau or self.learn_delay:
             return
+        assert self._grid is not None  # set by super().bind_time_grid
         times = self._grid["times"]
         b, db = self.rbf.basis_and_derivative(scaled_time(times, self.tau, self.delay))  # [T + 1, N]
         db = db * (times >= self.delay)[:, None]
