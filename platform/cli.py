@@ -431,6 +431,12 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluation episodes to MP4 / GIF; see `mp3rl render --help`.",
     )
     sub.add_parser(
+        "results",
+        help="run sweeps/small/ and write docs/results.md (mp3rl results --help; from a source checkout)",
+        add_help=False,
+        description="See `mp3rl results --help`.",
+    )
+    sub.add_parser(
         "report",
         help="rliable report of sweeps (mp3rl report --help)",
         add_help=False,
@@ -464,6 +470,8 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_report(argparse.Namespace(), argv[1:])
     if argv and argv[0] == "render":
         return cmd_render(argv[1:])
+    if argv and argv[0] == "results":
+        return int(importlib.import_module("mp3rl.platform.results").main(argv[1:]) or 0)
     parser = build_parser()
     if argv and argv[0] == "bench":
         args, rest = parser.parse_known_args(argv)

@@ -198,6 +198,9 @@ def write_page(docs: Path) -> Path:
         "`.venv/bin/mp3rl results --no-run` only rewrites this page).",
         "",
     ]
+    names = [_sweep_name(SMALL_SWEEPS / e.sweep_file) for e in EXPERIMENTS]
+    have = sum(_summary_path(docs, n).is_file() for n in names)
+    lines += [f"**Status: {have} of {len(EXPERIMENTS)} experiments have results.**", ""]
     for exp in EXPERIMENTS:
         name = _sweep_name(SMALL_SWEEPS / exp.sweep_file)
         lines += [

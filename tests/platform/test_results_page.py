@@ -76,6 +76,7 @@ def test_page_lists_unrun_experiments_and_renders_a_finished_one(tmp_path) -> No
     )
     page = results.write_page(tmp_path).read_text()
     section = page.split(f"## {exp.title}")[1].split("\n## ")[0]
+    assert f"**Status: 1 of {len(results.EXPERIMENTS)} experiments have results.**" in page
     assert "PARTIAL" in section and "10 min wall" in section
     assert "| MP3-BB | -150.000 | [-180.000, -120.000] | 3 |" in section
     assert "Mean" not in section  # only the IQM rows
