@@ -5,10 +5,12 @@ Scale convention (the same as :mod:`mp3rl.algorithms.projections`): for a diagon
 standard deviation ``[..., d]``; for a full covariance it is the lower-triangular Cholesky factor ``[..., d, d]``
 (Sigma = L L^T).
 """
+
 from __future__ import annotations
 
 import math
-from typing import Literal, Sequence
+from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
 import torch
@@ -110,7 +112,6 @@ class GaussianPolicyNet(nn.Module):
         lower = std.new_zeros(*batch, self.act_dim, self.act_dim)
         lower[..., self._tril_index[0], self._tril_index[1]] = raw_tril
         return mean, lower + torch.diag_embed(std)
-
 
     @torch.no_grad()
     def set_shared_scale(self, scale: torch.Tensor) -> None:

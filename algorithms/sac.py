@@ -12,6 +12,7 @@ Per iteration: ``num_samples`` env steps go into the replay buffer; once it hold
 Actions are tanh-squashed Gaussians rescaled to the env's Box bounds; before ``learning_starts`` the actor acts
 uniformly at random. Truncated episodes bootstrap (only ``terminated`` cuts).
 """
+
 from __future__ import annotations
 
 import copy
@@ -111,9 +112,15 @@ class ReplayBuffer:
 
     def state_dict(self) -> dict[str, Any]:
         n = self.size
-        return {"obs": self.obs[:n].copy(), "actions": self.actions[:n].copy(), "rewards": self.rewards[:n].copy(),
-                "next_obs": self.next_obs[:n].copy(), "terminated": self.terminated[:n].copy(),
-                "size": self.size, "pos": self.pos}
+        return {
+            "obs": self.obs[:n].copy(),
+            "actions": self.actions[:n].copy(),
+            "rewards": self.rewards[:n].copy(),
+            "next_obs": self.next_obs[:n].copy(),
+            "terminated": self.terminated[:n].copy(),
+            "size": self.size,
+            "pos": self.pos,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         n = state["size"]
@@ -136,10 +143,19 @@ class SAC(Algorithm):
         self.high = np.asarray(action_space.high, np.float64)
         if not (np.all(np.isfinite(self.low)) and np.all(np.isfinite(self.high))):
             raise ValueError("SAC needs a bounded action space (finite low and high)")
-        self.policy = GaussianPolicyNet(self.obs_dim, self.act_dim, c.hidden_layers, c.activation, "diag",
-                                        contextual_std=True, init_std=c.init_std, min_std=LOG_STD_MIN_STD)
-        self.q = torch.nn.ModuleList([QNet(self.obs_dim, self.act_dim, c.hidden_layers_critic, c.activation)
-                                      for _ in range(2)])
+        self.policy = GaussianPolicyNet(
+            self.obs_dim,
+            self.act_dim,
+            c.hidden_layers,
+            c.activation,
+            "diag",
+            contextual_std=True,
+            init_std=c.init_std,
+            min_std=LOG_STD_MIN_STD,
+        )
+        self.q = torch.nn.ModuleList(
+            [QNet(self.obs_dim, self.act_dim, c.hidden_layers_critic, c.activation) for _ in range(2)]
+        )
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.log_alpha = torch.tensor(float(np.log(c.init_alpha)), requires_grad=True)
         self.target_entropy = -float(self.act_dim) if c.target_entropy is None else c.target_entropy
@@ -158,20 +174,26 @@ class SAC(Algorithm):
         return SACActor(self.policy, self.low, self.high, seed=self.seed)
 
     def policy_weights(self) -> dict[str, Any]:
-        return {"policy": copy.deepcopy(self.policy.state_dict()),
-                "random_actions": self.env_steps < self.config.learning_starts}
+        return {
+            "policy": copy.deepcopy(self.policy.state_dict()),
+            "random_actions": self.env_steps < self.config.learning_starts,
+        }
 
     def update(self, batch: Transitions) -> dict[str, float]:
         c = self.config
         n = batch.rewards.size
         unit = 2 * (batch.actions.reshape(n, self.act_dim) - self.low) / (self.high - self.low) - 1
-        self.buffer.add(batch.obs.reshape(n, -1), np.clip(unit, -1, 1), batch.rewards.reshape(n),
-                        batch.next_obs.reshape(n, -1), batch.terminated.reshape(n))
+        self.buffer.add(
+            batch.obs.reshape(n, -1),
+            np.clip(unit, -1, 1),
+            batch.rewards.reshape(n),
+            batch.next_obs.reshape(n, -1),
+            batch.terminated.reshape(n),
+        )
         self.env_steps += batch.env_steps
         if self.env_steps < c.learning_starts:
             return {"train/buffer_size": float(self.buffer.size)}
-        sums = {"loss/critic": 0.0, "loss/policy": 0.0, "loss/alpha": 0.0, "train/alpha": 0.0,
-                "train/entropy": 0.0}
+        sums = {"loss/critic": 0.0, "loss/policy": 0.0, "loss/alpha": 0.0, "train/alpha": 0.0, "train/entropy": 0.0}
         for _ in range(c.updates_per_iteration):
             mb = self.buffer.sample(c.batch_size, self.generator)
             alpha = self.log_alpha.exp().detach()

@@ -24,6 +24,7 @@ trials' actors) every 0.5 s, and prints the peak of the whole tree, the tree's m
 must not grow with finished trials), and each trial's peak RSS of its driver, learner and rollout actors (logged by
 the trials as ``system/peak_rss_mb_*``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,8 +51,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--step-algorithm", default="ppo", help="algorithm of the step-based measurement (ppo)")
     p.add_argument("--step-decisions", type=int, default=250, help="env steps per env per step-based round (250)")
     p.add_argument("--step-rounds", type=int, default=7, help="step-based rounds (7; first is warm-up)")
-    p.add_argument("--memory-budget", type=int, default=None,
-                   help="env steps per trial of the demo sweep for the memory run (default: the file's budget)")
+    p.add_argument(
+        "--memory-budget",
+        type=int,
+        default=None,
+        help="env steps per trial of the demo sweep for the memory run (default: the file's budget)",
+    )
     return p
 
 
@@ -130,29 +135,39 @@ def throughput(args) -> None:
 
     algo, policy, kwargs = _policy_and_kwargs(args.algorithm, args.task)
     kind = algo.sample_kind.value
-    print(f"task {args.task}, {args.algorithm} ({kind}), env kwargs {kwargs}, M = {args.envs} envs per actor, "
-          f"{args.decisions} decisions per env per call, median of {args.repeats - 1} interleaved rounds")
+    print(
+        f"task {args.task}, {args.algorithm} ({kind}), env kwargs {kwargs}, M = {args.envs} envs per actor, "
+        f"{args.decisions} decisions per env per call, median of {args.repeats - 1} interleaved rounds"
+    )
     started = not ray.is_initialized()
     if started:
-        ray.init(num_cpus=max(2, os.cpu_count() or 2), include_dashboard=False, log_to_driver=False,
-                 logging_level="WARNING")
+        ray.init(
+            num_cpus=max(2, os.cpu_count() or 2), include_dashboard=False, log_to_driver=False, logging_level="WARNING"
+        )
     try:
         loop = _SingleProcessLoop(args.task, kwargs, policy, args.envs)
-        actors = [ray.remote(RolloutWorker).options(num_cpus=1).remote(args.task, kwargs, kind, args.envs, j, 0,
-                                                                        policy, 1) for j in range(2)]
+        actors = [
+            ray.remote(RolloutWorker).options(num_cpus=1).remote(args.task, kwargs, kind, args.envs, j, 0, policy, 1)
+            for j in range(2)
+        ]
         ray.get([a.pid.remote() for a in actors])
         weights_ref = ray.put(algo.policy_weights())
 
         def sample(n: int) -> int:
-            out = [a.sample.options(num_returns=2).remote(weights_ref, 0, args.decisions, n * args.envs)
-                   for a in actors[:n]]
+            out = [
+                a.sample.options(num_returns=2).remote(weights_ref, 0, args.decisions, n * args.envs)
+                for a in actors[:n]
+            ]
             ray.get([o[0] for o in out])  # the batches reach the driver, as in a trial (to the learner there)
             return sum(st["env_steps"] for st in ray.get([o[1] for o in out]))
 
         rates: dict[str, list[float]] = {"base": [], "one": [], "two": []}
         for r in range(args.repeats):
-            base, one, two = (_timed(lambda: loop.run(args.decisions)), _timed(lambda: sample(1)),
-                              _timed(lambda: sample(2)))
+            base, one, two = (
+                _timed(lambda: loop.run(args.decisions)),
+                _timed(lambda: sample(1)),
+                _timed(lambda: sample(2)),
+            )
             if r:  # the first round warms up (imports, first policy call, caches)
                 rates["base"].append(base), rates["one"].append(one), rates["two"].append(two)
         for a in actors:
@@ -163,11 +178,15 @@ def throughput(args) -> None:
     base, one, two = (float(np.median(rates[k])) for k in ("base", "one", "two"))
     overhead = (1.0 / one - 1.0 / base) / (1.0 / base)
     print(f"  single process loop : {base:10,.0f} env steps/s")
-    print(f"  1 rollout actor     : {one:10,.0f} env steps/s   platform overhead per step {overhead * 100:+.1f}% "
-          f"(target <= 15%)")
+    print(
+        f"  1 rollout actor     : {one:10,.0f} env steps/s   platform overhead per step {overhead * 100:+.1f}% "
+        f"(target <= 15%)"
+    )
     print(f"  2 rollout actors    : {two:10,.0f} env steps/s   speed-up over 1 actor {two / one:.2f}x (target >= 1.7x)")
-    print(f"  control: 2 plain processes (no Ray) vs 1 on this machine: {hardware_scaling(args):.2f}x "
-          f"(the most 2 actors can gain here; load average now {os.getloadavg()[0]:.1f})")
+    print(
+        f"  control: 2 plain processes (no Ray) vs 1 on this machine: {hardware_scaling(args):.2f}x "
+        f"(the most 2 actors can gain here; load average now {os.getloadavg()[0]:.1f})"
+    )
 
 
 def step_sampling(args) -> dict[str, float]:
@@ -210,8 +229,10 @@ def step_sampling(args) -> dict[str, float]:
     for env in envs:
         env.close()
     b, w = float(np.median(rates["bare"])), float(np.median(rates["worker"]))
-    print(f"step-based sampling, {args.step_task}, {args.step_algorithm} policy, M = {M} envs, {T} steps per env per "
-          f"round, median of {args.step_rounds - 1} interleaved rounds, env steps per CPU second of this process:")
+    print(
+        f"step-based sampling, {args.step_task}, {args.step_algorithm} policy, M = {M} envs, {T} steps per env per "
+        f"round, median of {args.step_rounds - 1} interleaved rounds, env steps per CPU second of this process:"
+    )
     print(f"  bare env loop (random in-bound actions): {b:10,.0f}")
     print(f"  RolloutWorker.sample (policy included)  : {w:10,.0f}   ratio {w / b:.2f} (target >= 0.75)")
     return {"bare": b, "worker": w, "ratio": w / b}
@@ -301,19 +322,27 @@ def memory(args) -> None:
             ray.shutdown()
         after_trials = _MEMORY["after_trials"]
         wall = time.perf_counter() - t0
-        print(f"demo sweep ({len(sweep.trials)} trials x {sweep.spec.budget.env_steps:,} env steps): "
-              f"{summary['finished']} finished, {summary['failed']} failed in {wall:.0f} s")
-        print(f"  peak memory (PSS) of the whole process tree (driver + Ray + trials): {sampler.peak_mb:,.0f} MB "
-              f"(target <= 4 GB)")
-        print("  tree PSS when each trial finished (must not grow with finished trials): "
-              + ", ".join(f"{m:,.0f}" for m in after_trials) + " MB")
+        print(
+            f"demo sweep ({len(sweep.trials)} trials x {sweep.spec.budget.env_steps:,} env steps): "
+            f"{summary['finished']} finished, {summary['failed']} failed in {wall:.0f} s"
+        )
+        print(
+            f"  peak memory (PSS) of the whole process tree (driver + Ray + trials): {sampler.peak_mb:,.0f} MB "
+            f"(target <= 4 GB)"
+        )
+        print(
+            "  tree PSS when each trial finished (must not grow with finished trials): "
+            + ", ".join(f"{m:,.0f}" for m in after_trials)
+            + " MB"
+        )
         print("  per trial peak RSS (MB): driver / learner / rollout actors (8 envs each, target <= 600 MB)")
         for run in sorted(runs_of(doc["tracking_uri"], sweep.spec.name), key=lambda r: r.info.run_name):
             m = run.data.metrics
             actors = [v for k, v in sorted(m.items()) if k.startswith("system/peak_rss_mb_rollout")]
-            print(f"    {run.info.run_name:45s} {m.get('system/peak_rss_mb_driver', float('nan')):6.0f} / "
-                  f"{m.get('system/peak_rss_mb_learner', float('nan')):6.0f} / "
-                  + ", ".join(f"{v:.0f}" for v in actors))
+            print(
+                f"    {run.info.run_name:45s} {m.get('system/peak_rss_mb_driver', float('nan')):6.0f} / "
+                f"{m.get('system/peak_rss_mb_learner', float('nan')):6.0f} / " + ", ".join(f"{v:.0f}" for v in actors)
+            )
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -188,7 +188,13 @@ def test_mp_variants_use_the_paper_settings():
     env.reset(seed=0)
     _, reward, _, truncated, info = env.step(np.full(15, 0.05))
     assert truncated and info["segment_length"] == 250
-    assert set(info["episode_metrics"]) == {"max_height", "goal_distance", "contact_distance", "landed"}
+    assert set(info["episode_metrics"]) == {
+        "max_height",
+        "goal_distance",
+        "contact_distance",
+        "landed",
+        "plans_per_episode",
+    }
     # The episode's reward: action costs of all 250 steps plus the final non-Markovian terms.
     terms = info["reward_terms"]
     final = terms["height"] + terms["goal_distance"] + terms["contact_distance"] + terms["healthy"]

@@ -67,7 +67,7 @@ def test_black_box_episode_is_one_segment_of_exactly_500_env_steps_seen_through_
     obs, reward, terminated, truncated, info = env.step(params)
     assert info["segment_length"] == 500 and task._steps == 500
     assert (terminated, truncated) == (False, True)
-    assert set(info["episode_metrics"]) == {"final_step_success", "success_step_fraction"}
+    assert set(info["episode_metrics"]) == {"final_step_success", "success_step_fraction", "plans_per_episode"}
     assert isinstance(info["success"], bool) and np.isfinite(reward)
     with pytest.raises(RuntimeError):
         env.step(params)
