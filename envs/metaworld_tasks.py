@@ -48,62 +48,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mp3rl.envs.registry import TaskSpec, register_task
-
-#: Meta-World 3.1.1's 50 task names in its own order (``metaworld.MT1.ENV_NAMES``; a test asserts the equality).
-#: Written out so that importing the registry does not import Meta-World (0.6 s).
-METAWORLD_TASK_NAMES: tuple[str, ...] = (
-    "assembly-v3",
-    "basketball-v3",
-    "bin-picking-v3",
-    "box-close-v3",
-    "button-press-topdown-v3",
-    "button-press-topdown-wall-v3",
-    "button-press-v3",
-    "button-press-wall-v3",
-    "coffee-button-v3",
-    "coffee-pull-v3",
-    "coffee-push-v3",
-    "dial-turn-v3",
-    "disassemble-v3",
-    "door-close-v3",
-    "door-lock-v3",
-    "door-open-v3",
-    "door-unlock-v3",
-    "hand-insert-v3",
-    "drawer-close-v3",
-    "drawer-open-v3",
-    "faucet-open-v3",
-    "faucet-close-v3",
-    "hammer-v3",
-    "handle-press-side-v3",
-    "handle-press-v3",
-    "handle-pull-side-v3",
-    "handle-pull-v3",
-    "lever-pull-v3",
-    "pick-place-wall-v3",
-    "pick-out-of-hole-v3",
-    "pick-place-v3",
-    "plate-slide-v3",
-    "plate-slide-side-v3",
-    "plate-slide-back-v3",
-    "plate-slide-back-side-v3",
-    "peg-insert-side-v3",
-    "peg-unplug-side-v3",
-    "soccer-v3",
-    "stick-push-v3",
-    "stick-pull-v3",
-    "push-v3",
-    "push-wall-v3",
-    "push-back-v3",
-    "reach-v3",
-    "reach-wall-v3",
-    "shelf-place-v3",
-    "sweep-into-v3",
-    "sweep-v3",
-    "window-open-v3",
-    "window-close-v3",
-)
+from mp3rl.envs.registry import METAWORLD_TASK_NAMES, TaskSpec, register_task
 
 ENV_ID_PREFIX = "mp3rl/MetaWorld-"
 

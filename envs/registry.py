@@ -81,9 +81,10 @@ class CatalogEntry(NamedTuple):
     replan_every: int | None
 
 
-#: Meta-World 3.1.1's 50 task names in its order (as ``mp3rl.envs.metaworld_tasks.METAWORLD_TASK_NAMES``; a test
-#: asserts the equality). Written out here so that registration does not import that module.
-_METAWORLD_NAMES = (
+#: Meta-World 3.1.1's 50 task names in its own order (``metaworld.MT1.ENV_NAMES``; a test asserts the equality).
+#: Written out so that registration imports neither Meta-World (0.6 s) nor the task module;
+#: ``mp3rl.envs.metaworld_tasks`` uses this tuple.
+METAWORLD_TASK_NAMES: tuple[str, ...] = (
     "assembly-v3",
     "basketball-v3",
     "bin-picking-v3",
@@ -198,7 +199,7 @@ CATALOG: tuple[CatalogEntry, ...] = (
         500,
         "metaworld",
         100,
-        tuple(("mp3rl/MetaWorld-" + n, {"task_name": n}) for n in _METAWORLD_NAMES),
+        tuple(("mp3rl/MetaWorld-" + n, {"task_name": n}) for n in METAWORLD_TASK_NAMES),
     ),
 )
 _CATALOG: dict[str, CatalogEntry] = {e.env_id: e for e in CATALOG}

@@ -175,12 +175,10 @@ def test_make_vec_matches_single_envs(fresh):
 
 
 def test_catalog_matches_the_task_modules(monkeypatch):
-    from mp3rl.envs.metaworld_tasks import METAWORLD_TASK_NAMES
     from mp3rl.envs.primitives import MP_TYPES
 
     catalog = {e.env_id for e in R.CATALOG}
     assert set(E.list_tasks()) - {"mp3rl/PluginLine-v0"} == catalog  # tests may register a plugin task
-    assert R._METAWORLD_NAMES == METAWORLD_TASK_NAMES
     assert sorted(R.BLACK_BOX_VARIANTS.values()) == sorted(MP_TYPES)
     for entry in R.CATALOG:  # register_task already checked these on import; check again explicitly
         spec = E.task_spec(entry.env_id)
