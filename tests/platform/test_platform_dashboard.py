@@ -54,7 +54,7 @@ def _visible_text(html: str) -> str:
 def test_ui_experiment_page_lists_the_runs_in_chromium(tmp_path):
     browser = shutil.which("chromium")
     if browser is None:
-        pytest.skip("needs Debian's chromium (apt-get install -y chromium)")
+        pytest.fail("needs Debian's chromium (apt-get install -y chromium): a full run must not skip this check")
     uri = f"sqlite:///{tmp_path}/mlflow.db"
     made = subprocess.run(
         [sys.executable, str(HERE / "dashboard_store.py"), uri],
