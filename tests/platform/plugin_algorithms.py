@@ -140,16 +140,36 @@ class LinearAlgorithm(Algorithm):
                 raise RuntimeError(f"injected failure at update {self.updates}")
 
     def _corrupt_checkpoints(self) -> None:
+        """Damage this trial's checkpoints. They are found by their content (the trial spec in each state file names
+        this trial's unique ``fail_marker_dir``), not by Tune's ``params.json``, whose copy into the storage folder
+        the driver makes on its own schedule; the wait covers a checkpoint still being persisted."""
+        import time
+
+        import torch
+
         c = self.config
-        # this trial's Tune folder: the one whose params.json names this trial's (unique) fail_marker_dir
-        folders = [
-            d
-            for d in Path(c.checkpoint_root).glob("*/")
-            if (d / "params.json").is_file() and c.fail_marker_dir in (d / "params.json").read_text()
-        ]
-        assert len(folders) == 1, folders
-        files = sorted(folders[0].glob("checkpoint_*/trial_state.pt"))
-        assert len(files) >= 2, files  # the test needs a previous checkpoint
+
+        def own_files() -> list[Path]:
+            found = []
+            for f in sorted(Path(c.checkpoint_root).glob("*/checkpoint_*/trial_state.pt")):
+                try:
+                    state = torch.load(f, map_location="cpu", weights_only=False)
+                except Exception:  # another trial's damaged file, or one being written
+                    continue
+                if isinstance(state, dict) and c.fail_marker_dir in str(state.get("trial", {}).get("overrides")):
+                    found.append(f)
+            return found
+
+        deadline = time.monotonic() + 60.0
+        files = own_files()
+        while len(files) < 2 and time.monotonic() < deadline:
+            time.sleep(0.5)
+            files = own_files()
+        if len(files) < 2:
+            listing = sorted(str(f.relative_to(c.checkpoint_root)) for f in Path(c.checkpoint_root).rglob("*"))
+            raise AssertionError(
+                f"the test needs two checkpoints of this trial; found {files}; under the root: {listing}"
+            )
         if c.corrupt_checkpoints == "truncate-newest":
             data = files[-1].read_bytes()
             files[-1].write_bytes(data[: len(data) // 2])
