@@ -15,14 +15,15 @@ from typing import Any
 
 import yaml
 
+# `mp3rl bench NAME`: the modules of platform/bench/ (each has main(argv) -> exit status or None)
 BENCHMARKS = {
-    "primitives": "mp3rl.envs.primitives.bench",
-    "projections": "mp3rl.algorithms.projections.bench",
-    "envs": "mp3rl.envs.tasks.bench",
-    "metaworld": "mp3rl.envs.bench_metaworld",
-    "rollout": "mp3rl.platform.bench_rollout",
-    "analysis": "mp3rl.analysis.bench",
-    "sweep-overhead": "mp3rl.platform.bench_sweep",
+    "primitives": "mp3rl.platform.bench.primitives",
+    "projections": "mp3rl.platform.bench.projections",
+    "envs": "mp3rl.platform.bench.envs",
+    "metaworld": "mp3rl.platform.bench.metaworld",
+    "rollout": "mp3rl.platform.bench.rollout",
+    "analysis": "mp3rl.platform.bench.analysis",
+    "sweep-overhead": "mp3rl.platform.bench.sweep_overhead",
 }
 
 
@@ -262,17 +263,23 @@ def cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
 
 
 def cmd_bench(args: argparse.Namespace, rest: list[str]) -> int:
-    names = list(BENCHMARKS) if args.name == "all" else [args.name]
-    for name in names:
+    """Run one benchmark (its own exit status) or ``all`` of them but ``paired`` (1 if any failed, after the rest
+    ran). The arguments after the name go to the benchmark (``mp3rl bench NAME --help``: the benchmark's help)."""
+    argv = list(getattr(args, "args", [])) + list(rest)
+    if args.name != "all":
+        return int(importlib.import_module(BENCHMARKS[args.name]).main(argv) or 0)
+    failed = []
+    for name in (n for n in BENCHMARKS if n != "paired"):  # paired is a tool that runs another benchmark
         print(f"== mp3rl bench {name} ==", flush=True)
         try:
-            module = importlib.import_module(BENCHMARKS[name])
-        except ModuleNotFoundError as err:
-            if args.name != "all" or err.name != BENCHMARKS[name]:
-                raise
-            print(f"(not available: {err.name} is not built)")
-            continue
-        module.main(rest)
+            code = importlib.import_module(BENCHMARKS[name]).main(argv)
+        except SystemExit as exc:  # a benchmark's own argparse error or sys.exit
+            code = exc.code if isinstance(exc.code, int) else 1
+        if code:
+            failed.append(f"{name} (exit {int(code)})")
+    if failed:
+        print("mp3rl bench all: failed: " + ", ".join(failed), file=sys.stderr)
+        return 1
     return 0
 
 
@@ -449,6 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Benchmarks: " + ", ".join(BENCHMARKS) + ", all. Extra arguments go to the benchmark.",
     )
     p.add_argument("name", choices=[*BENCHMARKS, "all"])
+    p.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the benchmark (NAME --help lists them)")
 
     p = sub.add_parser(
         "demo",

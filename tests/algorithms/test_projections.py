@@ -27,7 +27,7 @@ from mp3rl.algorithms.projections import (
     project_w2_cov,
     w2_distance,
 )
-from mp3rl.algorithms.projections.reference import kl_cov_projection_scipy, kl_var_projection_scipy
+from mp3rl.platform.bench.projection_reference import kl_cov_projection_scipy, kl_var_projection_scipy
 
 EPS_MEAN, EPS_COV = 0.05, 0.01
 JUST_OUTSIDE = 1.0 + 1e-3

@@ -13,7 +13,7 @@ variants take turns round by round and the best of ``--repeats`` rounds is repor
 * ``MP black-box (promp)``: ``make(..., mp="promp")``, one random parameter vector per episode (1 segment of 500).
 * ``MP replan k=100 (prodmp)``: ``make(..., mp="prodmp", replan_every=100)``, 5 random parameter vectors per episode.
 
-Run: ``python -m mp3rl.envs.bench_metaworld [--tasks reach-v3 pick-place-v3] [--episodes 4] [--repeats 3]``.
+Run: ``python -m mp3rl.platform.bench.metaworld [--tasks reach-v3 pick-place-v3] [--episodes 4] [--repeats 3]``.
 """
 
 from __future__ import annotations

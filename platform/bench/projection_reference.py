@@ -1,5 +1,6 @@
-"""Per-state reference solutions with numpy/scipy (slow, independent of the batched torch code; for tests and the
-benchmark baseline).
+"""Per-state reference solutions with numpy/scipy (slow, independent of the batched torch code): the scipy baseline
+of ``mp3rl bench projections`` and the reference of tests/algorithms/test_projections.py (it ships with the
+benchmark, which needs it in an installed copy; the tests import it from here).
 
 KL covariance projection on the dual: eta* >= 0 is the root of g'(eta) = eps - KL_cov(S(eta) || Sigma_old) with
 S(eta) = ((eta Sigma_old^-1 + Sigma^-1) / (eta + 1))^-1, found by scipy's brentq on an expanding bracket; every

@@ -14,7 +14,7 @@ ours in the same round (median and min-max range over rounds), and the max abs d
 MP_PyTorch relative to the trajectory range (ours with MP_PyTorch's basis scheme on its grid: the exactness figure;
 and ours with the default basis: MP_PyTorch's trapezoid error).
 
-Run: ``python -m mp3rl.envs.primitives.bench`` (or ``mp3rl bench primitives``).
+Run: ``mp3rl bench primitives`` (or ``python -m mp3rl.platform.bench.primitives``).
 """
 
 from __future__ import annotations

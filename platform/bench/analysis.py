@@ -1,4 +1,4 @@
-"""Benchmark of the analysis at the paper's Meta-World scale: ``python -m mp3rl.analysis.bench [--reps N]``.
+"""Benchmark of the analysis at the paper's Meta-World scale: ``mp3rl bench analysis [--reps N]``.
 
 Builds an in-memory :class:`~mp3rl.analysis.loading.RunData` (no MLflow: loading cost depends on the tracking
 server) of L labels x 50 tasks x 20 seeds with 50 evaluations each, then times every step of the report and the

@@ -1,6 +1,6 @@
 """Throughput of every paper task: step-based env steps/s, and episodes/s and segments/s of its MP variants.
 
-Run: ``mp3rl bench envs`` or ``python -m mp3rl.envs.tasks.bench [--tasks Reacher5d,BoxPushingDense] [--mp prodmp]
+Run: ``mp3rl bench envs`` or ``python -m mp3rl.platform.bench.envs [--tasks Reacher5d,BoxPushingDense] [--mp prodmp]
 [--seconds 1] [--rounds 2]``. One torch / BLAS thread. Every task of ``mp3rl.envs.list_tasks("paper")`` is
 measured, so tasks registered later appear automatically.
 

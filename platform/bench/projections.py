@@ -1,7 +1,7 @@
 """Benchmark of the KL projection: batched torch forward and forward+backward beside its floor, one batched float64
 ``eigvalsh`` of the same states, and a per-state scipy solve.
 
-    python -m mp3rl.algorithms.projections.bench [--batches 1,256,4096] [--dims 7,35,63] [--dtype float32]
+    python -m mp3rl.platform.bench.projections [--batches 1,256,4096] [--dims 7,35,63] [--dtype float32]
 
 By default every state is outside the bound (the solver runs for all of them: the worst case;
 ``--inside-fraction`` puts some inside). One torch thread (and one BLAS thread for numpy via threadpoolctl when
@@ -16,7 +16,7 @@ the input dtype: one Cholesky of M, one triangular inverse, three triangular sol
 (forward: B, B^T B, chol M, U^-1, L U^-T; backward: the Cholesky-factor adjoint, M^-2, the solves with B^T and
 L_old^T, the two output gradients). ``newton`` = one evaluation of the dual without eigenvalues (float64
 Cholesky of M and its triangular inverse: log|M| and tr M^-1), what each iteration of a Cholesky-based Newton
-would cost. The scipy baseline (brentq on the dual, explicit inverses per evaluation; ``reference.py``) is timed
+would cost. The scipy baseline (brentq on the dual, explicit inverses per evaluation; ``projection_reference.py``) is timed
 on at most ``--scipy-states`` states per configuration and scaled to the batch size (marked "~" when scaled).
 """
 
@@ -30,8 +30,8 @@ import time
 import numpy as np
 import torch
 
-from .kl_cov import project_kl_cov
-from .reference import kl_cov_projection_scipy, kl_var_projection_scipy
+from mp3rl.algorithms.projections.kl_cov import project_kl_cov
+from mp3rl.platform.bench.projection_reference import kl_cov_projection_scipy, kl_var_projection_scipy
 
 
 def _random_inputs(n: int, d: int, diag: bool, dtype: torch.dtype, seed: int = 0, inside_fraction: float = 0.0):

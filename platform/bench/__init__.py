@@ -1,0 +1,14 @@
+"""mp3rl.platform.bench: the benchmarks of ``mp3rl bench NAME`` (platform/cli.py's ``BENCHMARKS`` map), one module
+per subject.
+
+    primitives      ProDMP trajectory generation beside MP_PyTorch; the segment wrapper's overhead per env step
+    projections     the KL trust-region projection beside its linear-algebra floor and a per-state scipy solve
+    envs            env steps/s of every paper task, step-based and MP variants
+    metaworld       raw Meta-World vs the mp3rl adapter vs its MP variants
+    rollout         rollout actors' throughput, step-based sampling vs the bare env loop, the demo sweep's memory
+    analysis        the rliable report's steps at the paper's Meta-World scale
+    sweep_overhead  the platform's cost per trial, the driver's memory over a long sweep, the report on 8,000 runs
+
+Helpers: ``projection_reference`` (the scipy solve: the projections benchmark's baseline and the tests' reference).
+Benchmarks may import anything (Ray, MLflow, every mp3rl package); nothing outside platform/bench/ imports them.
+"""
