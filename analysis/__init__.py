@@ -15,18 +15,57 @@ Notebook use, the same functions the report uses::
     A.write_report(data, "reports/mw")                               # the HTML page
 """
 
-from mp3rl.analysis.alignment import align, env_step_grid, final_scores
-from mp3rl.analysis.loading import AnalysisInputError, RunData, load_runs, resolve_tracking_uri
-from mp3rl.analysis.metrics import (
-    aggregate_metrics,
-    iqm_per_step,
-    performance_profiles,
-    probability_of_improvement,
-    sample_efficiency,
-    seeded_global_numpy,
-)
-from mp3rl.analysis.report import ReportTables, compute_tables, write_report
-from mp3rl.analysis.scores import ScoreMatrix, ablation_table, score_matrix
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+# The names below are imported on first use (PEP 562), so that importing one light submodule, e.g. the platform's
+# ``from mp3rl.analysis import run_schema``, does not load pandas, SciPy and matplotlib into every trial process.
+_SUBMODULE_OF = {
+    "align": "alignment",
+    "env_step_grid": "alignment",
+    "final_scores": "alignment",
+    "AnalysisInputError": "loading",
+    "RunData": "loading",
+    "load_runs": "loading",
+    "resolve_tracking_uri": "loading",
+    "aggregate_metrics": "metrics",
+    "iqm_per_step": "metrics",
+    "performance_profiles": "metrics",
+    "probability_of_improvement": "metrics",
+    "sample_efficiency": "metrics",
+    "seeded_global_numpy": "metrics",
+    "ReportTables": "report",
+    "compute_tables": "report",
+    "write_report": "report",
+    "ScoreMatrix": "scores",
+    "ablation_table": "scores",
+    "score_matrix": "scores",
+}
+
+if TYPE_CHECKING:
+    from mp3rl.analysis.alignment import align, env_step_grid, final_scores
+    from mp3rl.analysis.loading import AnalysisInputError, RunData, load_runs, resolve_tracking_uri
+    from mp3rl.analysis.metrics import (
+        aggregate_metrics,
+        iqm_per_step,
+        performance_profiles,
+        probability_of_improvement,
+        sample_efficiency,
+        seeded_global_numpy,
+    )
+    from mp3rl.analysis.report import ReportTables, compute_tables, write_report
+    from mp3rl.analysis.scores import ScoreMatrix, ablation_table, score_matrix
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _SUBMODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_SUBMODULE_OF[name]}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "AnalysisInputError",
