@@ -48,7 +48,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mp3rl.envs.registry import METAWORLD_TASK_NAMES, TaskSpec, register_task
+from mp3rl.envs.registry import METAWORLD_TASK_NAMES, register_catalog_tasks
 
 ENV_ID_PREFIX = "mp3rl/MetaWorld-"
 
@@ -349,14 +349,4 @@ _MP_DEFAULTS: dict[str, dict[str, Any]] = {
     },
 }
 
-for _name, _env_id in zip(METAWORLD_TASK_NAMES, METAWORLD_50):
-    register_task(
-        TaskSpec(
-            env_id=_env_id,
-            entry_point="mp3rl.envs.metaworld_tasks:MetaWorldTask",
-            max_episode_steps=EPISODE_STEPS,
-            kwargs={"task_name": _name},
-            mp_defaults=_MP_DEFAULTS,
-            group="metaworld",
-        )
-    )
+register_catalog_tasks("mp3rl.envs.metaworld_tasks:MetaWorldTask", EPISODE_STEPS, _MP_DEFAULTS)

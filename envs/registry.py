@@ -24,9 +24,13 @@ override the registered settings: ``replan_every=k``, ``mp_config={...}`` (MPCon
 ``segment={...}``, ``env_kwargs={...}`` (the task env's constructor) and ``render_mode="rgb_array"``; for a step-based
 id they are the task env's constructor arguments. :func:`env_ids` lists every id (``mp3rl envs`` prints them).
 
-Every task module calls :func:`register_task` at import, which checks its spec against the catalog (so the catalog
-cannot drift from the task modules unnoticed); :func:`make` and :func:`task_spec` import the one task module they
-need. Per-task MP defaults are nested dicts with the keys of :mod:`mp3rl.envs.mp_config`::
+The :data:`CATALOG` below is the one list of task ids with their constructor kwargs, horizon T, group (the task
+family: ``paper``, ``metaworld``, ``test``) and experiment (the appendix-F table of their hyperparameters). Every task
+module calls :func:`register_catalog_tasks` at import with its MP defaults and its own T, which are checked against
+the catalog (so the catalog cannot drift from the task modules unnoticed); :func:`make` and :func:`task_spec` import
+the one task module they need, and :func:`task_experiment` answers from the catalog without importing any. Tasks
+outside the catalog (plugins, tests) call :func:`register_task` with a full :class:`TaskSpec`. Per-task MP defaults
+are nested dicts with the keys of :mod:`mp3rl.envs.mp_config`::
 
     mp_defaults = {
         "black_box": {"mp": {...MPConfig fields...}, "controller": {...}, "segment": {...}},
@@ -46,7 +50,8 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 
-# Modules whose import registers tasks. Added to by each task module's author (add its ids to CATALOG too).
+# Modules whose import registers tasks (each registers its CATALOG entries with :func:`register_catalog_tasks`).
+# A name that does not import is an error (no module is optional).
 TASK_MODULES: tuple[str, ...] = (
     "mp3rl.envs.tasks.point_reach",
     "mp3rl.envs.tasks.reacher5d",
@@ -69,8 +74,9 @@ class CatalogEntry(NamedTuple):
 
     Attributes:
         env_id: step-based id. entry_point: ``"module:Class"``. max_episode_steps: T in env steps.
-        kwargs: constructor kwargs. group: as :attr:`TaskSpec.group`. replan_every: the task's default planning
-        horizon k in env steps (its ``mp_defaults["replan"]["segment"]["replan_every"]``), ``None`` if it has none.
+        kwargs: constructor kwargs. group, experiment: as :attr:`TaskSpec.group` and :attr:`TaskSpec.experiment`.
+        replan_every: the task's default planning horizon k in env steps (its
+        ``mp_defaults["replan"]["segment"]["replan_every"]``), ``None`` if it has none.
     """
 
     env_id: str
@@ -78,6 +84,7 @@ class CatalogEntry(NamedTuple):
     max_episode_steps: int
     kwargs: dict[str, Any]
     group: str
+    experiment: str | None
     replan_every: int | None
 
 
@@ -138,8 +145,10 @@ METAWORLD_TASK_NAMES: tuple[str, ...] = (
 )
 
 
-def _entries(entry_point: str, T: int, group: str, k: int | None, ids_kwargs) -> tuple[CatalogEntry, ...]:
-    return tuple(CatalogEntry(i, entry_point, T, kw, group, k) for i, kw in ids_kwargs)
+def _entries(
+    entry_point: str, T: int, group: str, experiment: str, k: int | None, ids_kwargs
+) -> tuple[CatalogEntry, ...]:
+    return tuple(CatalogEntry(i, entry_point, T, kw, group, experiment, k) for i, kw in ids_kwargs)
 
 
 #: Every task of TASK_MODULES, as its module registers it (checked by :func:`register_task` and by
@@ -148,6 +157,7 @@ CATALOG: tuple[CatalogEntry, ...] = (
     *_entries(
         "mp3rl.envs.tasks.point_reach:PointReachEnv",
         50,
+        "test",
         "test",
         10,
         (
@@ -160,6 +170,7 @@ CATALOG: tuple[CatalogEntry, ...] = (
         "mp3rl.envs.tasks.reacher5d:Reacher5dEnv",
         200,
         "paper",
+        "reacher5d",
         25,
         (("mp3rl/Reacher5d-v0", {"sparse": False}), ("mp3rl/Reacher5dSparse-v0", {"sparse": True})),
     ),
@@ -167,6 +178,7 @@ CATALOG: tuple[CatalogEntry, ...] = (
         "mp3rl.envs.tasks.box_pushing:BoxPushingEnv",
         100,
         "paper",
+        "box_pushing",
         25,
         (
             ("mp3rl/BoxPushingDense-v0", {"reward": "dense"}),
@@ -179,14 +191,16 @@ CATALOG: tuple[CatalogEntry, ...] = (
         "mp3rl.envs.tasks.hopper_jump:HopperJumpEnv",
         250,
         "paper",
+        "hopper_jump",
         50,
         (("mp3rl/HopperJump-v0", {"reward": "non_markovian"}), ("mp3rl/HopperJumpStepReward-v0", {"reward": "step"})),
     ),
-    *_entries("mp3rl.envs.tasks.beer_pong:BeerPongEnv", 300, "paper", None, (("mp3rl/BeerPong-v0", {}),)),
+    *_entries("mp3rl.envs.tasks.beer_pong:BeerPongEnv", 300, "paper", "beer_pong", None, (("mp3rl/BeerPong-v0", {}),)),
     *_entries(
         "mp3rl.envs.tasks.table_tennis:TableTennisEnv",
         350,
         "paper",
+        "table_tennis",
         50,
         (
             ("mp3rl/TableTennis-v0", {}),
@@ -197,6 +211,7 @@ CATALOG: tuple[CatalogEntry, ...] = (
     *_entries(
         "mp3rl.envs.metaworld_tasks:MetaWorldTask",
         500,
+        "metaworld",
         "metaworld",
         100,
         tuple(("mp3rl/MetaWorld-" + n, {"task_name": n}) for n in METAWORLD_TASK_NAMES),
@@ -215,7 +230,15 @@ class TaskSpec:
         max_episode_steps: horizon T in env steps.
         kwargs: keyword arguments for the entry point.
         mp_defaults: the paper's MP settings for this task (see module docstring).
-        group: ``"paper"`` for the paper's own tasks, ``"metaworld"`` for the 50 Meta-World tasks, ``"test"``.
+        group: the task's family, a named set of tasks (what :func:`list_tasks`, :func:`env_ids` and a sweep's
+            ``tasks:`` select by): ``"paper"`` for the paper's own tasks, ``"metaworld"`` for the 50 Meta-World
+            tasks, ``"test"`` for the small CI tasks.
+        experiment: the paper's appendix-F table the task's hyperparameters come from (the keys of
+            ``mp3rl.algorithms.presets.PRESETS``): ``"reacher5d"`` (table 1), ``"box_pushing"`` (2), ``"metaworld"``
+            (3), ``"hopper_jump"`` (4), ``"beer_pong"`` (5), ``"table_tennis"`` (6) or ``"test"`` (the CI presets);
+            the MP variant ids share their task's. Not given (``None``), a task of the ``"test"`` or
+            ``"metaworld"`` group gets its group's table (each of those groups is one table); any other task then
+            has none (``mp3rl.algorithms.registry.experiment_of`` refuses it).
     """
 
     env_id: str
@@ -224,6 +247,11 @@ class TaskSpec:
     kwargs: dict[str, Any] = field(default_factory=dict)
     mp_defaults: dict[str, dict[str, Any]] = field(default_factory=dict)
     group: str = "paper"
+    experiment: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.experiment is None and self.group in ("test", "metaworld"):
+            object.__setattr__(self, "experiment", self.group)
 
 
 class VariantInfo(NamedTuple):
@@ -237,6 +265,7 @@ class VariantInfo(NamedTuple):
 _TASKS: dict[str, TaskSpec] = {}
 _VARIANTS: dict[str, VariantInfo] = {}
 _GROUPS: dict[str, str] = {}  # step-based id -> group, for every registered id (catalog or register_task)
+_EXPERIMENTS: dict[str, str | None] = {}  # every registered id, step-based and MP variant -> experiment
 _loaded = False
 _ID_RE = re.compile(r"^(?P<base>.+?)(?P<version>-v\d+)?$")
 
@@ -266,12 +295,15 @@ def _gym_specs(
     max_episode_steps: int,
     kwargs: dict[str, Any],
     group: str,
+    experiment: str | None,
     variants: dict[str, VariantInfo],
 ) -> list:
-    """The gymnasium specs of ``env_id`` and its MP ``variants`` (recorded in ``_GROUPS`` / ``_VARIANTS``)."""
+    """The gymnasium specs of ``env_id`` and its MP ``variants`` (recorded in ``_GROUPS``, ``_EXPERIMENTS`` and
+    ``_VARIANTS``)."""
     from gymnasium.envs.registration import EnvSpec
 
     _GROUPS[env_id] = group
+    _EXPERIMENTS.update(dict.fromkeys([env_id, *variants], experiment))
     _VARIANTS.update(variants)
     out = [EnvSpec(id=env_id, entry_point=entry_point, max_episode_steps=max_episode_steps, kwargs=dict(kwargs))]
     out += [
@@ -308,15 +340,21 @@ def _default_k(spec: TaskSpec) -> int | None:
 def register_task(spec: TaskSpec) -> None:
     """Register ``spec`` with mp3rl and with gymnasium, its MP variants too (idempotent for an identical spec).
 
-    A task of the catalog must match its :data:`CATALOG` entry (entry point, T, kwargs, group, default k):
-    ``ValueError`` naming the differing fields otherwise.
+    A task of the catalog must match its :data:`CATALOG` entry (entry point, T, kwargs, group, experiment,
+    default k): ``ValueError`` naming the differing fields otherwise.
     """
     if spec.env_id in _TASKS:
         return
     entry = _CATALOG.get(spec.env_id)
     if entry is not None:
         actual = CatalogEntry(
-            spec.env_id, spec.entry_point, spec.max_episode_steps, dict(spec.kwargs), spec.group, _default_k(spec)
+            spec.env_id,
+            spec.entry_point,
+            spec.max_episode_steps,
+            dict(spec.kwargs),
+            spec.group,
+            spec.experiment,
+            _default_k(spec),
         )
         diff = [
             f"{name}: catalog {a!r}, task module {b!r}" for name, a, b in zip(entry._fields, entry, actual) if a != b
@@ -335,9 +373,34 @@ def register_task(spec: TaskSpec) -> None:
             spec.max_episode_steps,
             spec.kwargs,
             spec.group,
+            spec.experiment,
             variants_of(spec.env_id, _default_k(spec), has_mp=bool(spec.mp_defaults)),
         )
     )
+
+
+def register_catalog_tasks(entry_point: str, max_episode_steps: int, mp_defaults: dict[str, dict[str, Any]]) -> None:
+    """Register every :data:`CATALOG` entry of ``entry_point`` (what a task module calls at import).
+
+    The ids, constructor kwargs, group and experiment come from the catalog; the module gives what only it knows
+    (its MP defaults) and its own horizon T, which :func:`register_task` checks against the catalog together with
+    the default k of ``mp_defaults``. ``ValueError`` if the catalog has no entry of ``entry_point``.
+    """
+    entries = [e for e in CATALOG if e.entry_point == entry_point]
+    if not entries:
+        raise ValueError(f"mp3rl.envs.registry.CATALOG has no task of entry point {entry_point!r}: add its ids there")
+    for e in entries:
+        register_task(
+            TaskSpec(
+                env_id=e.env_id,
+                entry_point=entry_point,
+                max_episode_steps=max_episode_steps,
+                kwargs=dict(e.kwargs),
+                mp_defaults=mp_defaults,
+                group=e.group,
+                experiment=e.experiment,
+            )
+        )
 
 
 def _register_catalog() -> None:
@@ -346,7 +409,13 @@ def _register_catalog() -> None:
             s
             for e in CATALOG
             for s in _gym_specs(
-                e.env_id, e.entry_point, e.max_episode_steps, e.kwargs, e.group, variants_of(e.env_id, e.replan_every)
+                e.env_id,
+                e.entry_point,
+                e.max_episode_steps,
+                e.kwargs,
+                e.group,
+                e.experiment,
+                variants_of(e.env_id, e.replan_every),
             )
         ]
     )
@@ -357,17 +426,8 @@ def _load_all() -> None:
     if _loaded:
         return
     for name in TASK_MODULES:
-        _import_task_module(name)
-    _loaded = True
-
-
-def _import_task_module(name: str) -> None:
-    try:
         importlib.import_module(name)
-    except ModuleNotFoundError as err:
-        # A task module that is not written yet is simply absent; a missing dependency inside one is a bug.
-        if err.name != name:
-            raise
+    _loaded = True
 
 
 def list_tasks(group: str | None = None) -> list[str]:
@@ -393,6 +453,16 @@ def env_ids(group: str | None = None, kind: str = "all") -> list[str]:
     return sorted(out)
 
 
+def task_experiment(env_id: str) -> str | None:
+    """The :attr:`TaskSpec.experiment` of a registered id, step-based or MP variant (``None``: the task has none).
+
+    Catalog ids are answered without importing their task module; ``KeyError`` naming the known ids if unknown.
+    """
+    if env_id not in _EXPERIMENTS:
+        task_spec(env_id)  # imports every task module (registering tasks outside the catalog), or raises KeyError
+    return _EXPERIMENTS[env_id]
+
+
 def variant_info(env_id: str) -> VariantInfo | None:
     """The :class:`VariantInfo` of an MP variant id, ``None`` for any other id."""
     return _VARIANTS.get(env_id)
@@ -401,7 +471,7 @@ def variant_info(env_id: str) -> VariantInfo | None:
 def task_spec(env_id: str) -> TaskSpec:
     """The :class:`TaskSpec` of the step-based ``env_id``; ``KeyError`` naming the known ids if unknown."""
     if env_id not in _TASKS and env_id in _CATALOG:
-        _import_task_module(_CATALOG[env_id].entry_point.split(":")[0])
+        importlib.import_module(_CATALOG[env_id].entry_point.split(":")[0])
     if env_id not in _TASKS:
         _load_all()
     if env_id not in _TASKS:

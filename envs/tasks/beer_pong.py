@@ -66,7 +66,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import TaskSpec, register_task
+from mp3rl.envs.registry import register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv, contacts_of
 
 EPISODE_STEPS = 300
@@ -344,12 +344,4 @@ _MP_DEFAULTS = {
     },
 }
 
-register_task(
-    TaskSpec(
-        env_id="mp3rl/BeerPong-v0",
-        entry_point="mp3rl.envs.tasks.beer_pong:BeerPongEnv",
-        max_episode_steps=EPISODE_STEPS,
-        mp_defaults=_MP_DEFAULTS,
-        group="paper",
-    )
-)
+register_catalog_tasks("mp3rl.envs.tasks.beer_pong:BeerPongEnv", EPISODE_STEPS, _MP_DEFAULTS)

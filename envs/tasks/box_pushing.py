@@ -77,7 +77,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import TaskSpec, register_task
+from mp3rl.envs.registry import register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
 EPISODE_STEPS = 100
@@ -399,19 +399,4 @@ _MP_DEFAULTS = {
     },
 }
 
-for _env_id, _kwargs in (
-    ("mp3rl/BoxPushingDense-v0", {"reward": "dense"}),
-    ("mp3rl/BoxPushingTemporalSparse-v0", {"reward": "temporal_sparse"}),
-    ("mp3rl/BoxPushingGoalSwitch-v0", {"reward": "dense", "goal_switching": True}),
-    ("mp3rl/BoxPushingGoalSwitchSparse-v0", {"reward": "temporal_sparse", "goal_switching": True}),
-):
-    register_task(
-        TaskSpec(
-            env_id=_env_id,
-            entry_point="mp3rl.envs.tasks.box_pushing:BoxPushingEnv",
-            max_episode_steps=EPISODE_STEPS,
-            kwargs=_kwargs,
-            mp_defaults=_MP_DEFAULTS,
-            group="paper",
-        )
-    )
+register_catalog_tasks("mp3rl.envs.tasks.box_pushing:BoxPushingEnv", EPISODE_STEPS, _MP_DEFAULTS)

@@ -64,7 +64,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import TaskSpec, register_task
+from mp3rl.envs.registry import register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
 EPISODE_STEPS = 250
@@ -258,14 +258,4 @@ _MP_DEFAULTS = {
     "replan": {"mp": {"num_basis": 5}, "controller": _CONTROLLER, "segment": {"replan_every": 50}},
 }
 
-for _env_id, _reward in (("mp3rl/HopperJump-v0", "non_markovian"), ("mp3rl/HopperJumpStepReward-v0", "step")):
-    register_task(
-        TaskSpec(
-            env_id=_env_id,
-            entry_point="mp3rl.envs.tasks.hopper_jump:HopperJumpEnv",
-            max_episode_steps=EPISODE_STEPS,
-            kwargs={"reward": _reward},
-            mp_defaults=_MP_DEFAULTS,
-            group="paper",
-        )
-    )
+register_catalog_tasks("mp3rl.envs.tasks.hopper_jump:HopperJumpEnv", EPISODE_STEPS, _MP_DEFAULTS)

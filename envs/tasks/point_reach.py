@@ -24,7 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mp3rl.envs.registry import TaskSpec, register_task
+from mp3rl.envs.registry import register_catalog_tasks
 
 DT = 0.02
 EPISODE_STEPS = 50
@@ -163,18 +163,4 @@ _MP_DEFAULTS = {
     },
 }
 
-for _env_id, _kwargs in (
-    ("mp3rl/PointReach-v0", {}),
-    ("mp3rl/PointReachSparse-v0", {"sparse": True}),
-    ("mp3rl/PointReachGoalSwitch-v0", {"goal_switch": True}),
-):
-    register_task(
-        TaskSpec(
-            env_id=_env_id,
-            entry_point="mp3rl.envs.tasks.point_reach:PointReachEnv",
-            max_episode_steps=EPISODE_STEPS,
-            kwargs=_kwargs,
-            mp_defaults=_MP_DEFAULTS,
-            group="test",
-        )
-    )
+register_catalog_tasks("mp3rl.envs.tasks.point_reach:PointReachEnv", EPISODE_STEPS, _MP_DEFAULTS)

@@ -51,7 +51,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import TaskSpec, register_task
+from mp3rl.envs.registry import register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
 EPISODE_STEPS = 200
@@ -171,14 +171,4 @@ _MP_DEFAULTS = {
     },
 }
 
-for _env_id, _sparse in (("mp3rl/Reacher5d-v0", False), ("mp3rl/Reacher5dSparse-v0", True)):
-    register_task(
-        TaskSpec(
-            env_id=_env_id,
-            entry_point="mp3rl.envs.tasks.reacher5d:Reacher5dEnv",
-            max_episode_steps=EPISODE_STEPS,
-            kwargs={"sparse": _sparse},
-            mp_defaults=_MP_DEFAULTS,
-            group="paper",
-        )
-    )
+register_catalog_tasks("mp3rl.envs.tasks.reacher5d:Reacher5dEnv", EPISODE_STEPS, _MP_DEFAULTS)

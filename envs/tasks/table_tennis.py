@@ -76,7 +76,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import TaskSpec, register_task
+from mp3rl.envs.registry import register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv, contacts_of
 
 EPISODE_STEPS = 350
@@ -406,18 +406,4 @@ _MP_DEFAULTS = {
     },
 }
 
-for _env_id, _kwargs in (
-    ("mp3rl/TableTennis-v0", {}),
-    ("mp3rl/TableTennisGoalSwitch-v0", {"goal_switching": True}),
-    ("mp3rl/TableTennisWind-v0", {"wind": True}),
-):
-    register_task(
-        TaskSpec(
-            env_id=_env_id,
-            entry_point="mp3rl.envs.tasks.table_tennis:TableTennisEnv",
-            max_episode_steps=EPISODE_STEPS,
-            kwargs=_kwargs,
-            mp_defaults=_MP_DEFAULTS,
-            group="paper",
-        )
-    )
+register_catalog_tasks("mp3rl.envs.tasks.table_tennis:TableTennisEnv", EPISODE_STEPS, _MP_DEFAULTS)

@@ -182,7 +182,7 @@ def test_catalog_matches_the_task_modules(monkeypatch):
     assert sorted(R.BLACK_BOX_VARIANTS.values()) == sorted(MP_TYPES)
     for entry in R.CATALOG:  # register_task already checked these on import; check again explicitly
         spec = E.task_spec(entry.env_id)
-        assert (spec.entry_point, spec.max_episode_steps, spec.kwargs, spec.group) == entry[1:5]
+        assert (spec.entry_point, spec.max_episode_steps, spec.kwargs, spec.group, spec.experiment) == entry[1:6]
         assert gym.spec(entry.env_id).entry_point == entry.entry_point
     # a task module that disagrees with the catalog is refused, naming the field
     spec = E.task_spec("mp3rl/Reacher5d-v0")
@@ -191,6 +191,40 @@ def test_catalog_matches_the_task_modules(monkeypatch):
 
     with pytest.raises(ValueError, match="max_episode_steps: catalog 200, task module 199"):
         R.register_task(replace(spec, max_episode_steps=199))
+
+
+def test_every_task_and_variant_names_its_appendix_f_experiment():
+    from mp3rl.algorithms.presets import PRESETS
+
+    expected = {
+        "PointReach": "test",
+        "Reacher5d": "reacher5d",
+        "BoxPushing": "box_pushing",
+        "HopperJump": "hopper_jump",
+    }
+    expected |= {"BeerPong": "beer_pong", "TableTennis": "table_tennis", "MetaWorld-": "metaworld"}
+    for env_id in R.env_ids():  # step-based and MP variant ids
+        stem = next(s for s in expected if env_id.startswith("mp3rl/" + s))
+        assert R.task_experiment(env_id) == expected[stem] and expected[stem] in PRESETS, env_id
+    assert R.task_experiment("mp3rl/BoxPushingGoalSwitch-ProDMPReplan-v0") == "box_pushing"
+    assert R.task_spec("mp3rl/MetaWorld-reach-v3").experiment == "metaworld"
+    with pytest.raises(KeyError, match="unknown env id 'CartPole-v1'"):
+        R.task_experiment("CartPole-v1")
+    # a task outside the paper's tables has none; the test and metaworld groups are one table each
+    assert R.TaskSpec("x/Free-v0", "m:C", 10).experiment is None
+    assert R.TaskSpec("x/Line-v0", "m:C", 10, group="test").experiment == "test"
+
+
+def test_a_misspelt_task_module_fails_loudly(monkeypatch):
+    monkeypatch.setattr(R, "TASK_MODULES", R.TASK_MODULES + ("mp3rl.envs.tasks.reacher5",))
+    monkeypatch.setattr(R, "_loaded", False)
+    with pytest.raises(ModuleNotFoundError, match="mp3rl.envs.tasks.reacher5"):
+        R.list_tasks()
+
+
+def test_a_task_module_without_catalog_entries_is_refused():
+    with pytest.raises(ValueError, match="CATALOG has no task of entry point 'mp3rl.envs.tasks.nope:Env'"):
+        R.register_catalog_tasks("mp3rl.envs.tasks.nope:Env", 10, {})
 
 
 def test_cli_envs_lists_step_based_and_mp_ids(capsys):
