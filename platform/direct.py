@@ -14,6 +14,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from mp3rl.analysis import run_schema as schema
 from mp3rl.platform.sweep_spec import ValidatedSweep
 from mp3rl.platform.tracking import ensure_experiment, resolve_tracking_uri
 
@@ -40,13 +41,13 @@ def run_direct(sweep: ValidatedSweep) -> int:
     try:
         while not session.done:
             metrics = session.step()
-            it = int(metrics.get("iteration", 0))
-            success = metrics.get("eval/success_rate")
+            it = int(metrics.get(schema.ITERATION_METRIC, 0))
+            success = metrics.get(schema.EVAL_SUCCESS_RATE)
             print(
                 f"[{spec.name}] {trial.run_name}: iteration {it}, env steps {session.env_steps:,}/"
                 f"{trial.budget_env_steps:,}"
                 + (f", eval success {success:.2f}" if success is not None else "")
-                + (f", eval return {metrics['eval/return']:.2f}" if "eval/return" in metrics else ""),
+                + (f", eval return {metrics[schema.EVAL_RETURN]:.2f}" if schema.EVAL_RETURN in metrics else ""),
                 flush=True,
             )
             if not session.done and it % spec.checkpoint.every == 0:

@@ -34,7 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-TRIAL_ID_TAG = "mp3rl.trial_id"
+from mp3rl.analysis.run_schema import TRIAL_ID_TAG
 
 # MLflow error codes that a repeat can cure (server busy, database unreachable, rate limit, internal error while
 # the database restarts); everything else (INVALID_PARAMETER_VALUE, RESOURCE_DOES_NOT_EXIST, ...) is permanent.

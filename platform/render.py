@@ -361,6 +361,7 @@ def checkpoint_of_run(run_id: str, tracking_uri: str | None, into: str | Path) -
     """Download the final checkpoint artifacts (``checkpoint/``) of MLflow run ``run_id`` into ``into``."""
     import re
 
+    from mp3rl.analysis.run_schema import CHECKPOINT_ARTIFACT_DIR
     from mp3rl.platform.tracking import client, resolve_tracking_uri
 
     if not re.fullmatch(r"[0-9a-f]{32}", run_id):
@@ -372,7 +373,7 @@ def checkpoint_of_run(run_id: str, tracking_uri: str | None, into: str | Path) -
         raise FileNotFoundError(
             f"{run_id!r} is neither a checkpoint path nor a run of {tracking_uri or 'the store'}"
         ) from error
-    return Path(c.download_artifacts(run_id, "checkpoint", str(into)))
+    return Path(c.download_artifacts(run_id, CHECKPOINT_ARTIFACT_DIR, str(into)))
 
 
 def main(argv: list[str] | None = None) -> int:

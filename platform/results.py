@@ -28,6 +28,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from mp3rl.analysis import run_schema as schema
+
 REPO = Path(__file__).resolve().parent.parent
 SMALL_SWEEPS = REPO / "sweeps" / "small"
 
@@ -57,7 +59,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "reacher5d_dense.yaml",
         "5D reacher, dense reward (Figure 3a)",
-        "eval/return",
+        schema.EVAL_RETURN,
         "Figure 3a: on the dense reacher the step-based methods (PPO, TRPL, SAC) reach returns comparable to "
         'MP3-BB ("SRL algorithms demonstrate competitive performance in dense rewards"); no ordering claimed.',
         (),
@@ -66,7 +68,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "reacher5d_sparse.yaml",
         "5D reacher, sparse reward (Figure 3b)",
-        "eval/return",
+        schema.EVAL_RETURN,
         "Figure 3b: with the sparse reward MP3-BB outperforms every step-based method (PPO, TRPL, SAC), "
         "whose performance degrades substantially.",
         (("MP3-BB", "PPO"), ("MP3-BB", "TRPL"), ("MP3-BB", "SAC")),
@@ -75,7 +77,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "point_reach_goal_switch.yaml",
         "Goal switching, point mass (the replanning claim)",
-        "eval/success_rate",
+        schema.EVAL_SUCCESS_RATE,
         "Section 5 / Figure 4: when the goal changes during the episode, replanning (MP3) succeeds where "
         "the black-box policy (MP3-BB), committed to its first plan, cannot.",
         (("MP3", "MP3-BB"),),
@@ -83,7 +85,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "box_pushing_dense.yaml",
         "Box pushing, dense reward (Figure 3c)",
-        "eval/success_rate",
+        schema.EVAL_SUCCESS_RATE,
         "Figure 3c: MP3 and MP3-BB reach high success on dense box pushing, replanning with the better asymptote "
         "(section 5); step-based PPO stays far below.",
         (("MP3", "MP3-BB"), ("MP3-BB", "PPO")),
@@ -91,14 +93,14 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "metaworld5.yaml",
         "Five Meta-World tasks (Figure 5's direction)",
-        "eval/success_rate",
+        schema.EVAL_SUCCESS_RATE,
         "Figure 5: over the 50 Meta-World tasks MP3-BB reaches a higher IQM success rate than PPO.",
         (("MP3-BB", "PPO"),),
     ),
     Experiment(
         "event_trigger_goal_switch.yaml",
         "Beyond the paper: event-triggered replanning",
-        "eval/success_rate",
+        schema.EVAL_SUCCESS_RATE,
         "The paper replans on a fixed clock (every k steps) and names this as a limitation; it makes no "
         "claim about event triggers. Question asked here: at equal env steps, does replanning when the "
         "observed goal changes match or beat a fixed k?",

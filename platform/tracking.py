@@ -1,4 +1,5 @@
-"""MLflow tracking, exactly per the platform -> analysis contract (``prompts/contracts_extra.md``).
+"""MLflow tracking of trials, as the analysis reads it back: the contract and every tag, metric and artifact name
+are in :mod:`mp3rl.analysis.run_schema`.
 
 One experiment per sweep (named the sweep name), one run per trial (run name ``<label>/<task>/seed<seed>``), tags
 ``mp3rl.*``, the resolved config flattened as params and whole as ``config.yaml``, metrics with ``step`` = env steps,
@@ -25,8 +26,7 @@ from typing import Any
 
 import yaml
 
-TAG = "mp3rl."
-STEP_METRIC = "env_steps"
+from mp3rl.analysis import run_schema as schema
 
 
 def resolve_tracking_uri(sweep_uri: str | None) -> str:
@@ -99,7 +99,7 @@ class RunTracker:
 
     Args:
         uri: tracking URI; sweep: sweep name (= experiment name); trial: the :class:`TrialSpec`;
-        config: the resolved algorithm config as a nested dict; extra_tags: more ``mp3rl.*`` tags (task group).
+        config: the resolved algorithm config as a nested dict; extra_tags: more ``mp3rl.*`` tags (experiment, replan trigger).
     """
 
     def __init__(self, uri: str, sweep: str, trial, config: dict[str, Any], extra_tags: dict[str, str]):
@@ -115,7 +115,7 @@ class RunTracker:
         """The run already made for this trial (same sweep, same ``mp3rl.trial_id``), if any."""
         exp_id = ensure_experiment(self.uri, self.sweep)
         runs = self.client.search_runs(
-            [exp_id], filter_string=f"tags.`{TAG}trial_id` = '{self.trial.trial_id}'", max_results=10
+            [exp_id], filter_string=f"tags.`{schema.TRIAL_ID_TAG}` = '{self.trial.trial_id}'", max_results=10
         )
         return runs[0] if runs else None
 
@@ -131,25 +131,25 @@ class RunTracker:
             if existing.info.status == "RUNNING":
                 # the attempt before ended without a word (its node was lost, its process or driver killed): a
                 # failed attempt too, counted here since it could not count itself (a raising one did, in fail())
-                failures = int(existing.data.tags.get(f"{TAG}failures", "0")) + 1
-                self.client.set_tag(self.run_id, f"{TAG}failures", str(failures))
+                failures = int(existing.data.tags.get(schema.FAILURES_TAG, "0")) + 1
+                self.client.set_tag(self.run_id, schema.FAILURES_TAG, str(failures))
             self.client.update_run(self.run_id, status="RUNNING")
-            if f"{TAG}error" in existing.data.tags:
-                self.client.delete_tag(self.run_id, f"{TAG}error")
+            if schema.ERROR_TAG in existing.data.tags:
+                self.client.delete_tag(self.run_id, schema.ERROR_TAG)
             return self.run_id
         exp_id = ensure_experiment(self.uri, self.sweep)
         t = self.trial
         tags = {
             MLFLOW_RUN_NAME: t.run_name,
-            f"{TAG}sweep": self.sweep,
-            f"{TAG}algorithm": t.algorithm,
-            f"{TAG}label": t.label,
-            f"{TAG}task": t.task,
-            f"{TAG}seed": str(t.seed),
-            f"{TAG}trial_id": t.trial_id,
-            f"{TAG}budget_env_steps": str(t.budget_env_steps),
-            f"{TAG}failures": "0",
-            **{f"{TAG}grid.{k}": str(v) for k, v in t.grid.items()},
+            schema.SWEEP_TAG: self.sweep,
+            schema.ALGORITHM_TAG: t.algorithm,
+            schema.LABEL_TAG: t.label,
+            schema.TASK_TAG: t.task,
+            schema.SEED_TAG: str(t.seed),
+            schema.TRIAL_ID_TAG: t.trial_id,
+            schema.BUDGET_TAG: str(t.budget_env_steps),
+            schema.FAILURES_TAG: "0",
+            **{f"{schema.GRID_TAG_PREFIX}{k}": str(v) for k, v in t.grid.items()},
             **self.extra_tags,
         }
         run = self.client.create_run(exp_id, tags=tags, run_name=t.run_name)
@@ -159,8 +159,8 @@ class RunTracker:
         params = [Param(k[:250], _param_value(v)) for k, v in sorted(flatten(self.config).items())]
         for i in range(0, len(params), 100):
             self.client.log_batch(self.run_id, params=params[i : i + 100])
-        self.client.log_text(self.run_id, yaml.safe_dump(self.config, sort_keys=True), "config.yaml")
-        self.client.log_batch(self.run_id, tags=[RunTag(f"{TAG}overrides", _param_value(t.overrides))])
+        self.client.log_text(self.run_id, yaml.safe_dump(self.config, sort_keys=True), schema.CONFIG_ARTIFACT)
+        self.client.log_batch(self.run_id, tags=[RunTag(schema.OVERRIDES_TAG, _param_value(t.overrides))])
         return self.run_id
 
     def status(self) -> str:
@@ -168,10 +168,10 @@ class RunTracker:
 
     def committed_step(self) -> int:
         """The largest env step committed so far (-1 if none)."""
-        metric = self.client.get_run(self.run_id).data.metrics.get(STEP_METRIC)
+        metric = self.client.get_run(self.run_id).data.metrics.get(schema.ENV_STEPS_METRIC)
         if metric is None:
             return -1
-        history = self.client.get_metric_history(self.run_id, STEP_METRIC)
+        history = self.client.get_metric_history(self.run_id, schema.ENV_STEPS_METRIC)
         return max(int(m.step) for m in history) if history else -1
 
     # ----------------------------------------------------------------------------------------------- metrics
@@ -197,8 +197,18 @@ class RunTracker:
             self.client.log_batch(self.run_id, metrics=metrics[i : i + 1000])
         return written
 
-    def set_tag(self, key: str, value: Any) -> None:
-        self.client.set_tag(self.run_id, f"{TAG}{key}", str(value))
+    def set_tag(self, tag: str, value: Any) -> None:
+        """Set tag ``tag`` (a full name of :mod:`~mp3rl.analysis.run_schema`, e.g. ``VIDEO_TAG``) to ``str(value)``."""
+        self.client.set_tag(self.run_id, tag, str(value))
+
+    def tag(self, tag: str) -> str | None:
+        """The run's current value of tag ``tag`` (``None`` if unset)."""
+        return self.client.get_run(self.run_id).data.tags.get(tag)
+
+    def append_to_tag(self, tag: str, item: str) -> None:
+        """Append ``item`` to the comma-separated list in tag ``tag`` (set it to ``item`` if unset)."""
+        before = self.tag(tag)
+        self.set_tag(tag, f"{before},{item}" if before else item)
 
     def log_artifacts(self, local_dir: str, artifact_path: str) -> None:
         self.client.log_artifacts(self.run_id, local_dir, artifact_path)
@@ -214,7 +224,7 @@ class RunTracker:
     def fail(self, error: str) -> None:
         """Record ``error`` (tag ``mp3rl.error``), count the failure, mark the run FAILED."""
         run = self.client.get_run(self.run_id)
-        failures = int(run.data.tags.get(f"{TAG}failures", "0")) + 1
+        failures = int(run.data.tags.get(schema.FAILURES_TAG, "0")) + 1
         self.set_tag("failures", failures)
         self.set_tag("error", error[:5000])
         self.client.set_terminated(self.run_id, status="FAILED")

@@ -25,13 +25,13 @@ from typing import Any
 
 import numpy as np
 
+from mp3rl.analysis import run_schema as schema
 from mp3rl.platform import algorithm_api
 from mp3rl.platform.rollout import peak_rss_mb
 from mp3rl.platform.sweep_spec import TrialSpec, replan_trigger
 
 STATE_FILE = "trial_state.pt"
 UNREADABLE_SUFFIX = ".unreadable"  # a checkpoint's state file that failed to load is set aside under this name
-PLATFORM_TRAIN_KEYS = ("train/return", "train/success_rate", "train/episode_length")
 
 
 class CheckpointError(RuntimeError):
@@ -222,30 +222,30 @@ class TrialLoop:
         self.env_steps += sampled
         self.weights_ref = self.learner.policy_weights.remote()
 
-        metrics: dict[str, float] = {k: v for k, v in alg_metrics.items() if k not in PLATFORM_TRAIN_KEYS}
+        metrics: dict[str, float] = {k: v for k, v in alg_metrics.items() if k not in schema.TRAIN_KEYS}
         returns = [r for s in stats for r in s["episode_returns"]]
         successes = [x for s in stats for x in s["episode_successes"]]
         lengths = [x for s in stats for x in s["episode_lengths"]]
         if returns:
-            metrics["train/return"] = _mean(returns)
-            metrics["train/episode_length"] = _mean(lengths)
+            metrics[schema.TRAIN_RETURN] = _mean(returns)
+            metrics[schema.TRAIN_EPISODE_LENGTH] = _mean(lengths)
         if successes:
-            metrics["train/success_rate"] = _mean(successes)
-        metrics["env_steps"] = float(self.env_steps)
-        metrics["iteration"] = float(self.iteration)
-        metrics["rollout/actor_restarts"] = float(self.actor_restarts)
-        metrics["rollout/resampled_batches"] = float(self.actor_restarts - restarts_before)
+            metrics[schema.TRAIN_SUCCESS_RATE] = _mean(successes)
+        metrics[schema.ENV_STEPS_METRIC] = float(self.env_steps)
+        metrics[schema.ITERATION_METRIC] = float(self.iteration)
+        metrics[schema.ACTOR_RESTARTS_METRIC] = float(self.actor_restarts)
+        metrics[schema.RESAMPLED_BATCHES_METRIC] = float(self.actor_restarts - restarts_before)
         eval_s = 0.0
         if self.iteration % int(self.eval_cfg["every"]) == 0 or self.done:
             t3 = time.perf_counter()
             metrics.update(self.evaluate())
             metrics.update(self.memory())
             eval_s = time.perf_counter() - t3
-        metrics["time/sample_s"] = t1 - t0
-        metrics["time/update_s"] = t2 - t1
-        metrics["time/eval_s"] = eval_s
-        metrics["time/iteration_s"] = time.perf_counter() - t0
-        metrics["time/env_steps_per_s"] = sampled / max(t1 - t0, 1e-9)
+        metrics[schema.SAMPLE_TIME_METRIC] = t1 - t0
+        metrics[schema.UPDATE_TIME_METRIC] = t2 - t1
+        metrics[schema.EVAL_TIME_METRIC] = eval_s
+        metrics[schema.ITERATION_TIME_METRIC] = time.perf_counter() - t0
+        metrics[schema.ENV_STEPS_PER_S_METRIC] = sampled / max(t1 - t0, 1e-9)
         return metrics
 
     def evaluate(self) -> dict[str, float]:
@@ -261,22 +261,24 @@ class TrialLoop:
         )
         episodes = [e for chunk in self.ray.get(out) for e in chunk]
         metrics = {
-            "eval/return": _mean([e["return"] for e in episodes]),
-            "eval/episode_length": _mean([e["length"] for e in episodes]),
+            schema.EVAL_RETURN: _mean([e["return"] for e in episodes]),
+            schema.EVAL_EPISODE_LENGTH: _mean([e["length"] for e in episodes]),
         }
         successes = [e["success"] for e in episodes if e["success"] is not None]
         if successes:
-            metrics["eval/success_rate"] = _mean(successes)
+            metrics[schema.EVAL_SUCCESS_RATE] = _mean(successes)
         names = sorted({k for e in episodes for k in e["metrics"]})
         for name in names:
-            metrics[f"eval/{name}"] = _mean([e["metrics"][name] for e in episodes if name in e["metrics"]])
+            metrics[f"{schema.EVAL_PREFIX}{name}"] = _mean(
+                [e["metrics"][name] for e in episodes if name in e["metrics"]]
+            )
         return metrics
 
     def memory(self) -> dict[str, float]:
         """Peak RSS (MiB) of the trial driver, the learner and each rollout actor."""
         rss = self.ray.get([self.learner.peak_rss_mb.remote()] + [a.peak_rss_mb.remote() for a in self.actors])
-        metrics = {"system/peak_rss_mb_driver": peak_rss_mb(), "system/peak_rss_mb_learner": rss[0]}
-        metrics.update({f"system/peak_rss_mb_rollout{j}": v for j, v in enumerate(rss[1:])})
+        metrics = {f"{schema.PEAK_RSS_PREFIX}driver": peak_rss_mb(), f"{schema.PEAK_RSS_PREFIX}learner": rss[0]}
+        metrics.update({f"{schema.PEAK_RSS_PREFIX}rollout{j}": v for j, v in enumerate(rss[1:])})
         return metrics
 
     def layout(self) -> dict[str, Any]:
@@ -351,12 +353,12 @@ class TrialSession:
             return
         self.loop = TrialLoop(trial, settings, placement_group)
         self.tracker.config = self.loop.config_dict
-        self.tracker.extra_tags = {"mp3rl.task_group": algorithm_api.experiment_of(trial.task)}
+        self.tracker.extra_tags = {schema.LEGACY_EXPERIMENT_TAG: algorithm_api.experiment_of(trial.task)}
         trigger = replan_trigger(trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
         if trigger is not None:
-            self.tracker.extra_tags["mp3rl.replan_trigger"] = trigger
+            self.tracker.extra_tags[schema.REPLAN_TRIGGER_TAG] = trigger
         self.tracker.start(existing.info.run_id if existing is not None else None)
-        self.tracker.log_dict(self.loop.layout(), "layout.json")
+        self.tracker.log_dict(self.loop.layout(), schema.LAYOUT_ARTIFACT)
 
     @property
     def done(self) -> bool:
@@ -364,7 +366,7 @@ class TrialSession:
 
     @property
     def env_steps(self) -> int:
-        return int(self.last_metrics.get("env_steps", 0)) if self.loop is None else self.loop.env_steps
+        return int(self.last_metrics.get(schema.ENV_STEPS_METRIC, 0)) if self.loop is None else self.loop.env_steps
 
     def step(self) -> dict[str, float]:
         if self.already_finished:
@@ -413,15 +415,12 @@ class TrialSession:
         self.loop.load_state_dict(state["loop"])
         self.last_metrics = dict(state["last_metrics"])
         self.pending = []
-        self.tracker.set_tag("restored_iteration", self.loop.iteration)
+        self.tracker.set_tag(schema.RESTORED_ITERATION_TAG, self.loop.iteration)
         restored, logged = self.loop.env_steps, self.tracker.last_step
         if logged > restored:
             # the failed attempt logged steps (restored, logged] after this checkpoint; they stay, and the tracker
             # drops this attempt's records up to `logged`, so no step is logged twice
-            tags = self.tracker.client.get_run(self.tracker.run_id).data.tags
-            before = tags.get("mp3rl.superseded_steps")
-            span = f"{restored}-{logged}"
-            self.tracker.set_tag("superseded_steps", f"{before},{span}" if before else span)
+            self.tracker.append_to_tag(schema.SUPERSEDED_STEPS_TAG, f"{restored}-{logged}")
 
     def finalize(self) -> None:
         """Commit everything, attach the final checkpoint as artifacts ``checkpoint/``, the evaluation video (sweep
@@ -430,7 +429,7 @@ class TrialSession:
         tmp = tempfile.mkdtemp(prefix="mp3rl-final-")
         try:
             self.save(tmp)
-            self.tracker.log_artifacts(tmp, "checkpoint")
+            self.tracker.log_artifacts(tmp, schema.CHECKPOINT_ARTIFACT_DIR)
             if self.settings["evaluation"].get("video", True):
                 self.log_video(tmp)
         finally:
@@ -449,7 +448,7 @@ class TrialSession:
 
         why_not = renderable(self.trial.task)
         if why_not:
-            self.tracker.set_tag("video", f"not available: {why_not}")
+            self.tracker.set_tag(schema.VIDEO_TAG, f"not available: {why_not}")
             return
         out = Path(tempfile.mkdtemp(prefix="mp3rl-video-"))
         try:
@@ -474,10 +473,10 @@ class TrialSession:
             except subprocess.TimeoutExpired:
                 error = "rendering took longer than 900 s"
             if error is None and (out / "video.mp4").is_file():
-                self.tracker.log_artifacts(str(out), "evaluation")
-                self.tracker.set_tag("video", "evaluation/video.mp4")
+                self.tracker.log_artifacts(str(out), schema.VIDEO_ARTIFACT_DIR)
+                self.tracker.set_tag(schema.VIDEO_TAG, schema.VIDEO_ARTIFACT)
             else:
-                self.tracker.set_tag("video", f"failed: {error or 'no video written'}"[:500])
+                self.tracker.set_tag(schema.VIDEO_TAG, f"failed: {error or 'no video written'}"[:500])
         finally:
             shutil.rmtree(out, ignore_errors=True)
 

@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 
+from mp3rl.analysis import run_schema as schema
 from mp3rl.platform.sweep_spec import SweepError, TrialSpec, ValidatedSweep, load_sweep_file
 from mp3rl.platform.tracking import ensure_experiment, resolve_tracking_uri
 
@@ -59,7 +60,7 @@ def _make_trainable():
                 self.session.fail(err)
                 raise
             result = {k: v for k, v in metrics.items()}
-            result["env_steps"] = int(self.session.env_steps)
+            result[schema.ENV_STEPS_METRIC] = int(self.session.env_steps)
             result["done"] = self.session.done
             return result
 
@@ -90,8 +91,7 @@ def _make_trainable():
                 )
                 tracker = self.session.tracker
                 if tracker.run_id is not None:
-                    bad = tracker.client.get_run(tracker.run_id).data.tags.get("mp3rl.unreadable_checkpoints")
-                    tracker.set_tag("unreadable_checkpoints", f"{bad},{folder.name}" if bad else folder.name)
+                    tracker.append_to_tag(schema.UNREADABLE_CHECKPOINTS_TAG, folder.name)
             else:
                 then = "not set aside (not a checkpoint folder of the trial)"
             error = CheckpointError(f"{err}; {then}")
@@ -169,8 +169,8 @@ def _progress_callback(sweep_name: str, total: int):
             done = sum(t.status == "TERMINATED" for t in trials)
             running = sum(t.status == "RUNNING" for t in trials)
             failed = sum(t.status == "ERROR" for t in trials)
-            steps = sum(int(r.get("env_steps", 0)) for r in self.latest.values())
-            succ = [r["eval/success_rate"] for r in self.latest.values() if "eval/success_rate" in r]
+            steps = sum(int(r.get(schema.ENV_STEPS_METRIC, 0)) for r in self.latest.values())
+            succ = [r[schema.EVAL_SUCCESS_RATE] for r in self.latest.values() if schema.EVAL_SUCCESS_RATE in r]
             success = f" | latest eval success {succ[-1]:.2f}" if succ else ""
             print(
                 f"[{sweep_name}] trials done {done}/{total}, running {running}, failed {failed} | "
@@ -186,7 +186,7 @@ def _progress_callback(sweep_name: str, total: int):
             if time.time() - self.last_print > 2.0:
                 self._line(
                     trials,
-                    f" | {name['label']}/{name['task']}/seed{name['seed']} at {int(result.get('env_steps', 0)):,}",
+                    f" | {name['label']}/{name['task']}/seed{name['seed']} at {int(result.get(schema.ENV_STEPS_METRIC, 0)):,}",
                 )
 
         def on_trial_complete(self, iteration, trials, trial, **info):
