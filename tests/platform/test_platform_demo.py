@@ -23,6 +23,7 @@ def test_demo_sweep_reduced(ray_address, workdir):
     doc["algorithms"][1]["overrides"] = {"num_samples": 1024, "epochs": 1, "num_minibatches": 4}
     doc["budget"]["env_steps"] = 2048
     doc["evaluation"]["episodes"] = 2
+    doc["evaluation"]["video"] = False  # rendering is covered by test_platform_render.py; here it doubled the time
     doc.pop("estimate")
     sweep = validate_sweep(doc)
     assert run_sweep(sweep) == {"finished": 4, "failed": 0}
@@ -45,6 +46,7 @@ def test_demo_sweep_reduced(ray_address, workdir):
         assert steps == [per_iteration, 2 * per_iteration]
         assert {a.path for a in client.list_artifacts(run.info.run_id)} >= {"config.yaml", "checkpoint", "layout.json"}
         assert any(k.startswith("loss/") for k in run.data.metrics)
+        assert "mp3rl.video" not in tags  # evaluation.video: false renders nothing
 
     from mp3rl.analysis.loading import load_runs
 
