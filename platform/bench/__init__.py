@@ -9,6 +9,22 @@ per subject.
     analysis        the rliable report's steps at the paper's Meta-World scale
     sweep_overhead  the platform's cost per trial, the driver's memory over a long sweep, the report on 8,000 runs
 
-Helpers: ``projection_reference`` (the scipy solve: the projections benchmark's baseline and the tests' reference).
+Tools: ``paired`` (``mp3rl bench paired``: one benchmark, base revision vs this tree). Helpers: :func:`figure`,
+``projection_reference`` (the scipy solve: the projections benchmark's baseline and the tests' reference).
 Benchmarks may import anything (Ray, MLflow, every mp3rl package); nothing outside platform/bench/ imports them.
 """
+
+from __future__ import annotations
+
+import re
+
+_NAME = re.compile(r"^[A-Za-z0-9_.:+/=-]+$")
+
+
+def figure(name: str, value: float, unit: str) -> None:
+    """Print one headline figure as a line ``FIGURE <name> <value> <unit>`` (what ``mp3rl bench paired`` reads;
+    every benchmark prints one such line per headline figure besides its table). ``name`` and ``unit``: no spaces."""
+    for what, text in (("name", name), ("unit", unit)):
+        if not _NAME.match(text):
+            raise ValueError(f"figure {what} {text!r}: letters, digits and _.:+/=- only (no spaces)")
+    print(f"FIGURE {name} {float(value):.6g} {unit}", flush=True)

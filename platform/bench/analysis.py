@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from mp3rl.analysis.loading import RUN_COLUMNS, TIDY_COLUMNS, RunData
+from mp3rl.platform.bench import figure
 
 METRIC = "eval/success_rate"
 
@@ -107,9 +108,9 @@ def main(argv: list[str] | None = None) -> None:
     def timed(name, fn):
         wall, cpu = time.perf_counter(), time.process_time()
         result = fn()
-        print(
-            f"  {name:<46s} {time.perf_counter() - wall:8.2f} s wall {time.process_time() - cpu:8.2f} s cpu", flush=True
-        )
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        print(f"  {name:<46s} {wall:8.2f} s wall {cpu:8.2f} s cpu", flush=True)
+        figure(f"analysis.{name.split()[0]}_cpu_s", cpu, "s")
         return result
 
     aligned = timed("align (50-point grid)", lambda: align(data))

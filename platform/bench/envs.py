@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from mp3rl.platform.bench import figure
+
 # fancy_gym 0.3.0 on mujoco 2.3.3, one thread (ANCHORS.md): (step-based steps/s, black-box episodes/s,
 # replanning segments/s) for the tasks where they were measured.
 FANCY_GYM = {
@@ -224,6 +226,11 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
             f"{_fmt(rp.get('segments_per_s'), '.1f'):>12s} {_fmt(rp.get('episodes_per_s'), '.1f'):>7s} "
             f"{_fmt(rp.get('steps_per_s')):>8s} {_fmt(ratio(rp), '.2f'):>6s}"
         )
+        for kind, r in (("step", step), ("black_box", bb), ("replan", rp)):
+            if "steps_per_s" in r:
+                figure(f"envs.{env_id}.{kind}_steps_per_s", r["steps_per_s"], "steps/s")
+            if ratio(r) is not None:
+                figure(f"envs.{env_id}.{kind}_over_replayed_step", ratio(r), "ratio")
     refs = [(e, FANCY_GYM[e]) for e in results if e in FANCY_GYM]
     if refs:
         log("")

@@ -26,6 +26,7 @@ from collections.abc import Callable
 import numpy as np
 
 from mp3rl.envs.metaworld_tasks import EPISODE_STEPS, env_id_of
+from mp3rl.platform.bench import figure
 
 
 def _cpu_steps_per_s(run_episode: Callable[[int], None], episodes: int) -> float:
@@ -137,6 +138,9 @@ def main(argv: list[str] | None = None) -> None:
             ref = figures["raw MT1"]
             for variant, value in figures.items():
                 print(f"{name:16s} {variant:26s} {value:9.0f} {100.0 * value / ref:9.1f}%", flush=True)
+            for variant, value in figures.items():
+                slug = "_".join(variant.replace("(", "").replace(")", "").split())
+                figure(f"metaworld.{name}.{slug}_steps_per_s", value, "steps/s")
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from mp3rl.envs.primitives.prodmp import ProDMP
+from mp3rl.platform.bench import figure
 
 NUM_DOF, NUM_BASIS, NUM_STEPS, DT, TAU, T_B = 7, 5, 100, 0.01, 1.0, 0.5
 TARGETS = {1: 30.0, 1024: 8.0}  # issue 17: speed-up over MP_PyTorch at these batch sizes
@@ -288,12 +289,18 @@ def main(argv: list[str] | None = None) -> None:
                 )
     if checks:
         print("targets (issue 17): " + "; ".join(checks))
+    for r in rows:
+        for name in ("numpy", "torch", "numpy_shared", "plan", "mp_pytorch"):
+            if f"{name}_s" in r:
+                figure(f"primitives.b{r['batch']}.{name}_ms", r[f"{name}_s"] * 1e3, "ms")
     if not args.no_wrapper:
         overhead = wrapper_overhead()
         print(
             "segment wrapper overhead (ProDMP + PD, 7 DoF, T = 100, env step of zero cost), CPU us per env step: "
             + ", ".join(f"k={k}: {us:.2f}" for k, us in overhead.items())
         )
+        for k, us in overhead.items():
+            figure(f"primitives.k{k}.wrapper_us_per_step", us, "us")
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from mp3rl.algorithms.projections.kl_cov import project_kl_cov
+from mp3rl.platform.bench import figure
 from mp3rl.platform.bench.projection_reference import kl_cov_projection_scipy, kl_var_projection_scipy
 
 
@@ -242,6 +243,9 @@ def main(argv: list[str] | None = None) -> None:
                 results[(kind, n, d, "fwd")] = med["fwd"]
                 results[(kind, n, d, "fwd+bwd")] = med["fwd+bwd"]
                 print(line, flush=True)
+                for name, key in (("fwd", "fwd"), ("fwd_bwd", "fwd+bwd"), ("eig", "eig")):
+                    if key in med:
+                        figure(f"projections.{kind}.b{n}.d{d}.{name}_ms", med[key], "ms")
     _print_targets(results)
 
 

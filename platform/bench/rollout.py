@@ -37,6 +37,8 @@ from pathlib import Path
 import numpy as np
 from ray.tune import Callback
 
+from mp3rl.platform.bench import figure
+
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mp3rl bench rollout", description=__doc__.splitlines()[0])
@@ -183,6 +185,10 @@ def throughput(args) -> None:
         f"(target <= 15%)"
     )
     print(f"  2 rollout actors    : {two:10,.0f} env steps/s   speed-up over 1 actor {two / one:.2f}x (target >= 1.7x)")
+    figure("rollout.single_process_steps_per_s", base, "steps/s")
+    figure("rollout.one_actor_steps_per_s", one, "steps/s")
+    figure("rollout.two_actors_steps_per_s", two, "steps/s")
+    figure("rollout.two_over_one_actor", two / one, "ratio")
     print(
         f"  control: 2 plain processes (no Ray) vs 1 on this machine: {hardware_scaling(args):.2f}x "
         f"(the most 2 actors can gain here; load average now {os.getloadavg()[0]:.1f})"
@@ -235,6 +241,9 @@ def step_sampling(args) -> dict[str, float]:
     )
     print(f"  bare env loop (random in-bound actions): {b:10,.0f}")
     print(f"  RolloutWorker.sample (policy included)  : {w:10,.0f}   ratio {w / b:.2f} (target >= 0.75)")
+    figure("rollout.step.bare_steps_per_s", b, "steps/s")
+    figure("rollout.step.worker_steps_per_s", w, "steps/s")
+    figure("rollout.step.worker_over_bare", w / b, "ratio")
     return {"bare": b, "worker": w, "ratio": w / b}
 
 
@@ -330,6 +339,7 @@ def memory(args) -> None:
             f"  peak memory (PSS) of the whole process tree (driver + Ray + trials): {sampler.peak_mb:,.0f} MB "
             f"(target <= 4 GB)"
         )
+        figure("rollout.memory.peak_tree_pss_mb", sampler.peak_mb, "MB")
         print(
             "  tree PSS when each trial finished (must not grow with finished trials): "
             + ", ".join(f"{m:,.0f}" for m in after_trials)

@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from mp3rl.platform.bench import figure
+
 TASK = "mp3rl/PointReach-v0"
 ALGORITHM = "ppo"
 # one iteration of 32 env steps: one minibatch, one epoch of each network
@@ -393,6 +395,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['rss_last_mb']:.0f} MiB, growth {100 * r['rss_growth']:+.1f} % (goal <= 10 %)",
                 flush=True,
             )
+            figure("sweep.per_trial_s", r["per_trial_s"], "s")
+            figure("sweep.overhead_s_per_trial", r["overhead_s_per_trial"], "s")
+            figure("sweep.driver_rss_growth", r["rss_growth"], "fraction")
         if "parts" in skip and "report" in skip:
             return 0
         if "parts" not in skip:
@@ -403,6 +408,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{p['mlflow_run_s']:.2f} s, checkpoint (save + upload) {p['checkpoint_s']:.2f} s",
                 flush=True,
             )
+            for part in ("placement_group_s", "actor_start_s", "mlflow_run_s", "checkpoint_s"):
+                figure(f"sweep.parts.{part}", p[part], "s")
         if "report" not in skip:
             r = bench_report(args.report_runs, args.report_evals, out, args.report_reps)
             print(
@@ -411,6 +418,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"(goal <= 120 s); load {os.getloadavg()[0]:.2f}",
                 flush=True,
             )
+            figure("sweep.report.load_s", r["load_s"], "s")
+            figure("sweep.report.report_s", r["report_s"], "s")
     finally:
         if not args.out and not args.keep:
             shutil.rmtree(out, ignore_errors=True)
