@@ -91,7 +91,6 @@ class CMORE(Algorithm):
     sample_kind = SampleKind.EPISODES
 
     def __init__(self, obs_space: gym.Space, action_space: gym.Space, config: CMOREConfig, seed: int) -> None:
-        config.validate()
         self.config = config
         self.seed = seed
         self.ctx_dim, self.act_dim = space_dims(obs_space, action_space)

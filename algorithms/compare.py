@@ -32,7 +32,7 @@ def run_one(
 ) -> dict[str, Any]:
     from mp3rl.envs import make
 
-    known = {f for f in CONFIG_CLASSES[algorithm].__dataclass_fields__}
+    known = set(CONFIG_CLASSES[algorithm].model_fields)
     config = resolve_config(algorithm, task, {k: v for k, v in overrides.items() if k in known})
     kwargs = env_kwargs(algorithm, config)
     env_fn = lambda: make(task, **kwargs)  # noqa: E731

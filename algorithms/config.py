@@ -18,23 +18,81 @@ for the values of every column):
 
 Fields the tables do not give keep the reference implementations' value (documented per field). MP fields left at
 ``None`` keep the task's own MP defaults (the tables' "n.a.").
+
+Every config is a frozen pydantic model that validates on construction: unknown keys are refused, types are strict
+(an int where a float is expected is fine, a string or a bool is not; YAML lists become the layer-width tuples) and
+the ranges are checked. :func:`build_config` (the registry's way in) turns pydantic's errors into one
+:class:`ConfigError` whose ``loc`` is the bad field's path (``("lr",)``, ``("hidden_layers", 1)``).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import types
 import typing
-from dataclasses import dataclass
-from typing import Any, Literal
+from collections.abc import Callable
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
 Activation = Literal["tanh", "relu", "elu"]
 Covariance = Literal["diag", "full"]
 MPType = Literal["prodmp", "promp", "dmp"]
 
 
-@dataclass
-class BaseConfig:
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _positive_widths(value: tuple[int, ...]) -> tuple[int, ...]:
+    if not all(v > 0 for v in value):
+        raise ValueError("must be a list of positive ints (layer widths)")
+    return value
+
+
+#: Layer widths: a tuple of positive ints (a YAML list is accepted and becomes the tuple).
+Widths = Annotated[tuple[int, ...], Field(strict=False), AfterValidator(_positive_widths)]
+
+
+class ConfigError(ValueError):
+    """A bad algorithm config: ``str(err)`` says what and the allowed values, ``loc`` is the config field's path
+    (``("lr",)``, ``("hidden_layers", 1)``; ``()`` when no one field is at fault)."""
+
+    def __init__(self, message: str, loc: tuple[str | int, ...] = ()) -> None:
+        super().__init__(message)
+        self.loc = tuple(loc)
+
+
+class _Config(BaseModel):
+    """Frozen, no unknown keys, strict types (ints are accepted for floats); every method's config derives from it."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+
+def _positive(value: Any) -> str | None:
+    return None if value is None or value > 0 else "must be > 0"
+
+
+def _non_negative(value: Any) -> str | None:
+    return None if value is None or value >= 0 else "must be >= 0"
+
+
+def _unit(value: Any) -> str | None:
+    return None if 0.0 <= value <= 1.0 else "must be in [0.0, 1.0]"
+
+
+def _check(rule: Callable[[Any], str | None], *names: str) -> Any:
+    """A field validator applying ``rule`` (``None`` or what is wrong) to the fields ``names``."""
+
+    def check(cls: type, value: Any) -> Any:
+        problem = rule(value)
+        if problem is not None:
+            raise ValueError(problem)
+        return value
+
+    return field_validator(*names)(classmethod(check))
+
+
+class BaseConfig(_Config):
     """Fields every method has.
 
     Attributes:
@@ -46,19 +104,9 @@ class BaseConfig:
     num_samples: int = 1000
     preset: str = "defaults"
 
-    def validate(self) -> None:
-        """Type- and range-check every field; ``ValueError`` naming the field and the allowed values."""
-        hints = typing.get_type_hints(type(self))
-        for f in dataclasses.fields(self):
-            _check_type(type(self).__name__, f.name, getattr(self, f.name), hints[f.name])
-        for name in ("num_samples",):
-            _check_positive(self, name)
-        parent = super()
-        if hasattr(parent, "validate"):
-            parent.validate()  # MPFields for the MP methods
+    check_base = _check(_positive, "num_samples")
 
 
-@dataclass
 class OnPolicyConfig(BaseConfig):
     """Policy-gradient methods on a learned Gaussian policy (PPO, TRPL, MP3 and variants, NDP).
 
@@ -91,8 +139,8 @@ class OnPolicyConfig(BaseConfig):
     normalize_rewards: bool = False
     obs_clip: float | None = 10.0
     reward_clip: float | None = 10.0
-    hidden_layers: tuple[int, ...] = (32, 32)
-    hidden_layers_critic: tuple[int, ...] = (32, 32)
+    hidden_layers: Widths = (32, 32)
+    hidden_layers_critic: Widths = (32, 32)
     activation: Activation = "tanh"
     init_std: float = 1.0
     min_std: float = 1e-4
@@ -102,28 +150,27 @@ class OnPolicyConfig(BaseConfig):
     max_grad_norm: float | None = 0.5
     bootstrap_truncated: bool = True
 
-    def __post_init__(self) -> None:
-        _grad_clip_off_as_none(self)
+    check_on_policy = _check(_positive, "epochs", "lr", "num_minibatches", "init_std", "epochs_critic", "lr_critic")
+    check_on_policy_unit = _check(_unit, "gamma", "gae_lambda")
 
-    def validate(self) -> None:
-        super().validate()
-        for name in ("epochs", "lr", "num_minibatches", "init_std", "epochs_critic", "lr_critic"):
-            _check_positive(self, name)
-        if self.max_grad_norm is not None and self.max_grad_norm < 0:
-            raise ValueError(
-                f"{type(self).__name__}.max_grad_norm must be > 0, or 0 / null for no clipping, "
-                f"got {self.max_grad_norm}"
-            )
-        _grad_clip_off_as_none(self)
-        _check_range(self, "gamma", 0.0, 1.0)
-        _check_range(self, "gae_lambda", 0.0, 1.0)
-        if self.min_std < 0 or self.min_std >= self.init_std:
-            raise ValueError(
-                f"{type(self).__name__}.min_std must be in [0, init_std={self.init_std}), got {self.min_std}"
-            )
+    @field_validator("max_grad_norm")
+    @classmethod
+    def grad_clip_off_as_none(cls, value: float | None) -> float | None:
+        """``0`` (the authors' spelling of "off") becomes ``None``: ``clip_grad_norm_(p, 0)`` would zero every
+        gradient instead."""
+        if value is not None and value < 0:
+            raise ValueError("must be > 0, or 0 / null for no clipping")
+        return None if value == 0 else value
+
+    @field_validator("min_std")
+    @classmethod
+    def min_std_below_init_std(cls, value: float, info: ValidationInfo) -> float:
+        init_std = info.data.get("init_std")  # absent when init_std itself is invalid
+        if init_std is not None and not 0 <= value < init_std:
+            raise ValueError(f"must be in [0, init_std={init_std})")
+        return value
 
 
-@dataclass
 class PPOConfig(OnPolicyConfig):
     """PPO's clipped objective.
 
@@ -138,12 +185,9 @@ class PPOConfig(OnPolicyConfig):
     critic_clip: float | None = 0.2
     entropy_coef: float = 0.0
 
-    def validate(self) -> None:
-        super().validate()
-        _check_positive(self, "ratio_clip")
+    check_ppo = _check(_positive, "ratio_clip")
 
 
-@dataclass
 class TRPLConfig(OnPolicyConfig):
     """Trust-region projection layers (appendix C).
 
@@ -164,14 +208,10 @@ class TRPLConfig(OnPolicyConfig):
     eps_cov: float = 0.0005
     trust_region_loss_weight: float = 10.0
 
-    def validate(self) -> None:
-        super().validate()
-        _check_positive(self, "eps_mean")
-        _check_positive(self, "eps_cov")
+    check_trpl = _check(_positive, "eps_mean", "eps_cov")
 
 
-@dataclass
-class MPFields:
+class MPFields(_Config):
     """Movement-primitive settings of the tables (``None``: the task's default).
 
     Attributes:
@@ -199,12 +239,22 @@ class MPFields:
     replan_on_obs_change: str | list[int] | None = None
     max_plans: int | None = None
 
-    def validate(self) -> None:
-        # Last in every MRO that uses it: BaseConfig's chain ends here.
-        check_mp_fields(self)
+    check_mp = _check(_positive, "replan_every", "weights_scale", "tracking_error_threshold", "max_plans")
+    check_mp_basis = _check(_non_negative, "num_basis", "num_zero_basis")  # 0 basis = goal basis only (fig. 7's N=0)
+
+    @field_validator("replan_on_obs_change", mode="before")
+    @classmethod
+    def observation_group_or_indices(cls, value: Any) -> Any:
+        if value is None or (isinstance(value, str) and value):
+            return value
+        if isinstance(value, (list, tuple)) and value and all(_is_int(i) for i in value):
+            return list(value)
+        raise ValueError(
+            "must be the name of an observation group of the task (e.g. 'goal'), a non-empty list of observation "
+            "indices, or null"
+        )
 
 
-@dataclass
 class MP3Config(TRPLConfig, MPFields):
     """MP3 (``replan_every`` = k) and MP3-BB (``replan_every=None``): TRPL on MP weights.
 
@@ -229,7 +279,6 @@ class MP3Config(TRPLConfig, MPFields):
     gae_lambda: float = 1.0
 
 
-@dataclass
 class MP3PPOConfig(PPOConfig, MPFields):
     """MP3-PPO and MP3-BB-PPO: PPO's clipped objective on MP weights."""
 
@@ -244,7 +293,6 @@ class MP3PPOConfig(PPOConfig, MPFields):
     bootstrap_truncated: bool = False
 
 
-@dataclass
 class NDPConfig(PPOConfig):
     """Neural dynamic policies: PPO whose mean action comes from a DMP the network parameterises every k steps.
 
@@ -266,7 +314,6 @@ class NDPConfig(PPOConfig):
     dmp_alpha_phase: float = 1.0
 
 
-@dataclass
 class SACConfig(BaseConfig):
     """Soft actor-critic.
 
@@ -289,22 +336,17 @@ class SACConfig(BaseConfig):
     buffer_size: int = 1_000_000
     learning_starts: int = 10_000
     polyak: float = 5e-3
-    hidden_layers: tuple[int, ...] = (128, 128)
-    hidden_layers_critic: tuple[int, ...] = (128, 128)
+    hidden_layers: Widths = (128, 128)
+    hidden_layers_critic: Widths = (128, 128)
     activation: Activation = "relu"
     init_std: float = 1.0
     init_alpha: float = 1.0
     target_entropy: float | None = None
 
-    def validate(self) -> None:
-        super().validate()
-        for name in ("updates_per_iteration", "lr", "lr_critic", "batch_size", "buffer_size", "polyak"):
-            _check_positive(self, name)
-        _check_range(self, "gamma", 0.0, 1.0)
-        _check_range(self, "polyak", 0.0, 1.0)
+    check_sac = _check(_positive, "updates_per_iteration", "lr", "lr_critic", "batch_size", "buffer_size", "polyak")
+    check_sac_unit = _check(_unit, "gamma", "polyak")
 
 
-@dataclass
 class ESConfig(BaseConfig, MPFields):
     """OpenAI-style evolution strategies on a deterministic policy network (context -> MP weights).
 
@@ -328,19 +370,20 @@ class ESConfig(BaseConfig, MPFields):
     lr: float = 1e-2
     noise_std: float = 0.02
     weight_decay: float = 0.005
-    hidden_layers: tuple[int, ...] = (32, 32)
+    hidden_layers: Widths = (32, 32)
     activation: Activation = "tanh"
     fitness_shaping: Literal["centered_rank", "standardize"] = "centered_rank"
 
-    def validate(self) -> None:
-        super().validate()
-        _check_positive(self, "lr")
-        _check_positive(self, "noise_std")
-        if self.num_samples % 2:
-            raise ValueError(f"ESConfig.num_samples must be even (antithetic pairs), got {self.num_samples}")
+    check_es = _check(_positive, "lr", "noise_std")
+
+    @field_validator("num_samples")
+    @classmethod
+    def antithetic_pairs(cls, value: int) -> int:
+        if value % 2:
+            raise ValueError("must be even (antithetic pairs)")
+        return value
 
 
-@dataclass
 class CMOREConfig(BaseConfig, MPFields):
     """Contextual MORE: linear-in-context Gaussian search distribution over MP weights, quadratic surrogate.
 
@@ -364,116 +407,54 @@ class CMOREConfig(BaseConfig, MPFields):
     ridge: float = 1e-3
     context_features: Literal["linear"] = "linear"
 
-    def validate(self) -> None:
-        super().validate()
-        for name in ("kl_bound", "init_std", "reuse_iterations"):
-            _check_positive(self, name)
-        _check_range(self, "entropy_gamma", 0.0, 1.0)
+    check_cmore = _check(_positive, "kl_bound", "init_std", "reuse_iterations")
+    check_cmore_unit = _check(_unit, "entropy_gamma")
 
 
 # --------------------------------------------------------------------------------------------------------------
-def build_config(cls: type, values: dict[str, Any], where: str) -> Any:
-    """``cls(**values)`` after rejecting unknown keys, then :meth:`validate`; errors name ``where``."""
-    known = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(values) - set(known))
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(known)}")
-    values = dict(values)
-    hints = typing.get_type_hints(cls)
-    for name, value in list(values.items()):
-        if isinstance(value, list) and _is_tuple_type(hints[name]):
-            values[name] = tuple(value)  # YAML gives lists
-    config = cls(**values)
+def build_config(cls: type[_Config], values: dict[str, Any], where: str) -> Any:
+    """``cls(**values)``; :class:`ConfigError` naming ``where``, the bad field(s) and the allowed keys or values.
+
+    Unknown keys are reported together (with the allowed keys); otherwise every invalid field, joined by ``; ``.
+    The error's ``loc`` is the first bad field's path.
+    """
     try:
-        config.validate()
-    except ValueError as err:
-        raise ValueError(f"{where}: {err}") from None
-    return config
+        return cls(**values)
+    except ValidationError as err:
+        errors = err.errors()
+    unknown = [e["loc"][0] for e in errors if e["type"] == "extra_forbidden"]
+    if unknown:
+        allowed = sorted(set(cls.model_fields) - {"preset"})
+        raise ConfigError(f"{where}: unknown config key(s) {sorted(unknown)}; allowed: {allowed}", (unknown[0],))
+    messages = [_describe(cls, e) for e in errors]
+    raise ConfigError(f"{where}: " + "; ".join(messages), tuple(errors[0]["loc"])) from None
 
 
-def config_to_dict(config: Any) -> dict[str, Any]:
-    return dataclasses.asdict(config)
+_TYPE_NAMES = {
+    "int_type": "must be an int",
+    "float_type": "must be a number",
+    "bool_type": "must be true or false",
+    "string_type": "must be a string",
+    "tuple_type": "must be a list",
+    "list_type": "must be a list",
+}
 
 
-def _is_tuple_type(tp: Any) -> bool:
-    args = typing.get_args(tp)
-    return typing.get_origin(tp) is tuple or any(typing.get_origin(a) is tuple for a in args)
+def _describe(cls: type[_Config], error: Any) -> str:
+    """One pydantic error as ``"<Class>.<field> <what is wrong>, got <value>"``."""
+    loc = error["loc"]
+    where = f"{cls.__name__}.{loc[0]}" + "".join(f"[{i}]" for i in loc[1:] if isinstance(i, int))
+    value = error.get("input")
+    if error["type"] == "literal_error":
+        return f"{where} = {value!r} not allowed; allowed: {_literal_values(cls.model_fields[loc[0]].annotation)}"
+    if error["type"] == "value_error":
+        return f"{where} {error['ctx']['error']}, got {value!r}"
+    return f"{where} {_TYPE_NAMES.get(error['type'], error['msg'])}, got {value!r}"
 
 
-def _check_type(cls_name: str, name: str, value: Any, tp: Any) -> None:
-    where = f"{cls_name}.{name}"
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return
-        inner = [a for a in args if a is not type(None)]
-        if len(inner) == 1:
-            return _check_type(cls_name, name, value, inner[0])
-    if origin is Literal:
-        if value not in args:
-            raise ValueError(f"{where} = {value!r} not allowed; allowed: {list(args)}")
-        return
-    if origin is tuple:
-        if not isinstance(value, tuple) or not all(
-            isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value
-        ):
-            raise ValueError(f"{where} must be a list of positive ints (layer widths), got {value!r}")
-        return
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ValueError(f"{where} must be true or false, got {value!r}")
-    elif tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{where} must be an int, got {value!r}")
-    elif tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{where} must be a number, got {value!r}")
-    elif tp is str:
-        if not isinstance(value, str):
-            raise ValueError(f"{where} must be a string, got {value!r}")
-
-
-def _grad_clip_off_as_none(config: Any) -> None:
-    """``max_grad_norm = 0`` (the authors' spelling of "off") becomes ``None``: ``clip_grad_norm_(p, 0)`` would
-    zero every gradient instead."""
-    value = config.max_grad_norm
-    if value is not None and not isinstance(value, bool) and isinstance(value, (int, float)) and value == 0:
-        config.max_grad_norm = None
-
-
-def _check_positive(config: Any, name: str) -> None:
-    value = getattr(config, name)
-    if value is not None and not value > 0:
-        raise ValueError(f"{type(config).__name__}.{name} must be > 0, got {value!r}")
-
-
-def _check_range(config: Any, name: str, low: float, high: float) -> None:
-    value = getattr(config, name)
-    if not low <= value <= high:
-        raise ValueError(f"{type(config).__name__}.{name} must be in [{low}, {high}], got {value!r}")
-
-
-def check_mp_fields(config: Any) -> None:
-    """Range checks of the MP fields (after the type checks)."""
-    for name in ("replan_every", "weights_scale"):
-        _check_positive(config, name)
-    for name in ("num_basis", "num_zero_basis"):  # 0 basis = goal basis only (Figure 7's N = 0)
-        value = getattr(config, name)
-        if value is not None and value < 0:
-            raise ValueError(f"{type(config).__name__}.{name} must be >= 0, got {value}")
-    for name in ("tracking_error_threshold", "max_plans"):
-        _check_positive(config, name)
-    watch = config.replan_on_obs_change
-    if watch is not None and not (
-        (isinstance(watch, str) and watch)
-        or (
-            isinstance(watch, (list, tuple))
-            and watch
-            and all(isinstance(i, int) and not isinstance(i, bool) for i in watch)
-        )
-    ):
-        raise ValueError(
-            f"{type(config).__name__}.replan_on_obs_change must be the name of an observation group "
-            f"of the task (e.g. 'goal'), a non-empty list of observation indices, or null; got "
-            f"{watch!r}"
-        )
+def _literal_values(tp: Any) -> list[Any]:
+    if typing.get_origin(tp) is Literal:
+        return list(typing.get_args(tp))
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):
+        return [v for a in typing.get_args(tp) for v in _literal_values(a)]
+    return []

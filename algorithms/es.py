@@ -90,7 +90,6 @@ class ES(Algorithm):
     sample_kind = SampleKind.EPISODES
 
     def __init__(self, obs_space: gym.Space, action_space: gym.Space, config: ESConfig, seed: int) -> None:
-        config.validate()
         self.config = c = config
         torch.manual_seed(seed)
         self.obs_dim, self.act_dim = space_dims(obs_space, action_space)

@@ -116,7 +116,6 @@ class OnPolicyAlgorithm(Algorithm):
     config: OnPolicyConfig
 
     def __init__(self, obs_space: gym.Space, action_space: gym.Space, config: OnPolicyConfig, seed: int) -> None:
-        config.validate()
         self.config = config
         self.seed = seed
         torch.manual_seed(seed)

@@ -612,7 +612,7 @@ def compare(
         "eval_every": eval_every,
         "eval_episodes": 10,
         "sb3_version": SB3_VERSION,
-        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()},
+        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in config.model_dump().items()},
         "sb3_arguments": json.loads(
             json.dumps(
                 {"kwargs": setup.kwargs, "vec_normalize": setup.vec_normalize},

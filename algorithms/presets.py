@@ -21,7 +21,18 @@ from __future__ import annotations
 
 from typing import Any
 
-EXPERIMENTS = ("reacher5d", "box_pushing", "metaworld", "hopper_jump", "beer_pong", "table_tennis", "test")
+#: The experiments (``mp3rl.envs.TaskSpec.experiment``) and the table each one's presets come from (``preset`` field
+#: of a resolved config: ``"table2/mp3"``).
+TABLES = {
+    "reacher5d": "table1",
+    "box_pushing": "table2",
+    "metaworld": "table3",
+    "hopper_jump": "table4",
+    "beer_pong": "table5",
+    "table_tennis": "table6",
+    "test": "test",
+}
+EXPERIMENTS = tuple(TABLES)
 
 # Rows shared by the PPO-style step-based columns (normalised observations and rewards, both clipped at 10).
 _PPO_NORM = dict(

@@ -1,24 +1,33 @@
-"""The algorithms' public door for the platform (contract in the lead's cross-team contracts).
+"""The algorithms' public door for the platform: one table of the ten methods, and the functions the platform calls.
 
-    ALGORITHM_NAMES                                  the ten canonical names
-    experiment_of(task_id) -> str                    which appendix-F table a task belongs to
+    ALGORITHMS: dict[str, AlgorithmSpec]             the table; every list below is derived from it
+    ALGORITHM_NAMES                                  the ten canonical names, in the table's order
+    experiment_of(task_id) -> str                    which appendix-F table a task belongs to (its TaskSpec's)
+    preset(algorithm, experiment) -> dict            one column of that table
     resolve_config(algorithm, task_id, overrides)    the table's preset + overrides, validated
     env_kwargs(algorithm, config) -> dict            kwargs of mp3rl.envs.make(task_id, **kwargs)
     make_algorithm(algorithm, obs_space, action_space, config, seed) -> Algorithm
 
-Nothing here touches Ray or builds envs (``experiment_of`` only reads the task registry's group when the id is
-registered). A (task table, algorithm) pair the paper does not give (e.g. MP3 on the reacher, table 1) falls back to
-the algorithm's config defaults; the resolved config's ``preset`` field says which one was used.
+These are the contract with ``mp3rl.platform.algorithm_api`` (the platform's one door to the algorithms): the names
+and signatures above stay; a bad name, key or value is a ``ValueError`` naming it and the allowed ones
+(:class:`mp3rl.algorithms.config.ConfigError` with the config field's path for a config field).
+
+Nothing here touches Ray or builds envs (``experiment_of`` reads the task registry's catalog; only tasks outside the
+catalog import their module). A (task table, algorithm) pair the paper does not give (e.g. MP3 on the reacher, table
+1) falls back to the algorithm's config defaults; the resolved config's ``preset`` field says which one was used.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import importlib
+from dataclasses import dataclass
 from typing import Any
 
-from mp3rl.algorithms.base import Algorithm
+from mp3rl.algorithms.base import Algorithm, SampleKind
 from mp3rl.algorithms.config import (
+    BaseConfig,
     CMOREConfig,
+    ConfigError,
     ESConfig,
     MP3Config,
     MP3PPOConfig,
@@ -28,81 +37,108 @@ from mp3rl.algorithms.config import (
     TRPLConfig,
     build_config,
 )
-from mp3rl.algorithms.presets import EXPERIMENTS, PRESETS
+from mp3rl.algorithms.presets import EXPERIMENTS, PRESETS, TABLES
 
-ALGORITHM_NAMES = ("mp3", "mp3-bb", "mp3-ppo", "mp3-bb-ppo", "ppo", "trpl", "sac", "ndp", "es", "cmore")
-
-CONFIG_CLASSES: dict[str, type] = {
-    "mp3": MP3Config,
-    "mp3-bb": MP3Config,
-    "mp3-ppo": MP3PPOConfig,
-    "mp3-bb-ppo": MP3PPOConfig,
-    "ppo": PPOConfig,
-    "trpl": TRPLConfig,
-    "sac": SACConfig,
-    "ndp": NDPConfig,
-    "es": ESConfig,
-    "cmore": CMOREConfig,
-}
-
-# Algorithms acting through a movement primitive on the MP env; ``REPLANNING`` ones replan every k steps.
-MP_ALGORITHMS = ("mp3", "mp3-bb", "mp3-ppo", "mp3-bb-ppo", "es", "cmore")
-REPLANNING = ("mp3", "mp3-ppo")
 # Config keys that become the segment wrapper's settings (``segment={...}`` of mp3rl.envs.make): the event triggers
-# and the plan limit. Only ``REPLANNING`` methods may set them.
+# and the plan limit. Only replanning methods may set them.
 REPLANNING_KEYS = ("tracking_error_threshold", "replan_on_obs_change", "max_plans")
 
-# Task-id stems of the paper's experiments (appendix F table of each).
-_EXPERIMENT_STEMS = (
-    ("mp3rl/Reacher5d", "reacher5d"),
-    ("mp3rl/BoxPushing", "box_pushing"),
-    ("mp3rl/HopperJump", "hopper_jump"),
-    ("mp3rl/BeerPong", "beer_pong"),
-    ("mp3rl/TableTennis", "table_tennis"),
-    ("mp3rl/MetaWorld-", "metaworld"),
-    ("mp3rl/PointReach", "test"),
-)
+
+@dataclass(frozen=True)
+class AlgorithmSpec:
+    """One method: what the registry needs to resolve, place and build it.
+
+    Attributes:
+        name: the canonical name (sweep files, MLflow tag ``mp3rl.algorithm``, ``Algorithm.name``).
+        algorithm: ``"module:Class"`` of the :class:`~mp3rl.algorithms.base.Algorithm` (imported when built).
+        config: its config class (:mod:`mp3rl.algorithms.config`).
+        sample_kind: what one decision is: an env step (step-based env, ``env_kwargs`` gives ``{}``; NDP's DMP
+            lives in its policy), an MP segment (replanning every k steps on the MP env) or a whole episode
+            (black-box, one plan per episode on the MP env). The class's ``sample_kind`` (a test asserts it).
+        sibling: the replanning / black-box twin (``mp3`` <-> ``mp3-bb``): a black-box method with a sibling
+            refuses ``replan_every``, a replanning one requires it; the errors name the twin to use instead.
+    """
+
+    name: str
+    algorithm: str
+    config: type[BaseConfig]
+    sample_kind: SampleKind
+    sibling: str | None = None
+
+    @property
+    def mp(self) -> bool:
+        """Acts through a movement primitive on the task's MP env."""
+        return self.sample_kind is not SampleKind.STEPS
+
+    @property
+    def replanning(self) -> bool:
+        """Replans every k env steps (and may take the event triggers of ``REPLANNING_KEYS``)."""
+        return self.sample_kind is SampleKind.SEGMENTS
+
+    def algorithm_class(self) -> type[Algorithm]:
+        module, cls = self.algorithm.split(":")
+        return getattr(importlib.import_module(module), cls)
 
 
-_TABLE_NAMES = {
-    "reacher5d": "table1",
-    "box_pushing": "table2",
-    "metaworld": "table3",
-    "hopper_jump": "table4",
-    "beer_pong": "table5",
-    "table_tennis": "table6",
-    "test": "test",
+_ALG = "mp3rl.algorithms."
+_SEGMENTS, _EPISODES, _STEPS = SampleKind.SEGMENTS, SampleKind.EPISODES, SampleKind.STEPS
+ALGORITHMS: dict[str, AlgorithmSpec] = {
+    s.name: s
+    for s in (
+        AlgorithmSpec("mp3", _ALG + "mp3:MP3", MP3Config, _SEGMENTS, sibling="mp3-bb"),
+        AlgorithmSpec("mp3-bb", _ALG + "mp3:MP3BB", MP3Config, _EPISODES, sibling="mp3"),
+        AlgorithmSpec("mp3-ppo", _ALG + "mp3_ppo:MP3PPO", MP3PPOConfig, _SEGMENTS, sibling="mp3-bb-ppo"),
+        AlgorithmSpec("mp3-bb-ppo", _ALG + "mp3_ppo:MP3BBPPO", MP3PPOConfig, _EPISODES, sibling="mp3-ppo"),
+        AlgorithmSpec("ppo", _ALG + "ppo:PPO", PPOConfig, _STEPS),
+        AlgorithmSpec("trpl", _ALG + "trpl:TRPL", TRPLConfig, _STEPS),
+        AlgorithmSpec("sac", _ALG + "sac:SAC", SACConfig, _STEPS),
+        AlgorithmSpec("ndp", _ALG + "ndp:NDP", NDPConfig, _STEPS),
+        AlgorithmSpec("es", _ALG + "es:ES", ESConfig, _EPISODES),
+        AlgorithmSpec("cmore", _ALG + "cmore:CMORE", CMOREConfig, _EPISODES),
+    )
 }
 
+ALGORITHM_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
+CONFIG_CLASSES: dict[str, type[BaseConfig]] = {name: s.config for name, s in ALGORITHMS.items()}
+# Algorithms acting through a movement primitive on the MP env; ``REPLANNING`` ones replan every k steps.
+MP_ALGORITHMS: tuple[str, ...] = tuple(name for name, s in ALGORITHMS.items() if s.mp)
+REPLANNING: tuple[str, ...] = tuple(name for name, s in ALGORITHMS.items() if s.replanning)
 
-def _check_algorithm(algorithm: str) -> None:
-    if algorithm not in ALGORITHM_NAMES:
+
+def algorithm_spec(algorithm: str) -> AlgorithmSpec:
+    """The table row of ``algorithm``; ``ValueError`` naming the allowed names if unknown."""
+    spec = ALGORITHMS.get(algorithm)
+    if spec is None:
         raise ValueError(f"unknown algorithm {algorithm!r}; allowed: {', '.join(ALGORITHM_NAMES)}")
+    return spec
 
 
 def experiment_of(task_id: str) -> str:
-    """``"reacher5d" | "box_pushing" | "hopper_jump" | "beer_pong" | "table_tennis" | "metaworld" | "test"``."""
-    for stem, experiment in _EXPERIMENT_STEMS:
-        if task_id.startswith(stem):
-            return experiment
-    try:
-        from mp3rl.envs.registry import task_spec
+    """The appendix-F table of a task id (step-based or MP variant): its :attr:`mp3rl.envs.TaskSpec.experiment`.
 
-        group = task_spec(task_id).group
+    One of :data:`mp3rl.algorithms.presets.EXPERIMENTS` (``"reacher5d"``, ``"box_pushing"``, ``"metaworld"``,
+    ``"hopper_jump"``, ``"beer_pong"``, ``"table_tennis"``, ``"test"``); ``ValueError`` for an unknown id or a task
+    that names no table.
+    """
+    from mp3rl.envs.registry import task_experiment
+
+    try:
+        experiment = task_experiment(task_id)
     except KeyError:
-        group = None
-    if group in ("test", "metaworld"):
-        return group
-    stems = ", ".join(stem + "*" for stem, _ in _EXPERIMENT_STEMS)
-    raise ValueError(
-        f"task {task_id!r} belongs to no experiment of appendix F; known task ids: {stems}, or a "
-        f"registered task of group 'test'"
-    )
+        raise ValueError(
+            f"task {task_id!r} belongs to no experiment of appendix F: it is not a registered task (see `mp3rl envs`)"
+        ) from None
+    if experiment is None:
+        raise ValueError(
+            f"task {task_id!r} belongs to no experiment of appendix F: its TaskSpec.experiment is None; "
+            f"allowed: {', '.join(EXPERIMENTS)}"
+        )
+    return experiment
 
 
 def preset(algorithm: str, experiment: str) -> dict[str, Any]:
     """The table's values for one column (empty if the paper gives none for this pair)."""
-    _check_algorithm(algorithm)
+    algorithm_spec(algorithm)
     if experiment not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {experiment!r}; allowed: {', '.join(EXPERIMENTS)}")
     return dict(PRESETS[experiment].get(algorithm, {}))
@@ -111,37 +147,36 @@ def preset(algorithm: str, experiment: str) -> dict[str, Any]:
 def resolve_config(algorithm: str, task_id: str, overrides: dict[str, Any] | None = None) -> Any:
     """Preset of ``algorithm`` for ``task_id``'s table, then ``overrides``; validated.
 
-    ``ValueError`` naming the bad key (and the allowed keys) or the bad value (and the allowed values).
+    :class:`~mp3rl.algorithms.config.ConfigError` (a ``ValueError``) naming the bad key (and the allowed keys) or
+    the bad value (and the allowed values); its ``loc`` is the config field's path. ``ValueError`` for an unknown
+    algorithm or task.
     """
-    _check_algorithm(algorithm)
+    spec = algorithm_spec(algorithm)
     experiment = experiment_of(task_id)
     values = preset(algorithm, experiment)
-    values["preset"] = f"{_TABLE_NAMES[experiment]}/{algorithm}" if values else "defaults"
-    overrides = dict(overrides or {})
-    cls = CONFIG_CLASSES[algorithm]
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(overrides) - known)
-    if unknown:
-        raise ValueError(f"{algorithm}: unknown config key(s) {unknown}; allowed: {sorted(known - {'preset'})}")
-    values.update(overrides)
-    if algorithm in REPLANNING and values.get("replan_every") is None:
+    values["preset"] = f"{TABLES[experiment]}/{algorithm}" if values else "defaults"
+    values.update(overrides or {})
+    if spec.replanning and values.get("replan_every") is None:
         values["replan_every"] = _task_replan_every(task_id)  # no table value: the task's own k
-    config = build_config(cls, values, f"{algorithm} on {task_id}")
-    if algorithm in ("mp3-bb", "mp3-bb-ppo") and config.replan_every is not None:
-        raise ValueError(
+    config = build_config(spec.config, values, f"{algorithm} on {task_id}")
+    if spec.sibling is not None and not spec.replanning and config.replan_every is not None:
+        raise ConfigError(
             f"{algorithm}: replan_every must be null (black-box, k = T), got {config.replan_every}; "
-            f"use {algorithm.replace('-bb', '')} to replan"
+            f"use {spec.sibling} to replan",
+            ("replan_every",),
         )
-    if algorithm in REPLANNING and config.replan_every is None:
-        black_box = algorithm.replace("mp3", "mp3-bb")
-        raise ValueError(f"{algorithm}: replan_every (k) must be a positive int; use {black_box} for black-box")
-    if algorithm not in REPLANNING:
+    if spec.replanning and config.replan_every is None:
+        raise ConfigError(
+            f"{algorithm}: replan_every (k) must be a positive int; use {spec.sibling} for black-box", ("replan_every",)
+        )
+    if not spec.replanning:
         for key in REPLANNING_KEYS:
             if getattr(config, key, None) is not None:
-                raise ValueError(
+                raise ConfigError(
                     f"{algorithm}: {key} is a replanning setting, for {' and '.join(REPLANNING)} only: "
                     f"{algorithm} makes one decision per episode, so an event trigger would cut its "
-                    f"episodes after the first segment; set {key} to null or use a replanning method"
+                    f"episodes after the first segment; set {key} to null or use a replanning method",
+                    (key,),
                 )
     return config
 
@@ -169,18 +204,17 @@ def env_kwargs(algorithm: str, config: Any) -> dict[str, Any]:
     Replanning methods with an event trigger or a plan limit set (``REPLANNING_KEYS``) get those SegmentConfig
     fields in ``segment`` too (merged over the task's defaults by ``mp3rl.envs.make``).
     """
-    _check_algorithm(algorithm)
-    if algorithm not in MP_ALGORITHMS:
+    if not algorithm_spec(algorithm).mp:
         return {}
     mp: dict[str, Any] = {}
-    if config.mp_type is not None:
-        mp["mp_type"] = config.mp_type
-    if config.num_basis is not None:
-        mp["num_basis"] = config.num_basis
-    if config.num_zero_basis is not None:
-        mp["num_basis_zero_start"] = config.num_zero_basis
-    if config.weights_scale is not None:
-        mp["weights_scale"] = config.weights_scale
+    for field, key in (
+        ("mp_type", "mp_type"),
+        ("num_basis", "num_basis"),
+        ("num_zero_basis", "num_basis_zero_start"),
+        ("weights_scale", "weights_scale"),
+    ):
+        if getattr(config, field) is not None:
+            mp[key] = getattr(config, field)
     kwargs: dict[str, Any] = {"mp": mp, "replan_every": config.replan_every}
     if hasattr(config, "gamma"):
         kwargs["segment"] = {"gamma": config.gamma}
@@ -192,34 +226,15 @@ def env_kwargs(algorithm: str, config: Any) -> dict[str, Any]:
 
 
 def algorithm_class(algorithm: str) -> type[Algorithm]:
-    _check_algorithm(algorithm)
-    if algorithm == "ppo":
-        from mp3rl.algorithms.ppo import PPO as cls
-    elif algorithm == "trpl":
-        from mp3rl.algorithms.trpl import TRPL as cls
-    elif algorithm == "sac":
-        from mp3rl.algorithms.sac import SAC as cls
-    elif algorithm == "mp3":
-        from mp3rl.algorithms.mp3 import MP3 as cls
-    elif algorithm == "mp3-bb":
-        from mp3rl.algorithms.mp3 import MP3BB as cls
-    elif algorithm == "mp3-ppo":
-        from mp3rl.algorithms.mp3_ppo import MP3PPO as cls
-    elif algorithm == "mp3-bb-ppo":
-        from mp3rl.algorithms.mp3_ppo import MP3BBPPO as cls
-    elif algorithm == "ndp":
-        from mp3rl.algorithms.ndp import NDP as cls
-    elif algorithm == "es":
-        from mp3rl.algorithms.es import ES as cls
-    else:
-        from mp3rl.algorithms.cmore import CMORE as cls
-    return cls
+    """The :class:`~mp3rl.algorithms.base.Algorithm` subclass of ``algorithm`` (imports its module)."""
+    return algorithm_spec(algorithm).algorithm_class()
 
 
 def make_algorithm(algorithm: str, obs_space: Any, action_space: Any, config: Any, seed: int) -> Algorithm:
     """A fresh algorithm instance; ``config`` must be the resolved config of ``algorithm``."""
-    cls = algorithm_class(algorithm)
-    expected = CONFIG_CLASSES[algorithm]
-    if not isinstance(config, expected):
-        raise ValueError(f"{algorithm} needs a {expected.__name__} (from resolve_config), got {type(config).__name__}")
-    return cls(obs_space, action_space, config, seed)
+    spec = algorithm_spec(algorithm)
+    if not isinstance(config, spec.config):
+        raise ValueError(
+            f"{algorithm} needs a {spec.config.__name__} (from resolve_config), got {type(config).__name__}"
+        )
+    return spec.algorithm_class()(obs_space, action_space, config, seed)

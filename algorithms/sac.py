@@ -134,7 +134,6 @@ class SAC(Algorithm):
     sample_kind = SampleKind.STEPS
 
     def __init__(self, obs_space: gym.Space, action_space: gym.Space, config: SACConfig, seed: int) -> None:
-        config.validate()
         self.config = c = config
         self.seed = seed
         torch.manual_seed(seed)

@@ -5,9 +5,14 @@ import numpy as np
 import pytest
 
 from mp3rl.algorithms.base import Algorithm, SampleKind
+from mp3rl.algorithms.config import ConfigError, MP3Config, PPOConfig
 from mp3rl.algorithms.presets import PRESETS
 from mp3rl.algorithms.registry import (
     ALGORITHM_NAMES,
+    ALGORITHMS,
+    MP_ALGORITHMS,
+    REPLANNING,
+    algorithm_class,
     env_kwargs,
     experiment_of,
     make_algorithm,
@@ -32,6 +37,47 @@ def test_experiment_of_maps_task_ids_to_tables():
     assert experiment_of("mp3rl/PointReachGoalSwitch-v0") == "test"
     with pytest.raises(ValueError, match="no experiment"):
         experiment_of("CartPole-v1")
+    # MP variant ids share their task's table
+    assert experiment_of("mp3rl/BoxPushingTemporalSparse-ProMP-v0") == "box_pushing"
+    assert experiment_of("mp3rl/MetaWorld-reach-ProDMPReplan-v3") == "metaworld"
+    with pytest.raises(ValueError, match="no experiment"):
+        experiment_of("mp3rl/Reacher5dFoo-v0")  # an unregistered id is not guessed from its prefix
+
+
+def test_the_algorithm_table_and_the_lists_derived_from_it():
+    assert ALGORITHM_NAMES == ("mp3", "mp3-bb", "mp3-ppo", "mp3-bb-ppo", "ppo", "trpl", "sac", "ndp", "es", "cmore")
+    assert MP_ALGORITHMS == ("mp3", "mp3-bb", "mp3-ppo", "mp3-bb-ppo", "es", "cmore")
+    assert REPLANNING == ("mp3", "mp3-ppo")
+    for name, spec in ALGORITHMS.items():
+        cls = algorithm_class(name)
+        assert (cls.name, cls.sample_kind) == (name, spec.sample_kind)
+        assert spec.sibling is None or ALGORITHMS[spec.sibling].sibling == name
+    assert (ALGORITHMS["mp3-bb"].config, ALGORITHMS["mp3-bb-ppo"].config) == (MP3Config, ALGORITHMS["mp3-ppo"].config)
+
+
+@pytest.mark.parametrize(
+    "overrides,loc,message",
+    [
+        ({"lr": "fast"}, ("lr",), r"PPOConfig.lr must be a number, got 'fast'"),
+        ({"lr": -1.0}, ("lr",), r"PPOConfig.lr must be > 0, got -1.0"),
+        ({"hidden_layers": [8, "a"]}, ("hidden_layers", 1), r"PPOConfig.hidden_layers\[1\] must be an int, got 'a'"),
+        ({"min_std": 2.0}, ("min_std",), r"min_std must be in \[0, init_std=1.0\), got 2.0"),
+        ({"learning_rate": 1e-3}, ("learning_rate",), r"unknown config key\(s\) \['learning_rate'\]; allowed: \["),
+    ],
+)
+def test_config_errors_carry_the_field_path(overrides, loc, message):
+    with pytest.raises(ConfigError, match=message) as err:
+        resolve_config("ppo", "mp3rl/PointReach-v0", overrides)
+    assert err.value.loc == loc and isinstance(err.value, ValueError)
+
+
+def test_configs_are_frozen_and_accept_ints_for_floats_but_not_strings():
+    config = resolve_config("ppo", "mp3rl/PointReach-v0", {"lr": 1, "hidden_layers": [16]})
+    assert config.lr == 1.0 and config.hidden_layers == (16,)
+    with pytest.raises(Exception, match="frozen"):
+        config.lr = 0.1
+    with pytest.raises(ValueError, match=r"use_critic\n  Input should be a valid boolean"):
+        PPOConfig(use_critic=1)  # direct construction validates too (pydantic's own message)
 
 
 @pytest.mark.parametrize("experiment", sorted(PRESETS))
