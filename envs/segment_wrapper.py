@@ -91,63 +91,37 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self, mp=mp, controller=controller, segment=segment, episode_steps=episode_steps
         )
         gym.Wrapper.__init__(self, env)
-        task = env.unwrapped
-        for member in ("dt", "mp_num_dof", "context_mask", "mp_state"):
-            if not hasattr(task, member):
-                raise TypeError(
-                    f"{type(task).__name__} lacks {member!r}: it does not implement mp3rl.envs.mp_task.MPTaskEnv"
-                )
-        if episode_steps is None:
-            episode_steps = getattr(getattr(env, "spec", None), "max_episode_steps", None)
-        if not episode_steps or episode_steps < 1:
-            raise ValueError("SegmentWrapper needs episode_steps (the horizon T) or an env spec with max_episode_steps")
-        self.task = task
+        self.task = task = _mp_task(env)
         self.dt = float(task.dt)
         self.num_dof = int(task.mp_num_dof)
-        self.episode_steps = int(episode_steps)
+        self.episode_steps = _horizon(env, episode_steps)
         self.mp_config, self.controller_config, self.segment_config = mp, controller, segment
-
-        k = segment.replan_every if segment.replan_every is not None else self.episode_steps
-        if int(k) != k or k < 1:
-            raise ValueError(f"segment.replan_every must be a positive integer (env steps) or None, got {k!r}")
-        self.replan_every = min(int(k), self.episode_steps)
-        if segment.max_plans is not None and (int(segment.max_plans) != segment.max_plans or segment.max_plans < 1):
-            raise ValueError(f"segment.max_plans must be a positive integer or None, got {segment.max_plans!r}")
-        if not 0.0 < segment.gamma <= 1.0:
-            raise ValueError(f"segment.gamma must be in (0, 1], got {segment.gamma}")
-        if segment.tracking_error_threshold is not None and not segment.tracking_error_threshold > 0:
-            raise ValueError(
-                f"segment.tracking_error_threshold must be > 0 or None, got {segment.tracking_error_threshold}"
-            )
+        self.replan_every = _replan_every(segment, self.episode_steps)
         obs_dim = int(np.prod(env.observation_space.shape))
-        self._obs_change_idx = None
-        watch = segment.replan_on_obs_change
-        if isinstance(watch, str):
-            groups = getattr(task, "observation_groups", {}) or {}
-            if watch not in groups:
-                raise ValueError(
-                    f"segment.replan_on_obs_change: {type(task).__name__} has no observation group "
-                    f"{watch!r}; its groups: {sorted(groups)}"
-                )
-            watch = groups[watch]
-        if watch is not None and len(watch):
-            idx = np.asarray(watch, dtype=np.intp)
-            if idx.ndim != 1 or idx.min() < -obs_dim or idx.max() >= obs_dim:
-                raise ValueError(
-                    f"segment.replan_on_obs_change: indices must lie in [0, {obs_dim}), got "
-                    f"{segment.replan_on_obs_change!r}"
-                )
-            self._obs_change_idx = idx
+        self._obs_change_idx = _watched_indices(task, segment.replan_on_obs_change, obs_dim)
         self.black_box = (
             self.replan_every >= self.episode_steps
             and self._obs_change_idx is None
             and segment.tracking_error_threshold is None
         )
+        self._has_events = segment.tracking_error_threshold is not None or self._obs_change_idx is not None
+        self._build_primitive(mp)
+        self._build_controller(controller)
+        self._check_trajectory = getattr(task, "check_trajectory", None)
+        self._on_plan = getattr(task, "on_plan", None)
+        self._set_spaces(obs_dim)
+        self._allocate_buffers()
 
+    # ----- construction ---------------------------------------------------------------------------------------------
+    def _build_primitive(self, mp: MPConfig) -> None:
+        """The primitive over the episode duration T * dt, bound to the env's time grid."""
         self.primitive = build_primitive(mp, num_dof=self.num_dof, duration=self.episode_steps * self.dt)
         self.primitive.bind_time_grid(self.dt, self.episode_steps)
-        self.controller = make_controller(controller, self.num_dof, bias=getattr(task, "controller_bias", None))
-        # One call per env step: the controller's command clipped to the action bounds, written into the action row.
+
+    def _build_controller(self, controller: ControllerConfig) -> None:
+        """The controller and ``_track``, the one call per env step: the controller's command clipped to the action
+        bounds, written into the action row (the controller's fused ``step_clipped`` where it has one)."""
+        self.controller = make_controller(controller, self.num_dof, bias=getattr(self.task, "controller_bias", None))
         self._track = getattr(self.controller, "step_clipped", None)
         if self._track is None:
             controller_step = self.controller.step
@@ -156,9 +130,11 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 return _clip(controller_step(i, pos, vel), low, high, out)
 
             self._track = track
-        self._check_trajectory = getattr(task, "check_trajectory", None)
-        self._on_plan = getattr(task, "on_plan", None)
 
+    def _set_spaces(self, obs_dim: int) -> None:
+        """Action space = the MP parameter bounds; observation space = the context (black-box) or the full
+        observation [+ desired position, velocity] + t / T (replanning); the env's action bounds [dof]. Refuses a
+        primitive without parameters (the policy would have nothing to choose)."""
         self._num_params = self.primitive.num_params
         if self._num_params == 0:
             raise ValueError(
@@ -169,13 +145,13 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.action_space = gym.spaces.Box(low=low, high=high, dtype=np.float64)
         self._param_low, self._param_high = low, high
         self._clip_params = bool(np.isfinite(low).any() or np.isfinite(high).any())
-        self._context_mask = np.asarray(task.context_mask, dtype=bool)
+        self._context_mask = np.asarray(self.task.context_mask, dtype=bool)
         if self._context_mask.shape != (obs_dim,):
             raise ValueError(f"context_mask has shape {self._context_mask.shape}, the observation {obs_dim} entries")
-        base = env.observation_space
+        base = self.env.observation_space
         # With condition_on_desired the next plan starts from the last desired state: the replanning observation
         # carries it (position, velocity: 2 dof entries before t / T) so that the policy sees what the plan depends on.
-        self._observe_desired = bool(segment.condition_on_desired) and not self.black_box
+        self._observe_desired = bool(self.segment_config.condition_on_desired) and not self.black_box
         if self.black_box:
             self.observation_space = gym.spaces.Box(
                 low=base.low.reshape(-1)[self._context_mask],
@@ -189,29 +165,32 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 high=np.concatenate([base.high.reshape(-1), extra, [1.0]]),
                 dtype=base.dtype,
             )
-        act = env.action_space
+        act = self.env.action_space
         self._act_low = np.asarray(act.low, dtype=np.float64).reshape(-1)
         self._act_high = np.asarray(act.high, dtype=np.float64).reshape(-1)
         if self._act_low.shape[0] != self.num_dof:
             raise ValueError(
-                f"{type(task).__name__}: the controller gives {self.num_dof} commands (mp_num_dof) but "
+                f"{type(self.task).__name__}: the controller gives {self.num_dof} commands (mp_num_dof) but "
                 f"the action space has {self._act_low.shape[0]} entries"
             )
-        # Per-episode buffers, written in place every step (no per-step allocation).
-        T = self.episode_steps
+
+    def _allocate_buffers(self) -> None:
+        """Per-episode buffers [T, ...], written in place every step (no per-step allocation), and the episode
+        state (``reset()`` starts an episode)."""
+        T, dof = self.episode_steps, self.num_dof
         self._actions = np.empty((T, self._act_low.shape[0]))
-        self._measured_pos = np.empty((T, self.num_dof))
-        self._measured_vel = np.empty((T, self.num_dof))
+        self._measured_pos = np.empty((T, dof))
+        self._measured_vel = np.empty((T, dof))
         self._rewards = np.empty(T)
-        self._gap = np.empty((T, self.num_dof))
-        self._init_pos = np.empty(self.num_dof)
-        self._init_vel = np.empty(self.num_dof)
+        self._gap = np.empty((T, dof))
+        self._init_pos = np.empty(dof)
+        self._init_vel = np.empty(dof)
         # Row views made once: indexing a list is several times cheaper than indexing an array per step.
         self._action_rows = list(self._actions)
         self._measured_pos_rows = list(self._measured_pos)
         self._measured_vel_rows = list(self._measured_vel)
-        self._discounts = segment.gamma ** np.arange(T)
-        self._err = np.empty(self.num_dof)
+        self._discounts = self.segment_config.gamma ** np.arange(T)
+        self._err = np.empty(dof)
         self._t = 0
         self._plans = 0
         self._last_desired: tuple[np.ndarray, np.ndarray] | None = None
@@ -251,6 +230,41 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     # ----- one segment ----------------------------------------------------------------------------------------------
     def step(self, params):
+        """One segment (steps 1-6 of the module docstring): plan from ``params`` [num_params], track the plan for
+        up to L env steps. Returns (observation, segment reward R, terminated, truncated, info)."""
+        params = self._checked_params(params)
+        seg = self.segment_config
+        t0 = self._t
+        self._plans += 1
+        last_plan = seg.max_plans is not None and self._plans >= seg.max_plans
+        remaining = self.episode_steps - t0
+        length = remaining if last_plan else min(self.replan_every, remaining)
+        des_pos, des_vel = self.primitive.plan(params, t0, length, *self._plan_start())
+        if self._check_trajectory is not None:
+            valid, penalty = self._check_trajectory(des_pos, des_vel)
+            if not valid:
+                return self._reject(t0, des_pos, des_vel, penalty)
+        if self._on_plan is not None:
+            tau, delay = self._phase_values(params)
+            self._on_plan(tau, delay, des_pos, des_vel)
+        events = self._has_events and not last_plan  # the last plan runs to the episode end
+        obs, executed, trigger, terminated, truncated, info = self._track_plan(des_pos, des_vel, length, events)
+        self._t = t = t0 + executed
+        if terminated or truncated or t >= self.episode_steps:
+            trigger = "episode_end"
+            if t >= self.episode_steps and not terminated:
+                truncated = True
+        self._episode_over = terminated or truncated
+        self._last_obs = np.asarray(obs).reshape(-1)
+        if seg.condition_on_desired:  # only read by the next plan in that case
+            self._last_desired = (np.array(des_pos[executed - 1]), np.array(des_vel[executed - 1]))
+        step_rewards = self._rewards[:executed]
+        total = float(step_rewards @ self._discounts[:executed] if seg.gamma != 1.0 else _sum(step_rewards))  # eq. 1
+        out = self._segment_info(info, t0, executed, trigger, des_pos, des_vel)
+        return self._observe(obs), total, terminated, truncated, out
+
+    def _checked_params(self, params) -> np.ndarray:
+        """``params`` as a float64 vector [num_params], clipped to the parameter bounds (learned tau / delay)."""
         if self._episode_over:
             raise RuntimeError("SegmentWrapper.step called after the episode ended: call reset()")
         params = np.asarray(params, dtype=np.float64).reshape(-1)
@@ -258,65 +272,59 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"action: expected {self._num_params} MP parameters, got {params.shape[0]}")
         if self._clip_params:
             params = np.clip(params, self._param_low, self._param_high)
-        seg = self.segment_config
-        t0 = self._t
-        remaining = self.episode_steps - t0
-        self._plans += 1
-        last_plan = seg.max_plans is not None and self._plans >= seg.max_plans
-        length = remaining if last_plan else min(self.replan_every, remaining)
+        return params
 
-        if seg.condition_on_desired and self._last_desired is not None:
-            init_pos, init_vel = self._last_desired
-        else:
-            pos, vel = self.task.mp_state()
-            init_pos, init_vel = self._init_pos, self._init_vel  # copies: mp_state gives views of MjData
-            init_pos[...] = pos
-            init_vel[...] = vel
-        des_pos, des_vel = self.primitive.plan(params, t0, length, init_pos, init_vel)
+    def _plan_start(self) -> tuple[np.ndarray, np.ndarray]:
+        """The (position, velocity) [dof] the plan starts from: the last desired state with
+        ``condition_on_desired`` (after the first plan), else the measured one."""
+        if self.segment_config.condition_on_desired and self._last_desired is not None:
+            return self._last_desired
+        pos, vel = self.task.mp_state()
+        init_pos, init_vel = self._init_pos, self._init_vel  # copies: mp_state gives views of MjData
+        init_pos[...] = pos
+        init_vel[...] = vel
+        return init_pos, init_vel
 
-        if self._check_trajectory is not None:
-            valid, penalty = self._check_trajectory(des_pos, des_vel)
-            if not valid:
-                self._episode_over = True
-                info = {
-                    "segment_length": 0,
-                    "segment_start": t0,
-                    "trigger": "invalid_trajectory",
-                    "success": False,
-                    "tracking_error": 0.0,
-                    "control_cost": 0.0,
-                    "episode_metrics": {"plans_per_episode": float(self._plans)},
-                }
-                if seg.return_trajectories:
-                    info.update(
-                        step_rewards=np.zeros(0),
-                        desired_pos=np.array(des_pos),
-                        desired_vel=np.array(des_vel),
-                        actual_pos=np.zeros((0, self.num_dof)),
-                        actual_vel=np.zeros((0, self.num_dof)),
-                    )
-                return self._observe(self._last_obs), float(penalty), True, False, info
-        if self._on_plan is not None:
-            tau, delay = self._phase_values(params)
-            self._on_plan(tau, delay, des_pos, des_vel)
+    def _reject(self, t0: int, des_pos: np.ndarray, des_vel: np.ndarray, penalty: float):
+        """The step result of a plan the task's ``check_trajectory`` rejected: nothing simulated, the penalty is the
+        reward, the episode ends (terminated)."""
+        self._episode_over = True
+        info: dict[str, Any] = {
+            "segment_length": 0,
+            "segment_start": t0,
+            "trigger": "invalid_trajectory",
+            "success": False,
+            "tracking_error": 0.0,
+            "control_cost": 0.0,
+            "episode_metrics": {"plans_per_episode": float(self._plans)},
+        }
+        if self.segment_config.return_trajectories:
+            info.update(
+                step_rewards=np.zeros(0),
+                desired_pos=np.array(des_pos),
+                desired_vel=np.array(des_vel),
+                actual_pos=np.zeros((0, self.num_dof)),
+                actual_vel=np.zeros((0, self.num_dof)),
+            )
+        return self._observe(self._last_obs), float(penalty), True, False, info
 
-        record = seg.return_trajectories
-        env_step, controller, mp_state = self.env.step, self.controller, self.task.mp_state
-        low, high, err = self._act_low, self._act_high, self._err
-        actions, measured_pos = self._actions, self._measured_pos
+    def _track_plan(self, des_pos: np.ndarray, des_vel: np.ndarray, length: int, events: bool):
+        """Track the plan ``des_pos`` / ``des_vel`` [length, dof] with the controller, one env step per desired
+        state, until ``length`` steps are done, the episode terminates / is truncated, or (with ``events``) an
+        event trigger fires. Fills the action / measured-state / reward buffers' first rows.
+
+        Returns (last observation, steps executed, trigger, terminated, truncated, last step's info); trigger is
+        "horizon" unless an event cut the segment.
+        """
+        env_step, mp_state, track = self.env.step, self.task.mp_state, self._track
+        low, high = self._act_low, self._act_high
         action_rows, pos_rows, vel_rows = self._action_rows, self._measured_pos_rows, self._measured_vel_rows
         rewards = self._rewards
-        threshold = seg.tracking_error_threshold
+        record = self.segment_config.return_trajectories
         watch = self._obs_change_idx
         watched = self._last_obs[watch].copy() if watch is not None else None
-        events = (threshold is not None or watch is not None) and not last_plan  # the last plan runs to the end
-        terminated = truncated = False
-        trigger = "horizon"
-        info: dict[str, Any] = {}
-        obs = self._last_obs
-        executed = 0
-        controller.prepare(des_pos, des_vel)
-        track = self._track
+        obs, terminated, truncated, info = self._last_obs, False, False, {}
+        self.controller.prepare(des_pos, des_vel)
         pos, vel = mp_state()
         # The per-step loop: controller + clip (into the action record), env step, measured state. Nothing else.
         for i in range(length):
@@ -328,39 +336,39 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if record:
                 vel_rows[i][...] = vel
             if terminated or truncated:
-                executed = i + 1
-                break
+                return obs, i + 1, "horizon", terminated, truncated, info
             if events and i + 1 < length:
-                if threshold is not None:
-                    np.subtract(des_pos[i], pos, out=err)
-                    if math.sqrt(float(err @ err)) > threshold:
-                        executed, trigger = i + 1, "tracking_error"
-                        break
-                if watch is not None and not np.array_equal(np.asarray(obs).reshape(-1)[watch], watched):
-                    executed, trigger = i + 1, "observation_change"
-                    break
-        else:
-            executed = length
-        if terminated or truncated or t0 + executed >= self.episode_steps:
-            trigger = "episode_end"
-        self._t = t0 + executed
-        if self._t >= self.episode_steps and not terminated:
-            truncated = True
-        self._episode_over = terminated or truncated
-        self._last_obs = np.asarray(obs).reshape(-1)
-        if seg.condition_on_desired:  # only read by the next plan in that case
-            self._last_desired = (np.array(des_pos[executed - 1]), np.array(des_vel[executed - 1]))
-        step_rewards = rewards[:executed]
-        total = float(step_rewards @ self._discounts[:executed] if seg.gamma != 1.0 else _sum(step_rewards))
+                trigger = self._event_trigger(des_pos[i], pos, obs, watched)
+                if trigger is not None:
+                    return obs, i + 1, trigger, terminated, truncated, info
+        return obs, length, "horizon", terminated, truncated, info
+
+    def _event_trigger(self, desired: np.ndarray, pos: np.ndarray, obs, watched: np.ndarray | None) -> str | None:
+        """The event that ends the segment after this step, if any: "tracking_error" (||q^d - q|| above the
+        threshold) or "observation_change" (a watched observation entry changed since the segment start)."""
+        threshold = self.segment_config.tracking_error_threshold
+        if threshold is not None:
+            err = self._err
+            np.subtract(desired, pos, out=err)
+            if math.sqrt(float(err @ err)) > threshold:
+                return "tracking_error"
+        watch = self._obs_change_idx
+        if watch is not None and not np.array_equal(np.asarray(obs).reshape(-1)[watch], watched):
+            return "observation_change"
+        return None
+
+    def _segment_info(
+        self, info: dict[str, Any], t0: int, executed: int, trigger: str, des_pos: np.ndarray, des_vel: np.ndarray
+    ) -> dict[str, Any]:
+        """The segment's info (module docstring): the last env step's ``info`` with the segment's entries."""
         gap = self._gap[:executed]
-        np.subtract(des_pos[:executed], measured_pos[:executed], gap)
+        np.subtract(des_pos[:executed], self._measured_pos[:executed], gap)
         gap *= gap
         distances = _sum(gap, 1)
         np.sqrt(distances, distances)
         tracking = float(_sum(distances)) / executed
-        executed_actions = actions[:executed].reshape(-1)  # contiguous rows: a view
+        executed_actions = self._actions[:executed].reshape(-1)  # contiguous rows: a view
         control = float(executed_actions @ executed_actions)
-
         out = dict(info)
         out.update(
             segment_length=executed, segment_start=t0, trigger=trigger, tracking_error=tracking, control_cost=control
@@ -369,15 +377,15 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             out["episode_metrics"] = {**(info.get("episode_metrics") or {}), "plans_per_episode": float(self._plans)}
         if "success" in info:  # only tasks with a success rule report one (the reacher has none)
             out["success"] = bool(info["success"])
-        if record:
+        if self.segment_config.return_trajectories:
             out.update(
-                step_rewards=step_rewards.copy(),
+                step_rewards=self._rewards[:executed].copy(),
                 desired_pos=np.array(des_pos[:executed]),
                 desired_vel=np.array(des_vel[:executed]),
-                actual_pos=measured_pos[:executed].copy(),
+                actual_pos=self._measured_pos[:executed].copy(),
                 actual_vel=self._measured_vel[:executed].copy(),
             )
-        return self._observe(obs), total, terminated, truncated, out
+        return out
 
     def _phase_values(self, params: np.ndarray) -> tuple[float, float]:
         """(tau, delay) in s of the plan with ``params``."""
@@ -390,6 +398,62 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if mp.learn_delay:
             delay = float(params[i])
         return tau, delay
+
+
+def _mp_task(env: gym.Env):
+    """``env.unwrapped``, checked to implement :class:`~mp3rl.envs.mp_task.MPTaskEnv`."""
+    task = env.unwrapped
+    for member in ("dt", "mp_num_dof", "context_mask", "mp_state"):
+        if not hasattr(task, member):
+            raise TypeError(
+                f"{type(task).__name__} lacks {member!r}: it does not implement mp3rl.envs.mp_task.MPTaskEnv"
+            )
+    return task
+
+
+def _horizon(env: gym.Env, episode_steps: int | None) -> int:
+    """The horizon T: ``episode_steps``, else the env spec's ``max_episode_steps``."""
+    if episode_steps is None:
+        episode_steps = getattr(getattr(env, "spec", None), "max_episode_steps", None)
+    if not episode_steps or episode_steps < 1:
+        raise ValueError("SegmentWrapper needs episode_steps (the horizon T) or an env spec with max_episode_steps")
+    return int(episode_steps)
+
+
+def _replan_every(segment: SegmentConfig, episode_steps: int) -> int:
+    """k (at most T; ``replan_every=None`` is T), after checking the segment settings' ranges."""
+    k = segment.replan_every if segment.replan_every is not None else episode_steps
+    if int(k) != k or k < 1:
+        raise ValueError(f"segment.replan_every must be a positive integer (env steps) or None, got {k!r}")
+    if segment.max_plans is not None and (int(segment.max_plans) != segment.max_plans or segment.max_plans < 1):
+        raise ValueError(f"segment.max_plans must be a positive integer or None, got {segment.max_plans!r}")
+    if not 0.0 < segment.gamma <= 1.0:
+        raise ValueError(f"segment.gamma must be in (0, 1], got {segment.gamma}")
+    if segment.tracking_error_threshold is not None and not segment.tracking_error_threshold > 0:
+        raise ValueError(
+            f"segment.tracking_error_threshold must be > 0 or None, got {segment.tracking_error_threshold}"
+        )
+    return min(int(k), episode_steps)
+
+
+def _watched_indices(task, watch, obs_dim: int) -> np.ndarray | None:
+    """The observation indices [n] of ``segment.replan_on_obs_change`` (a list of indices or the name of one of
+    the task's ``observation_groups``); None when nothing is watched."""
+    original = watch
+    if isinstance(watch, str):
+        groups = getattr(task, "observation_groups", {}) or {}
+        if watch not in groups:
+            raise ValueError(
+                f"segment.replan_on_obs_change: {type(task).__name__} has no observation group "
+                f"{watch!r}; its groups: {sorted(groups)}"
+            )
+        watch = groups[watch]
+    if watch is None or not len(watch):
+        return None
+    idx = np.asarray(watch, dtype=np.intp)
+    if idx.ndim != 1 or idx.min() < -obs_dim or idx.max() >= obs_dim:
+        raise ValueError(f"segment.replan_on_obs_change: indices must lie in [0, {obs_dim}), got {original!r}")
+    return idx
 
 
 _OVERRIDE_KEYS = ("mp_config", "controller", "segment", "env_kwargs")
