@@ -10,7 +10,7 @@ the allowed values. Validation imports the env and algorithm registries only: no
 Example (see ``sweeps/demo.yaml``)::
 
     name: demo
-    tasks: [mp3rl/Reacher5dSparse-v0]          # env ids or groups (metaworld50, test, paper)
+    tasks: [mp3rl/Reacher5dSparse-v0]          # env ids or task groups (paper, metaworld = metaworld50, test)
     algorithms:
       - algorithm: mp3-bb                       # a preset name of appendix F
         overrides: {num_samples: 32}            # keys of that preset
@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import functools
 import itertools
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -170,10 +169,10 @@ class SweepSpec(_Strict):
 # ------------------------------------------------------------------------------------------------ task groups
 
 
-def _metaworld50() -> list[str]:
+def _metaworld() -> list[str]:
     from mp3rl.envs.metaworld_tasks import METAWORLD_50
 
-    return list(METAWORLD_50)
+    return list(METAWORLD_50)  # Meta-World's own task order (list_tasks sorts)
 
 
 def _registry_group(group: str):
@@ -185,7 +184,14 @@ def _registry_group(group: str):
     return ids
 
 
-TASK_GROUPS = {"metaworld50": _metaworld50, "paper": _registry_group("paper"), "test": _registry_group("test")}
+#: What a sweep's ``tasks:`` may name besides env ids: the task groups of the env registry (``TaskSpec.group``, the
+#: task family) and ``metaworld50``, the older name of ``metaworld``.
+TASK_GROUPS = {
+    "metaworld50": _metaworld,
+    "metaworld": _metaworld,
+    "paper": _registry_group("paper"),
+    "test": _registry_group("test"),
+}
 
 
 # ----------------------------------------------------------------------------------------------------- trials
@@ -447,9 +453,7 @@ def _check_preset(where: str, algorithm: str, task: str, overrides: dict, grid: 
         config = algorithm_api.resolve_config(algorithm, task, overrides)
         kwargs = algorithm_api.env_kwargs(algorithm, config)
     except (ValueError, TypeError, KeyError) as err:
-        key = _mentioned_key(str(err), overrides)
-        part = "grid" if key in grid else "overrides"
-        raise SweepError(f"{where}.{part}" + (f".{key}" if key else ""), f"for task {task}: {err}") from None
+        raise SweepError(_override_path(where, _error_loc(err), overrides, grid), f"for task {task}: {err}") from None
     k = kwargs.get("replan_every")
     if k is not None and not (isinstance(k, int) and 1 <= k <= episode_length):
         key = next((name for name in ("replan_every", "k") if name in overrides), "replan_every")
@@ -462,10 +466,8 @@ def _check_preset(where: str, algorithm: str, task: str, overrides: dict, grid: 
         # what only the task knows (its observation groups and size): build its MP env once and drop it
         message = _mp_env_error(task, yaml.safe_dump(kwargs, sort_keys=True))
         if message is not None:
-            named = re.search(r"segment\.(\w+)", message)
-            key = named.group(1) if named and named.group(1) in overrides else _mentioned_key(message, overrides)
-            part = "grid" if key in grid else "overrides"
-            raise SweepError(f"{where}.{part}" + (f".{key}" if key else ""), f"for task {task}: {message}")
+            loc = _failing_segment_key(task, kwargs, overrides)
+            raise SweepError(_override_path(where, loc, overrides, grid), f"for task {task}: {message}")
 
 
 # Segment settings that are event triggers: an MP env with one of them set is built once during validation.
@@ -509,9 +511,35 @@ def replan_trigger(task: str, env_kwargs: dict[str, Any]) -> str | None:
     return f"{kind}: {', '.join(details)}" if details else kind
 
 
-def _mentioned_key(message: str, overrides: dict) -> str | None:
-    """The override key an algorithm error message talks about, if any (to name the field precisely)."""
-    for key in sorted(overrides, key=len, reverse=True):
-        if re.search(rf"(?:(?<![\w.])|(?<=Config\.)){re.escape(key)}(?![\w])", message):  # also "MP3Config.<key>"
-            return key
-    return None
+def _error_loc(err: Exception) -> tuple[str | int, ...]:
+    """The config field path a ``resolve_config`` / ``env_kwargs`` error is about, ``()`` if none.
+
+    The algorithms' contract: a bad config key or value is a ``ValueError`` with ``loc``, the field's path
+    (``mp3rl.algorithms.config.ConfigError``, e.g. ``("lr",)`` or ``("hidden_layers", 1)``); a plugin may raise
+    that, any ``ValueError`` with a ``loc``, or pydantic's ``ValidationError`` (its first error's ``loc``).
+    """
+    if isinstance(err, ValidationError):
+        errors = err.errors()
+        return tuple(errors[0]["loc"]) if errors else ()
+    return tuple(getattr(err, "loc", None) or ())
+
+
+def _override_path(where: str, loc: tuple[str | int, ...], overrides: dict, grid: dict) -> str:
+    """The sweep path of config field ``loc`` of algorithm entry ``where``: ``algorithms[0].overrides.lr``,
+    ``algorithms[0].grid.hidden_layers[1]``; the entry's ``overrides`` when ``loc`` names no key given there."""
+    if not loc or loc[0] not in overrides:
+        return f"{where}.overrides"
+    part = "grid" if loc[0] in grid else "overrides"
+    return f"{where}.{part}.{loc[0]}" + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in loc[1:])
+
+
+def _failing_segment_key(task: str, kwargs: dict[str, Any], overrides: dict) -> tuple[str, ...]:
+    """Which overridden segment setting makes ``mp3rl.envs.make(task, **kwargs)`` fail: each one alone (the others
+    taken out) is built once (only after the full setting failed); ``()`` if none fails alone."""
+    segment = kwargs.get("segment") or {}
+    given = [key for key in segment if key in overrides and key != "gamma"]
+    for key in given:
+        alone = {k: v for k, v in segment.items() if k == key or k not in given}
+        if _mp_env_error(task, yaml.safe_dump({**kwargs, "segment": alone}, sort_keys=True)) is not None:
+            return (key,)
+    return ()

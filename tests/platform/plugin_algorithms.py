@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from mp3rl.algorithms.base import Algorithm, SampleKind, Transitions
+from mp3rl.algorithms.config import ConfigError
 from mp3rl.envs.registry import TaskSpec, register_task
 
 TASK = "mp3rl/PlatformTestLine-v0"
@@ -231,12 +232,14 @@ class LinearProvider:
         known = {f.name for f in fields(LinearConfig)}
         unknown = sorted(set(overrides) - known)
         if unknown:
-            raise ValueError(f"unknown key(s) {unknown}; allowed: {sorted(known)}")
+            raise ConfigError(f"unknown key(s) {unknown}; allowed: {sorted(known)}", (unknown[0],))
         config = LinearConfig(**overrides)
         if config.sample_kind not in ("steps", "segments", "episodes"):
-            raise ValueError(f"sample_kind {config.sample_kind!r}; allowed: steps, segments, episodes")
+            raise ConfigError(
+                f"sample_kind {config.sample_kind!r}; allowed: steps, segments, episodes", ("sample_kind",)
+            )
         if config.num_samples < 1:
-            raise ValueError(f"num_samples must be >= 1, got {config.num_samples}")
+            raise ConfigError(f"num_samples must be >= 1, got {config.num_samples}", ("num_samples",))
         return config
 
     def env_kwargs(self, config: LinearConfig) -> dict[str, Any]:

@@ -213,6 +213,59 @@ def test_group_expands_to_its_ids():
     assert [t.task for t in sweep.trials] == list_tasks("test")
 
 
+def test_group_metaworld_is_the_50_tasks_in_meta_worlds_order_as_metaworld50():
+    from mp3rl.envs.metaworld_tasks import METAWORLD_50
+
+    for group in ("metaworld", "metaworld50"):
+        sweep = validate_sweep(_doc(tasks=[group], algorithms=[{"algorithm": "mp3-bb"}], seeds=1))
+        assert [t.task for t in sweep.trials] == list(METAWORLD_50)
+
+
+def _real(entry):
+    return _doc(tasks=["mp3rl/PointReachGoalSwitch-v0"], algorithms=[{"algorithm": "mp3-bb"}, entry], seeds=1)
+
+
+@pytest.mark.parametrize(
+    "entry,field,message",
+    [
+        (
+            {"algorithm": "ppo", "overrides": {"lr": "fast"}},
+            "overrides.lr",
+            "PPOConfig.lr must be a number, got 'fast'",
+        ),
+        ({"algorithm": "ppo", "grid": {"lr": [1e-3, -0.1]}}, "grid.lr", "PPOConfig.lr must be > 0, got -0.1"),
+        (
+            {"algorithm": "ppo", "overrides": {"hidden_layers": [8, "a"]}},
+            "overrides.hidden_layers[1]",
+            "PPOConfig.hidden_layers[1] must be an int, got 'a'",
+        ),
+        (
+            {"algorithm": "ppo", "overrides": {"learning_rate": 0.1}},
+            "overrides.learning_rate",
+            "unknown config key(s) ['learning_rate']; allowed: ['activation', ",
+        ),
+        (
+            {"algorithm": "mp3", "overrides": {"tracking_error_threshold": 0.1, "replan_on_obs_change": "target"}},
+            "overrides.replan_on_obs_change",
+            "PointReachEnv has no observation group 'target'; its groups: ['goal']",
+        ),
+        (
+            {"algorithm": "mp3", "overrides": {"lr": 1e-3}, "grid": {"gamma": [2.0]}},
+            "grid.gamma",
+            "must be in [0.0, 1.0]",
+        ),
+    ],
+)
+def test_a_bad_override_names_its_exact_key(entry, field, message):
+    # the path comes from the config error's loc (pydantic's field path), not from the message text
+    with pytest.raises(SweepError) as info:
+        validate_sweep(_real(entry))
+    assert info.value.field == f"algorithms[1].{field}"
+    assert message in str(info.value) and "for task mp3rl/PointReachGoalSwitch-v0" in str(info.value)
+    if "unknown" in message:
+        assert "'num_samples'" in str(info.value)  # the allowed keys are listed
+
+
 def test_error_is_a_value_error_naming_the_field():
     with pytest.raises(SweepError) as info:
         validate_sweep(_doc(budget={"env_steps": -1}))
