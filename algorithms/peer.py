@@ -96,29 +96,43 @@ def _activation(config: Any, num_envs: int):
     return {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}[config.activation]
 
 
+def _same(sb3: str, field: str, rule: str = "same") -> MappingRow:
+    """A row whose SB3 value is the config field's own value."""
+    return MappingRow(sb3, field, rule, lambda c, n: getattr(c, field))
+
+
+def _none_as_inf(sb3: str, field: str) -> MappingRow:
+    """A row whose SB3 value is the field's, with ``None`` (off) as SB3's ``inf``."""
+    return MappingRow(
+        sb3, field, "same (None: inf)", lambda c, n: math.inf if getattr(c, field) is None else getattr(c, field)
+    )
+
+
+def _widths(sb3: str, field: str) -> MappingRow:
+    return MappingRow(sb3, field, "same widths", lambda c, n: list(getattr(c, field)))
+
+
 PPO_MAPPING: tuple[MappingRow, ...] = (
     MappingRow("PPO.n_steps", "num_samples", "num_samples / num_envs (SB3 counts steps per env)", _per_env),
     MappingRow(
         "PPO.batch_size", "num_samples, num_minibatches", "num_samples / num_minibatches (minibatch size)", _minibatch
     ),
-    MappingRow("PPO.n_epochs", "epochs", "same (epochs_critic must equal it)", lambda c, n: c.epochs),
-    MappingRow("PPO.learning_rate", "lr", "same (lr_critic must equal it)", lambda c, n: c.lr),
-    MappingRow("PPO.gamma", "gamma", "same", lambda c, n: c.gamma),
-    MappingRow("PPO.gae_lambda", "gae_lambda", "same", lambda c, n: c.gae_lambda),
-    MappingRow("PPO.clip_range", "ratio_clip", "same", lambda c, n: c.ratio_clip),
-    MappingRow("PPO.clip_range_vf", "critic_clip", "same (None: no value clipping)", lambda c, n: c.critic_clip),
-    MappingRow("PPO.ent_coef", "entropy_coef", "same", lambda c, n: c.entropy_coef),
+    _same("PPO.n_epochs", "epochs", "same (epochs_critic must equal it)"),
+    _same("PPO.learning_rate", "lr", "same (lr_critic must equal it)"),
+    _same("PPO.gamma", "gamma"),
+    _same("PPO.gae_lambda", "gae_lambda"),
+    _same("PPO.clip_range", "ratio_clip"),
+    _same("PPO.clip_range_vf", "critic_clip", "same (None: no value clipping)"),
+    _same("PPO.ent_coef", "entropy_coef"),
     MappingRow(
         "PPO.max_grad_norm",
         "max_grad_norm",
         "same (None: SB3's 'no clipping' = inf)",
         lambda c, n: math.inf if c.max_grad_norm is None else c.max_grad_norm,
     ),
-    MappingRow("PPO.normalize_advantage", "normalize_advantages", "same", lambda c, n: c.normalize_advantages),
-    MappingRow("policy_kwargs.net_arch.pi", "hidden_layers", "same widths", lambda c, n: list(c.hidden_layers)),
-    MappingRow(
-        "policy_kwargs.net_arch.vf", "hidden_layers_critic", "same widths", lambda c, n: list(c.hidden_layers_critic)
-    ),
+    _same("PPO.normalize_advantage", "normalize_advantages"),
+    _widths("policy_kwargs.net_arch.pi", "hidden_layers"),
+    _widths("policy_kwargs.net_arch.vf", "hidden_layers_critic"),
     MappingRow(
         "policy_kwargs.activation_fn", "activation", "tanh -> nn.Tanh, relu -> nn.ReLU, elu -> nn.ELU", _activation
     ),
@@ -134,21 +148,11 @@ PPO_MAPPING: tuple[MappingRow, ...] = (
         "True: orthogonal init, gains sqrt(2) / 0.01 / 1 as mp3rl's mlp",
         lambda c, n: True,
     ),
-    MappingRow("VecNormalize.norm_obs", "normalize_obs", "same", lambda c, n: c.normalize_obs),
-    MappingRow(
-        "VecNormalize.clip_obs",
-        "obs_clip",
-        "same (None: inf)",
-        lambda c, n: math.inf if c.obs_clip is None else c.obs_clip,
-    ),
-    MappingRow("VecNormalize.norm_reward", "normalize_rewards", "same", lambda c, n: c.normalize_rewards),
-    MappingRow(
-        "VecNormalize.clip_reward",
-        "reward_clip",
-        "same (None: inf)",
-        lambda c, n: math.inf if c.reward_clip is None else c.reward_clip,
-    ),
-    MappingRow("VecNormalize.gamma", "gamma", "same (discount of the running return)", lambda c, n: c.gamma),
+    _same("VecNormalize.norm_obs", "normalize_obs"),
+    _none_as_inf("VecNormalize.clip_obs", "obs_clip"),
+    _same("VecNormalize.norm_reward", "normalize_rewards"),
+    _none_as_inf("VecNormalize.clip_reward", "reward_clip"),
+    _same("VecNormalize.gamma", "gamma", "same (discount of the running return)"),
 )
 
 SAC_MAPPING: tuple[MappingRow, ...] = (
@@ -158,23 +162,13 @@ SAC_MAPPING: tuple[MappingRow, ...] = (
         "(num_samples / num_envs, 'step'): one update phase per iteration",
         lambda c, n: (_per_env(c, n), "step"),
     ),
-    MappingRow("SAC.gradient_steps", "updates_per_iteration", "same", lambda c, n: c.updates_per_iteration),
-    MappingRow(
-        "SAC.learning_rate",
-        "lr",
-        "same (lr_critic, SB3's critic and temperature rate, must equal it)",
-        lambda c, n: c.lr,
-    ),
-    MappingRow("SAC.batch_size", "batch_size", "same", lambda c, n: c.batch_size),
-    MappingRow("SAC.buffer_size", "buffer_size", "same", lambda c, n: c.buffer_size),
-    MappingRow(
-        "SAC.learning_starts",
-        "learning_starts",
-        "same (uniform random actions before it)",
-        lambda c, n: c.learning_starts,
-    ),
-    MappingRow("SAC.tau", "polyak", "same (target averaging weight per gradient step)", lambda c, n: c.polyak),
-    MappingRow("SAC.gamma", "gamma", "same", lambda c, n: c.gamma),
+    _same("SAC.gradient_steps", "updates_per_iteration"),
+    _same("SAC.learning_rate", "lr", "same (lr_critic, SB3's critic and temperature rate, must equal it)"),
+    _same("SAC.batch_size", "batch_size"),
+    _same("SAC.buffer_size", "buffer_size"),
+    _same("SAC.learning_starts", "learning_starts", "same (uniform random actions before it)"),
+    _same("SAC.tau", "polyak", "same (target averaging weight per gradient step)"),
+    _same("SAC.gamma", "gamma"),
     MappingRow(
         "SAC.ent_coef",
         "init_alpha",
@@ -187,10 +181,8 @@ SAC_MAPPING: tuple[MappingRow, ...] = (
         "None -> 'auto' (= -act_dim, as mp3rl's None)",
         lambda c, n: "auto" if c.target_entropy is None else c.target_entropy,
     ),
-    MappingRow("policy_kwargs.net_arch.pi", "hidden_layers", "same widths", lambda c, n: list(c.hidden_layers)),
-    MappingRow(
-        "policy_kwargs.net_arch.qf", "hidden_layers_critic", "same widths", lambda c, n: list(c.hidden_layers_critic)
-    ),
+    _widths("policy_kwargs.net_arch.pi", "hidden_layers"),
+    _widths("policy_kwargs.net_arch.qf", "hidden_layers_critic"),
     MappingRow(
         "policy_kwargs.activation_fn", "activation", "relu -> nn.ReLU, tanh -> nn.Tanh, elu -> nn.ELU", _activation
     ),
