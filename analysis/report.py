@@ -14,15 +14,17 @@ Which runs enter which part: FAILED/KILLED runs enter no metric (listed); runs c
 from __future__ import annotations
 
 import argparse
-import html
 import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+import jinja2
 import numpy as np
 import pandas as pd
+from markupsafe import Markup
 from rliable import metrics as rly_metrics
 
 from mp3rl.analysis.alignment import DEFAULT_GRID_POINTS, align, final_scores
@@ -36,7 +38,7 @@ from mp3rl.analysis.metrics import (
     probability_of_improvement,
     sample_efficiency,
 )
-from mp3rl.analysis.scores import ablation_table, is_ablation_run, score_matrix
+from mp3rl.analysis.scores import ScoreMatrix, ablation_table, is_ablation_run, score_matrix
 
 DEFAULT_METRIC = "eval/success_rate"
 DEFAULT_POI_REPS = 500  # one Mann-Whitney test per task and replication: 50 tasks x 2000 reps is ~45 s cpu a pair
@@ -53,6 +55,11 @@ RUN_LIST_COLUMNS = [
     "budget_env_steps",
     "error",
 ]
+FINAL_METRICS_COLUMNS = ["task_group", "label", "metric", "point", "lower", "upper", "n_runs", "n_tasks"]
+FINAL_PER_TASK_COLUMNS = ["task_group", "task", "label", "iqm", "mean", "median", "std", "n_runs"]
+CURVE_COLUMNS = ["task_group", "task", "label", "env_steps", "iqm", "lower", "upper", "n_runs", "n_tasks"]
+PROFILE_COLUMNS = ["task_group", "label", "tau", "fraction", "lower", "upper"]
+IMPROVEMENT_COLUMNS = ["task_group", "x", "y", "point", "lower", "upper", "n_tasks"]
 
 
 @dataclass
@@ -101,6 +108,46 @@ def _default_pairs(final_metrics: pd.DataFrame) -> list[tuple[str, str]]:
     return [(labels[0], other) for other in labels[1:]]
 
 
+@dataclass(frozen=True)
+class _Bootstrap:
+    """The bootstrap settings every rliable call of one report shares."""
+
+    reps: int
+    seed: int
+    confidence: float
+
+    @property
+    def kwargs(self) -> dict:
+        return {"reps": self.reps, "seed": self.seed, "confidence": self.confidence}
+
+
+@dataclass
+class _Parts:
+    """The per-task-group pieces of the tables, concatenated by :meth:`tables`."""
+
+    finals: list[pd.DataFrame] = field(default_factory=list)
+    per_task: list[dict] = field(default_factory=list)
+    curves: list[pd.DataFrame] = field(default_factory=list)
+    profiles: list[pd.DataFrame] = field(default_factory=list)
+    improvement: list[pd.DataFrame] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def tables(self, runs: pd.DataFrame, ablation: pd.DataFrame) -> ReportTables:
+        def frame(parts, columns):
+            return pd.concat(parts, ignore_index=True)[columns] if parts else pd.DataFrame(columns=columns)
+
+        return ReportTables(
+            runs=runs,
+            final_metrics=frame(self.finals, FINAL_METRICS_COLUMNS),
+            final_per_task=pd.DataFrame(self.per_task, columns=FINAL_PER_TASK_COLUMNS),
+            curves=frame(self.curves, CURVE_COLUMNS),
+            profiles=frame(self.profiles, PROFILE_COLUMNS),
+            improvement=frame(self.improvement, IMPROVEMENT_COLUMNS),
+            ablation=ablation,
+            notes=self.notes,
+        )
+
+
 def compute_tables(
     data: RunData,
     metric: str = DEFAULT_METRIC,
@@ -121,140 +168,158 @@ def compute_tables(
     main = final[~ablation_mask]
     aligned = align(data, num_points=grid_points)
     aligned = aligned[(aligned["metric"] == metric) & aligned["run_id"].isin(main["run_id"])]
-
-    finals, per_task, curves, profiles, improvement, notes = [], [], [], [], [], []
+    bootstrap = _Bootstrap(reps, seed, confidence)
+    parts = _Parts()
     for group in sorted(main["task_group"].unique()):
         group_final = main[main["task_group"] == group]
         group_aligned = aligned[aligned["task_group"] == group]
-        tasks = sorted(group_final["task"].unique())
-        matrix = score_matrix(group_final)
-        values = group_final["value"].to_numpy(float)
-        names = AGGREGATE_METRICS if _is_rate(values) else tuple(m for m in AGGREGATE_METRICS if m != "Optimality Gap")
-        if "Optimality Gap" not in names:
-            notes.append(
-                f"{group}: {metric} is not within [0, 1], so no optimality gap (it needs a target score)"
-                + ("; the aggregates over tasks mix the tasks' raw scales (not normalised)" if len(tasks) >= 2 else "")
-            )
-        table = aggregate_metrics(matrix, names, reps=reps, seed=seed, confidence=confidence)
-        finals.append(table.assign(task_group=group))
-        task_counts = {label: len(t) for label, t in matrix.tasks.items()}
-        if len(set(matrix.tasks.values())) > 1:
-            notes.append(
-                f"{group}: the labels ran different task sets (tasks per label: {task_counts}); each "
-                "aggregate is over its own tasks, probability of improvement over the shared ones"
-            )
-        if len(matrix.dropped):
-            notes.append(
-                f"{group}: {len(matrix.dropped)} run(s) of tasks with more seeds than others left out of "
-                "the aggregate (rliable needs as many runs on every task): "
-                + ", ".join(f"{r.label}/{r.task}/seed{r.seed}" for r in matrix.dropped.itertuples())
-            )
-        for (task, label), cell in group_final.groupby(["task", "label"], sort=True):
-            v = cell["value"].to_numpy(float)
-            per_task.append(
-                {
-                    "task_group": group,
-                    "task": task,
-                    "label": label,
-                    "iqm": float(rly_metrics.aggregate_iqm(v[:, None])),
-                    "mean": float(np.mean(v)),
-                    "median": float(np.median(v)),
-                    "std": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
-                    "n_runs": len(v),
-                }
-            )
-        if len(tasks) <= max_task_panels:
-            for task in tasks:
-                task_curve = sample_efficiency(
-                    group_aligned[group_aligned["task"] == task], reps=reps, seed=seed, confidence=confidence
-                )
-                curves.append(task_curve.assign(task_group=group, task=task))
-        if len(tasks) >= 2:
-            curves.append(
-                sample_efficiency(group_aligned, reps=reps, seed=seed, confidence=confidence).assign(
-                    task_group=group, task=AGGREGATE_TASK
-                )
-            )
-            profiles.append(
-                performance_profiles(matrix, _taus(values), reps=reps, seed=seed, confidence=confidence).assign(
-                    task_group=group
-                )
-            )
-        labels = set(matrix.labels)
-        pairs = (
-            [p for p in compare if p[0] in labels and p[1] in labels] if compare is not None else _default_pairs(table)
-        )
-        if pairs:
-            improvement.append(
-                probability_of_improvement(
-                    matrix, pairs, reps=poi_reps or reps, seed=seed, confidence=confidence
-                ).assign(task_group=group)
-            )
+        _add_group(parts, group, group_final, group_aligned, metric, bootstrap, compare, poi_reps, max_task_panels)
+    return parts.tables(_run_table(data, final), ablation)
 
+
+def _add_group(
+    parts: _Parts,
+    group: str,
+    final: pd.DataFrame,
+    aligned: pd.DataFrame,
+    metric: str,
+    bootstrap: _Bootstrap,
+    compare: Sequence[tuple[str, str]] | None,
+    poi_reps: int | None,
+    max_task_panels: int,
+) -> None:
+    """One task group's rows of every table: aggregate final metrics, per-task scores, learning curves (per task
+    up to ``max_task_panels`` tasks, the aggregate from 2 tasks on), profiles and probability of improvement."""
+    tasks = sorted(final["task"].unique())
+    matrix = score_matrix(final)
+    values = final["value"].to_numpy(float)
+    names = AGGREGATE_METRICS if _is_rate(values) else tuple(m for m in AGGREGATE_METRICS if m != "Optimality Gap")
+    if "Optimality Gap" not in names:
+        parts.notes.append(
+            f"{group}: {metric} is not within [0, 1], so no optimality gap (it needs a target score)"
+            + ("; the aggregates over tasks mix the tasks' raw scales (not normalised)" if len(tasks) >= 2 else "")
+        )
+    table = aggregate_metrics(matrix, names, **bootstrap.kwargs)
+    parts.finals.append(table.assign(task_group=group))
+    parts.notes.extend(_matrix_notes(group, matrix))
+    parts.per_task.extend(_per_task_rows(group, final))
+    if len(tasks) <= max_task_panels:
+        for task in tasks:
+            task_curve = sample_efficiency(aligned[aligned["task"] == task], **bootstrap.kwargs)
+            parts.curves.append(task_curve.assign(task_group=group, task=task))
+    if len(tasks) >= 2:
+        parts.curves.append(
+            sample_efficiency(aligned, **bootstrap.kwargs).assign(task_group=group, task=AGGREGATE_TASK)
+        )
+        profile = performance_profiles(matrix, _taus(values), **bootstrap.kwargs)
+        parts.profiles.append(profile.assign(task_group=group))
+    labels = set(matrix.labels)
+    pairs = [p for p in compare if p[0] in labels and p[1] in labels] if compare is not None else _default_pairs(table)
+    if pairs:
+        improvement = probability_of_improvement(
+            matrix, pairs, reps=poi_reps or bootstrap.reps, seed=bootstrap.seed, confidence=bootstrap.confidence
+        )
+        parts.improvement.append(improvement.assign(task_group=group))
+
+
+def _matrix_notes(group: str, matrix: ScoreMatrix) -> list[str]:
+    """What the reader must know about a group's score matrix: labels that ran different task sets, runs left out
+    to make it full."""
+    notes = []
+    task_counts = {label: len(t) for label, t in matrix.tasks.items()}
+    if len(set(matrix.tasks.values())) > 1:
+        notes.append(
+            f"{group}: the labels ran different task sets (tasks per label: {task_counts}); each "
+            "aggregate is over its own tasks, probability of improvement over the shared ones"
+        )
+    if len(matrix.dropped):
+        notes.append(
+            f"{group}: {len(matrix.dropped)} run(s) of tasks with more seeds than others left out of "
+            "the aggregate (rliable needs as many runs on every task): "
+            + ", ".join(f"{r.label}/{r.task}/seed{r.seed}" for r in matrix.dropped.itertuples())
+        )
+    return notes
+
+
+def _per_task_rows(group: str, final: pd.DataFrame) -> list[dict]:
+    """Rows of ``final_per_task``: point estimates over the seeds of each (task, label) of the group."""
+    rows = []
+    for (task, label), cell in final.groupby(["task", "label"], sort=True):
+        v = cell["value"].to_numpy(float)
+        rows.append(
+            {
+                "task_group": group,
+                "task": task,
+                "label": label,
+                "iqm": float(rly_metrics.aggregate_iqm(v[:, None])),
+                "mean": float(np.mean(v)),
+                "median": float(np.median(v)),
+                "std": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0,
+                "n_runs": len(v),
+            }
+        )
+    return rows
+
+
+def _run_table(data: RunData, final: pd.DataFrame) -> pd.DataFrame:
+    """Loading's run table plus ``final_value`` (NaN: no score) and ``in_metrics``."""
     runs = data.runs.copy()
     final_by_run = final.set_index("run_id")["value"]
     runs["final_value"] = runs["run_id"].map(final_by_run)
     runs["in_metrics"] = runs["run_id"].isin(final["run_id"])
-
-    def frame(parts, columns):
-        return pd.concat(parts, ignore_index=True)[columns] if parts else pd.DataFrame(columns=columns)
-
-    return ReportTables(
-        runs=runs,
-        final_metrics=frame(finals, ["task_group", "label", "metric", "point", "lower", "upper", "n_runs", "n_tasks"]),
-        final_per_task=pd.DataFrame(
-            per_task, columns=["task_group", "task", "label", "iqm", "mean", "median", "std", "n_runs"]
-        ),
-        curves=frame(
-            curves, ["task_group", "task", "label", "env_steps", "iqm", "lower", "upper", "n_runs", "n_tasks"]
-        ),
-        profiles=frame(profiles, ["task_group", "label", "tau", "fraction", "lower", "upper"]),
-        improvement=frame(improvement, ["task_group", "x", "y", "point", "lower", "upper", "n_tasks"]),
-        ablation=ablation,
-        notes=notes,
-    )
+    return runs
 
 
-def _table_html(frame: pd.DataFrame, columns: Sequence[str] | None = None) -> str:
+def _table_html(frame: pd.DataFrame, columns: Sequence[str] | None = None) -> Markup:
     if frame.empty:
-        return "<p><em>none</em></p>"
+        return Markup("<p><em>none</em></p>")
     shown = frame[list(columns)] if columns is not None else frame
     shown = shown.copy()
     for column in shown.columns:  # None (e.g. no error message) shows as empty, not "None"; floats keep their format
         if shown[column].dtype == object:
             shown[column] = shown[column].where(shown[column].notna(), "")
-    return shown.to_html(
-        index=False, na_rep="", float_format=lambda x: f"{x:.4g}", border=0, classes="table", escape=True
+    return Markup(  # pandas escapes every cell (escape=True): markup the template inserts as it is
+        shown.to_html(index=False, na_rep="", float_format=lambda x: f"{x:.4g}", border=0, classes="table", escape=True)
     )
 
 
-def _figure_html(png: str, svg: str, caption: str) -> str:
-    return (
-        f'<figure><img src="{html.escape(png)}" alt="{html.escape(caption)}">'
-        f'<figcaption>{html.escape(caption)} (<a href="{html.escape(svg)}">SVG</a>)</figcaption></figure>'
-    )
+@dataclass(frozen=True)
+class _Figure:
+    """One figure of the page: PNG and SVG paths relative to the report folder, and its caption."""
 
-
-_STYLE = """body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em}
-img{max-width:100%}figure{margin:1em 0}table.table{border-collapse:collapse;font-size:90%}
-table.table td,table.table th{padding:2px 8px;border-bottom:1px solid #ddd;text-align:right}
-.partial{background:#fff3cd;border:1px solid #e0c060;padding:.6em}.complete{background:#e6f4ea;padding:.6em}"""
+    png: str
+    svg: str
+    caption: str
 
 
 VIDEO_ARTIFACT = "evaluation/video.mp4"
 TRAJECTORY_ARTIFACT = "evaluation/trajectory.png"
+TEMPLATES = Path(__file__).parent / "templates"
 
 
-def _videos_html(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> str:
+def _render(template: str, **context: Any) -> str:
+    """``TEMPLATES/<template>`` rendered with autoescaping (every string from run data is escaped)."""
+    environment = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATES),
+        autoescape=True,
+        keep_trailing_newline=True,
+        undefined=jinja2.StrictUndefined,
+    )
+    return environment.get_template(template).render(**context)
+
+
+def _videos(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> list[dict[str, Any]]:
     """One evaluation video per (label, task): that of the lowest-seed finished run that logged one (the platform's
-    ``evaluation/video.mp4``, with ``evaluation/trajectory.png`` for MP policies), copied into ``out/videos/``."""
+    ``evaluation/video.mp4``, with ``evaluation/trajectory.png`` for MP policies), copied into ``out/videos/``.
+    Returns per video its ``src`` (relative to ``out``), ``caption`` and ``trajectory`` (a :class:`_Figure` or
+    None)."""
     from mlflow.tracking import MlflowClient
 
     from mp3rl.analysis.loading import resolve_tracking_uri
 
     client = MlflowClient(tracking_uri=resolve_tracking_uri(tracking_uri))
     out = out.resolve()  # MLflow returns absolute download paths; the page links them relative to out
-    parts = []
+    videos = []
     candidates = runs[runs["excluded"].isna() & ~runs["failed"]].sort_values(["label", "task", "seed"])
     for (label, task), group in candidates.groupby(["label", "task"], sort=True):
         for _, run in group.iterrows():
@@ -267,23 +332,21 @@ def _videos_html(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> str
             target = out / "videos" / f"{_slug(str(label))}_{_slug(str(task))}"
             target.mkdir(parents=True, exist_ok=True)
             video = Path(client.download_artifacts(run["run_id"], VIDEO_ARTIFACT, str(target)))
-            caption = f"{label} on {task}, seed {run['seed']} (evaluation episode 0, deterministic policy)"
-            block = (
-                f'<figure><video src="{html.escape(video.relative_to(out).as_posix())}" controls loop muted '
-                f'width="320"></video><figcaption>{html.escape(caption)}</figcaption></figure>'
-            )
+            trajectory = None
             if TRAJECTORY_ARTIFACT in logged:
                 fig = Path(client.download_artifacts(run["run_id"], TRAJECTORY_ARTIFACT, str(target)))
-                block += _figure_html(
-                    fig.relative_to(out).as_posix(),
-                    fig.relative_to(out).as_posix(),
-                    f"{label} on {task}: desired vs. tracked joint positions, replanning times dotted",
-                )
-            parts.append(block)
+                path = fig.relative_to(out).as_posix()
+                caption = f"{label} on {task}: desired vs. tracked joint positions, replanning times dotted"
+                trajectory = _Figure(path, path, caption)
+            videos.append(
+                {
+                    "src": video.relative_to(out).as_posix(),
+                    "caption": f"{label} on {task}, seed {run['seed']} (evaluation episode 0, deterministic policy)",
+                    "trajectory": trajectory,
+                }
+            )
             break
-    if not parts:
-        return ""
-    return "<h2>Policies: evaluation videos</h2>" + "\n".join(parts)
+    return videos
 
 
 def write_report(
@@ -300,14 +363,13 @@ def write_report(
     videos: bool = False,
     tracking_uri: str | None = None,
 ) -> Path:
-    """Compute the tables (:func:`compute_tables`), draw the figures and write ``out_dir/index.html`` with the
-    figures as PNG and SVG and the tables as CSV beside it. Returns the path of ``index.html``.
+    """Compute the tables (:func:`compute_tables`), draw the figures and write ``out_dir/index.html`` (the template
+    ``templates/report.html``) with the figures as PNG and SVG and the tables as CSV beside it. Returns the path of
+    ``index.html``.
 
     ``videos``: embed one evaluation video per label and task (the runs' ``evaluation/video.mp4`` artifacts, see
     ``mp3rl render``, read from ``tracking_uri``, the store of ``data``), with the trajectory figure of MP policies.
     """
-    from mp3rl.analysis import plots
-
     tables = compute_tables(
         data,
         metric,
@@ -320,6 +382,34 @@ def write_report(
     )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    csv_files = _write_csv_files(tables, out)
+    sweeps = sorted(data.runs["sweep"].unique()) if len(data.runs) else []
+    ci = f"{confidence:.0%}"
+    page = _render(
+        "report.html",
+        title=title or "mp3rl report",
+        heading=(title or "mp3rl report: " + ", ".join(sweeps)) + (" (partial)" if data.partial else ""),
+        sweeps=sweeps,
+        metric=metric,
+        ci=ci,
+        reps=reps,
+        seed=seed,
+        poi_reps=poi_reps or reps,
+        status=_run_status(data, tables.runs),
+        notes=tables.notes,
+        experiments=_group_sections(tables, out, metric, ci),
+        ablation=_ablation_section(tables.ablation, out, metric),
+        videos=_videos(tables.runs, tracking_uri, out) if videos and len(tables.runs) else [],
+        run_lists=_run_lists(tables.runs, metric),
+        csv_names=list(csv_files),
+    )
+    index = out / "index.html"
+    index.write_text(page, encoding="utf-8")
+    return index
+
+
+def _write_csv_files(tables: ReportTables, out: Path) -> dict[str, pd.DataFrame]:
+    """Every table as ``out/<name>.csv``; returns them by name."""
     csv_files = {
         "runs": tables.runs,
         "final_metrics": tables.final_metrics,
@@ -331,128 +421,94 @@ def write_report(
     }
     for name, frame in csv_files.items():
         frame.to_csv(out / f"{name}.csv", index=False)
+    return csv_files
 
-    sweeps = sorted(data.runs["sweep"].unique()) if len(data.runs) else []
-    ci = f"{confidence:.0%}"
-    labels_all = sorted(set(tables.final_metrics["label"]) | set(tables.curves["label"]))
-    colors = plots.label_colors(labels_all)
-    runs = tables.runs
+
+def _run_status(data: RunData, runs: pd.DataFrame) -> dict[str, Any]:
+    """The counts of the page's status line: usable runs, unfinished ones (running, failed, finished under budget),
+    excluded ones."""
     usable = runs[runs["excluded"].isna()]
     unfinished = usable[~usable["complete"]]
-    heading = (title or "mp3rl report: " + ", ".join(sweeps)) + (" (partial)" if data.partial else "")
-    parts = [
-        f"<h1>{html.escape(heading)}</h1>",
-        f"<p>Sweeps: {html.escape(', '.join(sweeps))}. Metric: <code>{html.escape(metric)}</code>. "
-        f"IQM and other aggregates with {ci} stratified bootstrap CIs (rliable, {reps} replications, seed "
-        f"{seed}); learning curves are IQMs over seeds on a common env-step grid.</p>",
-    ]
-    if data.partial:
-        parts.append(
-            f'<p class="partial"><strong>PARTIAL</strong>: {len(unfinished)} of {len(usable)} runs have not '
-            f"completed their budget ({int((unfinished['status'] == 'RUNNING').sum())} running, "
-            f"{int(unfinished['failed'].sum())} failed, "
-            f"{int((unfinished['status'] == 'FINISHED').sum())} finished under budget). Unfinished runs "
-            "enter with their latest evaluation; failed runs enter no metric. See the run lists at the "
-            "end.</p>"
-        )
-    else:
-        parts.append(f'<p class="complete">All {len(usable)} runs completed their budget.</p>')
-    if len(usable) < len(runs):
-        parts.append(
-            f"<p>{len(runs) - len(usable)} run(s) excluded (missing mp3rl tags, or superseded by another "
-            "run of the same label, task and seed): see Excluded runs.</p>"
-        )
-    for note in tables.notes:
-        parts.append(f"<p><em>{html.escape(note)}</em></p>")
+    return {
+        "partial": data.partial,
+        "usable": len(usable),
+        "unfinished": len(unfinished),
+        "running": int((unfinished["status"] == "RUNNING").sum()),
+        "failed": int(unfinished["failed"].sum()),
+        "under_budget": int((unfinished["status"] == "FINISHED").sum()),
+        "excluded": len(runs) - len(usable),
+    }
 
+
+def _group_sections(tables: ReportTables, out: Path, metric: str, ci: str) -> list[dict[str, Any]]:
+    """Per task group: its figures (drawn and saved into ``out``) and its tables as HTML."""
+    from mp3rl.analysis import plots
+
+    labels_all = sorted(set(tables.final_metrics["label"]) | set(tables.curves["label"]))
+    colors = plots.label_colors(labels_all)
+    sections = []
     for group in sorted(tables.final_metrics["task_group"].unique()):
         slug = _slug(group)
-        parts.append(f"<h2>Task group: {html.escape(group)}</h2>")
+        figures = []
         group_curves = tables.curves[tables.curves["task_group"] == group]
         per_task = {task: c for task, c in group_curves.groupby("task", sort=True) if task != AGGREGATE_TASK}
         if per_task:
             fig = plots.plot_learning_curves(per_task, colors, f"{group}: IQM of {metric} over seeds ({ci} CI)", metric)
-            parts.append(
-                _figure_html(
-                    *plots.save_figure(fig, out, f"learning_curves_{slug}"),
-                    f"Learning curves, {group} (one panel per task)",
-                )
-            )
+            caption = f"Learning curves, {group} (one panel per task)"
+            figures.append(_Figure(*plots.save_figure(fig, out, f"learning_curves_{slug}"), caption))
         aggregate = group_curves[group_curves["task"] == AGGREGATE_TASK]
         if len(aggregate):
             n_tasks = int(aggregate["n_tasks"].max())
-            fig = plots.plot_aggregate_curve(
-                aggregate, colors, f"{group}: IQM over {n_tasks} tasks ({ci} CI)", f"IQM {metric}"
-            )
-            parts.append(
-                _figure_html(*plots.save_figure(fig, out, f"aggregate_{slug}"), f"Aggregate IQM vs env steps, {group}")
+            title = f"{group}: IQM over {n_tasks} tasks ({ci} CI)"
+            fig = plots.plot_aggregate_curve(aggregate, colors, title, f"IQM {metric}")
+            figures.append(
+                _Figure(*plots.save_figure(fig, out, f"aggregate_{slug}"), f"Aggregate IQM vs env steps, {group}")
             )
         group_profiles = tables.profiles[tables.profiles["task_group"] == group]
         if len(group_profiles):
-            fig = plots.plot_performance_profile(
-                group_profiles, colors, f"{group}: performance profile ({ci} CI)", rf"final {metric} ($\tau$)"
-            )
-            parts.append(
-                _figure_html(
-                    *plots.save_figure(fig, out, f"profile_{slug}"),
-                    f"Performance profile (fraction of runs above tau), {group}",
-                )
-            )
-        parts.append(f"<h3>Final {html.escape(metric)}, aggregate over tasks (final_metrics.csv)</h3>")
-        parts.append(_table_html(tables.final_metrics[tables.final_metrics["task_group"] == group]))
-        parts.append("<h3>Final score per task (final_per_task.csv)</h3>")
-        parts.append(_table_html(tables.final_per_task[tables.final_per_task["task_group"] == group]))
+            title = f"{group}: performance profile ({ci} CI)"
+            fig = plots.plot_performance_profile(group_profiles, colors, title, rf"final {metric} ($\tau$)")
+            caption = f"Performance profile (fraction of runs above tau), {group}"
+            figures.append(_Figure(*plots.save_figure(fig, out, f"profile_{slug}"), caption))
         improvement = tables.improvement[tables.improvement["task_group"] == group]
-        if len(improvement):
-            parts.append(
-                "<h3>Probability of improvement P(X &gt; Y) (probability_of_improvement.csv; "
-                f"{poi_reps or reps} bootstrap replications)</h3>"
-            )
-            parts.append(_table_html(improvement))
-
-    if len(tables.ablation):
-        fig = plots.plot_ablation_heatmaps(tables.ablation, metric)
-        parts.append("<h2>Planning horizon x number of basis functions (Figure 7)</h2>")
-        parts.append(
-            _figure_html(
-                *plots.save_figure(fig, out, "ablation"), f"Median final {metric} (± std over seeds) per k x N"
-            )
+        sections.append(
+            {
+                "name": group,
+                "figures": figures,
+                "final_metrics": _table_html(tables.final_metrics[tables.final_metrics["task_group"] == group]),
+                "final_per_task": _table_html(tables.final_per_task[tables.final_per_task["task_group"] == group]),
+                "improvement": _table_html(improvement) if len(improvement) else None,
+            }
         )
-        parts.append(_table_html(tables.ablation))
+    return sections
 
-    if videos and len(runs):
-        parts.append(_videos_html(runs, tracking_uri, out))
 
-    parts.append("<h2>Runs</h2>")
+def _ablation_section(ablation: pd.DataFrame, out: Path, metric: str) -> dict[str, Any] | None:
+    """Figure 7 (drawn and saved into ``out``) and its table; None without ablation runs."""
+    if not len(ablation):
+        return None
+    from mp3rl.analysis import plots
+
+    fig = plots.plot_ablation_heatmaps(ablation, metric)
+    caption = f"Median final {metric} (± std over seeds) per k x N"
+    return {"figure": _Figure(*plots.save_figure(fig, out, "ablation"), caption), "table": _table_html(ablation)}
+
+
+def _run_lists(runs: pd.DataFrame, metric: str) -> list[dict[str, Any]]:
+    """The run lists at the end of the page: failed, incomplete, without the metric, excluded."""
+    usable = runs[runs["excluded"].isna()]
+    unfinished = usable[~usable["complete"]]
     failed = usable[usable["failed"]]
     running = unfinished[~unfinished["failed"]]
-    parts.append(f"<h3>Failed runs ({len(failed)})</h3>" + _table_html(failed, RUN_LIST_COLUMNS))
-    parts.append(
-        f"<h3>Incomplete runs: running or under budget ({len(running)})</h3>" + _table_html(running, RUN_LIST_COLUMNS)
-    )
     no_data = usable[~usable["failed"] & ~usable["in_metrics"]]
-    parts.append(
-        f"<h3>Runs without any {html.escape(metric)} ({len(no_data)})</h3>" + _table_html(no_data, RUN_LIST_COLUMNS)
-    )
     excluded = runs[runs["excluded"].notna()]
-    parts.append(
-        f"<h3>Excluded runs ({len(excluded)})</h3>"
-        + _table_html(excluded, ["sweep", "run_name", "run_id", "status", "excluded"])
-    )
-    parts.append(
-        '<p>All runs: <a href="runs.csv">runs.csv</a>. Tables: '
-        + ", ".join(f'<a href="{name}.csv">{name}.csv</a>' for name in csv_files)
-        + ".</p>"
-    )
-    page = (
-        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>"
-        f"{html.escape(title or 'mp3rl report')}</title><style>{_STYLE}</style></head><body>"
-        + "\n".join(parts)
-        + "</body></html>\n"
-    )
-    index = out / "index.html"
-    index.write_text(page, encoding="utf-8")
-    return index
+    lists = [
+        ("Failed runs", failed, RUN_LIST_COLUMNS),
+        ("Incomplete runs: running or under budget", running, RUN_LIST_COLUMNS),
+        (f"Runs without any {metric}", no_data, RUN_LIST_COLUMNS),
+        ("Excluded runs", excluded, ["sweep", "run_name", "run_id", "status", "excluded"]),
+    ]
+    return [{"heading": h, "count": len(frame), "table": _table_html(frame, columns)} for h, frame, columns in lists]
 
 
 def _parse_pair(text: str) -> tuple[str, str]:
