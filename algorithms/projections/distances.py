@@ -72,6 +72,15 @@ def w2_cov_part_from_sqrt(sqrt: torch.Tensor, old_sqrt: torch.Tensor, diag: bool
     return diff.square().sum((-2, -1))
 
 
+def _mean_part(
+    mean: torch.Tensor, old_mean: torch.Tensor, old_scale: torch.Tensor, diag: bool, scale_prec: bool
+) -> torch.Tensor:
+    """``(mu - mu_old)^T Sigma_old^-1 (mu - mu_old)`` with ``scale_prec``, else ``||mu - mu_old||^2``; ``[...]``."""
+    if scale_prec:
+        return mahalanobis(mean, old_mean, old_scale, diag)
+    return (mean - old_mean).square().sum(-1)
+
+
 def w2_distance(
     mean: torch.Tensor,
     scale: torch.Tensor,
@@ -90,10 +99,7 @@ def w2_distance(
     Returns ``(mean_part, cov_part)``, each ``[...]``.
     """
     _check(mean, scale, old_mean, old_scale, diag)
-    if scale_prec:
-        mean_part = mahalanobis(mean, old_mean, old_scale, diag)
-    else:
-        mean_part = (mean - old_mean).square().sum(-1)
+    mean_part = _mean_part(mean, old_mean, old_scale, diag, scale_prec)
     cov_part = w2_cov_part_from_sqrt(sqrt_of_scale(scale, diag), sqrt_of_scale(old_scale, diag), diag, scale_prec)
     return mean_part, cov_part
 
@@ -119,8 +125,5 @@ def frobenius_distance(
     Returns ``(mean_part, cov_part)``, each ``[...]``.
     """
     _check(mean, scale, old_mean, old_scale, diag)
-    if scale_prec:
-        mean_part = mahalanobis(mean, old_mean, old_scale, diag)
-    else:
-        mean_part = (mean - old_mean).square().sum(-1)
+    mean_part = _mean_part(mean, old_mean, old_scale, diag, scale_prec)
     return mean_part, frobenius_cov_part(scale, old_scale, diag)
