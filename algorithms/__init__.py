@@ -14,6 +14,5 @@ Modules:
     ppo, trpl, mp3, mp3_ppo, sac, ndp, es, cmore    one file per method
     projections     trust-region projection layers (KL, W2, Frobenius)
     sampling        the one sampler: RolloutWorker (sampling, evaluation, action clipping, seeding), Ray-free
-    loop            the single-process training loop on that worker (tests, examples, compare, peer)
-    compare         ``python -m mp3rl.algorithms.compare``: methods x seeds on one task, same env-step budget
+    loop            the single-process training loop on that worker (tests, examples, peer)
 """

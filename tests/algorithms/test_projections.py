@@ -671,20 +671,6 @@ def test_kl_float32_sweep(d):
         np.testing.assert_allclose(c, EPS_COV, rtol=1e-3)
 
 
-def test_benchmark_runs_and_prints_rows(capsys):
-    from mp3rl.algorithms.projections import bench
-
-    bench.main(["--batches", "1,4", "--dims", "3", "--repeats", "1", "--rounds", "2", "--scipy-states", "2"])
-    out = capsys.readouterr().out
-    rows = [line for line in out.splitlines() if line.startswith(("full ", "diag "))]
-    assert len(rows) == 4 and all("x" in row for row in rows)
-    # full rows carry the eigvalsh floor ratios (forward, forward+backward, chain, Newton evaluation)
-    assert all(row.count("x") >= 6 for row in rows if row.startswith("full "))
-    assert "single covariance forward+backward d=3" in out
-    with pytest.raises(ValueError, match="--kinds"):
-        bench.main(["--kinds", "dense"])
-
-
 @pytest.mark.parametrize("kind", ["kl", "w2", "frob"])
 def test_projected_gradient_descent_moves_to_target_within_trust_regions(kind):
     """TRPL-style loop on a non-contextual full Gaussian (float32): every iteration's projected policy stays in the

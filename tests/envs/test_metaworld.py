@@ -5,11 +5,11 @@ from __future__ import annotations
 import warnings
 
 import gymnasium as gym
+import metaworld_checks as checks  # tests/envs/metaworld_checks.py (pytest puts tests/envs on sys.path)
 import numpy as np
 import pytest
 
 import mp3rl.envs
-from mp3rl.envs import metaworld_checks as checks
 from mp3rl.envs.metaworld_tasks import (
     EPISODE_STEPS,
     METAWORLD_50,

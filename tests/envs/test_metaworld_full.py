@@ -1,14 +1,14 @@
 """Exhaustive Meta-World checks on all 50 tasks (``full``: ``make test-full``; about 7 min of CPU time on one core).
 
-The same checks as ``python -m mp3rl.envs.metaworld_checks --all`` (which prints a per-task table).
+The same checks as ``python tests/envs/metaworld_checks.py --all`` (which prints a per-task table).
 """
 
 from __future__ import annotations
 
+import metaworld_checks as checks  # tests/envs/metaworld_checks.py (pytest puts tests/envs on sys.path)
 import numpy as np
 import pytest
 
-from mp3rl.envs import metaworld_checks as checks
 from mp3rl.envs.metaworld_tasks import METAWORLD_TASK_NAMES, env_id_of
 
 pytestmark = pytest.mark.full

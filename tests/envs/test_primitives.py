@@ -410,20 +410,6 @@ def test_bad_inputs_raise_clear_errors():
         ProMP(num_dof=1, num_basis=3, num_basis_outside=1)
 
 
-def test_benchmark_runs_and_reports_matching_outputs(capsys):
-    from mp3rl.envs.primitives import bench
-
-    rows = bench.run(batches=(1, 4), min_seconds=0.0)
-    assert [r["batch"] for r in rows] == [1, 4] and "plan_s" in rows[0]
-    for r in rows:
-        assert r["diff_same_grid"] < 1e-9 * r["range"]  # MP_PyTorch's scheme on its grid: same numbers
-        assert r["diff_default_pos"] < 1e-4 * r["range"]  # our exact basis: its trapezoid error only
-    bench.main(["--batches", "1", "--seconds", "0", "--no-wrapper"])
-    overhead = bench.wrapper_overhead(ks=(10,), episodes=2, rounds=1)
-    assert 0 < overhead[10] < 1e4
-    assert "mp_pytorch" in capsys.readouterr().out
-
-
 def test_basis_covers_the_episode_for_the_shortest_learnable_tau():
     cfg = MPConfig(num_basis=3, learn_tau=True, learn_delay=True, tau_bound=(0.8, 1.5), delay_bound=(0.05, 0.15))
     mp = build_primitive(cfg, num_dof=2, duration=7.0)  # table tennis: 7 s episode, tau >= 0.8 s

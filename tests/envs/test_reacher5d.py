@@ -217,24 +217,6 @@ def test_prodmp_with_the_ik_goal_reaches_it_for_many_goals_full():
         assert info["episode_metrics"]["final_distance"] < 0.01, seed
 
 
-def test_env_benchmark_prints_all_three_variants(capsys):
-    from mp3rl.envs.tasks import bench
-
-    results = bench.measure(["mp3rl/Reacher5d-v0"], "prodmp", seconds=0.05, rounds=1, log=lambda _: None)
-    res = results["mp3rl/Reacher5d-v0"]
-    assert res["replan_every"] == 25
-    for kind in ("step", "black_box", "replan"):
-        assert res[kind]["steps_per_s"] > 0, kind
-    # black-box: one segment per episode; replanning: 8 segments of 25 steps per 200-step episode
-    assert res["black_box"]["segments_per_s"] == pytest.approx(res["black_box"]["episodes_per_s"])
-    assert res["replan"]["segments_per_s"] == pytest.approx(8 * res["replan"]["episodes_per_s"])
-    bench.report(results, "prodmp")
-    out = capsys.readouterr().out
-    assert "mp3rl/Reacher5d-v0" in out and "fancy_gym" in out and "26.8" in out
-    with pytest.raises(SystemExit):
-        bench.main(["--tasks", "NoSuchTask"])
-
-
 def test_check_env_with_rendering_where_opengl_exists():
     """The render check of ``check_env`` in a child process with MuJoCo's EGL backend (absent on some CI hosts)."""
     check_env_with_rendering(IDS)

@@ -1,9 +1,10 @@
-"""Checks of the Meta-World adapter against raw Meta-World 3.1.1 (the full versions of tests/envs/test_metaworld*.py).
+"""Checks of the Meta-World adapter against raw Meta-World 3.1.1 (the full versions of tests/envs/test_metaworld*.py,
+which import this module; it lives with the tests, not in the package: a source checkout's tool).
 
-Run all three on every task (about 7 minutes of CPU time on one core)::
+Run all three on every task (about 7 minutes of CPU time on one core), from the repository root::
 
-    python -m mp3rl.envs.metaworld_checks --all
-    python -m mp3rl.envs.metaworld_checks --experts --tasks reach-v3 pick-place-v3 --seeds 0 1 --episodes 3
+    .venv/bin/python tests/envs/metaworld_checks.py --all
+    .venv/bin/python tests/envs/metaworld_checks.py --experts --tasks reach-v3 pick-place-v3 --seeds 0 1 --episodes 3
 
 * ``--experts``: Meta-World's scripted expert of each task (``metaworld.policies.ENV_POLICY_MAP``) drives, with the
   same seed, ``gymnasium.make("Meta-World/MT1", env_name=..., seed=s)`` and ``mp3rl/MetaWorld-<name>`` for a few
@@ -28,6 +29,7 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -135,7 +137,8 @@ def trace_digests_in_subprocess(runs: list[dict]) -> list[str]:
     """
     code = (
         "import json, sys\n"
-        "from mp3rl.envs.metaworld_checks import episode_trace, trace_digest\n"
+        f"sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})\n"
+        "from metaworld_checks import episode_trace, trace_digest\n"
         "for a in json.loads(sys.argv[1]):\n"
         "    print(trace_digest(*episode_trace(a['env_id'], a['seed'], a['episodes'], **a.get('kwargs', {}))))\n"
     )
@@ -157,7 +160,7 @@ def determinism_holds(env_id: str, seed: int, episodes: int = 1, **make_kwargs) 
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m mp3rl.envs.metaworld_checks", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python tests/envs/metaworld_checks.py", description=__doc__.split("\n")[0])
     parser.add_argument("--experts", action="store_true", help="expert episode success: adapter vs raw Meta-World")
     parser.add_argument("--task-sets", action="store_true", help="MT1 task sets: ours vs metaworld.MT1")
     parser.add_argument("--determinism", action="store_true", help="same seed -> identical episodes")

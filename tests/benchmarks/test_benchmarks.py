@@ -1,0 +1,74 @@
+"""The benchmarks of platform/bench/ run on tiny budgets, print their tables and FIGURE lines, and check their
+inputs (their figures themselves are measurements, not test outcomes)."""
+
+from __future__ import annotations
+
+import pytest
+
+from mp3rl.platform.bench import paired
+
+
+def _figures(out: str) -> dict[str, tuple[float, str]]:
+    return paired.parse_figures(out)
+
+
+def test_primitives_benchmark_runs_and_reports_matching_outputs(capsys):
+    from mp3rl.platform.bench import primitives as bench
+
+    rows = bench.run(batches=(1, 4), min_seconds=0.0)
+    assert [r["batch"] for r in rows] == [1, 4] and "plan_s" in rows[0]
+    for r in rows:
+        assert r["diff_same_grid"] < 1e-9 * r["range"]  # MP_PyTorch's scheme on its grid: same numbers
+        assert r["diff_default_pos"] < 1e-4 * r["range"]  # our exact basis: its trapezoid error only
+    bench.main(["--batches", "1", "--seconds", "0", "--no-wrapper"])
+    overhead = bench.wrapper_overhead(ks=(10,), episodes=2, rounds=1)
+    assert 0 < overhead[10] < 1e4
+    out = capsys.readouterr().out
+    assert "mp_pytorch" in out
+    figures = _figures(out)
+    assert set(figures) == {f"primitives.b1.{n}_ms" for n in ("numpy", "torch", "numpy_shared", "plan", "mp_pytorch")}
+    assert all(value > 0 and unit == "ms" for value, unit in figures.values())
+
+
+def test_env_benchmark_prints_all_three_variants(capsys):
+    from mp3rl.platform.bench import envs as bench
+
+    results = bench.measure(["mp3rl/Reacher5d-v0"], "prodmp", seconds=0.05, rounds=1, log=lambda _: None)
+    res = results["mp3rl/Reacher5d-v0"]
+    assert res["replan_every"] == 25
+    for kind in ("step", "black_box", "replan"):
+        assert res[kind]["steps_per_s"] > 0, kind
+    # black-box: one segment per episode; replanning: 8 segments of 25 steps per 200-step episode
+    assert res["black_box"]["segments_per_s"] == pytest.approx(res["black_box"]["episodes_per_s"])
+    assert res["replan"]["segments_per_s"] == pytest.approx(8 * res["replan"]["episodes_per_s"])
+    bench.report(results, "prodmp")
+    out = capsys.readouterr().out
+    assert "mp3rl/Reacher5d-v0" in out and "fancy_gym" in out and "26.8" in out
+    figures = _figures(out)
+    for kind in ("step", "black_box", "replan"):
+        value, unit = figures[f"envs.mp3rl/Reacher5d-v0.{kind}_steps_per_s"]
+        assert value == pytest.approx(res[kind]["steps_per_s"], rel=1e-5) and unit == "steps/s"
+    assert "envs.mp3rl/Reacher5d-v0.replan_over_replayed_step" in figures
+    with pytest.raises(SystemExit):
+        bench.main(["--tasks", "NoSuchTask"])
+
+
+def test_projections_benchmark_runs_and_prints_rows(capsys):
+    from mp3rl.platform.bench import projections as bench
+
+    bench.main(["--batches", "1,4", "--dims", "3", "--repeats", "1", "--rounds", "2", "--scipy-states", "2"])
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith(("full ", "diag "))]
+    assert len(rows) == 4 and all("x" in row for row in rows)
+    # full rows carry the eigvalsh floor ratios (forward, forward+backward, chain, Newton evaluation)
+    assert all(row.count("x") >= 6 for row in rows if row.startswith("full "))
+    assert "single covariance forward+backward d=3" in out
+    figures = _figures(out)
+    assert set(figures) == {
+        f"projections.{kind}.b{n}.d3.{what}_ms"
+        for kind in ("full", "diag")
+        for n in (1, 4)
+        for what in (("fwd", "fwd_bwd", "eig") if kind == "full" else ("fwd", "fwd_bwd"))
+    }
+    with pytest.raises(ValueError, match="--kinds"):
+        bench.main(["--kinds", "dense"])
