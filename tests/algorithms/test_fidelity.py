@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from experiment_tasks import TASK_OF
 
 from mp3rl.algorithms.base import Transitions
 from mp3rl.algorithms.config import ESConfig, MP3Config, OnPolicyConfig, PPOConfig, TRPLConfig, build_config
@@ -17,15 +18,6 @@ from mp3rl.algorithms.presets import PRESETS
 from mp3rl.algorithms.registry import resolve_config
 from mp3rl.algorithms.trpl import TRPL
 
-TASK_OF = {
-    "reacher5d": "mp3rl/Reacher5dSparse-v0",
-    "box_pushing": "mp3rl/BoxPushingDense-v0",
-    "metaworld": "mp3rl/MetaWorld-reach-v3",
-    "hopper_jump": "mp3rl/HopperJump-v0",
-    "beer_pong": "mp3rl/BeerPong-v0",
-    "table_tennis": "mp3rl/TableTennis-v0",
-    "test": "mp3rl/PointReach-v0",
-}
 PAPER_TABLES = [e for e in TASK_OF if e != "test"]
 
 

@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from experiment_tasks import TASK_OF
 
 from mp3rl.algorithms.base import Algorithm, SampleKind
 from mp3rl.algorithms.config import ConfigError, MP3Config, PPOConfig
@@ -18,16 +19,6 @@ from mp3rl.algorithms.registry import (
     make_algorithm,
     resolve_config,
 )
-
-TASK_OF = {
-    "reacher5d": "mp3rl/Reacher5dSparse-v0",
-    "box_pushing": "mp3rl/BoxPushingDense-v0",
-    "metaworld": "mp3rl/MetaWorld-reach-v3",
-    "hopper_jump": "mp3rl/HopperJump-v0",
-    "beer_pong": "mp3rl/BeerPong-v0",
-    "table_tennis": "mp3rl/TableTennis-v0",
-    "test": "mp3rl/PointReach-v0",
-}
 
 
 def test_experiment_of_maps_task_ids_to_tables():
