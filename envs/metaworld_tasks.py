@@ -1,7 +1,8 @@
 """Meta-World 3.1.1: all 50 tasks as mp3rl envs, step-based and as MP tasks (paper section 4.2, appendix F table 3).
 
 Every Meta-World task ``<name>`` (e.g. ``pick-place-v3``) is registered as ``mp3rl/MetaWorld-<name>`` in the group
-``"metaworld"``; :data:`METAWORLD_50` lists the 50 ids (sweep files name them all as ``metaworld50``).
+``"metaworld"`` with the experiment ``"metaworld"`` (table 3); :data:`METAWORLD_50` lists the 50 ids in Meta-World's
+order (sweep files name them all as ``metaworld`` or ``metaworld50``).
 
 The env, :class:`MetaWorldTask`, wraps Meta-World's own task class (``metaworld.env_dict.ALL_V3_ENVIRONMENTS``) and
 keeps its physics, observation and reward untouched. What it adds:
