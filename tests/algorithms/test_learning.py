@@ -129,7 +129,9 @@ def test_mp3_replanning_beats_black_box_when_the_goal_switches():
 
 
 def test_ndp_learns_point_reach():
-    log = run("ndp", "mp3rl/PointReach-v0", 40_000)
+    # 16 minibatches of 128 instead of the test preset's 32 of 64: half the gradient steps through the DMP
+    # integration, which dominate NDP's wall time (measured progress 0.47 at 40k steps, seed 0)
+    log = run("ndp", "mp3rl/PointReach-v0", 40_000, overrides={"num_minibatches": 16})
     assert progress(log) > 0.21
 
 
