@@ -6,12 +6,12 @@ Notebook use, the same functions the report uses::
     from mp3rl import analysis as A
     data = A.load_runs(["metaworld-mp3bb", "metaworld-ppo"], "eval/success_rate", tracking_uri="sqlite:///mlflow.db")
     final = A.final_scores(data, "eval/success_rate")              # one row per run
-    mw = A.score_matrix(final[final.task_group == "metaworld"])     # {label: [runs, 50 tasks]}
+    mw = A.score_matrix(final[final.experiment == "metaworld"])     # {label: [runs, 50 tasks]}
     A.aggregate_metrics(mw, reps=2000, seed=0)                      # IQM, mean, median, optimality gap + CIs
     A.performance_profiles(mw)                                       # fraction of runs > tau, with CIs
     A.probability_of_improvement(mw, [("mp3-bb", "ppo")])
     aligned = A.align(data)                                          # tidy frame on a common env-step grid
-    A.sample_efficiency(aligned[aligned.task_group == "metaworld"])  # IQM vs env steps, with CI bands
+    A.sample_efficiency(aligned[aligned.experiment == "metaworld"])  # IQM vs env steps, with CI bands
     A.write_report(data, "reports/mw")                               # the HTML page
 """
 

@@ -13,23 +13,10 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
-from mp3rl.analysis.loading import TIDY_COLUMNS, RunData
+from mp3rl.analysis.loading import RUN_KEY_COLUMNS, TIDY_COLUMNS, RunData
 
 DEFAULT_GRID_POINTS = 50
-FINAL_COLUMNS = (
-    "sweep",
-    "run_id",
-    "algorithm",
-    "label",
-    "task",
-    "task_group",
-    "seed",
-    "status",
-    "complete",
-    "env_steps",
-    "metric",
-    "value",
-)
+FINAL_COLUMNS = (*RUN_KEY_COLUMNS, "complete", "env_steps", "metric", "value")
 
 
 def env_step_grid(runs: pd.DataFrame, num_points: int = DEFAULT_GRID_POINTS) -> np.ndarray:
@@ -54,31 +41,32 @@ def _as_of(steps: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarra
 def align(
     data: RunData, num_points: int = DEFAULT_GRID_POINTS, grids: Mapping[str, np.ndarray] | None = None
 ) -> pd.DataFrame:
-    """Tidy frame of all loaded metrics on a per-task-group env-step grid.
+    """Tidy frame of all loaded metrics on a per-experiment env-step grid.
 
-    Every task group gets its own grid (:func:`env_step_grid` over that group's runs, or ``grids[group]``), so
-    that all tasks of a group (e.g. the 50 Meta-World tasks) share the steps they are aggregated at.
+    Every experiment gets its own grid (:func:`env_step_grid` over that experiment's runs, or
+    ``grids[experiment]``), so that all tasks of an experiment (e.g. the 50 Meta-World tasks) share the steps they
+    are aggregated at.
     Returns columns :data:`~mp3rl.analysis.loading.TIDY_COLUMNS` (``env_steps`` = grid step), one row per run,
     metric and grid step at which the run has a value.
     """
     history = data.history
     usable = data.runs[data.runs["excluded"].isna()]
     frames = []
-    for group, group_runs in usable.groupby("task_group", sort=True):
-        if grids and group in grids:
-            grid = np.asarray(grids[group], dtype=np.int64)
-        elif group_runs["budget_env_steps"].notna().any() or group_runs["reached_env_steps"].notna().any():
-            grid = env_step_grid(group_runs, num_points)
+    for experiment, experiment_runs in usable.groupby("experiment", sort=True):
+        if grids and experiment in grids:
+            grid = np.asarray(grids[experiment], dtype=np.int64)
+        elif experiment_runs["budget_env_steps"].notna().any() or experiment_runs["reached_env_steps"].notna().any():
+            grid = env_step_grid(experiment_runs, num_points)
         else:
             continue  # no budget and nothing logged yet: nothing to align
-        group_history = history[history["task_group"] == group].sort_values(
+        experiment_history = history[history["experiment"] == experiment].sort_values(
             ["run_id", "metric", "env_steps"], kind="stable"
         )
-        if group_history.empty:
+        if experiment_history.empty:
             continue
-        steps = group_history["env_steps"].to_numpy()
-        values = group_history["value"].to_numpy(float)
-        segment = (group_history["run_id"] + "\0" + group_history["metric"]).to_numpy()
+        steps = experiment_history["env_steps"].to_numpy()
+        values = experiment_history["value"].to_numpy(float)
+        segment = (experiment_history["run_id"] + "\0" + experiment_history["metric"]).to_numpy()
         starts = np.flatnonzero(np.r_[True, segment[1:] != segment[:-1]])
         ends = np.r_[starts[1:], len(segment)]
         source, grid_steps, grid_values = [], [], []
@@ -88,7 +76,7 @@ def align(
             source.append(np.full(keep.sum(), start))
             grid_steps.append(grid[keep])
             grid_values.append(aligned[keep])
-        frame = group_history.iloc[np.concatenate(source)].reset_index(drop=True)
+        frame = experiment_history.iloc[np.concatenate(source)].reset_index(drop=True)
         frame["env_steps"] = np.concatenate(grid_steps).astype(np.int64)
         frame["value"] = np.concatenate(grid_values)
         frames.append(frame[list(TIDY_COLUMNS)])

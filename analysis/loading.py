@@ -1,14 +1,16 @@
 """Read what the platform logged to MLflow back into pandas frames.
 
-The contract (``prompts/contracts_extra.md``, "Platform -> MLflow -> analysis"): one MLflow experiment per sweep,
-named exactly the sweep; one run per trial, tagged ``mp3rl.sweep``, ``mp3rl.algorithm``, ``mp3rl.label``,
-``mp3rl.task``, ``mp3rl.task_group``, ``mp3rl.seed``, ``mp3rl.budget_env_steps``, ``mp3rl.grid.<key>`` and, on
-failure, ``mp3rl.error``; every metric is logged with ``step`` = environment steps so far.
+The contract is :mod:`mp3rl.analysis.run_schema` (the tag and metric names the platform writes): one MLflow
+experiment per sweep, named exactly the sweep; one run per trial, tagged ``mp3rl.sweep``, ``mp3rl.algorithm``,
+``mp3rl.label``, ``mp3rl.task``, ``mp3rl.experiment`` (the appendix-F table of the task; runs made before the rename
+carry ``mp3rl.task_group`` instead, which is read when ``mp3rl.experiment`` is absent), ``mp3rl.seed``,
+``mp3rl.budget_env_steps``, ``mp3rl.grid.<key>`` and, on failure, ``mp3rl.error``; every metric is logged with
+``step`` = environment steps so far.
 
 Nothing is dropped silently: every run of a sweep gets a row in :attr:`RunData.runs`, with its status, whether it
 reached its budget, and (in ``excluded``) why it is left out of the metrics if it is (missing tags, a duplicate of
 another run of the same label/task/seed). A label found on the same task in two loaded sweeps is shown per sweep in
-that task group, ``"<label> [<sweep>]"``.
+that experiment, ``"<label> [<sweep>]"``.
 """
 
 from __future__ import annotations
@@ -22,35 +24,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-TAG_SWEEP = "mp3rl.sweep"
-TAG_ALGORITHM = "mp3rl.algorithm"
-TAG_LABEL = "mp3rl.label"
-TAG_TASK = "mp3rl.task"
-TAG_TASK_GROUP = "mp3rl.task_group"
-TAG_SEED = "mp3rl.seed"
-TAG_TRIAL_ID = "mp3rl.trial_id"
-TAG_BUDGET = "mp3rl.budget_env_steps"
-TAG_ERROR = "mp3rl.error"
-GRID_TAG_PREFIX = "mp3rl.grid."
-# Tags without which a run cannot be placed in any table (label falls back to the algorithm name).
-REQUIRED_TAGS = (TAG_ALGORITHM, TAG_TASK, TAG_TASK_GROUP, TAG_SEED)
+from mp3rl.analysis import run_schema as schema
+
+# Tags without which a run cannot be placed in any table (label falls back to the algorithm name; the experiment
+# tag to its legacy name, see _experiment).
+REQUIRED_TAGS = (schema.ALGORITHM_TAG, schema.TASK_TAG, schema.EXPERIMENT_TAG, schema.SEED_TAG)
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 FAILED_STATUSES = ("FAILED", "KILLED")
+# What identifies a run in every per-run frame (history, aligned, final scores), in this order.
+RUN_KEY_COLUMNS = ("sweep", "run_id", "algorithm", "label", "task", "experiment", "seed", "status")
 # Columns of the tidy frames (history and aligned); the aligned frame has the same columns.
-TIDY_COLUMNS = (
-    "sweep",
-    "run_id",
-    "algorithm",
-    "label",
-    "task",
-    "task_group",
-    "seed",
-    "status",
-    "env_steps",
-    "metric",
-    "value",
-)
+TIDY_COLUMNS = (*RUN_KEY_COLUMNS, "env_steps", "metric", "value")
 RUN_COLUMNS = (
     "sweep",
     "run_id",
@@ -59,7 +44,7 @@ RUN_COLUMNS = (
     "algorithm",
     "label",
     "task",
-    "task_group",
+    "experiment",
     "seed",
     "budget_env_steps",
     "reached_env_steps",
@@ -154,18 +139,27 @@ def _latest_step(run) -> float:
     return float(max(steps)) if steps else float("nan")
 
 
+def _experiment(tags: dict[str, str]) -> str | None:
+    """The run's experiment (appendix-F table): its ``mp3rl.experiment`` tag, else the legacy ``mp3rl.task_group``
+    of runs made before the rename, else None."""
+    return tags.get(schema.EXPERIMENT_TAG, tags.get(schema.LEGACY_EXPERIMENT_TAG))
+
+
 def _run_row(sweep: str, run) -> dict:
     tags = run.data.tags
-    missing = [t for t in REQUIRED_TAGS if t not in tags]
-    seed = _parse_number(tags.get(TAG_SEED))
-    budget = _parse_number(tags.get(TAG_BUDGET))
+    experiment = _experiment(tags)
+    missing = [
+        t for t in REQUIRED_TAGS if t not in tags and not (t == schema.EXPERIMENT_TAG and experiment is not None)
+    ]
+    seed = _parse_number(tags.get(schema.SEED_TAG))
+    budget = _parse_number(tags.get(schema.BUDGET_TAG))
     excluded = None
     if missing:
         excluded = "missing tags: " + ", ".join(missing)
     elif not isinstance(seed, int):
-        excluded = f"tag {TAG_SEED}={tags.get(TAG_SEED)!r} is not an integer"
+        excluded = f"tag {schema.SEED_TAG}={tags.get(schema.SEED_TAG)!r} is not an integer"
     if budget is not None and not isinstance(budget, (int, float)):
-        excluded = excluded or f"tag {TAG_BUDGET}={tags.get(TAG_BUDGET)!r} is not a number"
+        excluded = excluded or f"tag {schema.BUDGET_TAG}={tags.get(schema.BUDGET_TAG)!r} is not a number"
         budget = None
     status = run.info.status
     reached = _latest_step(run)
@@ -176,34 +170,34 @@ def _run_row(sweep: str, run) -> dict:
         "run_id": run.info.run_id,
         "run_name": run.info.run_name,
         "status": status,
-        "algorithm": tags.get(TAG_ALGORITHM),
-        "label": tags.get(TAG_LABEL) or tags.get(TAG_ALGORITHM),
-        "task": tags.get(TAG_TASK),
-        "task_group": tags.get(TAG_TASK_GROUP),
+        "algorithm": tags.get(schema.ALGORITHM_TAG),
+        "label": tags.get(schema.LABEL_TAG) or tags.get(schema.ALGORITHM_TAG),
+        "task": tags.get(schema.TASK_TAG),
+        "experiment": experiment,
         "seed": seed if isinstance(seed, int) else None,
         "budget_env_steps": budget_value,
         "reached_env_steps": reached,
         "complete": bool(complete),
         "failed": status in FAILED_STATUSES,
-        "error": tags.get(TAG_ERROR),
+        "error": tags.get(schema.ERROR_TAG),
         "excluded": excluded,
         "start_time": run.info.start_time,
     }
     for key, value in tags.items():
-        if key.startswith(GRID_TAG_PREFIX):
-            row["grid." + key[len(GRID_TAG_PREFIX) :]] = _parse_number(value)
+        if key.startswith(schema.GRID_TAG_PREFIX):
+            row["grid." + key[len(schema.GRID_TAG_PREFIX) :]] = _parse_number(value)
     return row
 
 
 def _qualify_colliding_labels(runs: pd.DataFrame) -> pd.DataFrame:
     """A label that ran the same task in two of the loaded sweeps (e.g. a re-run of ``ppo`` after a fix) becomes
-    ``"<label> [<sweep>]"`` throughout that task group, so both show up side by side instead of one replacing the
-    other. Sweeps that split the tasks of one label (e.g. one sweep per task group) keep the plain label."""
+    ``"<label> [<sweep>]"`` throughout that experiment, so both show up side by side instead of one replacing the
+    other. Sweeps that split the tasks of one label (e.g. one sweep per experiment) keep the plain label."""
     usable = runs[runs["excluded"].isna()]
-    sweeps_per_cell = usable.groupby(["task_group", "label", "task"])["sweep"].nunique()
-    colliding = sweeps_per_cell[sweeps_per_cell > 1].reset_index()[["task_group", "label"]].drop_duplicates()
-    for group, label in colliding.itertuples(index=False):
-        mask = (runs["task_group"] == group) & (runs["label"] == label) & runs["excluded"].isna()
+    sweeps_per_cell = usable.groupby(["experiment", "label", "task"])["sweep"].nunique()
+    colliding = sweeps_per_cell[sweeps_per_cell > 1].reset_index()[["experiment", "label"]].drop_duplicates()
+    for experiment, label in colliding.itertuples(index=False):
+        mask = (runs["experiment"] == experiment) & (runs["label"] == label) & runs["excluded"].isna()
         runs.loc[mask, "label"] = runs.loc[mask, "label"] + " [" + runs.loc[mask, "sweep"] + "]"
     return runs
 
@@ -272,7 +266,7 @@ def _metric_histories_sql(
 
 def load_runs(
     sweeps: str | Sequence[str],
-    metrics: str | Iterable[str] = ("eval/success_rate",),
+    metrics: str | Iterable[str] = (schema.EVAL_SUCCESS_RATE,),
     tracking_uri: str | None = None,
     max_workers: int = 8,
 ) -> RunData:
@@ -319,7 +313,7 @@ def load_runs(
             runs[column] = runs[column].astype("Int64")
     runs = _mark_duplicates(_qualify_colliding_labels(runs))
     runs = runs.sort_values(
-        ["sweep", "task_group", "label", "task", "seed", "run_id"], na_position="last", kind="stable"
+        ["sweep", "experiment", "label", "task", "seed", "run_id"], na_position="last", kind="stable"
     ).reset_index(drop=True)
 
     usable = runs[runs["excluded"].isna()]
@@ -348,7 +342,7 @@ def load_runs(
                     row.algorithm,
                     row.label,
                     row.task,
-                    row.task_group,
+                    row.experiment,
                     int(row.seed),
                     row.status,
                     int(step),

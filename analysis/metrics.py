@@ -169,7 +169,7 @@ def sample_efficiency(
     """IQM vs env steps with stratified bootstrap bands (rliable's sample-efficiency curves).
 
     aligned: tidy frame on a common grid (:func:`~mp3rl.analysis.alignment.align`), one metric, filtered to the
-        tasks to aggregate over (one task for a per-task learning curve, a whole group for Figure 5a).
+        tasks to aggregate over (one task for a per-task learning curve, a whole experiment for Figure 5a).
     At each grid step the IQM is over the runs that have a value there (unfinished runs stop contributing where
     their data ends; ``n_runs`` says how many runs per task were used); a step where some task of the label has no
     run yet is left out. Returns columns :data:`CURVE_COLUMNS`, sorted by label and env steps.

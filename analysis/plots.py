@@ -98,7 +98,7 @@ def plot_learning_curves(
 
 
 def plot_aggregate_curve(curves: pd.DataFrame, colors: Mapping[str, tuple], title: str, ylabel: str) -> Figure:
-    """Figure 5a: IQM over all runs and tasks of a group vs env steps, with bootstrap bands."""
+    """Figure 5a: IQM over all runs and tasks of an experiment vs env steps, with bootstrap bands."""
     fig, axes = _new_figure(1)
     _curve_on_axis(axes[0], curves, colors, "env steps", ylabel)
     fig.suptitle(title)

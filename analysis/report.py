@@ -1,14 +1,14 @@
 """``mp3rl report``: one HTML page with the paper's figures (PNG and SVG) and tables (CSV) for one or more sweeps.
 
-Layout, after the paper: per task group the learning curves with one panel per task (Figures 3, 4, 6), for groups
-of several tasks the aggregate IQM curve and the performance profile (Figure 5, e.g. all 50 Meta-World tasks), the
-final aggregate metrics with stratified bootstrap CIs, probability of improvement, and the planning-horizon
-ablation heat map over k x N (Figure 7). Runs not FINISHED or short of their budget make the report "partial";
-failed, unfinished and excluded runs are listed.
+Layout, after the paper: per experiment (the appendix-F table of the tasks) the learning curves with one panel per
+task (Figures 3, 4, 6), for experiments of several tasks the aggregate IQM curve and the performance profile
+(Figure 5, e.g. all 50 Meta-World tasks), the final aggregate metrics with stratified bootstrap CIs, probability of
+improvement, and the planning-horizon ablation heat map over k x N (Figure 7). Runs not FINISHED or short of their
+budget make the report "partial"; failed, unfinished and excluded runs are listed.
 
 Which runs enter which part: FAILED/KILLED runs enter no metric (listed); runs carrying both
 ``mp3rl.grid.replan_every`` and ``mp3rl.grid.num_basis`` form the Figure 7 grid and are kept out of the curves
-(their dozens of variants would bury the comparison); every other run enters its task group's curves and tables.
+(their dozens of variants would bury the comparison); every other run enters its experiment's curves and tables.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import pandas as pd
 from markupsafe import Markup
 from rliable import metrics as rly_metrics
 
+from mp3rl.analysis import run_schema as schema
 from mp3rl.analysis.alignment import DEFAULT_GRID_POINTS, align, final_scores
 from mp3rl.analysis.loading import AnalysisInputError, RunData, load_runs, logged_metric_names
 from mp3rl.analysis.metrics import (
@@ -40,9 +41,9 @@ from mp3rl.analysis.metrics import (
 )
 from mp3rl.analysis.scores import ScoreMatrix, ablation_table, is_ablation_run, score_matrix
 
-DEFAULT_METRIC = "eval/success_rate"
+DEFAULT_METRIC = schema.EVAL_SUCCESS_RATE
 DEFAULT_POI_REPS = 500  # one Mann-Whitney test per task and replication: 50 tasks x 2000 reps is ~45 s cpu a pair
-MAX_TASK_PANELS = 12  # groups with more tasks (Meta-World's 50) get the aggregate view only, as in Figure 5
+MAX_TASK_PANELS = 12  # experiments with more tasks (Meta-World's 50) get the aggregate view only, as in Figure 5
 AGGREGATE_TASK = "(all tasks)"
 RUN_LIST_COLUMNS = [
     "sweep",
@@ -55,11 +56,11 @@ RUN_LIST_COLUMNS = [
     "budget_env_steps",
     "error",
 ]
-FINAL_METRICS_COLUMNS = ["task_group", "label", "metric", "point", "lower", "upper", "n_runs", "n_tasks"]
-FINAL_PER_TASK_COLUMNS = ["task_group", "task", "label", "iqm", "mean", "median", "std", "n_runs"]
-CURVE_COLUMNS = ["task_group", "task", "label", "env_steps", "iqm", "lower", "upper", "n_runs", "n_tasks"]
-PROFILE_COLUMNS = ["task_group", "label", "tau", "fraction", "lower", "upper"]
-IMPROVEMENT_COLUMNS = ["task_group", "x", "y", "point", "lower", "upper", "n_tasks"]
+FINAL_METRICS_COLUMNS = ["experiment", "label", "metric", "point", "lower", "upper", "n_runs", "n_tasks"]
+FINAL_PER_TASK_COLUMNS = ["experiment", "task", "label", "iqm", "mean", "median", "std", "n_runs"]
+CURVE_COLUMNS = ["experiment", "task", "label", "env_steps", "iqm", "lower", "upper", "n_runs", "n_tasks"]
+PROFILE_COLUMNS = ["experiment", "label", "tau", "fraction", "lower", "upper"]
+IMPROVEMENT_COLUMNS = ["experiment", "x", "y", "point", "lower", "upper", "n_tasks"]
 
 
 @dataclass
@@ -67,11 +68,11 @@ class ReportTables:
     """Every table of the report (what is written as CSV), for notebooks and tests.
 
     runs: all runs (loading's run table plus ``final_value``, ``in_metrics``).
-    final_metrics: task_group, label, metric, point, lower, upper, n_runs, n_tasks (aggregate over the group).
-    final_per_task: task_group, task, label, iqm, mean, median, std, n_runs (point estimates).
-    curves: task_group, task (a task id or "(all tasks)"), label, env_steps, iqm, lower, upper, n_runs, n_tasks.
-    profiles: task_group, label, tau, fraction, lower, upper.
-    improvement: task_group, x, y, point, lower, upper, n_tasks.
+    final_metrics: experiment, label, metric, point, lower, upper, n_runs, n_tasks (aggregate over the experiment).
+    final_per_task: experiment, task, label, iqm, mean, median, std, n_runs (point estimates).
+    curves: experiment, task (a task id or "(all tasks)"), label, env_steps, iqm, lower, upper, n_runs, n_tasks.
+    profiles: experiment, label, tau, fraction, lower, upper.
+    improvement: experiment, x, y, point, lower, upper, n_tasks.
     ablation: task, algorithm, replan_every, num_basis, median, std, n_runs.
     """
 
@@ -123,7 +124,7 @@ class _Bootstrap:
 
 @dataclass
 class _Parts:
-    """The per-task-group pieces of the tables, concatenated by :meth:`tables`."""
+    """The per-experiment pieces of the tables, concatenated by :meth:`tables`."""
 
     finals: list[pd.DataFrame] = field(default_factory=list)
     per_task: list[dict] = field(default_factory=list)
@@ -160,7 +161,7 @@ def compute_tables(
     max_task_panels: int = MAX_TASK_PANELS,
 ) -> ReportTables:
     """All numbers of the report (no files). ``compare``: label pairs for the probability of improvement
-    (default: in each task group, the best label by final IQM against every other); ``poi_reps``: its bootstrap
+    (default: in each experiment, the best label by final IQM against every other); ``poi_reps``: its bootstrap
     replications (None: ``reps``), fewer by default because each costs one Mann-Whitney test per task."""
     final = final_scores(data, metric)
     ablation_mask = is_ablation_run(final)
@@ -170,16 +171,15 @@ def compute_tables(
     aligned = aligned[(aligned["metric"] == metric) & aligned["run_id"].isin(main["run_id"])]
     bootstrap = _Bootstrap(reps, seed, confidence)
     parts = _Parts()
-    for group in sorted(main["task_group"].unique()):
-        group_final = main[main["task_group"] == group]
-        group_aligned = aligned[aligned["task_group"] == group]
-        _add_group(parts, group, group_final, group_aligned, metric, bootstrap, compare, poi_reps, max_task_panels)
+    for experiment in sorted(main["experiment"].unique()):
+        rows, curve_points = main[main["experiment"] == experiment], aligned[aligned["experiment"] == experiment]
+        _add_experiment(parts, experiment, rows, curve_points, metric, bootstrap, compare, poi_reps, max_task_panels)
     return parts.tables(_run_table(data, final), ablation)
 
 
-def _add_group(
+def _add_experiment(
     parts: _Parts,
-    group: str,
+    experiment: str,
     final: pd.DataFrame,
     aligned: pd.DataFrame,
     metric: str,
@@ -188,7 +188,7 @@ def _add_group(
     poi_reps: int | None,
     max_task_panels: int,
 ) -> None:
-    """One task group's rows of every table: aggregate final metrics, per-task scores, learning curves (per task
+    """One experiment's rows of every table: aggregate final metrics, per-task scores, learning curves (per task
     up to ``max_task_panels`` tasks, the aggregate from 2 tasks on), profiles and probability of improvement."""
     tasks = sorted(final["task"].unique())
     matrix = score_matrix(final)
@@ -196,59 +196,59 @@ def _add_group(
     names = AGGREGATE_METRICS if _is_rate(values) else tuple(m for m in AGGREGATE_METRICS if m != "Optimality Gap")
     if "Optimality Gap" not in names:
         parts.notes.append(
-            f"{group}: {metric} is not within [0, 1], so no optimality gap (it needs a target score)"
+            f"{experiment}: {metric} is not within [0, 1], so no optimality gap (it needs a target score)"
             + ("; the aggregates over tasks mix the tasks' raw scales (not normalised)" if len(tasks) >= 2 else "")
         )
     table = aggregate_metrics(matrix, names, **bootstrap.kwargs)
-    parts.finals.append(table.assign(task_group=group))
-    parts.notes.extend(_matrix_notes(group, matrix))
-    parts.per_task.extend(_per_task_rows(group, final))
+    parts.finals.append(table.assign(experiment=experiment))
+    parts.notes.extend(_matrix_notes(experiment, matrix))
+    parts.per_task.extend(_per_task_rows(experiment, final))
     if len(tasks) <= max_task_panels:
         for task in tasks:
             task_curve = sample_efficiency(aligned[aligned["task"] == task], **bootstrap.kwargs)
-            parts.curves.append(task_curve.assign(task_group=group, task=task))
+            parts.curves.append(task_curve.assign(experiment=experiment, task=task))
     if len(tasks) >= 2:
         parts.curves.append(
-            sample_efficiency(aligned, **bootstrap.kwargs).assign(task_group=group, task=AGGREGATE_TASK)
+            sample_efficiency(aligned, **bootstrap.kwargs).assign(experiment=experiment, task=AGGREGATE_TASK)
         )
         profile = performance_profiles(matrix, _taus(values), **bootstrap.kwargs)
-        parts.profiles.append(profile.assign(task_group=group))
+        parts.profiles.append(profile.assign(experiment=experiment))
     labels = set(matrix.labels)
     pairs = [p for p in compare if p[0] in labels and p[1] in labels] if compare is not None else _default_pairs(table)
     if pairs:
         improvement = probability_of_improvement(
             matrix, pairs, reps=poi_reps or bootstrap.reps, seed=bootstrap.seed, confidence=bootstrap.confidence
         )
-        parts.improvement.append(improvement.assign(task_group=group))
+        parts.improvement.append(improvement.assign(experiment=experiment))
 
 
-def _matrix_notes(group: str, matrix: ScoreMatrix) -> list[str]:
-    """What the reader must know about a group's score matrix: labels that ran different task sets, runs left out
+def _matrix_notes(experiment: str, matrix: ScoreMatrix) -> list[str]:
+    """What the reader must know about an experiment's score matrix: labels that ran different task sets, runs left out
     to make it full."""
     notes = []
     task_counts = {label: len(t) for label, t in matrix.tasks.items()}
     if len(set(matrix.tasks.values())) > 1:
         notes.append(
-            f"{group}: the labels ran different task sets (tasks per label: {task_counts}); each "
+            f"{experiment}: the labels ran different task sets (tasks per label: {task_counts}); each "
             "aggregate is over its own tasks, probability of improvement over the shared ones"
         )
     if len(matrix.dropped):
         notes.append(
-            f"{group}: {len(matrix.dropped)} run(s) of tasks with more seeds than others left out of "
+            f"{experiment}: {len(matrix.dropped)} run(s) of tasks with more seeds than others left out of "
             "the aggregate (rliable needs as many runs on every task): "
             + ", ".join(f"{r.label}/{r.task}/seed{r.seed}" for r in matrix.dropped.itertuples())
         )
     return notes
 
 
-def _per_task_rows(group: str, final: pd.DataFrame) -> list[dict]:
-    """Rows of ``final_per_task``: point estimates over the seeds of each (task, label) of the group."""
+def _per_task_rows(experiment: str, final: pd.DataFrame) -> list[dict]:
+    """Rows of ``final_per_task``: point estimates over the seeds of each (task, label) of the experiment."""
     rows = []
     for (task, label), cell in final.groupby(["task", "label"], sort=True):
         v = cell["value"].to_numpy(float)
         rows.append(
             {
-                "task_group": group,
+                "experiment": experiment,
                 "task": task,
                 "label": label,
                 "iqm": float(rly_metrics.aggregate_iqm(v[:, None])),
@@ -292,8 +292,8 @@ class _Figure:
     caption: str
 
 
-VIDEO_ARTIFACT = "evaluation/video.mp4"
-TRAJECTORY_ARTIFACT = "evaluation/trajectory.png"
+VIDEO_ARTIFACT = schema.VIDEO_ARTIFACT
+TRAJECTORY_ARTIFACT = f"{schema.VIDEO_ARTIFACT_DIR}/trajectory.png"  # MP policies' desired vs. tracked positions
 TEMPLATES = Path(__file__).parent / "templates"
 
 
@@ -324,7 +324,7 @@ def _videos(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> list[dic
     for (label, task), group in candidates.groupby(["label", "task"], sort=True):
         for _, run in group.iterrows():
             try:
-                logged = {a.path for a in client.list_artifacts(run["run_id"], "evaluation")}
+                logged = {a.path for a in client.list_artifacts(run["run_id"], schema.VIDEO_ARTIFACT_DIR)}
             except Exception:
                 logged = set()
             if VIDEO_ARTIFACT not in logged:
@@ -397,7 +397,7 @@ def write_report(
         poi_reps=poi_reps or reps,
         status=_run_status(data, tables.runs),
         notes=tables.notes,
-        experiments=_group_sections(tables, out, metric, ci),
+        experiments=_experiment_sections(tables, out, metric, ci),
         ablation=_ablation_section(tables.ablation, out, metric),
         videos=_videos(tables.runs, tracking_uri, out) if videos and len(tables.runs) else [],
         run_lists=_run_lists(tables.runs, metric),
@@ -440,43 +440,45 @@ def _run_status(data: RunData, runs: pd.DataFrame) -> dict[str, Any]:
     }
 
 
-def _group_sections(tables: ReportTables, out: Path, metric: str, ci: str) -> list[dict[str, Any]]:
-    """Per task group: its figures (drawn and saved into ``out``) and its tables as HTML."""
+def _experiment_sections(tables: ReportTables, out: Path, metric: str, ci: str) -> list[dict[str, Any]]:
+    """Per experiment: its figures (drawn and saved into ``out``) and its tables as HTML."""
     from mp3rl.analysis import plots
 
     labels_all = sorted(set(tables.final_metrics["label"]) | set(tables.curves["label"]))
     colors = plots.label_colors(labels_all)
     sections = []
-    for group in sorted(tables.final_metrics["task_group"].unique()):
-        slug = _slug(group)
+    for experiment in sorted(tables.final_metrics["experiment"].unique()):
+        slug = _slug(experiment)
         figures = []
-        group_curves = tables.curves[tables.curves["task_group"] == group]
-        per_task = {task: c for task, c in group_curves.groupby("task", sort=True) if task != AGGREGATE_TASK}
+        experiment_curves = tables.curves[tables.curves["experiment"] == experiment]
+        per_task = {task: c for task, c in experiment_curves.groupby("task", sort=True) if task != AGGREGATE_TASK}
         if per_task:
-            fig = plots.plot_learning_curves(per_task, colors, f"{group}: IQM of {metric} over seeds ({ci} CI)", metric)
-            caption = f"Learning curves, {group} (one panel per task)"
+            fig = plots.plot_learning_curves(
+                per_task, colors, f"{experiment}: IQM of {metric} over seeds ({ci} CI)", metric
+            )
+            caption = f"Learning curves, {experiment} (one panel per task)"
             figures.append(_Figure(*plots.save_figure(fig, out, f"learning_curves_{slug}"), caption))
-        aggregate = group_curves[group_curves["task"] == AGGREGATE_TASK]
+        aggregate = experiment_curves[experiment_curves["task"] == AGGREGATE_TASK]
         if len(aggregate):
             n_tasks = int(aggregate["n_tasks"].max())
-            title = f"{group}: IQM over {n_tasks} tasks ({ci} CI)"
+            title = f"{experiment}: IQM over {n_tasks} tasks ({ci} CI)"
             fig = plots.plot_aggregate_curve(aggregate, colors, title, f"IQM {metric}")
             figures.append(
-                _Figure(*plots.save_figure(fig, out, f"aggregate_{slug}"), f"Aggregate IQM vs env steps, {group}")
+                _Figure(*plots.save_figure(fig, out, f"aggregate_{slug}"), f"Aggregate IQM vs env steps, {experiment}")
             )
-        group_profiles = tables.profiles[tables.profiles["task_group"] == group]
-        if len(group_profiles):
-            title = f"{group}: performance profile ({ci} CI)"
-            fig = plots.plot_performance_profile(group_profiles, colors, title, rf"final {metric} ($\tau$)")
-            caption = f"Performance profile (fraction of runs above tau), {group}"
+        experiment_profiles = tables.profiles[tables.profiles["experiment"] == experiment]
+        if len(experiment_profiles):
+            title = f"{experiment}: performance profile ({ci} CI)"
+            fig = plots.plot_performance_profile(experiment_profiles, colors, title, rf"final {metric} ($\tau$)")
+            caption = f"Performance profile (fraction of runs above tau), {experiment}"
             figures.append(_Figure(*plots.save_figure(fig, out, f"profile_{slug}"), caption))
-        improvement = tables.improvement[tables.improvement["task_group"] == group]
+        improvement = tables.improvement[tables.improvement["experiment"] == experiment]
         sections.append(
             {
-                "name": group,
+                "name": experiment,
                 "figures": figures,
-                "final_metrics": _table_html(tables.final_metrics[tables.final_metrics["task_group"] == group]),
-                "final_per_task": _table_html(tables.final_per_task[tables.final_per_task["task_group"] == group]),
+                "final_metrics": _table_html(tables.final_metrics[tables.final_metrics["experiment"] == experiment]),
+                "final_per_task": _table_html(tables.final_per_task[tables.final_per_task["experiment"] == experiment]),
                 "improvement": _table_html(improvement) if len(improvement) else None,
             }
         )
@@ -544,7 +546,7 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="X:Y",
         help="label pair for the probability of improvement (repeatable; default: best label by "
-        "final IQM against every other, per task group)",
+        "final IQM against every other, per experiment)",
     )
     parser.add_argument(
         "--poi-reps",

@@ -40,7 +40,7 @@ def score_matrix(final: pd.DataFrame, labels: list[str] | None = None) -> ScoreM
     """Build rliable's score matrices from one score per run.
 
     final: rows with ``label``, ``task``, ``seed``, ``value`` (e.g. :func:`~mp3rl.analysis.alignment.final_scores`
-        filtered to the tasks to aggregate over, e.g. one task group); one metric only.
+        filtered to the tasks to aggregate over, e.g. one experiment); one metric only.
     labels: the labels to include, in this order (default: all, sorted). An unknown label raises ValueError naming
         the ones present.
     """

@@ -1,6 +1,5 @@
 """Helpers of the analysis tests: a synthetic MLflow store (SQLite in a temp dir) written with the mlflow client
-exactly as the platform contract says runs look (prompts/contracts_extra.md, "Platform -> MLflow -> analysis"),
-with known values. (A module of its own, not conftest.py: several test folders have a conftest.py.)
+exactly as the platform contract (mp3rl.analysis.run_schema) says runs look, with known values. (A module of its own, not conftest.py: several test folders have a conftest.py.)
 
 Every run logs ``eval/success_rate`` = ``final * step / budget`` at its evaluation steps, so the value of any run at
 any step is known in closed form; ``train/return`` is logged too (a second metric the report must ignore).
@@ -17,7 +16,7 @@ TEST_TASKS = ("mp3rl/PointReach-v0", "mp3rl/PointReachSparse-v0")
 MW_TASKS = ("mp3rl/MetaWorld-door-open-v3", "mp3rl/MetaWorld-push-v3", "mp3rl/MetaWorld-reach-v3")
 BOX_TASK = "mp3rl/BoxPushingDense-v0"
 
-# Final success of (label, task) per seed 0..3 in sweep "demo" (group "test"), budget 1000.
+# Final success of (label, task) per seed 0..3 in sweep "demo" (experiment "test"), budget 1000.
 DEMO_FINAL = {
     ("mp3-bb", TEST_TASKS[0]): [0.9, 0.8, 1.0, 0.7],
     ("mp3-bb", TEST_TASKS[1]): [0.6, 0.5, 0.9, 0.4],
@@ -33,7 +32,7 @@ DEMO_FAILED = ("ppo", TEST_TASKS[0], 4)  # FAILED at step 375, with mp3rl.error
 DEMO_FAILED_ERROR = "RuntimeError: rollout actor 2 died (synthetic)"
 DEMO_LAST_STEP = {DEMO_RUNNING: 500, DEMO_UNDER_BUDGET: 875, DEMO_FAILED: 375}
 
-# Sweep "mw" (group "metaworld"): 3 tasks x seeds 0..2, budget 2000, eval every 500.
+# Sweep "mw" (experiment "metaworld"): 3 tasks x seeds 0..2, budget 2000, eval every 500.
 MW_BUDGET = 2000
 MW_FINAL = {
     ("mp3-bb", MW_TASKS[0]): [0.9, 1.0, 0.8],
@@ -44,7 +43,7 @@ MW_FINAL = {
     ("ppo", MW_TASKS[2]): [1.0, 0.6, 0.4],
 }
 
-# Sweep "abl" (group "box_pushing"): the k x N grid, seeds 0..2, budget 1000, eval at 500 and 1000.
+# Sweep "abl" (experiment "box_pushing"): the k x N grid, seeds 0..2, budget 1000, eval at 500 and 1000.
 ABL_K = (1, 25)
 ABL_N = (0, 3)
 ABL_BUDGET = 1000
@@ -63,13 +62,15 @@ class SyntheticStore:
     untagged_run_id: str = ""
 
 
-def _tags(sweep, algorithm, label, task, group, seed, budget, extra=None):
+def _tags(sweep, algorithm, label, task, experiment, seed, budget, extra=None, legacy=False):
+    """The tags the platform writes; ``legacy``: the experiment under its name before the rename, as runs made
+    before it carry it."""
     tags = {
         "mp3rl.sweep": sweep,
         "mp3rl.algorithm": algorithm,
         "mp3rl.label": label,
         "mp3rl.task": task,
-        "mp3rl.task_group": group,
+        "mp3rl.task_group" if legacy else "mp3rl.experiment": experiment,
         "mp3rl.seed": str(seed),
         "mp3rl.trial_id": f"{label}_{task}_{seed}",
         "mp3rl.budget_env_steps": str(budget),
@@ -97,11 +98,10 @@ def build_store(tmp_dir, uri: str | None = None) -> SyntheticStore:
     client = MlflowClient(tracking_uri=uri)
     store = SyntheticStore(uri=uri)
 
-    def new_run(sweep, experiment_id, algorithm, label, task, group, seed, budget, extra=None):
+    def new_run(sweep, experiment_id, algorithm, label, task, experiment, seed, budget, extra=None, legacy=False):
         name = f"{label}/{task}/seed{seed}"
-        run = client.create_run(
-            experiment_id, run_name=name, tags=_tags(sweep, algorithm, label, task, group, seed, budget, extra)
-        )
+        tags = _tags(sweep, algorithm, label, task, experiment, seed, budget, extra, legacy)
+        run = client.create_run(experiment_id, run_name=name, tags=tags)
         store.run_names[(sweep, label, task, seed)] = name
         return run.info.run_id
 
@@ -163,9 +163,10 @@ def build_store(tmp_dir, uri: str | None = None) -> SyntheticStore:
                 _log(client, run_id, abl_final(k, n, seed), ABL_BUDGET, [500, 1000])
                 client.set_terminated(run_id, "FINISHED")
 
-    # Sweep "demo2": a re-run of ppo on a task "demo" also has (its label must not merge with demo's ppo).
+    # Sweep "demo2": a re-run of ppo on a task "demo" also has (its label must not merge with demo's ppo), made before
+    # the experiment tag's rename (it carries the legacy mp3rl.task_group).
     demo2 = client.create_experiment("demo2")
-    run_id = new_run("demo2", demo2, "ppo", "ppo", TEST_TASKS[0], "test", 0, DEMO_BUDGET)
+    run_id = new_run("demo2", demo2, "ppo", "ppo", TEST_TASKS[0], "test", 0, DEMO_BUDGET, legacy=True)
     _log(client, run_id, DEMO2_FINAL, DEMO_BUDGET, range(125, DEMO_BUDGET + 1, 125))
     client.set_terminated(run_id, "FINISHED")
     # Sweep "fresh": just started, one RUNNING run that has logged nothing yet.

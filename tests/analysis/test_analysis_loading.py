@@ -55,7 +55,7 @@ def test_every_run_is_listed_with_status_and_completeness(demo_data, synthetic_s
     failed = _run(demo_data, *DEMO_FAILED)
     assert failed["failed"] and failed["error"] == DEMO_FAILED_ERROR and failed["reached_env_steps"] == 375
     done = _run(demo_data, "ppo", TEST_TASKS[0], 0)
-    assert done["complete"] and done["budget_env_steps"] == 1000 and done["task_group"] == "test"
+    assert done["complete"] and done["budget_env_steps"] == 1000 and done["experiment"] == "test"
     by_id = runs.set_index("run_id")
     assert by_id.loc[synthetic_store.duplicate_run_id, "excluded"].startswith("duplicate of run")
     assert "missing tags" in by_id.loc[synthetic_store.untagged_run_id, "excluded"]
@@ -73,7 +73,7 @@ def test_history_is_tidy_and_a_step_logged_twice_keeps_the_later_value(demo_data
         "algorithm",
         "label",
         "task",
-        "task_group",
+        "experiment",
         "seed",
         "status",
         "env_steps",
@@ -89,7 +89,7 @@ def test_history_is_tidy_and_a_step_logged_twice_keeps_the_later_value(demo_data
 
 
 def test_alignment_takes_the_latest_evaluation_at_or_before_each_grid_step(demo_data):
-    test_runs = demo_data.runs[(demo_data.runs["task_group"] == "test") & demo_data.runs["excluded"].isna()]
+    test_runs = demo_data.runs[(demo_data.runs["experiment"] == "test") & demo_data.runs["excluded"].isna()]
     grid = env_step_grid(test_runs, 8)
     np.testing.assert_array_equal(grid, [125, 250, 375, 500, 625, 750, 875, 1000])
     aligned = align(demo_data, num_points=8)
@@ -102,7 +102,7 @@ def test_alignment_takes_the_latest_evaluation_at_or_before_each_grid_step(demo_
         & (aligned["seed"] == DEMO_RUNNING[2])
     ]
     assert list(running["env_steps"]) == [125, 250, 375, 500], "an unfinished run is not extrapolated"
-    assert set(aligned[aligned["task_group"] == "metaworld"]["env_steps"]) == set(
+    assert set(aligned[aligned["experiment"] == "metaworld"]["env_steps"]) == set(
         np.round(np.linspace(250, 2000, 8)).astype(int)
     ) - {250}  # mw's first evaluation is at 500
 
@@ -154,11 +154,35 @@ def test_default_tracking_uri_comes_from_the_environment(monkeypatch, synthetic_
 def test_a_label_on_the_same_task_in_two_sweeps_is_shown_per_sweep(synthetic_store):
     data = load_runs(["demo", "demo2", "mw"], METRIC, tracking_uri=synthetic_store.uri)
     usable = data.runs[data.runs["excluded"].isna()]
-    assert set(usable.loc[usable["task_group"] == "test", "label"]) == {"mp3-bb", "ppo [demo]", "ppo [demo2]"}
-    assert set(usable.loc[usable["task_group"] == "metaworld", "label"]) == {"mp3-bb", "ppo"}, (
+    # demo2's run carries the legacy mp3rl.task_group tag only: it still lands in experiment "test" beside demo's
+    assert usable.loc[usable["sweep"] == "demo2", "experiment"].tolist() == ["test"]
+    assert set(usable.loc[usable["experiment"] == "test", "label"]) == {"mp3-bb", "ppo [demo]", "ppo [demo2]"}
+    assert set(usable.loc[usable["experiment"] == "metaworld", "label"]) == {"mp3-bb", "ppo"}, (
         "no collision in metaworld: plain labels there"
     )
     final = final_scores(data, METRIC)
     rerun = final[final["label"] == "ppo [demo2]"]
     assert len(rerun) == 1 and rerun.iloc[0]["value"] == pytest.approx(DEMO2_FINAL)
     assert len(final[final["label"] == "ppo [demo]"]) == 8  # 2 tasks x seeds 0-3 (seed 4 failed)
+
+
+def test_the_experiment_tag_falls_back_to_its_legacy_name():
+    """Runs made before the rename carry ``mp3rl.task_group``: it is read when ``mp3rl.experiment`` is absent and
+    never wins over it; a run with neither is excluded naming the new tag."""
+    from mlflow.entities import Metric, Run, RunData, RunInfo, RunTag
+
+    from mp3rl.analysis.loading import _run_row
+
+    def row(tags):
+        tags = {"mp3rl.algorithm": "ppo", "mp3rl.task": TEST_TASKS[0], "mp3rl.seed": "0", **tags}
+        info = RunInfo("r0", "0", "user", "FINISHED", 0, 1, "active", run_name="ppo/seed0")
+        data = RunData(metrics=[Metric(METRIC, 0.5, 0, 10)], tags=[RunTag(k, v) for k, v in tags.items()])
+        return _run_row("sweep", Run(info, data))
+
+    new = row({"mp3rl.experiment": "reacher5d"})
+    assert new["experiment"] == "reacher5d" and new["excluded"] is None
+    legacy = row({"mp3rl.task_group": "reacher5d"})
+    assert legacy["experiment"] == "reacher5d" and legacy["excluded"] is None
+    assert row({"mp3rl.experiment": "metaworld", "mp3rl.task_group": "reacher5d"})["experiment"] == "metaworld"
+    neither = row({})
+    assert neither["experiment"] is None and neither["excluded"] == "missing tags: mp3rl.experiment"

@@ -64,7 +64,7 @@ def _demo_matrix(label):
 
 
 def test_final_metric_tables_hold_the_expected_values(report_dir):
-    table = pd.read_csv(report_dir / "final_metrics.csv").set_index(["task_group", "label", "metric"])
+    table = pd.read_csv(report_dir / "final_metrics.csv").set_index(["experiment", "label", "metric"])
     for label in ("mp3-bb", "ppo"):
         x = _demo_matrix(label)  # [4 seeds, 2 tasks]; the running and under-budget runs at their latest value
         assert table.loc[("test", label, "IQM"), "point"] == pytest.approx(stats.trim_mean(x.ravel(), 0.25))
@@ -75,7 +75,7 @@ def test_final_metric_tables_hold_the_expected_values(report_dir):
         mw = np.array([MW_FINAL[(label, task)] for task in MW_TASKS]).T
         assert table.loc[("metaworld", label, "IQM"), "point"] == pytest.approx(stats.trim_mean(mw.ravel(), 0.25))
     assert (table["lower"] <= table["point"] + 1e-12).all() and (table["point"] <= table["upper"] + 1e-12).all()
-    assert "box_pushing" not in table.index.get_level_values("task_group"), "the k x N grid is not a curve group"
+    assert "box_pushing" not in table.index.get_level_values("experiment"), "the k x N grid is not a curve experiment"
     per_task = pd.read_csv(report_dir / "final_per_task.csv").set_index(["task", "label"])
     for label, task in DEMO_FINAL:
         values = demo_expected_final(label, task)
@@ -88,12 +88,12 @@ def test_curves_profiles_improvement_and_ablation_tables(report_dir):
     curves = pd.read_csv(report_dir / "curves.csv")
     cell = curves[(curves["task"] == TEST_TASKS[0]) & (curves["label"] == "ppo")].set_index("env_steps")
     finals = np.array(DEMO_FINAL[("ppo", TEST_TASKS[0])])
-    # Grid of group "test": 20, 40, ..., 1000; ppo evaluates every 125, so as of step 240 its value is at 125.
+    # Grid of experiment "test": 20, 40, ..., 1000; ppo evaluates every 125, so as of step 240 its value is at 125.
     assert cell.loc[240, "iqm"] == pytest.approx(stats.trim_mean(finals * 0.125, 0.25))
     assert cell.loc[1000, "iqm"] == pytest.approx(stats.trim_mean(finals, 0.25))
     assert 120 not in cell.index, "no ppo evaluation before step 125"
     aggregate = curves[
-        (curves["task_group"] == "metaworld") & (curves["task"] == "(all tasks)") & (curves["label"] == "mp3-bb")
+        (curves["experiment"] == "metaworld") & (curves["task"] == "(all tasks)") & (curves["label"] == "mp3-bb")
     ].set_index("env_steps")
     mw = np.array([MW_FINAL[("mp3-bb", task)] for task in MW_TASKS]).T
     assert aggregate.loc[2000, "iqm"] == pytest.approx(stats.trim_mean(mw.ravel(), 0.25))
@@ -102,13 +102,13 @@ def test_curves_profiles_improvement_and_ablation_tables(report_dir):
 
     profiles = pd.read_csv(report_dir / "profiles.csv")
     row = profiles[
-        (profiles["task_group"] == "metaworld") & (profiles["label"] == "ppo") & np.isclose(profiles["tau"], 0.5)
+        (profiles["experiment"] == "metaworld") & (profiles["label"] == "ppo") & np.isclose(profiles["tau"], 0.5)
     ].iloc[0]
     ppo = np.array([MW_FINAL[("ppo", task)] for task in MW_TASKS])
     assert row["fraction"] == pytest.approx((ppo > 0.5).mean())
     assert row["lower"] <= row["fraction"] <= row["upper"]
 
-    improvement = pd.read_csv(report_dir / "probability_of_improvement.csv").set_index(["task_group", "x", "y"])
+    improvement = pd.read_csv(report_dir / "probability_of_improvement.csv").set_index(["experiment", "x", "y"])
     x, y = _demo_matrix("mp3-bb"), _demo_matrix("ppo")
     expected = np.mean(
         [
@@ -186,7 +186,7 @@ def test_same_seed_gives_the_same_tables(synthetic_store):
         pd.testing.assert_frame_equal(getattr(first, name), getattr(again, name))
 
 
-def test_many_task_groups_get_the_aggregate_only_and_compare_picks_the_pairs(synthetic_store):
+def test_an_experiment_of_many_tasks_gets_the_aggregate_only_and_compare_picks_the_pairs(synthetic_store):
     data = load_runs("mw", METRIC, tracking_uri=synthetic_store.uri)
     tables = compute_tables(
         data, METRIC, reps=20, grid_points=4, max_task_panels=2, compare=[("ppo", "mp3-bb")], poi_reps=20
