@@ -215,3 +215,40 @@ class MovementPrimitive:
         return self.trajectory(
             params, times[start_step + 1 : start_step + 1 + num_steps], times[start_step], init_pos, init_vel
         )
+
+
+class GoalPrimitive(MovementPrimitive):
+    """A primitive with a goal attractor of spring constant ``alpha`` (DMP, ProDMP): per DoF N weights and, unless
+    ``disable_goal``, the goal g (times ``goal_scale``; with ``relative_goal`` an offset from the position y_b at the
+    (re)planning time; with ``disable_goal`` the goal is y_b)."""
+
+    has_goal = True
+
+    def _set_goal(self, alpha: float, goal_scale: float, relative_goal: bool, disable_goal: bool) -> None:
+        if not alpha > 0:
+            raise ValueError(f"alpha must be > 0, got {alpha}")
+        self.alpha = float(alpha)
+        self.goal_scale = float(goal_scale)
+        self.relative_goal = bool(relative_goal)
+        self.disable_goal = bool(disable_goal)
+
+    @property
+    def params_per_dof(self) -> int:
+        return self.num_basis + (0 if self.disable_goal else 1)
+
+    def _goal_column_scale(self) -> np.ndarray:
+        """Scale of every basis column [N + 1]: ``weights_scale`` on the weights, ``goal_scale`` on the goal."""
+        scale = np.empty(self.num_basis + 1)
+        scale[:-1] = self.weights_scale
+        scale[-1] = self.goal_scale
+        return scale
+
+    def _weights_and_goal(self, dof_params: Array, init_pos: Array, scale: Array) -> tuple[Array, Array]:
+        """Scaled weights w [..., dof, N] and absolute goal g [..., dof] from the per-DoF parameters
+        [..., dof, params_per_dof] (``split_params``), the state y_b [..., dof] and the column scale [N + 1] (same
+        backend)."""
+        if self.disable_goal:
+            return dof_params * scale[:-1], init_pos
+        w = dof_params[..., :-1] * scale[:-1]
+        goal = dof_params[..., -1] * scale[-1]
+        return w, (goal + init_pos if self.relative_goal else goal)

@@ -16,22 +16,20 @@ import numpy as np
 import torch
 
 from mp3rl.envs.primitives._backend import namespace, table
-from mp3rl.envs.primitives.base import MovementPrimitive
+from mp3rl.envs.primitives.base import GoalPrimitive
 from mp3rl.envs.primitives.basis import NormalizedRBFBasis
 from mp3rl.envs.primitives.phase import scaled_time
 
 
-class DMP(MovementPrimitive):
+class DMP(GoalPrimitive):
     """DMP trajectory generator (batched, numpy or torch).
 
-    Args (beyond :class:`MovementPrimitive`):
+    Args (beyond :class:`~mp3rl.envs.primitives.base.GoalPrimitive`):
         alpha: spring constant (beta = alpha / 4).
         basis_bandwidth_factor, num_basis_outside: RBF settings.
         goal_scale, relative_goal, disable_goal: as for :class:`~mp3rl.envs.primitives.prodmp.ProDMP`.
         substeps: RK4 steps per spacing of the query times.
     """
-
-    has_goal = True
 
     def __init__(
         self,
@@ -69,26 +67,14 @@ class DMP(MovementPrimitive):
             weights_scale,
             dtype,
         )
-        if not alpha > 0:
-            raise ValueError(f"alpha must be > 0, got {alpha}")
+        self._set_goal(alpha, goal_scale, relative_goal, disable_goal)
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
-        self.alpha = float(alpha)
         self.beta = self.alpha / 4.0
-        self.goal_scale = float(goal_scale)
-        self.relative_goal = bool(relative_goal)
-        self.disable_goal = bool(disable_goal)
         self.substeps = int(substeps)
         self.rbf = NormalizedRBFBasis(self.phase, num_basis, basis_bandwidth_factor, num_basis_outside)
-        scale = np.empty(self.num_basis + 1)
-        scale[:-1] = self.weights_scale
-        scale[-1] = self.goal_scale
-        self.column_scale = scale
+        self.column_scale = self._goal_column_scale()
         self._tables: dict = {}
-
-    @property
-    def params_per_dof(self) -> int:
-        return self.num_basis + (0 if self.disable_goal else 1)
 
     def trajectory(self, params, times, init_time=0.0, init_pos=None, init_vel=None):
         """See :meth:`MovementPrimitive.trajectory`. ``times`` must be equally spaced, the first at
@@ -101,14 +87,7 @@ class DMP(MovementPrimitive):
         xp = namespace(params)
         tau, delay, dof_params = self.split_params(params)
         scale = table(self.column_scale, torch_, params.dtype, self._tables)
-        if self.disable_goal:
-            w = dof_params * scale[:-1]
-            goal = init_pos
-        else:
-            w = dof_params[..., :-1] * scale[:-1]
-            goal = dof_params[..., -1] * scale[-1]
-            if self.relative_goal:
-                goal = goal + init_pos
+        w, goal = self._weights_and_goal(dof_params, init_pos, scale)
         num_times = times.shape[-1]
         t_b = init_time[..., None] if getattr(init_time, "ndim", 0) else init_time
         spacing = (times[..., 1:2] - times[..., 0:1]) if num_times > 1 else (times[..., 0:1] - t_b)

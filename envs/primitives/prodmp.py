@@ -35,7 +35,7 @@ from scipy.signal import lfilter
 from torch.autograd.function import once_differentiable
 
 from mp3rl.envs.primitives._backend import Array, floor_index, is_torch, namespace, table
-from mp3rl.envs.primitives.base import MovementPrimitive
+from mp3rl.envs.primitives.base import GoalPrimitive
 from mp3rl.envs.primitives.basis import NormalizedRBFBasis
 from mp3rl.envs.primitives.phase import make_phase, scaled_time
 
@@ -111,10 +111,10 @@ def prodmp_weight_tables(
     return pos, vel
 
 
-class ProDMP(MovementPrimitive):
+class ProDMP(GoalPrimitive):
     """ProDMP trajectory generator (batched, numpy or torch).
 
-    Args (beyond :class:`MovementPrimitive`):
+    Args (beyond :class:`~mp3rl.envs.primitives.base.GoalPrimitive`):
         alpha: DMP spring constant (beta = alpha / 4).
         basis_bandwidth_factor, num_basis_outside: RBF basis settings (see :mod:`.basis`). ``num_basis`` may be 0
             (only the goal basis, paper Figure 7's N = 0).
@@ -127,8 +127,6 @@ class ProDMP(MovementPrimitive):
         basis_quadrature: ``"gauss"`` (default, accurate) or ``"trapezoid"`` (MP_PyTorch 0.1.4's scheme).
         basis_length: pre-computed scaled-time range [0, basis_length] (in units of tau).
     """
-
-    has_goal = True
 
     def __init__(
         self,
@@ -169,16 +167,11 @@ class ProDMP(MovementPrimitive):
             weights_scale,
             dtype,
         )
-        if not alpha > 0:
-            raise ValueError(f"alpha must be > 0, got {alpha}")
+        self._set_goal(alpha, goal_scale, relative_goal, disable_goal)
         if basis_quadrature not in QUADRATURES:
             raise ValueError(f"basis_quadrature: unknown {basis_quadrature!r}; allowed: {QUADRATURES}")
-        self.alpha = float(alpha)
         self.a = 0.5 * self.alpha
-        self.goal_scale = float(goal_scale)
         self.auto_scale_basis = bool(auto_scale_basis)
-        self.relative_goal = bool(relative_goal)
-        self.disable_goal = bool(disable_goal)
         self.basis_length = float(basis_length)
         if basis_dt is None:
             self.intervals_per_tau = int(round(1.0 / DEFAULT_SCALED_STEP))
@@ -199,10 +192,7 @@ class ProDMP(MovementPrimitive):
             basis_quadrature,
         )
         self._last_row = self._pos_w.shape[0] - 1
-        # Scale of every basis column [N + 1] (weights..., goal).
-        scale = np.empty(self.num_basis + 1)
-        scale[:-1] = self.weights_scale
-        scale[-1] = self.goal_scale
+        scale = self._goal_column_scale()
         if self.auto_scale_basis:
             if self.num_basis:
                 scale[:-1] /= self._pos_w.max(axis=0)
@@ -213,10 +203,6 @@ class ProDMP(MovementPrimitive):
         self._plan_fast: tuple | None = None  # set by bind_time_grid when the plan has a fixed time grid
         self._basis_memo: dict = {}
         self._folded_memo: dict = {}
-
-    @property
-    def params_per_dof(self) -> int:
-        return self.num_basis + (0 if self.disable_goal else 1)
 
     # ----- basis ------------------------------------------------------------------------------------------------
     def basis(self, s: Array) -> tuple[Array, Array]:
@@ -263,14 +249,8 @@ class ProDMP(MovementPrimitive):
         xp = namespace(dof_params, init_pos)
         torch_ = is_torch(dof_params, init_pos)
         scale = table(self.column_scale, torch_, dof_params.dtype, self._tables)
-        if self.disable_goal:
-            w = dof_params * scale[:-1]
-            goal = init_pos[..., None]
-        else:
-            w = dof_params[..., :-1] * scale[:-1]
-            goal = dof_params[..., -1:] * scale[-1]
-            if self.relative_goal:
-                goal = goal + init_pos[..., None]
+        w, goal = self._weights_and_goal(dof_params, init_pos, scale)
+        goal = goal[..., None]
         w = xp.broadcast_to(w, (*goal.shape[:-1], w.shape[-1])) if w.shape[:-1] != goal.shape[:-1] else w
         goal = xp.broadcast_to(goal, (*w.shape[:-1], 1)) if goal.shape[:-1] != w.shape[:-1] else goal
         return (xp.concatenate if not torch_ else xp.cat)([w, goal], -1)
@@ -281,14 +261,8 @@ class ProDMP(MovementPrimitive):
         scale = self._tables.get(key)
         if scale is None:
             scale = self._tables[key] = self.column_scale.astype(dof_params.dtype)
-        if self.disable_goal:
-            w = dof_params * scale[:-1]
-            goal = init_pos[..., None]
-        else:
-            w = dof_params[..., :-1] * scale[:-1]
-            goal = dof_params[..., -1:] * scale[-1]
-            if self.relative_goal:
-                goal = goal + init_pos[..., None]
+        w, goal = self._weights_and_goal(dof_params, init_pos, scale)
+        goal = goal[..., None]
         if w.shape[:-1] != goal.shape[:-1]:
             batch = np.broadcast_shapes(w.shape[:-1], goal.shape[:-1])
             w, goal = np.broadcast_to(w, (*batch, w.shape[-1])), np.broadcast_to(goal, (*batch, 1))
