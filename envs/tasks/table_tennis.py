@@ -347,6 +347,17 @@ class TableTennisEnv(MujocoTaskEnv):
 
 
 _CONTROLLER = {"type": "pd", "p_gains": PD_P_GAINS, "d_gains": PD_D_GAINS}
+# What both settings learn and use alike (D.5, the authors' code): the duration tau in [0.8, 1.5] s and the start
+# time (delay) in [0.05, 0.15] s of every plan, alpha_phase 3, alpha 25, bandwidth 3.
+_TIMING_AND_ATTRACTOR = {
+    "learn_tau": True,
+    "tau_bound": (0.8, 1.5),
+    "learn_delay": True,
+    "delay_bound": (0.05, 0.15),
+    "alpha_phase": 3.0,
+    "alpha": 25.0,
+    "basis_bandwidth_factor": 3.0,
+}
 _MP_DEFAULTS = {
     # Black-box (table 6, BBRL/MP3-BB): 3 basis functions per joint, 1 zero basis (ProMP; ignored by the ProDMP); the
     # start time t0 in [0.05, 0.15] s and the duration T in [0.8, 1.5] s are learned (D.5). ProDMP settings from the
@@ -362,13 +373,7 @@ _MP_DEFAULTS = {
         "mp": {
             "num_basis": 3,
             "num_basis_zero_start": 1,
-            "learn_tau": True,
-            "tau_bound": (0.8, 1.5),
-            "learn_delay": True,
-            "delay_bound": (0.05, 0.15),
-            "alpha_phase": 3.0,
-            "alpha": 25.0,
-            "basis_bandwidth_factor": 3.0,
+            **_TIMING_AND_ATTRACTOR,
             "weights_scale": 0.7,
             "auto_scale_basis": True,
             "relative_goal": True,
@@ -383,19 +388,13 @@ _MP_DEFAULTS = {
     # table is silent, the authors' replanning wrapper: every plan learns its own duration tau in [0.8, 1.5] s and
     # start time (delay) in [0.05, 0.15] s, at most 3 plans (the third runs to the episode end), alpha 25,
     # bandwidth 3, alpha_phase 3, weights scale 1, learned goal, auto-scaled basis (its current mp_wrapper; the
-    # paper-era registry had auto_scale_basis False). Every black-box key is restated because the registry merges
-    # "replan" over "black_box".
+    # paper-era registry had auto_scale_basis False). Every black-box key is restated (the shared ones through
+    # _TIMING_AND_ATTRACTOR) because the registry merges "replan" over "black_box".
     "replan": {
         "mp": {
             "num_basis": 3,
             "num_basis_zero_start": 0,
-            "learn_tau": True,
-            "tau_bound": (0.8, 1.5),
-            "learn_delay": True,
-            "delay_bound": (0.05, 0.15),
-            "alpha_phase": 3.0,
-            "alpha": 25.0,
-            "basis_bandwidth_factor": 3.0,
+            **_TIMING_AND_ATTRACTOR,
             "weights_scale": 1.0,
             "auto_scale_basis": True,
             "relative_goal": False,
