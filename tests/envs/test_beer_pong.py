@@ -1,11 +1,11 @@
 """Beer Pong (paper D.4): spec facts, the four reward conditions and the release-time penalty on constructed
-situations, the carried ball and its release, a scripted throw into the cup, seeding, the MP variant."""
+situations, the carried ball and its release, a scripted throw into the cup, the MP variant (the checks every
+paper task shares: tests/envs/test_task_contract.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import beer_pong as BP
@@ -31,8 +31,6 @@ def run_to_end(env: BP.BeerPongEnv, action=None, record=None):
 
 def test_spec_facts_and_mp_parameter_count():
     env = make_env()
-    assert env.dt == pytest.approx(0.01) and env.frame_skip == 2
-    assert E.task_spec("mp3rl/BeerPong-v0").max_episode_steps == 300
     np.testing.assert_allclose(env.model.actuator_gear[:, 0], [150, 200, 50, 60, 5, 5, 2])
     assert env.observation_space.shape == (30,)
     assert np.flatnonzero(env.context_mask).tolist() == [27, 28]
@@ -46,9 +44,9 @@ def test_spec_facts_and_mp_parameter_count():
     np.testing.assert_allclose(obs, mp_env.unwrapped.model.body_pos[mp_env.unwrapped._cup_body, :2])
 
 
-def test_check_env_step_based_and_spaces_of_the_mp_variant():
-    check_env(make_env(), skip_render_check=True)
-    # gymnasium's check_env requires that one step does not end the episode, which a black-box step always does.
+def test_spaces_of_the_mp_variant():
+    # gymnasium's check_env (tests/envs/test_task_contract.py) requires that one step does not end the episode, which
+    # a black-box step always does: the MP variant's spaces are checked here.
     env = E.make("mp3rl/BeerPong-v0", mp="promp")
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
@@ -190,26 +188,6 @@ def test_scripted_throw_into_a_cup_placed_on_the_predicted_landing_point():
     np.testing.assert_array_equal(p2, p)  # the cup position does not change the swing
     assert info["success"] and info["condition"] == 4
     assert reward > -0.01
-
-
-@pytest.mark.parametrize("mp", [None, "promp"])
-def test_same_seed_same_episode(mp):
-    def episode(seed):
-        env = E.make("mp3rl/BeerPong-v0", mp=mp)
-        obs, _ = env.reset(seed=seed)
-        rng = np.random.default_rng(1)
-        out = [obs]
-        for _ in range(2 if mp else 40):
-            low = np.where(np.isfinite(env.action_space.low), env.action_space.low, -1.0)
-            high = np.where(np.isfinite(env.action_space.high), env.action_space.high, 1.0)
-            obs, reward, terminated, truncated, _ = env.step(rng.uniform(low, high))
-            out += [obs, np.array([reward])]
-            if terminated or truncated:
-                break
-        return np.concatenate(out)
-
-    np.testing.assert_array_equal(episode(7), episode(7))
-    assert not np.array_equal(episode(7)[27 if mp is None else 0], episode(8)[27 if mp is None else 0])
 
 
 def test_mp_variant_sets_the_release_time_from_the_learned_duration():

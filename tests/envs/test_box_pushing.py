@@ -1,25 +1,17 @@
 """Box Pushing (paper D.2): MJCF vs the Panda's DH table, reward terms on constructed states, gravity compensation and
-torque clip, a scripted push, goal switching at step 20, seeding."""
+torque clip, a scripted push, goal switching at step 20 (the checks every paper task shares:
+tests/envs/test_task_contract.py)."""
 
 from __future__ import annotations
 
-import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-from render_check import check_env_with_rendering
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import box_pushing as B
 from mp3rl.envs.tasks.mujoco_base import asset_path
 
-IDS = [
-    "mp3rl/BoxPushingDense-v0",
-    "mp3rl/BoxPushingTemporalSparse-v0",
-    "mp3rl/BoxPushingGoalSwitch-v0",
-    "mp3rl/BoxPushingGoalSwitchSparse-v0",
-]
 # Published modified-DH parameters of the Panda (a_{i-1}, d_i, alpha_{i-1}), flange offset 0.107 m.
 DH_A = [0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088]
 DH_D = [0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0]
@@ -75,13 +67,8 @@ def test_mjcf_validates_and_matches_the_dh_table():
     np.testing.assert_allclose(model.jnt_range[:7, 1], B.Q_MAX)
 
 
-def test_timing_and_spec_facts():
-    env = B.BoxPushingEnv()
-    assert env.dt == pytest.approx(0.02)
-    assert env.frame_skip == 10 and env.model.opt.timestep == pytest.approx(0.002)
-    assert env.mp_num_dof == 7
+def test_mp_defaults_replanning_horizon_and_gains():
     spec = E.task_spec("mp3rl/BoxPushingDense-v0")
-    assert spec.max_episode_steps == 100
     assert spec.mp_defaults["replan"]["segment"]["replan_every"] == 25
     np.testing.assert_allclose(
         spec.mp_defaults["black_box"]["controller"]["p_gains"], [1.2, 1.2, 1.2, 1.2, 0.5, 0.3, 0.1]
@@ -89,12 +76,6 @@ def test_timing_and_spec_facts():
     np.testing.assert_allclose(
         spec.mp_defaults["black_box"]["controller"]["d_gains"], [0.1, 0.1, 0.1, 0.1, 0.06, 0.05, 0.03]
     )
-
-
-@pytest.mark.parametrize("env_id", IDS)
-def test_check_env(env_id):
-    E.list_tasks()
-    check_env(gym.make(env_id).unwrapped, skip_render_check=True)
 
 
 def test_initial_state_rod_in_box_pointing_down():
@@ -184,18 +165,15 @@ def test_gravity_compensation_holds_the_arm_and_torque_is_clipped():
     np.testing.assert_allclose(env.data.qfrc_actuator[:7], expected, atol=1e-9)
 
 
-def test_scripted_push_moves_the_box_with_the_task_gains():
-    """IK path of the TCP in +x tracked by the MP variant's PD gains: the rod stays in the box and pushes it.
-
-    The gains are compliant (1.2 per rad in action units on the shoulder), so, like a learned MP, the desired joint
-    path leads past the contact: q_d = q_0 + 3 (q_ik - q_0), with q_ik the IK of a 0.2 m straight push.
-    """
+def _amplified_ik_push(push: np.ndarray) -> tuple[np.ndarray, list[float]]:
+    """Push the TCP by ``push`` (m, world frame; reached at step 50) with the MP variant's PD gains tracking
+    q_d = q_0 + 3 (q_ik - q_0) over 100 steps from the seed-0 start: (box displacement [3], rod distance per step)."""
     env = B.BoxPushingEnv()
     env.reset(seed=0)
     start, q0 = env.data.body("tcp").xpos.copy(), env.init_arm_qpos.copy()
     desired, q = [], q0.copy()
     for t in range(101):
-        q = env.solve_ik(start + [0.2 * min(t / 50, 1.0), 0, 0], B.TCP_DOWN_QUAT, q_init=q, iters=50)
+        q = env.solve_ik(start + push * min(t / 50, 1.0), B.TCP_DOWN_QUAT, q_init=q, iters=50)
         desired.append(q0 + 3.0 * (q - q0))
     desired = np.array(desired)
     desired_vel = np.gradient(desired, env.dt, axis=0)
@@ -206,7 +184,16 @@ def test_scripted_push_moves_the_box_with_the_task_gains():
         pos, vel = env.mp_state()
         _, _, _, _, info = env.step(p * (desired[t + 1] - pos) + d * (desired_vel[t + 1] - vel))
         rod_dist.append(-info["reward_terms"]["rod_distance"])
-    moved = env.box_pose()[0] - box0
+    return env.box_pose()[0] - box0, rod_dist
+
+
+def test_scripted_push_moves_the_box_with_the_task_gains():
+    """IK path of the TCP in +x tracked by the MP variant's PD gains: the rod stays in the box and pushes it.
+
+    The gains are compliant (1.2 per rad in action units on the shoulder), so, like a learned MP, the desired joint
+    path leads past the contact: q_d = q_0 + 3 (q_ik - q_0), with q_ik the IK of a 0.2 m straight push.
+    """
+    moved, rod_dist = _amplified_ik_push(np.array([0.2, 0.0, 0.0]))
     assert moved[0] > 0.1 and abs(moved[1]) < 0.05
     assert max(rod_dist) < 0.1  # the rod tip never leaves the box (half size 0.05 m, tip 0.055 m above the centre)
 
@@ -261,29 +248,6 @@ def test_no_switch_without_goal_switching():
         obs, _, _, _, info = env.step(np.zeros(7))
         assert not info["goal_switched"]
     np.testing.assert_array_equal(obs[21:28], goal)
-
-
-@pytest.mark.parametrize("env_id", ["mp3rl/BoxPushingDense-v0", "mp3rl/BoxPushingGoalSwitchSparse-v0"])
-def test_same_seed_same_episode(env_id):
-    E.list_tasks()
-
-    def run(seed):
-        env = gym.make(env_id)
-        obs, _ = env.reset(seed=seed)
-        rng = np.random.default_rng(3)
-        out, rewards = [obs], []
-        for _ in range(100):
-            obs, r, *_ = env.step(rng.uniform(-1, 1, size=7).astype(np.float32))
-            out.append(obs)
-            rewards.append(r)
-        return np.array(out), np.array(rewards)
-
-    o1, r1 = run(4)
-    o2, r2 = run(4)
-    o3, _ = run(5)
-    np.testing.assert_array_equal(o1, o2)
-    np.testing.assert_array_equal(r1, r2)
-    assert not np.allclose(o1[0, 21:], o3[0, 21:])
 
 
 def test_mp_variants_use_the_paper_settings():
@@ -378,28 +342,7 @@ def test_replanning_agent_sees_the_switched_goal_at_its_next_plan():
 @pytest.mark.parametrize("direction", [(0.2, 0.0), (0.15, -0.15)])
 def test_scripted_push_in_other_directions_full(direction):
     """The amplified-IK push of the default test along the diagonal too: the box follows the rod."""
-    env = B.BoxPushingEnv()
-    env.reset(seed=0)
     push = np.array([direction[0], direction[1], 0.0])
-    start, q0 = env.data.body("tcp").xpos.copy(), env.init_arm_qpos.copy()
-    desired, q = [], q0.copy()
-    for t in range(101):
-        q = env.solve_ik(start + push * min(t / 50, 1.0), B.TCP_DOWN_QUAT, q_init=q, iters=50)
-        desired.append(q0 + 3.0 * (q - q0))
-    desired = np.array(desired)
-    desired_vel = np.gradient(desired, env.dt, axis=0)
-    p, d = np.array(B.PD_P_GAINS), np.array(B.PD_D_GAINS)
-    box0 = env.box_pose()[0]
-    rod_dist = []
-    for t in range(100):
-        pos, vel = env.mp_state()
-        _, _, _, _, info = env.step(p * (desired[t + 1] - pos) + d * (desired_vel[t + 1] - vel))
-        rod_dist.append(-info["reward_terms"]["rod_distance"])
-    moved = env.box_pose()[0] - box0
+    moved, rod_dist = _amplified_ik_push(push)
     assert moved @ push / np.linalg.norm(push) > 0.15
     assert max(rod_dist) < 0.1
-
-
-def test_check_env_with_rendering_where_opengl_exists():
-    """The render check of ``check_env`` in a child process with MuJoCo's EGL backend (absent on some CI hosts)."""
-    check_env_with_rendering(IDS)

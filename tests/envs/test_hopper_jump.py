@@ -1,35 +1,14 @@
-"""Hopper Jump (paper D.3): env checker, max-height and landing bookkeeping, both rewards against hand computations."""
+"""Hopper Jump (paper D.3): max-height and landing bookkeeping, both rewards against hand computations (the checks
+every paper task shares: tests/envs/test_task_contract.py)."""
 
 from __future__ import annotations
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-from render_check import check_env_with_rendering
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import hopper_jump as H
-from mp3rl.envs.tasks.mujoco_base import asset_path
-
-IDS = ["mp3rl/HopperJump-v0", "mp3rl/HopperJumpStepReward-v0"]
-
-
-def test_mjcf_validates_and_timing_facts():
-    model = mujoco.MjModel.from_xml_path(str(asset_path("hopper_jump.xml")))
-    assert (model.nq, model.nu) == (6, 3)
-    env = H.HopperJumpEnv()
-    assert env.dt == pytest.approx(0.008)
-    assert env.frame_skip == 4 and env.model.opt.timestep == pytest.approx(0.002)
-    assert env.mp_num_dof == 3
-    assert E.task_spec("mp3rl/HopperJump-v0").max_episode_steps == 250
-
-
-@pytest.mark.parametrize("env_id", IDS)
-def test_check_env(env_id):
-    E.list_tasks()
-    check_env(gym.make(env_id).unwrapped, skip_render_check=True)
 
 
 def test_context_ranges_and_layout():
@@ -158,29 +137,6 @@ def test_landing_distance_recorded_at_first_touchdown_after_leaving_the_floor():
     assert env.contact_distance == recorded  # only the first landing counts
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_same_seed_same_episode(env_id):
-    E.list_tasks()
-
-    def run(seed):
-        env = gym.make(env_id)
-        obs, _ = env.reset(seed=seed)
-        rng = np.random.default_rng(5)
-        out, rewards = [obs], []
-        for _ in range(250):
-            obs, r, *_ = env.step(rng.uniform(-1, 1, size=3).astype(np.float32))
-            out.append(obs)
-            rewards.append(r)
-        return np.array(out), np.array(rewards)
-
-    o1, r1 = run(8)
-    o2, r2 = run(8)
-    o3, _ = run(9)
-    np.testing.assert_array_equal(o1, o2)
-    np.testing.assert_array_equal(r1, r2)
-    assert not np.allclose(o1[0], o3[0])
-
-
 def test_mp_variants_use_the_paper_settings():
     env = E.make("mp3rl/HopperJump-v0", mp="promp", segment={"return_trajectories": True})
     assert env.action_space.shape == (15,)  # 5 basis functions x 3 joints (D.3, Table 4)
@@ -200,8 +156,3 @@ def test_mp_variants_use_the_paper_settings():
     final = terms["height"] + terms["goal_distance"] + terms["contact_distance"] + terms["healthy"]
     assert reward == pytest.approx(-1e-3 * info["control_cost"] + final, rel=1e-9)
     assert np.all(info["step_rewards"][:-1] <= 0.0) and terms["height"] == 10 * info["max_height"]
-
-
-def test_check_env_with_rendering_where_opengl_exists():
-    """The render check of ``check_env`` in a child process with MuJoCo's EGL backend (absent on some CI hosts)."""
-    check_env_with_rendering(IDS)

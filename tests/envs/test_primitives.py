@@ -101,16 +101,22 @@ def test_replanning_is_continuous_in_position_and_velocity(dtype, tol):
         assert not np.allclose(pos2[5:], pos1[b + 5 :])  # and it is a different trajectory afterwards
 
 
-def test_plan_fast_path_equals_trajectory():
-    mp = ProDMP(num_dof=7, num_basis=5, tau=2.0, relative_goal=True, auto_scale_basis=True)
+def _assert_plan_equals_trajectory(mp, num_dof: int) -> None:
+    """``mp.plan`` on a bound grid of 100 steps of 0.02 s equals ``mp.trajectory`` on the same times, for segments
+    at the start, the middle, the end and of one step (random parameters and initial state from ``RNG``)."""
     mp.bind_time_grid(0.02, 100)
     params = RNG.normal(size=mp.num_params)
-    y, v = RNG.normal(size=7), RNG.normal(size=7)
+    y, v = RNG.normal(size=num_dof), RNG.normal(size=num_dof)
     for start, length in ((0, 100), (25, 25), (80, 20), (99, 1)):
         p1, v1 = mp.plan(params, start, length, y, v)
         p2, v2 = mp.trajectory(params, np.arange(start + 1, start + length + 1) * 0.02, start * 0.02, y, v)
         np.testing.assert_allclose(p1, p2, rtol=0, atol=1e-12)
         np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-11)
+
+
+def test_plan_fast_path_equals_trajectory():
+    mp = ProDMP(num_dof=7, num_basis=5, tau=2.0, relative_goal=True, auto_scale_basis=True)
+    _assert_plan_equals_trajectory(mp, 7)
     learned = ProDMP(num_dof=2, num_basis=3, learn_tau=True, tau_bound=(0.5, 2.0))
     learned.bind_time_grid(0.02, 50)
     params = np.concatenate([[0.8], RNG.normal(size=8)])
@@ -132,14 +138,7 @@ def test_promp_plan_fast_path_equals_trajectory(kw):
     """ProMP's env-side plan (basis tabulated on the env grid) against the general trajectory(), segment by
     segment; the initial state only matters through relative_goal."""
     mp = ProMP(num_dof=4, num_basis=5, tau=2.0, **kw)
-    mp.bind_time_grid(0.02, 100)
-    params = RNG.normal(size=mp.num_params)
-    y, v = RNG.normal(size=4), RNG.normal(size=4)
-    for start, length in ((0, 100), (25, 25), (80, 20), (99, 1)):
-        p1, v1 = mp.plan(params, start, length, y, v)
-        p2, v2 = mp.trajectory(params, np.arange(start + 1, start + length + 1) * 0.02, start * 0.02, y, v)
-        np.testing.assert_allclose(p1, p2, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-11)
+    _assert_plan_equals_trajectory(mp, 4)
 
 
 # ----- batching, numpy vs torch, dtypes --------------------------------------------------------------------------------

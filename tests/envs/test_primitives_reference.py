@@ -16,8 +16,7 @@ import logging
 import numpy as np
 import pytest
 import torch
-from mp_pytorch.mp import MPFactory
-from mpp_reference import mpp_prodmp, mpp_promp, mpp_trajectory, ours_prodmp, rel_max_diff
+from mpp_reference import mpp_init, mpp_prodmp, mpp_promp, mpp_trajectory, ours_prodmp, rel_max_diff
 
 from mp3rl.envs.primitives import DMP, ProDMP, ProMP
 
@@ -196,13 +195,8 @@ def test_dmp_mp_pytorch_euler_converges_to_our_rk4():
     errs = []
     for dt in (0.01, 0.005, 0.0025):
         times = np.arange(0, int(round(1.0 / dt)) + 1) * dt
-        ref = MPFactory.init_mp(
-            mp_type="dmp",
-            num_dof=DOF,
-            tau=1.0,
-            dtype=torch.float64,
-            mp_args=dict(num_basis=5, basis_bandwidth_factor=3, num_basis_outside=0, alpha=25.0, alpha_phase=3.0),
-        )
+        dmp_args = dict(num_basis=5, basis_bandwidth_factor=3, num_basis_outside=0, alpha=25.0, alpha_phase=3.0)
+        ref = mpp_init("dmp", DOF, 1.0, dmp_args)
         p_ref, _ = mpp_trajectory(ref, params, times, 0.0, y0, v0)
         pos, _ = ours.trajectory(params, times, 0.0, y0, v0)
         errs.append(rel_max_diff(p_ref, pos))
@@ -234,25 +228,12 @@ def test_disable_goal_without_relative_goal_differs_on_purpose():
 def test_prodmp_float32_where_mp_pytorch_loses_digits():
     """At a late replanning time MP_PyTorch's float32 ProDMP is off by about 1 % (its eq.-17 determinant
     exp(-2 a s_b) and the exp(+a s) integrals); ours stays within 1e-5 of the float64 result."""
-    args = dict(
-        num_basis=5,
-        basis_bandwidth_factor=3,
-        num_basis_outside=0,
-        alpha=25,
-        alpha_phase=3,
-        dt=0.01,
-        weights_scale=1,
-        goal_scale=1,
-        auto_scale_basis=False,
-        relative_goal=False,
-        disable_goal=False,
-    )
     rng = np.random.default_rng(2)
     params, y0, v0 = rng.normal(size=DOF * 6) * 100, rng.normal(size=DOF), rng.normal(size=DOF)
     t_b = 4.0
     times = t_b + np.arange(1, 51) * 0.01
     p64, _ = mpp_trajectory(mpp_prodmp(DOF, 5, 1.0), params, times, t_b, y0, v0)
-    ref32 = MPFactory.init_mp(mp_type="prodmp", num_dof=DOF, tau=1.0, dtype=torch.float32, mp_args=args)
+    ref32 = mpp_prodmp(DOF, 5, 1.0, dtype=torch.float32)
     f32 = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float32))
     ref32.update_inputs(times=f32(times), params=f32(params), init_time=f32(t_b), init_pos=f32(y0), init_vel=f32(v0))
     theirs = ref32.get_traj_pos().double().numpy()

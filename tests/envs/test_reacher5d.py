@@ -1,19 +1,15 @@
-"""Reacher5d (paper D.1): env checker, reward terms against hand computations, goal range, IK + PD solves it."""
+"""Reacher5d (paper D.1): reward terms against hand computations, goal range, IK + PD solves it (the checks every
+paper task shares: tests/envs/test_task_contract.py)."""
 
 from __future__ import annotations
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-from render_check import check_env_with_rendering
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import reacher5d as R
-from mp3rl.envs.tasks.mujoco_base import asset_path
 
-IDS = ["mp3rl/Reacher5d-v0", "mp3rl/Reacher5dSparse-v0"]
 LINKS = np.array([0.1, 0.1, 0.1, 0.1, 0.11])  # joint-to-joint lengths, the last one to the fingertip
 
 
@@ -40,23 +36,6 @@ def solve_ik(goal: np.ndarray, q0: np.ndarray) -> np.ndarray:
         )
         q = q + jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(2), err)
     return q
-
-
-def test_mjcf_validates_and_timing_facts():
-    model = mujoco.MjModel.from_xml_path(str(asset_path("reacher5d.xml")))
-    assert (model.nq, model.nu) == (7, 5)
-    env = R.Reacher5dEnv()
-    assert env.dt == pytest.approx(0.02)
-    assert env.frame_skip == 2 and env.model.opt.timestep == pytest.approx(0.01)
-    assert env.mp_num_dof == 5
-    assert E.task_spec("mp3rl/Reacher5d-v0").max_episode_steps == 200
-
-
-@pytest.mark.parametrize("env_id", IDS)
-def test_check_env(env_id):
-    E.list_tasks()
-    # Rendering needs an OpenGL context, absent on headless CI; everything else is checked.
-    check_env(gym.make(env_id).unwrapped, skip_render_check=True)
 
 
 def test_fk_matches_mujoco_and_tip_on_goal_gives_zero_goal_term():
@@ -126,30 +105,6 @@ def test_goals_in_upper_half_disc_and_context_is_the_goal():
     assert np.flatnonzero(env.context_mask).tolist() == [10, 11]
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_same_seed_same_episode(env_id):
-    E.list_tasks()
-
-    def run(seed):
-        env = gym.make(env_id)
-        obs, _ = env.reset(seed=seed)
-        rng = np.random.default_rng(7)
-        out = [obs]
-        rewards = []
-        for _ in range(50):
-            obs, r, *_ = env.step(rng.uniform(-1, 1, size=5).astype(np.float32))
-            out.append(obs)
-            rewards.append(r)
-        return np.array(out), np.array(rewards)
-
-    o1, r1 = run(11)
-    o2, r2 = run(11)
-    o3, _ = run(12)
-    np.testing.assert_array_equal(o1, o2)
-    np.testing.assert_array_equal(r1, r2)
-    assert not np.allclose(o1[0, 10:12], o3[0, 10:12])
-
-
 def test_ik_plus_pd_with_task_gains_reaches_the_goal():
     """Inverse kinematics to the goal, tracked by the MP variant's PD gains (p = 1.0, d = 0.1), solves it."""
     env = R.Reacher5dEnv()
@@ -215,8 +170,3 @@ def test_prodmp_with_the_ik_goal_reaches_it_for_many_goals_full():
         params[:, -1] = q_goal / env.resolved_config["mp"]["goal_scale"]
         _, _, _, _, info = env.step(params.reshape(-1))
         assert info["episode_metrics"]["final_distance"] < 0.01, seed
-
-
-def test_check_env_with_rendering_where_opengl_exists():
-    """The render check of ``check_env`` in a child process with MuJoCo's EGL backend (absent on some CI hosts)."""
-    check_env_with_rendering(IDS)

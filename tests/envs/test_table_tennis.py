@@ -1,12 +1,12 @@
 """Table Tennis (paper D.5): the WAM MJCF against its DH table, spec facts, reward conditions on constructed
-situations, a scripted stroke that hits, r_traj, goal switching statistics, wind, seeding, replanning."""
+situations, a scripted stroke that hits, r_traj, goal switching statistics, wind, replanning (the checks every
+paper task shares: tests/envs/test_task_contract.py)."""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import mp3rl.envs as E
 from mp3rl.envs.tasks import table_tennis as TT
@@ -68,8 +68,6 @@ def test_wam_mjcf_matches_the_dh_table_and_link_masses():
 
 def test_spec_facts():
     env = make_env()
-    assert env.dt == pytest.approx(0.008) and env.frame_skip == 4
-    assert E.task_spec("mp3rl/TableTennis-v0").max_episode_steps == 350
     np.testing.assert_allclose(env.model.actuator_gear[:, 0], [150, 125, 40, 60, 5, 5, 2])
     # Table: 2.74 x 1.525 m with the surface at the authors' 0.77 m (ITTF: 0.76), net 0.1525 m above it.
     table = env.model.geom("table")
@@ -100,10 +98,10 @@ def test_spec_facts():
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_check_env_step_based_and_spaces_of_the_mp_variants(env_id):
-    check_env(E.make(env_id).unwrapped, skip_render_check=True)
-    # gymnasium's check_env cannot take the MP variants: it re-creates wrappers from the spec, which needs
-    # RecordConstructorArgs (SegmentWrapper lacks it), and a black-box step always ends the episode.
+def test_spaces_of_the_mp_variants(env_id):
+    # gymnasium's check_env (tests/envs/test_task_contract.py) cannot take the MP variants: it re-creates wrappers
+    # from the spec, which needs RecordConstructorArgs (SegmentWrapper lacks it), and a black-box step always ends
+    # the episode: their spaces are checked here.
     for replan_every in (None, 50):
         env = E.make(env_id, mp="prodmp", replan_every=replan_every)
         obs, _ = env.reset(seed=0)
@@ -380,27 +378,6 @@ def test_wind_is_constant_within_and_varies_across_episodes_and_pushes_the_ball(
     no_wind = make_env()
     no_wind.reset(seed=0)
     assert no_wind.wind_force == 0.0 and not no_wind.data.xfrc_applied.any()
-
-
-@pytest.mark.parametrize("env_id", IDS)
-@pytest.mark.parametrize("mp,replan_every", [(None, None), ("prodmp", None), ("prodmp", 50)])
-def test_same_seed_same_episode(env_id, mp, replan_every):
-    def episode(seed):
-        env = E.make(env_id, mp=mp, replan_every=replan_every)
-        obs, _ = env.reset(seed=seed)
-        rng = np.random.default_rng(1)
-        low = np.where(np.isfinite(env.action_space.low), env.action_space.low, -0.3)
-        high = np.where(np.isfinite(env.action_space.high), env.action_space.high, 0.3)
-        out = [obs]
-        for _ in range(200):
-            obs, reward, terminated, truncated, _ = env.step(rng.uniform(low, high))
-            out += [obs, np.array([reward])]
-            if terminated or truncated:
-                break
-        return np.concatenate(out)
-
-    np.testing.assert_array_equal(episode(7), episode(7))
-    assert not np.array_equal(episode(7)[:30], episode(8)[:30])
 
 
 @pytest.mark.parametrize("env_id", IDS)
