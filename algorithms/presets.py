@@ -146,6 +146,30 @@ _MP3 = dict(  # tables 2, 3 and 6
     mp_type="prodmp",
 )
 
+# The test table's shared rows: the step-based policy-gradient columns, the replanning MP3 columns (TRPL and PPO
+# objective) and the black-box ones.
+_TEST_STEP = dict(
+    num_samples=2048, gamma=0.9, epochs=10, lr=1e-3, lr_critic=1e-3, num_minibatches=32, **_hidden([64, 64])
+)
+_TEST_REPLAN = dict(
+    num_samples=160,
+    gamma=1.0,
+    epochs=20,
+    lr=3e-4,
+    use_critic=True,
+    epochs_critic=10,
+    lr_critic=1e-3,
+    num_minibatches=1,
+    activation="tanh",
+    init_std=0.3,
+    mp_type="prodmp",
+    replan_every=10,
+    **_hidden([64, 64]),
+)
+_TEST_BB = dict(
+    _BB, num_samples=64, epochs=100, lr=3e-4, use_critic=False, init_std=0.3, mp_type="prodmp", **_hidden([32, 32])
+)
+
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # Table 1: 5D Reacher.
     "reacher5d": {
@@ -298,27 +322,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # moves the point by about a unit in a +-1 m workspace, and its PD controller saturates at 10 N, so std 1.0
     # exploration mostly measures saturation (measured: MP3-BB and CMORE then drift away from the goal).
     "test": {
-        "ppo": dict(
-            num_samples=2048,
-            gamma=0.9,
-            epochs=10,
-            lr=1e-3,
-            lr_critic=1e-3,
-            num_minibatches=32,
-            normalize_rewards=True,
-            **_hidden([64, 64]),
-        ),
-        "trpl": dict(
-            num_samples=2048,
-            gamma=0.9,
-            epochs=10,
-            lr=1e-3,
-            lr_critic=1e-3,
-            num_minibatches=32,
-            eps_mean=0.03,
-            eps_cov=0.001,
-            **_hidden([64, 64]),
-        ),
+        "ppo": dict(_TEST_STEP, normalize_rewards=True),
+        "trpl": dict(_TEST_STEP, eps_mean=0.03, eps_cov=0.001),
         "sac": dict(
             num_samples=200,
             updates_per_iteration=200,
@@ -327,74 +332,12 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
             lr_critic=1e-3,
             **_hidden([64, 64]),
         ),
-        "ndp": dict(
-            num_samples=2048,
-            gamma=0.9,
-            epochs=10,
-            lr=1e-3,
-            lr_critic=1e-3,
-            num_minibatches=32,
-            num_basis=3,
-            replan_every=5,
-            weights_scale=1.0,
-            **_hidden([64, 64]),
-        ),
+        "ndp": dict(_TEST_STEP, num_basis=3, replan_every=5, weights_scale=1.0),
         "es": dict(num_samples=64, lr=3e-2, noise_std=0.1, hidden_layers=(32, 32), mp_type="prodmp"),
         "cmore": dict(num_samples=60, kl_bound=0.1, init_std=0.3, mp_type="prodmp"),
-        "mp3": dict(
-            num_samples=160,
-            gamma=1.0,
-            gae_lambda=0.95,
-            eps_mean=0.05,
-            eps_cov=0.0005,
-            epochs=20,
-            lr=3e-4,
-            use_critic=True,
-            epochs_critic=10,
-            lr_critic=1e-3,
-            num_minibatches=1,
-            activation="tanh",
-            init_std=0.3,
-            mp_type="prodmp",
-            replan_every=10,
-            **_hidden([64, 64]),
-        ),
-        "mp3-ppo": dict(
-            num_samples=160,
-            gamma=1.0,
-            epochs=20,
-            lr=3e-4,
-            use_critic=True,
-            epochs_critic=10,
-            lr_critic=1e-3,
-            num_minibatches=1,
-            activation="tanh",
-            init_std=0.3,
-            mp_type="prodmp",
-            replan_every=10,
-            **_hidden([64, 64]),
-        ),
-        "mp3-bb": dict(
-            _BB,
-            num_samples=64,
-            eps_mean=0.05,
-            eps_cov=0.0005,
-            epochs=100,
-            lr=3e-4,
-            use_critic=False,
-            init_std=0.3,
-            mp_type="prodmp",
-            **_hidden([32, 32]),
-        ),
-        "mp3-bb-ppo": dict(
-            _BB,
-            num_samples=64,
-            epochs=100,
-            lr=3e-4,
-            use_critic=False,
-            init_std=0.3,
-            mp_type="prodmp",
-            **_hidden([32, 32]),
-        ),
+        "mp3": dict(_TEST_REPLAN, gae_lambda=0.95, eps_mean=0.05, eps_cov=0.0005),
+        "mp3-ppo": dict(_TEST_REPLAN),
+        "mp3-bb": dict(_TEST_BB, eps_mean=0.05, eps_cov=0.0005),
+        "mp3-bb-ppo": dict(_TEST_BB),
     },
 }
