@@ -491,28 +491,7 @@ def build_mp_env(
         )
     setting = "black_box" if replan_every is None else "replan"
     defaults = spec.mp_defaults or {}
-    mp_values = _merged(defaults, setting, "mp")
-    user_mp: dict[str, Any] = {}
-    if isinstance(mp, dict):
-        user_mp.update(mp)
-    elif isinstance(mp, str):
-        if mp not in MP_TYPES:
-            raise ValueError(f"mp: unknown MP type {mp!r}; allowed: {MP_TYPES} (or None for the step-based env)")
-        user_mp["mp_type"] = mp
-    else:
-        raise ValueError(f"mp must be one of {MP_TYPES} or a dict of MPConfig fields, got {mp!r}")
-    extra_mp = dict(overrides.get("mp_config") or {})
-    if isinstance(mp, str) and extra_mp.get("mp_type", mp) != mp:
-        raise ValueError(f"mp={mp!r} contradicts mp_config['mp_type']={extra_mp['mp_type']!r}")
-    user_mp.update(extra_mp)
-    # Task defaults of the chosen MP type ("mp_by_type": {type: {...}} in a setting) come after the setting's common
-    # "mp" values and before the user's: e.g. box pushing's black-box ProMP has its own weights scale and bandwidth.
-    mp_type = user_mp.get("mp_type", mp_values.get("mp_type", MPConfig.mp_type))
-    by_type = dict(defaults.get("black_box", {}).get("mp_by_type", {}).get(mp_type, {}))
-    if setting == "replan":
-        by_type.update(defaults.get("replan", {}).get("mp_by_type", {}).get(mp_type, {}))
-    mp_values.update(by_type)
-    mp_values.update(user_mp)
+    mp_values = _mp_values(defaults, setting, _user_mp(mp, overrides.get("mp_config")))
     controller_values = _merged(defaults, setting, "controller")
     controller_values.update(overrides.get("controller") or {})
     segment_values = _merged(defaults, setting, "segment")
@@ -532,3 +511,36 @@ def build_mp_env(
         "segment": asdict(segment_cfg),
     }
     return wrapper
+
+
+def _user_mp(mp: str | dict[str, Any], mp_config: dict[str, Any] | None) -> dict[str, Any]:
+    """The caller's MP values: ``mp`` (a type name or a dict of MPConfig fields), then ``mp_config``; a type name
+    that ``mp_config["mp_type"]`` contradicts is refused."""
+    user_mp: dict[str, Any] = {}
+    if isinstance(mp, dict):
+        user_mp.update(mp)
+    elif isinstance(mp, str):
+        if mp not in MP_TYPES:
+            raise ValueError(f"mp: unknown MP type {mp!r}; allowed: {MP_TYPES} (or None for the step-based env)")
+        user_mp["mp_type"] = mp
+    else:
+        raise ValueError(f"mp must be one of {MP_TYPES} or a dict of MPConfig fields, got {mp!r}")
+    extra_mp = dict(mp_config or {})
+    if isinstance(mp, str) and extra_mp.get("mp_type", mp) != mp:
+        raise ValueError(f"mp={mp!r} contradicts mp_config['mp_type']={extra_mp['mp_type']!r}")
+    user_mp.update(extra_mp)
+    return user_mp
+
+
+def _mp_values(defaults: dict[str, Any], setting: str, user_mp: dict[str, Any]) -> dict[str, Any]:
+    """The MP values of the setting, later ones winning (see :func:`build_mp_env`). Task defaults of the chosen MP
+    type ("mp_by_type": {type: {...}} in a setting) come after the setting's common "mp" values and before the
+    user's: e.g. box pushing's black-box ProMP has its own weights scale and bandwidth."""
+    mp_values = _merged(defaults, setting, "mp")
+    mp_type = user_mp.get("mp_type", mp_values.get("mp_type", MPConfig.mp_type))
+    by_type = dict(defaults.get("black_box", {}).get("mp_by_type", {}).get(mp_type, {}))
+    if setting == "replan":
+        by_type.update(defaults.get("replan", {}).get("mp_by_type", {}).get(mp_type, {}))
+    mp_values.update(by_type)
+    mp_values.update(user_mp)
+    return mp_values
