@@ -12,7 +12,8 @@ What it does:
 2. two namespace folders like the Makefile's build/typecheck: ``mp3rl/envs -> <tree>/envs`` (and ``algorithms``,
    ``platform``, ``analysis``, ``sweeps``), one for the base worktree and one for the current tree, and a third that
    holds only ``mp3rl/platform/bench -> <current tree>/platform/bench``;
-3. runs the benchmark ``--repeats`` times on each side, alternating (base, current, base, current, ...), each run a
+3. runs the benchmark ``--repeats`` times on each side, alternating (base, current, base, current, ...; ``--order
+   abba``: base, current, current, base, ...), each run a
    fresh ``python`` with ``PYTHONPATH`` = the bench folder, then that side's namespace folder, and the editable
    install's import hooks removed (so ``mp3rl.*`` resolves to that side only). By default both sides run the
    *current* benchmark module (a benchmark is tooling: the new module measuring the old library code is the
@@ -165,13 +166,18 @@ def run_paired(
     python: str = sys.executable,
     timeout: float | None = None,
     log=print,
+    order: str = "abab",
 ) -> tuple[Side, Side]:
     """Run ``module`` (a module of ``root/platform/bench``) ``repeats`` times on the base revision ``base`` and on
     the working tree ``root``, alternating; returns the (base, current) sides with their figures per run.
 
     ``base_module``: the module the base side runs from the base tree alone (default: ``module`` of the current
-    tree on the base library code). Raises ``RuntimeError`` (with the output's tail) when a run fails.
+    tree on the base library code). ``order``: ``"abab"`` (base first in every pair) or ``"abba"`` (the side that
+    starts alternates, so a drift of the machine's load favours neither). Raises ``RuntimeError`` (with the
+    output's tail) when a run fails.
     """
+    if order not in ("abab", "abba"):
+        raise ValueError(f"order must be 'abab' or 'abba', got {order!r}")
     root = root.resolve()
     sha = git(root, "rev-parse", "--verify", f"{base}^{{commit}}")
     tmp = Path(tempfile.mkdtemp(prefix="mp3rl-paired-"))
@@ -187,7 +193,8 @@ def run_paired(
         cwd.mkdir()
         log(f"paired: {module} {' '.join(argv)}; base {sha[:12]} ({base_side.module}) vs the working tree, {repeats}x")
         for i in range(repeats):
-            for side in (base_side, current):
+            pair = (current, base_side) if order == "abba" and i % 2 else (base_side, current)
+            for side in pair:
                 code, output = run_once(side, argv, python, cwd, timeout)
                 if code != 0:
                     tail = "\n".join(output.splitlines()[-30:])
@@ -264,6 +271,12 @@ def main(argv: list[str] | None = None) -> int:
         "dotted name (default: the current benchmark module on the base library code)",
     )
     parser.add_argument("--timeout", type=float, default=None, help="seconds per run (default: none)")
+    parser.add_argument(
+        "--order",
+        choices=("abab", "abba"),
+        default="abab",
+        help="abab: base first in every pair (default); abba: the first side alternates (against load drift)",
+    )
     parser.add_argument("bench", nargs=argparse.REMAINDER, help="-- NAME [ARGS...]")
     args = parser.parse_args(argv)
     rest = args.bench[1:] if args.bench[:1] == ["--"] else args.bench
@@ -291,6 +304,7 @@ def main(argv: list[str] | None = None) -> int:
             base_module,
             LEGACY_FIGURES.get(name),
             timeout=args.timeout,
+            order=args.order,
         )
     except RuntimeError as err:
         print(f"mp3rl bench paired: {err}", file=sys.stderr)

@@ -87,6 +87,14 @@ def test_paired_runs_the_current_bench_on_the_base_code_and_on_the_working_tree(
     assert "above the base spread" in paired.format_table(list(rows.values()))
     # the temporary worktree is gone again
     assert len(_git(repo, "worktree", "list").splitlines()) == 1
+    lines.clear()
+    paired.run_paired(repo, "HEAD", "mp3rl.platform.bench.fake", [], repeats=2, log=lines.append, order="abba")
+    assert [ln.split(":")[0].strip() for ln in lines[1:]] == [
+        f"run 1 {base.label}",
+        "run 1 current",
+        "run 2 current",
+        f"run 2 {base.label}",
+    ]
 
 
 def test_paired_base_module_runs_from_the_base_tree_alone_and_failures_name_the_side(repo):
