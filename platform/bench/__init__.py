@@ -16,6 +16,7 @@ Benchmarks may import anything (Ray, MLflow, every mp3rl package); nothing outsi
 
 from __future__ import annotations
 
+import contextlib
 import re
 
 _NAME = re.compile(r"^[A-Za-z0-9_.:+/=-]+$")
@@ -28,3 +29,13 @@ def figure(name: str, value: float, unit: str) -> None:
         if not _NAME.match(text):
             raise ValueError(f"figure {what} {text!r}: letters, digits and _.:+/=- only (no spaces)")
     print(f"FIGURE {name} {float(value):.6g} {unit}", flush=True)
+
+
+def one_blas_thread() -> contextlib.AbstractContextManager:
+    """A context limiting numpy's BLAS to one thread (threadpoolctl, which ships with scipy's stack; without it a
+    null context: numpy keeps its default thread count)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1)

@@ -20,7 +20,6 @@ Run: ``mp3rl bench primitives`` (or ``python -m mp3rl.platform.bench.primitives`
 from __future__ import annotations
 
 import argparse
-import contextlib
 import functools
 import time
 
@@ -28,7 +27,7 @@ import numpy as np
 import torch
 
 from mp3rl.envs.primitives.prodmp import ProDMP
-from mp3rl.platform.bench import figure
+from mp3rl.platform.bench import figure, one_blas_thread
 
 NUM_DOF, NUM_BASIS, NUM_STEPS, DT, TAU, T_B = 7, 5, 100, 0.01, 1.0, 0.5
 TARGETS = {1: 30.0, 1024: 8.0}  # issue 17: speed-up over MP_PyTorch at these batch sizes
@@ -57,14 +56,6 @@ def _interleaved(candidates: dict, rounds: int, min_seconds: float) -> dict:
         for name, fn in candidates.items():
             out[name].append(_median_time(fn, min_seconds / rounds, 3))
     return out
-
-
-def _blas_one_thread():
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl ships with scipy's usual stack
-        return contextlib.nullcontext()
-    return threadpool_limits(1)
 
 
 def _mp_pytorch_prodmp(dtype):
@@ -150,7 +141,7 @@ def run(
         if reference is not None:
             call_reference = functools.partial(_call_reference, reference, t_args)
             candidates["mp_pytorch"] = call_reference
-        with _blas_one_thread():
+        with one_blas_thread():
             timings = _interleaved(candidates, rounds, min_seconds)
         for name, per_round in timings.items():
             row[f"{name}_s"] = float(np.median(per_round))

@@ -23,7 +23,6 @@ on at most ``--scipy-states`` states per configuration and scaled to the batch s
 from __future__ import annotations
 
 import argparse
-import contextlib
 import functools
 import time
 
@@ -31,7 +30,7 @@ import numpy as np
 import torch
 
 from mp3rl.algorithms.projections.kl_cov import project_kl_cov
-from mp3rl.platform.bench import figure
+from mp3rl.platform.bench import figure, one_blas_thread
 from mp3rl.platform.bench.projection_reference import kl_cov_projection_scipy, kl_var_projection_scipy
 
 
@@ -112,20 +111,11 @@ def _chain_floor(scale: torch.Tensor, old_scale: torch.Tensor):
     return chain
 
 
-def _one_blas_thread():
-    """Limit numpy's BLAS to one thread for the scipy baseline (threadpoolctl, if installed)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # optional: without it numpy keeps its default thread count
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1)
-
-
 def _scipy_ms_per_state(scale: torch.Tensor, old_scale: torch.Tensor, diag: bool, eps: float, states: int) -> float:
     """Process-CPU ms per state of the scipy loop, numpy on one BLAS thread."""
     s = scale[:states].to(torch.float64).numpy()
     o = old_scale[:states].to(torch.float64).numpy()
-    with _one_blas_thread():
+    with one_blas_thread():
         if diag:
             start = time.process_time()
             for i in range(len(s)):
