@@ -229,8 +229,8 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
         for kind, r in (("step", step), ("black_box", bb), ("replan", rp)):
             if "steps_per_s" in r:
                 figure(f"envs.{env_id}.{kind}_steps_per_s", r["steps_per_s"], "steps/s")
-            if ratio(r) is not None:
-                figure(f"envs.{env_id}.{kind}_over_replayed_step", ratio(r), "ratio")
+            if (replayed := ratio(r)) is not None:
+                figure(f"envs.{env_id}.{kind}_over_replayed_step", replayed, "ratio")
     refs = [(e, FANCY_GYM[e]) for e in results if e in FANCY_GYM]
     if refs:
         log("")
