@@ -4,7 +4,8 @@ Usage (from a source checkout; the current tree is this checkout's working tree,
 
     mp3rl bench paired --base a049e26 -- rollout --step-only --step-rounds 3
     mp3rl bench paired --base HEAD~3 --repeats 5 -- primitives --batches 1 64 --no-wrapper
-    mp3rl bench paired --base a049e26 --base-module old -- projections --batches 256 --dims 35
+    mp3rl bench paired --base a049e26 --order abba --repeats 4 -- primitives --batches 1 --seconds 0.05 --rounds 1
+    mp3rl bench paired --base a049e26 --base-module old -- rollout --step-only --step-rounds 3
 
 What it does:
 
@@ -13,9 +14,9 @@ What it does:
    ``platform``, ``analysis``, ``sweeps``), one for the base worktree and one for the current tree, and a third that
    holds only ``mp3rl/platform/bench -> <current tree>/platform/bench``;
 3. runs the benchmark ``--repeats`` times on each side, alternating (base, current, base, current, ...; ``--order
-   abba``: base, current, current, base, ...), each run a
-   fresh ``python`` with ``PYTHONPATH`` = the bench folder, then that side's namespace folder, and the editable
-   install's import hooks removed (so ``mp3rl.*`` resolves to that side only). By default both sides run the
+   abba``: base, current, current, base, ...), each run a fresh ``python`` with ``PYTHONPATH`` = the bench folder,
+   then that side's namespace folder, and the editable install's import hooks removed (so ``mp3rl.*`` resolves to
+   that side only). By default both sides run the
    *current* benchmark module (a benchmark is tooling: the new module measuring the old library code is the
    cleanest pairing). Where the current module does not import at the base revision, ``--base-module old`` runs
    the benchmark's module as it was before the move to platform/bench/ (``OLD_MODULES``), or ``--base-module
@@ -24,6 +25,10 @@ What it does:
    figures; for output without them (an old module) the benchmark's regexes in ``LEGACY_FIGURES``;
 5. prints per figure: the median of the base runs, the median of the current runs, their ratio current / base,
    and whether the current median lies within the spread (min..max) of the base runs.
+
+On a shared, loaded machine one figure varies by 20-30 % from run to run: use ``--order abba`` and more
+``--repeats``, and trust the ratios a benchmark takes within one process (``rollout.step.worker_over_bare``,
+``envs.*_over_replayed_step``) more than absolute rates.
 
 Exit status: 0 when every run succeeded, 1 when one failed (its output's tail is printed), 2 for bad input.
 
