@@ -55,16 +55,26 @@ def legend_from_lines(fig: Figure, axes: Sequence) -> None:
         )
 
 
+def _per_label(
+    frame: pd.DataFrame, colors: Mapping[str, tuple], x: str, value: str
+) -> tuple[list[str], np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """rliable's plotting inputs from a tidy ``frame`` (columns label, ``x``, ``value``, lower, upper): the labels
+    of the frame in ``colors`` order, the sorted x values [X], and per label ``value`` [X] and its (lower, upper)
+    band [2, X] on them (NaN where the label lacks an x: rliable takes one x array for all labels)."""
+    labels = [label for label in colors if label in set(frame["label"])]
+    xs = np.sort(frame[x].unique())
+    point, interval = {}, {}
+    for label in labels:
+        rows = frame[frame["label"] == label].set_index(x).reindex(xs)
+        point[label] = rows[value].to_numpy(float)
+        interval[label] = np.stack([rows["lower"].to_numpy(float), rows["upper"].to_numpy(float)])
+    return labels, xs, point, interval
+
+
 def _curve_on_axis(ax, curves: pd.DataFrame, colors: Mapping[str, tuple], xlabel: str, ylabel: str) -> None:
     """rliable's sample-efficiency plot of ``curves`` (columns label, env_steps, iqm, lower, upper); labels that
     lack a step get NaN there (a gap in the line), since rliable takes one x array for all labels."""
-    labels = [label for label in colors if label in set(curves["label"])]
-    steps = np.sort(curves["env_steps"].unique())
-    point, interval = {}, {}
-    for label in labels:
-        frame = curves[curves["label"] == label].set_index("env_steps").reindex(steps)
-        point[label] = frame["iqm"].to_numpy(float)
-        interval[label] = np.stack([frame["lower"].to_numpy(float), frame["upper"].to_numpy(float)])
+    labels, steps, point, interval = _per_label(curves, colors, "env_steps", "iqm")
     plot_utils.plot_sample_efficiency_curve(
         steps,
         point,
@@ -109,13 +119,7 @@ def plot_aggregate_curve(curves: pd.DataFrame, colors: Mapping[str, tuple], titl
 def plot_performance_profile(profiles: pd.DataFrame, colors: Mapping[str, tuple], title: str, xlabel: str) -> Figure:
     """Figure 5b: fraction of runs with score > tau, with bootstrap bands, by rliable's
     ``plot_performance_profiles``; legend from the line handles."""
-    labels = [label for label in colors if label in set(profiles["label"])]
-    taus = np.sort(profiles["tau"].unique())
-    point, interval = {}, {}
-    for label in labels:
-        frame = profiles[profiles["label"] == label].set_index("tau").reindex(taus)
-        point[label] = frame["fraction"].to_numpy(float)
-        interval[label] = np.stack([frame["lower"].to_numpy(float), frame["upper"].to_numpy(float)])
+    labels, taus, point, interval = _per_label(profiles, colors, "tau", "fraction")
     fig, axes = _new_figure(1)
     plot_utils.plot_performance_profiles(
         point,
