@@ -63,12 +63,14 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _policy_and_kwargs(algorithm: str, task: str):
-    from mp3rl.envs import make
+    """(``algorithm``'s preset for ``task`` built with seed 0, its actor-side policy holding the algorithm's weights,
+    the env kwargs of the task's variant the algorithm acts on)."""
+    from mp3rl.algorithms.sampling import make_env
     from mp3rl.platform import algorithm_api
 
     config = algorithm_api.resolve_config(algorithm, task, {})
     kwargs = algorithm_api.env_kwargs(algorithm, config)
-    env = make(task, **kwargs)
+    env = make_env(task, kwargs)
     algo = algorithm_api.make_algorithm(algorithm, env.observation_space, env.action_space, config, 0)
     env.close()
     policy = algo.make_policy()
@@ -200,7 +202,7 @@ def step_sampling(args) -> dict[str, float]:
     rounds, median of all but the first); prints both and their ratio, returns ``{"bare", "worker", "ratio"}``."""
     from mp3rl.algorithms.sampling import RolloutWorker, make_env
 
-    algo, policy, kwargs = _step_policy(args.step_algorithm, args.step_task)
+    algo, policy, kwargs = _policy_and_kwargs(args.step_algorithm, args.step_task)
     worker = RolloutWorker(args.step_task, kwargs, algo.sample_kind.value, args.envs, 0, 0, policy, 1)
     weights = algo.policy_weights()
     envs = [make_env(args.step_task, kwargs) for _ in range(args.envs)]
@@ -245,18 +247,6 @@ def step_sampling(args) -> dict[str, float]:
     figure("rollout.step.worker_steps_per_s", w, "steps/s")
     figure("rollout.step.worker_over_bare", w / b, "ratio")
     return {"bare": b, "worker": w, "ratio": w / b}
-
-
-def _step_policy(algorithm: str, task: str):
-    from mp3rl.algorithms.sampling import make_env
-    from mp3rl.platform import algorithm_api
-
-    config = algorithm_api.resolve_config(algorithm, task, {})
-    kwargs = algorithm_api.env_kwargs(algorithm, config)
-    env = make_env(task, kwargs)
-    algo = algorithm_api.make_algorithm(algorithm, env.observation_space, env.action_space, config, 0)
-    env.close()
-    return algo, algo.make_policy(), kwargs
 
 
 class _TreeSampler(threading.Thread):
