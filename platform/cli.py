@@ -175,8 +175,8 @@ _FLAG_OF_FIELD = {
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from mp3rl.platform.direct import run_direct
     from mp3rl.platform.sweep_spec import SweepError, validate_sweep
+    from mp3rl.platform.train import train_one_trial
 
     try:
         sweep = validate_sweep(train_sweep_document(args))
@@ -187,15 +187,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         if flag is None and err.field.startswith("resources."):
             flag = "--" + err.field.split(".", 1)[1].replace("_", "-")
         raise UsageError(f"{flag or err.field}: {str(err).split(': ', 1)[1]}") from None
-    return run_direct(sweep)
+    return train_one_trial(sweep)
 
 
 def cmd_envs(args: argparse.Namespace) -> int:
     from mp3rl.envs import list_tasks, task_spec, variant_info
     from mp3rl.envs.registry import env_ids
-    from mp3rl.platform import algorithm_api
+    from mp3rl.platform.algorithm_catalog import load_plugins
 
-    algorithm_api.algorithm_names()  # plugin modules may register tasks
+    load_plugins()  # plugin modules may register tasks
     list_tasks()
 
     def task_first(env_id: str) -> tuple[str, bool, str]:  # each task's step-based id, then its MP variants
@@ -214,7 +214,8 @@ def cmd_envs(args: argparse.Namespace) -> int:
     return 0
 
 
-def _is_loopback(host: str) -> bool:
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` names this machine only: ``localhost``, 127.0.0.0/8 or ::1."""
     import ipaddress
 
     if host == "localhost":
@@ -229,7 +230,7 @@ def cmd_ui(args: argparse.Namespace) -> int:
     from mp3rl.platform.ui import serve_ui
 
     # the MLflow UI has no authentication: it is served on this machine only (ssh -L to see it from elsewhere)
-    if not _is_loopback(args.host):
+    if not is_loopback(args.host):
         raise UsageError(
             f"--host: {args.host!r} is not a loopback address; allowed: localhost, 127.0.0.0/8, ::1 "
             "(use ssh -L to reach the UI from another machine)"
@@ -240,7 +241,7 @@ def cmd_ui(args: argparse.Namespace) -> int:
 def cmd_server(args: argparse.Namespace) -> int:
     from mp3rl.platform.tracking_server import serve
 
-    if not _is_loopback(args.host):
+    if not is_loopback(args.host):
         print(
             f"mp3rl server: warning: --host {args.host} serves MLflow without authentication to every machine "
             "that reaches this one",

@@ -10,31 +10,25 @@ from __future__ import annotations
 from typing import Any
 
 from mp3rl.algorithms.base import Transitions
-from mp3rl.platform import algorithm_api
+from mp3rl.platform import algorithm_catalog
+from mp3rl.platform.algorithm_catalog import ResolvedAlgorithm
 from mp3rl.platform.rollout import peak_rss_mb
 
 
 class Learner:
-    """Builds the algorithm for ``task`` (spaces from one env built here) and updates it.
+    """Builds the resolved algorithm for its task (spaces from one env built here) and updates it.
 
     Args:
-        algorithm: canonical name; config: the resolved config; task: env id; env_kwargs: ``mp3rl.envs.make``
-        kwargs; seed: the trial seed; num_threads: torch threads (the learner's CPU share).
+        resolved: the algorithm, its config and env kwargs for the task; seed: the trial seed; num_threads: torch
+        threads (the learner's CPU share).
     """
 
-    def __init__(
-        self, algorithm: str, config: Any, task: str, env_kwargs: dict[str, Any], seed: int, num_threads: int = 1
-    ):
+    def __init__(self, resolved: ResolvedAlgorithm, seed: int, num_threads: int = 1):
         import torch
 
         torch.set_num_threads(max(1, int(num_threads)))
-        algorithm_api.algorithm_names()  # imports plugins
-        from mp3rl.envs import make
-
-        env = make(task, **env_kwargs)
-        self.obs_space, self.action_space = env.observation_space, env.action_space
-        env.close()
-        self.algorithm = algorithm_api.make_algorithm(algorithm, self.obs_space, self.action_space, config, seed)
+        algorithm_catalog.load_plugins()  # a fresh process: plugin modules may register the task's env
+        self.algorithm = resolved.build(seed)
 
     def describe(self) -> dict[str, Any]:
         """``sample_kind`` (value), ``samples_per_iteration``, node id, pid."""

@@ -193,17 +193,18 @@ class _Recorder:
 
 
 def load_checkpoint_state(path: str | Path) -> dict[str, Any]:
-    """The trial state of a checkpoint folder (``trial_state.pt``) or of the file itself."""
-    import torch
+    """The trial state of a checkpoint folder (``trial_state.pt``) or of the file itself.
 
-    from mp3rl.platform.trial import STATE_FILE
+    Raises :class:`FileNotFoundError` without a state file, :class:`~mp3rl.platform.checkpoints.CheckpointError` for
+    one that is not a readable trial checkpoint, :class:`ValueError` for a finished trial's marker (no policy)."""
+    from mp3rl.platform.checkpoints import STATE_FILE, read_checkpoint
 
     path = Path(path)
     file = path / STATE_FILE if path.is_dir() else path
     if not file.is_file():
         raise FileNotFoundError(f"{path}: no {STATE_FILE} (a checkpoint folder or its {STATE_FILE})")
-    state = torch.load(file, weights_only=False)
-    if state.get("already_finished") or "loop" not in state:
+    state = read_checkpoint(file)
+    if state.get("already_finished"):
         raise ValueError(f"{file}: not a checkpoint with an algorithm state (a marker of a finished trial)")
     return state
 
@@ -213,17 +214,15 @@ def record_episodes(
 ) -> list[EpisodeRecording]:
     """Run evaluation episodes ``0 .. episodes-1`` of the checkpoint's policy, deterministic, and record them."""
     from mp3rl.algorithms import sampling
-    from mp3rl.platform import algorithm_api
+    from mp3rl.platform import algorithm_catalog
 
     trial = state["trial"]
-    algorithm, task, seed = trial["algorithm"], trial["task"], int(trial["seed"])
-    config = algorithm_api.resolve_config(algorithm, task, trial["overrides"])
-    env_kwargs = dict(algorithm_api.env_kwargs(algorithm, config))
+    task, seed = trial["task"], int(trial["seed"])
+    resolved = algorithm_catalog.resolve(trial["algorithm"], task, trial["overrides"])
+    env_kwargs = dict(resolved.env_kwargs)
     if env_kwargs.get("mp") is not None:  # the segment wrapper returns each segment's desired / actual trajectory
         env_kwargs["segment"] = {**(env_kwargs.get("segment") or {}), "return_trajectories": True}
-    probe = sampling.make_env(task, env_kwargs)
-    algo = algorithm_api.make_algorithm(algorithm, probe.observation_space, probe.action_space, config, seed)
-    probe.close()
+    algo = resolved.build(seed)
     algo.load_state_dict(state["loop"]["algorithm"])
     recorders: list[_Recorder] = []
 
@@ -362,11 +361,11 @@ def checkpoint_of_run(run_id: str, tracking_uri: str | None, into: str | Path) -
     import re
 
     from mp3rl.analysis.run_schema import CHECKPOINT_ARTIFACT_DIR
-    from mp3rl.platform.tracking import client, resolve_tracking_uri
+    from mp3rl.platform.tracking import absolute_tracking_uri, client
 
     if not re.fullmatch(r"[0-9a-f]{32}", run_id):
         raise FileNotFoundError(f"{run_id!r} is neither a checkpoint path nor an MLflow run id (32 hex digits)")
-    c = client(resolve_tracking_uri(tracking_uri))
+    c = client(absolute_tracking_uri(tracking_uri))
     try:
         c.get_run(run_id)
     except Exception as error:
@@ -407,12 +406,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--out: {out!r} must end in .mp4 or .gif")
     import tempfile
 
+    from mp3rl.platform.checkpoints import CheckpointError
+
     try:
         with tempfile.TemporaryDirectory(prefix="mp3rl-render-") as tmp:
             source = Path(args.source)
             checkpoint = source if source.exists() else checkpoint_of_run(args.source, args.tracking_uri, tmp)
             result = render_checkpoint(checkpoint, out, args.episodes, (width, height), args.trajectory_out)
-    except (RenderError, FileNotFoundError, ValueError) as err:
+    except (RenderError, CheckpointError, FileNotFoundError, ValueError) as err:
         print(f"mp3rl render: error: {err}", file=sys.stderr)
         return 1
     for ep in result["episodes"]:

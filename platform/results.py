@@ -126,7 +126,8 @@ def _run(cmd: Sequence[str], cwd: Path) -> int:
     return subprocess.call(list(cmd), cwd=cwd)
 
 
-def _sweep_name(sweep_file: Path) -> str:
+def sweep_name(sweep_file: Path) -> str:
+    """The ``name`` of a sweep file (its MLflow experiment and its docs folder)."""
     import yaml
 
     return str(yaml.safe_load(sweep_file.read_text(encoding="utf-8"))["name"])
@@ -139,7 +140,7 @@ def _summary_path(docs: Path, name: str) -> Path:
 def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
     """Steps 1-2 of the module docstring for one experiment; returns its summary (also written as JSON)."""
     files = [SMALL_SWEEPS / exp.sweep_file, *(SMALL_SWEEPS / f for f in exp.extra_sweeps)]
-    names = [_sweep_name(f) for f in files]
+    names = [sweep_name(f) for f in files]
     summary_file = _summary_path(docs, names[0])
     if summary_file.is_file():
         done = json.loads(summary_file.read_text())
@@ -200,11 +201,11 @@ def write_page(docs: Path) -> Path:
         "`.venv/bin/mp3rl results --no-run` only rewrites this page).",
         "",
     ]
-    names = [_sweep_name(SMALL_SWEEPS / e.sweep_file) for e in EXPERIMENTS]
+    names = [sweep_name(SMALL_SWEEPS / e.sweep_file) for e in EXPERIMENTS]
     have = sum(_summary_path(docs, n).is_file() for n in names)
     lines += [f"**Status: {have} of {len(EXPERIMENTS)} experiments have results.**", ""]
     for exp in EXPERIMENTS:
-        name = _sweep_name(SMALL_SWEEPS / exp.sweep_file)
+        name = sweep_name(SMALL_SWEEPS / exp.sweep_file)
         lines += [
             f"## {exp.title}",
             "",
@@ -253,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--docs", default=str(REPO / "docs"), help="docs folder (default docs/)")
     args = parser.parse_args(argv)
     docs, workdir = Path(args.docs), Path(args.workdir)
-    known = {_sweep_name(SMALL_SWEEPS / e.sweep_file): e for e in EXPERIMENTS}
+    known = {sweep_name(SMALL_SWEEPS / e.sweep_file): e for e in EXPERIMENTS}
     unknown = sorted(set(args.only or ()) - set(known))
     if unknown:
         print(f"mp3rl results: error: --only: unknown {unknown}; known: {sorted(known)}", file=sys.stderr)

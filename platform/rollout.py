@@ -13,7 +13,7 @@ from typing import Any
 
 from mp3rl.algorithms import sampling
 from mp3rl.algorithms.sampling import EVAL_STREAM, POLICY_STREAM, derived_seed, peak_rss_mb
-from mp3rl.platform import algorithm_api
+from mp3rl.platform import algorithm_catalog
 
 __all__ = ["EVAL_STREAM", "POLICY_STREAM", "RolloutWorker", "derived_seed", "peak_rss_mb"]
 
@@ -33,7 +33,7 @@ class RolloutWorker(sampling.RolloutWorker):
         num_threads: int = 1,
         generation: int = 0,
     ):
-        algorithm_api.algorithm_names()  # imports algorithm plugins (they may register test envs)
+        algorithm_catalog.load_plugins()  # they may register test envs
         super().__init__(task, env_kwargs, sample_kind, num_envs, worker_index, seed, policy, num_threads, generation)
 
     def node_id(self) -> str:

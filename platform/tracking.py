@@ -29,8 +29,12 @@ import yaml
 from mp3rl.analysis import run_schema as schema
 
 
-def resolve_tracking_uri(sweep_uri: str | None) -> str:
-    """Sweep field, else ``MLFLOW_TRACKING_URI``, else ``sqlite:///<cwd>/mlflow.db`` (made absolute)."""
+def absolute_tracking_uri(sweep_uri: str | None) -> str:
+    """The tracking URI the platform writes to and reads from: ``sweep_uri`` (the sweep's field or a
+    ``--tracking-uri``), else ``MLFLOW_TRACKING_URI``, else ``sqlite:///mlflow.db``; a relative SQLite path is made
+    absolute against the current directory, so that every process (Tune changes a trainable's working directory)
+    uses the same file. A SQLite file that does not exist yet is fine: MLflow creates it. (The analysis's
+    :func:`mp3rl.analysis.loading.resolve_tracking_uri` instead refuses a missing file: it only reads.)"""
     uri = sweep_uri or os.environ.get("MLFLOW_TRACKING_URI") or "sqlite:///mlflow.db"
     if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
         uri = "sqlite:///" + str(Path(uri[len("sqlite:///") :]).resolve())
@@ -154,7 +158,7 @@ class RunTracker:
         }
         run = self.client.create_run(exp_id, tags=tags, run_name=t.run_name)
         self.run_id = run.info.run_id
-        from mp3rl.platform.algorithm_api import flatten
+        from mp3rl.platform.algorithm_catalog import flatten
 
         params = [Param(k[:250], _param_value(v)) for k, v in sorted(flatten(self.config).items())]
         for i in range(0, len(params), 100):
@@ -225,6 +229,6 @@ class RunTracker:
         """Record ``error`` (tag ``mp3rl.error``), count the failure, mark the run FAILED."""
         run = self.client.get_run(self.run_id)
         failures = int(run.data.tags.get(schema.FAILURES_TAG, "0")) + 1
-        self.set_tag("failures", failures)
-        self.set_tag("error", error[:5000])
+        self.set_tag(schema.FAILURES_TAG, failures)
+        self.set_tag(schema.ERROR_TAG, error[:5000])
         self.client.set_terminated(self.run_id, status="FAILED")

@@ -19,60 +19,69 @@ import os
 import shutil
 import tempfile
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mp3rl.analysis import run_schema as schema
-from mp3rl.platform import algorithm_api
+from mp3rl.platform import algorithm_catalog, checkpoints
 from mp3rl.platform.rollout import peak_rss_mb
-from mp3rl.platform.sweep_spec import TrialSpec, replan_trigger
+from mp3rl.platform.sweep_spec import (
+    Checkpointing,
+    Evaluation,
+    Failure,
+    Resources,
+    SweepSpec,
+    TrialSpec,
+    replan_trigger,
+)
 
-STATE_FILE = "trial_state.pt"
-UNREADABLE_SUFFIX = ".unreadable"  # a checkpoint's state file that failed to load is set aside under this name
 
+@dataclass(frozen=True)
+class TrialSettings:
+    """The sweep's sections a trial runs by (the validated, frozen pydantic models of :mod:`.sweep_spec`).
 
-class CheckpointError(RuntimeError):
-    """A checkpoint that cannot be used: no state file, truncated, not an mp3rl trial checkpoint, or another
-    trial's."""
-
-
-def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[str, Any]:
-    """The trial state saved in ``directory`` (:meth:`TrialSession.save`), checked before anything uses it.
-
-    Raises :class:`CheckpointError` naming the file and what is wrong with it. ``trial_id``: also refuse the
-    checkpoint of another trial. (The file is a pickle: only load checkpoints this platform wrote.)
+    In Tune's config it travels as :meth:`to_config` (plain JSON values): Tune replaces every other kind of config
+    value by a placeholder, and a trial that was still pending when the driver died got the bare placeholder
+    (a tuple) back after ``Tuner.restore`` (Ray 2.60). :meth:`from_config` validates it back into the models.
     """
-    import torch
 
-    path = Path(directory) / STATE_FILE
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such file (not an mp3rl trial checkpoint)")
-    try:
-        state = torch.load(path, weights_only=False, map_location="cpu")
-    except Exception as err:  # truncated zip, random bytes, a pickle of something else, ...
-        raise CheckpointError(
-            f"{path} is unreadable, truncated or not a checkpoint "
-            f"({type(err).__name__}: {' '.join(str(err).split())[:300]})"
-        ) from None
-    if not isinstance(state, dict):
-        raise CheckpointError(f"{path} holds a {type(state).__name__}, not an mp3rl trial checkpoint")
-    if not state.get("already_finished"):
-        missing = sorted({"loop", "run_id", "trial", "last_metrics"} - set(state))
-        if missing:
-            raise CheckpointError(f"{path} is not an mp3rl trial checkpoint: keys {missing} missing")
-        owner = (state.get("trial") or {}).get("trial_id")
-        if trial_id is not None and owner != trial_id:
-            raise CheckpointError(f"{path} belongs to trial {owner}, not {trial_id}")
-    return state
+    evaluation: Evaluation
+    resources: Resources
+    failure: Failure
+    checkpoint: Checkpointing
+
+    @classmethod
+    def of(cls, spec: SweepSpec) -> TrialSettings:
+        """The settings of every trial of sweep ``spec``."""
+        return cls(spec.evaluation, spec.resources, spec.failure, spec.checkpoint)
+
+    def to_config(self) -> dict[str, dict[str, Any]]:
+        """``{section: {field: value}}`` (JSON values), the inverse of :meth:`from_config`."""
+        return {
+            "evaluation": self.evaluation.model_dump(mode="json"),
+            "resources": self.resources.model_dump(mode="json"),
+            "failure": self.failure.model_dump(mode="json"),
+            "checkpoint": self.checkpoint.model_dump(mode="json"),
+        }
+
+    @classmethod
+    def from_config(cls, config: dict[str, dict[str, Any]]) -> TrialSettings:
+        """The settings that :meth:`to_config` wrote, validated again (pydantic ``ValidationError`` if not)."""
+        return cls(
+            Evaluation.model_validate(config["evaluation"]),
+            Resources.model_validate(config["resources"]),
+            Failure.model_validate(config["failure"]),
+            Checkpointing.model_validate(config["checkpoint"]),
+        )
 
 
-def bundles_for(resources: dict[str, Any]) -> list[dict[str, float]]:
+def bundles_for(resources: Resources) -> list[dict[str, float]]:
     """The trial's placement-group bundles: ``[{CPU: driver}, {CPU: learner}, {CPU: actor} x N]``."""
-    return [{"CPU": float(resources["driver_cpus"])}, {"CPU": float(resources["learner_cpus"])}] + [
-        {"CPU": float(resources["cpus_per_actor"])} for _ in range(resources["rollout_actors"])
+    return [{"CPU": float(resources.driver_cpus)}, {"CPU": float(resources.learner_cpus)}] + [
+        {"CPU": float(resources.cpus_per_actor)} for _ in range(resources.rollout_actors)
     ]
 
 
@@ -85,38 +94,38 @@ class TrialLoop:
 
     Args:
         trial: the trial to run.
-        settings: ``{"evaluation": ..., "resources": ..., "failure": ...}`` as dicts (the sweep's sections).
+        settings: the sweep's sections (evaluation, resources, failure) the trial runs by.
         placement_group: the trial's Ray placement group (Tune), or ``None`` to schedule by resources only.
     """
 
-    def __init__(self, trial: TrialSpec, settings: dict[str, Any], placement_group: Any = None):
+    def __init__(self, trial: TrialSpec, settings: TrialSettings, placement_group: Any = None):
         import ray
 
         self.ray = ray
         self.trial, self.settings = trial, settings
-        self.res, self.eval_cfg = settings["resources"], settings["evaluation"]
-        self.max_restarts = settings["failure"]["max_actor_restarts"]
+        self.res, self.eval_cfg = settings.resources, settings.evaluation
+        self.max_restarts = settings.failure.max_actor_restarts
         self.pg = placement_group
         # Tune drops an empty head bundle, which shifts the remaining bundles down by one
-        self._bundle_offset = 1 if float(self.res["driver_cpus"]) > 0 else 0
+        self._bundle_offset = 1 if self.res.driver_cpus > 0 else 0
 
-        self.config = algorithm_api.resolve_config(trial.algorithm, trial.task, trial.overrides)
-        self.config_dict = algorithm_api.config_to_dict(self.config)
-        self.env_kwargs = algorithm_api.env_kwargs(trial.algorithm, self.config)
+        self.resolved = algorithm_catalog.resolve(trial.algorithm, trial.task, trial.overrides)
+        self.config, self.env_kwargs = self.resolved.config, self.resolved.env_kwargs
+        self.config_dict = algorithm_catalog.config_to_dict(self.config)
 
         from mp3rl.platform.learner import Learner
 
-        learner_cpus = float(self.res["learner_cpus"])
+        learner_cpus = float(self.res.learner_cpus)
         self.learner = (
             ray.remote(Learner)
             .options(num_cpus=learner_cpus, max_restarts=0, **self._placement(0))
-            .remote(trial.algorithm, self.config, trial.task, self.env_kwargs, trial.seed, max(1, int(learner_cpus)))
+            .remote(self.resolved, trial.seed, max(1, int(learner_cpus)))
         )
         info = ray.get(self.learner.describe.remote())
         self.sample_kind, self.samples_per_iteration = info["sample_kind"], info["samples_per_iteration"]
         self.learner_node = info["node_id"]
         self.policy = ray.get(self.learner.make_policy.remote())
-        self.num_actors, self.envs_per_actor = int(self.res["rollout_actors"]), int(self.res["envs_per_actor"])
+        self.num_actors, self.envs_per_actor = self.res.rollout_actors, self.res.envs_per_actor
         self.total_envs = self.num_actors * self.envs_per_actor
         # T decisions per env: the batch is [T, N*M], at least samples_per_iteration decisions
         self.decisions_per_env = max(1, math.ceil(self.samples_per_iteration / self.total_envs))
@@ -143,7 +152,7 @@ class TrialLoop:
     def _start_actor(self, j: int, generation: int):
         from mp3rl.platform.rollout import RolloutWorker
 
-        cpus = float(self.res["cpus_per_actor"])
+        cpus = float(self.res.cpus_per_actor)
         return (
             self.ray.remote(RolloutWorker)
             .options(num_cpus=cpus, max_restarts=0, **self._placement(1 + j))
@@ -236,7 +245,7 @@ class TrialLoop:
         metrics[schema.ACTOR_RESTARTS_METRIC] = float(self.actor_restarts)
         metrics[schema.RESAMPLED_BATCHES_METRIC] = float(self.actor_restarts - restarts_before)
         eval_s = 0.0
-        if self.iteration % int(self.eval_cfg["every"]) == 0 or self.done:
+        if self.iteration % self.eval_cfg.every == 0 or self.done:
             t3 = time.perf_counter()
             metrics.update(self.evaluate())
             metrics.update(self.memory())
@@ -250,11 +259,11 @@ class TrialLoop:
 
     def evaluate(self) -> dict[str, float]:
         """``evaluation.episodes`` episodes of the current policy, spread over the rollout actors."""
-        n_eps = int(self.eval_cfg["episodes"])
+        n_eps = self.eval_cfg.episodes
         ids = [[e for e in range(n_eps) if e % self.num_actors == j] for j in range(self.num_actors)]
         out = self._on_all_actors(
             lambda actor, j: (
-                actor.evaluate.remote(self.weights_ref, self.iteration, ids[j], bool(self.eval_cfg["deterministic"]))
+                actor.evaluate.remote(self.weights_ref, self.iteration, ids[j], self.eval_cfg.deterministic)
                 if ids[j]
                 else self.ray.put([])
             )
@@ -329,12 +338,12 @@ class TrialSession:
     ``mp3rl.superseded_steps``).
 
     Args:
-        sweep: sweep name; trial: the trial; settings: the sweep sections (dicts); tracking_uri: resolved URI;
+        sweep: sweep name; trial: the trial; settings: the sweep's sections; tracking_uri: resolved URI;
         placement_group: the trial's placement group or ``None``.
     """
 
     def __init__(
-        self, sweep: str, trial: TrialSpec, settings: dict[str, Any], tracking_uri: str, placement_group: Any = None
+        self, sweep: str, trial: TrialSpec, settings: TrialSettings, tracking_uri: str, placement_group: Any = None
     ):
         from mp3rl.platform.tracking import RunTracker
 
@@ -353,7 +362,7 @@ class TrialSession:
             return
         self.loop = TrialLoop(trial, settings, placement_group)
         self.tracker.config = self.loop.config_dict
-        self.tracker.extra_tags = {schema.LEGACY_EXPERIMENT_TAG: algorithm_api.experiment_of(trial.task)}
+        self.tracker.extra_tags = {schema.LEGACY_EXPERIMENT_TAG: algorithm_catalog.experiment_of(trial.task)}
         trigger = replan_trigger(trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
         if trigger is not None:
             self.tracker.extra_tags[schema.REPLAN_TRIGGER_TAG] = trigger
@@ -388,11 +397,8 @@ class TrialSession:
     def save(self, directory: str | Path) -> None:
         """Commit metrics, then write the checkpoint (algorithm state incl. optimisers / normalisers / RNG, counters,
         the MLflow run id, the metric step) into ``directory``."""
-        import torch
-
         if self.already_finished:
-            Path(directory).mkdir(parents=True, exist_ok=True)
-            torch.save({"already_finished": True, "run_id": self.tracker.run_id}, Path(directory) / STATE_FILE)
+            checkpoints.write_state(directory, {"already_finished": True, "run_id": self.tracker.run_id})
             return
         self.commit()
         state = {
@@ -402,14 +408,12 @@ class TrialSession:
             "metric_step": self.tracker.last_step,
             "last_metrics": self.last_metrics,
         }
-        Path(directory).mkdir(parents=True, exist_ok=True)
-        tmp = Path(directory) / (STATE_FILE + ".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, Path(directory) / STATE_FILE)
+        checkpoints.write_state(directory, state)
 
     def load(self, directory: str | Path) -> None:
-        """Continue from the checkpoint in ``directory`` (:class:`CheckpointError` if it is not a usable one)."""
-        state = read_checkpoint(directory, self.trial.trial_id)
+        """Continue from the checkpoint in ``directory`` (:class:`~.checkpoints.CheckpointError` if it is not a
+        usable one)."""
+        state = checkpoints.read_checkpoint(directory, self.trial.trial_id)
         if state.get("already_finished") or self.already_finished:
             return
         self.loop.load_state_dict(state["loop"])
@@ -430,7 +434,7 @@ class TrialSession:
         try:
             self.save(tmp)
             self.tracker.log_artifacts(tmp, schema.CHECKPOINT_ARTIFACT_DIR)
-            if self.settings["evaluation"].get("video", True):
+            if self.settings.evaluation.video:
                 self.log_video(tmp)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)

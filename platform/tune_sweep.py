@@ -1,6 +1,6 @@
 """Tune orchestration of a validated sweep: one Tune trial per :class:`TrialSpec`, resume after a dead driver.
 
-* Each trial is :class:`MP3Trainable` (a class trainable: ``step`` = one iteration) with the placement group of
+* Each trial is :class:`TrialTrainable` (a class trainable: ``step`` = one iteration) with the placement group of
   :func:`mp3rl.platform.trial.bundles_for`; checkpoints every ``checkpoint.every`` iterations and at the end;
   ``FailureConfig(max_failures)`` retries a raising trial from its latest checkpoint.
 * Tune state lives in ``<storage_path>/<sweep name>``; ``sweep.yaml`` beside it records the validated sweep so that
@@ -25,8 +25,9 @@ from typing import Any
 import yaml
 
 from mp3rl.analysis import run_schema as schema
+from mp3rl.platform import checkpoints
 from mp3rl.platform.sweep_spec import SweepError, TrialSpec, ValidatedSweep, load_sweep_file
-from mp3rl.platform.tracking import ensure_experiment, resolve_tracking_uri
+from mp3rl.platform.tracking import absolute_tracking_uri, ensure_experiment
 
 SWEEP_COPY = "sweep.yaml"
 
@@ -34,21 +35,24 @@ SWEEP_COPY = "sweep.yaml"
 def _make_trainable():
     from ray import tune
 
-    class MP3Trainable(tune.Trainable):
-        """One mp3rl trial under Tune (config: ``sweep``, ``trial``, ``settings``, ``tracking_uri``)."""
+    class TrialTrainable(tune.Trainable):
+        """One mp3rl trial (any algorithm) under Tune: a :class:`~mp3rl.platform.trial.TrialSession` driven one
+        iteration per ``step``. Config (:func:`tune_config_of`): ``sweep`` (name), ``trial`` (the
+        :class:`TrialSpec` as a dict: Tune names the trial's folder after it), ``settings``
+        (:meth:`mp3rl.platform.trial.TrialSettings.to_config`), ``tracking_uri``."""
 
         def setup(self, config: dict[str, Any]) -> None:
             import ray
             import torch
 
-            from mp3rl.platform.trial import TrialSession
+            from mp3rl.platform.trial import TrialSession, TrialSettings
 
             torch.set_num_threads(1)
             os.environ.setdefault("MP3RL_TRIAL", config["trial"]["trial_id"])
             self.session = TrialSession(
                 config["sweep"],
                 TrialSpec(**config["trial"]),
-                config["settings"],
+                TrialSettings.from_config(config["settings"]),
                 config["tracking_uri"],
                 ray.util.get_current_placement_group(),
             )
@@ -71,22 +75,16 @@ def _make_trainable():
             """Load a checkpoint; one that is truncated or not a checkpoint fails the trial with a clear
             ``mp3rl.error`` and is set aside (``trial_state.pt.unreadable``), so that Tune's retry continues from
             the previous one (``checkpoint.keep`` >= 2 keeps it)."""
-            from mp3rl.platform.trial import CheckpointError
-
             try:
                 self.session.load(checkpoint)
-            except CheckpointError as err:
+            except checkpoints.CheckpointError as err:
                 raise self._unusable(Path(checkpoint), err) from None
 
         def _unusable(self, folder: Path, err: Exception) -> Exception:
-            from mp3rl.platform.trial import STATE_FILE, UNREADABLE_SUFFIX, CheckpointError
-
-            state_file = folder / STATE_FILE
-            if folder.name.startswith("checkpoint_") and state_file.is_file():  # a checkpoint of the trial's folder
-                state_file.replace(state_file.with_name(STATE_FILE + UNREADABLE_SUFFIX))
-                previous = _newest_checkpoint(folder.parent)
+            if checkpoints.set_aside(folder):  # a checkpoint of the trial's folder
+                previous = checkpoints.newest_checkpoint(folder.parent)
                 then = (
-                    f"set aside as {STATE_FILE}{UNREADABLE_SUFFIX}; a retry continues from "
+                    f"set aside as {checkpoints.STATE_FILE}{checkpoints.UNREADABLE_SUFFIX}; a retry continues from "
                     f"{previous.name if previous else 'nothing (no other readable checkpoint is kept)'}"
                 )
                 tracker = self.session.tracker
@@ -94,7 +92,7 @@ def _make_trainable():
                     tracker.append_to_tag(schema.UNREADABLE_CHECKPOINTS_TAG, folder.name)
             else:
                 then = "not set aside (not a checkpoint folder of the trial)"
-            error = CheckpointError(f"{err}; {then}")
+            error = checkpoints.CheckpointError(f"{err}; {then}")
             self.session.fail(error)
             return error
 
@@ -106,53 +104,27 @@ def _make_trainable():
             :meth:`load_checkpoint`). Then the newest readable checkpoint of the trial is used."""
             if self.session.already_finished:
                 return None  # step() reports done at once; nothing is trained again
-            from mp3rl.platform.trial import STATE_FILE, CheckpointError
-
             ckpt = getattr(checkpoint_path, "checkpoint", None)
             if (
                 ckpt is not None
                 and ckpt.filesystem.type_name == "local"
-                and not (Path(ckpt.path) / STATE_FILE).is_file()
+                and not (Path(ckpt.path) / checkpoints.STATE_FILE).is_file()
             ):
-                newest = _newest_checkpoint(Path(ckpt.path).parent)
+                newest = checkpoints.newest_checkpoint(Path(ckpt.path).parent)
                 if newest is None:
-                    error = CheckpointError(
-                        f"{Path(ckpt.path) / STATE_FILE} is gone (set aside or removed) and no "
+                    error = checkpoints.CheckpointError(
+                        f"{Path(ckpt.path) / checkpoints.STATE_FILE} is gone (set aside or removed) and no "
                         f"other readable checkpoint of the trial is kept in {Path(ckpt.path).parent}"
                     )
                     self.session.fail(error)
                     raise error
-                checkpoint_path = _checkpoint_result(newest)
+                checkpoint_path = checkpoints.tune_restore_argument(newest)
             return super().restore(checkpoint_path)
 
         def cleanup(self) -> None:
             self.session.close()
 
-    return MP3Trainable
-
-
-def _checkpoint_result(folder: Path):
-    """Tune's handle of checkpoint ``folder`` with its iteration (Tune's iteration count continues from it)."""
-    from ray import tune
-    from ray.train._internal.checkpoint_manager import _TrainingResult
-
-    from mp3rl.platform.trial import CheckpointError, read_checkpoint
-
-    try:
-        iteration = int(read_checkpoint(folder).get("loop", {}).get("iteration", 0))
-    except CheckpointError:
-        iteration = 0  # load_checkpoint reports it
-    return _TrainingResult(
-        checkpoint=tune.Checkpoint.from_directory(str(folder)), metrics={"training_iteration": iteration}
-    )
-
-
-def _newest_checkpoint(trial_dir: Path) -> Path | None:
-    """The newest complete checkpoint folder of a trial (``checkpoint_NNNNNN`` holding the state file)."""
-    from mp3rl.platform.trial import STATE_FILE
-
-    found = sorted(p for p in trial_dir.glob("checkpoint_*") if (p / STATE_FILE).is_file())
-    return found[-1] if found else None
+    return TrialTrainable
 
 
 def _progress_callback(sweep_name: str, total: int):
@@ -206,7 +178,7 @@ def _quiet_tune() -> None:
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
 
 
-def _init_ray() -> None:
+def init_ray() -> None:
     """Connect to ``RAY_ADDRESS`` if set (a cluster), else start a local Ray with this machine's CPUs."""
     import ray
 
@@ -230,12 +202,12 @@ def _node_cpus() -> list[float]:
     import ray
 
     if not ray.is_initialized() and not os.environ.get("RAY_ADDRESS"):
-        try:
+        try:  # Ray's own count (cgroup limits included); Ray has no public API for it
             from ray._private.utils import get_num_cpus
         except ImportError:  # pragma: no cover - Ray moved it
             return [float(os.cpu_count() or 1)]
         return [float(get_num_cpus())]
-    _init_ray()
+    init_ray()
     return [float(node["Resources"].get("CPU", 0.0)) for node in ray.nodes() if node.get("Alive")]
 
 
@@ -276,16 +248,14 @@ def check_cluster_fits(sweep: ValidatedSweep, node_cpus: list[float] | None = No
 
 
 def tune_config_of(sweep: ValidatedSweep, tracking_uri: str) -> dict[str, Any]:
+    """The Tune config of the sweep's trials (what :class:`TrialTrainable` reads), with ``trials``: every trial as a
+    dict (the caller grid-searches over them as ``trial``)."""
+    from mp3rl.platform.trial import TrialSettings
+
     spec = sweep.spec
-    settings = {
-        "evaluation": spec.evaluation.model_dump(),
-        "resources": spec.resources.model_dump(),
-        "failure": spec.failure.model_dump(),
-        "checkpoint": spec.checkpoint.model_dump(),
-    }
     return {
         "sweep": spec.name,
-        "settings": settings,
+        "settings": TrialSettings.of(spec).to_config(),
         "tracking_uri": tracking_uri,
         "trials": [asdict(t) for t in sweep.trials],
     }
@@ -297,9 +267,7 @@ def _tuner_parts(sweep: ValidatedSweep):
     from mp3rl.platform.trial import bundles_for
 
     spec = sweep.spec
-    resources = tune.PlacementGroupFactory(
-        bundles_for(spec.resources.model_dump()), strategy=spec.resources.placement_strategy
-    )
+    resources = tune.PlacementGroupFactory(bundles_for(spec.resources), strategy=spec.resources.placement_strategy)
     trainable = tune.with_resources(_make_trainable(), resources)
     run_config = tune.RunConfig(
         name=spec.name,
@@ -336,13 +304,13 @@ def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dic
             print(f"[{spec.name}] this sweep ran here before: continuing it (finished trials are kept)", flush=True)
             return resume_sweep(spec.name, spec.storage_path)
     check_cluster_fits(sweep)  # before the MLflow experiment or the run folder exist
-    uri = resolve_tracking_uri(spec.tracking_uri)
+    uri = absolute_tracking_uri(spec.tracking_uri)
     ensure_experiment(uri, spec.name)  # creates the sqlite store once, before trials race to do it
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / SWEEP_COPY).write_text(
         yaml.safe_dump({"spec": spec.model_dump(mode="json"), "tracking_uri": uri}, sort_keys=False)
     )
-    _init_ray()
+    init_ray()
     cfg = tune_config_of(sweep, uri)
     trials = cfg.pop("trials")
     param_space = {**cfg, "trial": tune.grid_search(trials)}
@@ -378,11 +346,12 @@ def resume_sweep(name: str, storage_path: str = "runs") -> dict[str, int]:
     if not tune.Tuner.can_restore(str(run_dir)):
         raise SweepError("NAME", f"sweep {name!r} has no Tune state in {run_dir} to resume from")
     check_cluster_fits(sweep)  # e.g. resumed on a smaller cluster than the one it started on
-    _init_ray()
+    init_ray()
     trainable, run_config = _tuner_parts(sweep)
-    with _unsaved_results_note(name):
+    with unsaved_results_note(name):
         tuner = tune.Tuner.restore(str(run_dir), trainable=trainable, resume_unfinished=True, resume_errored=False)
-    # the restored run config has no callbacks; the progress printer comes back through this private hook
+    # the restored run config has no callbacks and Tuner.restore takes no run config (Ray 2.60 has no public way):
+    # the progress printer comes back through this private attribute
     try:
         tuner._local_tuner._run_config.callbacks = run_config.callbacks
     except AttributeError:
@@ -391,7 +360,7 @@ def resume_sweep(name: str, storage_path: str = "runs") -> dict[str, int]:
 
 
 @contextlib.contextmanager
-def _unsaved_results_note(sweep_name: str):
+def unsaved_results_note(sweep_name: str):
     """While Tune restores an experiment: its warning "Failed to fetch metrics for N trial(s)" with one
     ``FileNotFoundError('Could not fetch metrics ...')`` per trial (a trial whose result files Tune had not written
     out when the driver died) becomes one line saying those trials are pending. Nothing is lost: a trial's metrics

@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 
-from mp3rl.platform.tracking import resolve_tracking_uri
+from mp3rl.platform.tracking import absolute_tracking_uri
 
 
 def ui_command(uri: str, host: str, port: int) -> list[str]:
@@ -76,7 +76,7 @@ def stop_group(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
 
 def serve_ui(tracking_uri: str | None, host: str = "127.0.0.1", port: int = 5000) -> int:
     """Run the UI until Ctrl-C / SIGTERM, then stop its process group. Returns the exit status."""
-    uri = resolve_tracking_uri(tracking_uri)
+    uri = absolute_tracking_uri(tracking_uri)
     base_url = f"http://[{host}]:{port}" if ":" in host else f"http://{host}:{port}"
     links = experiment_urls(uri, base_url)
     proc = subprocess.Popen(ui_command(uri, host, port), start_new_session=True)

@@ -137,21 +137,16 @@ def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
     from ray.util.placement_group import placement_group, remove_placement_group
 
     from mp3rl.platform.sweep_spec import TrialSpec, validate_sweep
-    from mp3rl.platform.trial import TrialLoop, TrialSession, bundles_for
-    from mp3rl.platform.tune_sweep import _init_ray
+    from mp3rl.platform.trial import TrialLoop, TrialSession, TrialSettings, bundles_for
+    from mp3rl.platform.tune_sweep import init_ray
 
-    _init_ray()
+    init_ray()
     uri = f"sqlite:///{out / 'parts-mlflow.db'}"
     sweep = validate_sweep(sweep_document("bench-parts", 1, out, uri, cpus))
     spec = sweep.spec
-    settings = {
-        "evaluation": spec.evaluation.model_dump(),
-        "resources": spec.resources.model_dump(),
-        "failure": spec.failure.model_dump(),
-        "checkpoint": spec.checkpoint.model_dump(),
-    }
+    settings = TrialSettings.of(spec)
     trial: TrialSpec = sweep.trials[0]
-    bundles = [b for b in bundles_for(settings["resources"]) if b["CPU"] > 0]
+    bundles = [b for b in bundles_for(spec.resources) if b["CPU"] > 0]
     times: dict[str, list[float]] = {
         "placement_group_s": [],
         "actor_start_s": [],

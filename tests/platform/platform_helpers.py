@@ -63,3 +63,16 @@ def assert_clean_steps(steps: list[int], per_iteration: int) -> None:
     """Strictly increasing, no duplicate, no gap: exactly per_iteration, 2*per_iteration, ..."""
     assert steps == sorted(set(steps)), f"not strictly increasing / duplicated: {steps}"
     assert steps == [per_iteration * (i + 1) for i in range(len(steps))], f"gap in {steps}"
+
+
+def train_args(env_steps: int, sets: dict, *, algorithm: str = "test-linear", task: str = TASK, **flags) -> list[str]:
+    """``mp3rl train`` arguments for a small trial: seed 0, 1 rollout actor x 2 envs on 0.5 CPU, learner 0.5 CPU,
+    ``--set key=value`` per entry of ``sets``; ``flags`` add ``--flag-name value`` (``checkpoint_every=2`` ->
+    ``--checkpoint-every 2``)."""
+    args = ["train", "--algorithm", algorithm, "--task", task, "--seed", "0", "--env-steps", str(env_steps)]
+    for key, value in sets.items():
+        args += ["--set", f"{key}={value}"]
+    flags = {"envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5, **flags}
+    for flag, value in flags.items():
+        args += ["--" + flag.replace("_", "-"), str(value)]
+    return args

@@ -9,7 +9,15 @@ import sys
 import time
 from pathlib import Path
 
-from platform_helpers import assert_clean_steps, mlflow_client, runs_by_label, step_history, sweep_doc, write_sweep
+from platform_helpers import (
+    assert_clean_steps,
+    mlflow_client,
+    runs_by_label,
+    step_history,
+    sweep_doc,
+    train_args,
+    write_sweep,
+)
 
 from mp3rl.platform import cli
 
@@ -48,6 +56,7 @@ def test_retry_from_checkpoint_and_failed_runs(ray_address, workdir):
     )
     code = cli.main(["sweep", str(write_sweep(workdir, doc))])
     assert code == 1  # two trials failed for good
+    _assert_tune_params_hold_the_settings(workdir / "runs" / "faults", doc)
 
     client = mlflow_client(workdir)
     runs = runs_by_label(client, "faults")
@@ -75,6 +84,27 @@ def test_retry_from_checkpoint_and_failed_runs(ray_address, workdir):
     nan = runs["nan"][0]
     assert nan.info.status == "FAILED"
     assert "non-finite update metrics ['loss/policy']" in nan.data.tags["mp3rl.error"]
+
+
+def _assert_tune_params_hold_the_settings(run_dir: Path, doc: dict) -> None:
+    """Every trial's Tune config (params.json, and params.pkl: what the trainables and their retries received
+    through Ray) holds the sweep's settings, which validate back into the same TrialSettings."""
+    import json
+
+    import cloudpickle
+
+    from mp3rl.platform.sweep_spec import validate_sweep
+    from mp3rl.platform.trial import TrialSettings
+
+    expected = TrialSettings.of(validate_sweep(doc).spec)
+    trial_dirs = sorted(p.parent for p in run_dir.glob("*/params.pkl"))
+    assert len(trial_dirs) == 3, sorted(p.name for p in run_dir.iterdir())
+    for trial_dir in trial_dirs:
+        pickled = cloudpickle.loads((trial_dir / "params.pkl").read_bytes())
+        params = json.loads((trial_dir / "params.json").read_text())
+        assert params["settings"] == pickled["settings"] and params["trial"] == pickled["trial"]
+        settings = TrialSettings.from_config(params["settings"])
+        assert settings == expected and settings.evaluation.every == 3 and settings.checkpoint.keep == 2
 
 
 def _wait_for(predicate, timeout_s: float, what: str):
@@ -163,36 +193,9 @@ def test_driver_killed_then_resume(ray_address, workdir):
 
 
 def _train_args(marker: Path, *extra: str) -> list[str]:
-    return [
-        "train",
-        "--algorithm",
-        "test-linear",
-        "--task",
-        "mp3rl/PlatformTestLine-v0",
-        "--seed",
-        "0",
-        "--env-steps",
-        str(6 * PER_ITERATION),
-        "--set",
-        "num_samples=20",
-        "--set",
-        "fail_at_update=3",
-        "--set",
-        f"fail_marker_dir={marker}",
-        "--envs-per-actor",
-        "2",
-        "--cpus-per-actor",
-        "0.5",
-        "--learner-cpus",
-        "0.5",
-        "--checkpoint-every",
-        "2",
-        "--eval-every",
-        "3",
-        "--eval-episodes",
-        "4",
-        *extra,
-    ]
+    sets = {"num_samples": 20, "fail_at_update": 3, "fail_marker_dir": marker}
+    flags = {"checkpoint_every": 2, "eval_every": 3, "eval_episodes": 4}
+    return train_args(6 * PER_ITERATION, sets, **flags) + list(extra)
 
 
 def test_train_rerun_continues_from_its_checkpoint(ray_address, workdir, capsys):
@@ -312,17 +315,17 @@ def test_unsaved_results_note_replaces_tunes_warning_only(capsys, caplog):
     warning is replaced; any other failure is let through."""
     import logging
 
-    from mp3rl.platform.tune_sweep import _unsaved_results_note
+    from mp3rl.platform.tune_sweep import unsaved_results_note
 
     logger = logging.getLogger("ray.tune.analysis.experiment_analysis")
-    trial = "MP3Trainable_9f314_{0:05d}"
-    path = "/x/runs/s/MP3Trainable_9f314_{0:05d}_{0}_trial=trial_id_t{0:04d}_label_a_2026"
+    trial = "TrialTrainable_9f314_{0:05d}"
+    path = "/x/runs/s/TrialTrainable_9f314_{0:05d}_{0}_trial=trial_id_t{0:04d}_label_a_2026"
     missing = "\n".join(
         f"- {trial.format(i)}: FileNotFoundError('Could not fetch metrics for {trial.format(i)}: both "
         f"result.json and progress.csv were not found at {path.format(i)}')"
         for i in (3, 1)
     )
-    with caplog.at_level(logging.WARNING, logger=logger.name), _unsaved_results_note("s"):
+    with caplog.at_level(logging.WARNING, logger=logger.name), unsaved_results_note("s"):
         logger.warning(f"Failed to fetch metrics for 2 trial(s):\n{missing}")
         logger.warning("Failed to fetch metrics for 1 trial(s):\n- T_00002: JSONDecodeError('Expecting value')")
     assert [r.getMessage().splitlines()[1] for r in caplog.records] == ["- T_00002: JSONDecodeError('Expecting value')"]
@@ -397,7 +400,7 @@ def test_read_checkpoint_names_what_is_wrong(tmp_path):
     import pytest
     import torch
 
-    from mp3rl.platform.trial import STATE_FILE, CheckpointError, read_checkpoint
+    from mp3rl.platform.checkpoints import STATE_FILE, CheckpointError, read_checkpoint
 
     good = {"loop": {"iteration": 3}, "run_id": "r", "trial": {"trial_id": "t0001"}, "last_metrics": {}}
     cases = {

@@ -3,7 +3,7 @@ rerun from an older checkpoint still logs no step twice (the failed attempt's la
 
 from __future__ import annotations
 
-from platform_helpers import assert_clean_steps, mlflow_client, runs_by_label, step_history
+from platform_helpers import assert_clean_steps, mlflow_client, runs_by_label, step_history, train_args
 
 from mp3rl.platform import cli
 
@@ -12,37 +12,8 @@ PER_ITERATION = 20  # num_samples 20 on 2 envs
 
 def _train_args(marker, name: str) -> list[str]:
     # checkpoints after iterations 2, 4, 6; the first attempt raises in update 4, one iteration after a checkpoint
-    return [
-        "train",
-        "--algorithm",
-        "test-linear",
-        "--task",
-        "mp3rl/PlatformTestLine-v0",
-        "--seed",
-        "0",
-        "--env-steps",
-        str(6 * PER_ITERATION),
-        "--set",
-        "num_samples=20",
-        "--set",
-        "fail_at_update=4",
-        "--set",
-        f"fail_marker_dir={marker}",
-        "--envs-per-actor",
-        "2",
-        "--cpus-per-actor",
-        "0.5",
-        "--learner-cpus",
-        "0.5",
-        "--checkpoint-every",
-        "2",
-        "--eval-every",
-        "1",
-        "--eval-episodes",
-        "2",
-        "--name",
-        name,
-    ]
+    sets = {"num_samples": 20, "fail_at_update": 4, "fail_marker_dir": marker}
+    return train_args(6 * PER_ITERATION, sets, checkpoint_every=2, eval_every=1, eval_episodes=2, name=name)
 
 
 def test_each_iteration_is_logged_when_it_ends_and_a_rerun_logs_no_step_twice(ray_address, workdir, capsys):

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from platform_helpers import train_args
 
 TASK = "mp3rl/BoxPushingDense-v0"  # T = 100 env steps of 0.01 s: a short episode
 needs_egl = pytest.mark.skipif(
@@ -27,20 +28,14 @@ needs_egl = pytest.mark.skipif(
 
 def write_checkpoint(directory: Path, algorithm: str, task: str, seed: int = 0) -> Path:
     """A checkpoint in :meth:`TrialSession.save`'s format holding a freshly initialised (untrained) policy."""
-    import torch
 
-    from mp3rl.algorithms import sampling
-    from mp3rl.platform import algorithm_api
+    from mp3rl.platform import algorithm_catalog, checkpoints
     from mp3rl.platform.sweep_spec import TrialSpec
-    from mp3rl.platform.trial import STATE_FILE
 
     trial = TrialSpec("t0000", algorithm.upper(), algorithm, task, seed, {}, {}, 1000)
-    config = algorithm_api.resolve_config(algorithm, task, {})
-    env = sampling.make_env(task, algorithm_api.env_kwargs(algorithm, config))
-    algo = algorithm_api.make_algorithm(algorithm, env.observation_space, env.action_space, config, seed)
-    env.close()
-    directory.mkdir(parents=True, exist_ok=True)
-    torch.save(
+    algo = algorithm_catalog.resolve(algorithm, task).build(seed)
+    checkpoints.write_state(
+        directory,
         {
             "loop": {"algorithm": algo.state_dict(), "iteration": 0, "env_steps": 0, "actor_restarts": 0},
             "run_id": None,
@@ -48,7 +43,6 @@ def write_checkpoint(directory: Path, algorithm: str, task: str, seed: int = 0) 
             "metric_step": -1,
             "last_metrics": {},
         },
-        directory / STATE_FILE,
     )
     return directory
 
@@ -56,21 +50,16 @@ def write_checkpoint(directory: Path, algorithm: str, task: str, seed: int = 0) 
 def reference_evaluation(checkpoint: Path) -> dict:
     """Evaluation episode 0 exactly as the platform's rollout actors run it (no rendering)."""
     from mp3rl.algorithms import sampling
-    from mp3rl.platform import algorithm_api
+    from mp3rl.platform import algorithm_catalog
     from mp3rl.platform.render import load_checkpoint_state
 
     state = load_checkpoint_state(checkpoint)
     trial = state["trial"]
-    config = algorithm_api.resolve_config(trial["algorithm"], trial["task"], trial["overrides"])
-    kwargs = algorithm_api.env_kwargs(trial["algorithm"], config)
-    env = sampling.make_env(trial["task"], kwargs)
-    algo = algorithm_api.make_algorithm(
-        trial["algorithm"], env.observation_space, env.action_space, config, trial["seed"]
-    )
-    env.close()
+    resolved = algorithm_catalog.resolve(trial["algorithm"], trial["task"], trial["overrides"])
+    algo = resolved.build(trial["seed"])
     algo.load_state_dict(state["loop"]["algorithm"])
     worker = sampling.RolloutWorker(
-        trial["task"], kwargs, algo.sample_kind, 1, 0, trial["seed"], algo.make_policy(), num_threads=None
+        trial["task"], resolved.env_kwargs, algo.sample_kind, 1, 0, trial["seed"], algo.make_policy(), num_threads=None
     )
     try:
         return worker.evaluate(algo.policy_weights(), 0, [0], deterministic=True)[0]
@@ -107,18 +96,26 @@ def _stride(task: str) -> int:
     return math.ceil((1.0 / dt) / 30.0)
 
 
-@pytest.mark.full  # the default run renders the MP policy below; this one adds the step-based path and GIF
-@needs_egl
-def test_render_step_based_policy_to_gif(tmp_path):
-    import imageio.v2 as imageio
-
-    ckpt = write_checkpoint(tmp_path / "ppo", "ppo", TASK)
-    out = tmp_path / "ppo.gif"
+def _render_untrained(tmp_path: Path, algorithm: str, suffix: str) -> tuple[subprocess.CompletedProcess, dict, Path]:
+    """Render evaluation episode 0 of an untrained ``algorithm`` policy on :data:`TASK` at 160x128 into
+    ``<algorithm><suffix>``; checks it succeeded with the episode the platform's own evaluation runs (length 100,
+    same return). Returns the process, its episode line and the video path."""
+    ckpt = write_checkpoint(tmp_path / algorithm, algorithm, TASK)
+    out = tmp_path / f"{algorithm}{suffix}"
     proc = _render(str(ckpt), "--out", str(out), "--size", "160x128")
     assert proc.returncode == 0, proc.stderr[-3000:]
     got = _episode_line(proc.stdout)
     ref = reference_evaluation(ckpt)
     assert got["length"] == ref["length"] == 100 and got["return"] == pytest.approx(ref["return"], abs=5e-4)
+    return proc, got, out
+
+
+@pytest.mark.full  # the default run renders the MP policy below; this one adds the step-based path and GIF
+@needs_egl
+def test_render_step_based_policy_to_gif(tmp_path):
+    import imageio.v2 as imageio
+
+    proc, got, out = _render_untrained(tmp_path, "ppo", ".gif")
     frames = imageio.mimread(out)
     assert len(frames) == got["frames"] == 1 + 100 // _stride(TASK)  # the reset frame + every stride-th step
     assert frames[0].shape[:2] == (128, 160)
@@ -130,13 +127,7 @@ def test_render_step_based_policy_to_gif(tmp_path):
 def test_render_mp_policy_to_mp4_with_trajectory_figure(tmp_path):
     import imageio.v2 as imageio
 
-    ckpt = write_checkpoint(tmp_path / "mp3", "mp3", TASK)
-    out = tmp_path / "mp3.mp4"
-    proc = _render(str(ckpt), "--out", str(out), "--size", "160x128")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    got = _episode_line(proc.stdout)
-    ref = reference_evaluation(ckpt)
-    assert got["length"] == ref["length"] == 100 and got["return"] == pytest.approx(ref["return"], abs=5e-4)
+    proc, got, out = _render_untrained(tmp_path, "mp3", ".mp4")
     reader = imageio.get_reader(out)
     assert reader.count_frames() == got["frames"] == 1 + 100 // _stride(TASK)  # MP: frames inside the segments
     reader.close()
@@ -173,30 +164,7 @@ def test_trial_logs_its_video_and_the_report_embeds_it(ray_address, workdir):
     from mp3rl.analysis import report
     from mp3rl.platform import cli
 
-    args = [
-        "train",
-        "--algorithm",
-        "mp3",
-        "--task",
-        TASK,
-        "--seed",
-        "0",
-        "--env-steps",
-        "1",
-        "--name",
-        "video",
-        "--rollout-actors",
-        "1",
-        "--envs-per-actor",
-        "2",
-        "--cpus-per-actor",
-        "0.5",
-        "--learner-cpus",
-        "0.5",
-        "--eval-episodes",
-        "2",
-    ]
-    assert cli.main(args) == 0
+    assert cli.main(train_args(1, {}, algorithm="mp3", task=TASK, name="video", eval_episodes=2)) == 0
     client = MlflowClient(tracking_uri=f"sqlite:///{workdir / 'mlflow.db'}")
     exp = client.get_experiment_by_name("video")
     run = client.search_runs([exp.experiment_id])[0]

@@ -309,7 +309,7 @@ def test_ui_refuses_a_non_loopback_host(host, workdir, nothing_may_start, monkey
 
 @pytest.mark.parametrize("host", ["localhost", "127.0.0.1", "127.3.4.5", "::1"])
 def test_ui_accepts_a_loopback_host(host):
-    assert cli._is_loopback(host)
+    assert cli.is_loopback(host)
 
 
 @pytest.fixture
@@ -320,7 +320,7 @@ def ray_may_not_start(nothing_may_start, monkeypatch):
     def forbidden():
         raise AssertionError("resume must reject its input before starting Ray")
 
-    monkeypatch.setattr(tune_sweep, "_init_ray", forbidden)
+    monkeypatch.setattr(tune_sweep, "init_ray", forbidden)
 
 
 def test_resume_of_an_unknown_sweep_fails_before_ray(workdir, ray_may_not_start, capsys):

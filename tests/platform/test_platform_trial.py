@@ -10,19 +10,10 @@ import numpy as np
 import torch
 from platform_helpers import assert_clean_steps, mlflow_client, step_history
 
+from mp3rl.platform.checkpoints import STATE_FILE
 from mp3rl.platform.sweep_spec import validate_sweep
-from mp3rl.platform.tracking import resolve_tracking_uri
-from mp3rl.platform.trial import STATE_FILE, TrialLoop, TrialSession
-
-
-def _settings(sweep):
-    spec = sweep.spec
-    return {
-        "evaluation": spec.evaluation.model_dump(),
-        "resources": spec.resources.model_dump(),
-        "failure": spec.failure.model_dump(),
-        "checkpoint": spec.checkpoint.model_dump(),
-    }
+from mp3rl.platform.tracking import absolute_tracking_uri
+from mp3rl.platform.trial import TrialLoop, TrialSession, TrialSettings
 
 
 def test_rollout_actor_killed_mid_sample(ray_address, workdir):
@@ -40,7 +31,7 @@ def test_rollout_actor_killed_mid_sample(ray_address, workdir):
             "resources": {"rollout_actors": 2, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
         }
     )
-    session = TrialSession("actor-kill", sweep.trials[0], _settings(sweep), resolve_tracking_uri(None))
+    session = TrialSession("actor-kill", sweep.trials[0], TrialSettings.of(sweep.spec), absolute_tracking_uri(None))
     try:
         session.step()
         session.step()
@@ -85,7 +76,7 @@ def _history(algorithm: str, overrides: dict, iterations: int) -> list[dict]:
             "resources": {"rollout_actors": 2, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 1.0},
         }
     )
-    loop = TrialLoop(sweep.trials[0], _settings(sweep))
+    loop = TrialLoop(sweep.trials[0], TrialSettings.of(sweep.spec))
     try:
         out = []
         for _ in range(iterations):

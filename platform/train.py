@@ -10,33 +10,27 @@ not logged again); a FINISHED run is not trained again.
 
 from __future__ import annotations
 
-import shutil
 import sys
 from pathlib import Path
 
 from mp3rl.analysis import run_schema as schema
+from mp3rl.platform import checkpoints
 from mp3rl.platform.sweep_spec import ValidatedSweep
-from mp3rl.platform.tracking import ensure_experiment, resolve_tracking_uri
+from mp3rl.platform.tracking import absolute_tracking_uri, ensure_experiment
 
 
-def run_direct(sweep: ValidatedSweep) -> int:
-    """Run the (single) trial of ``sweep``; returns the exit status (0 finished, 1 failed)."""
-    from mp3rl.platform.trial import TrialSession
-    from mp3rl.platform.tune_sweep import _init_ray
+def train_one_trial(sweep: ValidatedSweep) -> int:
+    """Run the (single) trial of ``sweep`` in this process; returns the exit status (0 finished, 1 failed)."""
+    from mp3rl.platform.trial import TrialSession, TrialSettings
+    from mp3rl.platform.tune_sweep import init_ray
 
     spec = sweep.spec
     trial = sweep.trials[0]
-    uri = resolve_tracking_uri(spec.tracking_uri)
+    uri = absolute_tracking_uri(spec.tracking_uri)
     ensure_experiment(uri, spec.name)
-    _init_ray()
-    settings = {
-        "evaluation": spec.evaluation.model_dump(),
-        "resources": spec.resources.model_dump(),
-        "failure": spec.failure.model_dump(),
-        "checkpoint": spec.checkpoint.model_dump(),
-    }
+    init_ray()
     ckpt_root = Path(spec.storage_path).resolve() / spec.name / trial.trial_id
-    session = TrialSession(spec.name, trial, settings, uri)
+    session = TrialSession(spec.name, trial, TrialSettings.of(spec), uri)
     kept = _continue_from_checkpoint(session, ckpt_root, spec.name)
     try:
         while not session.done:
@@ -51,11 +45,10 @@ def run_direct(sweep: ValidatedSweep) -> int:
                 flush=True,
             )
             if not session.done and it % spec.checkpoint.every == 0:
-                path = ckpt_root / f"checkpoint_{it:06d}"
+                path = ckpt_root / checkpoints.folder_name(it)
                 session.save(path)
                 kept.append(path)
-                while len(kept) > spec.checkpoint.keep:
-                    shutil.rmtree(kept.pop(0), ignore_errors=True)
+                checkpoints.keep_newest(kept, spec.checkpoint.keep)
     except Exception as err:
         session.fail(err)
         print(f"mp3rl train: trial failed: {type(err).__name__}: {err}", file=sys.stderr)
@@ -69,16 +62,11 @@ def run_direct(sweep: ValidatedSweep) -> int:
 def _continue_from_checkpoint(session, ckpt_root: Path, sweep_name: str) -> list[Path]:
     """Load the newest checkpoint of ``session``'s own (unfinished) MLflow run, if any; returns the checkpoint
     folders already there, oldest first (they count against ``checkpoint.keep``)."""
-    import torch
-
-    from mp3rl.platform.trial import STATE_FILE
-    from mp3rl.platform.tune_sweep import _newest_checkpoint
-
-    existing = sorted(p for p in ckpt_root.glob("checkpoint_*") if (p / STATE_FILE).is_file())
-    newest = _newest_checkpoint(ckpt_root)
+    existing = checkpoints.checkpoint_folders(ckpt_root)
+    newest = existing[-1] if existing else None
     if session.already_finished or newest is None:
         return existing
-    saved_run = torch.load(newest / STATE_FILE, weights_only=False).get("run_id")
+    saved_run = checkpoints.read_checkpoint(newest).get("run_id")
     if saved_run != session.tracker.run_id:
         # a checkpoint of another MLflow run (e.g. the tracking store was replaced): starting afresh is honest
         print(

@@ -1,0 +1,123 @@
+"""Trial checkpoints on disk: the format, reading it back safely, finding the newest, keeping the newest few.
+
+A checkpoint is a folder ``checkpoint_<iteration:06d>`` (Tune names its own the same way) holding one file,
+:data:`STATE_FILE`: a ``torch.save`` pickle of the trial state :meth:`mp3rl.platform.trial.TrialSession.save` writes
+(``{"loop", "run_id", "trial", "metric_step", "last_metrics"}``, or ``{"already_finished": True, "run_id"}`` for a
+trial whose MLflow run had finished). A trial's checkpoints sit side by side in its trial folder (Tune's trial
+folder, or ``<storage_path>/<sweep>/<trial_id>`` for ``mp3rl train``). A state file that failed to load is set aside
+as ``<STATE_FILE><UNREADABLE_SUFFIX>``, so that the folder no longer counts as a checkpoint.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+STATE_FILE = "trial_state.pt"
+UNREADABLE_SUFFIX = ".unreadable"  # a checkpoint's state file that failed to load is set aside under this name
+FOLDER_PREFIX = "checkpoint_"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be used: no state file, truncated, not an mp3rl trial checkpoint, or another
+    trial's."""
+
+
+def folder_name(iteration: int) -> str:
+    """``checkpoint_<iteration:06d>``, the folder of the checkpoint taken after ``iteration`` iterations."""
+    return f"{FOLDER_PREFIX}{iteration:06d}"
+
+
+def write_state(directory: str | Path, state: dict[str, Any]) -> None:
+    """Write ``state`` as ``directory/STATE_FILE`` (created if needed) atomically: a reader sees the old file or
+    the whole new one, never a partial write."""
+    import torch
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    tmp = directory / (STATE_FILE + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, directory / STATE_FILE)
+
+
+def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[str, Any]:
+    """The trial state saved in checkpoint folder ``directory`` (or its state file itself), checked before anything
+    uses it.
+
+    Raises :class:`CheckpointError` naming the file and what is wrong with it. ``trial_id``: also refuse the
+    checkpoint of another trial. (The file is a pickle: only load checkpoints this platform wrote.)
+    """
+    import torch
+
+    path = Path(directory)
+    if not path.is_file():
+        path = path / STATE_FILE
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such file (not an mp3rl trial checkpoint)")
+    try:
+        state = torch.load(path, weights_only=False, map_location="cpu")
+    except Exception as err:  # truncated zip, random bytes, a pickle of something else, ...
+        raise CheckpointError(
+            f"{path} is unreadable, truncated or not a checkpoint "
+            f"({type(err).__name__}: {' '.join(str(err).split())[:300]})"
+        ) from None
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{path} holds a {type(state).__name__}, not an mp3rl trial checkpoint")
+    if not state.get("already_finished"):
+        missing = sorted({"loop", "run_id", "trial", "last_metrics"} - set(state))
+        if missing:
+            raise CheckpointError(f"{path} is not an mp3rl trial checkpoint: keys {missing} missing")
+        owner = (state.get("trial") or {}).get("trial_id")
+        if trial_id is not None and owner != trial_id:
+            raise CheckpointError(f"{path} belongs to trial {owner}, not {trial_id}")
+    return state
+
+
+def checkpoint_folders(trial_dir: str | Path) -> list[Path]:
+    """The trial's complete checkpoint folders (``checkpoint_*`` holding the state file), oldest first."""
+    return sorted(p for p in Path(trial_dir).glob(FOLDER_PREFIX + "*") if (p / STATE_FILE).is_file())
+
+
+def newest_checkpoint(trial_dir: str | Path) -> Path | None:
+    """The newest complete checkpoint folder of a trial, ``None`` if it has none."""
+    found = checkpoint_folders(trial_dir)
+    return found[-1] if found else None
+
+
+def keep_newest(kept: list[Path], keep: int) -> None:
+    """Delete the oldest folders of ``kept`` (oldest first; shortened in place) until ``keep`` remain."""
+    while len(kept) > keep:
+        shutil.rmtree(kept.pop(0), ignore_errors=True)
+
+
+def set_aside(folder: Path) -> bool:
+    """Rename the state file of checkpoint ``folder`` to ``<STATE_FILE><UNREADABLE_SUFFIX>`` (it no longer counts as
+    a checkpoint). Only a ``checkpoint_*`` folder holding the state file is touched; returns whether it was."""
+    state_file = folder / STATE_FILE
+    if not (folder.name.startswith(FOLDER_PREFIX) and state_file.is_file()):
+        return False
+    state_file.replace(state_file.with_name(STATE_FILE + UNREADABLE_SUFFIX))
+    return True
+
+
+def tune_restore_argument(folder: Path) -> Any:
+    """What :meth:`ray.tune.Trainable.restore` takes to continue from checkpoint ``folder`` with Tune's iteration
+    count continuing from the checkpoint's iteration.
+
+    Ray 2.60 has no public way to say that: ``Trainable.restore`` (a DeveloperAPI) takes a path or a
+    ``tune.Checkpoint`` (then Tune's iteration restarts at 0, which shifts ``checkpoint.every`` and the checkpoint
+    folder names) or its private ``_TrainingResult`` carrying ``training_iteration``. The private class is used
+    here and nowhere else.
+    """
+    from ray import tune
+    from ray.train._internal.checkpoint_manager import _TrainingResult
+
+    try:
+        iteration = int(read_checkpoint(folder).get("loop", {}).get("iteration", 0))
+    except CheckpointError:
+        iteration = 0  # the trainable's load_checkpoint reports it
+    return _TrainingResult(
+        checkpoint=tune.Checkpoint.from_directory(str(folder)), metrics={"training_iteration": iteration}
+    )
