@@ -40,7 +40,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, ValidationError
 
-from mp3rl.platform import algorithm_api
+from mp3rl.platform import algorithm_catalog
 
 
 class SweepError(ValueError):
@@ -64,7 +64,7 @@ class AlgorithmEntry(_Strict):
     """One algorithm of the sweep: a preset plus overrides, optionally a grid of override values (variants).
 
     Attributes:
-        algorithm: canonical preset name (``algorithm_api.algorithm_names()``).
+        algorithm: canonical preset name (``algorithm_catalog.algorithm_names()``).
         label: display name of the variant (MLflow tag ``mp3rl.label``); default the algorithm name.
         overrides: preset keys -> values, applied to every variant.
         grid: preset keys -> list of values; the Cartesian product makes one variant per combination (Figure 7's
@@ -353,7 +353,7 @@ def validate_sweep(data: Any) -> ValidatedSweep:
         raise _first_error(err) from None
     from mp3rl.envs import task_spec
 
-    algorithm_api.algorithm_names()  # imports algorithm plugins first: they may register tasks
+    algorithm_catalog.load_plugins()  # first: plugin modules may register tasks
     tasks = _resolve_tasks(spec.tasks)
     lengths = {t: task_spec(t).max_episode_steps for t in tasks}
     seeds = _resolve_seeds(spec.seeds)
@@ -418,7 +418,7 @@ def _resolve_seeds(seeds: int | list[int]) -> list[int]:
 
 
 def _resolve_variants(spec: SweepSpec, tasks: list[str], lengths: dict[str, int]):
-    names = algorithm_api.algorithm_names()
+    names = algorithm_catalog.algorithm_names()
     variants = []
     for i, entry in enumerate(spec.algorithms):
         where = f"algorithms[{i}]"
@@ -450,8 +450,8 @@ def _resolve_variants(spec: SweepSpec, tasks: list[str], lengths: dict[str, int]
 
 def _check_preset(where: str, algorithm: str, task: str, overrides: dict, grid: dict, episode_length: int) -> None:
     try:
-        config = algorithm_api.resolve_config(algorithm, task, overrides)
-        kwargs = algorithm_api.env_kwargs(algorithm, config)
+        config = algorithm_catalog.resolve_config(algorithm, task, overrides)
+        kwargs = algorithm_catalog.env_kwargs(algorithm, config)
     except (ValueError, TypeError, KeyError) as err:
         raise SweepError(_override_path(where, _error_loc(err), overrides, grid), f"for task {task}: {err}") from None
     k = kwargs.get("replan_every")

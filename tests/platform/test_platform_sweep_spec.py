@@ -359,7 +359,7 @@ def _trigger_doc(algorithms):
 
 def test_trigger_grid_gives_distinct_labels_env_kwargs_and_tags():
     from mp3rl import envs
-    from mp3rl.platform import algorithm_api
+    from mp3rl.platform import algorithm_catalog
     from mp3rl.platform.sweep_spec import replan_trigger
 
     sweep = validate_sweep(
@@ -402,8 +402,8 @@ def test_trigger_grid_gives_distinct_labels_env_kwargs_and_tags():
         None,
     ]
     for trial, tag in zip(sweep.trials, expected):
-        config = algorithm_api.resolve_config(trial.algorithm, trial.task, trial.overrides)
-        kwargs = algorithm_api.env_kwargs(trial.algorithm, config)
+        config = algorithm_catalog.resolve_config(trial.algorithm, trial.task, trial.overrides)
+        kwargs = algorithm_catalog.env_kwargs(trial.algorithm, config)
         assert replan_trigger(trial.task, kwargs) == tag, trial.label
         if tag is None:
             continue
