@@ -203,6 +203,8 @@ def run_paired(
                 code, output = run_once(side, argv, python, cwd, timeout)
                 if code != 0:
                     tail = "\n".join(output.splitlines()[-30:])
+                    if side is base_side and not base_module and "No module named 'mp3rl." in output:
+                        tail += "\n(the current benchmark imports a module the base revision lacks: --base-module old)"
                     raise RuntimeError(f"{side.label} run {i + 1} of {side.module} exited {code}:\n{tail}")
                 figures = parse_figures(output, legacy)
                 if not figures:

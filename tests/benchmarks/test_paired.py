@@ -105,6 +105,11 @@ def test_paired_base_module_runs_from_the_base_tree_alone_and_failures_name_the_
     assert base.figures == {"fake.value": [1.0]} and current.figures["fake.value"] == [2.0]
     with pytest.raises(RuntimeError, match="base .* exited 3"):
         paired.run_paired(repo, "HEAD", "mp3rl.platform.bench.fake", ["3"], repeats=1, log=lambda _: None)
+    # a current benchmark that imports what the base revision lacks: the message says what to do
+    (repo / "envs" / "new_module.py").write_text("")
+    (repo / "platform" / "bench" / "needs_new.py").write_text("import mp3rl.envs.new_module\n" + FAKE_BENCH)
+    with pytest.raises(RuntimeError, match="(?s)No module named 'mp3rl.envs.new_module'.*--base-module old"):
+        paired.run_paired(repo, "HEAD", "mp3rl.platform.bench.needs_new", [], repeats=1, log=lambda _: None)
     assert len(_git(repo, "worktree", "list").splitlines()) == 1
 
 
