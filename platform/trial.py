@@ -362,7 +362,7 @@ class TrialSession:
             return
         self.loop = TrialLoop(trial, settings, placement_group)
         self.tracker.config = self.loop.config_dict
-        self.tracker.extra_tags = {schema.LEGACY_EXPERIMENT_TAG: algorithm_catalog.experiment_of(trial.task)}
+        self.tracker.extra_tags = {schema.EXPERIMENT_TAG: algorithm_catalog.experiment_of(trial.task)}
         trigger = replan_trigger(trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
         if trigger is not None:
             self.tracker.extra_tags[schema.REPLAN_TRIGGER_TAG] = trigger

@@ -40,7 +40,7 @@ def write_store(uri: str) -> dict:
             grid={},
             budget_env_steps=BUDGET,
         )
-        tracker = RunTracker(uri, SWEEP, trial, config={"lr": 3e-4}, extra_tags={"mp3rl.task_group": "test"})
+        tracker = RunTracker(uri, SWEEP, trial, config={"lr": 3e-4}, extra_tags={"mp3rl.experiment": "test"})
         tracker.start()
         tracker.log(
             [

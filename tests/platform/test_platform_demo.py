@@ -37,7 +37,7 @@ def test_demo_sweep_reduced(ray_address, workdir):
     for run in runs:
         tags, params = run.data.tags, run.data.params
         assert run.info.status == "FINISHED"
-        assert tags["mp3rl.sweep"] == "demo" and tags["mp3rl.task_group"] == "reacher5d"
+        assert tags["mp3rl.sweep"] == "demo" and tags["mp3rl.experiment"] == "reacher5d"
         assert tags["mp3rl.algorithm"] in ("mp3-bb", "ppo") and tags["mp3rl.budget_env_steps"] == "2048"
         assert params["num_samples"] in ("8", "1024") and params["preset"].startswith("table1/")
         history = client.get_metric_history(run.info.run_id, "eval/return")  # the reacher has no success rule

@@ -86,7 +86,7 @@ def check_contract(client, sweep: str, per_iteration: int, budget: int, seeds: i
         assert run.info.run_name == f"test-linear/{TASK}/seed{seed}"
         assert tags["mp3rl.sweep"] == sweep and tags["mp3rl.algorithm"] == "test-linear"
         assert tags["mp3rl.label"] == "test-linear" and tags["mp3rl.task"] == TASK
-        assert tags["mp3rl.task_group"] == "test" and tags["mp3rl.budget_env_steps"] == str(budget)
+        assert tags["mp3rl.experiment"] == "test" and tags["mp3rl.budget_env_steps"] == str(budget)
         assert "mp3rl.error" not in tags
         assert params["num_samples"] == "10"
         assert {a.path for a in client.list_artifacts(run.info.run_id)} >= {"config.yaml", "checkpoint", "layout.json"}

@@ -34,13 +34,13 @@ def test_every_experiment_names_a_valid_small_sweep_with_its_claimed_labels(exp:
 
 def test_page_lists_unrun_experiments_and_renders_a_finished_one(tmp_path) -> None:
     exp = results.EXPERIMENTS[1]  # sparse reacher: claims MP3-BB > PPO, TRPL, SAC
-    name = results._sweep_name(results.SMALL_SWEEPS / exp.sweep_file)
+    name = results.sweep_name(results.SMALL_SWEEPS / exp.sweep_file)
     folder = tmp_path / "results" / name
     folder.mkdir(parents=True)
     pd.DataFrame(
         [
             {
-                "task_group": "paper",
+                "experiment": "paper",
                 "label": "MP3-BB",
                 "metric": "IQM",
                 "point": -150.0,
@@ -50,7 +50,7 @@ def test_page_lists_unrun_experiments_and_renders_a_finished_one(tmp_path) -> No
                 "n_tasks": 1,
             },
             {
-                "task_group": "paper",
+                "experiment": "paper",
                 "label": "PPO",
                 "metric": "IQM",
                 "point": -900.0,
@@ -60,7 +60,7 @@ def test_page_lists_unrun_experiments_and_renders_a_finished_one(tmp_path) -> No
                 "n_tasks": 1,
             },
             {
-                "task_group": "paper",
+                "experiment": "paper",
                 "label": "PPO",
                 "metric": "Mean",
                 "point": 1.0,
@@ -83,7 +83,7 @@ def test_page_lists_unrun_experiments_and_renders_a_finished_one(tmp_path) -> No
     assert "MP3-BB > PPO: the ordering holds" in section
     assert "MP3-BB > SAC" not in section  # SAC has no row: no verdict is made up for it
     assert f"results/{name}/learning_curves_paper.png" in section
-    other = results._sweep_name(results.SMALL_SWEEPS / results.EXPERIMENTS[0].sweep_file)
+    other = results.sweep_name(results.SMALL_SWEEPS / results.EXPERIMENTS[0].sweep_file)
     assert f"**Not run yet.** `.venv/bin/mp3rl results --only {other}`" in page
 
 
