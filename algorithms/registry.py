@@ -8,7 +8,7 @@
     env_kwargs(algorithm, config) -> dict            kwargs of mp3rl.envs.make(task_id, **kwargs)
     make_algorithm(algorithm, obs_space, action_space, config, seed) -> Algorithm
 
-These are the contract with ``mp3rl.platform.algorithm_api`` (the platform's one door to the algorithms): the names
+These are the contract with ``mp3rl.platform.algorithm_catalog`` (the platform's one door to the algorithms): the names
 and signatures above stay; a bad name, key or value is a ``ValueError`` naming it and the allowed ones
 (:class:`mp3rl.algorithms.config.ConfigError` with the config field's path for a config field).
 

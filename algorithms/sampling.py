@@ -91,7 +91,8 @@ class RolloutWorker:
 
     Args:
         task: env id or zero-argument env factory (module docstring).
-        env_kwargs: kwargs of ``mp3rl.envs.make`` (from ``algorithm_api.env_kwargs``), or of ``gymnasium.make``.
+        env_kwargs: kwargs of ``mp3rl.envs.make`` (the platform's ``algorithm_catalog.env_kwargs``), or of
+            ``gymnasium.make``.
         sample_kind: what one decision is (``SampleKind`` or its value).
         num_envs: M.
         worker_index: j, this worker's position in the trial (its envs are columns j*M .. j*M+M-1 of the batch).

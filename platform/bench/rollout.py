@@ -65,17 +65,13 @@ def _parser() -> argparse.ArgumentParser:
 def _policy_and_kwargs(algorithm: str, task: str):
     """(``algorithm``'s preset for ``task`` built with seed 0, its actor-side policy holding the algorithm's weights,
     the env kwargs of the task's variant the algorithm acts on)."""
-    from mp3rl.algorithms.sampling import make_env
-    from mp3rl.platform import algorithm_api
+    from mp3rl.platform import algorithm_catalog
 
-    config = algorithm_api.resolve_config(algorithm, task, {})
-    kwargs = algorithm_api.env_kwargs(algorithm, config)
-    env = make_env(task, kwargs)
-    algo = algorithm_api.make_algorithm(algorithm, env.observation_space, env.action_space, config, 0)
-    env.close()
+    resolved = algorithm_catalog.resolve(algorithm, task)
+    algo = resolved.build(0)
     policy = algo.make_policy()
     policy.load_weights(algo.policy_weights())
-    return algo, policy, kwargs
+    return algo, policy, resolved.env_kwargs
 
 
 class _SingleProcessLoop:

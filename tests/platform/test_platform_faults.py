@@ -117,6 +117,19 @@ def _wait_for(predicate, timeout_s: float, what: str):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def _start_driver(exe: Path, sweep_file: Path, ray_address: str, log) -> subprocess.Popen:
+    """``mp3rl sweep FILE`` in the background on the tests' Ray, in its own session (killed by its PID only), in the
+    sweep file's folder, output to ``log``."""
+    return subprocess.Popen(
+        [str(exe), "sweep", str(sweep_file)],
+        cwd=sweep_file.parent,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env={**os.environ, "RAY_ADDRESS": ray_address},
+        start_new_session=True,
+    )
+
+
 def test_driver_killed_then_resume(ray_address, workdir):
     """SIGKILL the sweep driver mid-sweep; `mp3rl resume` finishes it without rerunning finished trials."""
     doc = sweep_doc(
@@ -132,14 +145,7 @@ def test_driver_killed_then_resume(ray_address, workdir):
     path = write_sweep(workdir, doc)
     exe = Path(sys.executable).parent / "mp3rl"
     log = open(workdir / "driver.log", "w")
-    driver = subprocess.Popen(
-        [str(exe), "sweep", str(path)],
-        cwd=workdir,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        env={**os.environ, "RAY_ADDRESS": ray_address},
-        start_new_session=True,
-    )
+    driver = _start_driver(exe, path, ray_address, log)
     client = mlflow_client(workdir)
 
     def state():
@@ -264,14 +270,7 @@ def test_resume_says_in_one_line_that_trials_without_results_are_pending(ray_add
     exe = Path(sys.executable).parent / "mp3rl"
     env = {**os.environ, "RAY_ADDRESS": ray_address}
     with open(workdir / "driver.log", "w") as log:
-        driver = subprocess.Popen(
-            [str(exe), "sweep", str(path)],
-            cwd=workdir,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            env=env,
-            start_new_session=True,
-        )
+        driver = _start_driver(exe, path, ray_address, log)
         client = mlflow_client(workdir)
 
         def started():

@@ -1,0 +1,81 @@
+"""Checkpoint folders on disk (no Ray): newest, rotation, set-aside; the algorithm catalog's resolve/build and its
+plugin loading."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from mp3rl.platform import algorithm_catalog, checkpoints
+
+
+def _state(iteration: int, trial_id: str = "t0000") -> dict:
+    return {"loop": {"iteration": iteration}, "run_id": "r", "trial": {"trial_id": trial_id}, "last_metrics": {}}
+
+
+def test_newest_checkpoint_skips_incomplete_and_set_aside_folders(tmp_path):
+    for it in (2, 4, 6):
+        checkpoints.write_state(tmp_path / checkpoints.folder_name(it), _state(it))
+    (tmp_path / "checkpoint_000008").mkdir()  # a folder Tune made but never filled
+    assert [p.name for p in checkpoints.checkpoint_folders(tmp_path)] == [
+        "checkpoint_000002",
+        "checkpoint_000004",
+        "checkpoint_000006",
+    ]
+    assert checkpoints.newest_checkpoint(tmp_path).name == "checkpoint_000006"
+    assert checkpoints.set_aside(tmp_path / "checkpoint_000006")
+    assert (tmp_path / "checkpoint_000006" / "trial_state.pt.unreadable").is_file()
+    assert checkpoints.newest_checkpoint(tmp_path).name == "checkpoint_000004"
+    assert not checkpoints.set_aside(tmp_path / "checkpoint_000006")  # nothing left to set aside
+    assert not checkpoints.set_aside(tmp_path)  # not a checkpoint folder
+    assert checkpoints.newest_checkpoint(tmp_path / "nowhere") is None
+
+
+def test_write_state_is_read_back_and_keep_newest_rotates(tmp_path):
+    kept = []
+    for it in range(1, 6):
+        folder = tmp_path / checkpoints.folder_name(it)
+        checkpoints.write_state(folder, _state(it))
+        kept.append(folder)
+        checkpoints.keep_newest(kept, 2)
+    assert [p.name for p in kept] == ["checkpoint_000004", "checkpoint_000005"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint_000004", "checkpoint_000005"]
+    assert not list(tmp_path.glob("*/*.tmp"))  # the atomic write left no temporary file
+    state = checkpoints.read_checkpoint(kept[-1], "t0000")
+    assert state["loop"]["iteration"] == 5
+    assert checkpoints.read_checkpoint(kept[-1] / checkpoints.STATE_FILE) == state  # the file itself works too
+    with pytest.raises(checkpoints.CheckpointError, match="belongs to trial t0000, not t0001"):
+        checkpoints.read_checkpoint(kept[-1], "t0001")
+
+
+def test_resolved_build_matches_the_registry_sequence():
+    """resolve + build = resolve_config, env_kwargs, mp3rl.envs.make, make_algorithm with the env's spaces."""
+    import mp3rl.envs as E
+    from mp3rl.algorithms import registry
+
+    task, overrides = "mp3rl/PointReach-v0", {"num_samples": 16}
+    resolved = algorithm_catalog.resolve("mp3", task, overrides)
+    config = registry.resolve_config("mp3", task, dict(overrides))
+    assert resolved.config == config and resolved.env_kwargs == registry.env_kwargs("mp3", config)
+    assert resolved.env_kwargs["mp"] is not None  # the MP variant the algorithm acts on
+    env = E.make(task, **resolved.env_kwargs)
+    expected = registry.make_algorithm("mp3", env.observation_space, env.action_space, config, 7)
+    env.close()
+    got = resolved.build(7).state_dict()
+    want = expected.state_dict()
+    flat_got = algorithm_catalog.flatten({"s": got})
+    flat_want = algorithm_catalog.flatten({"s": want})
+    assert flat_got.keys() == flat_want.keys()
+    for key, value in flat_want.items():
+        if isinstance(value, torch.Tensor):
+            assert torch.equal(flat_got[key], value), key
+    with pytest.raises(ValueError, match="unknown algorithm 'nope'"):
+        algorithm_catalog.resolve("nope", task)
+
+
+def test_a_plugin_module_that_does_not_import_fails_loudly(monkeypatch):
+    monkeypatch.setenv(algorithm_catalog.PLUGIN_ENV_VAR, "plugin_algorithms,no_such_plugin_module")
+    with pytest.raises(ModuleNotFoundError, match="no_such_plugin_module"):
+        algorithm_catalog.algorithm_names()
+    with pytest.raises(ModuleNotFoundError, match="no_such_plugin_module"):
+        algorithm_catalog.load_plugins()
