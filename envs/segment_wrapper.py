@@ -239,7 +239,8 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         last_plan = seg.max_plans is not None and self._plans >= seg.max_plans
         remaining = self.episode_steps - t0
         length = remaining if last_plan else min(self.replan_every, remaining)
-        des_pos, des_vel = self.primitive.plan(params, t0, length, *self._plan_start())
+        init_pos, init_vel = self._plan_start()
+        des_pos, des_vel = self.primitive.plan(params, t0, length, init_pos, init_vel)
         if self._check_trajectory is not None:
             valid, penalty = self._check_trajectory(des_pos, des_vel)
             if not valid:
