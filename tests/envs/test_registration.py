@@ -124,7 +124,8 @@ def test_import_registers_every_id_and_imports_no_task_module(fresh):
     } <= ids
     assert "mp3rl/BeerPong-ProDMPReplan-v0" not in ids  # the paper does not replan Beer Pong: no default k
     # 65 tasks (15 own + 50 Meta-World): 65 step-based, 3 x 65 black-box, 64 replanning ids
-    assert len([i for i in ids if i in set(R.env_ids())]) == 65 + 3 * 65 + 64 == len(R.env_ids())
+    # (counted in the fresh interpreter: tests of other folders may register plugin tasks in this one)
+    assert len(ids) == 65 + 3 * 65 + 64 and ids <= set(R.env_ids())
 
 
 @pytest.mark.parametrize("index", range(len(CASES)), ids=[c[0][0] for c in CASES])
@@ -178,7 +179,9 @@ def test_catalog_matches_the_task_modules(monkeypatch):
     from mp3rl.envs.primitives import MP_TYPES
 
     catalog = {e.env_id for e in R.CATALOG}
-    assert set(E.list_tasks()) - {"mp3rl/PluginLine-v0"} == catalog  # tests may register a plugin task
+    extra = set(E.list_tasks()) - catalog  # tests may register plugin tasks, never from the package's modules
+    assert catalog <= set(E.list_tasks())
+    assert not any(str(E.task_spec(i).entry_point).startswith("mp3rl.envs.") for i in extra), extra
     assert sorted(R.BLACK_BOX_VARIANTS.values()) == sorted(MP_TYPES)
     for entry in R.CATALOG:  # register_task already checked these on import; check again explicitly
         spec = E.task_spec(entry.env_id)
@@ -203,9 +206,15 @@ def test_every_task_and_variant_names_its_appendix_f_experiment():
         "HopperJump": "hopper_jump",
     }
     expected |= {"BeerPong": "beer_pong", "TableTennis": "table_tennis", "MetaWorld-": "metaworld"}
-    for env_id in R.env_ids():  # step-based and MP variant ids
+    catalog = {e.env_id for e in R.CATALOG}
+    checked = 0
+    for env_id in R.env_ids():  # step-based and MP variant ids of the catalog (tests may register plugin tasks)
+        if (R.variant_info(env_id).task if R.variant_info(env_id) else env_id) not in catalog:
+            continue
         stem = next(s for s in expected if env_id.startswith("mp3rl/" + s))
         assert R.task_experiment(env_id) == expected[stem] and expected[stem] in PRESETS, env_id
+        checked += 1
+    assert checked == 65 + 3 * 65 + 64
     assert R.task_experiment("mp3rl/BoxPushingGoalSwitch-ProDMPReplan-v0") == "box_pushing"
     assert R.task_spec("mp3rl/MetaWorld-reach-v3").experiment == "metaworld"
     with pytest.raises(KeyError, match="unknown env id 'CartPole-v1'"):
