@@ -55,8 +55,8 @@ class AlgorithmSpec:
         sample_kind: what one decision is: an env step (step-based env, ``env_kwargs`` gives ``{}``; NDP's DMP
             lives in its policy), an MP segment (replanning every k steps on the MP env) or a whole episode
             (black-box, one plan per episode on the MP env). The class's ``sample_kind`` (a test asserts it).
-        sibling: the replanning / black-box twin (``mp3`` <-> ``mp3-bb``): a black-box method with a sibling
-            refuses ``replan_every``, a replanning one requires it; the errors name the twin to use instead.
+        sibling: the replanning / black-box twin (``mp3`` <-> ``mp3-bb``), named by the errors: a replanning
+            method requires ``replan_every``, every black-box one (ES and CMORE, which have no twin, too) refuses it.
     """
 
     name: str
@@ -159,10 +159,11 @@ def resolve_config(algorithm: str, task_id: str, overrides: dict[str, Any] | Non
     if spec.replanning and values.get("replan_every") is None:
         values["replan_every"] = _task_replan_every(task_id)  # no table value: the task's own k
     config = build_config(spec.config, values, f"{algorithm} on {task_id}")
-    if spec.sibling is not None and not spec.replanning and config.replan_every is not None:
+    if spec.sample_kind is SampleKind.EPISODES and config.replan_every is not None:
+        # one decision per episode: a k < T would hand the method segments it treats as whole episodes
+        instead = f"use {spec.sibling} to replan" if spec.sibling else f"{algorithm} has no replanning variant"
         raise ConfigError(
-            f"{algorithm}: replan_every must be null (black-box, k = T), got {config.replan_every}; "
-            f"use {spec.sibling} to replan",
+            f"{algorithm}: replan_every must be null (black-box, k = T), got {config.replan_every}; {instead}",
             ("replan_every",),
         )
     if spec.replanning and config.replan_every is None:

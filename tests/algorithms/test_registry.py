@@ -121,8 +121,11 @@ def test_overrides_apply_and_bad_input_names_field_and_allowed_values():
         resolve_config("ppo", "mp3rl/PointReach-v0", {"epochs": 2.5})
     with pytest.raises(ValueError, match="must be even"):
         resolve_config("es", "mp3rl/PointReach-v0", {"num_samples": 7})
-    with pytest.raises(ValueError, match="replan_every must be null"):
+    with pytest.raises(ValueError, match="replan_every must be null.*use mp3 to replan"):
         resolve_config("mp3-bb", "mp3rl/PointReach-v0", {"replan_every": 10})
+    for black_box in ("es", "cmore"):  # episodic methods without a replanning twin: segments would pass as episodes
+        with pytest.raises(ValueError, match=f"replan_every must be null.*{black_box} has no replanning variant"):
+            resolve_config(black_box, "mp3rl/PointReach-v0", {"replan_every": 10})
     with pytest.raises(ValueError, match="unknown algorithm 'mp4'.*allowed: mp3, mp3-bb"):
         resolve_config("mp4", "mp3rl/PointReach-v0", {})
 
