@@ -77,7 +77,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "point_reach_goal_switch.yaml",
         "Goal switching, point mass (the replanning claim)",
-        schema.EVAL_SUCCESS_RATE,
+        schema.EVAL_RETURN,  # return = -sum_t ||p_t - g_t||; success (< 0.05 m at the end) stays ~0 at this budget
         "Section 5 / Figure 4: when the goal changes during the episode, replanning (MP3) succeeds where "
         "the black-box policy (MP3-BB), committed to its first plan, cannot.",
         (("MP3", "MP3-BB"),),
@@ -100,7 +100,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment(
         "event_trigger_goal_switch.yaml",
         "Beyond the paper: event-triggered replanning",
-        schema.EVAL_SUCCESS_RATE,
+        schema.EVAL_RETURN,  # the same point-mass task: success (< 0.05 m) is too strict for this budget
         "The paper replans on a fixed clock (every k steps) and names this as a limitation; it makes no "
         "claim about event triggers. Question asked here: at equal env steps, does replanning when the "
         "observed goal changes match or beat a fixed k?",

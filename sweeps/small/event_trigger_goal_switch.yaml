@@ -13,7 +13,8 @@
 # after 160,000): k=10 = 188 iterations of 160 segments x 10 steps, k=25 and the event = 75 iterations of 160 x ~25.
 # Total: 9 trials x 300,000 = 2,700,000 env steps. Estimated 0.7 CPU-hours, about 25 min wall on 2 cores (two trials
 # at a time), from the 1-seed smoke run's iteration times (k=10: ~2.5 s per iteration, k=25 / event: ~2 s, on a
-# loaded 2-core machine); the full sweep has not been run yet.
+# loaded 2-core machine). Measured (2026-12-15): 14 min wall (847 s) for the 9 trials, load average 5-8 from
+# other jobs; results in docs/results.md.
 # Smoke run (1 seed, 8,000 env steps per trial, 3 trials): `mp3rl sweep` 6 min 42 s wall, mostly Ray/actor start-up
 # on a machine shared with other jobs; `mp3rl report etgs-tiny --metric eval/final_distance` 1 min 31 s.
 # Run: mp3rl sweep sweeps/small/event_trigger_goal_switch.yaml && mp3rl report event-trigger-goal-switch --metric eval/return
