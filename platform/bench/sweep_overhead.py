@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from mp3rl.analysis import run_schema as schema
 from mp3rl.platform.bench import figure
 
 TASK = "mp3rl/PointReach-v0"
@@ -42,7 +43,7 @@ ALGORITHM = "ppo"
 # one iteration of 32 env steps: one minibatch, one epoch of each network
 OVERRIDES = {"num_samples": 32, "epochs": 1, "epochs_critic": 1, "num_minibatches": 1}
 ENV_STEPS = 32
-REPORT_METRIC = "eval/success_rate"
+REPORT_METRIC = schema.EVAL_SUCCESS_RATE
 
 
 def _rss_mb() -> float:
@@ -264,21 +265,21 @@ def write_synthetic_store(
                 )
                 tags = {
                     "mlflow.runName": run_name,
-                    "mp3rl.sweep": name,
-                    "mp3rl.algorithm": label,
-                    "mp3rl.label": label,
-                    "mp3rl.task": task,
-                    "mp3rl.task_group": "metaworld",
-                    "mp3rl.seed": str(s),
-                    "mp3rl.trial_id": f"{li}_{ti}_{s}",
-                    "mp3rl.budget_env_steps": str(budget),
-                    "mp3rl.failures": "0",
+                    schema.SWEEP_TAG: name,
+                    schema.ALGORITHM_TAG: label,
+                    schema.LABEL_TAG: label,
+                    schema.TASK_TAG: task,
+                    schema.EXPERIMENT_TAG: "metaworld",
+                    schema.SEED_TAG: str(s),
+                    schema.TRIAL_ID_TAG: f"{li}_{ti}_{s}",
+                    schema.BUDGET_TAG: str(budget),
+                    schema.FAILURES_TAG: "0",
                 }
                 tag_rows.extend({"key": k, "value": v, "run_uuid": run_id} for k, v in tags.items())
                 ceiling = float(np.clip(rng.normal(1.0 - difficulty * (0.5 + 0.05 * li), 0.15), 0.0, 1.0))
                 values = np.round(ceiling / (1 + np.exp(-10 * (steps / budget - 0.4))) * 10) / 10
                 for i, (step, value) in enumerate(zip(steps, values)):
-                    for key, v in ((REPORT_METRIC, float(value)), ("env_steps", float(step))):
+                    for key, v in ((REPORT_METRIC, float(value)), (schema.ENV_STEPS_METRIC, float(step))):
                         metric_rows.append(
                             {
                                 "key": key,
@@ -289,7 +290,7 @@ def write_synthetic_store(
                                 "run_uuid": run_id,
                             }
                         )
-                for key, v in ((REPORT_METRIC, float(values[-1])), ("env_steps", float(steps[-1]))):
+                for key, v in ((REPORT_METRIC, float(values[-1])), (schema.ENV_STEPS_METRIC, float(steps[-1]))):
                     latest_rows.append(
                         {
                             "key": key,
