@@ -60,24 +60,35 @@ def train_one_trial(sweep: ValidatedSweep) -> int:
 
 
 def _continue_from_checkpoint(session, ckpt_root: Path, sweep_name: str) -> list[Path]:
-    """Load the newest checkpoint of ``session``'s own (unfinished) MLflow run, if any; returns the checkpoint
-    folders already there, oldest first (they count against ``checkpoint.keep``)."""
+    """Load the newest readable checkpoint of ``session``'s own (unfinished) MLflow run, if any; returns the
+    checkpoint folders still counted, oldest first (they count against ``checkpoint.keep``).
+
+    A checkpoint that cannot be read (truncated, not a checkpoint, another trial's) is set aside as
+    ``trial_state.pt.unreadable`` with a message, and the one before it is tried, as a Tune trial's retry does."""
     existing = checkpoints.checkpoint_folders(ckpt_root)
-    newest = existing[-1] if existing else None
-    if session.already_finished or newest is None:
+    if session.already_finished:
         return existing
-    saved_run = checkpoints.read_checkpoint(newest).get("run_id")
-    if saved_run != session.tracker.run_id:
-        # a checkpoint of another MLflow run (e.g. the tracking store was replaced): starting afresh is honest
+    while existing:
+        newest = existing[-1]
+        try:
+            saved_run = checkpoints.read_checkpoint(newest, session.trial.trial_id).get("run_id")
+        except checkpoints.CheckpointError as err:
+            checkpoints.set_aside(newest)
+            existing.pop()
+            print(f"[{sweep_name}] {err}; set aside, trying the checkpoint before it", file=sys.stderr, flush=True)
+            continue
+        if saved_run != session.tracker.run_id:
+            # a checkpoint of another MLflow run (e.g. the tracking store was replaced): starting afresh is honest
+            print(
+                f"[{sweep_name}] {newest} belongs to MLflow run {saved_run}, not {session.tracker.run_id}: "
+                "not resuming from it",
+                flush=True,
+            )
+            return existing
+        session.load(newest)
         print(
-            f"[{sweep_name}] {newest} belongs to MLflow run {saved_run}, not {session.tracker.run_id}: "
-            "not resuming from it",
+            f"[{sweep_name}] {session.trial.run_name}: continuing from {newest.name} (env steps {session.env_steps:,})",
             flush=True,
         )
         return existing
-    session.load(newest)
-    print(
-        f"[{sweep_name}] {session.trial.run_name}: continuing from {newest.name} (env steps {session.env_steps:,})",
-        flush=True,
-    )
     return existing

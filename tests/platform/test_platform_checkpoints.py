@@ -79,3 +79,32 @@ def test_a_plugin_module_that_does_not_import_fails_loudly(monkeypatch):
         algorithm_catalog.algorithm_names()
     with pytest.raises(ModuleNotFoundError, match="no_such_plugin_module"):
         algorithm_catalog.load_plugins()
+
+
+def test_train_rerun_sets_an_unreadable_newest_checkpoint_aside_and_continues_from_the_one_before(tmp_path, capsys):
+    """``mp3rl train`` run again (platform/train.py): the newest checkpoint cut in half is set aside with a message
+    naming it, and the trial continues from the previous one (as a Tune retry does), not from nothing."""
+    from types import SimpleNamespace
+
+    from mp3rl.platform.train import _continue_from_checkpoint
+
+    for it in (2, 4):
+        checkpoints.write_state(tmp_path / checkpoints.folder_name(it), _state(it))
+    newest = tmp_path / checkpoints.folder_name(4) / checkpoints.STATE_FILE
+    newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])
+
+    loaded = []
+    session = SimpleNamespace(
+        already_finished=False,
+        trial=SimpleNamespace(trial_id="t0000", run_name="run"),
+        tracker=SimpleNamespace(run_id="r"),
+        load=loaded.append,
+        env_steps=40,
+    )
+    kept = _continue_from_checkpoint(session, tmp_path, "sweep")
+    assert loaded == [tmp_path / "checkpoint_000002"]
+    assert kept == [tmp_path / "checkpoint_000002"]
+    assert (tmp_path / "checkpoint_000004" / "trial_state.pt.unreadable").is_file()
+    err = capsys.readouterr().err
+    assert "checkpoint_000004/trial_state.pt is unreadable, truncated or not a checkpoint" in err
+    assert "set aside, trying the checkpoint before it" in err
