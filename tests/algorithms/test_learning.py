@@ -73,16 +73,22 @@ def final_distance(log):
 
 
 # ---- step-based methods on Pendulum-v1 -------------------------------------------------------------------------
-def test_ppo_learns_pendulum():
-    log = run("ppo", "Pendulum-v1", 60_000, num_envs=4)
+# Measured eval curves (seed 0, 4 envs, 2,048 steps per iteration), PPO / TRPL: -1298 / -1298 untrained, -507 / -692
+# at 30,720 steps, -273 / -329 at 36,864, -205 / -209 at 61,440 (TRPL dips to -426 at 49,152). The default run stops
+# at 36,864 steps with a threshold that says "swings up" with a wide margin; the full run checks balancing.
+@pytest.mark.parametrize(
+    "algorithm, env_steps, threshold",
+    [
+        ("ppo", 36_000, -600),
+        ("trpl", 36_000, -600),
+        pytest.param("ppo", 60_000, -400, marks=pytest.mark.full),
+        pytest.param("trpl", 60_000, -400, marks=pytest.mark.full),
+    ],
+)
+def test_step_based_on_policy_methods_learn_pendulum(algorithm, env_steps, threshold):
+    log = run(algorithm, "Pendulum-v1", env_steps, num_envs=4)
     assert log.eval_return[0] < -900
-    assert log.eval_return[-1] > -400  # swings up and mostly balances; a random policy gets about -1200
-
-
-def test_trpl_learns_pendulum():
-    log = run("trpl", "Pendulum-v1", 60_000, num_envs=4)
-    assert log.eval_return[0] < -900
-    assert log.eval_return[-1] > -400
+    assert log.eval_return[-1] > threshold  # a random policy gets about -1200; > -400 swings up and mostly balances
 
 
 def test_sac_learns_pendulum():

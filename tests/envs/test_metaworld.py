@@ -20,7 +20,9 @@ from mp3rl.envs.metaworld_tasks import (
 )
 
 # CI subset: one-object reach, grasp-and-place, articulated object, two-object task.
-CI_TASKS = ("reach-v3", "pick-place-v3", "door-open-v3", "stick-pull-v3")
+# two quick experts in the default run (5 s each); pick-place, stick-pull (10 s each) and the other 46 are in
+# test_metaworld_full.py
+CI_TASKS = ("reach-v3", "door-open-v3")
 
 
 def _expert(name: str):
