@@ -95,21 +95,21 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from mp3rl.platform.sweep_spec import load_sweep_file
-    from mp3rl.platform.tune_sweep import run_sweep
+    from mp3rl.platform.tune_sweep import exit_code, run_sweep, summary_line
 
     args.file = sweep_file(args.file)
     sweep = load_sweep_file(args.file)
     summary = run_sweep(sweep)
-    print(f"[{sweep.spec.name}] finished {summary['finished']}, failed {summary['failed']} of {len(sweep.trials)}")
-    return 0 if summary["failed"] == 0 else 1
+    print(summary_line(sweep.spec.name, summary, len(sweep.trials)))
+    return exit_code(summary)
 
 
 def cmd_resume(args: argparse.Namespace) -> int:
-    from mp3rl.platform.tune_sweep import resume_sweep
+    from mp3rl.platform.tune_sweep import exit_code, resume_sweep, summary_line
 
     summary = resume_sweep(args.name, args.storage_path)
-    print(f"[{args.name}] finished {summary['finished']}, failed {summary['failed']}")
-    return 0 if summary["failed"] == 0 else 1
+    print(summary_line(args.name, summary))
+    return exit_code(summary)
 
 
 def _parse_set(items: Sequence[str]) -> dict[str, Any]:
@@ -287,17 +287,17 @@ def cmd_bench(args: argparse.Namespace, rest: list[str]) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from mp3rl.platform.sweep_spec import load_sweep_file
-    from mp3rl.platform.tune_sweep import run_sweep
+    from mp3rl.platform.tune_sweep import exit_code, run_sweep, summary_line
 
     sweep = load_sweep_file(sweep_file(args.file))
     summary = run_sweep(sweep)
-    print(f"[{sweep.spec.name}] finished {summary['finished']}, failed {summary['failed']} of {len(sweep.trials)}")
+    print(summary_line(sweep.spec.name, summary, len(sweep.trials)))
     report = importlib.import_module("mp3rl.analysis.report")
     report_args = [sweep.spec.name, "--metric", args.metric]
     if sweep.spec.tracking_uri:
         report_args += ["--tracking-uri", sweep.spec.tracking_uri]
     code = int(report.main(report_args) or 0)
-    return code or (0 if summary["failed"] == 0 else 1)
+    return code or exit_code(summary)
 
 
 # ------------------------------------------------------------------------------------------------------ parser

@@ -25,7 +25,7 @@ from typing import Any
 import yaml
 
 from mp3rl.analysis import run_schema as schema
-from mp3rl.platform import checkpoints
+from mp3rl.platform import checkpoints, tune_state
 from mp3rl.platform.sweep_spec import SweepError, TrialSpec, ValidatedSweep, load_sweep_file
 from mp3rl.platform.tracking import absolute_tracking_uri, ensure_experiment
 
@@ -345,6 +345,8 @@ def resume_sweep(name: str, storage_path: str = "runs") -> dict[str, int]:
     # every check on the input comes before Ray starts: a bad NAME costs nothing and leaves nothing running
     if not tune.Tuner.can_restore(str(run_dir)):
         raise SweepError("NAME", f"sweep {name!r} has no Tune state in {run_dir} to resume from")
+    for note in tune_state.repair_before_restore(run_dir):
+        print(f"[{name}] {note}", flush=True)
     check_cluster_fits(sweep)  # e.g. resumed on a smaller cluster than the one it started on
     init_ray()
     trainable, run_config = _tuner_parts(sweep)
@@ -397,8 +399,31 @@ def unsaved_results_note(sweep_name: str):
 
 
 def _summarise(results) -> dict[str, int]:
+    """``{"finished": n, "failed": m}`` of a Tune result grid, plus ``"unfinished": u`` when some trials neither
+    reached their budget nor failed (the driver was interrupted, e.g. Ctrl-C: Tune then returns without an error)."""
     failed = sum(r.error is not None for r in results)
-    return {"finished": len(results) - failed, "failed": failed}
+    finished = sum(r.error is None and bool((r.metrics or {}).get("done")) for r in results)
+    summary = {"finished": finished, "failed": failed}
+    if len(results) - finished - failed:
+        summary["unfinished"] = len(results) - finished - failed
+    return summary
+
+
+def summary_line(name: str, summary: dict[str, int], total: int | None = None) -> str:
+    """The one line ``mp3rl sweep|resume|demo`` print at the end of a sweep."""
+    of = f" of {total}" if total is not None else ""
+    line = f"[{name}] finished {summary['finished']}, failed {summary['failed']}{of}"
+    if summary.get("unfinished"):
+        line += f"; {summary['unfinished']} unfinished (interrupted): `mp3rl resume {name}` continues them"
+    return line
+
+
+def exit_code(summary: dict[str, int]) -> int:
+    """0 when every trial finished; 1 when one failed; 130 (the shell's code for Ctrl-C) when the sweep was
+    interrupted with none failed. (2 is bad input, before anything runs.)"""
+    if summary["failed"]:
+        return 1
+    return 130 if summary.get("unfinished") else 0
 
 
 def load_and_run(path: str) -> dict[str, int]:

@@ -130,7 +130,7 @@ def _start_driver(exe: Path, sweep_file: Path, ray_address: str, log) -> subproc
     )
 
 
-def test_driver_killed_then_resume(ray_address, workdir):
+def test_driver_killed_then_resume(ray_address, workdir, capsys):
     """SIGKILL the sweep driver mid-sweep; `mp3rl resume` finishes it without rerunning finished trials."""
     doc = sweep_doc(
         "resumable",
@@ -174,8 +174,13 @@ def test_driver_killed_then_resume(ray_address, workdir):
     assert client.get_run(slow.info.run_id).info.status == "RUNNING"  # the driver died under it
     quick_history = step_history(client, quick.info.run_id)
     time.sleep(2.0)  # the dead job's trial actors are being torn down by Ray
+    # a driver killed while Tune copies its state into the run folder leaves a file cut short there (seen under
+    # load): resume takes Ray's complete staging copy instead of letting Tune's restore fail and start over
+    searcher_state = max((workdir / "runs" / "resumable").glob("basic-variant-state-*.json"))
+    searcher_state.write_bytes(searcher_state.read_bytes()[:20])
 
     assert cli.main(["resume", "resumable"]) == 0
+    assert f"Tune state file {searcher_state.name} was cut short" in capsys.readouterr().out
 
     runs = runs_by_label(client, "resumable")
     assert {k: [r.info.run_id for r in v] for k, v in runs.items()} == {
