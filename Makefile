@@ -22,12 +22,15 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/mp3rl demo
 
+# Two pytest-xdist workers, a test file each at a time (files share module-scoped fixtures; each worker has its own
+# Ray instance): 2 cores' worth. `pytest tests/...` by hand runs serially.
+PYTEST_PARALLEL := -n 2 --dist loadfile
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest $(PYTEST_PARALLEL)
 
 test-full: $(STAMP)
 	$(PY) -m pip install -q -e ".[test,peer,server]"  # peer (Stable-Baselines3) and server (psycopg2) extras of the full tests
-	$(PY) -m pytest -m "full or not full"
+	$(PY) -m pytest $(PYTEST_PARALLEL) -m "full or not full"
 
 # ruff (lint + format check) on every Python file; mypy on the typed core. mypy cannot see setup.py's package-dir
 # mapping, so it runs on build/typecheck/mp3rl/<folder> links to the top-level folders.
