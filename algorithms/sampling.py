@@ -121,16 +121,17 @@ class RolloutWorker:
             torch.set_num_threads(max(1, int(num_threads)))
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.task, self.env_kwargs, self.kind = task, dict(env_kwargs or {}), SampleKind(sample_kind)
+        self.task, self.env_kwargs = task, dict(env_kwargs or {})
         self.num_envs, self.worker_index, self.seed = int(num_envs), worker_index, seed
+        self.envs = [self._make() for _ in range(self.num_envs)]  # first: the policy may still be on its way
+        self.kind = SampleKind(self._resolve(sample_kind))
         # Copies of one pickled policy would draw identical noise: each worker seeds its own. Evaluation gets its
         # own instance because stateful policies (NDP's per-env plans) must not see two sets of env columns.
-        self.policy = policy
+        self.policy = self._resolve(policy)
         self.policy.seed(derived_seed(seed, POLICY_STREAM, worker_index, generation))
-        self.eval_policy = copy.deepcopy(policy)
+        self.eval_policy = copy.deepcopy(self.policy)
         self.eval_policy.seed(derived_seed(seed, POLICY_STREAM, EVAL_STREAM, worker_index))
         self._eval_weights_version = None
-        self.envs = [self._make() for _ in range(self.num_envs)]
         space = self.envs[0].action_space
         self._bounds = (
             (np.asarray(space.low, np.float64), np.asarray(space.high, np.float64))
@@ -151,6 +152,11 @@ class RolloutWorker:
 
     def _make(self) -> gym.Env:
         return make_env(self.task, self.env_kwargs)
+
+    def _resolve(self, value: Any) -> Any:
+        """``sample_kind`` or ``policy`` as given. The platform's Ray actor overrides this to wait here, after its
+        envs are built, for a value its trial's learner is still computing."""
+        return value
 
     def pid(self) -> int:
         return os.getpid()

@@ -15,11 +15,29 @@ from mp3rl.algorithms import sampling
 from mp3rl.algorithms.sampling import EVAL_STREAM, POLICY_STREAM, derived_seed, peak_rss_mb
 from mp3rl.platform import algorithm_catalog
 
-__all__ = ["EVAL_STREAM", "POLICY_STREAM", "RolloutWorker", "derived_seed", "peak_rss_mb"]
+__all__ = ["EVAL_STREAM", "POLICY_STREAM", "FromLearner", "RolloutWorker", "derived_seed", "peak_rss_mb"]
+
+
+class FromLearner:
+    """A value the trial's learner actor is still computing (``ref``: its Ray ObjectRef; ``key``: the entry of the
+    dict it returns, or None for the whole value). Handed to a rollout actor's constructor in place of
+    ``sample_kind`` or ``policy`` so the actor's process starts, imports and builds its envs while the learner builds
+    the algorithm; Ray would otherwise wait for a top-level ref argument before starting the actor at all. The ref
+    sits in a list because Ray resolves only top-level arguments."""
+
+    def __init__(self, ref: Any, key: str | None = None):
+        self.refs, self.key = [ref], key
+
+    def get(self) -> Any:
+        import ray
+
+        value = ray.get(self.refs[0])
+        return value if self.key is None else value[self.key]
 
 
 class RolloutWorker(sampling.RolloutWorker):
-    """The rollout actor class (arguments as :class:`mp3rl.algorithms.sampling.RolloutWorker`)."""
+    """The rollout actor class (arguments as :class:`mp3rl.algorithms.sampling.RolloutWorker`; ``sample_kind`` and
+    ``policy`` may be :class:`FromLearner`)."""
 
     def __init__(
         self,
@@ -35,6 +53,9 @@ class RolloutWorker(sampling.RolloutWorker):
     ):
         algorithm_catalog.load_plugins()  # they may register test envs
         super().__init__(task, env_kwargs, sample_kind, num_envs, worker_index, seed, policy, num_threads, generation)
+
+    def _resolve(self, value: Any) -> Any:
+        return value.get() if isinstance(value, FromLearner) else value
 
     def node_id(self) -> str:
         """The Ray node this actor runs on."""

@@ -114,6 +114,7 @@ class TrialLoop:
         self.config_dict = algorithm_catalog.config_to_dict(self.config)
 
         from mp3rl.platform.learner import Learner
+        from mp3rl.platform.rollout import FromLearner
 
         learner_cpus = float(self.res.learner_cpus)
         self.learner = (
@@ -121,19 +122,29 @@ class TrialLoop:
             .options(num_cpus=learner_cpus, max_restarts=0, **self._placement(0))
             .remote(self.resolved, trial.seed, max(1, int(learner_cpus)))
         )
-        info = ray.get(self.learner.describe.remote())
-        self.sample_kind, self.samples_per_iteration = info["sample_kind"], info["samples_per_iteration"]
-        self.learner_node = info["node_id"]
-        self.policy = ray.get(self.learner.make_policy.remote())
+        info_ref, policy_ref = self.learner.describe.remote(), self.learner.make_policy.remote()
         self.num_actors, self.envs_per_actor = self.res.rollout_actors, self.res.envs_per_actor
         self.total_envs = self.num_actors * self.envs_per_actor
-        # T decisions per env: the batch is [T, N*M], at least samples_per_iteration decisions
-        self.decisions_per_env = max(1, math.ceil(self.samples_per_iteration / self.total_envs))
         self.iteration = 0
         self.env_steps = 0
         self.actor_restarts = 0
-        self.weights_ref = self.learner.policy_weights.remote()
+        # the rollout actors start together with the learner (each process starting and importing takes seconds):
+        # they build their envs, then wait for the learner's sample kind and policy (FromLearner)
+        self.sample_kind: Any = FromLearner(info_ref, "sample_kind")
+        self.policy: Any = FromLearner(policy_ref)
         self.actors = [self._start_actor(j, generation=0) for j in range(self.num_actors)]
+        try:
+            info = ray.get(info_ref)
+            self.policy = ray.get(policy_ref)  # a replacement actor gets the value itself
+        except Exception:
+            for actor in self.actors:
+                ray.kill(actor, no_restart=True)
+            raise
+        self.sample_kind, self.samples_per_iteration = info["sample_kind"], info["samples_per_iteration"]
+        self.learner_node = info["node_id"]
+        # T decisions per env: the batch is [T, N*M], at least samples_per_iteration decisions
+        self.decisions_per_env = max(1, math.ceil(self.samples_per_iteration / self.total_envs))
+        self.weights_ref = self.learner.policy_weights.remote()
 
     # ------------------------------------------------------------------------------------------------ actors
 

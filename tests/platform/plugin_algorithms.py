@@ -32,9 +32,18 @@ TASK = "mp3rl/PlatformTestLine-v0"
 HORIZON = 20
 
 
+def note_time(timeline_dir: str, what: str) -> None:
+    """Append ``what <pid> <time.time()>`` to ``timeline_dir/timeline`` (when given): what happened when, in which
+    process, for the tests of the platform's start order."""
+    if timeline_dir:
+        with open(Path(timeline_dir) / "timeline", "a") as f:
+            f.write(f"{what} {os.getpid()} {time.time():.6f}\n")
+
+
 class LineEnv(gym.Env):
-    def __init__(self, decision_steps: int = 1, step_sleep_s: float = 0.0):
+    def __init__(self, decision_steps: int = 1, step_sleep_s: float = 0.0, timeline_dir: str = ""):
         self.decision_steps, self.step_sleep_s = decision_steps, step_sleep_s
+        note_time(timeline_dir, "env_built")
         self.observation_space = gym.spaces.Box(-2.0, 2.0, (2,), np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float64)
         self.t = 0
@@ -81,6 +90,8 @@ class LinearConfig:
     # "truncate-newest" (the newest state file cut to half its bytes) or "garbage-all" (every one random bytes)
     corrupt_checkpoints: str = ""
     checkpoint_root: str = ""
+    build_sleep_s: float = 0.0  # the algorithm's constructor takes this long (a slow learner start) ...
+    timeline_dir: str = ""  # ... and notes when it is done, and each env when it is built (note_time)
 
 
 class LinearPolicy:
@@ -117,6 +128,9 @@ class LinearAlgorithm(Algorithm):
         self.obs_mean = np.zeros(self.obs_dim)  # a "normaliser" statistic, checkpointed
         self.updates = 0
         self.rng = np.random.default_rng(seed)
+        if config.build_sleep_s:
+            time.sleep(config.build_sleep_s)
+        note_time(config.timeline_dir, "learner_built")
 
     @property
     def samples_per_iteration(self) -> int:
@@ -245,6 +259,8 @@ class LinearProvider:
     def env_kwargs(self, config: LinearConfig) -> dict[str, Any]:
         steps = HORIZON if config.sample_kind == "episodes" else config.decision_steps
         kwargs: dict[str, Any] = {"decision_steps": steps, "step_sleep_s": config.step_sleep_s}
+        if config.timeline_dir:
+            kwargs["timeline_dir"] = config.timeline_dir
         return kwargs
 
     def make_algorithm(self, obs_space, action_space, config: LinearConfig, seed: int):

@@ -95,3 +95,40 @@ def test_same_seed_same_layout_same_history(ray_address):
     assert first[-1]["env_steps"] > first[0]["env_steps"] > 0
     assert "eval/return" in first[0] and np.isfinite(first[0]["eval/return"])
     assert any(k.startswith(("loss/", "trust_region/")) for k in first[0])
+
+
+def test_rollout_actors_start_while_the_learner_builds(ray_address, workdir):
+    """The learner takes 6 s to build its algorithm: the trial's two rollout actors start meanwhile and have built
+    their envs before it is done (they wait only for its policy), and the first iteration runs normally."""
+    sweep = validate_sweep(
+        {
+            "name": "start-order",
+            "tasks": ["mp3rl/PlatformTestLine-v0"],
+            "seeds": [0],
+            "algorithms": [
+                {
+                    "algorithm": "test-linear",
+                    "overrides": {"num_samples": 40, "build_sleep_s": 6.0, "timeline_dir": str(workdir)},
+                }
+            ],
+            "budget": {"env_steps": 40},
+            "resources": {"rollout_actors": 2, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        }
+    )
+    loop = TrialLoop(sweep.trials[0], TrialSettings.of(sweep.spec))
+    try:
+        metrics = loop.step()
+        learner_pid = loop.ray.get(loop.learner.describe.remote())["pid"]
+        actor_pids = set(loop.ray.get([a.pid.remote() for a in loop.actors]))
+    finally:
+        loop.close()
+    assert metrics["env_steps"] == 40
+    events = [line.split() for line in (workdir / "timeline").read_text().splitlines()]
+    built = max(float(t) for what, pid, t in events if what == "learner_built" and int(pid) == learner_pid)
+    envs = {}
+    for what, pid, t in events:
+        if what == "env_built" and int(pid) in actor_pids:
+            envs.setdefault(int(pid), []).append(float(t))
+    # each actor's first two envs are its sampling envs (evaluation envs come later, at the first evaluation)
+    assert set(envs) == actor_pids and all(len(v) >= 2 for v in envs.values())
+    assert max(sorted(v)[1] for v in envs.values()) < built, (envs, built)
