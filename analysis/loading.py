@@ -53,6 +53,7 @@ RUN_COLUMNS = (
     "error",
     "excluded",
     "start_time",
+    "video",
 )
 
 
@@ -69,7 +70,7 @@ class RunData:
         (numbers parsed where they parse). ``reached_env_steps`` is the largest ``step`` of any metric the run
         logged; ``complete`` = status FINISHED and reached >= ``budget_env_steps`` (budget tag missing: FINISHED
         suffices); ``failed`` = status FAILED or KILLED; ``excluded`` is None or the reason the run is left out of
-        every metric.
+        every metric; ``video`` is the run's ``mp3rl.video`` tag (``evaluation/video.mp4`` when it logged one).
     history: tidy frame, one row per logged point of the requested metrics, columns :data:`TIDY_COLUMNS`
         (``env_steps`` int, ``value`` float); only runs that are not excluded. A step logged twice keeps the
         value logged last.
@@ -182,6 +183,7 @@ def _run_row(sweep: str, run) -> dict:
         "error": tags.get(schema.ERROR_TAG),
         "excluded": excluded,
         "start_time": run.info.start_time,
+        "video": tags.get(schema.VIDEO_TAG),
     }
     for key, value in tags.items():
         if key.startswith(schema.GRID_TAG_PREFIX):

@@ -309,9 +309,9 @@ def _render(template: str, **context: Any) -> str:
 
 
 def _videos(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> list[dict[str, Any]]:
-    """One evaluation video per (label, task): that of the lowest-seed finished run that logged one (the platform's
-    ``evaluation/video.mp4``, with ``evaluation/trajectory.png`` for MP policies), copied into ``out/videos/``.
-    Returns per video its ``src`` (relative to ``out``), ``caption`` and ``trajectory`` (a :class:`_Figure` or
+    """One evaluation video per (label, task): that of the lowest-seed finished run that logged one (tag
+    ``mp3rl.video``: the platform's ``evaluation/video.mp4``, with ``evaluation/trajectory.png`` for MP policies),
+    copied into ``out/videos/``. Returns per video its ``src`` (relative to ``out``), ``caption`` and ``trajectory`` (a :class:`_Figure` or
     None)."""
     from mlflow.tracking import MlflowClient
 
@@ -320,7 +320,10 @@ def _videos(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> list[dic
     client = MlflowClient(tracking_uri=resolve_tracking_uri(tracking_uri))
     out = out.resolve()  # MLflow returns absolute download paths; the page links them relative to out
     videos = []
-    candidates = runs[runs["excluded"].isna() & ~runs["failed"]].sort_values(["label", "task", "seed"])
+    # the tag says which runs logged a video (the platform sets it after the upload): only those are asked for
+    # their artifacts, one MLflow call each (listing every run's took minutes on 8,000 runs)
+    logged_one = runs["video"] == VIDEO_ARTIFACT
+    candidates = runs[runs["excluded"].isna() & ~runs["failed"] & logged_one].sort_values(["label", "task", "seed"])
     for (label, task), group in candidates.groupby(["label", "task"], sort=True):
         for _, run in group.iterrows():
             try:

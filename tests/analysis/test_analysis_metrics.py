@@ -129,6 +129,55 @@ def test_probability_of_improvement_matches_pair_counting_on_shared_tasks():
         probability_of_improvement(matrix, [("x", "nope")], reps=10)
 
 
+def test_vectorised_improvement_probability_is_rliables_and_so_is_its_interval():
+    from rliable import library as rly
+    from rliable import metrics as rly_metrics
+
+    from mp3rl.analysis.metrics import improvement_probability, seeded_global_numpy
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n_x, n_y, tasks = rng.integers(1, 8), rng.integers(1, 8), rng.integers(1, 6)
+        x = np.round(rng.uniform(size=(n_x, tasks)), 1)  # rounding makes ties
+        y = np.round(rng.uniform(size=(n_y, tasks)), 1)
+        if rng.uniform() < 0.1 and n_x == n_y:
+            y = x.copy()  # rliable's special case: identical columns
+        assert improvement_probability(x, y) == rly_metrics.probability_of_improvement(x, y)
+
+    # the report's interval: rliable's own statistic, bootstrapped with the same seed, gives the same numbers
+    x, y = np.round(rng.uniform(size=(6, 3)), 1), np.round(rng.uniform(size=(5, 3)), 1)
+    matrix = ScoreMatrix(
+        scores={"x": x, "y": y},
+        tasks={"x": ("t0", "t1", "t2"), "y": ("t0", "t1", "t2")},
+        seeds={"x": np.zeros_like(x, int), "y": np.zeros_like(y, int)},
+    )
+    ours = probability_of_improvement(matrix, [("x", "y")], reps=200, seed=4).iloc[0]
+    with seeded_global_numpy(4, "improvement", "x", "y"):
+        point, interval = rly.get_interval_estimates(
+            {"k": [x, y]}, rly_metrics.probability_of_improvement, reps=200, confidence_interval_size=0.95
+        )
+    assert (ours["point"], ours["lower"], ours["upper"]) == (point["k"], *np.ravel(interval["k"]))
+
+
+def test_vectorised_profile_is_rliables_score_distribution_and_so_are_its_bands():
+    from rliable import library as rly
+
+    from mp3rl.analysis.metrics import fraction_above, seeded_global_numpy
+
+    rng = np.random.default_rng(5)
+    taus = np.linspace(0.0, 1.0, 101)
+    for _ in range(50):
+        scores = np.round(rng.uniform(size=(rng.integers(1, 9), rng.integers(1, 6))), 2)  # ties with the taus
+        np.testing.assert_array_equal(fraction_above(scores, taus), rly.score_distributions(scores, taus))
+    scores = np.round(rng.uniform(size=(7, 4)), 2)
+    ours = performance_profiles({"a": scores}, taus, reps=100, seed=2)
+    with seeded_global_numpy(2, "profile", "a"):
+        profile, interval = rly.create_performance_profile({"a": scores}, taus, reps=100)
+    np.testing.assert_array_equal(ours["fraction"], profile["a"])
+    np.testing.assert_array_equal(ours["lower"], interval["a"][0])
+    np.testing.assert_array_equal(ours["upper"], interval["a"][1])
+
+
 def test_performance_profile_is_the_fraction_of_runs_above_tau():
     scores = _known_scores()
     taus = np.array([0.0, 0.1, 0.25, 0.5, 0.9, 1.0])
