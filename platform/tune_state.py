@@ -7,11 +7,13 @@ then fails ("Failed to restore the run state ... EOFError"), starts the experime
 trial, and every trial fails in setup. Ray 2.60 has no option for this.
 
 Each Tune session ``S`` (a driver run) writes a pair: ``experiment_state-S.json`` (the trials, JSON) and, for a grid
-search, ``basic-variant-state-S.json`` (the searcher, which trials it has created; a cloudpickle). Tune restores from the newest name of
-each. :func:`repair_before_restore` makes sure the newest pair is readable:
+search, ``basic-variant-state-S.json`` (the searcher, which trials it has created; a cloudpickle). Tune restores from
+the newest name of each. The two must come from the same moment: a searcher state newer than the experiment state
+names trials the experiment state lacks, and Tune would never run them. :func:`repair_before_restore` makes sure the
+newest pair is readable:
 
-1. a damaged file is replaced by its complete staging copy when one is on this machine (same name, atomically
-   written), else
+1. when a file of it is damaged, the pair is replaced by the complete pair of Ray's staging folder on this machine
+   (same names, both readable), else
 2. the whole newest pair is set aside (renamed ``damaged-<name>``, which Tune no longer matches) and the previous
    session's pair is used: trials then continue from their newest checkpoints on disk, and MLflow keeps each
    iteration once (:mod:`mp3rl.platform.trial` skips steps already logged);
@@ -81,14 +83,17 @@ def ray_staging_roots() -> list[Path]:
     return [base]
 
 
-def staging_copy(sweep_name: str, file_name: str, roots: list[Path]) -> Path | None:
-    """The newest readable copy of Tune state file ``file_name`` of sweep ``sweep_name`` in a Ray session's staging
-    folder under ``roots``, or None."""
-    candidates: list[Path] = []
+def staging_pair(sweep_name: str, file_names: list[str], roots: list[Path]) -> Path | None:
+    """The newest staging folder of sweep ``sweep_name`` under ``roots`` (Ray sessions' ``driver_artifacts``) that
+    holds every one of ``file_names``, each readable; or None."""
+    folders: list[Path] = []
     for root in roots:
-        candidates += root.glob(f"session_*/artifacts/*/{sweep_name}/driver_artifacts/{file_name}")
-    candidates.sort(key=lambda p: p.stat().st_mtime, reverse=True)
-    return next((p for p in candidates if readable(p)), None)
+        folders += root.glob(f"session_*/artifacts/*/{sweep_name}/driver_artifacts")
+    folders.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+    for folder in folders:
+        if all((folder / name).is_file() and readable(folder / name) for name in file_names):
+            return folder
+    return None
 
 
 def repair_before_restore(run_dir: Path, roots: list[Path] | None = None) -> list[str]:
@@ -99,19 +104,18 @@ def repair_before_restore(run_dir: Path, roots: list[Path] | None = None) -> lis
     found = sessions(run_dir)
     for session, files in found:
         damaged = [p for p in files if not readable(p)]
-        for path in list(damaged):
-            copy = staging_copy(run_dir.name, path.name, roots)
-            if copy is None:
-                continue
-            tmp = path.with_name(f".repair-{path.name}")
-            shutil.copyfile(copy, tmp)
-            os.replace(tmp, path)
-            damaged.remove(path)
-            notes.append(
-                f"Tune state file {path.name} was cut short (driver killed while copying it): restored "
-                f"from Ray's complete copy {copy}"
-            )
         if not damaged:
+            return notes
+        staged = staging_pair(run_dir.name, [p.name for p in files], roots)
+        if staged is not None:
+            for path in files:
+                tmp = path.with_name(f".repair-{path.name}")
+                shutil.copyfile(staged / path.name, tmp)
+                os.replace(tmp, path)
+            notes.append(
+                f"Tune state file {', '.join(p.name for p in damaged)} was cut short (driver killed while copying "
+                f"it): the state of session {session} restored from Ray's complete copy in {staged}"
+            )
             return notes
         for path in files:
             path.rename(path.with_name(SET_ASIDE_PREFIX + path.name))

@@ -181,6 +181,7 @@ def test_driver_killed_then_resume(ray_address, workdir, capsys):
 
     assert cli.main(["resume", "resumable"]) == 0
     assert f"Tune state file {searcher_state.name} was cut short" in capsys.readouterr().out
+    assert not list(searcher_state.parent.glob("damaged-*"))  # repaired from Ray's copy, not set aside
 
     runs = runs_by_label(client, "resumable")
     assert {k: [r.info.run_id for r in v] for k, v in runs.items()} == {

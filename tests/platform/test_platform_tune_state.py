@@ -57,25 +57,51 @@ def test_intact_state_is_left_alone(tmp_path):
     assert _what_tune_loads(run_dir) == (f"experiment_state-{NEW}.json", {"searcher": NEW})
 
 
-def test_damaged_file_is_replaced_by_rays_staging_copy(tmp_path):
+def _stage(tmp_path: Path, sweep: str, job: str, states: dict[str, dict]) -> Path:
+    staged = tmp_path / "ray" / "session_2026" / "artifacts" / job / sweep / "driver_artifacts"
+    for name, state in states.items():
+        _write(staged / name, state)
+    return staged
+
+
+def test_damaged_file_is_replaced_with_its_pair_from_rays_staging_copy(tmp_path):
     run_dir = _run_dir(tmp_path)
-    staged = tmp_path / "ray" / "session_2026" / "artifacts" / "job1" / "sweepname" / "driver_artifacts"
-    _write(staged / f"basic-variant-state-{NEW}.json", {"searcher": NEW, "complete": True})
+    staged = _stage(
+        tmp_path,
+        "sweepname",
+        "job1",
+        {
+            f"experiment_state-{NEW}.json": {"trials": NEW, "staged": True},
+            f"basic-variant-state-{NEW}.json": {"searcher": NEW, "staged": True},
+        },
+    )
     _cut_short(run_dir / f"basic-variant-state-{NEW}.json")
     with pytest.raises((EOFError, pickle.UnpicklingError)):  # what Tune's restore would have met
         _load_newest_checkpoint(str(run_dir), tune_state.SEARCHER_PATTERN)
 
     notes = tune_state.repair_before_restore(run_dir, roots=[tmp_path / "ray"])
-    assert len(notes) == 1 and "restored" in notes[0] and str(staged) in notes[0]
-    assert _what_tune_loads(run_dir) == (f"experiment_state-{NEW}.json", {"searcher": NEW, "complete": True})
+    assert len(notes) == 1 and "cut short" in notes[0] and str(staged) in notes[0]
+    assert _what_tune_loads(run_dir) == (f"experiment_state-{NEW}.json", {"searcher": NEW, "staged": True})
+    # both files of the pair come from the same snapshot: the searcher never names trials the state lacks
+    staged_trials = json.loads((run_dir / f"experiment_state-{NEW}.json").read_text())
+    assert staged_trials == {"trials": NEW, "staged": True}
     assert not list(run_dir.glob("damaged-*")) and not list(run_dir.glob(".repair-*"))
+
+
+def test_a_staging_folder_without_the_whole_pair_is_not_used(tmp_path):
+    run_dir = _run_dir(tmp_path)
+    _stage(tmp_path, "sweepname", "job1", {f"basic-variant-state-{NEW}.json": {"searcher": NEW}})  # half a pair
+    _cut_short(run_dir / f"basic-variant-state-{NEW}.json")
+    notes = tune_state.repair_before_restore(run_dir, roots=[tmp_path / "ray"])
+    assert len(notes) == 1 and "set aside" in notes[0]
+    assert _what_tune_loads(run_dir) == (f"experiment_state-{OLD}.json", {"searcher": OLD})
 
 
 def test_damaged_newest_pair_without_copy_falls_back_to_the_session_before(tmp_path):
     run_dir = _run_dir(tmp_path)
     _cut_short(run_dir / f"experiment_state-{NEW}.json")
-    staged = tmp_path / "ray" / "session_2026" / "artifacts" / "job1" / "othersweep" / "driver_artifacts"
-    _write(staged / f"experiment_state-{NEW}.json", {"trials": "of another sweep"})  # not ours: not used
+    other = {f"experiment_state-{NEW}.json": {"trials": "x"}, f"basic-variant-state-{NEW}.json": {"searcher": "x"}}
+    _stage(tmp_path, "othersweep", "job1", other)  # another sweep's complete pair: not used
 
     notes = tune_state.repair_before_restore(run_dir, roots=[tmp_path / "ray"])
     assert len(notes) == 1 and NEW in notes[0] and "set aside" in notes[0]
