@@ -1,8 +1,8 @@
 """Tune's experiment-state files of a sweep, checked (and repaired) before ``Tuner.restore``.
 
-Tune writes its state atomically into a staging folder of the Ray session
-(``<ray tmp>/session_*/artifacts/<job>/<sweep name>/driver_artifacts``) and then *copies* it into the sweep's run
-folder, not atomically. A driver killed during that copy leaves a truncated file in the run folder; Tune's restore
+Tune writes its state into a staging folder of the Ray session
+(``<ray tmp>/session_*/artifacts/<job>/<sweep name>/driver_artifacts``; the searcher state atomically, the experiment
+state not) and then *copies* it into the sweep's run folder, not atomically. A driver killed during that copy leaves a truncated file in the run folder; Tune's restore
 then fails ("Failed to restore the run state ... EOFError"), starts the experiment over with a config that lacks the
 trial, and every trial fails in setup. Ray 2.60 has no option for this.
 
