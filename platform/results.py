@@ -9,7 +9,8 @@ ordering the paper reports), in order:
    its Tune state and checkpoints, so an interrupted ``make results`` resumes where it stopped.
 2. ``mp3rl report`` writes the full report to ``.results/reports/<sweep>/``; its learning-curve figure, the
    ``final_metrics.csv`` (IQM with 95% stratified-bootstrap CIs) and ``curves.csv`` are copied to
-   ``docs/results/<sweep>/`` with a ``summary.json`` (wall time, runs, completion).
+   ``docs/results/<sweep>/`` with a ``summary.json`` (wall time, runs, completion; optional ``wall_note`` and
+   ``notes``, written by hand, go on the page with it).
 3. ``docs/results.md`` is written from every summary present: per experiment the figure, the IQM table, the paper's
    claim and one verdict per claimed pair (:func:`verdict`), and the command that reruns it.
 
@@ -225,7 +226,10 @@ def write_page(docs: Path) -> Path:
         final = pd.read_csv(summary_file.parent / "final_metrics.csv")
         iqm = final[final["metric"] == "IQM"].to_dict("records")
         state = "complete" if summary["complete"] else "PARTIAL (not every run reached its budget)"
-        lines += [f"Measured: {state}, {summary['wall_s'] / 60:.0f} min wall on this machine. Rerun: {rerun}.", ""]
+        wall = f"{summary['wall_s'] / 60:.0f} min wall on this machine"
+        if summary.get("wall_note"):  # e.g. a sweep resumed across sessions whose first part was not timed
+            wall += f" ({summary['wall_note']})"
+        lines += [f"Measured: {state}, {wall}. Rerun: {rerun}.", ""]
         for fig in summary["figures"]:
             lines += [f"![{exp.title}](results/{name}/{fig})", ""]
         lines += _iqm_table(iqm) + [""]
@@ -236,6 +240,7 @@ def write_page(docs: Path) -> Path:
         if not pairs and len(iqm) >= 2:
             ranked = sorted(iqm, key=lambda r: -r["point"])
             lines += [f"- {verdict(ranked[0], ranked[1])} (no claimed ordering: best against runner-up)"]
+        lines += [f"- {note}" for note in summary.get("notes", [])]  # what the numbers alone do not say
         lines += [""]
     page = docs / "results.md"
     page.write_text("\n".join(lines), encoding="utf-8")

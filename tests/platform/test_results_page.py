@@ -86,6 +86,14 @@ def test_page_lists_unrun_experiments_and_renders_a_finished_one(tmp_path) -> No
     other = results.sweep_name(results.SMALL_SWEEPS / results.EXPERIMENTS[0].sweep_file)
     assert f"**Not run yet.** `.venv/bin/mp3rl results --only {other}`" in page
 
+    # hand-written context in the summary goes on the page: the wall time's caveat, notes after the verdicts
+    summary = json.loads((folder / "summary.json").read_text())
+    summary.update(wall_note="first part not timed", notes=["PPO's return is mostly the velocity penalty."])
+    (folder / "summary.json").write_text(json.dumps(summary))
+    section = results.write_page(tmp_path).read_text().split(f"## {exp.title}")[1].split("\n## ")[0]
+    assert "10 min wall on this machine (first part not timed)." in section
+    assert section.index("MP3-BB > PPO: the ordering holds") < section.index("- PPO's return is mostly the velocity")
+
 
 def test_unknown_only_name_is_refused(capsys) -> None:
     assert results.main(["--only", "nope", "--no-run", "--docs", "/nonexistent"]) == 2
