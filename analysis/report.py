@@ -311,8 +311,8 @@ def _render(template: str, **context: Any) -> str:
 def _videos(runs: pd.DataFrame, tracking_uri: str | None, out: Path) -> list[dict[str, Any]]:
     """One evaluation video per (label, task): that of the lowest-seed finished run that logged one (tag
     ``mp3rl.video``: the platform's ``evaluation/video.mp4``, with ``evaluation/trajectory.png`` for MP policies),
-    copied into ``out/videos/``. Returns per video its ``src`` (relative to ``out``), ``caption`` and ``trajectory`` (a :class:`_Figure` or
-    None)."""
+    copied into ``out/videos/``. Returns per video its ``src`` (relative to ``out``), ``caption`` and
+    ``trajectory`` (a :class:`_Figure` or None)."""
     from mlflow.tracking import MlflowClient
 
     from mp3rl.analysis.loading import resolve_tracking_uri

@@ -43,7 +43,7 @@ def readable(path: Path) -> bool:
     import ray.cloudpickle as cloudpickle
 
     try:
-        if fnmatch.fnmatch(path.name.removeprefix(SET_ASIDE_PREFIX), EXPERIMENT_PATTERN):
+        if fnmatch.fnmatch(path.name, EXPERIMENT_PATTERN):
             json.loads(path.read_bytes())  # its embedded pickles are not decoded: that would run their code
         else:
             with open(path, "rb") as f:

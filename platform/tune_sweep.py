@@ -404,8 +404,9 @@ def _summarise(results) -> dict[str, int]:
     failed = sum(r.error is not None for r in results)
     finished = sum(r.error is None and bool((r.metrics or {}).get("done")) for r in results)
     summary = {"finished": finished, "failed": failed}
-    if len(results) - finished - failed:
-        summary["unfinished"] = len(results) - finished - failed
+    unfinished = len(results) - finished - failed
+    if unfinished:
+        summary["unfinished"] = unfinished
     return summary
 
 
