@@ -63,7 +63,9 @@ ACTOR_RESTARTS_METRIC = "rollout/actor_restarts"  #: rollout actors restarted so
 RESAMPLED_BATCHES_METRIC = "rollout/resampled_batches"  #: batches re-sampled this iteration (a dead actor's)
 SAMPLE_TIME_METRIC = "time/sample_s"  #: seconds this iteration spent sampling
 UPDATE_TIME_METRIC = "time/update_s"  #: seconds in the learner's update
-EVAL_TIME_METRIC = "time/eval_s"  #: seconds evaluating (0 when it did not evaluate)
+#: seconds the evaluation of this iteration's policy ran in the slowest rollout actor (0 when it did not evaluate);
+#: with ``evaluation.overlap`` it ran during the next iteration's update
+EVAL_TIME_METRIC = "time/eval_s"
 ITERATION_TIME_METRIC = "time/iteration_s"  #: seconds of the whole iteration
 ENV_STEPS_PER_S_METRIC = "time/env_steps_per_s"  #: env steps sampled per second of sampling
 PEAK_RSS_PREFIX = "system/peak_rss_mb_"  #: ``<prefix>driver`` / ``learner`` / ``rollout<j>``: peak RSS in MiB

@@ -24,6 +24,7 @@ BENCHMARKS = {
     "rollout": "mp3rl.platform.bench.rollout",
     "analysis": "mp3rl.platform.bench.analysis",
     "sweep-overhead": "mp3rl.platform.bench.sweep_overhead",
+    "iteration": "mp3rl.platform.bench.iteration",
     "paired": "mp3rl.platform.bench.paired",  # a tool: one benchmark on a base revision and this tree; not in `all`
 }
 

@@ -62,3 +62,12 @@ class RolloutWorker(sampling.RolloutWorker):
         import ray
 
         return ray.get_runtime_context().get_node_id()
+
+    def timed_evaluate(self, weights: Any, version: int, episode_ids: list[int], deterministic: bool = True):
+        """:meth:`evaluate`, with the seconds it took in this actor: ``(episodes, seconds)``. The trial overlaps
+        evaluation with the learner's update, so only the actor can tell how long the evaluation itself ran."""
+        import time
+
+        start = time.perf_counter()
+        episodes = self.evaluate(weights, version, episode_ids, deterministic)
+        return episodes, time.perf_counter() - start

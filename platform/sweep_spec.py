@@ -92,12 +92,18 @@ class Evaluation(_Strict):
         deterministic: act with the mean (ES: unperturbed) policy.
         video: at the end of the trial, render evaluation episode 0 into the MLflow artifact
             ``evaluation/video.mp4`` (MP policies also ``evaluation/trajectory.png``); see ``mp3rl render``.
+        overlap: evaluate iteration i's policy on the rollout actors while the learner runs update i+1 (queued
+            behind sample i+1, which uses the same weights), so an iteration costs sample + max(update, evaluation)
+            instead of their sum. Iteration i's record (training and evaluation metrics, at its env step) then
+            reaches MLflow one iteration later; the last iteration is always evaluated before the trial ends.
+            ``false``: evaluate before the next iteration starts.
     """
 
     every: StrictInt = Field(default=1, ge=1)
     episodes: StrictInt = Field(default=10, ge=1)
     deterministic: StrictBool = True
     video: StrictBool = True
+    overlap: StrictBool = True
 
 
 class Resources(_Strict):

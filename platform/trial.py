@@ -3,7 +3,9 @@
 :class:`TrialLoop` is the compute (no MLflow, no files): per iteration it sends the current weights' object ref to
 every rollout actor, gathers their batches (re-sampling the batch of an actor that died, on a fresh actor in the
 same placement-group bundle), hands the batch refs to the learner, evaluates every ``evaluation.every`` iterations
-on the rollout actors, and returns the iteration's metrics keyed by env steps.
+on the rollout actors, and returns the records (metrics keyed by env steps) that the iteration completed. With
+``evaluation.overlap`` the evaluation of iteration i's policy is queued on the rollout actors behind sample i+1
+(same weights) and runs while the learner runs update i+1; iteration i's record is completed then.
 
 :class:`TrialSession` adds the MLflow run (:mod:`mp3rl.platform.tracking`) and the checkpoint format, and is what
 both the Tune trainable (:mod:`mp3rl.platform.tune_sweep`) and ``mp3rl train`` drive.
@@ -145,6 +147,10 @@ class TrialLoop:
         # T decisions per env: the batch is [T, N*M], at least samples_per_iteration decisions
         self.decisions_per_env = max(1, math.ceil(self.samples_per_iteration / self.total_envs))
         self.weights_ref = self.learner.policy_weights.remote()
+        # the record (env steps, metrics) of the last iteration while its evaluation is still to run (overlap)
+        self.held: tuple[int, dict[str, float]] | None = None
+        # records completed by an iteration that then failed (its update raised), for TrialSession.fail to write
+        self.unreported: list[tuple[int, dict[str, float]]] = []
 
     # ------------------------------------------------------------------------------------------------ actors
 
@@ -191,23 +197,33 @@ class TrialLoop:
         self.ray.kill(self.actors[j], no_restart=True)
         self.actors[j] = self._start_actor(j, generation=self.iteration + 1000 * self.actor_restarts)
 
-    def _on_all_actors(self, call):
-        """``call(actor, j) -> refs`` on every actor; returns the results, re-running the call of dead actors."""
+    def _dispatch(self, call) -> list[tuple[Any, Any]]:
+        """Start ``call(actor, j) -> refs`` on every rollout actor; returns ``[(actor, refs)]`` for :meth:`_gather`."""
+        return [(actor, call(actor, j)) for j, actor in enumerate(self.actors)]
+
+    def _gather(self, started: list[tuple[Any, Any]], call) -> list[Any]:
+        """Wait for the calls :meth:`_dispatch` started; the call of an actor that died is run again on a fresh
+        actor (one that another call already replaced is not replaced twice). Returns the refs, one per actor."""
         from ray.exceptions import RayActorError
 
-        refs = [call(actor, j) for j, actor in enumerate(self.actors)]
         results = []
-        for j in range(self.num_actors):
+        for j, (actor, refs) in enumerate(started):
             while True:
                 try:
                     # a sample call returns [batch, stats]: waiting on stats is enough to see the actor die
-                    self.ray.get(refs[j][-1] if isinstance(refs[j], list) else refs[j])
-                    results.append(refs[j])
+                    self.ray.get(refs[-1] if isinstance(refs, list) else refs)
+                    results.append(refs)
                     break
                 except RayActorError as err:
-                    self._replace_actor(j, err)
-                    refs[j] = call(self.actors[j], j)
+                    if actor is self.actors[j]:
+                        self._replace_actor(j, err)
+                    actor = self.actors[j]
+                    refs = call(actor, j)
         return results
+
+    def _on_all_actors(self, call) -> list[Any]:
+        """``call(actor, j) -> refs`` on every actor; returns the results, re-running the call of dead actors."""
+        return self._gather(self._dispatch(call), call)
 
     # -------------------------------------------------------------------------------------------- iteration
 
@@ -215,22 +231,44 @@ class TrialLoop:
     def done(self) -> bool:
         return self.env_steps >= self.trial.budget_env_steps
 
-    def step(self) -> dict[str, float]:
-        """One iteration: sample, update, (evaluate). Returns its metrics; ``env_steps`` is the metric step."""
+    def step(self) -> list[tuple[int, dict[str, float]]]:
+        """One iteration: sample, update, (evaluate).
+
+        Returns the records ``(env_steps, metrics)`` this iteration completed, in step order: the previous
+        iteration's when its evaluation ran overlapped with this update, then this iteration's unless its own
+        evaluation is now held for the next iteration (:attr:`held`). The last iteration is always evaluated at
+        once, so nothing is held when :attr:`done`.
+        """
         t0 = time.perf_counter()
         restarts_before = self.actor_restarts
-        out = self._on_all_actors(
-            lambda actor, j: list(
+
+        def sample(actor, j):
+            return list(
                 actor.sample.options(num_returns=2).remote(
                     self.weights_ref, self.iteration, self.decisions_per_env, self.total_envs
                 )
             )
-        )
+
+        started = self._dispatch(sample)
+        held, self.held = self.held, None
+        evaluation = self._start_evaluation() if held is not None else None  # queued behind the samples
+        out = self._gather(started, sample)
         batch_refs = [r[0] for r in out]
         stats = self.ray.get([r[1] for r in out])
         t1 = time.perf_counter()
-        alg_metrics = self.ray.get(self.learner.update.remote(*batch_refs))
+        update_ref = self.learner.update.remote(*batch_refs)
+        records: list[tuple[int, dict[str, float]]] = []
+        if held is not None:
+            held[1].update(self._finish_evaluation(evaluation))  # while the learner updates
+            records.append(held)
+        try:
+            alg_metrics = self.ray.get(update_ref)
+        except BaseException:
+            self.unreported = records  # complete although this iteration failed: TrialSession.fail writes them
+            raise
         t2 = time.perf_counter()
+        if held is not None:
+            held[1].update(self.memory())
         bad = sorted(k for k, v in alg_metrics.items() if not math.isfinite(v))
         sampled = sum(s["env_steps"] for s in stats)
         if bad:
@@ -255,34 +293,53 @@ class TrialLoop:
         metrics[schema.ITERATION_METRIC] = float(self.iteration)
         metrics[schema.ACTOR_RESTARTS_METRIC] = float(self.actor_restarts)
         metrics[schema.RESAMPLED_BATCHES_METRIC] = float(self.actor_restarts - restarts_before)
-        eval_s = 0.0
-        if self.iteration % self.eval_cfg.every == 0 or self.done:
-            t3 = time.perf_counter()
+        metrics[schema.EVAL_TIME_METRIC] = 0.0
+        due = self.iteration % self.eval_cfg.every == 0 or self.done
+        if due and not self.done and self.eval_cfg.overlap:
+            self.held = (self.env_steps, metrics)  # evaluated behind the next sample, completed by the next step
+        elif due:
             metrics.update(self.evaluate())
             metrics.update(self.memory())
-            eval_s = time.perf_counter() - t3
         metrics[schema.SAMPLE_TIME_METRIC] = t1 - t0
         metrics[schema.UPDATE_TIME_METRIC] = t2 - t1
-        metrics[schema.EVAL_TIME_METRIC] = eval_s
         metrics[schema.ITERATION_TIME_METRIC] = time.perf_counter() - t0
         metrics[schema.ENV_STEPS_PER_S_METRIC] = sampled / max(t1 - t0, 1e-9)
-        return metrics
+        if self.held is None:
+            records.append((self.env_steps, metrics))
+        return records
 
-    def evaluate(self) -> dict[str, float]:
-        """``evaluation.episodes`` episodes of the current policy, spread over the rollout actors."""
+    def flush(self) -> list[tuple[int, dict[str, float]]]:
+        """Evaluate the held iteration now (no overlap) and return its record; ``[]`` if none is held."""
+        if self.held is None:
+            return []
+        held, self.held = self.held, None
+        held[1].update(self.evaluate())
+        held[1].update(self.memory())
+        return [held]
+
+    def _start_evaluation(self):
+        """Start evaluating the current weights (``evaluation.episodes`` episodes spread over the rollout actors);
+        returns what :meth:`_finish_evaluation` needs."""
         n_eps = self.eval_cfg.episodes
         ids = [[e for e in range(n_eps) if e % self.num_actors == j] for j in range(self.num_actors)]
-        out = self._on_all_actors(
-            lambda actor, j: (
-                actor.evaluate.remote(self.weights_ref, self.iteration, ids[j], self.eval_cfg.deterministic)
-                if ids[j]
-                else self.ray.put([])
-            )
-        )
-        episodes = [e for chunk in self.ray.get(out) for e in chunk]
+        weights_ref, version = self.weights_ref, self.iteration
+
+        def call(actor, j):
+            if not ids[j]:
+                return self.ray.put(([], 0.0))
+            return actor.timed_evaluate.remote(weights_ref, version, ids[j], self.eval_cfg.deterministic)
+
+        return self._dispatch(call), call
+
+    def _finish_evaluation(self, evaluation) -> dict[str, float]:
+        """The evaluation metrics of the run :meth:`_start_evaluation` started (waits for it)."""
+        started, call = evaluation
+        chunks = self.ray.get(self._gather(started, call))
+        episodes = [e for chunk, _ in chunks for e in chunk]
         metrics = {
             schema.EVAL_RETURN: _mean([e["return"] for e in episodes]),
             schema.EVAL_EPISODE_LENGTH: _mean([e["length"] for e in episodes]),
+            schema.EVAL_TIME_METRIC: max(seconds for _, seconds in chunks),
         }
         successes = [e["success"] for e in episodes if e["success"] is not None]
         if successes:
@@ -293,6 +350,11 @@ class TrialLoop:
                 [e["metrics"][name] for e in episodes if name in e["metrics"]]
             )
         return metrics
+
+    def evaluate(self) -> dict[str, float]:
+        """``evaluation.episodes`` episodes of the current policy, spread over the rollout actors (waits for them).
+        ``time/eval_s`` is the longest actor's evaluation time."""
+        return self._finish_evaluation(self._start_evaluation())
 
     def memory(self) -> dict[str, float]:
         """Peak RSS (MiB) of the trial driver, the learner and each rollout actor."""
@@ -321,6 +383,7 @@ class TrialLoop:
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "actor_restarts": self.actor_restarts,
+            "held": self.held,  # its evaluation runs after the restore, with the same (restored) weights
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -328,6 +391,8 @@ class TrialLoop:
         self.ray.get(self.learner.load_state_dict.remote(state["algorithm"]))
         self.iteration, self.env_steps = int(state["iteration"]), int(state["env_steps"])
         self.actor_restarts = int(state["actor_restarts"])
+        held = state.get("held")  # absent in checkpoints written before evaluation overlapped
+        self.held = None if held is None else (int(held[0]), dict(held[1]))
         self.weights_ref = self.learner.policy_weights.remote()
         for j, actor in enumerate(self.actors):
             self.ray.kill(actor, no_restart=True)
@@ -389,15 +454,23 @@ class TrialSession:
         return int(self.last_metrics.get(schema.ENV_STEPS_METRIC, 0)) if self.loop is None else self.loop.env_steps
 
     def step(self) -> dict[str, float]:
+        """One iteration; returns its metrics for Tune and the console. With ``evaluation.overlap`` the evaluation
+        metrics in them are the newest ones completed (the previous evaluated iteration's) until the last
+        iteration, which is evaluated at once; MLflow gets every record at its own step."""
         if self.already_finished:
             return dict(self.last_metrics)
-        metrics = self.loop.step()
-        self.pending.append((self.loop.env_steps, metrics))
-        self.last_metrics = metrics
+        records = self.loop.step()
+        self.pending.extend(records)
+        metrics = self.loop.held[1] if self.loop.held is not None else records[-1][1]
+        evaluated = [m for _, m in records if schema.EVAL_RETURN in m]
+        latest_eval = {k: v for k, v in evaluated[-1].items() if k.startswith(schema.EVAL_PREFIX)} if evaluated else {}
+        if not latest_eval:
+            latest_eval = {k: v for k, v in self.last_metrics.items() if k.startswith(schema.EVAL_PREFIX)}
+        self.last_metrics = {**latest_eval, **metrics}
         self.commit()  # live: visible in MLflow before the next iteration starts
         if self.loop.done:
             self.finalize()
-        return metrics
+        return dict(self.last_metrics)
 
     def commit(self) -> None:
         """Write the metrics not yet written to MLflow (steps already in the run are dropped by the tracker)."""
@@ -440,6 +513,7 @@ class TrialSession:
     def finalize(self) -> None:
         """Commit everything, attach the final checkpoint as artifacts ``checkpoint/``, the evaluation video (sweep
         key ``evaluation.video``, see :meth:`log_video`), mark the run FINISHED."""
+        self.pending.extend(self.loop.flush())  # nothing is held after the last iteration; kept for safety
         self.commit()
         tmp = tempfile.mkdtemp(prefix="mp3rl-final-")
         try:
@@ -496,7 +570,15 @@ class TrialSession:
             shutil.rmtree(out, ignore_errors=True)
 
     def fail(self, error: BaseException) -> None:
-        """Record the error in MLflow and mark the run FAILED (a Tune retry re-opens it)."""
+        """Write the records that were complete when the iteration failed (the previous iteration's, evaluated
+        during the failed update), record the error in MLflow and mark the run FAILED (a Tune retry re-opens it)."""
+        if self.loop is not None and self.loop.unreported:
+            self.pending.extend(self.loop.unreported)
+            self.loop.unreported = []
+            try:
+                self.commit()
+            except Exception:  # the failure itself is what must reach MLflow
+                pass
         if self.tracker.run_id is not None:
             self.tracker.fail(f"{type(error).__name__}: {error}")
 

@@ -26,7 +26,7 @@ import yaml
 
 from mp3rl.analysis import run_schema as schema
 from mp3rl.platform import checkpoints, tune_state
-from mp3rl.platform.sweep_spec import SweepError, TrialSpec, ValidatedSweep, load_sweep_file
+from mp3rl.platform.sweep_spec import SweepError, SweepSpec, TrialSpec, ValidatedSweep, load_sweep_file
 from mp3rl.platform.tracking import absolute_tracking_uri, ensure_experiment
 
 SWEEP_COPY = "sweep.yaml"
@@ -282,6 +282,16 @@ def _tuner_parts(sweep: ValidatedSweep):
     return trainable, run_config
 
 
+def _saved_spec(saved: Any) -> dict[str, Any] | None:
+    """The spec of a ``sweep.yaml`` copy as this version would write it: read through :class:`SweepSpec` again, so
+    that a key added since (with its default) does not make the same sweep look different. ``None`` if the copy
+    no longer validates."""
+    try:
+        return SweepSpec.model_validate(saved["spec"]).model_dump(mode="json")
+    except Exception:
+        return None
+
+
 def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dict[str, int]:
     """Run every trial of ``sweep`` under Tune; returns ``{"finished": n, "failed": m}``.
 
@@ -294,7 +304,7 @@ def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dic
     run_dir = Path(spec.storage_path).resolve() / spec.name
     if (run_dir / SWEEP_COPY).is_file():
         saved = yaml.safe_load((run_dir / SWEEP_COPY).read_text())
-        if saved.get("spec") != spec.model_dump(mode="json"):
+        if _saved_spec(saved) != spec.model_dump(mode="json"):
             raise SweepError(
                 "name",
                 f"a different sweep named {spec.name!r} already ran in {run_dir}; give this one "

@@ -8,6 +8,7 @@ per subject.
     rollout         rollout actors' throughput, step-based sampling vs the bare env loop, the demo sweep's memory
     analysis        the rliable report's steps at the paper's Meta-World scale
     sweep_overhead  the platform's cost per trial, the driver's memory over a long sweep, the report on 8,000 runs
+    iteration       the demo's time per iteration, evaluation in sequence vs overlapped with the next update
 
 Tools: ``paired`` (``mp3rl bench paired``: one benchmark, base revision vs this tree). Helpers: :func:`figure`,
 ``projection_reference`` (the scipy solve: the projections benchmark's baseline and the tests' reference).

@@ -72,3 +72,15 @@ def test_projections_benchmark_runs_and_prints_rows(capsys):
     }
     with pytest.raises(ValueError, match="--kinds"):
         bench.main(["--kinds", "dense"])
+
+
+@pytest.mark.full  # two demo sweeps (Ray started and stopped by the benchmark): about two minutes
+def test_iteration_benchmark_runs_both_settings_and_prints_ratios(capsys):
+    from mp3rl.platform.bench import iteration as bench
+
+    bench.main(["--budget", "20000", "--seeds", "1"])
+    out = capsys.readouterr().out
+    for label in ("MP3-BB", "PPO"):
+        assert f"FIGURE iteration.{label}.overlap_over_sequential " in out
+        assert out.count(f"  {label:8s} ") == 2  # a row in sequence and one overlapped
+    assert "FIGURE iteration.sweep_wall_overlap_over_sequential " in out

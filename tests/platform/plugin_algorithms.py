@@ -43,13 +43,18 @@ def note_time(timeline_dir: str, what: str) -> None:
 class LineEnv(gym.Env):
     def __init__(self, decision_steps: int = 1, step_sleep_s: float = 0.0, timeline_dir: str = ""):
         self.decision_steps, self.step_sleep_s = decision_steps, step_sleep_s
+        self.timeline_dir = timeline_dir
         note_time(timeline_dir, "env_built")
         self.observation_space = gym.spaces.Box(-2.0, 2.0, (2,), np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float64)
         self.t = 0
+        self.seed_of_episode = None
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
+        if seed is not None:
+            note_time(self.timeline_dir, f"reset_{seed}")
+        self.seed_of_episode = seed
         self.t, self.pos = 0, 0.0
         self.goal = float(self.np_random.uniform(-1.0, 1.0))
         return np.array([self.pos, self.goal]), {}
@@ -67,6 +72,8 @@ class LineEnv(gym.Env):
         dist = abs(self.pos - self.goal)
         info = {"segment_length": steps, "success": bool(dist < 0.1)}
         truncated = self.t >= HORIZON
+        if truncated and self.seed_of_episode is not None:
+            note_time(self.timeline_dir, f"end_{self.seed_of_episode}")
         if truncated:
             info["episode_metrics"] = {"final_distance": dist}
         return np.array([self.pos, self.goal]), reward, False, truncated, info
@@ -92,6 +99,7 @@ class LinearConfig:
     checkpoint_root: str = ""
     build_sleep_s: float = 0.0  # the algorithm's constructor takes this long (a slow learner start) ...
     timeline_dir: str = ""  # ... and notes when it is done, and each env when it is built (note_time)
+    update_sleep_s: float = 0.0  # each update takes this long more (noted as update_start / update_end)
 
 
 class LinearPolicy:
@@ -196,6 +204,10 @@ class LinearAlgorithm(Algorithm):
 
     def update(self, batch: Transitions) -> dict[str, float]:
         self.updates += 1
+        note_time(self.config.timeline_dir, f"update_start_{self.updates}")
+        if self.config.update_sleep_s:
+            time.sleep(self.config.update_sleep_s)
+        note_time(self.config.timeline_dir, f"update_end_{self.updates}")
         self._maybe_fail()
         obs = torch.as_tensor(batch.obs.reshape(-1, self.obs_dim), dtype=torch.float32)
         act = torch.as_tensor(batch.actions.reshape(-1, self.act_dim), dtype=torch.float32)

@@ -64,7 +64,7 @@ def test_rollout_actor_killed_mid_sample(ray_address, workdir):
     assert state["run_id"] == run.info.run_id
 
 
-def _history(algorithm: str, overrides: dict, iterations: int) -> list[dict]:
+def _history(algorithm: str, overrides: dict, iterations: int, overlap: bool = True) -> list[dict]:
     sweep = validate_sweep(
         {
             "name": "det",
@@ -72,29 +72,89 @@ def _history(algorithm: str, overrides: dict, iterations: int) -> list[dict]:
             "seeds": [3],
             "algorithms": [{"algorithm": algorithm, "overrides": overrides}],
             "budget": {"env_steps": 10**9},
-            "evaluation": {"every": 1, "episodes": 4},
+            "evaluation": {"every": 1, "episodes": 4, "overlap": overlap},
             "resources": {"rollout_actors": 2, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 1.0},
         }
     )
     loop = TrialLoop(sweep.trials[0], TrialSettings.of(sweep.spec))
     try:
-        out = []
+        records = []
         for _ in range(iterations):
-            m = loop.step()
-            out.append({k: v for k, v in m.items() if not k.startswith(("time/", "system/"))})
-        return out
+            records += loop.step()
+        records += loop.flush()
+        assert [step for step, _ in records] == [m["env_steps"] for _, m in records]
+        return [{k: v for k, v in m.items() if not k.startswith(("time/", "system/"))} for _, m in records]
     finally:
         loop.close()
 
 
 def test_same_seed_same_layout_same_history(ray_address):
-    """MP3 (segment rollouts) on PointReach, 2 actors x 2 envs: two runs give identical metrics."""
-    first = _history("mp3", {"num_samples": 16, "epochs": 2, "epochs_critic": 2}, 2)
-    second = _history("mp3", {"num_samples": 16, "epochs": 2, "epochs_critic": 2}, 2)
+    """MP3 (segment rollouts) on PointReach, 2 actors x 2 envs: two runs give identical metrics, and evaluating
+    each iteration's policy overlapped with the next update gives the same records as evaluating it at once."""
+    config = {"num_samples": 16, "epochs": 2, "epochs_critic": 2}
+    first = _history("mp3", config, 3)
+    second = _history("mp3", config, 3)
     assert first == second
-    assert first[-1]["env_steps"] > first[0]["env_steps"] > 0
-    assert "eval/return" in first[0] and np.isfinite(first[0]["eval/return"])
+    assert len(first) == 3 and first[-1]["env_steps"] > first[0]["env_steps"] > 0
+    assert all("eval/return" in m and np.isfinite(m["eval/return"]) for m in first)
     assert any(k.startswith(("loss/", "trust_region/")) for k in first[0])
+    assert _history("mp3", config, 3, overlap=False) == first
+
+
+def test_evaluation_runs_while_the_learner_updates(ray_address, workdir):
+    """With evaluation.overlap, iteration i's evaluation episodes run on the rollout actor during update i+1 (the
+    learner sleeps 1 s per update); without it, between update i and update i+1. Timeline from the env and the
+    learner (note_time)."""
+    from mp3rl.platform.rollout import EVAL_STREAM, derived_seed
+
+    def timeline(overlap: bool) -> tuple[dict[str, float], list[dict]]:
+        folder = workdir / f"overlap-{overlap}"
+        folder.mkdir()
+        sweep = validate_sweep(
+            {
+                "name": "overlap",
+                "tasks": ["mp3rl/PlatformTestLine-v0"],
+                "seeds": [0],
+                "algorithms": [
+                    {
+                        "algorithm": "test-linear",
+                        "overrides": {
+                            "num_samples": 40,
+                            "update_sleep_s": 1.0,
+                            "step_sleep_s": 0.01,
+                            "timeline_dir": str(folder),
+                        },
+                    }
+                ],
+                "budget": {"env_steps": 120},
+                "evaluation": {"every": 1, "episodes": 1, "overlap": overlap},
+                "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+            }
+        )
+        loop = TrialLoop(sweep.trials[0], TrialSettings.of(sweep.spec))
+        try:
+            records = [r for _ in range(3) for r in loop.step()]
+            assert loop.done and loop.held is None
+        finally:
+            loop.close()
+        events: dict[str, list[float]] = {}
+        for what, _, t in (line.split() for line in (folder / "timeline").read_text().splitlines()):
+            events.setdefault(what, []).append(float(t))
+        return events, [m for _, m in records]
+
+    eval_seed = derived_seed(0, EVAL_STREAM, 0)
+    for overlap in (True, False):
+        events, records = timeline(overlap)
+        assert [m["env_steps"] for m in records] == [40, 80, 120]
+        assert all("eval/return" in m and m["time/eval_s"] > 0 for m in records)
+        # every evaluation resets the one evaluation env with the same seed: the i-th reset is iteration i's
+        resets, ends = events[f"reset_{eval_seed}"], events[f"end_{eval_seed}"]
+        assert len(resets) == len(ends) == 3
+        for i in (1, 2):  # evaluations of iterations 1 and 2 against update i+1
+            start, end = events[f"update_start_{i + 1}"][0], events[f"update_end_{i + 1}"][0]
+            during = resets[i - 1] < end and ends[i - 1] > start
+            before = ends[i - 1] < start and resets[i - 1] > events[f"update_end_{i}"][0]
+            assert (during, before) == ((True, False) if overlap else (False, True)), (overlap, i, events)
 
 
 def test_rollout_actors_start_while_the_learner_builds(ray_address, workdir):
@@ -117,7 +177,7 @@ def test_rollout_actors_start_while_the_learner_builds(ray_address, workdir):
     )
     loop = TrialLoop(sweep.trials[0], TrialSettings.of(sweep.spec))
     try:
-        metrics = loop.step()
+        [(_, metrics)] = loop.step()  # the budget is reached: evaluated at once
         learner_pid = loop.ray.get(loop.learner.describe.remote())["pid"]
         actor_pids = set(loop.ray.get([a.pid.remote() for a in loop.actors]))
     finally:
@@ -132,3 +192,61 @@ def test_rollout_actors_start_while_the_learner_builds(ray_address, workdir):
     # each actor's first two envs are its sampling envs (evaluation envs come later, at the first evaluation)
     assert set(envs) == actor_pids and all(len(v) >= 2 for v in envs.values())
     assert max(sorted(v)[1] for v in envs.values()) < built, (envs, built)
+
+
+def test_a_checkpoint_keeps_the_iteration_awaiting_its_evaluation(ray_address, workdir):
+    """Saved while iteration 2's evaluation is still to run (overlap), the trial continues in a new session from
+    that checkpoint: the record of iteration 2 reaches MLflow once, with the evaluation of iteration 2's policy,
+    equal to what a trial that never stopped and evaluated at once logged (a restore samples with fresh env seeds,
+    so the records after the checkpoint differ)."""
+
+    def sweep_of(name: str, overlap: bool):
+        return validate_sweep(
+            {
+                "name": name,
+                "tasks": ["mp3rl/PlatformTestLine-v0"],
+                "seeds": [0],
+                "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
+                "budget": {"env_steps": 160},
+                "evaluation": {"every": 1, "episodes": 2, "overlap": overlap},
+                "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+            }
+        )
+
+    uri = absolute_tracking_uri(None)
+    held = sweep_of("held", overlap=True)
+    session = TrialSession("held", held.trials[0], TrialSettings.of(held.spec), uri)
+    try:
+        session.step()
+        session.step()
+        assert session.loop.held is not None and session.loop.held[0] == 80
+        session.save(workdir / "ckpt")
+    finally:
+        session.close()
+    client = mlflow_client(workdir)
+    run_id = session.tracker.run_id
+    assert step_history(client, run_id) == [40] and step_history(client, run_id, "eval/return") == [40]
+    session = TrialSession("held", held.trials[0], TrialSettings.of(held.spec), uri)
+    try:
+        session.load(workdir / "ckpt")
+        while not session.done:
+            session.step()
+    finally:
+        session.close()
+    assert session.tracker.run_id == run_id
+    assert step_history(client, run_id) == step_history(client, run_id, "eval/return") == [40, 80, 120, 160]
+
+    straight = sweep_of("straight", overlap=False)
+    session = TrialSession("straight", straight.trials[0], TrialSettings.of(straight.spec), uri)
+    try:
+        while not session.done:
+            session.step()
+    finally:
+        session.close()
+
+    def values(rid: str, key: str) -> list[float]:
+        return [m.value for m in sorted(client.get_metric_history(rid, key), key=lambda m: m.step)]
+
+    # up to the checkpoint (steps 40, 80); after it the restored trial samples with fresh env seeds
+    for key in ("eval/return", "eval/success_rate", "train/return"):
+        assert values(run_id, key)[:2] == values(session.tracker.run_id, key)[:2], key
