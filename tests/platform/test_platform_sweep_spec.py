@@ -488,3 +488,25 @@ def test_cluster_fit_rules():
     assert info.value.field == "resources.placement_strategy" and "(3 CPUs" in str(info.value)
     with pytest.raises(SweepError, match="each of the trial's 3 actors on its own node but the Ray cluster has 2"):
         check([4.0, 4.0], rollout_actors=2, placement_strategy="STRICT_SPREAD")
+
+
+def test_a_sweep_copy_saved_before_a_key_was_added_is_still_the_same_sweep():
+    """``runs/NAME/sweep.yaml`` written by a version without ``evaluation.overlap``: read through today's schema it
+    equals the same file validated today, so rerunning the file continues the sweep instead of refusing it as a
+    different one; a copy that no longer validates is a different sweep."""
+    from mp3rl.platform.tune_sweep import _saved_spec
+
+    spec = validate_sweep(
+        {
+            "name": "old",
+            "tasks": ["mp3rl/PointReach-v0"],
+            "algorithms": [{"algorithm": "mp3"}],
+            "seeds": 1,
+            "budget": {"env_steps": 1000},
+        }
+    ).spec
+    saved = spec.model_dump(mode="json")
+    del saved["evaluation"]["overlap"]
+    assert saved != spec.model_dump(mode="json")
+    assert _saved_spec({"spec": saved}) == spec.model_dump(mode="json")
+    assert _saved_spec({"spec": {**saved, "seeds": "many"}}) is None
