@@ -20,6 +20,27 @@ from matplotlib.lines import Line2D
 from rliable import plot_utils
 
 PANEL_SIZE = (4.2, 3.2)  # inches per panel
+Y_SCALES = ("auto", "linear", "symlog")  # the learning curves' y axis (mp3rl report --y-scale)
+SYMLOG_SPREAD = 30.0  # auto: symlog when the labels' typical |values| differ by this factor or more
+
+
+def choose_y_scale(curves: pd.DataFrame, y_scale: str = "auto") -> tuple[str, float | None]:
+    """The y axis for ``curves`` (columns label, iqm, ...): ``("linear", None)`` or ``("symlog", linthresh)``.
+
+    ``"auto"`` takes symlog when the labels' median ``|iqm|`` over their curves differ by ``SYMLOG_SPREAD`` or more
+    (one method's returns in the thousands flatten the others' on a linear axis, as SAC's on the sparse reacher);
+    the linear band is ``|y| < linthresh``, the power of ten at or below a tenth of the smallest such median.
+    """
+    if y_scale not in Y_SCALES:
+        raise ValueError(f"y_scale: {y_scale!r}; allowed: {list(Y_SCALES)}")
+    magnitude = curves.assign(magnitude=curves["iqm"].abs()).groupby("label")["magnitude"].median()
+    typical = magnitude.dropna().to_numpy(float)
+    typical = typical[typical > 0]
+    spread = len(typical) >= 2 and typical.max() >= SYMLOG_SPREAD * typical.min()
+    if y_scale == "linear" or (y_scale == "auto" and not spread):
+        return "linear", None
+    smallest = typical.min() if len(typical) else 1.0
+    return "symlog", float(10.0 ** math.floor(math.log10(smallest / 10.0)))
 
 
 def label_colors(labels: Sequence[str]) -> dict[str, tuple]:
@@ -71,9 +92,15 @@ def _per_label(
     return labels, xs, point, interval
 
 
-def _curve_on_axis(ax, curves: pd.DataFrame, colors: Mapping[str, tuple], xlabel: str, ylabel: str) -> None:
+def _curve_on_axis(
+    ax, curves: pd.DataFrame, colors: Mapping[str, tuple], xlabel: str, ylabel: str, y_scale: str = "auto"
+) -> None:
     """rliable's sample-efficiency plot of ``curves`` (columns label, env_steps, iqm, lower, upper); labels that
-    lack a step get NaN there (a gap in the line), since rliable takes one x array for all labels."""
+    lack a step get NaN there (a gap in the line), since rliable takes one x array for all labels. The y axis as
+    :func:`choose_y_scale` says; a symlog axis says so in its label."""
+    scale, linthresh = choose_y_scale(curves, y_scale)
+    if scale == "symlog":
+        ylabel = f"{ylabel} (symlog, linear within ±{linthresh:g})"
     labels, steps, point, interval = _per_label(curves, colors, "env_steps", "iqm")
     plot_utils.plot_sample_efficiency_curve(
         steps,
@@ -91,26 +118,35 @@ def _curve_on_axis(ax, curves: pd.DataFrame, colors: Mapping[str, tuple], xlabel
         wrect=4,
         hrect=4,
     )
+    if scale == "symlog":
+        ax.set_yscale("symlog", linthresh=linthresh)
 
 
 def plot_learning_curves(
-    curves_by_task: Mapping[str, pd.DataFrame], colors: Mapping[str, tuple], title: str, ylabel: str
+    curves_by_task: Mapping[str, pd.DataFrame],
+    colors: Mapping[str, tuple],
+    title: str,
+    ylabel: str,
+    y_scale: str = "auto",
 ) -> Figure:
     """Figures 3, 4, 6: one panel per task, IQM over seeds vs env steps with its bootstrap band, one line per
-    label. ``curves_by_task``: task id -> :func:`~mp3rl.analysis.metrics.sample_efficiency` frame of that task."""
+    label. ``curves_by_task``: task id -> :func:`~mp3rl.analysis.metrics.sample_efficiency` frame of that task;
+    ``y_scale``: see :func:`choose_y_scale` (per panel)."""
     fig, axes = _new_figure(len(curves_by_task))
     for ax, (task, curves) in zip(axes, curves_by_task.items()):
-        _curve_on_axis(ax, curves, colors, "env steps", ylabel)
+        _curve_on_axis(ax, curves, colors, "env steps", ylabel, y_scale)
         ax.set_title(task, fontsize="medium")
     fig.suptitle(title)
     legend_from_lines(fig, axes)
     return fig
 
 
-def plot_aggregate_curve(curves: pd.DataFrame, colors: Mapping[str, tuple], title: str, ylabel: str) -> Figure:
+def plot_aggregate_curve(
+    curves: pd.DataFrame, colors: Mapping[str, tuple], title: str, ylabel: str, y_scale: str = "auto"
+) -> Figure:
     """Figure 5a: IQM over all runs and tasks of an experiment vs env steps, with bootstrap bands."""
     fig, axes = _new_figure(1)
-    _curve_on_axis(axes[0], curves, colors, "env steps", ylabel)
+    _curve_on_axis(axes[0], curves, colors, "env steps", ylabel, y_scale)
     fig.suptitle(title)
     legend_from_lines(fig, axes)
     return fig

@@ -365,10 +365,14 @@ def write_report(
     title: str | None = None,
     videos: bool = False,
     tracking_uri: str | None = None,
+    y_scale: str = "auto",
 ) -> Path:
     """Compute the tables (:func:`compute_tables`), draw the figures and write ``out_dir/index.html`` (the template
     ``templates/report.html``) with the figures as PNG and SVG and the tables as CSV beside it. Returns the path of
     ``index.html``.
+
+    ``y_scale``: the learning curves' y axis, ``auto`` / ``linear`` / ``symlog``
+    (:func:`mp3rl.analysis.plots.choose_y_scale`).
 
     ``videos``: embed one evaluation video per label and task (the runs' ``evaluation/video.mp4`` artifacts, see
     ``mp3rl render``, read from ``tracking_uri``, the store of ``data``), with the trajectory figure of MP policies.
@@ -400,7 +404,7 @@ def write_report(
         poi_reps=poi_reps or reps,
         status=_run_status(data, tables.runs),
         notes=tables.notes,
-        experiments=_experiment_sections(tables, out, metric, ci),
+        experiments=_experiment_sections(tables, out, metric, ci, y_scale),
         ablation=_ablation_section(tables.ablation, out, metric),
         videos=_videos(tables.runs, tracking_uri, out) if videos and len(tables.runs) else [],
         run_lists=_run_lists(tables.runs, metric),
@@ -443,7 +447,9 @@ def _run_status(data: RunData, runs: pd.DataFrame) -> dict[str, Any]:
     }
 
 
-def _experiment_sections(tables: ReportTables, out: Path, metric: str, ci: str) -> list[dict[str, Any]]:
+def _experiment_sections(
+    tables: ReportTables, out: Path, metric: str, ci: str, y_scale: str = "auto"
+) -> list[dict[str, Any]]:
     """Per experiment: its figures (drawn and saved into ``out``) and its tables as HTML."""
     from mp3rl.analysis import plots
 
@@ -457,7 +463,7 @@ def _experiment_sections(tables: ReportTables, out: Path, metric: str, ci: str) 
         per_task = {task: c for task, c in experiment_curves.groupby("task", sort=True) if task != AGGREGATE_TASK}
         if per_task:
             fig = plots.plot_learning_curves(
-                per_task, colors, f"{experiment}: IQM of {metric} over seeds ({ci} CI)", metric
+                per_task, colors, f"{experiment}: IQM of {metric} over seeds ({ci} CI)", metric, y_scale
             )
             caption = f"Learning curves, {experiment} (one panel per task)"
             figures.append(_Figure(*plots.save_figure(fig, out, f"learning_curves_{slug}"), caption))
@@ -465,7 +471,7 @@ def _experiment_sections(tables: ReportTables, out: Path, metric: str, ci: str) 
         if len(aggregate):
             n_tasks = int(aggregate["n_tasks"].max())
             title = f"{experiment}: IQM over {n_tasks} tasks ({ci} CI)"
-            fig = plots.plot_aggregate_curve(aggregate, colors, title, f"IQM {metric}")
+            fig = plots.plot_aggregate_curve(aggregate, colors, title, f"IQM {metric}", y_scale)
             figures.append(
                 _Figure(*plots.save_figure(fig, out, f"aggregate_{slug}"), f"Aggregate IQM vs env steps, {experiment}")
             )
@@ -552,6 +558,13 @@ def _parser() -> argparse.ArgumentParser:
         "final IQM against every other, per experiment)",
     )
     parser.add_argument(
+        "--y-scale",
+        choices=["auto", "linear", "symlog"],
+        default="auto",
+        help="y axis of the learning curves: auto (symlog when the labels' values differ by 30x or more), "
+        "linear or symlog",
+    )
+    parser.add_argument(
         "--poi-reps",
         type=int,
         default=DEFAULT_POI_REPS,
@@ -614,6 +627,7 @@ def main(argv: list[str] | None = None) -> int:
         poi_reps=args.poi_reps,
         videos=True,
         tracking_uri=args.tracking_uri,
+        y_scale=args.y_scale,
     )
     print(f"mp3rl report: wrote {index}{' (partial sweep)' if data.partial else ''}")
     return 0

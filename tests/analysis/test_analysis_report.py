@@ -234,6 +234,37 @@ def test_profile_legend_is_built_from_line_handles():
     assert [h.get_color() for h in handles] == [colors["alpha"], colors["beta"]]
 
 
+def _curves(finals: dict[str, float]) -> pd.DataFrame:
+    steps = [1000, 2000, 3000]
+    return pd.DataFrame(
+        [(label, s, v * s / 3000, v * s / 3000 - 1, v * s / 3000 + 1) for label, v in finals.items() for s in steps],
+        columns=["label", "env_steps", "iqm", "lower", "upper"],
+    )
+
+
+def test_learning_curves_switch_to_symlog_when_one_label_dwarfs_the_others():
+    """The sparse reacher's case: SAC's returns in the tens of thousands flatten MP3-BB's and PPO's on a linear
+    axis; auto picks symlog (linear band below a tenth of the smallest label's typical |value|), and says so in the
+    axis label. Labels of similar magnitude keep a linear axis; a forced scale is honoured."""
+    from mp3rl.analysis.plots import choose_y_scale, label_colors, plot_learning_curves
+
+    wide = _curves({"MP3-BB": -20.0, "PPO": -337.0, "SAC": -30356.0})
+    # medians of |iqm| over the curve: 13.3, 224.7, 20237 -> spread >= 30; 13.3 / 10 -> linthresh 1
+    assert choose_y_scale(wide) == ("symlog", 1.0)
+    assert choose_y_scale(wide, "linear") == ("linear", None)
+    narrow = _curves({"MP3-BB": -20.0, "PPO": -337.0})  # spread 16.9 < 30
+    assert choose_y_scale(narrow) == ("linear", None)
+    assert choose_y_scale(narrow, "symlog") == ("symlog", 1.0)
+    with pytest.raises(ValueError, match="y_scale"):
+        choose_y_scale(narrow, "log")
+
+    colors = label_colors(["MP3-BB", "PPO", "SAC"])
+    ax = plot_learning_curves({"t": wide}, colors, "title", "eval/return").axes[0]
+    assert ax.get_yscale() == "symlog" and "symlog, linear within ±1" in ax.get_ylabel()
+    ax = plot_learning_curves({"t": narrow}, colors, "title", "eval/return").axes[0]
+    assert ax.get_yscale() == "linear" and ax.get_ylabel() == "eval/return"
+
+
 def test_bad_input_exits_2_and_writes_nothing(synthetic_store, tmp_path, capsys):
     out = tmp_path / "never"
     base = ["--out", str(out), "--tracking-uri", synthetic_store.uri, "--reps", "10"]
