@@ -168,7 +168,11 @@ class Algorithm(ABC):
 
     @abstractmethod
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to continue exactly: networks, optimisers, normalisers, RNG states, counters."""
+        """Everything needed to continue exactly: networks, optimisers, normalisers, RNG states, counters.
+
+        Built only of tensors, numpy arrays and scalars, dicts, lists, tuples, numbers, strings and ``None``
+        (RNG states as ``bit_generator.state`` dicts, not generator objects): checkpoints are read with
+        ``torch.load(weights_only=True)``, which refuses every other class (``mp3rl.platform.checkpoints``)."""
 
     @abstractmethod
     def load_state_dict(self, state: dict[str, Any]) -> None:

@@ -11,6 +11,7 @@ as ``<STATE_FILE><UNREADABLE_SUFFIX>``, so that the folder no longer counts as a
 from __future__ import annotations
 
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -42,12 +43,27 @@ def write_state(directory: str | Path, state: dict[str, Any]) -> None:
     os.replace(tmp, directory / STATE_FILE)
 
 
+def _numpy_globals() -> list[Any]:
+    """The classes and functions a trial state's pickle names besides torch's own: numpy arrays, dtypes and
+    scalars (normaliser statistics, replay buffers, ES populations). Everything else is refused by the loader."""
+    import numpy as np
+    from numpy._core import multiarray
+
+    dtype_classes = [getattr(np.dtypes, name) for name in dir(np.dtypes) if name.endswith("DType")]
+    # bytes: the raw data of an empty array (a replay buffer before its first sample) is pickled as bytes()
+    return [np.ndarray, np.dtype, multiarray._reconstruct, multiarray.scalar, bytes, *dtype_classes]
+
+
 def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[str, Any]:
     """The trial state saved in checkpoint folder ``directory`` (or its state file itself), checked before anything
     uses it.
 
+    The file is read with ``torch.load(weights_only=True)`` (torch's default since 2.6), which builds only tensors,
+    containers, numbers, strings and the numpy types of :func:`_numpy_globals`: a file naming any other class or
+    function (a pickle that would run code on loading) is refused without running it.
+
     Raises :class:`CheckpointError` naming the file and what is wrong with it. ``trial_id``: also refuse the
-    checkpoint of another trial. (The file is a pickle: only load checkpoints this platform wrote.)
+    checkpoint of another trial.
     """
     import torch
 
@@ -57,8 +73,15 @@ def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[
     if not path.is_file():
         raise CheckpointError(f"{path}: no such file (not an mp3rl trial checkpoint)")
     try:
-        state = torch.load(path, weights_only=False, map_location="cpu")
+        with torch.serialization.safe_globals(_numpy_globals()):
+            state = torch.load(path, weights_only=True, map_location="cpu")
     except Exception as err:  # truncated zip, random bytes, a pickle of something else, ...
+        unsupported = re.search(r"(?:Unsupported global: GLOBAL|unsupported GLOBAL) ([\w.]+)", str(err))
+        if unsupported:
+            raise CheckpointError(
+                f"{path} is not an mp3rl trial checkpoint: its pickle names {unsupported.group(1)}, which a trial "
+                "state never holds; refused without loading it"
+            ) from None
         raise CheckpointError(
             f"{path} is unreadable, truncated or not a checkpoint "
             f"({type(err).__name__}: {' '.join(str(err).split())[:300]})"

@@ -108,3 +108,45 @@ def test_train_rerun_sets_an_unreadable_newest_checkpoint_aside_and_continues_fr
     err = capsys.readouterr().err
     assert "checkpoint_000004/trial_state.pt is unreadable, truncated or not a checkpoint" in err
     assert "set aside, trying the checkpoint before it" in err
+
+
+def test_every_algorithms_state_reads_back_and_a_pickle_naming_code_is_refused(tmp_path):
+    """Checkpoints are read with torch.load(weights_only=True) plus numpy's types: the state of each of the ten
+    methods (built on PointReach) comes back equal; a file whose pickle would call os.system on loading is refused
+    with a CheckpointError naming the function, and the function never runs."""
+    import os
+
+    from mp3rl.algorithms import registry
+
+    for name in registry.ALGORITHMS:
+        state = algorithm_catalog.resolve(name, "mp3rl/PointReach-v0").build(0).state_dict()
+        folder = tmp_path / name
+        checkpoints.write_state(folder, {**_state(1), "loop": {"algorithm": state}})
+        back = checkpoints.read_checkpoint(folder)["loop"]["algorithm"]
+        assert _same(back, state), name
+
+    marker = tmp_path / "ran"
+
+    class RunsCode:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    torch.save({**_state(1), "loop": RunsCode()}, tmp_path / checkpoints.STATE_FILE)
+    with pytest.raises(checkpoints.CheckpointError, match=r"names (posix|os)\.system.*refused without loading it"):
+        checkpoints.read_checkpoint(tmp_path)
+    assert not marker.exists()
+
+
+def _same(a, b) -> bool:
+    """Deep equality of nested states: dicts, lists, tuples, tensors, numpy arrays, numbers."""
+    import numpy as np
+
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return type(a) is type(b) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, torch.Tensor):
+        return isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b)
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+    return a == b or (a != a and b != b)
