@@ -37,11 +37,15 @@ def train_one_trial(sweep: ValidatedSweep) -> int:
             metrics = session.step()
             it = int(metrics.get(schema.ITERATION_METRIC, 0))
             success = metrics.get(schema.EVAL_SUCCESS_RATE)
+            # with evaluation.overlap the newest evaluation is the previous iteration's: say which step it is of
+            at = session.latest_eval_step
+            of_step = f" (of env step {at:,})" if at is not None and at != session.env_steps else ""
             print(
                 f"[{spec.name}] {trial.run_name}: iteration {it}, env steps {session.env_steps:,}/"
                 f"{trial.budget_env_steps:,}"
                 + (f", eval success {success:.2f}" if success is not None else "")
-                + (f", eval return {metrics[schema.EVAL_RETURN]:.2f}" if schema.EVAL_RETURN in metrics else ""),
+                + (f", eval return {metrics[schema.EVAL_RETURN]:.2f}" if schema.EVAL_RETURN in metrics else "")
+                + (of_step if schema.EVAL_RETURN in metrics else ""),
                 flush=True,
             )
             if not session.done and it % spec.checkpoint.every == 0:

@@ -428,6 +428,7 @@ class TrialSession:
         self.already_finished = False
         self.pending: list[tuple[int, dict[str, float]]] = []
         self.last_metrics: dict[str, float] = {}
+        self.latest_eval_step: int | None = None  # env step of the evaluation in last_metrics (see step)
         existing = self.tracker.find_existing()
         if existing is not None and existing.info.status == "FINISHED":
             # finished before (e.g. Tune lost track of it when its driver died): never train it again
@@ -462,9 +463,11 @@ class TrialSession:
         records = self.loop.step()
         self.pending.extend(records)
         metrics = self.loop.held[1] if self.loop.held is not None else records[-1][1]
-        evaluated = [m for _, m in records if schema.EVAL_RETURN in m]
-        latest_eval = {k: v for k, v in evaluated[-1].items() if k.startswith(schema.EVAL_PREFIX)} if evaluated else {}
-        if not latest_eval:
+        evaluated = [(step, m) for step, m in records if schema.EVAL_RETURN in m]
+        if evaluated:
+            self.latest_eval_step = evaluated[-1][0]
+            latest_eval = {k: v for k, v in evaluated[-1][1].items() if k.startswith(schema.EVAL_PREFIX)}
+        else:
             latest_eval = {k: v for k, v in self.last_metrics.items() if k.startswith(schema.EVAL_PREFIX)}
         self.last_metrics = {**latest_eval, **metrics}
         self.commit()  # live: visible in MLflow before the next iteration starts

@@ -7,7 +7,9 @@ to round (the machine is shared: a slow spell then hits both settings alike). Vi
 last iteration and are not part of it). Read back from MLflow per algorithm label: the mean of ``time/iteration_s``
 over every iteration but each trial's first (its actors warm up), and of ``time/sample_s``, ``time/update_s`` and
 ``time/eval_s`` over the same iterations; and the sweep's wall time. Printed: a table per setting and the ratios
-overlapped / sequential (``FIGURE iteration.<label>.overlap_over_sequential``).
+overlapped / sequential (``FIGURE iteration.<label>.overlap_over_sequential``). ``--concurrent 1`` runs one trial at
+a time: the layout where a core is free while the learner updates, which the overlap uses; with the demo's two
+trials on two cores every core is already busy.
 """
 
 from __future__ import annotations
@@ -29,11 +31,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--budget", type=int, default=None, help="env steps per trial (default: the demo file's)")
     p.add_argument("--seeds", type=int, default=None, help="seeds per algorithm (default: the demo file's)")
     p.add_argument("--rounds", type=int, default=1, help="rounds of (sequential, overlapped) sweeps (1)")
+    p.add_argument(
+        "--concurrent",
+        type=int,
+        default=None,
+        help="trials at a time (resources.max_concurrent_trials; default: as the CPUs allow, 2 on 2 cores)",
+    )
     return p
 
 
-def run_demo(overlap: bool, budget: int | None, seeds: int | None) -> tuple[dict[str, dict[str, list[float]]], float]:
-    """The demo sweep with ``evaluation.overlap`` set; returns ``({label: {key: per-iteration values}}, wall s)``."""
+def run_demo(
+    overlap: bool, budget: int | None, seeds: int | None, concurrent: int | None = None
+) -> tuple[dict[str, dict[str, list[float]]], float]:
+    """The demo sweep with ``evaluation.overlap`` set (and at most ``concurrent`` trials at a time); returns
+    ``({label: {key: per-iteration values}}, wall s)``."""
     import ray
     import yaml
 
@@ -50,6 +61,8 @@ def run_demo(overlap: bool, budget: int | None, seeds: int | None) -> tuple[dict
     if seeds is not None:
         doc["seeds"] = seeds
         doc["estimate"] = {}
+    if concurrent is not None:
+        doc["resources"] = {**doc["resources"], "max_concurrent_trials": concurrent}
     with tempfile.TemporaryDirectory(prefix="mp3rl-bench-iteration-") as tmp:
         doc["tracking_uri"] = f"sqlite:///{Path(tmp) / 'mlflow.db'}"
         doc["storage_path"] = str(Path(tmp) / "runs")
@@ -85,14 +98,17 @@ def main(argv: list[str] | None = None) -> None:
     walls: dict[bool, list[float]] = {False: [], True: []}
     for r in range(args.rounds):
         for overlap in (False, True) if r % 2 == 0 else (True, False):
-            values, wall = run_demo(overlap, args.budget, args.seeds)
+            values, wall = run_demo(overlap, args.budget, args.seeds, args.concurrent)
             walls[overlap].append(wall)
             for label, per_key in values.items():
                 into = pooled[overlap].setdefault(label, {k: [] for k in KEYS})
                 for key, v in per_key.items():
                     into[key] += v
             print(f"round {r + 1}: overlap={overlap}: demo sweep in {wall:.0f} s", flush=True)
-    print("\nmean seconds per iteration (every iteration but each trial's first), demo sweep, 2 trials at a time:")
+    at_once = (
+        f"{args.concurrent} trial(s) at a time" if args.concurrent else "as many trials at a time as the CPUs allow"
+    )
+    print(f"\nmean seconds per iteration (every iteration but each trial's first), demo sweep, {at_once}:")
     print(f"  {'label':8s} {'evaluation':12s} {'iteration':>9s} {'sample':>8s} {'update':>8s} {'eval':>8s}  iterations")
     for label in sorted(pooled[False]):
         for overlap in (False, True):

@@ -220,6 +220,7 @@ def test_a_checkpoint_keeps_the_iteration_awaiting_its_evaluation(ray_address, w
         session.step()
         session.step()
         assert session.loop.held is not None and session.loop.held[0] == 80
+        assert session.env_steps == 80 and session.latest_eval_step == 40  # what the console line says
         session.save(workdir / "ckpt")
     finally:
         session.close()
