@@ -17,7 +17,10 @@ workspace, so the physics is representative of a policy early in training. The "
 variant's env steps/s by the step-based env's steps/s on the *same* trajectories (the actions its controller
 produced, replayed through ``gymnasium.make(id)``): random actions put a robot into different contact states than
 tracked trajectories, and physics cost depends on the state, so only a replay isolates the MP machinery's cost.
-MP episodes and their replays alternate episode by episode. Each variant is measured ``rounds`` times, interleaved
+MP episodes and their replays alternate episode by episode. The "floor" columns divide the MP variant's env
+steps/s by the physics floor on the same trajectories (issue 17): each env step's recorded ``ctrl`` written and
+``mj_step(nstep=frame_skip)`` called, nothing else (MuJoCo's step rate / frame skip), for the tasks whose steps
+all go through ``do_simulation`` (table tennis steps MuJoCo itself: no floor). Each variant is measured ``rounds`` times, interleaved
 with the others; the best round is reported. fancy_gym
 0.3.0 reference figures (mujoco 2.3.3, one thread, ANCHORS.md) are printed where known, with our multiple.
 """
@@ -109,24 +112,38 @@ def _run_mp(
     low, high = env.action_space.low, env.action_space.high
     params = np.clip(rng.normal(0.0, 0.1, size=(256,) + low.shape), low, high)
 
-    # Untimed recording pass: the task env's step, shadowed on the instance, logs each executed action.
+    # Untimed recording pass: the task env's step, shadowed on the instance, logs each executed action; its
+    # do_simulation (MuJoCo tasks), likewise, logs the ctrl written and the physics steps taken.
     task = env.unwrapped
     recorded: list[list[np.ndarray]] = []
+    simulated: list[list[tuple[np.ndarray, int]]] = []
     original_step = task.step
+    original_simulation = getattr(task, "do_simulation", None)
 
     def recording_step(action):
         recorded[-1].append(np.array(action, dtype=np.float64))
         return original_step(action)
 
+    def recording_simulation(ctrl, n_frames=None):
+        simulated[-1].append((np.array(ctrl, dtype=np.float64), int(task.frame_skip if n_frames is None else n_frames)))
+        return original_simulation(ctrl, n_frames)
+
     task.step = recording_step
+    if original_simulation is not None:
+        task.do_simulation = recording_simulation
     for i in range(distinct_episodes):
         recorded.append([])
+        simulated.append([])
         _mp_episode(env, params, seed, i)
-    del task.step  # back to the class's method
+    del task.step  # back to the class's methods
+    if original_simulation is not None:
+        del task.do_simulation
+    # the physics floor needs every env step to go through do_simulation (table tennis steps MuJoCo itself)
+    floor_model = original_simulation is not None and all(len(r) == len(m) for r, m in zip(recorded, simulated))
 
     replay = gym.make(env_id)
-    mp_time = replay_time = 0.0
-    steps = segments = episodes = replay_steps = 0
+    mp_time = replay_time = floor_time = 0.0
+    steps = segments = episodes = replay_steps = floor_steps = 0
     while mp_time < seconds:
         i = episodes % distinct_episodes
         start = _clock()
@@ -139,14 +156,36 @@ def _run_mp(
             replay.step(action)
         replay_time += _clock() - start
         replay_steps += len(recorded[i])
+        if floor_model:
+            floor_time += _physics_floor(task, simulated[i], seed + i)
+            floor_steps += len(simulated[i])
     env.close()
     replay.close()
-    return {
+    out = {
         "steps_per_s": steps / mp_time,
         "episodes_per_s": episodes / mp_time,
         "segments_per_s": segments / mp_time,
         "same_trajectory_step_based_steps_per_s": replay_steps / replay_time,
     }
+    if floor_model:
+        out["physics_floor_steps_per_s"] = floor_steps / floor_time
+    return out
+
+
+def _physics_floor(task, simulated: list[tuple[np.ndarray, int]], seed: int) -> float:
+    """CPU seconds of the episode's physics alone: after ``task.reset(seed)`` (untimed; the same initial state),
+    each env step's recorded ctrl written to ``data.ctrl`` and its ``mj_step(nstep=frame_skip)``, one call per env
+    step and nothing else: the issue's floor, MuJoCo's step rate / frame skip, on the same trajectory."""
+    import mujoco
+
+    task.reset(seed=seed)
+    model, data, step = task.model, task.data, mujoco.mj_step
+    ctrl = data.ctrl
+    start = _clock()
+    for c, n in simulated:
+        ctrl[:] = c
+        step(model, data, nstep=n)
+    return _clock() - start
 
 
 def _replan_k(env_id: str) -> int:
@@ -203,8 +242,8 @@ def measure(
 def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], None] = print) -> None:
     """Print the table of :func:`measure`'s figures."""
     header = (
-        f"{'task':36s} {'step steps/s':>12s} | {mp + ' BB eps/s':>15s} {'steps/s':>8s} {'ratio':>6s} | "
-        f"{'k':>3s} {'replan seg/s':>12s} {'eps/s':>7s} {'steps/s':>8s} {'ratio':>6s}"
+        f"{'task':36s} {'step steps/s':>12s} | {mp + ' BB eps/s':>15s} {'steps/s':>8s} {'ratio':>6s} {'floor':>6s} | "
+        f"{'k':>3s} {'replan seg/s':>12s} {'eps/s':>7s} {'steps/s':>8s} {'ratio':>6s} {'floor':>6s}"
     )
     log(header)
     log("-" * len(header))
@@ -216,21 +255,27 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
                 errors.append(f"{env_id} [{kind}]: {r['error']}")
         base = step.get("steps_per_s")
 
-        def ratio(r: dict[str, float]) -> float | None:
-            ref = r.get("same_trajectory_step_based_steps_per_s")
+        def ratio(r: dict[str, float], of: str = "same_trajectory_step_based_steps_per_s") -> float | None:
+            ref = r.get(of)
             return r["steps_per_s"] / ref if ref and "steps_per_s" in r else None
+
+        def floor(r: dict[str, float]) -> float | None:
+            return ratio(r, "physics_floor_steps_per_s")
 
         log(
             f"{env_id:36s} {_fmt(base):>12s} | {_fmt(bb.get('episodes_per_s'), '.1f'):>15s} "
-            f"{_fmt(bb.get('steps_per_s')):>8s} {_fmt(ratio(bb), '.2f'):>6s} | {res['replan_every']:>3d} "
+            f"{_fmt(bb.get('steps_per_s')):>8s} {_fmt(ratio(bb), '.2f'):>6s} {_fmt(floor(bb), '.2f'):>6s} | "
+            f"{res['replan_every']:>3d} "
             f"{_fmt(rp.get('segments_per_s'), '.1f'):>12s} {_fmt(rp.get('episodes_per_s'), '.1f'):>7s} "
-            f"{_fmt(rp.get('steps_per_s')):>8s} {_fmt(ratio(rp), '.2f'):>6s}"
+            f"{_fmt(rp.get('steps_per_s')):>8s} {_fmt(ratio(rp), '.2f'):>6s} {_fmt(floor(rp), '.2f'):>6s}"
         )
         for kind, r in (("step", step), ("black_box", bb), ("replan", rp)):
             if "steps_per_s" in r:
                 figure(f"envs.{env_id}.{kind}_steps_per_s", r["steps_per_s"], "steps/s")
             if (replayed := ratio(r)) is not None:
                 figure(f"envs.{env_id}.{kind}_over_replayed_step", replayed, "ratio")
+            if (of_floor := floor(r)) is not None:
+                figure(f"envs.{env_id}.{kind}_over_physics_floor", of_floor, "ratio")
     refs = [(e, FANCY_GYM[e]) for e in results if e in FANCY_GYM]
     if refs:
         log("")

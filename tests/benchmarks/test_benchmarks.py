@@ -49,6 +49,12 @@ def test_env_benchmark_prints_all_three_variants(capsys):
         value, unit = figures[f"envs.mp3rl/Reacher5d-v0.{kind}_steps_per_s"]
         assert value == pytest.approx(res[kind]["steps_per_s"], rel=1e-5) and unit == "steps/s"
     assert "envs.mp3rl/Reacher5d-v0.replan_over_replayed_step" in figures
+    for kind in ("black_box", "replan"):  # the physics floor of the same trajectories bounds the MP variant
+        floor = res[kind]["physics_floor_steps_per_s"]
+        assert floor > res[kind]["steps_per_s"], kind
+        assert figures[f"envs.mp3rl/Reacher5d-v0.{kind}_over_physics_floor"][0] == pytest.approx(
+            res[kind]["steps_per_s"] / floor, rel=1e-5
+        )
     with pytest.raises(SystemExit):
         bench.main(["--tasks", "NoSuchTask"])
 
