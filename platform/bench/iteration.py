@@ -112,12 +112,12 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  {'label':8s} {'evaluation':12s} {'iteration':>9s} {'sample':>8s} {'update':>8s} {'eval':>8s}  iterations")
     for label in sorted(pooled[False]):
         for overlap in (False, True):
-            v = pooled[overlap][label]
-            means = [float(np.mean(v[k])) for k in KEYS]
+            setting = pooled[overlap][label]
+            means = [float(np.mean(setting[k])) for k in KEYS]
             name = "overlapped" if overlap else "in sequence"
             print(
                 f"  {label:8s} {name:12s} {means[0]:9.2f} {means[1]:8.2f} {means[2]:8.2f} {means[3]:8.2f}  "
-                f"{len(v[KEYS[0]])}"
+                f"{len(setting[KEYS[0]])}"
             )
         before = float(np.mean(pooled[False][label][KEYS[0]]))
         after = float(np.mean(pooled[True][label][KEYS[0]]))
