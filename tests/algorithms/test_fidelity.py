@@ -181,3 +181,24 @@ def test_contextual_std_is_a_separate_network_sharing_no_layers():
     std_only = torch.autograd.grad(net(torch.randn(4, 3))[1].sum(), list(net.mean_net.parameters()), allow_unused=True)
     assert all(g is None for g in std_only)  # the std does not depend on the mean network's layers
     torch.testing.assert_close(net(torch.randn(5, 3))[1], torch.full((5, 2), 0.7))
+
+
+@pytest.mark.parametrize("algorithm", ["ppo", "ndp"])  # the columns with a critic clip (TRPL: n.a.)
+def test_value_clipping_is_the_authors_max_form_at_the_tables_02(algorithm):
+    """Table 1's critic clip 0.2 in trust-region-layers' (OpenAI's) form: the loss is the larger of the unclipped and
+    the clipped squared errors, so a critic that moved past the clip away from its target is pulled back, which
+    SB3's clipped-only form (V_clip - R)^2 would not do (the peer run's value-clipping finding, docs/deviations.md)."""
+    from mp3rl.platform import algorithm_catalog
+
+    algo = algorithm_catalog.resolve(algorithm, "mp3rl/Reacher5d-v0").build(0)
+    assert algo.config.critic_clip == 0.2
+    obs = torch.randn(64, algo.obs_dim, generator=torch.Generator().manual_seed(1))
+    values = algo.critic(obs).detach()
+    old = values + torch.linspace(-1.0, 1.0, 64)  # the critic moved by -1 .. 1 since the samples were taken
+    returns = old + torch.linspace(1.0, -1.0, 64)[torch.randperm(64, generator=torch.Generator().manual_seed(0))]
+    clipped = old + (values - old).clamp(-0.2, 0.2)
+    authors = torch.maximum((values - returns) ** 2, (clipped - returns) ** 2).mean()
+    sb3 = ((clipped - returns) ** 2).mean()
+    loss = algo.critic_loss({"obs": obs, "returns": returns, "old_values": old})
+    assert float(loss) == pytest.approx(float(authors), rel=1e-6)
+    assert float(authors) > float(sb3) * 1.05  # the two forms differ on this batch
