@@ -116,6 +116,8 @@ def test_every_algorithms_state_reads_back_and_a_pickle_naming_code_is_refused(t
     with a CheckpointError naming the function, and the function never runs."""
     import os
 
+    import numpy as np
+
     from mp3rl.algorithms import registry
 
     for name in registry.ALGORITHMS:
@@ -124,6 +126,11 @@ def test_every_algorithms_state_reads_back_and_a_pickle_naming_code_is_refused(t
         checkpoints.write_state(folder, {**_state(1), "loop": {"algorithm": state}})
         back = checkpoints.read_checkpoint(folder)["loop"]["algorithm"]
         assert _same(back, state), name
+    # numpy scalars and an empty array (a replay buffer before its first sample) are allowed too
+    extra = {"scalar": np.float64(1.5), "count": np.int64(3), "empty": np.zeros((0, 4), np.float32)}
+    checkpoints.write_state(tmp_path / "extra", {**_state(1), "loop": extra})
+    back = checkpoints.read_checkpoint(tmp_path / "extra")["loop"]
+    assert _same(back, extra) and type(back["scalar"]) is np.float64 and back["empty"].shape == (0, 4)
 
     marker = tmp_path / "ran"
 
