@@ -114,7 +114,12 @@ class OnPolicyConfig(BaseConfig):
         min_std: lower bound of the policy std (TCE_RL black-box configs: 1e-4).
         covariance: ``"diag"`` or ``"full"`` (Cholesky) policy covariance.
         contextual_std: covariance predicted from the observation instead of a state-independent parameter.
-        normalize_advantages: standardise advantages over the batch (all reference implementations do).
+        normalize_advantages: standardise the advantages (zero mean, unit std; all reference implementations do).
+        advantage_scope: over what they are standardised: ``"batch"`` (mp3rl's default: once, over the whole
+            iteration) or ``"minibatch"`` (each minibatch on its own: trust-region-layers' and Stable-Baselines3's
+            scope; docs/deviations.md).
+        adam_eps: epsilon of both Adam optimisers (torch's default 1e-8; trust-region-layers and SB3's PPO use
+            1e-5; docs/deviations.md).
         max_grad_norm: gradient-norm clip of both networks, per minibatch step (PPO's reference value 0.5);
             ``None`` or ``0`` disables it (``0`` is the authors' ``clip_grad_norm: 0`` and is stored as ``None``).
             The TRPL family (TRPL, MP3, MP3-BB) defaults to no clipping, as the authors' trust-region-layers and
@@ -147,10 +152,14 @@ class OnPolicyConfig(BaseConfig):
     covariance: Covariance = "diag"
     contextual_std: bool = False
     normalize_advantages: bool = True
+    advantage_scope: Literal["batch", "minibatch"] = "batch"
+    adam_eps: float = 1e-8
     max_grad_norm: float | None = 0.5
     bootstrap_truncated: bool = True
 
-    check_on_policy = _check(_positive, "epochs", "lr", "num_minibatches", "init_std", "epochs_critic", "lr_critic")
+    check_on_policy = _check(
+        _positive, "epochs", "lr", "num_minibatches", "init_std", "epochs_critic", "lr_critic", "adam_eps"
+    )
     check_on_policy_unit = _check(_unit, "gamma", "gae_lambda")
 
     @field_validator("max_grad_norm")
@@ -177,12 +186,16 @@ class PPOConfig(OnPolicyConfig):
     Attributes:
         ratio_clip: importance ratio clip epsilon.
         critic_clip: value clip around the old values (``None``: plain squared error).
+        critic_clip_form: the clipped value loss: ``"max"`` is max((V - R)^2, (V_clip - R)^2) (OpenAI baselines'
+            and the authors' trust-region-layers form, the default), ``"clipped"`` is (V_clip - R)^2 alone
+            (Stable-Baselines3's); V_clip = V_old + clip(V - V_old, -critic_clip, critic_clip).
         entropy_coef: entropy bonus (0 in the references).
     """
 
     normalize_rewards: bool = True
     ratio_clip: float = 0.2
     critic_clip: float | None = 0.2
+    critic_clip_form: Literal["max", "clipped"] = "max"
     entropy_coef: float = 0.0
 
     check_ppo = _check(_positive, "ratio_clip")

@@ -53,6 +53,14 @@ def space_dims(obs_space: gym.Space, action_space: gym.Space) -> tuple[int, int]
     return int(np.prod(obs_space.shape)), int(np.prod(action_space.shape))
 
 
+def standardize(values: torch.Tensor) -> torch.Tensor:
+    """``(values - mean) / (std + 1e-8)`` over all elements (Bessel-corrected std, as SB3 and trust-region-layers);
+    a single element is returned unchanged (its std is undefined)."""
+    if values.numel() < 2:
+        return values
+    return (values - values.mean()) / (values.std() + 1e-8)
+
+
 class GaussianActor:
     """Actor-side Gaussian policy (implements :class:`mp3rl.algorithms.base.Policy`).
 
@@ -122,8 +130,8 @@ class OnPolicyAlgorithm(Algorithm):
         self.obs_dim, self.act_dim = space_dims(obs_space, action_space)
         self.policy = self.build_policy_net()
         self.critic = ValueNet(self.obs_dim, config.hidden_layers_critic, config.activation)
-        self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.lr)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic)
+        self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.lr, eps=config.adam_eps)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, eps=config.adam_eps)
         self.obs_norm = ObservationNormalizer(self.obs_dim, config.normalize_obs, config.obs_clip)
         self.reward_norm = RewardNormalizer(config.gamma, config.normalize_rewards, config.reward_clip)
         self.generator = torch.Generator().manual_seed(seed)
@@ -184,8 +192,9 @@ class OnPolicyAlgorithm(Algorithm):
         data["returns"] = torch.as_tensor(returns.reshape(-1), dtype=torch.float32)
         data["old_values"] = torch.as_tensor(values.reshape(-1), dtype=torch.float32)
         adv = torch.as_tensor(advantages.reshape(-1), dtype=torch.float32)
-        if c.normalize_advantages and adv.numel() > 1:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        per_minibatch = c.normalize_advantages and c.advantage_scope == "minibatch"
+        if c.normalize_advantages and not per_minibatch:
+            adv = standardize(adv)
         data["advantages"] = adv
 
         sums: dict[str, float] = {}
@@ -199,6 +208,8 @@ class OnPolicyAlgorithm(Algorithm):
         for epoch in range(max(c.epochs, c.epochs_critic if c.use_critic else 0)):
             for index in minibatches(num, c.num_minibatches, self.generator):
                 mb = {k: v[index] for k, v in data.items()}
+                if per_minibatch:
+                    mb["advantages"] = standardize(mb["advantages"])
                 if epoch < c.epochs:
                     loss, info = self.policy_loss(mb)
                     self.policy_optimizer.zero_grad()
@@ -264,7 +275,11 @@ class OnPolicyAlgorithm(Algorithm):
         clip = getattr(self.config, "critic_clip", None)
         if clip is not None:
             clipped = mb["old_values"] + (values - mb["old_values"]).clamp(-clip, clip)
-            loss = torch.maximum(loss, (clipped - mb["returns"]) ** 2)
+            clipped_loss = (clipped - mb["returns"]) ** 2
+            if self.config.critic_clip_form == "clipped":  # type: ignore[attr-defined]
+                loss = clipped_loss
+            else:
+                loss = torch.maximum(loss, clipped_loss)
         return loss.mean()
 
     def clip_grad(self, module: torch.nn.Module) -> None:

@@ -10,8 +10,11 @@ column); a task outside the paper's experiments (gymnasium's ``Pendulum-v1``) ge
 Reacher's), see :func:`peer_config`. The config is translated to SB3's constructor arguments by the tables
 :data:`PPO_MAPPING` / :data:`SAC_MAPPING` (one row per SB3 argument, with the config field it comes from and how);
 :data:`PPO_REQUIRED` / :data:`SAC_REQUIRED` list what SB3 cannot express, and :func:`sb3_arguments` refuses a config
-that needs it (``ValueError`` naming the field). :data:`KNOWN_DIFFERENCES` lists the remaining implementation
-differences that no argument controls.
+that needs it (``ValueError`` naming the field). Where SB3 hard-codes a choice that mp3rl offers as a config field
+(PPO's value-clipping form, advantage-standardisation scope, Adam eps: :data:`SB3_PPO_FORMS`), both sides run with
+SB3's choice by default (``--forms sb3``: the same algorithm on both sides, so a gap is an implementation defect);
+``--forms mp3rl`` keeps mp3rl's defaults (the authors' forms) instead. :func:`run_differences` lists what then
+still differs: :data:`KNOWN_DIFFERENCES` (no argument controls them) and the forms SB3 cannot express.
 
 Same budget: ``--env-steps`` env steps on both sides (both run whole iterations of ``num_samples`` env steps, so a
 budget that is a multiple of ``num_samples`` is met exactly). Same seeds: seed s is mp3rl's trial seed and SB3's
@@ -131,6 +134,7 @@ PPO_MAPPING: tuple[MappingRow, ...] = (
         lambda c, n: math.inf if c.max_grad_norm is None else c.max_grad_norm,
     ),
     _same("PPO.normalize_advantage", "normalize_advantages"),
+    _same("policy_kwargs.optimizer_kwargs.eps", "adam_eps", "same (Adam eps; SB3's PPO default 1e-5)"),
     _widths("policy_kwargs.net_arch.pi", "hidden_layers"),
     _widths("policy_kwargs.net_arch.vf", "hidden_layers_critic"),
     MappingRow(
@@ -211,14 +215,33 @@ SAC_REQUIRED: tuple[tuple[str, Callable[[Any], bool], str], ...] = (
     ),
 )
 
+# SB3's fixed implementation choices that mp3rl offers as config fields (field, SB3's value, what differs). The
+# peer command applies them to the shared config by default (``--forms sb3``), so both sides run the same
+# algorithm; ``--forms mp3rl`` keeps mp3rl's defaults (the authors' forms), and every field then unlike SB3's choice
+# that no SB3 argument can express is listed with the run's differences (:func:`run_differences`). ``adam_eps`` is
+# expressible (``policy_kwargs.optimizer_kwargs.eps``); it is here so that ``--forms sb3`` gives SB3 its stock 1e-5.
+SB3_PPO_FORMS: tuple[tuple[str, Any, str], ...] = (
+    (
+        "critic_clip_form",
+        "clipped",
+        "PPO value clipping: SB3's loss is (V_clipped - R)^2; mp3rl's is max((V - R)^2, (V_clipped - R)^2) "
+        "(critic_clip_form 'max', OpenAI baselines' and trust-region-layers' form).",
+    ),
+    (
+        "advantage_scope",
+        "minibatch",
+        "PPO advantages: SB3 standardises them per minibatch, mp3rl over the whole batch (advantage_scope 'batch').",
+    ),
+    ("adam_eps", 1e-5, "PPO Adam eps: SB3's policy default 1e-5, mp3rl's default torch's 1e-8 (mapped, same here)."),
+)
+FORMS = ("sb3", "mp3rl")
+_MAPPED_FORMS = {"adam_eps"}
+
 # Differences no argument controls (reported with the results; none is a hyperparameter of the tables).
 KNOWN_DIFFERENCES: tuple[str, ...] = (
     "PPO std parametrisation: SB3 std = exp(log_std); mp3rl std = min_std + softplus(raw), min_std = 1e-4.",
-    "PPO value clipping: SB3's loss is (V_clipped - R)^2; mp3rl's is max((V - R)^2, (V_clipped - R)^2) "
-    "(OpenAI baselines' form).",
     "PPO loss: SB3 minimises policy + 0.5 value loss with one Adam and clips the joint gradient norm; mp3rl has two "
     "Adams (same lr here) and clips each network's gradient norm separately.",
-    "PPO advantages: SB3 standardises them per minibatch, mp3rl over the whole batch.",
     "PPO observation statistics: SB3's VecNormalize updates them at every env step; mp3rl after each update.",
     "SAC networks: SB3 uses PyTorch's default init and log-std clamped to [-20, 2]; mp3rl orthogonal init "
     "(output gain 0.01), std = 1e-3 + softplus(raw) with softplus(raw) = 1 at init.",
@@ -272,8 +295,9 @@ def sb3_arguments(algorithm: str, config: Any, num_envs: int) -> SB3Setup:
         if head == "VecNormalize":
             vec_normalize[rest] = value
         elif head == "policy_kwargs":
-            if rest.startswith("net_arch."):
-                kwargs["policy_kwargs"].setdefault("net_arch", {})[rest.split(".", 1)[1]] = value
+            if rest.startswith(("net_arch.", "optimizer_kwargs.")):
+                group, key = rest.split(".", 1)
+                kwargs["policy_kwargs"].setdefault(group, {})[key] = value
             else:
                 kwargs["policy_kwargs"][rest] = value
         else:
@@ -291,9 +315,14 @@ def mapping_table(algorithm: str) -> str:
 
 
 def peer_config(
-    algorithm: str, task: str, overrides: dict[str, Any] | None = None, config_from: str | None = None
+    algorithm: str,
+    task: str,
+    overrides: dict[str, Any] | None = None,
+    config_from: str | None = None,
+    forms: str = "sb3",
 ) -> Any:
-    """The config both sides use, then ``overrides``.
+    """The config both sides use: the preset, then (PPO, ``forms="sb3"``) SB3's forms :data:`SB3_PPO_FORMS`, then
+    ``overrides``.
 
     ``config_from`` names the task whose preset column is used (``resolve_config(algorithm, config_from)``; e.g.
     ``"mp3rl/PointReach-v0"`` for the CI-sized ``test`` column); by default the task's own appendix-F column, or
@@ -309,7 +338,28 @@ def peer_config(
             table_task = task
         except ValueError:
             table_task = FALLBACK_TABLE_TASK
-    return resolve_config(algorithm, table_task, overrides or {})
+    if forms not in FORMS:
+        raise ValueError(f"forms {forms!r}: one of {', '.join(FORMS)}")
+    merged = dict(overrides or {})
+    if algorithm == "ppo" and forms == "sb3":
+        merged = {**{name: value for name, value, _ in SB3_PPO_FORMS}, **merged}
+    return resolve_config(algorithm, table_task, merged)
+
+
+def run_differences(algorithm: str, config: Any) -> list[str]:
+    """The implementation differences of a run of ``config``: :data:`KNOWN_DIFFERENCES` of ``algorithm``, then each
+    of :data:`SB3_PPO_FORMS` that SB3 cannot express and ``config`` sets unlike SB3 (value clipping only counts when
+    ``critic_clip`` is set)."""
+    prefix = algorithm.upper() + " "
+    found = [d for d in KNOWN_DIFFERENCES if d.startswith(prefix) or not d.startswith(("PPO ", "SAC "))]
+    if algorithm == "ppo":
+        for name, value, what in SB3_PPO_FORMS:
+            if name in _MAPPED_FORMS or getattr(config, name) == value:
+                continue
+            if name == "critic_clip_form" and config.critic_clip is None:
+                continue
+            found.append(what)
+    return found
 
 
 # ------------------------------------------------------------------------------------------------------- runs
@@ -577,12 +627,13 @@ def compare(
     overrides: dict[str, Any] | None = None,
     config_from: str | None = None,
     log: Callable[[str], None] | None = None,
+    forms: str = "sb3",
 ) -> dict[str, Any]:
     """Both sides on every seed (config of :func:`peer_config`); returns the report (what ``--out`` writes)."""
     import torch
 
     torch.set_num_threads(1)
-    config = peer_config(algorithm, task, overrides, config_from)
+    config = peer_config(algorithm, task, overrides, config_from, forms)
     setup = sb3_arguments(algorithm, config, num_envs)
     runs: dict[str, list[SideRun]] = {"mp3rl": [], "sb3": []}
     for seed in seeds:
@@ -611,7 +662,8 @@ def compare(
                 default=lambda o: getattr(o, "__name__", repr(o)),
             )
         ),
-        "known_differences": list(KNOWN_DIFFERENCES),
+        "forms": forms if algorithm == "ppo" else None,
+        "known_differences": run_differences(algorithm, config),
         "runs": {
             side: {
                 str(s): {
@@ -637,7 +689,9 @@ def format_table(report: dict[str, Any]) -> str:
     """The one table: final return mean +- std, wall time and env steps/s per side, then the verdict."""
     lines = [
         f"{report['algorithm'].upper()} on {report['task']}, {report['env_steps']} env steps, seeds "
-        f"{report['seeds']}, config {report['config']['preset']}, 10 deterministic eval episodes",
+        f"{report['seeds']}, config {report['config']['preset']}"
+        + (f", {report['forms']} forms" if report.get("forms") else "")
+        + ", 10 deterministic eval episodes",
         f"{'side':8s} {'final return (mean +- std)':>28s} {'wall s (mean)':>14s} {'env steps/s':>12s}",
     ]
     for side, label in (("mp3rl", "mp3rl"), ("sb3", "SB3 " + SB3_VERSION)):
@@ -682,6 +736,14 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY=JSON",
         help="config override for both sides, e.g. --set gamma=0.9 (value parsed as JSON)",
     )
+    p.add_argument(
+        "--forms",
+        choices=FORMS,
+        default="sb3",
+        help="PPO: 'sb3' (default) runs both sides with SB3's value-clipping form, per-minibatch advantage "
+        "standardisation and Adam eps 1e-5, i.e. the same algorithm; 'mp3rl' keeps mp3rl's defaults (the "
+        "authors' forms) and lists what SB3 then does differently",
+    )
     p.add_argument("--out", help="write the report (runs, curves, verdict) as JSON")
     p.add_argument("--show-mapping", action="store_true", help="print the mapping table and exit")
     return p
@@ -719,6 +781,7 @@ def main(argv: list[str] | None = None) -> int:
             _overrides(args.set),
             args.config_from,
             log=lambda s: print(s, flush=True),
+            forms=args.forms,
         )
     except (ValueError, KeyError) as err:
         print(f"error: {err}", file=sys.stderr)

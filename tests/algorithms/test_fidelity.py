@@ -202,3 +202,88 @@ def test_value_clipping_is_the_authors_max_form_at_the_tables_02(algorithm):
     loss = algo.critic_loss({"obs": obs, "returns": returns, "old_values": old})
     assert float(loss) == pytest.approx(float(authors), rel=1e-6)
     assert float(authors) > float(sb3) * 1.05  # the two forms differ on this batch
+
+
+def test_clipped_value_loss_form_is_stable_baselines3s():
+    """``critic_clip_form: clipped`` is SB3's value loss, ``F.mse_loss(R, V_old + clamp(V - V_old, -c, c))``
+    (stable_baselines3/ppo/ppo.py ``train``), which the peer command uses to compare like with like."""
+    from torch.nn import functional as F
+
+    from mp3rl.platform import algorithm_catalog
+
+    algo = algorithm_catalog.resolve("ppo", "mp3rl/Reacher5d-v0", {"critic_clip_form": "clipped"}).build(0)
+    obs = torch.randn(64, algo.obs_dim, generator=torch.Generator().manual_seed(1))
+    values = algo.critic(obs).detach()
+    old = values + torch.linspace(-1.0, 1.0, 64)
+    returns = old + torch.linspace(1.0, -1.0, 64)[torch.randperm(64, generator=torch.Generator().manual_seed(0))]
+    sb3 = F.mse_loss(returns, old + torch.clamp(values - old, -0.2, 0.2))
+    loss = algo.critic_loss({"obs": obs, "returns": returns, "old_values": old})
+    assert float(loss) == pytest.approx(float(sb3), rel=1e-6)
+    with pytest.raises(ValueError, match="critic_clip_form"):
+        build_config(PPOConfig, {"critic_clip_form": "min"}, "ppo")
+
+
+def _recorded_minibatch_advantages(config, monkeypatch):
+    """The advantages every policy step of one PPO update received, and the update's batch size."""
+    from mp3rl.algorithms.ppo import PPO
+
+    space_o = gym.spaces.Box(-np.inf, np.inf, (3,))
+    space_a = gym.spaces.Box(-np.inf, np.inf, (2,))
+    algo = PPO(space_o, space_a, config, seed=0)
+    seen = []
+    real_loss = algo.policy_loss
+
+    def recording_loss(mb):
+        seen.append(mb["advantages"].clone())
+        return real_loss(mb)
+
+    monkeypatch.setattr(algo, "policy_loss", recording_loss)
+    batch = synthetic_batch(TRPL, 3, 2, np.random.default_rng(0))
+    batch.policy_info = {}
+    algo.update(batch)
+    return seen
+
+
+@pytest.mark.parametrize("scope", ["batch", "minibatch"])
+def test_advantage_scope_standardises_the_batch_or_each_minibatch(scope, monkeypatch):
+    """``advantage_scope: minibatch`` (trust-region-layers' ``surrogate_loss`` and SB3's scope) gives every
+    minibatch zero mean and unit (Bessel) std; ``batch`` (mp3rl's default) standardises once, so a minibatch is off
+    zero while the union of one epoch's minibatches is standardised."""
+    config = build_config(
+        PPOConfig,
+        dict(
+            num_samples=64,
+            num_minibatches=4,
+            epochs=1,
+            epochs_critic=1,
+            hidden_layers=(8,),
+            hidden_layers_critic=(8,),
+            advantage_scope=scope,
+        ),
+        "ppo",
+    )
+    seen = _recorded_minibatch_advantages(config, monkeypatch)
+    assert len(seen) == 4 and all(mb.numel() == 16 for mb in seen)
+    means = torch.stack([mb.mean() for mb in seen])
+    stds = torch.stack([mb.std() for mb in seen])
+    if scope == "minibatch":
+        assert torch.allclose(means, torch.zeros(4), atol=1e-6)
+        assert torch.allclose(stds, torch.ones(4), atol=1e-5)
+    else:
+        union = torch.cat(seen)
+        assert float(union.mean()) == pytest.approx(0.0, abs=1e-6)
+        assert float(union.std()) == pytest.approx(1.0, abs=1e-5)
+        assert float(means.abs().max()) > 0.05  # some minibatch is not centred on its own
+
+
+def test_adam_eps_reaches_both_optimisers():
+    from mp3rl.algorithms.ppo import PPO
+
+    space = gym.spaces.Box(-np.inf, np.inf, (3,))
+    default = PPO(space, space, build_config(PPOConfig, {}, "ppo"), seed=0)
+    authors = PPO(space, space, build_config(PPOConfig, {"adam_eps": 1e-5}, "ppo"), seed=0)
+    for algo, eps in ((default, 1e-8), (authors, 1e-5)):
+        for optimiser in (algo.policy_optimizer, algo.critic_optimizer):
+            assert optimiser.param_groups[0]["eps"] == eps
+    with pytest.raises(ValueError, match="adam_eps"):
+        build_config(PPOConfig, {"adam_eps": 0.0}, "ppo")

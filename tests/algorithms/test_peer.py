@@ -38,6 +38,7 @@ def test_ppo_mapping_has_table1_numbers():
     assert pk["activation_fn"] is nn.Tanh
     assert pk["log_std_init"] == 0.0  # initial std 1.0
     assert pk["ortho_init"] is True
+    assert pk["optimizer_kwargs"] == {"eps": 1e-8}  # mp3rl's default Adam eps, passed through
     assert setup.vec_normalize == {
         "norm_obs": True,
         "clip_obs": 10.0,
@@ -101,6 +102,34 @@ def test_peer_config_uses_table1_outside_the_paper_and_the_named_column():
     assert peer.peer_config("sac", "mp3rl/Reacher5dSparse-v0").preset == "table1/sac"
     assert peer.peer_config("ppo", "Pendulum-v1", config_from="mp3rl/PointReach-v0").preset == "test/ppo"
     assert peer.peer_config("ppo", "Pendulum-v1", {"gamma": 0.9}).gamma == 0.9
+
+
+def test_peer_runs_both_sides_with_sb3s_forms_unless_told_otherwise():
+    """``--forms sb3`` (default): SB3's value-clipping form, per-minibatch advantage standardisation and Adam eps 1e-5
+    on both sides (SB3 with the value it uses when no optimizer_kwargs are given), and no form difference left to
+    list; ``--forms mp3rl``: mp3rl's defaults, and the two forms SB3 cannot express are listed."""
+    sb3 = pytest.importorskip("stable_baselines3")  # the peer extra; test-full installs it
+
+    sb3_form = peer.peer_config("ppo", "mp3rl/Reacher5d-v0")
+    assert (sb3_form.critic_clip_form, sb3_form.advantage_scope, sb3_form.adam_eps) == ("clipped", "minibatch", 1e-5)
+    assert peer.sb3_arguments("ppo", sb3_form, NUM_ENVS).kwargs["policy_kwargs"]["optimizer_kwargs"] == {"eps": 1e-5}
+    stock = sb3.PPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=32, device="cpu")
+    assert stock.policy.optimizer.param_groups[0]["eps"] == 1e-5  # SB3's own Adam eps, which --forms sb3 gives
+    differences = peer.run_differences("ppo", sb3_form)
+    assert not any("value clipping" in d or "advantages" in d for d in differences)
+    assert all(not d.startswith("SAC ") for d in differences)
+
+    own = peer.peer_config("ppo", "mp3rl/Reacher5d-v0", forms="mp3rl")
+    assert (own.critic_clip_form, own.advantage_scope, own.adam_eps) == ("max", "batch", 1e-8)
+    differences = peer.run_differences("ppo", own)
+    assert sum("value clipping" in d for d in differences) == 1 and sum("advantages" in d for d in differences) == 1
+    no_clip = peer.peer_config("ppo", "mp3rl/Reacher5d-v0", {"critic_clip": None}, forms="mp3rl")
+    assert not any("value clipping" in d for d in peer.run_differences("ppo", no_clip))
+    # a user override still wins over the forms; SAC is untouched by them
+    assert peer.peer_config("ppo", "mp3rl/Reacher5d-v0", {"adam_eps": 1e-6}).adam_eps == 1e-6
+    assert peer.peer_config("sac", "mp3rl/Reacher5d-v0").preset == "table1/sac"
+    with pytest.raises(ValueError, match="forms"):
+        peer.peer_config("ppo", "mp3rl/Reacher5d-v0", forms="authors")
 
 
 def _run(finals, curve_tail=None):
