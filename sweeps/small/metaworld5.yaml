@@ -3,10 +3,11 @@
 # needs one smooth reaching/pushing motion, so a small budget can show success at all; they span
 # free-space reaching, pressing, closing and pulling/opening against a joint. The hard, multi-stage tasks
 # (assembly, pick-place, disassemble, ...) would show 0 for both methods at this budget and tell nothing apart.
-# Budget: 96,000 env steps per trial (MP3-BB 12 iterations of 16 episodes x 500 steps; PPO 6 of 16,000). Meta-World
-# steps cost ~3x box pushing's here (150 vs 430 env steps/s in one process on the loaded 2-core machine, 2026-12-18):
-# 300,000 per trial, the first choice, would have taken ~3 h. Expect the first iterations only.
-# Total: 30 trials x 96,000 = 2,880,000 env steps; estimated ~60 min wall on 2 cores (not yet measured).
+# Budget: 64,000 env steps per trial (MP3-BB 8 iterations of 16 episodes x 500 steps; PPO 4 of 16,000), the largest
+# that fits the hour here: in the box-pushing sweep PPO's trials advanced ~2.9x slower per env step than the MP
+# methods', and a Meta-World step costs ~2.9x a box-pushing step (150 vs 430 env steps/s, one process, loaded
+# machine, 2026-12-18). 300,000 per trial, the first choice, would take ~4 h. Expect the first iterations only.
+# Total: 30 trials x 64,000 = 1,920,000 env steps; estimated ~50 min wall on 2 cores (not yet measured).
 # Laptop scale (issue 13): appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only metaworld5-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
@@ -17,9 +18,9 @@ algorithms:
   - {algorithm: mp3-bb, label: MP3-BB}
   - {algorithm: ppo, label: PPO}
 seeds: 3
-budget: {env_steps: 96000}
+budget: {env_steps: 64000}
 evaluation: {every: 1, episodes: 10, deterministic: true}
 resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 0.5, learner_cpus: 0.5}
 checkpoint: {every: 5, keep: 2}
 failure: {max_failures: 2}
-estimate: {total_env_steps: 2880000, cpu_hours: 2.0}
+estimate: {total_env_steps: 1920000, cpu_hours: 1.7}
