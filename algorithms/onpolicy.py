@@ -9,9 +9,10 @@ here, in the order ``update`` runs it:
    normalised with the statistics the actors sampled with;
 3. advantages: GAE over decisions of their own length (:func:`mp3rl.algorithms.gae.segment_gae`) with the critic,
    or, without a critic, the Monte-Carlo return of each decision (= the episode return for black-box); time-limit
-   truncations bootstrap only for gamma < 1 (:func:`mp3rl.algorithms.gae.bootstraps_time_limit`);
+   truncations bootstrap only for gamma < 1 (:func:`mp3rl.algorithms.gae.bootstraps_time_limit`); standardised
+   (``normalize_advantages``) once over the batch, or per minibatch in step 4 (``advantage_scope``);
 4. ``epochs`` passes of policy steps and ``epochs_critic`` passes of critic steps over ``num_minibatches``
-   minibatches, separate Adam optimisers (the tables give separate learning rates);
+   minibatches, separate Adam optimisers (the tables give separate learning rates; eps ``adam_eps``);
 5. metrics of the change: mean KL(new || old) split into mean and covariance parts, entropy;
 6. only then update the observation normaliser with the batch's observations.
 
