@@ -14,6 +14,11 @@ ordering the paper reports), in order:
 3. ``docs/results.md`` is written from every summary present: per experiment the figure, the IQM table, the paper's
    claim and one verdict per claimed pair (:func:`verdict`), and the command that reruns it.
 
+An experiment may name ``also_metrics`` (box pushing: the return, since the success rate of every method is 0 at
+laptop scale): step 2 also reports each of them into ``docs/results/<sweep>/<metric slug>/`` (figure and
+``final_metrics.csv``), also for a sweep completed before, as long as its runs are in the work folder's store; the
+page shows them below the main metric, with the same verdicts.
+
 ``--only NAME`` restricts steps 1-2 to some experiments; ``--no-run`` only rewrites the page from what is committed.
 """
 
@@ -46,6 +51,7 @@ class Experiment:
     claims: ``(better, worse)`` label pairs the paper reports; empty where it claims no ordering (the page then
         compares the best label with the runner-up).
     extra_sweeps: sweep files whose runs enter the same report (e.g. SAC at its own, smaller budget).
+    also_metrics: further metrics reported (figure, IQM table, verdicts) below the main one.
     """
 
     sweep_file: str
@@ -54,6 +60,12 @@ class Experiment:
     claim: str
     claims: tuple[tuple[str, str], ...]
     extra_sweeps: tuple[str, ...] = ()
+    also_metrics: tuple[str, ...] = ()
+
+
+def metric_slug(metric: str) -> str:
+    """Folder name of a further metric's outputs: ``eval/return`` -> ``eval_return``."""
+    return metric.replace("/", "_")
 
 
 EXPERIMENTS: tuple[Experiment, ...] = (
@@ -90,6 +102,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         "Figure 3c: MP3 and MP3-BB reach high success on dense box pushing, replanning with the better asymptote "
         "(section 5); step-based PPO stays far below.",
         (("MP3", "MP3-BB"), ("MP3-BB", "PPO")),
+        also_metrics=(schema.EVAL_RETURN,),  # success stays 0 far below the paper's 5e7 env steps
     ),
     Experiment(
         "metaworld5.yaml",
@@ -147,6 +160,10 @@ def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
         done = json.loads(summary_file.read_text())
         if done.get("complete"):
             print(f"[results] {names[0]}: completed before ({summary_file}); not rerun", flush=True)
+            missing = [m for m in exp.also_metrics if m not in done.get("also", {})]
+            if missing and (workdir / "mlflow.db").is_file():
+                done["also"] = {**done.get("also", {}), **_also_reports(missing, names, workdir, summary_file.parent)}
+                summary_file.write_text(json.dumps(done, indent=1) + "\n")
             return done
     mp3rl = [sys.executable, "-m", "mp3rl.platform.cli"]
     workdir.mkdir(parents=True, exist_ok=True)
@@ -172,8 +189,30 @@ def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
         "wall_s": previous.get("wall_s", 0.0) + wall_s,
         "figures": sorted(p.name for p in out.glob("learning_curves_*.png")),
     }
+    if exp.also_metrics:
+        summary["also"] = _also_reports(exp.also_metrics, names, workdir, out)
     summary_file.write_text(json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _also_reports(metrics: Sequence[str], names: list[str], workdir: Path, out: Path) -> dict[str, dict]:
+    """``mp3rl report --metric M`` for each further metric; figure and ``final_metrics.csv`` copied to
+    ``out/<slug>/``. Returns ``{metric: {"figures": [...]}}`` for the summary."""
+    mp3rl = [sys.executable, "-m", "mp3rl.platform.cli"]
+    also: dict[str, dict] = {}
+    for metric in metrics:
+        slug = metric_slug(metric)
+        report_dir = workdir / "reports" / f"{names[0]}-{slug}"
+        code = _run([*mp3rl, "report", *names, "--metric", metric, "--out", str(report_dir)], workdir)
+        if code != 0:
+            raise SystemExit(f"mp3rl results: the {metric} report of {names[0]} failed (exit {code})")
+        folder = out / slug
+        folder.mkdir(parents=True, exist_ok=True)
+        for png in sorted(report_dir.glob("learning_curves_*.png")):
+            shutil.copy2(png, folder / png.name)
+        shutil.copy2(report_dir / "final_metrics.csv", folder / "final_metrics.csv")
+        also[metric] = {"figures": sorted(p.name for p in folder.glob("learning_curves_*.png"))}
+    return also
 
 
 def _iqm_table(rows: list[dict]) -> list[str]:
@@ -182,6 +221,17 @@ def _iqm_table(rows: list[dict]) -> list[str]:
         lines.append(
             f"| {row['label']} | {row['point']:.3f} | [{row['lower']:.3f}, {row['upper']:.3f}] | {int(row['n_runs'])} |"
         )
+    return lines
+
+
+def _verdicts(exp: Experiment, iqm: list[dict]) -> list[str]:
+    """One bullet per claimed pair with rows in ``iqm``; without claims, the best label against the runner-up."""
+    by_label = {row["label"]: row for row in iqm}
+    pairs = [(a, b) for a, b in exp.claims if a in by_label and b in by_label]
+    lines = [f"- {verdict(by_label[a], by_label[b])}" for a, b in pairs]
+    if not pairs and len(iqm) >= 2:
+        ranked = sorted(iqm, key=lambda r: -r["point"])
+        lines += [f"- {verdict(ranked[0], ranked[1])} (no claimed ordering: best against runner-up)"]
     return lines
 
 
@@ -232,14 +282,16 @@ def write_page(docs: Path) -> Path:
         lines += [f"Measured: {state}, {wall}. Rerun: {rerun}.", ""]
         for fig in summary["figures"]:
             lines += [f"![{exp.title}](results/{name}/{fig})", ""]
-        lines += _iqm_table(iqm) + [""]
-        by_label = {row["label"]: row for row in iqm}
-        pairs = [(a, b) for a, b in exp.claims if a in by_label and b in by_label]
-        for a, b in pairs:
-            lines += [f"- {verdict(by_label[a], by_label[b])}"]
-        if not pairs and len(iqm) >= 2:
-            ranked = sorted(iqm, key=lambda r: -r["point"])
-            lines += [f"- {verdict(ranked[0], ranked[1])} (no claimed ordering: best against runner-up)"]
+        lines += _iqm_table(iqm) + [""] + _verdicts(exp, iqm)
+        for metric, also in summary.get("also", {}).items():
+            folder = summary_file.parent / metric_slug(metric)
+            rows = pd.read_csv(folder / "final_metrics.csv")
+            also_iqm = rows[rows["metric"] == "IQM"].to_dict("records")
+            lines += ["", f"Also `{metric}` (same runs, final value; `mp3rl report --metric {metric}`):", ""]
+            for fig in also["figures"]:
+                lines += [f"![{exp.title}, {metric}](results/{name}/{metric_slug(metric)}/{fig})", ""]
+            lines += _iqm_table(also_iqm) + [""]
+            lines += [line.replace("- ", f"- On `{metric}`: ", 1) for line in _verdicts(exp, also_iqm)]
         lines += [f"- {note}" for note in summary.get("notes", [])]  # what the numbers alone do not say
         lines += [""]
     page = docs / "results.md"
