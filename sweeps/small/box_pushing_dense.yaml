@@ -1,7 +1,9 @@
 # Figure 3c (dense box pushing) at laptop scale: MP3, MP3-BB, PPO (table 2 presets).
 # Budget: 800,000 env steps per trial (MP3 50 iterations of 160 segments x 100 steps; MP3-BB 200 of 40 episodes;
 # PPO 50 of 16,000). The paper's curves run to ~5e7 steps: expect the start of learning only.
-# Total: 9 trials x 800,000 = 7,200,000 env steps; estimated ~55 min wall on 2 cores (not yet measured).
+# Total: 9 trials x 800,000 = 7,200,000 env steps. Measured 2026-12-18: 109 min wall on 2 cores, beside other work
+# the whole time (load 4.5-6): MP3 / MP3-BB trials ~68k env steps/min each, PPO's ~23k (its 3 trials took 61 of
+# the 109 min). Alone it would take about 80 min: over the hour this file was sized for.
 # Laptop scale (issue 13): appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only box-pushing-dense-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
