@@ -5,7 +5,7 @@ out here from the paper, appendix F table 1, not read from the presets), refuses
 criterion's arithmetic; the SB3 evaluation adapter (needs the ``peer`` extra, skipped without it in the default
 run) acts as SB3's own ``predict`` on ``VecNormalize``-normalised observations.
 
-``full``: peer runs on Pendulum-v1 (PPO: the README's row, 3 seeds; SAC: table 1's column, 2 seeds) must meet
+``full``: peer runs on Pendulum-v1 (the README's PPO and SAC rows, 3 seeds each, SB3's forms) must meet
 issue 12's criterion, and SB3 must have learned in them (so the comparison means something). It imports SB3
 unconditionally: in ``make test-full`` (which installs the ``peer`` extra) it runs, never skips.
 """
@@ -195,8 +195,10 @@ def test_sb3_actor_matches_sb3_predict_on_normalised_observations():
         # The README's PPO Pendulum-v1 row exactly (the CI column: table 1's needs far more steps on Pendulum);
         # about 10 CPU-minutes.
         ("ppo", "mp3rl/PointReach-v0", 61_440, [0, 1, 2], 5),
-        # Table 1's SAC column (10k random steps, then 10 iterations of 1000 updates), two seeds; about 8 CPU-minutes.
-        ("sac", None, 20_000, [0, 1], 2),
+        # The README's SAC Pendulum-v1 row exactly: table 1's column (10k random steps, then 10 iterations of 1000
+        # updates), three seeds (with seeds 0 1 alone mp3rl's seed 1, whose last two evaluations lose ~1.5 of 10
+        # swing-ups, fails it); about 12 CPU-minutes.
+        ("sac", None, 20_000, [0, 1, 2], 2),
     ],
 )
 def test_reduced_peer_run_meets_the_criterion(algorithm, config_from, env_steps, seeds, eval_every):

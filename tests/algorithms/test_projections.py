@@ -274,7 +274,10 @@ def test_kl_cov_equals_scipy_primal_solution():
             constraints=[{"type": "ineq", "fun": lambda x: EPS_COV - kl_cov_np(unpack(x), old_cov)}],
             options={"ftol": 1e-15, "maxiter": 1000},
         )
-        assert res.success
+        # status 8 ("positive directional derivative for linesearch"): SLSQP (scipy >= 1.16's C port) stopped because
+        # no step improves at this ftol, i.e. at the precision limit; the point must then still be feasible
+        assert res.success or res.status == 8, res.message
+        assert kl_cov_np(unpack(res.x), old_cov) <= EPS_COV + 1e-9
         ref = unpack(res.x)
         np.testing.assert_allclose(to_cov(proj[i : i + 1], False)[0], ref, atol=1e-5 * np.abs(ref).max())
         # the torch solution is at least as good as SLSQP's (same constraint, objective not larger)
