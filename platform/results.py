@@ -135,6 +135,16 @@ def verdict(better: dict, worse: dict) -> str:
     return f"{a} > {b}: cannot be told apart at this budget (95% CIs overlap)."
 
 
+_CLI = (sys.executable, "-m", "mp3rl.platform.cli")
+
+
+def _report(names: list[str], metric: str, report_dir: Path, workdir: Path, what: str) -> None:
+    """``mp3rl report NAMES --metric METRIC --out REPORT_DIR``; ``SystemExit`` naming ``what`` if it fails."""
+    code = _run([*_CLI, "report", *names, "--metric", metric, "--out", str(report_dir)], workdir)
+    if code != 0:
+        raise SystemExit(f"mp3rl results: {what} of {names[0]} failed (exit {code})")
+
+
 def _run(cmd: Sequence[str], cwd: Path) -> int:
     print("$ " + " ".join(cmd), flush=True)
     return subprocess.call(list(cmd), cwd=cwd)
@@ -165,15 +175,12 @@ def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
                 done["also"] = {**done.get("also", {}), **_also_reports(missing, names, workdir, summary_file.parent)}
                 summary_file.write_text(json.dumps(done, indent=1) + "\n")
             return done
-    mp3rl = [sys.executable, "-m", "mp3rl.platform.cli"]
     workdir.mkdir(parents=True, exist_ok=True)
     started = time.time()
-    codes = [_run([*mp3rl, "sweep", str(f)], workdir) for f in files]
+    codes = [_run([*_CLI, "sweep", str(f)], workdir) for f in files]
     wall_s = time.time() - started
     report_dir = workdir / "reports" / names[0]
-    code = _run([*mp3rl, "report", *names, "--metric", exp.metric, "--out", str(report_dir)], workdir)
-    if code != 0:
-        raise SystemExit(f"mp3rl results: the report of {names[0]} failed (exit {code})")
+    _report(names, exp.metric, report_dir, workdir, "the report")
     out = docs / "results" / names[0]
     out.mkdir(parents=True, exist_ok=True)
     for png in sorted(report_dir.glob("learning_curves_*.png")):
@@ -198,14 +205,11 @@ def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
 def _also_reports(metrics: Sequence[str], names: list[str], workdir: Path, out: Path) -> dict[str, dict]:
     """``mp3rl report --metric M`` for each further metric; figure and ``final_metrics.csv`` copied to
     ``out/<slug>/``. Returns ``{metric: {"figures": [...]}}`` for the summary."""
-    mp3rl = [sys.executable, "-m", "mp3rl.platform.cli"]
     also: dict[str, dict] = {}
     for metric in metrics:
         slug = metric_slug(metric)
         report_dir = workdir / "reports" / f"{names[0]}-{slug}"
-        code = _run([*mp3rl, "report", *names, "--metric", metric, "--out", str(report_dir)], workdir)
-        if code != 0:
-            raise SystemExit(f"mp3rl results: the {metric} report of {names[0]} failed (exit {code})")
+        _report(names, metric, report_dir, workdir, f"the {metric} report")
         folder = out / slug
         folder.mkdir(parents=True, exist_ok=True)
         for png in sorted(report_dir.glob("learning_curves_*.png")):

@@ -224,7 +224,7 @@ def test_clipped_value_loss_form_is_stable_baselines3s():
 
 
 def _recorded_minibatch_advantages(config, monkeypatch):
-    """The advantages every policy step of one PPO update received, and the update's batch size."""
+    """The advantages every policy step of one PPO update received, in order."""
     from mp3rl.algorithms.ppo import PPO
 
     space_o = gym.spaces.Box(-np.inf, np.inf, (3,))

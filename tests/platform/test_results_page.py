@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -129,7 +130,7 @@ def test_a_further_metric_gets_its_own_figure_table_and_verdicts(tmp_path, monke
 
     def fake_run(cmd, cwd):  # what `mp3rl report --metric eval/return --out DIR` would leave in DIR
         commands.append(list(cmd))
-        out = __import__("pathlib").Path(cmd[cmd.index("--out") + 1])
+        out = Path(cmd[cmd.index("--out") + 1])
         out.mkdir(parents=True)
         (out / "learning_curves_box_pushing.png").write_bytes(b"png")
         rows = [("MP3", -190.0, -203.0, -166.0), ("MP3-BB", -210.0, -222.0, -204.0), ("PPO", -570.0, -690.0, -510.0)]
