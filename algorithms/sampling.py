@@ -28,6 +28,7 @@ from __future__ import annotations
 import copy
 import os
 import resource
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -47,9 +48,32 @@ def derived_seed(*entropy: int) -> int:
     return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
 
 
+_STATUS = "/proc/self/status"
+
+
 def peak_rss_mb() -> float:
-    """Peak resident set size of this process in MiB (Linux reports ``ru_maxrss`` in KiB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """Peak resident set size of this process in MiB since it started or since the last :func:`reset_peak_rss`
+    (Linux: ``VmHWM`` of /proc/self/status; elsewhere ``ru_maxrss``, which cannot be reset)."""
+    try:
+        with open(_STATUS) as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
+    maxrss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return maxrss / 2**20 if sys.platform == "darwin" else maxrss / 1024.0  # bytes on macOS, KiB elsewhere
+
+
+def reset_peak_rss() -> bool:
+    """Start :func:`peak_rss_mb` afresh at the current RSS (a process reused for another trial reports that
+    trial's peak, not its predecessors'). Linux >= 4.0 (``/proc/self/clear_refs``); returns whether it could."""
+    try:
+        with open("/proc/self/clear_refs", "w") as clear_refs:
+            clear_refs.write("5")
+        return True
+    except OSError:
+        return False
 
 
 def make_env(task: EnvSource, env_kwargs: dict[str, Any] | None = None) -> gym.Env:

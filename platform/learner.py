@@ -2,7 +2,8 @@
 
 A Ray actor in the trial (``ray.remote(Learner)``). Rollout batches arrive as object refs and are resolved by Ray
 straight into this process; the new policy weights leave through the object store (``policy_weights`` is called
-as a remote task, the rollout actors receive its ref), so neither passes through the trial driver.
+as a remote task, the rollout actors receive its ref), so neither passes through the trial driver. With process
+reuse (``resources.reuse_processes``) the same actor serves the trial's successor after :meth:`Learner.reset`.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from typing import Any
 from mp3rl.algorithms.base import Transitions
 from mp3rl.platform import algorithm_catalog
 from mp3rl.platform.algorithm_catalog import ResolvedAlgorithm
-from mp3rl.platform.rollout import peak_rss_mb
+from mp3rl.platform.rollout import peak_rss_mb, reset_peak_rss
 
 
 class Learner:
@@ -29,6 +30,13 @@ class Learner:
         torch.set_num_threads(max(1, int(num_threads)))
         algorithm_catalog.load_plugins()  # a fresh process: plugin modules may register the task's env
         self.algorithm = resolved.build(seed)
+
+    def reset(self, resolved: ResolvedAlgorithm, seed: int, num_threads: int = 1) -> None:
+        """Serve another trial in this process: drop the algorithm, restart the peak-RSS count, build the new one
+        exactly as the constructor does (a fresh process and a reset one give the same algorithm)."""
+        self.algorithm = None
+        reset_peak_rss()
+        self.__init__(resolved, seed, num_threads)
 
     def describe(self) -> dict[str, Any]:
         """``sample_kind`` (value), ``samples_per_iteration``, node id, pid."""

@@ -4,7 +4,8 @@ The sampling and evaluation code (action clipping, seeding scheme, batch layout)
 :mod:`mp3rl.algorithms.sampling`, so the single-process training loop (:mod:`mp3rl.algorithms.loop`) and the
 tests run exactly the code a trial runs. This subclass adds the two platform concerns: it imports the algorithm
 plugins before building envs (``MP3RL_ALGORITHM_PLUGINS`` modules may register test envs, and a Ray actor is a
-fresh process), and reports the Ray node it runs on. :mod:`mp3rl.platform.trial` wraps it with ``ray.remote``.
+fresh process), reports the Ray node it runs on, and can be reset to serve the next trial in the same process
+(``resources.reuse_processes``). :mod:`mp3rl.platform.trial` wraps it with ``ray.remote``.
 """
 
 from __future__ import annotations
@@ -12,10 +13,18 @@ from __future__ import annotations
 from typing import Any
 
 from mp3rl.algorithms import sampling
-from mp3rl.algorithms.sampling import EVAL_STREAM, POLICY_STREAM, derived_seed, peak_rss_mb
+from mp3rl.algorithms.sampling import EVAL_STREAM, POLICY_STREAM, derived_seed, peak_rss_mb, reset_peak_rss
 from mp3rl.platform import algorithm_catalog
 
-__all__ = ["EVAL_STREAM", "POLICY_STREAM", "FromLearner", "RolloutWorker", "derived_seed", "peak_rss_mb"]
+__all__ = [
+    "EVAL_STREAM",
+    "POLICY_STREAM",
+    "FromLearner",
+    "RolloutWorker",
+    "derived_seed",
+    "peak_rss_mb",
+    "reset_peak_rss",
+]
 
 
 class FromLearner:
@@ -53,6 +62,13 @@ class RolloutWorker(sampling.RolloutWorker):
     ):
         algorithm_catalog.load_plugins()  # they may register test envs
         super().__init__(task, env_kwargs, sample_kind, num_envs, worker_index, seed, policy, num_threads, generation)
+
+    def reset(self, *args: Any) -> None:
+        """Serve another trial in this process (arguments as the constructor's): the envs are closed, the peak-RSS
+        count restarts, and the worker is built exactly as a fresh one (same seeds, same envs)."""
+        self.close()
+        reset_peak_rss()
+        self.__init__(*args)
 
     def _resolve(self, value: Any) -> Any:
         return value.get() if isinstance(value, FromLearner) else value

@@ -117,6 +117,9 @@ class Resources(_Strict):
         driver_cpus: CPUs of the trial driver (the Tune trainable); 0: it only waits on the actors.
         placement_strategy: Ray placement group strategy for the trial's bundles.
         max_concurrent_trials: at most this many trials at once; ``None``: as many as the CPUs allow.
+        reuse_processes: a finished trial's processes (Tune's trainable, the learner, the rollout actors) serve
+            the next trial, reset in place, instead of new processes being started (seconds each: every one
+            imports torch); results are the same either way. ``false``: every trial in fresh processes.
     """
 
     rollout_actors: StrictInt = Field(default=1, ge=1)
@@ -126,6 +129,7 @@ class Resources(_Strict):
     driver_cpus: Number = Field(default=0.0, ge=0)
     placement_strategy: Literal["PACK", "SPREAD", "STRICT_PACK", "STRICT_SPREAD"] = "PACK"
     max_concurrent_trials: StrictInt | None = Field(default=None, ge=1)
+    reuse_processes: StrictBool = True
 
     @property
     def cpus_per_trial(self) -> float:

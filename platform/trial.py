@@ -12,6 +12,12 @@ both the Tune trainable (:mod:`mp3rl.platform.tune_sweep`) and ``mp3rl train`` d
 
 Placement: inside Tune the trial's placement group holds bundles ``[driver?, learner, actor 0, ..., actor N-1]``
 (the driver bundle is dropped when ``driver_cpus`` is 0); every actor is pinned to its bundle.
+
+Process reuse (``resources.reuse_processes``, on by default): starting a trial's processes (Tune's trainable, the
+learner, the rollout actors: each a fresh Python importing torch) costs seconds, far more than a short trial's
+work. A finished trial hands its learner and rollout actors on (:meth:`TrialLoop.detach`, a
+:class:`TrialProcesses`); the next trial in the same Tune trainable (same placement group) resets them in place
+(``Learner.reset``, ``RolloutWorker.reset``: built exactly as fresh ones, same seeds) instead of starting new ones.
 """
 
 from __future__ import annotations
@@ -87,6 +93,23 @@ def bundles_for(resources: Resources) -> list[dict[str, float]]:
     ]
 
 
+@dataclass
+class TrialProcesses:
+    """A finished trial's learner and rollout actors (Ray actor handles), handed on to the next trial."""
+
+    learner: Any
+    actors: list[Any]
+
+    def kill(self) -> None:
+        import ray
+
+        for actor in [self.learner, *self.actors]:
+            try:
+                ray.kill(actor, no_restart=True)
+            except Exception:
+                pass
+
+
 def _mean(values) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
 
@@ -98,9 +121,18 @@ class TrialLoop:
         trial: the trial to run.
         settings: the sweep's sections (evaluation, resources, failure) the trial runs by.
         placement_group: the trial's Ray placement group (Tune), or ``None`` to schedule by resources only.
+        processes: a previous trial's learner and rollout actors (same placement group) to reset and use instead
+            of starting new ones; they are killed and new ones started if their number does not fit or one of
+            them is dead.
     """
 
-    def __init__(self, trial: TrialSpec, settings: TrialSettings, placement_group: Any = None):
+    def __init__(
+        self,
+        trial: TrialSpec,
+        settings: TrialSettings,
+        placement_group: Any = None,
+        processes: TrialProcesses | None = None,
+    ):
         import ray
 
         self.ray = ray
@@ -115,32 +147,20 @@ class TrialLoop:
         self.config, self.env_kwargs = self.resolved.config, self.resolved.env_kwargs
         self.config_dict = algorithm_catalog.config_to_dict(self.config)
 
-        from mp3rl.platform.learner import Learner
-        from mp3rl.platform.rollout import FromLearner
-
-        learner_cpus = float(self.res.learner_cpus)
-        self.learner = (
-            ray.remote(Learner)
-            .options(num_cpus=learner_cpus, max_restarts=0, **self._placement(0))
-            .remote(self.resolved, trial.seed, max(1, int(learner_cpus)))
-        )
-        info_ref, policy_ref = self.learner.describe.remote(), self.learner.make_policy.remote()
         self.num_actors, self.envs_per_actor = self.res.rollout_actors, self.res.envs_per_actor
         self.total_envs = self.num_actors * self.envs_per_actor
         self.iteration = 0
         self.env_steps = 0
         self.actor_restarts = 0
-        # the rollout actors start together with the learner (each process starting and importing takes seconds):
-        # they build their envs, then wait for the learner's sample kind and policy (FromLearner)
-        self.sample_kind: Any = FromLearner(info_ref, "sample_kind")
-        self.policy: Any = FromLearner(policy_ref)
-        self.actors = [self._start_actor(j, generation=0) for j in range(self.num_actors)]
+        self.learner: Any = None
+        self.actors: list[Any] = []
+        if processes is not None and len(processes.actors) != self.num_actors:
+            processes.kill()
+            processes = None
         try:
-            info = ray.get(info_ref)
-            self.policy = ray.get(policy_ref)  # a replacement actor gets the value itself
+            info = self._start_processes(processes)
         except Exception:
-            for actor in self.actors:
-                ray.kill(actor, no_restart=True)
+            self.close()
             raise
         self.sample_kind, self.samples_per_iteration = info["sample_kind"], info["samples_per_iteration"]
         self.learner_node = info["node_id"]
@@ -154,6 +174,48 @@ class TrialLoop:
 
     # ------------------------------------------------------------------------------------------------ actors
 
+    def _start_processes(self, processes: TrialProcesses | None) -> dict[str, Any]:
+        """Start the learner and the rollout actors, or reset ``processes`` for this trial (a dead reused learner:
+        all of them are killed and fresh ones started). Returns the learner's :meth:`Learner.describe`."""
+        from ray.exceptions import RayActorError
+
+        from mp3rl.platform.learner import Learner
+        from mp3rl.platform.rollout import FromLearner
+
+        learner_cpus = float(self.res.learner_cpus)
+        learner_args = (self.resolved, self.trial.seed, max(1, int(learner_cpus)))
+        self.reused = processes is not None
+        if processes is not None:
+            self.learner = processes.learner
+            learner_ready = self.learner.reset.remote(*learner_args)  # runs before describe / make_policy
+        else:
+            self.learner = (
+                self.ray.remote(Learner)
+                .options(num_cpus=learner_cpus, max_restarts=0, **self._placement(0))
+                .remote(*learner_args)
+            )
+        info_ref, policy_ref = self.learner.describe.remote(), self.learner.make_policy.remote()
+        # the rollout actors start (or reset) together with the learner (each process starting and importing takes
+        # seconds): they build their envs, then wait for the learner's sample kind and policy (FromLearner)
+        self.sample_kind: Any = FromLearner(info_ref, "sample_kind")
+        self.policy: Any = FromLearner(policy_ref)
+        if processes is None:
+            self.actors = [self._start_actor(j, generation=0) for j in range(self.num_actors)]
+            info = self.ray.get(info_ref)
+            self.policy = self.ray.get(policy_ref)  # a replacement actor gets the value itself
+            return info
+        self.actors = list(processes.actors)
+        resets = [actor.reset.remote(*self._actor_args(j, 0)) for j, actor in enumerate(self.actors)]
+        try:
+            self.ray.get(learner_ready)
+        except RayActorError:
+            self.close()
+            return self._start_processes(None)
+        info = self.ray.get(info_ref)
+        self.policy = self.ray.get(policy_ref)
+        self._finish_resets(resets)
+        return info
+
     def _placement(self, slot: int) -> dict[str, Any]:
         """Ray options pinning slot 0 (learner) / 1+j (rollout actor j) to its bundle."""
         if self.pg is None:
@@ -166,6 +228,21 @@ class TrialLoop:
             )
         }
 
+    def _actor_args(self, j: int, generation: int) -> tuple:
+        """Constructor (and ``reset``) arguments of rollout actor j."""
+        cpus = float(self.res.cpus_per_actor)
+        return (
+            self.trial.task,
+            self.env_kwargs,
+            self.sample_kind,
+            self.envs_per_actor,
+            j,
+            self.trial.seed,
+            self.policy,
+            max(1, int(cpus)),
+            generation,
+        )
+
     def _start_actor(self, j: int, generation: int):
         from mp3rl.platform.rollout import RolloutWorker
 
@@ -173,18 +250,26 @@ class TrialLoop:
         return (
             self.ray.remote(RolloutWorker)
             .options(num_cpus=cpus, max_restarts=0, **self._placement(1 + j))
-            .remote(
-                self.trial.task,
-                self.env_kwargs,
-                self.sample_kind,
-                self.envs_per_actor,
-                j,
-                self.trial.seed,
-                self.policy,
-                max(1, int(cpus)),
-                generation,
-            )
+            .remote(*self._actor_args(j, generation))
         )
+
+    def _finish_resets(self, resets: list[Any]) -> None:
+        """Wait for the reused rollout actors' resets; one that died in between is replaced by a fresh actor (not
+        counted as a restart of this trial: it never served it)."""
+        from ray.exceptions import RayActorError
+
+        for j, ref in enumerate(resets):
+            try:
+                self.ray.get(ref)
+            except RayActorError:
+                self.ray.kill(self.actors[j], no_restart=True)
+                self.actors[j] = self._start_actor(j, generation=0)
+
+    def detach(self) -> TrialProcesses:
+        """Hand the learner and the rollout actors on (for the next trial); this loop no longer owns them."""
+        processes = TrialProcesses(self.learner, list(self.actors))
+        self.learner, self.actors = None, []
+        return processes
 
     def _replace_actor(self, j: int, err: Exception) -> None:
         """Start a fresh rollout actor j (same bundle) after it died; too many restarts fail the trial."""
@@ -399,11 +484,13 @@ class TrialLoop:
             self.actors[j] = self._start_actor(j, generation=self.iteration)
 
     def close(self) -> None:
-        for actor in self.actors + [self.learner]:
+        """Kill the learner and the rollout actors (nothing after :meth:`detach`)."""
+        for actor in [a for a in [*self.actors, self.learner] if a is not None]:
             try:
                 self.ray.kill(actor, no_restart=True)
             except Exception:
                 pass
+        self.learner, self.actors = None, []
 
 
 class TrialSession:
@@ -415,17 +502,25 @@ class TrialSession:
 
     Args:
         sweep: sweep name; trial: the trial; settings: the sweep's sections; tracking_uri: resolved URI;
-        placement_group: the trial's placement group or ``None``.
+        placement_group: the trial's placement group or ``None``; processes: a previous trial's learner and
+        rollout actors to reuse (see :class:`TrialLoop`).
     """
 
     def __init__(
-        self, sweep: str, trial: TrialSpec, settings: TrialSettings, tracking_uri: str, placement_group: Any = None
+        self,
+        sweep: str,
+        trial: TrialSpec,
+        settings: TrialSettings,
+        tracking_uri: str,
+        placement_group: Any = None,
+        processes: TrialProcesses | None = None,
     ):
         from mp3rl.platform.tracking import RunTracker
 
         self.sweep, self.trial, self.settings = sweep, trial, settings
         self.tracker = RunTracker(tracking_uri, sweep, trial, {}, {})
         self.already_finished = False
+        self.unused_processes: TrialProcesses | None = None  # handed on untouched when nothing is trained
         self.pending: list[tuple[int, dict[str, float]]] = []
         self.last_metrics: dict[str, float] = {}
         self.latest_eval_step: int | None = None  # env step of the evaluation in last_metrics (see step)
@@ -436,8 +531,9 @@ class TrialSession:
             self.tracker.run_id = existing.info.run_id
             self.last_metrics = dict(existing.data.metrics)
             self.loop = None
+            self.unused_processes = processes
             return
-        self.loop = TrialLoop(trial, settings, placement_group)
+        self.loop = TrialLoop(trial, settings, placement_group, processes)
         self.tracker.config = self.loop.config_dict
         self.tracker.extra_tags = {schema.EXPERIMENT_TAG: algorithm_catalog.experiment_of(trial.task)}
         trigger = replan_trigger(trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
@@ -585,6 +681,18 @@ class TrialSession:
         if self.tracker.run_id is not None:
             self.tracker.fail(f"{type(error).__name__}: {error}")
 
+    def detach(self) -> TrialProcesses | None:
+        """The learner and rollout actors, handed on to the next trial (``None`` if there are none); this session
+        no longer owns them."""
+        if self.loop is not None:
+            return self.loop.detach()
+        processes, self.unused_processes = self.unused_processes, None
+        return processes
+
     def close(self) -> None:
+        """Kill the processes this session still owns."""
         if self.loop is not None:
             self.loop.close()
+        if self.unused_processes is not None:
+            self.unused_processes.kill()
+            self.unused_processes = None

@@ -2,7 +2,9 @@
 
 * Each trial is :class:`TrialTrainable` (a class trainable: ``step`` = one iteration) with the placement group of
   :func:`mp3rl.platform.trial.bundles_for`; checkpoints every ``checkpoint.every`` iterations and at the end;
-  ``FailureConfig(max_failures)`` retries a raising trial from its latest checkpoint.
+  ``FailureConfig(max_failures)`` retries a raising trial from its latest checkpoint. With
+  ``resources.reuse_processes`` (default) Tune reuses a finished trial's trainable, and with it the learner and
+  rollout actors, for the next trial (``reuse_actors``; see :mod:`mp3rl.platform.trial`).
 * Tune state lives in ``<storage_path>/<sweep name>``; ``sweep.yaml`` beside it records the validated sweep so that
   ``mp3rl resume NAME`` needs only the name. Resume uses ``Tuner.restore(resume_unfinished=True)``: finished trials
   are not run again (and a trial whose MLflow run is already FINISHED refuses to train, in case Tune's experiment
@@ -42,20 +44,55 @@ def _make_trainable():
         (:meth:`mp3rl.platform.trial.TrialSettings.to_config`), ``tracking_uri``."""
 
         def setup(self, config: dict[str, Any]) -> None:
-            import ray
+            """No side effects: the trial's session (its MLflow run, its processes) opens at the first ``step`` or
+            ``restore``. Tune may start a trainable for a pending trial and then give the trial to a cached
+            (reused) trainable instead; the discarded one must not have opened the trial's run."""
             import torch
 
-            from mp3rl.platform.trial import TrialSession, TrialSettings
-
             torch.set_num_threads(1)
-            os.environ.setdefault("MP3RL_TRIAL", config["trial"]["trial_id"])
-            self.session = TrialSession(
-                config["sweep"],
-                TrialSpec(**config["trial"]),
-                TrialSettings.from_config(config["settings"]),
-                config["tracking_uri"],
-                ray.util.get_current_placement_group(),
-            )
+            self._trial_config = config
+            self._session = None
+            self._processes = None  # a previous trial's learner and rollout actors, reset by the next session
+
+        @property
+        def session(self):
+            """The trial's :class:`~mp3rl.platform.trial.TrialSession`, opened on first use."""
+            if self._session is None:
+                import ray
+
+                from mp3rl.platform.trial import TrialSession, TrialSettings
+
+                config = self._trial_config
+                os.environ["MP3RL_TRIAL"] = config["trial"]["trial_id"]
+                processes, self._processes = self._processes, None
+                self._session = TrialSession(
+                    config["sweep"],
+                    TrialSpec(**config["trial"]),
+                    TrialSettings.from_config(config["settings"]),
+                    config["tracking_uri"],
+                    ray.util.get_current_placement_group(),
+                    processes,
+                )
+            return self._session
+
+        def reset_config(self, new_config: dict[str, Any]) -> bool:
+            """Serve the next trial in this process (``resources.reuse_processes``: Tune reuses a trainable whose
+            trial finished for a pending trial with the same placement group). The finished trial's learner and
+            rollout actors stay alive and are reset by the new trial's session; its MLflow run is closed already
+            (FINISHED by the last ``step``)."""
+            from mp3rl.platform.rollout import reset_peak_rss
+
+            if self._session is not None:
+                processes = self._session.detach()
+                self._session.close()
+                self._session = None
+                if processes is not None:
+                    if self._processes is not None:
+                        self._processes.kill()
+                    self._processes = processes
+            self._trial_config = new_config
+            reset_peak_rss()
+            return True
 
         def step(self) -> dict[str, Any]:
             try:
@@ -122,7 +159,10 @@ def _make_trainable():
             return super().restore(checkpoint_path)
 
         def cleanup(self) -> None:
-            self.session.close()
+            if self._session is not None:
+                self._session.close()
+            if self._processes is not None:
+                self._processes.kill()
 
     return TrialTrainable
 
@@ -330,7 +370,10 @@ def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dic
         trainable,
         param_space=param_space,
         run_config=run_config,
-        tune_config=tune.TuneConfig(max_concurrent_trials=spec.resources.max_concurrent_trials, reuse_actors=False),
+        tune_config=tune.TuneConfig(
+            max_concurrent_trials=spec.resources.max_concurrent_trials,
+            reuse_actors=spec.resources.reuse_processes,
+        ),
     )
     return _summarise(tuner.fit())
 

@@ -2,14 +2,16 @@
 report on a Meta-World-sized MLflow store.
 
 1. **Sweep** - ``--trials`` (default 500) one-iteration trials of PPO on the test task ``mp3rl/PointReach-v0``
-   (32 env steps, one evaluation episode, the checkpoint at the end), run by the platform's own
+   (32 env steps, one evaluation episode, the checkpoint at the end; processes reused from trial to trial unless
+   ``--no-reuse``), run by the platform's own
    :func:`~mp3rl.platform.tune_sweep.run_sweep` in this process (this process is the Tune driver). Printed:
    wall time per trial amortised over the sweep (the goal: <= 1.5 s on 2 cores) and the part of it that is not the
    trial's own iteration (``time/iteration_s`` summed over trials, divided by the concurrency), and the driver's RSS
    after trial 100 and after the last trial (goal: <= 10 % growth).
 2. **Parts** - each per-trial platform step timed alone, in this process, ``--parts-repeats`` times: placement group
    (create + ready + remove, the sweep's bundles), actor start (the learner and the rollout actor of the sweep's
-   trial, started until they answer, then killed), MLflow run creation (``RunTracker.start`` + ``layout.json``: run,
+   trial, started until they answer), actor reset (the same two reset for another trial, as with
+   ``resources.reuse_processes``, then killed), MLflow run creation (``RunTracker.start`` + ``layout.json``: run,
    tags, params, ``config.yaml``), checkpoint (``TrialSession.save`` + the final checkpoint's upload).
 3. **Report** - a synthetic MLflow SQLite store of ``--report-runs`` (default 8,000 = 8 labels x 50 tasks x 20 seeds)
    runs with ``--report-evals`` evaluations each, tagged as the platform tags them, written straight into MLflow's
@@ -52,9 +54,11 @@ def _rss_mb() -> float:
     return psutil.Process().memory_info().rss / 2**20
 
 
-def sweep_document(name: str, trials: int, out: Path, tracking_uri: str, cpus: float) -> dict[str, Any]:
+def sweep_document(
+    name: str, trials: int, out: Path, tracking_uri: str, cpus: float, reuse: bool = True
+) -> dict[str, Any]:
     """The benchmark's sweep: ``trials`` seeds of one-iteration PPO on the test task; ``cpus`` per trial (learner
-    and rollout actor take half each)."""
+    and rollout actor take half each); ``reuse``: ``resources.reuse_processes``."""
     return {
         "name": name,
         "tasks": [TASK],
@@ -62,7 +66,13 @@ def sweep_document(name: str, trials: int, out: Path, tracking_uri: str, cpus: f
         "seeds": trials,
         "budget": {"env_steps": ENV_STEPS},
         "evaluation": {"every": 1, "episodes": 1},
-        "resources": {"rollout_actors": 1, "envs_per_actor": 1, "cpus_per_actor": cpus / 2, "learner_cpus": cpus / 2},
+        "resources": {
+            "rollout_actors": 1,
+            "envs_per_actor": 1,
+            "cpus_per_actor": cpus / 2,
+            "learner_cpus": cpus / 2,
+            "reuse_processes": reuse,
+        },
         "checkpoint": {"every": 1, "keep": 1},
         "failure": {"max_failures": 0},
         "tracking_uri": tracking_uri,
@@ -70,7 +80,9 @@ def sweep_document(name: str, trials: int, out: Path, tracking_uri: str, cpus: f
     }
 
 
-def bench_sweep(trials: int, out: Path, tracking_uri: str | None, cpus: float, rss_at: int) -> dict[str, float]:
+def bench_sweep(
+    trials: int, out: Path, tracking_uri: str | None, cpus: float, rss_at: int, reuse: bool = True
+) -> dict[str, float]:
     """Run the sweep; returns its figures (seconds, MiB)."""
     import ray
     from ray.tune import Callback
@@ -80,7 +92,7 @@ def bench_sweep(trials: int, out: Path, tracking_uri: str | None, cpus: float, r
 
     uri = tracking_uri or f"sqlite:///{out / 'mlflow.db'}"
     name = f"bench-sweep-{uuid.uuid4().hex[:8]}"
-    sweep = validate_sweep(sweep_document(name, trials, out, uri, cpus))
+    sweep = validate_sweep(sweep_document(name, trials, out, uri, cpus, reuse))
     state: dict[str, Any] = {"done": 0, "rss": {}, "iteration_s": [], "first_start": None, "starts": 0}
 
     class Meter(Callback):
@@ -127,8 +139,28 @@ def bench_sweep(trials: int, out: Path, tracking_uri: str | None, cpus: float, r
         "rss_first_mb": rss_first,
         "rss_last_mb": rss_last,
         "rss_growth": rss_last / rss_first - 1.0,
+        "worker_rss": _worker_rss(uri, name, rss_at),
         "uri": uri,
         "name": name,
+    }
+
+
+def _worker_rss(uri: str, sweep_name: str, rss_at: int) -> dict[str, tuple[float, float]]:
+    """Peak RSS (MiB) of each trial process kind (``driver``, ``learner``, ``rollout0``) as logged by the
+    ``rss_at``-th and by the last trial to start: ``{kind: (at rss_at, at the last)}``. With process reuse the
+    same processes serve many trials, so growth between the two shows memory they keep from trial to trial."""
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name(sweep_name)
+    runs = client.search_runs([experiment.experiment_id], max_results=50_000, order_by=["attributes.start_time ASC"])
+    if len(runs) < rss_at:
+        return {}
+    first, last = runs[rss_at - 1].data.metrics, runs[-1].data.metrics
+    kinds = sorted(k[len(schema.PEAK_RSS_PREFIX) :] for k in last if k.startswith(schema.PEAK_RSS_PREFIX))
+    return {
+        kind: (first.get(schema.PEAK_RSS_PREFIX + kind, float("nan")), last[schema.PEAK_RSS_PREFIX + kind])
+        for kind in kinds
     }
 
 
@@ -151,6 +183,7 @@ def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
     times: dict[str, list[float]] = {
         "placement_group_s": [],
         "actor_start_s": [],
+        "actor_reset_s": [],
         "mlflow_run_s": [],
         "checkpoint_s": [],
     }
@@ -165,7 +198,13 @@ def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
         loop = TrialLoop(dataclasses.replace(trial, seed=i), settings, None)
         ray.get([a.pid.remote() for a in loop.actors])
         times["actor_start_s"].append(time.perf_counter() - t)
-        loop.close()
+
+        # the same processes reset for another trial (resources.reuse_processes)
+        t = time.perf_counter()
+        reused = TrialLoop(dataclasses.replace(trial, seed=repeats + i), settings, None, loop.detach())
+        ray.get([a.pid.remote() for a in reused.actors])
+        times["actor_reset_s"].append(time.perf_counter() - t)
+        reused.close()
 
     # MLflow run creation and the checkpoint, timed inside real trial sessions (this process only: the methods of
     # RunTracker / TrialSession are wrapped with a timer while the sessions run)
@@ -348,6 +387,11 @@ def main(argv: list[str] | None = None) -> int:
         help="CPUs per trial (learner + rollout actor; default 0.5: 4 trials at once on 2 CPUs)",
     )
     parser.add_argument("--tracking-uri", default=None, help="tracking store of the sweep (default: SQLite in --out)")
+    parser.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="run the sweep with resources.reuse_processes: false (every trial in fresh processes)",
+    )
     parser.add_argument("--parts-repeats", type=int, default=5)
     parser.add_argument("--report-runs", type=int, default=8000)
     parser.add_argument("--report-evals", type=int, default=50)
@@ -375,11 +419,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} CPUs; output in {out}", flush=True)
     try:
         if "sweep" not in skip:
-            r = bench_sweep(args.trials, out, args.tracking_uri, args.cpus_per_trial, args.rss_at)
+            r = bench_sweep(args.trials, out, args.tracking_uri, args.cpus_per_trial, args.rss_at, not args.no_reuse)
             print(
                 f"sweep: {r['finished']} finished, {r['failed']} failed of {r['trials']} one-iteration trials in "
-                f"{r['wall_s']:.0f} s on {r['cluster_cpus']:g} Ray CPUs ({r['concurrency']:g} at once); load "
-                f"{os.getloadavg()[0]:.2f}"
+                f"{r['wall_s']:.0f} s on {r['cluster_cpus']:g} Ray CPUs ({r['concurrency']:g} at once), processes "
+                f"{'fresh per trial' if args.no_reuse else 'reused'}; load {os.getloadavg()[0]:.2f}"
             )
             print(
                 f"  per trial amortised: {r['per_trial_s']:.2f} s wall, of which the iteration "
@@ -391,6 +435,14 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['rss_last_mb']:.0f} MiB, growth {100 * r['rss_growth']:+.1f} % (goal <= 10 %)",
                 flush=True,
             )
+            if r["worker_rss"]:
+                print(
+                    f"  trial processes' peak RSS (trial {r['rss_at']} -> last): "
+                    + ", ".join(f"{kind} {a:.0f} -> {b:.0f} MiB" for kind, (a, b) in r["worker_rss"].items()),
+                    flush=True,
+                )
+                for kind, (a, b) in r["worker_rss"].items():
+                    figure(f"sweep.{kind}_rss_growth", b / a - 1.0, "fraction")
             figure("sweep.per_trial_s", r["per_trial_s"], "s")
             figure("sweep.overhead_s_per_trial", r["overhead_s_per_trial"], "s")
             figure("sweep.driver_rss_growth", r["rss_growth"], "fraction")
@@ -400,11 +452,12 @@ def main(argv: list[str] | None = None) -> int:
             p = bench_parts(args.parts_repeats, out, args.cpus_per_trial)
             print(
                 f"parts (median of {args.parts_repeats}, alone): placement group {p['placement_group_s']:.2f} s, "
-                f"actor start (learner + rollout actor) {p['actor_start_s']:.2f} s, MLflow run creation "
+                f"actor start (learner + rollout actor) {p['actor_start_s']:.2f} s, the same actors reset for "
+                f"another trial {p['actor_reset_s']:.2f} s, MLflow run creation "
                 f"{p['mlflow_run_s']:.2f} s, checkpoint (save + upload) {p['checkpoint_s']:.2f} s",
                 flush=True,
             )
-            for part in ("placement_group_s", "actor_start_s", "mlflow_run_s", "checkpoint_s"):
+            for part in ("placement_group_s", "actor_start_s", "actor_reset_s", "mlflow_run_s", "checkpoint_s"):
                 figure(f"sweep.parts.{part}", p[part], "s")
         if "report" not in skip:
             r = bench_report(args.report_runs, args.report_evals, out, args.report_reps)
