@@ -108,7 +108,8 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         "metaworld5.yaml",
         "Five Meta-World tasks (Figure 5's direction)",
         schema.EVAL_SUCCESS_RATE,
-        "Figure 5: over the 50 Meta-World tasks MP3-BB reaches a higher IQM success rate than PPO.",
+        "Figure 5a: over the 50 Meta-World tasks PPO and TRPL have the best sample complexity; MP3-BB is "
+        "competitive and ends slightly above PPO in IQM success (asymptotic performance, section 5).",
         (("MP3-BB", "PPO"),),
     ),
     Experiment(
