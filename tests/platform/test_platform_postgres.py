@@ -173,7 +173,8 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
         )
 
         def victims() -> dict | None:
-            """Runs with a process on the worker and a committed checkpoint, not yet finished."""
+            """Runs with a process on the worker and a committed checkpoint, not yet finished, once >= 5 of the 6
+            runs are RUNNING at the same time."""
             try:
                 exp = client.get_experiment_by_name(name)
                 runs = client.search_runs([exp.experiment_id]) if exp else []
@@ -191,7 +192,9 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
                 if layout and worker_id in (layout["driver_node"], layout["learner_node"], *layout["rollout_nodes"]):
                     on_worker[int(run.data.tags["mp3rl.seed"])] = (steps, layout)
             removed["max_concurrent"] = max(removed.get("max_concurrent", 0), concurrent)
-            return on_worker or None
+            # the node goes only while (nearly) all six trials run: each opens its run at its first iteration,
+            # so a trial that started late may not show in MLflow yet
+            return on_worker if on_worker and concurrent >= 5 else None
 
         deadline = time.time() + 2400
         while time.time() < deadline and driver.poll() is None:
