@@ -32,6 +32,13 @@ from mp3rl.platform.sweep_spec import SweepError, SweepSpec, TrialSpec, Validate
 from mp3rl.platform.tracking import absolute_tracking_uri, ensure_experiment
 
 SWEEP_COPY = "sweep.yaml"
+# the metrics a trial reports to Tune (every metric goes to MLflow)
+TUNE_RESULT_KEYS = (
+    schema.EVAL_SUCCESS_RATE,
+    schema.EVAL_RETURN,
+    schema.ITERATION_METRIC,
+    schema.ITERATION_TIME_METRIC,
+)
 
 
 def _make_trainable():
@@ -100,7 +107,10 @@ def _make_trainable():
             except Exception as err:
                 self.session.fail(err)
                 raise
-            result = {k: v for k, v in metrics.items()}
+            # Tune gets only what it and the progress line use: MLflow has every metric. Tune keeps per-trial
+            # statistics of every number it is given for the whole sweep (``Trial.run_metadata``), ~1.4 KB per
+            # metric per trial in the driver; the full record would make the driver grow ~100 KB per trial.
+            result = {k: metrics[k] for k in TUNE_RESULT_KEYS if k in metrics}
             result[schema.ENV_STEPS_METRIC] = int(self.session.env_steps)
             result["done"] = self.session.done
             return result
@@ -210,6 +220,42 @@ def _progress_callback(sweep_name: str, total: int):
     return Progress()
 
 
+TRIM_EVERY_TRIALS = 20
+
+
+def _memory_trim_callback():
+    from ray.tune import Callback
+
+    class MemoryTrim(Callback):
+        """Hands the driver's freed heap back to the OS every ``TRIM_EVERY_TRIALS`` finished trials (glibc
+        ``malloc_trim(0)``; nothing elsewhere). Tune's per-trial bookkeeping frees most of what it allocates, but
+        glibc keeps the freed memory: without this the driver's RSS grew ~200 KB per trial (+17 % from trial 100
+        to 500 of ``mp3rl bench sweep-overhead``), with it ~2 % (README, "Overhead")."""
+
+        def __init__(self):
+            self.finished = 0
+
+        def on_trial_complete(self, iteration, trials, trial, **info):
+            self.finished += 1
+            if self.finished % TRIM_EVERY_TRIALS == 0:
+                release_freed_memory()
+
+    return MemoryTrim()
+
+
+def release_freed_memory() -> bool:
+    """``malloc_trim(0)``: return the freed memory glibc still holds to the OS; False where there is no glibc."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim(0)  # returns 1 if it released memory, 0 if there was none to release
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
 def _quiet_tune() -> None:
     """Save Tune's experiment state at most every second (a killed driver loses little) and keep Tune's own
     console output (and its warning about frequent snapshots, which we want) out of the progress lines."""
@@ -317,7 +363,7 @@ def _tuner_parts(sweep: ValidatedSweep):
         checkpoint_config=tune.CheckpointConfig(
             num_to_keep=spec.checkpoint.keep, checkpoint_frequency=spec.checkpoint.every, checkpoint_at_end=True
         ),
-        callbacks=[_progress_callback(spec.name, len(sweep.trials))],
+        callbacks=[_progress_callback(spec.name, len(sweep.trials)), _memory_trim_callback()],
     )
     return trainable, run_config
 

@@ -442,7 +442,7 @@ def main(argv: list[str] | None = None) -> int:
                     flush=True,
                 )
                 for kind, (a, b) in r["worker_rss"].items():
-                    figure(f"sweep.{kind}_rss_growth", b / a - 1.0, "fraction")
+                    figure(f"sweep.trial_process.{kind}_rss_growth", b / a - 1.0, "fraction")
             figure("sweep.per_trial_s", r["per_trial_s"], "s")
             figure("sweep.overhead_s_per_trial", r["overhead_s_per_trial"], "s")
             figure("sweep.driver_rss_growth", r["rss_growth"], "fraction")

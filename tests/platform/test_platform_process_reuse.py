@@ -124,3 +124,45 @@ def test_a_sweep_reusing_processes_logs_what_fresh_processes_log(ray_address, wo
     assert histories[True] == histories[False]
     assert len(set(pids[True])) == 1, pids[True]  # one trainable, one rollout actor, for all three trials
     assert len(set(pids[False])) == 3, pids[False]
+
+
+def test_peak_rss_restarts_at_the_current_rss():
+    """A reused process reports the peak of its current trial: after 200 MiB were touched and freed, the peak
+    stays up until :func:`reset_peak_rss`, then falls back near the current RSS (Linux VmHWM / clear_refs)."""
+    import psutil
+    import pytest
+
+    from mp3rl.platform.rollout import peak_rss_mb, reset_peak_rss
+
+    if not reset_peak_rss():
+        pytest.skip("no /proc/self/clear_refs (not Linux)")
+    block = bytearray(200 * 2**20)
+    block[::4096] = b"x" * len(block[::4096])  # touch every page
+    high = peak_rss_mb()
+    del block
+    current = psutil.Process().memory_info().rss / 2**20
+    assert high >= current + 150  # the freed block still counts in the peak
+    assert reset_peak_rss()
+    assert peak_rss_mb() < current + 20
+
+
+def test_the_driver_hands_freed_heap_back():
+    """What the sweep driver's MemoryTrim callback calls: 200 MB of 2 KB blocks (glibc's heap, not pymalloc), freed
+    but for every 50th, stay in the RSS until ``release_freed_memory`` returns them to the OS."""
+    import psutil
+    import pytest
+
+    from mp3rl.platform.tune_sweep import release_freed_memory
+
+    def rss() -> float:
+        return psutil.Process().memory_info().rss / 2**20
+
+    if not release_freed_memory():
+        pytest.skip("no glibc malloc_trim")
+    blocks = [bytes(2000) + bytes([i % 256]) for i in range(100_000)]
+    kept = blocks[::50]  # the survivors keep the heap from shrinking by itself
+    del blocks
+    held = rss()
+    assert release_freed_memory()
+    assert rss() < held - 100, (held, rss())
+    assert len(kept) == 2000
