@@ -37,8 +37,9 @@ def _pids(loop: TrialLoop) -> list[int]:
 
 
 def test_a_trial_in_reused_processes_equals_the_trial_in_fresh_ones(ray_address):
-    """PPO (step sampling) runs first; then MP3 (segments) in PPO's learner and rollout actors, reset in place. MP3's
-    records equal MP3's in fresh processes; the processes were indeed the same; their peak RSS restarted."""
+    """PPO (step sampling) runs first; then MP3 (segments) in PPO's learner and rollout actors, reset in place, then
+    PPO again in the same processes. Each trial's records equal its records in fresh processes; the processes were
+    indeed the same."""
     ppo = _loop_spec("ppo", 1, {"num_samples": 64, "epochs": 1, "epochs_critic": 1})
     mp3 = _loop_spec("mp3", 3, {"num_samples": 16, "epochs": 2, "epochs_critic": 2})
 
@@ -50,7 +51,7 @@ def test_a_trial_in_reused_processes_equals_the_trial_in_fresh_ones(ray_address)
 
     first = TrialLoop(*ppo)
     try:
-        _run(first, 1)
+        expected_ppo = _run(first, 1)
         before = _pids(first)
         processes = first.detach()
     except BaseException:
@@ -63,11 +64,19 @@ def test_a_trial_in_reused_processes_equals_the_trial_in_fresh_ones(ray_address)
         assert second.reused and _pids(second) == before
         got = _run(second, 2)
         rss = second.memory()
-    finally:
+        third = TrialLoop(*ppo, processes=second.detach())
+    except BaseException:
         second.close()
+        raise
+    try:
+        assert third.reused and _pids(third) == before
+        got_ppo = _run(third, 1)
+    finally:
+        third.close()
     assert got == expected
     assert len(got) == 2 and all("eval/return" in m for m in got)
     assert all(v > 0 for v in rss.values())
+    assert got_ppo == expected_ppo and "loss/policy" in got_ppo[0]
 
 
 def test_a_dead_reused_rollout_actor_is_replaced_without_counting_a_restart(ray_address):
