@@ -101,9 +101,10 @@ class TrialProcesses:
     actors: list[Any]
 
     def kill(self) -> None:
+        """Kill every one of them (already dead or ``None``: skipped)."""
         import ray
 
-        for actor in [self.learner, *self.actors]:
+        for actor in [a for a in [*self.actors, self.learner] if a is not None]:
             try:
                 ray.kill(actor, no_restart=True)
             except Exception:
@@ -485,12 +486,7 @@ class TrialLoop:
 
     def close(self) -> None:
         """Kill the learner and the rollout actors (nothing after :meth:`detach`)."""
-        for actor in [a for a in [*self.actors, self.learner] if a is not None]:
-            try:
-                self.ray.kill(actor, no_restart=True)
-            except Exception:
-                pass
-        self.learner, self.actors = None, []
+        self.detach().kill()
 
 
 class TrialSession:
