@@ -4,7 +4,9 @@ records it gives in fresh processes, in the trial loop and under Tune."""
 from __future__ import annotations
 
 import json
+import sys
 
+import pytest
 from platform_helpers import mlflow_client, runs_by_label, sweep_doc, write_sweep
 
 from mp3rl.platform import cli
@@ -135,16 +137,15 @@ def test_a_sweep_reusing_processes_logs_what_fresh_processes_log(ray_address, wo
     assert len(set(pids[False])) == 3, pids[False]
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="VmHWM and clear_refs are Linux's")
 def test_peak_rss_restarts_at_the_current_rss():
     """A reused process reports the peak of its current trial: after 200 MiB were touched and freed, the peak
     stays up until :func:`reset_peak_rss`, then falls back near the current RSS (Linux VmHWM / clear_refs)."""
     import psutil
-    import pytest
 
     from mp3rl.platform.rollout import peak_rss_mb, reset_peak_rss
 
-    if not reset_peak_rss():
-        pytest.skip("no /proc/self/clear_refs (not Linux)")
+    assert reset_peak_rss()  # on Linux it must work: a reused process would report its predecessors' peak
     block = bytearray(200 * 2**20)
     block[::4096] = b"x" * len(block[::4096])  # touch every page
     high = peak_rss_mb()
@@ -155,19 +156,17 @@ def test_peak_rss_restarts_at_the_current_rss():
     assert peak_rss_mb() < current + 20
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="malloc_trim is glibc's")
 def test_the_driver_hands_freed_heap_back():
     """What the sweep driver's MemoryTrim callback calls: 200 MB of 2 KB blocks (glibc's heap, not pymalloc), freed
     but for every 50th, stay in the RSS until ``release_freed_memory`` returns them to the OS."""
     import psutil
-    import pytest
 
     from mp3rl.platform.tune_sweep import release_freed_memory
 
     def rss() -> float:
         return psutil.Process().memory_info().rss / 2**20
 
-    if not release_freed_memory():
-        pytest.skip("no glibc malloc_trim")
     blocks = [bytes(2000) + bytes([i % 256]) for i in range(100_000)]
     kept = blocks[::50]  # the survivors keep the heap from shrinking by itself
     del blocks
