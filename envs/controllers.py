@@ -18,9 +18,10 @@ import numpy as np
 from mp3rl.envs.mp_config import ControllerConfig
 
 try:  # the clip ufunc itself: np.clip's Python wrapper costs several times the clipping of a few entries
-    from numpy._core.umath import clip as _clip
+    from numpy._core.umath import clip as clip_into  # clip_into(x, low, high, out): the envs' per-step clip
 except ImportError:  # pragma: no cover - numpy < 2
-    from numpy.core.umath import clip as _clip
+    from numpy.core.umath import clip as clip_into
+_clip = clip_into
 _multiply, _subtract = np.multiply, np.subtract  # module-level names: one lookup each in the per-step calls
 
 CONTROLLER_TYPES = ("pd", "position", "velocity", "metaworld")

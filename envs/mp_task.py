@@ -55,3 +55,11 @@ class MPTaskEnv(Protocol):
 #
 #   observation_groups: dict[str, list[int]]
 #       Named observation index groups (e.g. {"goal": [4, 5]}) that segment={"replan_on_obs_change": name} can use.
+#
+#   fast_step(action: [nu] float64 array) -> tuple[float, bool, bool]
+#       The env step that `step(action)` takes (same physics, same reward, same task state afterwards), returning
+#       only (reward, terminated, truncated). `step_outputs()` -> (obs, info) then gives the observation and info
+#       `step` would have returned for the last fast step. Inside a segment the wrapper needs neither per step (unless
+#       an observation-change trigger watches the observation), so with these a segment of L steps builds one
+#       observation and one info instead of L. A task that has them implements `step` as `fast_step` followed by
+#       `step_outputs`: both paths run the same code, and give the same episode bit for bit.

@@ -39,7 +39,10 @@ plans of the episode including a rejected one, merged into the task's own episod
 
 The wrapper drives the task env directly (no gymnasium wrapper stack between them) and enforces the horizon T
 itself (truncated at step T), so its per-step overhead is one controller call (command clipped into the action
-record, ``step_clipped``) and a few in-place updates.
+record, ``step_clipped``) and a few in-place updates. A task with the contract's fast path (``fast_step`` /
+``step_outputs``, :mod:`mp3rl.envs.mp_task`: Reacher5d, box pushing) builds no observation and info per step: a
+segment of L steps builds one of each, at its end (the same episode bit for bit; not with an observation-change
+trigger, which reads the observation every step).
 """
 
 from __future__ import annotations
@@ -51,14 +54,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from mp3rl.envs.controllers import clip_into as _clip
 from mp3rl.envs.controllers import make_controller
 from mp3rl.envs.mp_config import ControllerConfig, MPConfig, SegmentConfig, from_dict
 from mp3rl.envs.primitives import MP_TYPES, build_primitive
 
-try:  # the clip ufunc itself: np.clip's Python wrapper costs several times the clipping of a few entries
-    from numpy._core.umath import clip as _clip
-except ImportError:  # pragma: no cover - numpy < 2
-    from numpy.core.umath import clip as _clip
 _sum = np.add.reduce
 
 
@@ -107,6 +107,7 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._has_events = segment.tracking_error_threshold is not None or self._obs_change_idx is not None
         self._build_primitive(mp)
         self._build_controller(controller)
+        self.use_fast_path = True
         self._check_trajectory = getattr(task, "check_trajectory", None)
         self._on_plan = getattr(task, "on_plan", None)
         self._set_spaces(obs_dim)
@@ -323,10 +324,32 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         rewards = self._rewards
         record = self.segment_config.return_trajectories
         watch = self._obs_change_idx
-        watched = self._last_obs[watch].copy() if watch is not None else None
-        obs, terminated, truncated, info = self._last_obs, False, False, {}
         self.controller.prepare(des_pos, des_vel)
         pos, vel = mp_state()
+        # looked up per segment (a benchmark may shadow it); only when no gymnasium wrapper sits in between
+        fast = self.use_fast_path and self.env is self.task
+        fast_step = getattr(self.task, "fast_step", None) if fast else None
+        if fast_step is not None and watch is None:
+            # The task's fast path (mp_task contract): no observation or info per step, one pair at the end.
+            executed, trigger, terminated, truncated = length, "horizon", False, False
+            for i in range(length):
+                rewards[i], terminated, truncated = fast_step(track(i, pos, vel, low, high, action_rows[i]))
+                pos, vel = mp_state()
+                pos_rows[i][...] = pos
+                if record:
+                    vel_rows[i][...] = vel
+                if terminated or truncated:
+                    executed = i + 1
+                    break
+                if events and i + 1 < length:
+                    event = self._event_trigger(des_pos[i], pos, None, None)
+                    if event is not None:
+                        executed, trigger = i + 1, event
+                        break
+            obs, info = self.task.step_outputs()
+            return obs, executed, trigger, terminated, truncated, info
+        watched = self._last_obs[watch].copy() if watch is not None else None
+        obs, terminated, truncated, info = self._last_obs, False, False, {}
         # The per-step loop: controller + clip (into the action record), env step, measured state. Nothing else.
         for i in range(length):
             act = track(i, pos, vel, low, high, action_rows[i])

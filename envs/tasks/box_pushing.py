@@ -77,6 +77,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from mp3rl.envs.controllers import clip_into as _clip
 from mp3rl.envs.registry import register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
@@ -105,6 +106,8 @@ SUCCESS_ROTATION = 0.5  # rad
 SWITCH_FRACTION = 0.2
 SWITCH_DELTA = (-0.25, 0.2)  # m, range of dx and dy
 
+# info["reward_terms"] keys, in the order the step's reward sums them
+REWARD_TERMS = ("rod_distance", "rod_rotation", "energy", "joint_limit", "goal_distance", "goal_rotation")
 DENSE_WEIGHTS = {"energy": 5e-4, "goal_distance": 3.5, "goal_rotation": 2.0}
 SPARSE_WEIGHTS = {"energy": 0.02, "goal_distance": 350.0, "goal_rotation": 200.0}
 # Initial guess of the IK (elbow up, flange down, hand aligned with x): close to the code's null-space posture.
@@ -171,6 +174,8 @@ class BoxPushingEnv(MujocoTaskEnv):
         self._steps = 0
         self._energy = 0.0
         self._next_goal: tuple[np.ndarray, np.ndarray] | None = None
+        self._action = np.empty(N_JOINTS)  # the clipped action of the current step
+        self._last_step: tuple = ((0.0,) * 8, False, False)  # fast_step's values for step_outputs
 
     # -- kinematics ---------------------------------------------------------------------------------------------------
     def solve_ik(
@@ -253,8 +258,13 @@ class BoxPushingEnv(MujocoTaskEnv):
         return self._evaluate(np.asarray(action, dtype=np.float64), last)[0]
 
     def _evaluate(self, action: np.ndarray, last: bool) -> tuple[dict[str, float], float, float]:
-        """(reward terms, position error in m, rotation error in rad) of the current state; scalar math only,
-        since this runs every env step."""
+        """(reward terms, position error in m, rotation error in rad) of the current state."""
+        values = self._evaluate_values(action, last)
+        return dict(zip(REWARD_TERMS, values[:6])), values[6], values[7]
+
+    def _evaluate_values(self, action: np.ndarray, last: bool) -> tuple[float, ...]:
+        """The reward terms of :data:`REWARD_TERMS` (in that order), then the position error (m) and rotation error
+        (rad) of the current state; scalar math only, since this runs every env step."""
         data = self.data
         box, box_q = data.xpos[self._box_id], data.xquat[self._box_id]
         d = box - self.goal_pos
@@ -267,18 +277,20 @@ class BoxPushingEnv(MujocoTaskEnv):
         limit_err = joint_limit_error(data.qpos[:N_JOINTS], data.qvel[:N_JOINTS])
         energy = TORQUE_SCALE * TORQUE_SCALE * float(action @ action)
         w = self.weights
-        terms = {
-            "rod_distance": -min(max(rod_dist, 0.05), 10.0),
-            "rod_rotation": -min(max(rod_rot, 0.25), 2.0),
-            "energy": -w["energy"] * energy,
-            "joint_limit": -limit_err,
-            "goal_distance": 0.0,
-            "goal_rotation": 0.0,
-        }
+        goal_distance = goal_rotation = 0.0
         if self.reward_type == "dense" or last:
-            terms["goal_distance"] = -w["goal_distance"] * pos_err
-            terms["goal_rotation"] = -w["goal_rotation"] * rot_err / (2.0 * math.pi)
-        return terms, pos_err, rot_err
+            goal_distance = -w["goal_distance"] * pos_err
+            goal_rotation = -w["goal_rotation"] * rot_err / (2.0 * math.pi)
+        return (
+            -min(max(rod_dist, 0.05), 10.0),
+            -min(max(rod_rot, 0.25), 2.0),
+            -w["energy"] * energy,
+            -limit_err,
+            goal_distance,
+            goal_rotation,
+            pos_err,
+            rot_err,
+        )
 
     def _get_obs(self) -> np.ndarray:
         return np.concatenate(
@@ -317,39 +329,45 @@ class BoxPushingEnv(MujocoTaskEnv):
         return self._get_obs()
 
     def step(self, action: np.ndarray):
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        reward, terminated, truncated = self.fast_step(np.asarray(action, dtype=np.float64))
+        obs, info = self.step_outputs()
+        return obs, reward, terminated, truncated, info
+
+    def fast_step(self, action: np.ndarray) -> tuple[float, bool, bool]:
+        """The env step of :meth:`step` for a float64 ``action`` ``[7]``: (reward, terminated, truncated), without
+        the observation and info (:meth:`step_outputs` builds them; the MP task contract in ``mp_task``)."""
+        a = _clip(action, -1.0, 1.0, self._action)
         self.do_simulation(a)
         self._steps += 1
         last = self._steps >= EPISODE_STEPS
-
-        terms, pos_err, rot_err = self._evaluate(a, last)
-        reward = (
-            terms["rod_distance"]
-            + terms["rod_rotation"]
-            + terms["energy"]
-            + terms["joint_limit"]
-            + terms["goal_distance"]
-            + terms["goal_rotation"]
-        )
+        values = self._evaluate_values(a, last)
+        rod_distance, rod_rotation, energy, joint_limit, goal_distance, goal_rotation = values[:6]
+        reward = rod_distance + rod_rotation + energy + joint_limit + goal_distance + goal_rotation
         self._energy += TORQUE_SCALE * TORQUE_SCALE * float(a @ a)
+        switched = self._next_goal is not None and self._steps == self.switch_step
+        if switched:
+            self.set_goal(*self._next_goal)
+        self._last_step = (values, last, switched)
+        return reward, False, last
+
+    def step_outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """(observation, info) of the last :meth:`fast_step` (module docstring)."""
+        values, last, switched = self._last_step
+        pos_err, rot_err = values[6], values[7]
         info: dict[str, Any] = {
-            "reward_terms": terms,
+            "reward_terms": dict(zip(REWARD_TERMS, values[:6])),
             "success": pos_err <= SUCCESS_POSITION and rot_err <= SUCCESS_ROTATION,
             "position_error": pos_err,
             "rotation_error": rot_err,
-            "goal_switched": False,
+            "goal_switched": switched,
         }
-        if self._next_goal is not None and self._steps == self.switch_step:
-            self.set_goal(*self._next_goal)
-            info["goal_switched"] = True
         if last:
             info["episode_metrics"] = {
                 "final_position_error": pos_err,
                 "final_rotation_error": rot_err,
                 "episode_energy": self._energy,
             }
-        return self._get_obs(), reward, False, last, info
-
+        return self._get_obs(), info
 
 # MP settings (Table 2 of the paper; the authors' code where the table is silent; docs/deviations.md 4.4, 4.9):
 #  * black-box (MP3-BB): the table gives ProMP with 5 basis functions and 1 zero basis, and no weight scale

@@ -45,6 +45,7 @@ replanning (not used by the paper on this task).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -83,6 +84,7 @@ class Reacher5dEnv(MujocoTaskEnv):
         self.context_mask = mask
         self.goal = np.zeros(2)
         self._steps = 0
+        self._last_step = (0.0, 0.0, 0.0, 0.0, False)  # fast_step's values for step_outputs
 
     # -- task quantities ---------------------------------------------------------------------------------------------
     def tip_position(self) -> np.ndarray:
@@ -129,30 +131,40 @@ class Reacher5dEnv(MujocoTaskEnv):
         return self._get_obs()
 
     def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float64)
+        reward, terminated, truncated = self.fast_step(np.asarray(action, dtype=np.float64))
+        obs, info = self.step_outputs()
+        return obs, reward, terminated, truncated, info
+
+    def fast_step(self, action: np.ndarray) -> tuple[float, bool, bool]:
+        """The env step of :meth:`step` for a float64 ``action`` ``[5]``: (reward, terminated, truncated), without
+        the observation and info (:meth:`step_outputs` builds them; the MP task contract in ``mp_task``)."""
         self.do_simulation(action)
         self._steps += 1
         last = self._steps >= EPISODE_STEPS
-
         tau = float(np.dot(action, action))
-        r_goal = self.goal_distance()
-        terms = {"action_cost": -tau, "goal_distance": 0.0, "velocity_penalty": 0.0}
+        gap = self.data.xpos[self._tip_id] - self.data.xpos[self._target_id]
+        r_goal = math.sqrt(float(gap.dot(gap)))  # np.linalg.norm of a vector, bit for bit
+        goal_term = velocity_term = 0.0
         if not self.sparse:
-            terms["goal_distance"] = -r_goal
+            goal_term = -r_goal
         elif last:
             qdot = self.data.qvel[:N_LINKS]
-            terms["goal_distance"] = -SPARSE_GOAL_WEIGHT * r_goal
-            terms["velocity_penalty"] = -SPARSE_VELOCITY_WEIGHT * float(np.dot(qdot, qdot))
-        reward = terms["action_cost"] + terms["goal_distance"] + terms["velocity_penalty"]
+            goal_term = -SPARSE_GOAL_WEIGHT * r_goal
+            velocity_term = -SPARSE_VELOCITY_WEIGHT * float(np.dot(qdot, qdot))
+        self._last_step = (tau, r_goal, goal_term, velocity_term, last)
+        return -tau + goal_term + velocity_term, False, last
 
+    def step_outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """(observation, info) of the last :meth:`fast_step` (module docstring)."""
+        tau, r_goal, goal_term, velocity_term, last = self._last_step
+        terms = {"action_cost": -tau, "goal_distance": goal_term, "velocity_penalty": velocity_term}
         info: dict[str, Any] = {"reward_terms": terms, "goal_distance": r_goal}
         if last:
             info["episode_metrics"] = {
                 "final_distance": r_goal,
                 "final_velocity_norm": float(np.linalg.norm(self.data.qvel[:N_LINKS])),
             }
-        return self._get_obs(), reward, False, last, info
-
+        return self._get_obs(), info
 
 _MP_DEFAULTS = {
     # Table 1 (MP3-BB): 5 basis functions, 1 zero basis. The table gives no MP type for this task; the zero basis

@@ -128,7 +128,15 @@ def _run_mp(
         simulated[-1].append((np.array(ctrl, dtype=np.float64), int(task.frame_skip if n_frames is None else n_frames)))
         return original_simulation(ctrl, n_frames)
 
+    original_fast_step = getattr(task, "fast_step", None)  # the wrapper's per-step call where the task has one
+
+    def recording_fast_step(action):
+        recorded[-1].append(np.array(action, dtype=np.float64))
+        return original_fast_step(action)
+
     task.step = recording_step
+    if original_fast_step is not None:
+        task.fast_step = recording_fast_step
     if original_simulation is not None:
         task.do_simulation = recording_simulation
     for i in range(distinct_episodes):
@@ -136,6 +144,8 @@ def _run_mp(
         simulated.append([])
         _mp_episode(env, params, seed, i)
     del task.step  # back to the class's methods
+    if original_fast_step is not None:
+        del task.fast_step
     if original_simulation is not None:
         del task.do_simulation
     # the physics floor needs every env step to go through do_simulation (table tennis steps MuJoCo itself)
