@@ -163,6 +163,14 @@ class RolloutWorker:
             else None
         )
         self.eval_envs: list = []
+        # MP envs (segment wrappers) are stepped together; the module is only loaded if some env already needs it
+        # (a step-based worker does not import the primitives and their torch backend)
+        wrapper_module = sys.modules.get("mp3rl.envs.segment_wrapper")
+        self._step_segments = None
+        if wrapper_module is not None and isinstance(self.envs[0], wrapper_module.SegmentWrapper):
+            from mp3rl.envs.segment_batch import step_segments
+
+            self._step_segments = step_segments
         self.obs = np.stack(
             [env.reset(seed=derived_seed(seed, worker_index, i, generation))[0] for i, env in enumerate(self.envs)]
         )
@@ -192,6 +200,14 @@ class RolloutWorker:
         """What ``env.step`` receives: the policy's raw actions ``[B, act_dim]`` clipped to the Box bounds
         (unchanged for other action spaces)."""
         return actions if self._bounds is None else np.clip(actions, *self._bounds)
+
+    def _step_all(self, envs: list[gym.Env], actions: np.ndarray) -> list[tuple]:
+        """``env.step(action)`` of each env, in order. MP envs go through
+        :func:`mp3rl.envs.segment_batch.step_segments`, which tracks their segments in lockstep where it can (the
+        same results bit for bit, faster: one PD law and reward computation for all M envs per env step)."""
+        if self._step_segments is not None:
+            return self._step_segments(envs, actions)
+        return [env.step(action) for env, action in zip(envs, actions)]
 
     def _load(self, weights: Any, version: int) -> None:
         if version != self._weights_version:
@@ -250,8 +266,8 @@ class RolloutWorker:
             )
             env_actions = self.env_action(actions)  # the raw sample stays in the batch (its log-prob)
             next_obs, rew, term, trunc = next_obs_rows[t], rewards[t], terminated[t], truncated[t]
-            for i, env in enumerate(envs):
-                next_obs[i], rew[i], term[i], trunc[i], step_info = env.step(env_actions[i])
+            for i, (o, r, te, tr, step_info) in enumerate(self._step_all(envs, env_actions)):
+                next_obs[i], rew[i], term[i], trunc[i] = o, r, te, tr
                 if step_info:
                     if "segment_length" in step_info:
                         lengths[t, i] = int(step_info["segment_length"])
@@ -325,8 +341,8 @@ class RolloutWorker:
                 obs[idx], deterministic=deterministic, episode_start=start[idx], sample_index=np.asarray(idx)
             )
             actions = self.env_action(actions)
-            for a, i in enumerate(idx):
-                o, r, term, trunc, info = envs[i].step(actions[a])
+            for i, step_result in zip(idx, self._step_all([envs[i] for i in idx], actions)):
+                o, r, term, trunc, info = step_result
                 returns[i] += r
                 lengths[i] += int(info.get("segment_length", 1))
                 obs[i] = o

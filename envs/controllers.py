@@ -44,6 +44,10 @@ class PDController:
         num_dof: controlled DoF.
         bias: optional callable returning [num_dof] torques added every step, e.g. gravity compensation
             (box pushing, paper D.2: "gravity compensation in each time step, that does not have to be learnt").
+
+    Attributes:
+        feedforward: p q_d + d dq_d of the prepared segment, ``[L, num_dof]`` (a view of a reused buffer).
+        unit_p: all position gains are 1 (the product p q is then skipped: the same result bit for bit).
     """
 
     def __init__(
@@ -59,10 +63,10 @@ class PDController:
         self.p_gains.flags.writeable = self.d_gains.flags.writeable = False
         self.bias = bias
         # 1.0 * q == q exactly: unit position gains (the reacher's p = 1) skip that product, same result bit for bit.
-        self._unit_p = bool(np.all(self.p_gains == 1.0))
+        self.unit_p = bool(np.all(self.p_gains == 1.0))
         self._out = np.empty(num_dof)
         self._tmp = np.empty(num_dof)
-        self._feedforward = np.empty((0, num_dof))
+        self.feedforward = np.empty((0, num_dof))
         # Segment buffers, grown to the longest segment: the feedforward, a scratch, and the gains tiled to [L, dof]
         # (a flat elementwise product runs several times faster than one broadcast over rows of num_dof entries).
         self._segment_rows = 0
@@ -80,13 +84,13 @@ class PDController:
         np.multiply(self._p_tiled[:length], des_pos, ff)
         np.multiply(self._d_tiled[:length], des_vel, tmp)
         ff += tmp
-        self._feedforward = ff
+        self.feedforward = ff
 
     def step(self, i: int, pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
         """Torque at step ``i`` of the prepared segment: (p q_d + d dq_d)_i - p q - d dq [+ bias()]."""
         out, tmp = self._out, self._tmp
         np.multiply(self.p_gains, pos, tmp)  # positional out=: the keyword costs a measurable share of a 5-entry op
-        np.subtract(self._feedforward[i], tmp, out)
+        np.subtract(self.feedforward[i], tmp, out)
         np.multiply(self.d_gains, vel, tmp)
         np.subtract(out, tmp, out)
         if self.bias is not None:
@@ -98,11 +102,11 @@ class PDController:
     ) -> np.ndarray:
         """``clip(step(i, pos, vel), low, high)`` written into ``out`` ([num_dof]); one call per env step."""
         tmp, torque = self._tmp, self._out
-        if self._unit_p:
-            _subtract(self._feedforward[i], pos, torque)
+        if self.unit_p:
+            _subtract(self.feedforward[i], pos, torque)
         else:
             _multiply(self.p_gains, pos, tmp)
-            _subtract(self._feedforward[i], tmp, torque)
+            _subtract(self.feedforward[i], tmp, torque)
         _multiply(self.d_gains, vel, tmp)
         _subtract(torque, tmp, torque)
         if self.bias is not None:

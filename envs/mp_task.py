@@ -63,3 +63,9 @@ class MPTaskEnv(Protocol):
 #       an observation-change trigger watches the observation), so with these a segment of L steps builds one
 #       observation and one info instead of L. A task that has them implements `step` as `fast_step` followed by
 #       `step_outputs`: both paths run the same code, and give the same episode bit for bit.
+#
+#   batch_fast_step(tasks, actions: [M, nu], rewards: [M], pos: [M, dof], vel: [M, dof], final: bool) -> bool
+#   batch_key: hashable
+#       The env step of M tasks of one class with equal batch_key, all at the same step, called on tasks[0] by
+#       mp3rl.envs.segment_batch.step_segments (a rollout actor's M envs tracked in lockstep; see there). Only for
+#       tasks whose episodes end at the horizon alone. Same results as each task's fast_step, bit for bit.

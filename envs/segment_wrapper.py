@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -60,6 +60,22 @@ from mp3rl.envs.mp_config import ControllerConfig, MPConfig, SegmentConfig, from
 from mp3rl.envs.primitives import MP_TYPES, build_primitive
 
 _sum = np.add.reduce
+
+
+class SegmentPlan(NamedTuple):
+    """A planned segment, between :meth:`SegmentWrapper.begin_segment` and :meth:`SegmentWrapper.end_segment`.
+
+    Attributes:
+        t0: env step index the segment starts at. length: L, env steps planned.
+        des_pos, des_vel: the desired positions / velocities ``[L, dof]`` for the env times t0+1 .. t0+L.
+        events: whether event triggers may cut the segment (never for the last allowed plan).
+    """
+
+    t0: int
+    length: int
+    des_pos: np.ndarray
+    des_vel: np.ndarray
+    events: bool
 
 
 class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -233,6 +249,15 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, params):
         """One segment (steps 1-6 of the module docstring): plan from ``params`` [num_params], track the plan for
         up to L env steps. Returns (observation, segment reward R, terminated, truncated, info)."""
+        plan = self.begin_segment(params)
+        if not isinstance(plan, SegmentPlan):  # rejected: the finished step result
+            return plan
+        return self.end_segment(plan, self._track_plan(plan.des_pos, plan.des_vel, plan.length, plan.events))
+
+    def begin_segment(self, params) -> SegmentPlan | tuple:
+        """Steps 1-4 of the module docstring: the segment's :class:`SegmentPlan`, or the finished step result of a
+        plan the task's ``check_trajectory`` rejected. :func:`mp3rl.envs.segment_batch.step_segments` tracks the
+        plans of several envs together between this and :meth:`end_segment`."""
         params = self._checked_params(params)
         seg = self.segment_config
         t0 = self._t
@@ -250,7 +275,14 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             tau, delay = self._phase_values(params)
             self._on_plan(tau, delay, des_pos, des_vel)
         events = self._has_events and not last_plan  # the last plan runs to the episode end
-        obs, executed, trigger, terminated, truncated, info = self._track_plan(des_pos, des_vel, length, events)
+        return SegmentPlan(t0, length, des_pos, des_vel, events)
+
+    def end_segment(self, plan: SegmentPlan, tracked: tuple):
+        """Step 6 of the module docstring: the step result of ``plan`` once tracked (``tracked`` as
+        :meth:`_track_plan` returns it; the action / measured-state / reward buffers hold its rows)."""
+        obs, executed, trigger, terminated, truncated, info = tracked
+        seg = self.segment_config
+        t0, des_pos, des_vel = plan.t0, plan.des_pos, plan.des_vel
         self._t = t = t0 + executed
         if terminated or truncated or t >= self.episode_steps:
             trigger = "episode_end"

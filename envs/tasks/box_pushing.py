@@ -175,6 +175,7 @@ class BoxPushingEnv(MujocoTaskEnv):
         self._energy = 0.0
         self._next_goal: tuple[np.ndarray, np.ndarray] | None = None
         self._action = np.empty(N_JOINTS)  # the clipped action of the current step
+        self.batch_key = ("box_pushing", self.reward_type, self.goal_switching)  # batch_fast_step's grouping
         self._last_step: tuple = ((0.0,) * 8, False, False)  # fast_step's values for step_outputs
 
     # -- kinematics ---------------------------------------------------------------------------------------------------
@@ -350,6 +351,25 @@ class BoxPushingEnv(MujocoTaskEnv):
         self._last_step = (values, last, switched)
         return reward, False, last
 
+    def batch_fast_step(
+        self,
+        tasks: list[BoxPushingEnv],
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        final: bool,
+    ) -> bool:
+        """:meth:`fast_step` of each of ``tasks`` (box pushing envs with this one's ``batch_key``, all at the same
+        step) with its row of ``actions`` ``[M, 7]``; writes the rewards ``[M]`` and the joint positions /
+        velocities ``[M, 7]``, returns whether the episode ended (:mod:`mp3rl.envs.segment_batch`). One env at a
+        time: the physics (~100 us per env step) dwarfs the reward's Python here."""
+        last = False
+        for j, task in enumerate(tasks):
+            rewards[j], _, last = task.fast_step(actions[j])
+            pos[j], vel[j] = task._mp_views
+        return last
+
     def step_outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
         """(observation, info) of the last :meth:`fast_step` (module docstring)."""
         values, last, switched = self._last_step
@@ -368,6 +388,7 @@ class BoxPushingEnv(MujocoTaskEnv):
                 "episode_energy": self._energy,
             }
         return self._get_obs(), info
+
 
 # MP settings (Table 2 of the paper; the authors' code where the table is silent; docs/deviations.md 4.4, 4.9):
 #  * black-box (MP3-BB): the table gives ProMP with 5 basis functions and 1 zero basis, and no weight scale

@@ -62,6 +62,7 @@ SPARSE_GOAL_WEIGHT = 200.0
 SPARSE_VELOCITY_WEIGHT = 10.0
 PD_P_GAIN = 1.0
 PD_D_GAIN = 0.1
+_sum = np.add.reduce
 
 
 class Reacher5dEnv(MujocoTaskEnv):
@@ -85,6 +86,20 @@ class Reacher5dEnv(MujocoTaskEnv):
         self.goal = np.zeros(2)
         self._steps = 0
         self._last_step = (0.0, 0.0, 0.0, 0.0, False)  # fast_step's values for step_outputs
+        # batch_fast_step: tasks with equal keys step together; views of MjData rows (never reallocated)
+        self.batch_key = ("reacher5d", self.sparse)
+        data = self.data
+        self._batch_refs = (
+            data.ctrl,
+            self.model,
+            data,
+            self.frame_skip,
+            data.qpos[:N_LINKS],
+            data.qvel[:N_LINKS],
+            data.xpos[self._tip_id],
+            data.xpos[self._target_id],
+        )
+        self._batch_tips = self._batch_targets = np.empty((0, 3))
 
     # -- task quantities ---------------------------------------------------------------------------------------------
     def tip_position(self) -> np.ndarray:
@@ -154,6 +169,58 @@ class Reacher5dEnv(MujocoTaskEnv):
         self._last_step = (tau, r_goal, goal_term, velocity_term, last)
         return -tau + goal_term + velocity_term, False, last
 
+    def batch_fast_step(
+        self,
+        tasks: list[Reacher5dEnv],
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        final: bool,
+    ) -> bool:
+        """:meth:`fast_step` of each of ``tasks`` (Reacher5d envs with this one's ``batch_key``, all at the same
+        step) with its row of ``actions`` ``[M, 5]``, the rewards vectorised over the batch (the same values bit for
+        bit: sums of <= 5 squares reduce sequentially in numpy's dot and in ``add.reduce`` alike). Writes the
+        rewards ``[M]`` and the joint positions / velocities ``[M, 5]``; returns whether the episode ended
+        (:mod:`mp3rl.envs.segment_batch`)."""
+        m = len(tasks)
+        if self._batch_tips.shape[0] != m:
+            self._batch_tips, self._batch_targets = np.empty((m, 3)), np.empty((m, 3))
+        tips, targets = self._batch_tips, self._batch_targets
+        step, kinematics = mujoco.mj_step, mujoco.mj_kinematics
+        for j, task in enumerate(tasks):  # do_simulation, inlined
+            ctrl, model, data, frame_skip, joint_pos, joint_vel, tip, target = task._batch_refs
+            ctrl[:] = actions[j]
+            step(model, data, frame_skip)
+            kinematics(model, data)
+            task._steps += 1
+            pos[j] = joint_pos
+            vel[j] = joint_vel
+            tips[j] = tip
+            targets[j] = target
+        last = self._steps >= EPISODE_STEPS
+        tau = _sum(actions * actions, 1)
+        np.subtract(tips, targets, tips)
+        r_goal = np.sqrt(_sum(tips * tips, 1))
+        goal_terms = velocity_terms = np.zeros(m)
+        if not self.sparse:
+            goal_terms = -r_goal
+        elif last:
+            goal_terms = -SPARSE_GOAL_WEIGHT * r_goal
+            velocity_terms = -SPARSE_VELOCITY_WEIGHT * _sum(vel * vel, 1)
+        np.add(-tau, goal_terms, rewards)
+        rewards += velocity_terms
+        if final:
+            for j, task in enumerate(tasks):
+                task._last_step = (
+                    float(tau[j]),
+                    float(r_goal[j]),
+                    float(goal_terms[j]),
+                    float(velocity_terms[j]),
+                    last,
+                )
+        return last
+
     def step_outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
         """(observation, info) of the last :meth:`fast_step` (module docstring)."""
         tau, r_goal, goal_term, velocity_term, last = self._last_step
@@ -165,6 +232,7 @@ class Reacher5dEnv(MujocoTaskEnv):
                 "final_velocity_norm": float(np.linalg.norm(self.data.qvel[:N_LINKS])),
             }
         return self._get_obs(), info
+
 
 _MP_DEFAULTS = {
     # Table 1 (MP3-BB): 5 basis functions, 1 zero basis. The table gives no MP type for this task; the zero basis

@@ -112,44 +112,8 @@ def _run_mp(
     low, high = env.action_space.low, env.action_space.high
     params = np.clip(rng.normal(0.0, 0.1, size=(256,) + low.shape), low, high)
 
-    # Untimed recording pass: the task env's step, shadowed on the instance, logs each executed action; its
-    # do_simulation (MuJoCo tasks), likewise, logs the ctrl written and the physics steps taken.
+    recorded, simulated, floor_model = _record_episodes(env, params, seed, list(range(distinct_episodes)))
     task = env.unwrapped
-    recorded: list[list[np.ndarray]] = []
-    simulated: list[list[tuple[np.ndarray, int]]] = []
-    original_step = task.step
-    original_simulation = getattr(task, "do_simulation", None)
-
-    def recording_step(action):
-        recorded[-1].append(np.array(action, dtype=np.float64))
-        return original_step(action)
-
-    def recording_simulation(ctrl, n_frames=None):
-        simulated[-1].append((np.array(ctrl, dtype=np.float64), int(task.frame_skip if n_frames is None else n_frames)))
-        return original_simulation(ctrl, n_frames)
-
-    original_fast_step = getattr(task, "fast_step", None)  # the wrapper's per-step call where the task has one
-
-    def recording_fast_step(action):
-        recorded[-1].append(np.array(action, dtype=np.float64))
-        return original_fast_step(action)
-
-    task.step = recording_step
-    if original_fast_step is not None:
-        task.fast_step = recording_fast_step
-    if original_simulation is not None:
-        task.do_simulation = recording_simulation
-    for i in range(distinct_episodes):
-        recorded.append([])
-        simulated.append([])
-        _mp_episode(env, params, seed, i)
-    del task.step  # back to the class's methods
-    if original_fast_step is not None:
-        del task.fast_step
-    if original_simulation is not None:
-        del task.do_simulation
-    # the physics floor needs every env step to go through do_simulation (table tennis steps MuJoCo itself)
-    floor_model = original_simulation is not None and all(len(r) == len(m) for r, m in zip(recorded, simulated))
 
     replay = gym.make(env_id)
     mp_time = replay_time = floor_time = 0.0
@@ -180,6 +144,108 @@ def _run_mp(
     if floor_model:
         out["physics_floor_steps_per_s"] = floor_steps / floor_time
     return out
+
+
+def _batch_episode(batch: list, params: np.ndarray, seed: int, index: int) -> tuple[int, int]:
+    """Batch episode ``index``: env j runs :func:`_mp_episode`'s episode ``index * M + j`` (its seed and parameter
+    rows), all M through :func:`~mp3rl.envs.segment_batch.step_segments`, the rollout actor's step. Returns (env
+    steps, segments) summed over the M envs."""
+    from mp3rl.envs.segment_batch import step_segments
+
+    m = len(batch)
+    for j, env in enumerate(batch):
+        env.reset(seed=seed + index * m + j)
+    steps = segments = 0
+    done = False
+    while not done:
+        rows = [((index * m + j) * SEGMENTS_PER_EPISODE_MAX + segments // m) % len(params) for j in range(m)]
+        results = step_segments(batch, params[rows])
+        steps += sum(r[4]["segment_length"] for r in results)
+        segments += m
+        done = all(r[2] or r[3] for r in results)
+    return steps, segments
+
+
+def _run_mp_batch(
+    env_id: str, mp: str, replan_every: int | None, seconds: float, seed: int, num_envs: int, distinct: int = 3
+) -> dict[str, float]:
+    """Steps/s of ``num_envs`` envs stepped together (a rollout actor's M envs, :func:`_batch_episode`), beside the
+    physics floor of the same M trajectories (recorded one env at a time: the lockstep path gives the same
+    episodes bit for bit, tests/envs/test_segment_batch.py). Batch episodes and floors alternate."""
+    import mp3rl.envs as E
+
+    batch = [E.make(env_id, mp=mp, replan_every=replan_every) for _ in range(num_envs)]
+    rng = np.random.default_rng(seed)
+    low, high = batch[0].action_space.low, batch[0].action_space.high
+    params = np.clip(rng.normal(0.0, 0.1, size=(256,) + low.shape), low, high)
+    simulated, floor_model = [], True
+    for j, env in enumerate(batch):
+        _, sims, ok = _record_episodes(env, params, seed, [i * num_envs + j for i in range(distinct)])
+        simulated.append(sims)
+        floor_model = floor_model and ok
+    mp_time = floor_time = 0.0
+    steps = segments = episodes = floor_steps = 0
+    while mp_time < seconds:
+        i = episodes % distinct
+        start = _clock()
+        n, g = _batch_episode(batch, params, seed, i)
+        mp_time += _clock() - start
+        steps, segments, episodes = steps + n, segments + g, episodes + num_envs
+        if floor_model:
+            for j, env in enumerate(batch):
+                floor_time += _physics_floor(env.unwrapped, simulated[j][i], seed + i * num_envs + j)
+                floor_steps += len(simulated[j][i])
+    for env in batch:
+        env.close()
+    out = {"steps_per_s": steps / mp_time, "episodes_per_s": episodes / mp_time, "segments_per_s": segments / mp_time}
+    if floor_model:
+        out["physics_floor_steps_per_s"] = floor_steps / floor_time
+    return out
+
+
+def _record_episodes(env, params: np.ndarray, seed: int, indices: list[int]):
+    """Untimed recording pass over the episodes ``indices`` of :func:`_mp_episode`: the task env's step (and fast
+    step), shadowed on the instance, logs each executed action; its do_simulation (MuJoCo tasks), likewise, logs the
+    ctrl written and the physics steps taken. Returns (actions per episode, (ctrl, nstep) per episode, whether every
+    env step went through do_simulation: the physics floor needs that; table tennis steps MuJoCo itself)."""
+    task = env.unwrapped
+    recorded: list[list[np.ndarray]] = []
+    simulated: list[list[tuple[np.ndarray, int]]] = []
+    original_step = task.step
+    original_simulation = getattr(task, "do_simulation", None)
+
+    def recording_step(action):
+        recorded[-1].append(np.array(action, dtype=np.float64))
+        return original_step(action)
+
+    def recording_simulation(ctrl, n_frames=None):
+        simulated[-1].append((np.array(ctrl, dtype=np.float64), int(task.frame_skip if n_frames is None else n_frames)))
+        return original_simulation(ctrl, n_frames)
+
+    original_fast_step = getattr(task, "fast_step", None)  # the wrapper's per-step call where the task has one
+
+    def recording_fast_step(action):
+        recorded[-1].append(np.array(action, dtype=np.float64))
+        return original_fast_step(action)
+
+    if original_fast_step is not None:  # its step calls fast_step: shadow that one only
+        task.fast_step = recording_fast_step
+    else:
+        task.step = recording_step
+    if original_simulation is not None:
+        task.do_simulation = recording_simulation
+    for i in indices:
+        recorded.append([])
+        simulated.append([])
+        _mp_episode(env, params, seed, i)
+    if original_fast_step is not None:  # back to the class's methods
+        del task.fast_step
+    else:
+        del task.step
+    if original_simulation is not None:
+        del task.do_simulation
+    floor_model = original_simulation is not None and all(len(r) == len(m) for r, m in zip(recorded, simulated))
+    return recorded, simulated, floor_model
 
 
 def _physics_floor(task, simulated: list[tuple[np.ndarray, int]], seed: int) -> float:
@@ -214,9 +280,16 @@ def _fmt(x: float | None, spec: str = ".0f") -> str:
 
 
 def measure(
-    task_ids: list[str], mp: str, seconds: float, rounds: int, seed: int = 0, log: Callable[[str], None] = print
+    task_ids: list[str],
+    mp: str,
+    seconds: float,
+    rounds: int,
+    seed: int = 0,
+    log: Callable[[str], None] = print,
+    batch: int = 0,
 ) -> dict[str, dict[str, Any]]:
-    """Figures per task: ``{"step": {...}, "black_box": {...}, "replan": {...}, "replan_every": k}``.
+    """Figures per task: ``{"step": {...}, "black_box": {...}, "replan": {...}, "replan_every": k}``, and with
+    ``batch`` = M > 1 ``"black_box_batch"`` / ``"replan_batch"``: M envs stepped together (:func:`_run_mp_batch`).
 
     A variant that raises is reported as ``{"error": message}`` and the others still run.
     """
@@ -230,6 +303,12 @@ def measure(
             (env_id, "black_box", lambda e=env_id: _run_mp(e, mp, None, seconds, seed)),
             (env_id, "replan", lambda e=env_id, k=k: _run_mp(e, mp, k, seconds, seed)),
         ]
+        if batch > 1:
+            results[env_id]["batch"] = batch
+            variants += [
+                (env_id, "black_box_batch", lambda e=env_id: _run_mp_batch(e, mp, None, seconds, seed, batch)),
+                (env_id, "replan_batch", lambda e=env_id, k=k: _run_mp_batch(e, mp, k, seconds, seed, batch)),
+            ]
     runs: dict[tuple[str, str], list[dict[str, float]]] = {}
     failed: dict[tuple[str, str], str] = {}
     for r in range(rounds):
@@ -286,6 +365,27 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
                 figure(f"envs.{env_id}.{kind}_over_replayed_step", replayed, "ratio")
             if (of_floor := floor(r)) is not None:
                 figure(f"envs.{env_id}.{kind}_over_physics_floor", of_floor, "ratio")
+    batched = [(e, r) for e, r in results.items() if r.get("batch")]
+    if batched:
+        log("")
+        log(f"M envs stepped together (mp3rl.envs.segment_batch.step_segments, the rollout actor's step), {mp}:")
+        head = f"{'task':36s} {'M':>3s} | {'BB steps/s':>10s} {'floor':>6s} | {'replan steps/s':>14s} {'floor':>6s}"
+        log(head)
+        log("-" * len(head))
+        for env_id, res in batched:
+            row = f"{env_id:36s} {res['batch']:>3d} |"
+            for kind, width in (("black_box_batch", 10), ("replan_batch", 14)):
+                r = res.get(kind, {})
+                if "error" in r:
+                    errors.append(f"{env_id} [{kind}]: {r['error']}")
+                floor_rate = r.get("physics_floor_steps_per_s")
+                of_floor = r["steps_per_s"] / floor_rate if floor_rate and "steps_per_s" in r else None
+                row += f" {_fmt(r.get('steps_per_s')):>{width}s} {_fmt(of_floor, '.2f'):>6s} |"
+                if "steps_per_s" in r:
+                    figure(f"envs.{env_id}.{kind}_steps_per_s", r["steps_per_s"], "steps/s")
+                if of_floor is not None:
+                    figure(f"envs.{env_id}.{kind}_over_physics_floor", of_floor, "ratio")
+            log(row.rstrip(" |"))
     refs = [(e, FANCY_GYM[e]) for e in results if e in FANCY_GYM]
     if refs:
         log("")
@@ -315,9 +415,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=1.0, help="CPU seconds per measurement")
     parser.add_argument("--rounds", type=int, default=2, help="interleaved repetitions; the best is reported")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--batch", type=int, default=8, help="M envs stepped together as a rollout actor does (0 or 1: skip)"
+    )
     args = parser.parse_args(argv)
     if args.seconds <= 0 or args.rounds < 1:
         parser.error("--seconds must be > 0 and --rounds >= 1")
+    if args.batch < 0:
+        parser.error("--batch must be >= 0")
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
@@ -335,7 +440,7 @@ def main(argv: list[str] | None = None) -> None:
         if not tasks:
             parser.error(f"--tasks {args.tasks!r} matches none of {E.list_tasks('paper')}")
     print(f"mp3rl env benchmark: {len(tasks)} tasks, {args.mp}, {args.seconds:g} s x {args.rounds} rounds each")
-    results = measure(tasks, args.mp, args.seconds, args.rounds, args.seed)
+    results = measure(tasks, args.mp, args.seconds, args.rounds, args.seed, batch=args.batch)
     report(results, args.mp)
 
 

@@ -177,3 +177,34 @@ def test_train_evaluates_with_the_workers_contexts_and_counts_env_steps():
     assert log.env_steps == [0, 36, 54]  # before training, after iteration 2 (eval_every), after the last
     assert per_iteration == 18 and len(log.eval_success) == 3 and log.eval_success[0] is None
     assert all("train/return" in m for m in log.metrics)
+
+
+@pytest.mark.parametrize(
+    ("algorithm", "task"), [("mp3-bb", "mp3rl/Reacher5dSparse-v0"), ("mp3", "mp3rl/BoxPushingDense-v0")]
+)
+def test_mp_workers_step_their_envs_in_lockstep_with_the_one_env_at_a_time_batch(algorithm, task, monkeypatch):
+    """A rollout worker's M MP envs go through ``step_segments``; its batch, stats and evaluation equal those of the
+    same worker stepping each env alone, bit for bit."""
+    from mp3rl.algorithms.registry import env_kwargs
+    from mp3rl.envs import segment_batch
+
+    config = resolve_config(algorithm, task, {})
+    kwargs = env_kwargs(algorithm, config)
+    probe = make_env(task, kwargs)
+    algo = make_algorithm(algorithm, probe.observation_space, probe.action_space, config, seed=0)
+    together = []
+    original = segment_batch._track_together
+    monkeypatch.setattr(segment_batch, "_track_together", lambda m: together.append(len(m)) or original(m))
+
+    def run(lockstep: bool):
+        worker = RolloutWorker(task, kwargs, algo.sample_kind, 4, 0, 5, algo.make_policy(), num_threads=None)
+        if not lockstep:
+            worker._step_segments = None
+        batch, stats = worker.sample(algo.policy_weights(), 0, 2, 4)
+        return batch, stats, worker.evaluate(algo.policy_weights(), 0, [0, 1, 2])
+
+    (batch, stats, evaluation), (ref_batch, ref_stats, ref_evaluation) = run(True), run(False)
+    assert together and max(together) >= 3  # sampling's four envs and evaluation's three went through together
+    for field in ("obs", "actions", "rewards", "next_obs", "terminated", "truncated", "lengths"):
+        np.testing.assert_array_equal(getattr(batch, field), getattr(ref_batch, field), err_msg=field)
+    assert stats == ref_stats and evaluation == ref_evaluation

@@ -33,7 +33,7 @@ def test_primitives_benchmark_runs_and_reports_matching_outputs(capsys):
 def test_env_benchmark_prints_all_three_variants(capsys):
     from mp3rl.platform.bench import envs as bench
 
-    results = bench.measure(["mp3rl/Reacher5d-v0"], "prodmp", seconds=0.05, rounds=1, log=lambda _: None)
+    results = bench.measure(["mp3rl/Reacher5d-v0"], "prodmp", seconds=0.05, rounds=1, log=lambda _: None, batch=3)
     res = results["mp3rl/Reacher5d-v0"]
     assert res["replan_every"] == 25
     for kind in ("step", "black_box", "replan"):
@@ -49,7 +49,13 @@ def test_env_benchmark_prints_all_three_variants(capsys):
         value, unit = figures[f"envs.mp3rl/Reacher5d-v0.{kind}_steps_per_s"]
         assert value == pytest.approx(res[kind]["steps_per_s"], rel=1e-5) and unit == "steps/s"
     assert "envs.mp3rl/Reacher5d-v0.replan_over_replayed_step" in figures
-    for kind in ("black_box", "replan"):  # the physics floor of the same trajectories bounds the MP variant
+    assert res["batch"] == 3
+    # three envs stepped together: 3 segments per batch step, of 200 (black-box) or 25 env steps
+    assert res["black_box_batch"]["segments_per_s"] == pytest.approx(res["black_box_batch"]["episodes_per_s"])
+    assert res["replan_batch"]["segments_per_s"] == pytest.approx(8 * res["replan_batch"]["episodes_per_s"])
+    assert "M envs stepped together" in out
+    for kind in ("black_box", "replan", "black_box_batch", "replan_batch"):
+        # the physics floor of the same trajectories bounds the MP variant
         floor = res[kind]["physics_floor_steps_per_s"]
         assert floor > res[kind]["steps_per_s"], kind
         assert figures[f"envs.mp3rl/Reacher5d-v0.{kind}_over_physics_floor"][0] == pytest.approx(

@@ -1,0 +1,81 @@
+"""``step_segments`` (M MP envs tracked in lockstep) returns what stepping each env alone returns, bit for bit."""
+
+import numpy as np
+import pytest
+
+import mp3rl.envs as envs
+from mp3rl.envs import segment_batch
+from mp3rl.envs.segment_batch import step_segments
+from tests.envs.test_fast_segment_path import _assert_identical
+
+CASES = [
+    ("mp3rl/Reacher5d-v0", {"mp": "prodmp"}),
+    ("mp3rl/Reacher5dSparse-v0", {"mp": "promp"}),
+    ("mp3rl/Reacher5dSparse-v0", {"mp": "prodmp", "replan_every": 25, "segment": {"return_trajectories": True}}),
+    ("mp3rl/BoxPushingDense-v0", {"mp": "promp"}),
+    ("mp3rl/BoxPushingGoalSwitch-v0", {"mp": "prodmp", "replan_every": 25, "segment": {"return_trajectories": True}}),
+]
+
+
+def _run(env_id: str, kwargs: dict, together: bool, num_envs: int = 4, episodes: int = 2) -> list:
+    """Per env, the step results of ``episodes`` episodes; the M envs reset together and step in lockstep."""
+    batch = [envs.make(env_id, **kwargs) for _ in range(num_envs)]
+    rng = np.random.default_rng(3)
+    low, high = batch[0].action_space.low, batch[0].action_space.high
+    out: list[list] = [[] for _ in batch]
+    for e in range(episodes):
+        for j, env in enumerate(batch):
+            out[j].append(env.reset(seed=100 * e + j)[0])
+        done = False
+        while not done:
+            params = np.clip(rng.normal(0.0, 0.3, (num_envs,) + low.shape), low, high)
+            results = step_segments(batch, params) if together else [env.step(p) for env, p in zip(batch, params)]
+            for j, result in enumerate(results):
+                out[j].append(result)
+            done = all(r[2] or r[3] for r in results)
+    return out
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=lambda c: str(c))
+def test_lockstep_segments_equal_one_env_at_a_time_bit_for_bit(env_id, kwargs, monkeypatch):
+    calls = []
+    original = segment_batch._track_together
+    monkeypatch.setattr(
+        segment_batch, "_track_together", lambda members: calls.append(len(members)) or original(members)
+    )
+    together = _run(env_id, kwargs, together=True)
+    assert calls and set(calls) == {4}, "the four envs were tracked together"
+    _assert_identical(together, _run(env_id, kwargs, together=False))
+
+
+def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypatch):
+    """Different start steps, an event trigger and a plain gymnasium env in one call: nothing is tracked together
+    that should not be, and every result is the env's own."""
+    import gymnasium as gym
+
+    monkeypatch.setattr(segment_batch, "_track_together", lambda members: pytest.fail("tracked together"))
+
+    def build():
+        a = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
+        b = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
+        c = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20, segment={"tracking_error_threshold": 0.002})
+        d = gym.make("mp3rl/Reacher5d-v0")
+        for i, env in enumerate((a, b, c, d)):
+            env.reset(seed=i)
+        return a, b, c, d
+
+    rng = np.random.default_rng(0)
+    group = build()
+    params = [
+        np.clip(rng.normal(0, 0.3, env.action_space.shape), env.action_space.low, env.action_space.high)
+        if i < 3
+        else env.action_space.sample()
+        for i, env in enumerate(group)
+    ]
+    group[1].step(params[1])  # b is one segment ahead of a
+    alone = build()
+    alone[1].step(params[1])
+    together = step_segments(group, params)
+    _assert_identical(together, [env.step(p) for env, p in zip(alone, params)])
+    with pytest.raises(ValueError, match="4 envs but 3"):
+        step_segments(group, params[:3])
