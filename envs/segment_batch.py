@@ -5,8 +5,8 @@ result. Where it can, it tracks the M plans together, one env step of all M envs
 
 * the PD law and the clip to the action bounds run once on the ``[M, dof]`` batch (elementwise, so each env's
   action is the one its own controller computes, bit for bit),
-* the task's ``batch_fast_step`` advances every env's physics and computes the M rewards (Reacher5d vectorises
-  them over the batch; box pushing calls each env's ``fast_step``),
+* the task's ``batch_fast_step`` advances every env's physics and computes the rewards (Reacher5d vectorised over
+  the batch and the segment, once at its end; box pushing calls each env's ``fast_step``),
 * at the end each wrapper gets its rows (actions, measured states, rewards) and finishes its segment
   (:meth:`~mp3rl.envs.segment_wrapper.SegmentWrapper.end_segment`) as if it had tracked the plan alone.
 
@@ -20,11 +20,12 @@ every env's state per step; such segments are tracked one env at a time, as is a
 Tasks with ``batch_fast_step`` end episodes only at the horizon (no termination inside a segment).
 
 The task contract (:mod:`mp3rl.envs.mp_task`):
-``batch_fast_step(tasks, actions [M, nu], rewards [M], pos [M, dof], vel [M, dof], final) -> last`` is called on
-``tasks[0]``: it takes each task's env step with its action row, writes the rewards and the measured positions /
-velocities of the controlled DoF into the given rows, and returns whether this was the episode's last step (the
-same for all: they step in lockstep from the same step). With ``final`` (the segment's last step) each task must
-afterwards answer ``step_outputs()`` for it.
+``batch_fast_step(tasks, actions [L, M, nu], rewards [L, M], i, pos [M, dof], vel [M, dof]) -> last`` is called on
+``tasks[0]`` once per step i = 0 .. L-1 of the segment: it takes each task's env step with its action
+``actions[i, j]``, writes the measured positions / velocities of the controlled DoF into ``pos`` / ``vel``, and
+returns whether this was the episode's last step (the same for all: they step in lockstep from the same step). The
+rewards ``rewards[:, j]`` must be written by the segment's last call (i = L-1), which may compute them for the
+whole segment at once; afterwards each task answers ``step_outputs()`` for its last step.
 """
 
 from __future__ import annotations
@@ -149,7 +150,7 @@ def _track_together(members: list[tuple[int, SegmentWrapper, SegmentPlan]]) -> l
         _multiply(d_gains, vel, scratch)
         _subtract(torque, scratch, torque)
         clip_into(torque, low, high, actions[i])
-        last = batch_step(tasks, actions[i], rewards[i], pos, vel, i + 1 == length)
+        last = batch_step(tasks, actions, rewards, i, pos, vel)
         pos_rows[i] = pos
         if vel_rows is not None:
             vel_rows[i] = vel

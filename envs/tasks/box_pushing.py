@@ -356,17 +356,18 @@ class BoxPushingEnv(MujocoTaskEnv):
         tasks: list[BoxPushingEnv],
         actions: np.ndarray,
         rewards: np.ndarray,
+        i: int,
         pos: np.ndarray,
         vel: np.ndarray,
-        final: bool,
     ) -> bool:
         """:meth:`fast_step` of each of ``tasks`` (box pushing envs with this one's ``batch_key``, all at the same
-        step) with its row of ``actions`` ``[M, 7]``; writes the rewards ``[M]`` and the joint positions /
-        velocities ``[M, 7]``, returns whether the episode ended (:mod:`mp3rl.envs.segment_batch`). One env at a
-        time: the physics (~100 us per env step) dwarfs the reward's Python here."""
+        step) with its action ``actions[i, j]`` (``[L, M, 7]``); writes ``rewards[i]`` (``[L, M]``) and the joint
+        positions / velocities ``[M, 7]``, returns whether the episode ended (:mod:`mp3rl.envs.segment_batch`). One
+        env at a time: the physics (~100 us per env step) dwarfs the reward's Python here."""
         last = False
+        step_actions, step_rewards = actions[i], rewards[i]
         for j, task in enumerate(tasks):
-            rewards[j], _, last = task.fast_step(actions[j])
+            step_rewards[j], _, last = task.fast_step(step_actions[j])
             pos[j], vel[j] = task._mp_views
         return last
 

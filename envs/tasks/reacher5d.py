@@ -99,7 +99,7 @@ class Reacher5dEnv(MujocoTaskEnv):
             data.xpos[self._tip_id],
             data.xpos[self._target_id],
         )
-        self._batch_tips = self._batch_targets = np.empty((0, 3))
+        self._batch_tips, self._batch_targets = np.empty((0, 0, 3)), np.empty((0, 3))
 
     # -- task quantities ---------------------------------------------------------------------------------------------
     def tip_position(self) -> np.ndarray:
@@ -174,52 +174,66 @@ class Reacher5dEnv(MujocoTaskEnv):
         tasks: list[Reacher5dEnv],
         actions: np.ndarray,
         rewards: np.ndarray,
+        i: int,
         pos: np.ndarray,
         vel: np.ndarray,
-        final: bool,
     ) -> bool:
         """:meth:`fast_step` of each of ``tasks`` (Reacher5d envs with this one's ``batch_key``, all at the same
-        step) with its row of ``actions`` ``[M, 5]``, the rewards vectorised over the batch (the same values bit for
-        bit: sums of <= 5 squares reduce sequentially in numpy's dot and in ``add.reduce`` alike). Writes the
-        rewards ``[M]`` and the joint positions / velocities ``[M, 5]``; returns whether the episode ended
-        (:mod:`mp3rl.envs.segment_batch`)."""
-        m = len(tasks)
-        if self._batch_tips.shape[0] != m:
-            self._batch_tips, self._batch_targets = np.empty((m, 3)), np.empty((m, 3))
-        tips, targets = self._batch_tips, self._batch_targets
+        step) with its action ``actions[i, j]`` (``[L, M, 5]``); writes the joint positions / velocities
+        ``[M, 5]`` and returns whether the episode ended (:mod:`mp3rl.envs.segment_batch`). The rewards
+        ``rewards [L, M]`` are computed once, at the segment's last step, vectorised over the batch and the segment
+        from the recorded fingertip positions: the same values bit for bit (sums of <= 5 squares reduce sequentially
+        in numpy's dot and in ``add.reduce`` alike)."""
+        length, m = rewards.shape
+        if i == 0:
+            if self._batch_tips.shape[:2] != (length, m):
+                self._batch_tips, self._batch_targets = np.empty((length, m, 3)), np.empty((m, 3))
+            for j, task in enumerate(tasks):  # the goal is fixed within an episode
+                self._batch_targets[j] = task._batch_refs[-1]
+        tips = self._batch_tips[i]
         step, kinematics = mujoco.mj_step, mujoco.mj_kinematics
         for j, task in enumerate(tasks):  # do_simulation, inlined
-            ctrl, model, data, frame_skip, joint_pos, joint_vel, tip, target = task._batch_refs
-            ctrl[:] = actions[j]
+            ctrl, model, data, frame_skip, joint_pos, joint_vel, tip, _ = task._batch_refs
+            ctrl[:] = actions[i, j]
             step(model, data, frame_skip)
             kinematics(model, data)
             task._steps += 1
             pos[j] = joint_pos
             vel[j] = joint_vel
             tips[j] = tip
-            targets[j] = target
         last = self._steps >= EPISODE_STEPS
-        tau = _sum(actions * actions, 1)
-        np.subtract(tips, targets, tips)
-        r_goal = np.sqrt(_sum(tips * tips, 1))
-        goal_terms = velocity_terms = np.zeros(m)
-        if not self.sparse:
-            goal_terms = -r_goal
-        elif last:
-            goal_terms = -SPARSE_GOAL_WEIGHT * r_goal
-            velocity_terms = -SPARSE_VELOCITY_WEIGHT * _sum(vel * vel, 1)
-        np.add(-tau, goal_terms, rewards)
-        rewards += velocity_terms
-        if final:
-            for j, task in enumerate(tasks):
-                task._last_step = (
-                    float(tau[j]),
-                    float(r_goal[j]),
-                    float(goal_terms[j]),
-                    float(velocity_terms[j]),
-                    last,
-                )
+        if i + 1 == length:
+            self._batch_rewards(tasks, actions, rewards, vel, last)
         return last
+
+    def _batch_rewards(
+        self, tasks: list[Reacher5dEnv], actions: np.ndarray, rewards: np.ndarray, vel: np.ndarray, last: bool
+    ) -> None:
+        """The rewards ``[L, M]`` of a lockstep segment (:meth:`batch_fast_step`), and each task's values for
+        :meth:`step_outputs`; ``vel`` ``[M, 5]`` is the joint velocity after the segment's last step."""
+        length, m = rewards.shape
+        tau = _sum(actions * actions, 2)  # [L, M]
+        gap = self._batch_tips[:length] - self._batch_targets
+        r_goal = np.sqrt(_sum(gap * gap, 2))  # [L, M]
+        # the scalar path's (-tau + goal_term) + velocity_term, term by term (+ 0.0 included: same rounding)
+        np.negative(tau, rewards)
+        final_goal, final_velocity = np.zeros(m), np.zeros(m)
+        if not self.sparse:
+            rewards -= r_goal
+            final_goal = -r_goal[-1]
+        rewards += 0.0
+        if self.sparse and last:
+            final_goal = -SPARSE_GOAL_WEIGHT * r_goal[-1]
+            final_velocity = -SPARSE_VELOCITY_WEIGHT * _sum(vel * vel, 1)
+            rewards[-1] = (-tau[-1] + final_goal) + final_velocity
+        for j, task in enumerate(tasks):
+            task._last_step = (
+                float(tau[-1, j]),
+                float(r_goal[-1, j]),
+                float(final_goal[j]),
+                float(final_velocity[j]),
+                last,
+            )
 
     def step_outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
         """(observation, info) of the last :meth:`fast_step` (module docstring)."""

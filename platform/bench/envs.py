@@ -6,6 +6,8 @@ measured, so tasks registered later appear automatically.
 
 What is timed (whole episodes, resets included, inputs drawn before the clock starts; the clock is this process's
 CPU time, which equals wall time on an idle core and is not inflated by other processes on a shared machine):
+with ``--batch M``, also M envs stepped together as a rollout actor steps them (``step_segments``; their seeded
+resets timed apart, see :func:`_run_mp_batch`).
 
 * step-based: ``gymnasium.make(id)`` (the wrapper stack step-based algorithms get) with uniform random actions;
 * black-box: ``mp3rl.envs.make(id, mp=...)``, one MP parameter vector per episode (k = T);
@@ -146,15 +148,20 @@ def _run_mp(
     return out
 
 
-def _batch_episode(batch: list, params: np.ndarray, seed: int, index: int) -> tuple[int, int]:
-    """Batch episode ``index``: env j runs :func:`_mp_episode`'s episode ``index * M + j`` (its seed and parameter
-    rows), all M through :func:`~mp3rl.envs.segment_batch.step_segments`, the rollout actor's step. Returns (env
-    steps, segments) summed over the M envs."""
-    from mp3rl.envs.segment_batch import step_segments
-
+def _batch_reset(batch: list, seed: int, index: int) -> None:
+    """Reset env j of ``batch`` for :func:`_batch_episode` ``index`` (seed ``seed + index * M + j``)."""
     m = len(batch)
     for j, env in enumerate(batch):
         env.reset(seed=seed + index * m + j)
+
+
+def _batch_episode(batch: list, params: np.ndarray, index: int) -> tuple[int, int]:
+    """Batch episode ``index`` after :func:`_batch_reset`: env j runs :func:`_mp_episode`'s episode ``index * M + j``
+    (its parameter rows), all M through :func:`~mp3rl.envs.segment_batch.step_segments`, the rollout actor's step.
+    Returns (env steps, segments) summed over the M envs."""
+    from mp3rl.envs.segment_batch import step_segments
+
+    m = len(batch)
     steps = segments = 0
     done = False
     while not done:
@@ -171,7 +178,11 @@ def _run_mp_batch(
 ) -> dict[str, float]:
     """Steps/s of ``num_envs`` envs stepped together (a rollout actor's M envs, :func:`_batch_episode`), beside the
     physics floor of the same M trajectories (recorded one env at a time: the lockstep path gives the same
-    episodes bit for bit, tests/envs/test_segment_batch.py). Batch episodes and floors alternate."""
+    episodes bit for bit, tests/envs/test_segment_batch.py). Batch episodes and floors alternate.
+
+    The seeded resets are timed apart (``seeded_reset_us`` per env): they exist for the replay (gymnasium builds a
+    new generator from every seed, ~50-150 us), while a rollout actor seeds each env once and then resets it
+    unseeded; the floor's resets are untimed too."""
     import mp3rl.envs as E
 
     batch = [E.make(env_id, mp=mp, replan_every=replan_every) for _ in range(num_envs)]
@@ -183,12 +194,15 @@ def _run_mp_batch(
         _, sims, ok = _record_episodes(env, params, seed, [i * num_envs + j for i in range(distinct)])
         simulated.append(sims)
         floor_model = floor_model and ok
-    mp_time = floor_time = 0.0
+    mp_time = floor_time = reset_time = 0.0
     steps = segments = episodes = floor_steps = 0
     while mp_time < seconds:
         i = episodes % distinct
         start = _clock()
-        n, g = _batch_episode(batch, params, seed, i)
+        _batch_reset(batch, seed, i)
+        reset_time += _clock() - start
+        start = _clock()
+        n, g = _batch_episode(batch, params, i)
         mp_time += _clock() - start
         steps, segments, episodes = steps + n, segments + g, episodes + num_envs
         if floor_model:
@@ -197,7 +211,12 @@ def _run_mp_batch(
                 floor_steps += len(simulated[j][i])
     for env in batch:
         env.close()
-    out = {"steps_per_s": steps / mp_time, "episodes_per_s": episodes / mp_time, "segments_per_s": segments / mp_time}
+    out = {
+        "steps_per_s": steps / mp_time,
+        "episodes_per_s": episodes / mp_time,
+        "segments_per_s": segments / mp_time,
+        "seeded_reset_us": 1e6 * reset_time / episodes,
+    }
     if floor_model:
         out["physics_floor_steps_per_s"] = floor_steps / floor_time
     return out
@@ -369,7 +388,10 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
     if batched:
         log("")
         log(f"M envs stepped together (mp3rl.envs.segment_batch.step_segments, the rollout actor's step), {mp}:")
-        head = f"{'task':36s} {'M':>3s} | {'BB steps/s':>10s} {'floor':>6s} | {'replan steps/s':>14s} {'floor':>6s}"
+        head = (
+            f"{'task':36s} {'M':>3s} | {'BB steps/s':>10s} {'floor':>6s} | {'replan steps/s':>14s} {'floor':>6s} | "
+            f"{'seeded reset us':>15s}"
+        )
         log(head)
         log("-" * len(head))
         for env_id, res in batched:
@@ -385,7 +407,8 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
                     figure(f"envs.{env_id}.{kind}_steps_per_s", r["steps_per_s"], "steps/s")
                 if of_floor is not None:
                     figure(f"envs.{env_id}.{kind}_over_physics_floor", of_floor, "ratio")
-            log(row.rstrip(" |"))
+            reset_us = res.get("black_box_batch", {}).get("seeded_reset_us")
+            log(f"{row} {_fmt(reset_us, '.0f'):>15s}")
     refs = [(e, FANCY_GYM[e]) for e in results if e in FANCY_GYM]
     if refs:
         log("")
