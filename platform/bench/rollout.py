@@ -75,7 +75,9 @@ def _policy_and_kwargs(algorithm: str, task: str):
 
 
 class _SingleProcessLoop:
-    """The same M envs and policy stepped in a plain act / step / reset loop in this process."""
+    """The same M envs and policy stepped in a plain act / step / reset loop in this process; the M envs' segments
+    go through ``step_segments`` as the rollout worker's do (lockstep where they can), so the comparison with an
+    actor isolates the platform's cost."""
 
     def __init__(self, task, kwargs, policy, envs: int):
         from mp3rl.envs import make
@@ -85,13 +87,19 @@ class _SingleProcessLoop:
         self.obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(self.envs)])
 
     def run(self, decisions: int) -> int:
+        try:
+            from mp3rl.envs.segment_batch import step_segments
+        except ImportError:  # a revision before lockstep tracking (bench paired --base): one env at a time
+
+            def step_segments(envs, actions):
+                return [env.step(a) for env, a in zip(envs, actions)]
+
         steps = 0
         for _ in range(decisions):
             actions, _ = self.policy.act(self.obs, deterministic=False)
-            for i, env in enumerate(self.envs):
-                o, _, term, trunc, info = env.step(actions[i])
+            for i, (o, _, term, trunc, info) in enumerate(step_segments(self.envs, actions)):
                 steps += int(info.get("segment_length", 1))
-                self.obs[i] = env.reset()[0] if (term or trunc) else o
+                self.obs[i] = self.envs[i].reset()[0] if (term or trunc) else o
         return steps
 
 
