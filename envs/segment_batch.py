@@ -50,6 +50,8 @@ def step_segments(envs: Sequence[Any], params: Sequence[np.ndarray] | np.ndarray
     """
     if len(envs) != len(params):
         raise ValueError(f"step_segments: {len(envs)} envs but {len(params)} parameter vectors")
+    if len({id(env) for env in envs}) != len(envs):  # an env listed twice takes its steps one after the other
+        return [env.step(p) for env, p in zip(envs, params)]
     results: list[tuple | None] = [None] * len(envs)
     groups: dict[tuple, list[tuple[int, SegmentWrapper, SegmentPlan]]] = {}
     for j, (env, p) in enumerate(zip(envs, params)):

@@ -79,3 +79,9 @@ def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypa
     _assert_identical(together, [env.step(p) for env, p in zip(alone, params)])
     with pytest.raises(ValueError, match="4 envs but 3"):
         step_segments(group, params[:3])
+    # an env listed twice takes two segments, one after the other, as stepping it twice does
+    twice = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
+    twice_alone = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
+    twice.reset(seed=9)
+    twice_alone.reset(seed=9)
+    _assert_identical(step_segments([twice, twice], params[:2]), [twice_alone.step(p) for p in params[:2]])
