@@ -112,6 +112,7 @@ DENSE_WEIGHTS = {"energy": 5e-4, "goal_distance": 3.5, "goal_rotation": 2.0}
 SPARSE_WEIGHTS = {"energy": 0.02, "goal_distance": 350.0, "goal_rotation": 200.0}
 # Initial guess of the IK (elbow up, flange down, hand aligned with x): close to the code's null-space posture.
 IK_SEED = np.array([0.0, 0.17, 0.0, -2.0, 0.0, 2.2, 0.785])
+_sum = np.add.reduce
 
 
 def yaw_quat(theta: float) -> np.ndarray:
@@ -126,10 +127,11 @@ def rotation_angle(q1: np.ndarray, q2: np.ndarray) -> float:
 
 def joint_limit_error(q: np.ndarray, qdot: np.ndarray) -> float:
     """err(q, qdot) of D.2: summed excess over the joint position and velocity limits (rad, rad/s)."""
+    # add.reduce, the ufunc behind ndarray.sum (the same sums, without the method's wrapper)
     return float(
-        np.maximum(q - Q_MAX, 0.0).sum()
-        + np.maximum(Q_MIN - q, 0.0).sum()
-        + np.maximum(np.abs(qdot) - QDOT_MAX, 0.0).sum()
+        _sum(np.maximum(q - Q_MAX, 0.0))
+        + _sum(np.maximum(Q_MIN - q, 0.0))
+        + _sum(np.maximum(np.abs(qdot) - QDOT_MAX, 0.0))
     )
 
 
@@ -176,6 +178,19 @@ class BoxPushingEnv(MujocoTaskEnv):
         self._next_goal: tuple[np.ndarray, np.ndarray] | None = None
         self._action = np.empty(N_JOINTS)  # the clipped action of the current step
         self.batch_key = ("box_pushing", self.reward_type, self.goal_switching)  # batch_fast_step's grouping
+        # What the reward reads, as views of MjData rows (its buffers are never reallocated): box position and
+        # orientation, goal position and orientation (mocap), rod tip, rod orientation, joint positions, velocities.
+        data = self.data
+        self._reward_views = (
+            data.xpos[self._box_id],
+            data.xquat[self._box_id],
+            data.mocap_pos[self._goal_mocap],
+            data.mocap_quat[self._goal_mocap],
+            data.site_xpos[self._tip_site],
+            data.xquat[self._rod_id],
+            data.qpos[:N_JOINTS],
+            data.qvel[:N_JOINTS],
+        )
         self._last_step: tuple = ((0.0,) * 8, False, False)  # fast_step's values for step_outputs
 
     # -- kinematics ---------------------------------------------------------------------------------------------------
@@ -266,16 +281,15 @@ class BoxPushingEnv(MujocoTaskEnv):
     def _evaluate_values(self, action: np.ndarray, last: bool) -> tuple[float, ...]:
         """The reward terms of :data:`REWARD_TERMS` (in that order), then the position error (m) and rotation error
         (rad) of the current state; scalar math only, since this runs every env step."""
-        data = self.data
-        box, box_q = data.xpos[self._box_id], data.xquat[self._box_id]
-        d = box - self.goal_pos
+        box, box_q, goal, goal_q, tip, rod_q, joint_pos, joint_vel = self._reward_views
+        d = box - goal
         pos_err = math.sqrt(float(d @ d))
-        rot_err = 2.0 * math.acos(min(abs(float(box_q @ self.goal_quat)), 1.0))
-        d = box - data.site_xpos[self._tip_site]
+        rot_err = 2.0 * math.acos(min(abs(float(box_q @ goal_q)), 1.0))
+        d = box - tip
         rod_dist = math.sqrt(float(d @ d))
         # h_0 = (0, 1, 0, 0), so |h_rot . h_0| = |h_rot[1]|
-        rod_rot = 2.0 / math.pi * math.acos(min(abs(float(data.xquat[self._rod_id, 1])), 1.0))
-        limit_err = joint_limit_error(data.qpos[:N_JOINTS], data.qvel[:N_JOINTS])
+        rod_rot = 2.0 / math.pi * math.acos(min(abs(float(rod_q[1])), 1.0))
+        limit_err = joint_limit_error(joint_pos, joint_vel)
         energy = TORQUE_SCALE * TORQUE_SCALE * float(action @ action)
         w = self.weights
         goal_distance = goal_rotation = 0.0
