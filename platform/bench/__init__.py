@@ -3,7 +3,8 @@ per subject.
 
     primitives      ProDMP trajectory generation beside MP_PyTorch; the segment wrapper's overhead per env step
     projections     the KL trust-region projection beside its linear-algebra floor and a per-state scipy solve
-    envs            env steps/s of every paper task, step-based and MP variants
+    envs            env steps/s of every paper task, step-based and MP variants (one env, and M in lockstep), each
+                    MP figure also over the physics floor of the same trajectories
     metaworld       raw Meta-World vs the mp3rl adapter vs its MP variants
     rollout         rollout actors' throughput, step-based sampling vs the bare env loop, the demo sweep's memory
     analysis        the rliable report's steps at the paper's Meta-World scale

@@ -57,3 +57,21 @@ def test_fast_path_gives_the_generic_paths_episodes_bit_for_bit(env_id, kwargs):
     triggers = {step[4]["trigger"] for episode in fast for step in episode[1:]}
     if "tracking_error_threshold" in kwargs.get("segment", {}):
         assert "tracking_error" in triggers  # the event cut segments on the fast path too
+
+
+def test_every_task_with_a_fast_path_has_its_pair_and_a_batch_key():
+    """The contract (mp3rl.envs.mp_task): ``fast_step`` comes with ``step_outputs``; ``batch_fast_step`` with a
+    ``fast_step`` and a hashable ``batch_key`` that tells apart the settings changing the reward."""
+    fast = set()
+    for env_id in envs.list_tasks("paper"):
+        task = envs.make(env_id, mp="prodmp").unwrapped
+        if hasattr(task, "fast_step"):
+            fast.add(type(task).__name__)
+            assert callable(task.step_outputs), env_id
+        if hasattr(task, "batch_fast_step"):
+            assert callable(task.fast_step) and hash(task.batch_key) is not None, env_id
+    assert {"Reacher5dEnv", "BoxPushingEnv"} <= fast
+    dense, sparse = (envs.make(i, mp="prodmp").unwrapped for i in ("mp3rl/Reacher5d-v0", "mp3rl/Reacher5dSparse-v0"))
+    assert dense.batch_key != sparse.batch_key
+    boxes = [envs.make(i, mp="prodmp").unwrapped for i in ("mp3rl/BoxPushingDense-v0", "mp3rl/BoxPushingGoalSwitch-v0")]
+    assert boxes[0].batch_key != boxes[1].batch_key
