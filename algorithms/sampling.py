@@ -125,6 +125,10 @@ class RolloutWorker:
             copy for evaluation.
         num_threads: torch threads (the worker's CPU share); ``None`` leaves torch's setting alone (in-process use).
         generation: iteration at which this worker is (re)started (enters the env seeds).
+
+    Attributes:
+        lockstep: step MP envs together (:func:`mp3rl.envs.segment_batch.step_segments`, the default) or, when set
+            False, each through its own ``env.step`` (the same results; for code that intercepts ``env.step``).
     """
 
     def __init__(
@@ -166,6 +170,7 @@ class RolloutWorker:
         # MP envs (segment wrappers) are stepped together; the module is only loaded if some env already needs it
         # (a step-based worker does not import the primitives and their torch backend)
         wrapper_module = sys.modules.get("mp3rl.envs.segment_wrapper")
+        self.lockstep = True
         self._step_segments = None
         if wrapper_module is not None and isinstance(self.envs[0], wrapper_module.SegmentWrapper):
             from mp3rl.envs.segment_batch import step_segments
@@ -205,7 +210,7 @@ class RolloutWorker:
         """``env.step(action)`` of each env, in order. MP envs go through
         :func:`mp3rl.envs.segment_batch.step_segments`, which tracks their segments in lockstep where it can (the
         same results bit for bit, faster: one PD law and reward computation for all M envs per env step)."""
-        if self._step_segments is not None:
+        if self.lockstep and self._step_segments is not None:
             return self._step_segments(envs, actions)
         return [env.step(action) for env, action in zip(envs, actions)]
 

@@ -175,8 +175,12 @@ class _Recorder:
             self._frame()
             return out
 
-        # instance attributes shadow the methods: the segment wrapper looks up its task env's `step` per segment
+        # instance attributes shadow the methods: the segment wrapper looks up its task env's `step` per segment;
+        # its fast path (no task `step` inside a segment) is turned off, so every env step comes through here (the
+        # episode is the same bit for bit either way)
         self.task.step = task_step_recorded
+        if hasattr(env, "use_fast_path"):
+            env.use_fast_path = False
         if env is not self.task:
             env.step = env_step_recorded
         env.reset = env_reset_recorded
@@ -235,6 +239,7 @@ def record_episodes(
 
     worker = RecordingWorker(task, env_kwargs, algo.sample_kind, 1, 0, seed, algo.make_policy(), num_threads=None)
     worker._recording = True
+    worker.lockstep = False  # every env's own env.step, which the recorder intercepts (same episodes)
     try:
         results = worker.evaluate(algo.policy_weights(), 0, list(range(episodes)), deterministic=True)
         out = []

@@ -198,8 +198,7 @@ def test_mp_workers_step_their_envs_in_lockstep_with_the_one_env_at_a_time_batch
 
     def run(lockstep: bool):
         worker = RolloutWorker(task, kwargs, algo.sample_kind, 4, 0, 5, algo.make_policy(), num_threads=None)
-        if not lockstep:
-            worker._step_segments = None
+        worker.lockstep = lockstep
         batch, stats = worker.sample(algo.policy_weights(), 0, 2, 4)
         return batch, stats, worker.evaluate(algo.policy_weights(), 0, [0, 1, 2])
 
