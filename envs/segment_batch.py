@@ -66,9 +66,7 @@ def step_segments(envs: Sequence[Any], params: Sequence[np.ndarray] | np.ndarray
     for key, members in groups.items():
         if key[0] is None or len(members) == 1:
             for j, env, plan in members:
-                results[j] = env.end_segment(
-                    plan, env._track_plan(plan.des_pos, plan.des_vel, plan.length, plan.events)
-                )
+                results[j] = env.end_segment(plan, env.track_plan(plan))
             continue
         for (j, env, plan), tracked in zip(members, _track_together(members)):
             results[j] = env.end_segment(plan, tracked)
@@ -119,7 +117,7 @@ def _tiled_gains(controller: PDController, m: int) -> tuple[np.ndarray, np.ndarr
 
 def _track_together(members: list[tuple[int, SegmentWrapper, SegmentPlan]]) -> list[tuple]:
     """Track the plans of ``members`` (one group of :func:`_group_key`) one env step of all at a time; fill each
-    wrapper's action / measured-state / reward rows. Returns each member's ``_track_plan`` result."""
+    wrapper's action / measured-state / reward rows. Returns each member's ``track_plan`` result."""
     wrappers = [env for _, env, _ in members]
     first = wrappers[0]
     length, m, dof = members[0][2].length, len(members), first.num_dof

@@ -252,7 +252,7 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         plan = self.begin_segment(params)
         if not isinstance(plan, SegmentPlan):  # rejected: the finished step result
             return plan
-        return self.end_segment(plan, self._track_plan(plan.des_pos, plan.des_vel, plan.length, plan.events))
+        return self.end_segment(plan, self.track_plan(plan))
 
     def begin_segment(self, params) -> SegmentPlan | tuple:
         """Steps 1-4 of the module docstring: the segment's :class:`SegmentPlan`, or the finished step result of a
@@ -279,7 +279,7 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def end_segment(self, plan: SegmentPlan, tracked: tuple):
         """Step 6 of the module docstring: the step result of ``plan`` once tracked (``tracked`` as
-        :meth:`_track_plan` returns it; the action / measured-state / reward buffers hold its rows)."""
+        :meth:`track_plan` returns it; the action / measured-state / reward buffers hold its rows)."""
         obs, executed, trigger, terminated, truncated, info = tracked
         seg = self.segment_config
         t0, des_pos, des_vel = plan.t0, plan.des_pos, plan.des_vel
@@ -342,14 +342,15 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         return self._observe(self._last_obs), float(penalty), True, False, info
 
-    def _track_plan(self, des_pos: np.ndarray, des_vel: np.ndarray, length: int, events: bool):
-        """Track the plan ``des_pos`` / ``des_vel`` [length, dof] with the controller, one env step per desired
-        state, until ``length`` steps are done, the episode terminates / is truncated, or (with ``events``) an
-        event trigger fires. Fills the action / measured-state / reward buffers' first rows.
+    def track_plan(self, plan: SegmentPlan):
+        """Step 5 of the module docstring: track the plan's ``des_pos`` / ``des_vel`` [L, dof] with the controller,
+        one env step per desired state, until its L steps are done, the episode terminates / is truncated, or (with
+        ``plan.events``) an event trigger fires. Fills the action / measured-state / reward buffers' first rows.
 
         Returns (last observation, steps executed, trigger, terminated, truncated, last step's info); trigger is
         "horizon" unless an event cut the segment.
         """
+        des_pos, des_vel, length, events = plan.des_pos, plan.des_vel, plan.length, plan.events
         env_step, mp_state, track = self.env.step, self.task.mp_state, self._track
         low, high = self._act_low, self._act_high
         action_rows, pos_rows, vel_rows = self._action_rows, self._measured_pos_rows, self._measured_vel_rows
