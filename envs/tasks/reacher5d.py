@@ -156,16 +156,18 @@ class Reacher5dEnv(MujocoTaskEnv):
         self.do_simulation(action)
         self._steps += 1
         last = self._steps >= EPISODE_STEPS
-        tau = float(np.dot(action, action))
+        # Sums of squares with add.reduce, as the lockstep path's vectorised rewards take them (batch_fast_step): the
+        # two agree bit for bit on any machine (a BLAS dot may round differently); here they also equal np.dot.
+        tau = float(_sum(action * action))
         gap = self.data.xpos[self._tip_id] - self.data.xpos[self._target_id]
-        r_goal = math.sqrt(float(gap.dot(gap)))  # np.linalg.norm of a vector, bit for bit
+        r_goal = math.sqrt(float(_sum(gap * gap)))
         goal_term = velocity_term = 0.0
         if not self.sparse:
             goal_term = -r_goal
         elif last:
             qdot = self.data.qvel[:N_LINKS]
             goal_term = -SPARSE_GOAL_WEIGHT * r_goal
-            velocity_term = -SPARSE_VELOCITY_WEIGHT * float(np.dot(qdot, qdot))
+            velocity_term = -SPARSE_VELOCITY_WEIGHT * float(_sum(qdot * qdot))
         self._last_step = (tau, r_goal, goal_term, velocity_term, last)
         return -tau + goal_term + velocity_term, False, last
 
@@ -182,8 +184,8 @@ class Reacher5dEnv(MujocoTaskEnv):
         step) with its action ``actions[i, j]`` (``[L, M, 5]``); writes the joint positions / velocities
         ``[M, 5]`` and returns whether the episode ended (:mod:`mp3rl.envs.segment_batch`). The rewards
         ``rewards [L, M]`` are computed once, at the segment's last step, vectorised over the batch and the segment
-        from the recorded fingertip positions: the same values bit for bit (sums of <= 5 squares reduce sequentially
-        in numpy's dot and in ``add.reduce`` alike)."""
+        from the recorded fingertip positions: the same values as :meth:`fast_step` bit for bit (both sum squares
+        with ``add.reduce``, which adds <= 5 entries in order)."""
         length, m = rewards.shape
         if i == 0:
             if self._batch_tips.shape[:2] != (length, m):
