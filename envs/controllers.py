@@ -21,7 +21,6 @@ try:  # the clip ufunc itself: np.clip's Python wrapper costs several times the 
     from numpy._core.umath import clip as clip_into  # clip_into(x, low, high, out): the envs' per-step clip
 except ImportError:  # pragma: no cover - numpy < 2
     from numpy.core.umath import clip as clip_into
-_clip = clip_into
 _multiply, _subtract = np.multiply, np.subtract  # module-level names: one lookup each in the per-step calls
 
 CONTROLLER_TYPES = ("pd", "position", "velocity", "metaworld")
@@ -111,7 +110,7 @@ class PDController:
         _subtract(torque, tmp, torque)
         if self.bias is not None:
             torque += self.bias()
-        return _clip(torque, low, high, out)
+        return clip_into(torque, low, high, out)
 
     def __call__(self, des_pos: np.ndarray, des_vel: np.ndarray, pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
         out, tmp = self._out, self._tmp
@@ -138,7 +137,7 @@ class _DesiredPassThrough:
 
     def step_clipped(self, i, pos, vel, low, high, out):
         """``clip(step(i, pos, vel), low, high)`` written into ``out``."""
-        return _clip(self._segment[i], low, high, out)
+        return clip_into(self._segment[i], low, high, out)
 
 
 class PositionController(_DesiredPassThrough):
@@ -193,7 +192,7 @@ class MetaWorldController:
 
     def step_clipped(self, i, pos, vel, low, high, out):
         """``clip(step(i, pos, vel), low, high)`` written into ``out``."""
-        return _clip(self(self._des_pos[i], None, pos, vel), low, high, out)
+        return clip_into(self(self._des_pos[i], None, pos, vel), low, high, out)
 
 
 def make_controller(config: ControllerConfig, num_dof: int, bias: Callable[[], np.ndarray] | None = None):

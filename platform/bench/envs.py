@@ -78,6 +78,13 @@ def _run_step_based(env_id: str, seconds: float, seed: int) -> dict[str, float]:
     return {"steps_per_s": steps / elapsed, "episodes_per_s": episodes / elapsed}
 
 
+def _mp_params(env, seed: int) -> np.ndarray:
+    """256 MP parameter vectors ``[256, num_params]``: N(0, 0.1^2) draws clipped to the env's parameter bounds."""
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    return np.clip(rng.normal(0.0, 0.1, size=(256,) + low.shape), low, high)
+
+
 SEGMENTS_PER_EPISODE_MAX = 64  # parameter rows reserved per episode, so each episode can be re-run on its own
 
 
@@ -110,9 +117,7 @@ def _run_mp(
     import mp3rl.envs as E
 
     env = E.make(env_id, mp=mp, replan_every=replan_every)
-    rng = np.random.default_rng(seed)
-    low, high = env.action_space.low, env.action_space.high
-    params = np.clip(rng.normal(0.0, 0.1, size=(256,) + low.shape), low, high)
+    params = _mp_params(env, seed)
 
     recorded, simulated, floor_model = _record_episodes(env, params, seed, list(range(distinct_episodes)))
     task = env.unwrapped
@@ -186,9 +191,7 @@ def _run_mp_batch(
     import mp3rl.envs as E
 
     batch = [E.make(env_id, mp=mp, replan_every=replan_every) for _ in range(num_envs)]
-    rng = np.random.default_rng(seed)
-    low, high = batch[0].action_space.low, batch[0].action_space.high
-    params = np.clip(rng.normal(0.0, 0.1, size=(256,) + low.shape), low, high)
+    params = _mp_params(batch[0], seed)
     simulated, floor_model = [], True
     for j, env in enumerate(batch):
         _, sims, ok = _record_episodes(env, params, seed, [i * num_envs + j for i in range(distinct)])
