@@ -64,8 +64,14 @@ class MPTaskEnv(Protocol):
 #       observation and one info instead of L. A task that has them implements `step` as `fast_step` followed by
 #       `step_outputs`: both paths run the same code, and give the same episode bit for bit.
 #
-#   batch_fast_step(tasks, actions: [M, nu], rewards: [M], pos: [M, dof], vel: [M, dof], final: bool) -> bool
+#   batch_fast_step(tasks, actions: [L, M, nu], rewards: [L, M], i: int, pos: [M, dof], vel: [M, dof]) -> bool
 #   batch_key: hashable
-#       The env step of M tasks of one class with equal batch_key, all at the same step, called on tasks[0] by
-#       mp3rl.envs.segment_batch.step_segments (a rollout actor's M envs tracked in lockstep; see there). Only for
-#       tasks whose episodes end at the horizon alone. Same results as each task's fast_step, bit for bit.
+#       Step i of an L-step segment of M tasks of one class with equal batch_key, all at the same step, called on
+#       tasks[0] by mp3rl.envs.segment_batch.step_segments (a rollout actor's M envs tracked in lockstep; the exact
+#       contract is in its module docstring). Only for tasks whose episodes end at the horizon alone. Same results
+#       as each task's fast_step, bit for bit.
+#
+#   batch_alone: bool (class attribute; default False)
+#       batch_fast_step is faster than fast_step for a single env too (Reacher5d: it computes the segment's rewards
+#       once, vectorised). A lone env's segment (SegmentWrapper.step, or a lockstep group of one) is then tracked
+#       through batch_fast_step as well; otherwise through fast_step.

@@ -64,7 +64,8 @@ def step_segments(envs: Sequence[Any], params: Sequence[np.ndarray] | np.ndarray
             continue
         groups.setdefault(_group_key(env, plan), []).append((j, env, plan))
     for key, members in groups.items():
-        if key[0] is None or len(members) == 1:
+        # a group of one gains from the lockstep path only where the task says so (mp_task: batch_alone)
+        if key[0] is None or (len(members) == 1 and not getattr(key[0], "batch_alone", False)):
             for j, env, plan in members:
                 results[j] = env.end_segment(plan, env.track_plan(plan))
             continue

@@ -42,7 +42,8 @@ itself (truncated at step T), so its per-step overhead is one controller call (c
 record, ``step_clipped``) and a few in-place updates. A task with the contract's fast path (``fast_step`` /
 ``step_outputs``, :mod:`mp3rl.envs.mp_task`: Reacher5d, box pushing) builds no observation and info per step: a
 segment of L steps builds one of each, at its end (the same episode bit for bit; not with an observation-change
-trigger, which reads the observation every step).
+trigger, which reads the observation every step). A task that asks for it (``batch_alone``: Reacher5d) has even a
+lone env's segment tracked by :mod:`mp3rl.envs.segment_batch`, which computes the segment's rewards at once.
 """
 
 from __future__ import annotations
@@ -93,6 +94,8 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         controller: the tracking controller.
         episode_steps: T. replan_every: k. black_box: True when the policy sees only the context (k = T and no
             event trigger).
+        use_fast_path: the task's fast path and lockstep step (default True); False: the generic path, the task's
+            ``step`` at every env step (what a recorder that intercepts it needs; the same episodes bit for bit).
     """
 
     def __init__(
@@ -248,7 +251,13 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     # ----- one segment ----------------------------------------------------------------------------------------------
     def step(self, params):
         """One segment (steps 1-6 of the module docstring): plan from ``params`` [num_params], track the plan for
-        up to L env steps. Returns (observation, segment reward R, terminated, truncated, info)."""
+        up to L env steps. Returns (observation, segment reward R, terminated, truncated, info).
+
+        With the fast path on (``use_fast_path``), this is :func:`~mp3rl.envs.segment_batch.step_segments` of this
+        one env: a task with a lockstep step (Reacher5d, box pushing) tracks the plan there, where rewards are
+        computed once per segment, vectorised (the same episodes bit for bit; tests/envs/test_segment_batch.py)."""
+        if self.use_fast_path:
+            return _segment_batch.step_segments([self], [params])[0]
         plan = self.begin_segment(params)
         if not isinstance(plan, SegmentPlan):  # rejected: the finished step result
             return plan
@@ -601,3 +610,7 @@ def _mp_values(defaults: dict[str, Any], setting: str, user_mp: dict[str, Any]) 
     mp_values.update(by_type)
     mp_values.update(user_mp)
     return mp_values
+
+
+# At the end: segment_batch imports this module's classes (a circular import, resolved at call time).
+import mp3rl.envs.segment_batch as _segment_batch  # noqa: E402

@@ -73,6 +73,10 @@ class Reacher5dEnv(MujocoTaskEnv):
         render_mode: ``None`` or ``"rgb_array"``.
     """
 
+    # A lone env's segment is tracked through batch_fast_step too (mp_task contract): its vectorised rewards make it
+    # ~1.1x faster than per-step fast_step calls (mp3rl bench envs; the same episodes bit for bit).
+    batch_alone = True
+
     def __init__(self, sparse: bool = False, render_mode: str | None = None) -> None:
         super().__init__("reacher5d.xml", frame_skip=2, mp_qpos_idx=slice(0, N_LINKS), render_mode=render_mode)
         self.sparse = bool(sparse)

@@ -6,13 +6,13 @@ measured, so tasks registered later appear automatically.
 
 What is timed (whole episodes, resets included, inputs drawn before the clock starts; the clock is this process's
 CPU time, which equals wall time on an idle core and is not inflated by other processes on a shared machine):
-with ``--batch M``, also M envs stepped together as a rollout actor steps them (``step_segments``; their seeded
-resets timed apart, see :func:`_run_mp_batch`).
 
 * step-based: ``gymnasium.make(id)`` (the wrapper stack step-based algorithms get) with uniform random actions;
-* black-box: ``mp3rl.envs.make(id, mp=...)``, one MP parameter vector per episode (k = T);
+* black-box: ``mp3rl.envs.make(id, mp=...)``, one MP parameter vector per episode (k = T), one env's ``env.step``;
 * replanning: ``mp3rl.envs.make(id, mp=..., replan_every=k)`` with the task's default k (its ``mp_defaults``
-  "replan" setting, 25 where none is given), one parameter vector per segment.
+  "replan" setting, 25 where none is given), one parameter vector per segment;
+* with ``--batch M`` (default 8), both MP variants again with M envs stepped together as a rollout actor steps them
+  (``step_segments``; their seeded resets timed apart, see :func:`_run_mp_batch`).
 
 MP parameters are N(0, 0.1^2) draws clipped to the parameter bounds: small enough that the arms stay in their
 workspace, so the physics is representative of a policy early in training. The "ratio" columns divide an MP
@@ -22,9 +22,11 @@ tracked trajectories, and physics cost depends on the state, so only a replay is
 MP episodes and their replays alternate episode by episode. The "floor" columns divide the MP variant's env
 steps/s by the physics floor on the same trajectories (issue 17): each env step's recorded ``ctrl`` written and
 ``mj_step(nstep=frame_skip)`` called, nothing else (MuJoCo's step rate / frame skip), for the tasks whose steps
-all go through ``do_simulation`` (table tennis steps MuJoCo itself: no floor). Each variant is measured ``rounds`` times, interleaved
-with the others; the best round is reported. fancy_gym
-0.3.0 reference figures (mujoco 2.3.3, one thread, ANCHORS.md) are printed where known, with our multiple.
+all go through ``do_simulation`` (table tennis steps MuJoCo itself: no floor). Each variant is measured ``rounds``
+times, interleaved with the others; the best round is reported. fancy_gym 0.3.0 reference figures (mujoco 2.3.3,
+one thread, ANCHORS.md) are printed where known, with our multiple. Last, issue 17's goal 1 (>= 0.80 of the floor
+on Reacher5d and box pushing, black-box and replanning) is checked for one env and for the M envs of a rollout
+actor.
 """
 
 from __future__ import annotations
@@ -256,10 +258,13 @@ def _record_episodes(env, params: np.ndarray, seed: int, indices: list[int]):
         task.step = recording_step
     if original_simulation is not None:
         task.do_simulation = recording_simulation
+    # the per-step path, which calls the (shadowed) fast_step and do_simulation: the lockstep path inlines them
+    fast_path, env.use_fast_path = env.use_fast_path, False
     for i in indices:
         recorded.append([])
         simulated.append([])
         _mp_episode(env, params, seed, i)
+    env.use_fast_path = fast_path
     if original_fast_step is not None:  # back to the class's methods
         del task.fast_step
     else:
@@ -430,8 +435,38 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
                     mult = f"{ours / ref[key]:.2f}x" if ours else "-"
                     parts.append(f"{label} {ref[key]:g} (ours {_fmt(ours, '.1f')}, {mult})")
             log(f"  {env_id}: " + "; ".join(parts))
+    _report_targets(results, log)
     for line in errors:
         log(f"ERROR {line}")
+
+
+GOAL_TASKS = ("mp3rl/Reacher5d-v0", "mp3rl/BoxPushingDense-v0")  # issue 17, goal 1
+GOAL_FLOOR_RATIO = 0.80
+
+
+def _report_targets(results: dict[str, dict[str, Any]], log: Callable[[str], None]) -> None:
+    """Issue 17's goal 1: MP rollouts >= 0.80 of the physics floor on Reacher5d and box pushing (black-box and
+    replanning), for one env (``env.step``) and for M envs in lockstep (a rollout actor's step), where measured."""
+    lines = []
+    for kinds, label in ((("black_box", "replan"), "one env"), (("black_box_batch", "replan_batch"), "M envs")):
+        for env_id in GOAL_TASKS:
+            res = results.get(env_id, {})
+            parts = []
+            for kind in kinds:
+                r = res.get(kind, {})
+                if r.get("physics_floor_steps_per_s") and "steps_per_s" in r:
+                    value = r["steps_per_s"] / r["physics_floor_steps_per_s"]
+                    verdict = "met" if value >= GOAL_FLOOR_RATIO else "NOT met"
+                    name = "black-box" if kind.startswith("black_box") else f"replanning k={res['replan_every']}"
+                    parts.append(f"{name} {value:.2f} ({verdict})")
+            if parts:
+                m = f" (M={res['batch']})" if label == "M envs" else ""
+                lines.append(f"{env_id}, {label}{m}: " + ", ".join(parts))
+    if lines:
+        log("")
+        log(f"targets (issue 17, goal 1: >= {GOAL_FLOOR_RATIO:.2f} of the physics floor):")
+        for line in lines:
+            log("  " + line)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -184,7 +184,7 @@ def test_train_evaluates_with_the_workers_contexts_and_counts_env_steps():
 )
 def test_mp_workers_step_their_envs_in_lockstep_with_the_one_env_at_a_time_batch(algorithm, task, monkeypatch):
     """A rollout worker's M MP envs go through ``step_segments``; its batch, stats and evaluation equal those of the
-    same worker stepping each env alone, bit for bit."""
+    same worker stepping each env alone on the generic path (the task's ``step`` at every env step), bit for bit."""
     from mp3rl.algorithms.registry import env_kwargs
     from mp3rl.envs import segment_batch
 
@@ -196,8 +196,15 @@ def test_mp_workers_step_their_envs_in_lockstep_with_the_one_env_at_a_time_batch
     original = segment_batch._track_together
     monkeypatch.setattr(segment_batch, "_track_together", lambda m: together.append(len(m)) or original(m))
 
+    class GenericPathWorker(RolloutWorker):
+        def _make(self):
+            env = super()._make()
+            env.use_fast_path = False
+            return env
+
     def run(lockstep: bool):
-        worker = RolloutWorker(task, kwargs, algo.sample_kind, 4, 0, 5, algo.make_policy(), num_threads=None)
+        worker_class = RolloutWorker if lockstep else GenericPathWorker
+        worker = worker_class(task, kwargs, algo.sample_kind, 4, 0, 5, algo.make_policy(), num_threads=None)
         worker.lockstep = lockstep
         batch, stats = worker.sample(algo.policy_weights(), 0, 2, 4)
         return batch, stats, worker.evaluate(algo.policy_weights(), 0, [0, 1, 2])

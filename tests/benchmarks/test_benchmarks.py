@@ -61,6 +61,13 @@ def test_env_benchmark_prints_all_three_variants(capsys):
         assert figures[f"envs.mp3rl/Reacher5d-v0.{kind}_over_physics_floor"][0] == pytest.approx(
             res[kind]["steps_per_s"] / floor, rel=1e-5
         )
+    # goal 1 of issue 17 is checked against the same ratios, for one env and for the M envs
+    targets = out[out.index("targets (issue 17, goal 1") :]
+    for label, kinds in (("one env", ("black_box", "replan")), ("M envs (M=3)", ("black_box_batch", "replan_batch"))):
+        line = next(t for t in targets.splitlines() if t.strip().startswith(f"mp3rl/Reacher5d-v0, {label}:"))
+        for kind in kinds:
+            value = res[kind]["steps_per_s"] / res[kind]["physics_floor_steps_per_s"]
+            assert f"{value:.2f} ({'met' if value >= 0.8 else 'NOT met'})" in line, (kind, line)
     with pytest.raises(SystemExit):
         bench.main(["--tasks", "NoSuchTask"])
 

@@ -1,4 +1,7 @@
-"""``step_segments`` (M MP envs tracked in lockstep) returns what stepping each env alone returns, bit for bit."""
+"""``step_segments`` (M MP envs tracked in lockstep) returns what stepping each env alone returns, bit for bit.
+
+The reference steps each env alone on the generic path (``use_fast_path = False``: the task's ``step`` at every env
+step), which shares neither the lockstep nor the fast-step code."""
 
 import numpy as np
 import pytest
@@ -20,6 +23,8 @@ CASES = [
 def _run(env_id: str, kwargs: dict, together: bool, num_envs: int = 4, episodes: int = 2) -> list:
     """Per env, the step results of ``episodes`` episodes; the M envs reset together and step in lockstep."""
     batch = [envs.make(env_id, **kwargs) for _ in range(num_envs)]
+    for env in batch:
+        env.use_fast_path = together
     rng = np.random.default_rng(3)
     low, high = batch[0].action_space.low, batch[0].action_space.high
     out: list[list] = [[] for _ in batch]
@@ -53,7 +58,14 @@ def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypa
     that should not be, and every result is the env's own."""
     import gymnasium as gym
 
-    monkeypatch.setattr(segment_batch, "_track_together", lambda members: pytest.fail("tracked together"))
+    original = segment_batch._track_together
+
+    def track_together(members):  # a lone Reacher5d env's segment may take the lockstep path (batch_alone)
+        if len(members) > 1:
+            pytest.fail("tracked together")
+        return original(members)
+
+    monkeypatch.setattr(segment_batch, "_track_together", track_together)
 
     def build():
         a = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
@@ -74,6 +86,8 @@ def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypa
     ]
     group[1].step(params[1])  # b is one segment ahead of a
     alone = build()
+    for env in alone[:3]:
+        env.use_fast_path = False
     alone[1].step(params[1])
     together = step_segments(group, params)
     _assert_identical(together, [env.step(p) for env, p in zip(alone, params)])
@@ -83,5 +97,23 @@ def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypa
     twice = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
     twice_alone = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
     twice.reset(seed=9)
+    twice_alone.use_fast_path = False
     twice_alone.reset(seed=9)
     _assert_identical(step_segments([twice, twice], params[:2]), [twice_alone.step(p) for p in params[:2]])
+
+
+@pytest.mark.parametrize(("env_id", "alone"), [("mp3rl/Reacher5d-v0", True), ("mp3rl/BoxPushingDense-v0", False)])
+def test_a_lone_env_takes_the_lockstep_path_where_its_task_asks(env_id, alone, monkeypatch):
+    """``SegmentWrapper.step`` of one env is ``step_segments`` of that env: the task's ``batch_alone`` decides
+    whether its segment is tracked by the lockstep path (Reacher5d) or by its fast_step (box pushing). Either way the
+    episode is the generic path's (tests/envs/test_fast_segment_path.py checks that for both tasks)."""
+    calls = []
+    original = segment_batch._track_together
+    monkeypatch.setattr(segment_batch, "_track_together", lambda m: calls.append(len(m)) or original(m))
+    env = envs.make(env_id, mp="prodmp", replan_every=25)
+    env.reset(seed=0)
+    env.step(np.zeros(env.action_space.shape))
+    assert calls == ([1] if alone else [])
+    env.use_fast_path = False
+    env.step(np.zeros(env.action_space.shape))
+    assert calls == ([1] if alone else []), "the generic path tracks the env itself"
