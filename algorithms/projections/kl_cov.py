@@ -62,6 +62,10 @@ MAX_ITERATIONS = 40
 # Convergence: |log f(tau) - log eps| below this (relative error of the bound), or the bracket closed in log tau.
 LOG_TOLERANCE = 1e-12
 _TINY = np.finfo(np.float64).tiny
+# The full-covariance projection runs on chunks of states whose [n, d, d] tensors take at most this many bytes each:
+# glibc serves allocations above 32 MiB with a fresh mmap (page faults on every temporary), which made 4096 x 35 in
+# float64 (40 MB per tensor) cost 2x per state what 1024 x 35 costs. Results are the same per state bit for bit.
+CHUNK_BYTES = 8 << 20
 
 
 def _kl_terms(tau: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -326,7 +330,13 @@ def project_kl_cov(scale: torch.Tensor, old_scale: torch.Tensor, eps_cov: float,
         return torch.where(t < 1.0, projected, scale)
     shape = scale.shape
     try:
-        projected = _KLCovProjectFull.apply(scale.reshape(-1, d, d), old_scale.reshape(-1, d, d), eps_cov)
+        flat, flat_old = scale.reshape(-1, d, d), old_scale.reshape(-1, d, d)
+        per_chunk = max(1, CHUNK_BYTES // (d * d * flat.element_size()))
+        if flat.shape[0] <= per_chunk:
+            projected = _KLCovProjectFull.apply(flat, flat_old, eps_cov)
+        else:  # split / cat: one gradient concatenation in the backward, no per-chunk full-size buffers
+            chunks = zip(flat.split(per_chunk), flat_old.split(per_chunk))
+            projected = torch.cat([_KLCovProjectFull.apply(a, b, eps_cov) for a, b in chunks])
     except torch.linalg.LinAlgError as error:
         raise_for_non_finite(error, scale=scale, old_scale=old_scale)
     return projected.reshape(shape)

@@ -89,7 +89,17 @@ def _newton_evaluation(gram64: torch.Tensor):
 
 
 def _chain_floor(scale: torch.Tensor, old_scale: torch.Tensor):
-    """The dense linear algebra of an exact projection besides the dual solve (module docstring), on this batch."""
+    """The dense linear algebra of an exact projection besides the dual solve (module docstring), on this batch, in
+    the projection's chunks of states (``kl_cov.CHUNK_BYTES``: large temporaries cost page faults, see there)."""
+    from mp3rl.algorithms.projections.kl_cov import CHUNK_BYTES
+
+    d = scale.shape[-1]
+    per_chunk = max(1, CHUNK_BYTES // (d * d * scale.element_size()))
+    chunks = [_chain_chunk(s, o) for s, o in zip(scale.split(per_chunk), old_scale.split(per_chunk))]
+    return lambda: [chunk() for chunk in chunks]
+
+
+def _chain_chunk(scale: torch.Tensor, old_scale: torch.Tensor):
     d = scale.shape[-1]
     eye = torch.eye(d, dtype=scale.dtype)
     gram = scale.mT @ scale + eye

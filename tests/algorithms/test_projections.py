@@ -182,6 +182,35 @@ def test_single_state_path_equals_batched_path(diag):
         torch.testing.assert_close(alone[0], batched[i], rtol=1e-10, atol=1e-12)
 
 
+def test_full_kl_projection_in_chunks_equals_one_call_bit_for_bit(monkeypatch):
+    """Large batches run in chunks of states (kl_cov.CHUNK_BYTES per [n, d, d] tensor); per state, the values and
+    both gradients are those of one call over the whole batch, with states inside the bound in some chunks."""
+    from mp3rl.algorithms.projections import kl_cov
+
+    _, scale, _, old_scale = gaussians(11, 7, False, "far", seed=21)
+    scale[[0, 5, 6]] = old_scale[[0, 5, 6]] * (1.0 + 1e-4)  # inside the bound
+    weights = torch.randn(11, 7, 7, dtype=scale.dtype, generator=torch.Generator().manual_seed(2))
+
+    def run():
+        s, o = scale.clone().requires_grad_(True), old_scale.clone().requires_grad_(True)
+        out = project_kl_cov(s, o, EPS_COV, False)
+        return out.detach(), *torch.autograd.grad((out * weights).sum(), (s, o))
+
+    whole = run()
+    monkeypatch.setattr(kl_cov, "CHUNK_BYTES", 3 * 7 * 7 * 8)  # chunks of 3 states: 3, 3, 3, 2
+    calls = []
+    apply = kl_cov._KLCovProjectFull.apply
+    monkeypatch.setattr(kl_cov._KLCovProjectFull, "apply", lambda *a: calls.append(a[0].shape[0]) or apply(*a))
+    chunked = run()
+    assert calls == [3, 3, 3, 2]
+    for a, b in zip(whole, chunked):
+        assert torch.equal(a, b)
+    _, s, _, o = _gradcheck_inputs(False, n=5)
+    assert torch.autograd.gradcheck(
+        lambda s, o: project_kl_cov(_tril_params(s), _tril_params(o), EPS_COV, False), (s, o)
+    )
+
+
 @pytest.mark.parametrize("diag", [False, True], ids=["full", "diag"])
 @pytest.mark.parametrize("kind", ["kl", "w2", "frob"])
 def test_states_inside_pass_through_bitwise(kind, diag):
