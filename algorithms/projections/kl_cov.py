@@ -31,9 +31,10 @@ L (U^-1)^T with the triangular inverse U^-1, which the backward reuses.
 
 Cost floor (issue 17; ``mp3rl bench projections`` prints it): forward+backward cannot reach one batched float64
 ``eigvalsh`` of the same states. The dual needs the relative spectrum (that eigvalsh itself), or, without
-eigenvalues, a Cholesky and a triangular inverse of M per Newton evaluation (measured ~0.45x eigvalsh each at
+eigenvalues, a Cholesky and a triangular inverse of M per Newton evaluation (measured 0.27-0.45x eigvalsh each at
 256 x 35, and a safeguarded Newton needs 3-6); and the Cholesky, triangular inverse, solves and products for the
-factor and its gradient alone cost ~1.5-1.9x eigvalsh on one CPU thread.
+factor and its gradient alone cost ~1.5-2.0x eigvalsh on one CPU thread in float32, ~3x in float64 (a batched
+float64 product of 35 x 35 matrices costs ~2.3x a float32 one; the eigvalsh floor is float64 either way).
 
 Backward: the full-covariance projection is one custom autograd Function with a hand-derived reverse pass through
 that chain (see `_KLCovProjectFull`); tau* is differentiated implicitly through the active constraint
