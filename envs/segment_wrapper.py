@@ -254,8 +254,9 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         up to L env steps. Returns (observation, segment reward R, terminated, truncated, info).
 
         With the fast path on (``use_fast_path``), this is :func:`~mp3rl.envs.segment_batch.step_segments` of this
-        one env: a task with a lockstep step (Reacher5d, box pushing) tracks the plan there, where rewards are
-        computed once per segment, vectorised (the same episodes bit for bit; tests/envs/test_segment_batch.py)."""
+        one env: a task that asks for it (``batch_alone``: Reacher5d) tracks the plan through its lockstep step,
+        which computes the segment's rewards at once; any other through :meth:`track_plan` (the same episodes bit
+        for bit; tests/envs/test_segment_batch.py, tests/envs/test_fast_segment_path.py)."""
         if self.use_fast_path:
             return _segment_batch.step_segments([self], [params])[0]
         plan = self.begin_segment(params)

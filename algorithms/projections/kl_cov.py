@@ -64,8 +64,9 @@ MAX_ITERATIONS = 40
 LOG_TOLERANCE = 1e-12
 _TINY = np.finfo(np.float64).tiny
 # The full-covariance projection runs on chunks of states whose [n, d, d] tensors take at most this many bytes each:
-# glibc serves allocations above 32 MiB with a fresh mmap (page faults on every temporary), which made 4096 x 35 in
-# float64 (40 MB per tensor) cost 2x per state what 1024 x 35 costs. Results are the same per state bit for bit.
+# glibc serves allocations above 32 MiB with a fresh mmap (page faults on every temporary): 4096 x 35 in float64
+# (40 MB per tensor) took 300k page faults per forward+backward and ~1.7x the time per state of 256 x 35. Results are
+# the same per state bit for bit.
 CHUNK_BYTES = 8 << 20
 
 
