@@ -120,6 +120,16 @@ class OnPolicyConfig(BaseConfig):
             scope; docs/deviations.md).
         adam_eps: epsilon of both Adam optimisers (torch's default 1e-8; trust-region-layers and SB3's PPO use
             1e-5; docs/deviations.md).
+        update_form: how a minibatch step trains the two networks. ``"separate"`` (the default; the authors'
+            trust-region-layers, whose tables give the critic its own learning rate and epochs): the policy loss and
+            the critic loss each get their own backward pass, gradient-norm clip and Adam step. ``"joint"``
+            (Stable-Baselines3's PPO): one backward pass of policy loss + ``value_coef`` x critic loss, one clip of
+            the gradient norm of both networks together, then both Adam steps (two Adams with equal lr and eps are
+            one Adam over both networks); needs a critic, ``lr_critic == lr`` and ``epochs_critic == epochs``.
+            With a clip the forms differ: a joint clip scales the policy's step down whenever the critic's gradient
+            is large (docs/deviations.md).
+        value_coef: weight of the critic loss in the joint loss (SB3's ``vf_coef``, default 0.5); only with
+            ``update_form: joint``.
         max_grad_norm: gradient-norm clip of both networks, per minibatch step (PPO's reference value 0.5);
             ``None`` or ``0`` disables it (``0`` is the authors' ``clip_grad_norm: 0`` and is stored as ``None``).
             The TRPL family (TRPL, MP3, MP3-BB) defaults to no clipping, as the authors' trust-region-layers and
@@ -154,11 +164,21 @@ class OnPolicyConfig(BaseConfig):
     normalize_advantages: bool = True
     advantage_scope: Literal["batch", "minibatch"] = "batch"
     adam_eps: float = 1e-8
+    update_form: Literal["separate", "joint"] = "separate"
+    value_coef: float = 0.5
     max_grad_norm: float | None = 0.5
     bootstrap_truncated: bool = True
 
     check_on_policy = _check(
-        _positive, "epochs", "lr", "num_minibatches", "init_std", "epochs_critic", "lr_critic", "adam_eps"
+        _positive,
+        "epochs",
+        "lr",
+        "num_minibatches",
+        "init_std",
+        "epochs_critic",
+        "lr_critic",
+        "adam_eps",
+        "value_coef",
     )
     check_on_policy_unit = _check(_unit, "gamma", "gae_lambda")
 
@@ -170,6 +190,22 @@ class OnPolicyConfig(BaseConfig):
         if value is not None and value < 0:
             raise ValueError("must be > 0, or 0 / null for no clipping")
         return None if value == 0 else value
+
+    @field_validator("update_form")
+    @classmethod
+    def joint_update_needs_one_schedule(cls, value: str, info: ValidationInfo) -> str:
+        """``joint`` trains both networks in the same steps: a critic, one learning rate, one number of epochs."""
+        if value == "joint":
+            data = info.data  # the fields declared before update_form (absent where they were invalid)
+            for name, other in (
+                ("use_critic", True),
+                ("lr_critic", data.get("lr")),
+                ("epochs_critic", data.get("epochs")),
+            ):
+                if name in data and other is not None and data[name] != other:
+                    need = "a critic (use_critic: true)" if name == "use_critic" else f"{name} == {other}"
+                    raise ValueError(f"'joint' needs {need}, got {name} = {data[name]}")
+        return value
 
     @field_validator("min_std")
     @classmethod

@@ -206,11 +206,26 @@ class OnPolicyAlgorithm(Algorithm):
             counts[name] = counts.get(name, 0) + 1
 
         num = adv.numel()
+        joint = c.update_form == "joint"  # one loss, one clip over both networks (config: SB3's form)
         for epoch in range(max(c.epochs, c.epochs_critic if c.use_critic else 0)):
             for index in minibatches(num, c.num_minibatches, self.generator):
                 mb = {k: v[index] for k, v in data.items()}
                 if per_minibatch:
                     mb["advantages"] = standardize(mb["advantages"])
+                if joint:
+                    loss, info = self.policy_loss(mb)
+                    critic_loss = self.critic_loss(mb)
+                    self.policy_optimizer.zero_grad()
+                    self.critic_optimizer.zero_grad()
+                    (loss + c.value_coef * critic_loss).backward()
+                    self.clip_grad(self.policy, self.critic)
+                    self.policy_optimizer.step()
+                    self.critic_optimizer.step()
+                    record("loss/policy", loss.detach())
+                    record("loss/critic", critic_loss.detach())
+                    for k, v in info.items():
+                        record(k, v)
+                    continue
                 if epoch < c.epochs:
                     loss, info = self.policy_loss(mb)
                     self.policy_optimizer.zero_grad()
@@ -283,9 +298,11 @@ class OnPolicyAlgorithm(Algorithm):
                 loss = torch.maximum(loss, clipped_loss)
         return loss.mean()
 
-    def clip_grad(self, module: torch.nn.Module) -> None:
+    def clip_grad(self, *modules: torch.nn.Module) -> None:
+        """Clip the gradient norm of ``modules``' parameters taken together to ``max_grad_norm`` (if set)."""
         if self.config.max_grad_norm is not None:
-            torch.nn.utils.clip_grad_norm_(module.parameters(), self.config.max_grad_norm)
+            params = [p for module in modules for p in module.parameters()]
+            torch.nn.utils.clip_grad_norm_(params, self.config.max_grad_norm)
 
     @torch.no_grad()
     def change_metrics(self, data: dict[str, torch.Tensor]) -> dict[str, float]:

@@ -11,7 +11,8 @@ Reacher's), see :func:`peer_config`. The config is translated to SB3's construct
 :data:`PPO_MAPPING` / :data:`SAC_MAPPING` (one row per SB3 argument, with the config field it comes from and how);
 :data:`PPO_REQUIRED` / :data:`SAC_REQUIRED` list what SB3 cannot express, and :func:`sb3_arguments` refuses a config
 that needs it (``ValueError`` naming the field). Where SB3 hard-codes a choice that mp3rl offers as a config field
-(PPO's value-clipping form, advantage-standardisation scope, Adam eps: :data:`SB3_PPO_FORMS`), both sides run with
+(PPO's value-clipping form, advantage-standardisation scope, Adam eps, joint or separate update:
+:data:`SB3_PPO_FORMS`), both sides run with
 SB3's choice by default (``--forms sb3``: the same algorithm on both sides, so a gap is an implementation defect);
 ``--forms mp3rl`` keeps mp3rl's defaults (the authors' forms) instead. :func:`run_differences` lists what then
 still differs: :data:`KNOWN_DIFFERENCES` (no argument controls them) and the forms SB3 cannot express.
@@ -127,6 +128,7 @@ PPO_MAPPING: tuple[MappingRow, ...] = (
     _same("PPO.clip_range", "ratio_clip"),
     _same("PPO.clip_range_vf", "critic_clip", "same (None: no value clipping)"),
     _same("PPO.ent_coef", "entropy_coef"),
+    _same("PPO.vf_coef", "value_coef", "same (weight of the value loss in the joint loss)"),
     MappingRow(
         "PPO.max_grad_norm",
         "max_grad_norm",
@@ -233,6 +235,13 @@ SB3_PPO_FORMS: tuple[tuple[str, Any, str], ...] = (
         "PPO advantages: SB3 standardises them per minibatch, mp3rl over the whole batch (advantage_scope 'batch').",
     ),
     ("adam_eps", 1e-5, "PPO Adam eps: SB3's policy default 1e-5, mp3rl's default torch's 1e-8 (mapped, same here)."),
+    (
+        "update_form",
+        "joint",
+        "PPO update: SB3 minimises policy + vf_coef x value loss in one backward pass and clips the gradient norm of "
+        "both networks together; mp3rl's update_form 'separate' steps each network on its own loss and clips each "
+        "gradient norm separately (the authors' form).",
+    ),
 )
 FORMS = ("sb3", "mp3rl")
 _MAPPED_FORMS = {"adam_eps"}
@@ -240,8 +249,6 @@ _MAPPED_FORMS = {"adam_eps"}
 # Differences no argument controls (reported with the results; none is a hyperparameter of the tables).
 KNOWN_DIFFERENCES: tuple[str, ...] = (
     "PPO std parametrisation: SB3 std = exp(log_std); mp3rl std = min_std + softplus(raw), min_std = 1e-4.",
-    "PPO loss: SB3 minimises policy + 0.5 value loss with one Adam and clips the joint gradient norm; mp3rl has two "
-    "Adams (same lr here) and clips each network's gradient norm separately.",
     "PPO observation statistics: SB3's VecNormalize updates them at every env step; mp3rl after each update.",
     "SAC networks: SB3 uses PyTorch's default init and log-std clamped to [-20, 2]; mp3rl orthogonal init "
     "(output gain 0.01), std = 1e-3 + softplus(raw) with softplus(raw) = 1 at init.",

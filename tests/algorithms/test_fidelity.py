@@ -116,6 +116,82 @@ def test_update_without_clipping_equals_the_unclipped_update(algo_cls, config_cl
     assert not torch.equal(default, clipped)
 
 
+# ---- PPO update form: separate (authors') or joint (Stable-Baselines3's) ----------------------------------------
+def _ppo_step_batch(rng, obs_dim=3, act_dim=2, t=32, n=2):
+    """A step-based batch with rewards large enough that every gradient norm exceeds 0.5 (the clip binds)."""
+    truncated = np.zeros((t, n), bool)
+    truncated[-1] = True
+    return Transitions(
+        obs=rng.normal(size=(t, n, obs_dim)),
+        actions=rng.normal(size=(t, n, act_dim)),
+        rewards=100.0 * rng.normal(size=(t, n)),
+        next_obs=rng.normal(size=(t, n, obs_dim)),
+        terminated=np.zeros((t, n), bool),
+        truncated=truncated,
+        lengths=np.ones((t, n), np.int64),
+        policy_info={},
+    )
+
+
+def test_joint_update_is_one_adam_over_both_networks_on_the_joint_loss(monkeypatch):
+    """update_form 'joint' (SB3's PPO): per minibatch, policy loss + value_coef x critic loss, one backward, one clip
+    of both networks' gradient norm together, one Adam over both. Checked against that computation written out with
+    torch's own Adam on the minibatch the update used; the separate form gives other weights."""
+    from copy import deepcopy
+
+    from mp3rl.algorithms.ppo import PPO
+
+    space_o, space_a = gym.spaces.Box(-np.inf, np.inf, (3,)), gym.spaces.Box(-np.inf, np.inf, (2,))
+    common = dict(
+        num_samples=64,
+        num_minibatches=1,
+        epochs=1,
+        epochs_critic=1,
+        hidden_layers=(8,),
+        hidden_layers_critic=(8,),
+        lr=1e-3,
+        lr_critic=1e-3,
+        adam_eps=1e-5,
+        normalize_rewards=False,
+    )
+    joint = PPO(space_o, space_a, PPOConfig(**common, update_form="joint", value_coef=0.5), seed=0)
+    before = deepcopy(joint)
+    seen = []
+    policy_loss = joint.policy_loss
+    monkeypatch.setattr(joint, "policy_loss", lambda mb: seen.append(mb) or policy_loss(mb))
+    clips = []
+    real_clip = torch.nn.utils.clip_grad_norm_
+    monkeypatch.setattr(
+        torch.nn.utils, "clip_grad_norm_", lambda p, m, *a, **k: clips.append(real_clip(p, m, *a, **k)) or clips[-1]
+    )
+    joint.update(_ppo_step_batch(np.random.default_rng(0)))
+    assert len(seen) == 1 and len(clips) == 1 and float(clips[0]) > 0.5  # one step, one binding joint clip
+    params = [*before.policy.parameters(), *before.critic.parameters()]
+    adam = torch.optim.Adam(params, lr=1e-3, eps=1e-5)
+    loss = before.policy_loss(seen[0])[0] + 0.5 * before.critic_loss(seen[0])
+    adam.zero_grad()
+    loss.backward()
+    real_clip(params, 0.5)
+    adam.step()
+    for got, want in zip([*joint.policy.parameters(), *joint.critic.parameters()], params):
+        torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-7)
+    separate = PPO(space_o, space_a, PPOConfig(**common), seed=0)
+    separate.update(_ppo_step_batch(np.random.default_rng(0)))
+    assert not torch.equal(next(separate.policy.parameters()), next(joint.policy.parameters()))
+
+
+def test_joint_update_needs_one_schedule_and_names_the_field():
+    assert PPOConfig().update_form == "separate"  # the authors' form stays the default
+    with pytest.raises(ValueError, match="update_form[\\s\\S]*lr_critic == 0.001"):
+        PPOConfig(update_form="joint", lr=1e-3, lr_critic=3e-4)
+    with pytest.raises(ValueError, match="update_form[\\s\\S]*epochs_critic == 10"):
+        PPOConfig(update_form="joint", epochs_critic=3)
+    with pytest.raises(ValueError, match="update_form[\\s\\S]*a critic"):
+        PPOConfig(update_form="joint", use_critic=False)
+    with pytest.raises(ValueError, match="value_coef"):
+        PPOConfig(value_coef=0.0)
+
+
 # ---- 4.6 ES noise --------------------------------------------------------------------------------------------
 def test_es_noise_default_is_salimans_002_and_not_the_tables_initial_std():
     assert ESConfig().noise_std == 0.02
