@@ -120,8 +120,8 @@ class OnPolicyConfig(BaseConfig):
             scope; docs/deviations.md).
         adam_eps: epsilon of both Adam optimisers (torch's default 1e-8; trust-region-layers and SB3's PPO use
             1e-5; docs/deviations.md).
-        update_form: how a minibatch step trains the two networks. ``"separate"`` (the default; the authors'
-            trust-region-layers, whose tables give the critic its own learning rate and epochs): the policy loss and
+        update_form: how a minibatch step trains the two networks. ``"separate"`` (the default, as the paper's
+            tables have it: the critic has its own learning rate and epochs rows): the policy loss and
             the critic loss each get their own backward pass, gradient-norm clip and Adam step. ``"joint"``
             (Stable-Baselines3's PPO): one backward pass of policy loss + ``value_coef`` x critic loss, one clip of
             the gradient norm of both networks together, then both Adam steps (two Adams with equal lr and eps are
