@@ -51,13 +51,14 @@ def test_grad_clip_stays_settable_and_zero_means_off():
 
 
 def synthetic_batch(algo_cls, obs_dim, act_dim, rng):
-    """A batch whose rewards are large (x1000), so the per-minibatch gradient norms are far above 0.5."""
-    if algo_cls is TRPL:
-        t, n = 16, 4
-        lengths = np.ones((t, n), np.int64)
-    else:  # MP3-BB: one decision per episode
+    """A batch whose rewards are large (x1000), so the per-minibatch gradient norms are far above 0.5: 64 env steps
+    for a step-based method, 64 episodes for MP3-BB."""
+    if algo_cls is MP3BB:  # one decision per episode
         t, n = 1, 64
         lengths = np.full((t, n), 50)
+    else:
+        t, n = 16, 4
+        lengths = np.ones((t, n), np.int64)
     obs = rng.normal(size=(t, n, obs_dim))
     actions = rng.normal(size=(t, n, act_dim))
     truncated = np.zeros((t, n), bool)
@@ -117,22 +118,6 @@ def test_update_without_clipping_equals_the_unclipped_update(algo_cls, config_cl
 
 
 # ---- PPO update form: separate (authors') or joint (Stable-Baselines3's) ----------------------------------------
-def _ppo_step_batch(rng, obs_dim=3, act_dim=2, t=32, n=2):
-    """A step-based batch with rewards large enough that every gradient norm exceeds 0.5 (the clip binds)."""
-    truncated = np.zeros((t, n), bool)
-    truncated[-1] = True
-    return Transitions(
-        obs=rng.normal(size=(t, n, obs_dim)),
-        actions=rng.normal(size=(t, n, act_dim)),
-        rewards=100.0 * rng.normal(size=(t, n)),
-        next_obs=rng.normal(size=(t, n, obs_dim)),
-        terminated=np.zeros((t, n), bool),
-        truncated=truncated,
-        lengths=np.ones((t, n), np.int64),
-        policy_info={},
-    )
-
-
 def test_joint_update_is_one_adam_over_both_networks_on_the_joint_loss(monkeypatch):
     """update_form 'joint' (SB3's PPO): per minibatch, policy loss + value_coef x critic loss, one backward, one clip
     of both networks' gradient norm together, one Adam over both. Checked against that computation written out with
@@ -164,7 +149,7 @@ def test_joint_update_is_one_adam_over_both_networks_on_the_joint_loss(monkeypat
     monkeypatch.setattr(
         torch.nn.utils, "clip_grad_norm_", lambda p, m, *a, **k: clips.append(real_clip(p, m, *a, **k)) or clips[-1]
     )
-    joint.update(_ppo_step_batch(np.random.default_rng(0)))
+    joint.update(synthetic_batch(PPO, 3, 2, np.random.default_rng(0)))
     assert len(seen) == 1 and len(clips) == 1 and float(clips[0]) > 0.5  # one step, one binding joint clip
     params = [*before.policy.parameters(), *before.critic.parameters()]
     adam = torch.optim.Adam(params, lr=1e-3, eps=1e-5)
@@ -176,7 +161,7 @@ def test_joint_update_is_one_adam_over_both_networks_on_the_joint_loss(monkeypat
     for got, want in zip([*joint.policy.parameters(), *joint.critic.parameters()], params):
         torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-7)
     separate = PPO(space_o, space_a, PPOConfig(**common), seed=0)
-    separate.update(_ppo_step_batch(np.random.default_rng(0)))
+    separate.update(synthetic_batch(PPO, 3, 2, np.random.default_rng(0)))
     assert not torch.equal(next(separate.policy.parameters()), next(joint.policy.parameters()))
 
 
