@@ -302,6 +302,12 @@ def _best(runs: list[dict[str, float]]) -> dict[str, float]:
     return max(runs, key=lambda r: r["steps_per_s"])
 
 
+def _floor_ratio(r: dict[str, float]) -> float | None:
+    """A variant's env steps/s over the physics floor of the same trajectories (None where either is missing)."""
+    floor_rate = r.get("physics_floor_steps_per_s")
+    return r["steps_per_s"] / floor_rate if floor_rate and "steps_per_s" in r else None
+
+
 def _fmt(x: float | None, spec: str = ".0f") -> str:
     return "-" if x is None else format(x, spec)
 
@@ -375,22 +381,19 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
             ref = r.get(of)
             return r["steps_per_s"] / ref if ref and "steps_per_s" in r else None
 
-        def floor(r: dict[str, float]) -> float | None:
-            return ratio(r, "physics_floor_steps_per_s")
-
         log(
             f"{env_id:36s} {_fmt(base):>12s} | {_fmt(bb.get('episodes_per_s'), '.1f'):>15s} "
-            f"{_fmt(bb.get('steps_per_s')):>8s} {_fmt(ratio(bb), '.2f'):>6s} {_fmt(floor(bb), '.2f'):>6s} | "
+            f"{_fmt(bb.get('steps_per_s')):>8s} {_fmt(ratio(bb), '.2f'):>6s} {_fmt(_floor_ratio(bb), '.2f'):>6s} | "
             f"{res['replan_every']:>3d} "
             f"{_fmt(rp.get('segments_per_s'), '.1f'):>12s} {_fmt(rp.get('episodes_per_s'), '.1f'):>7s} "
-            f"{_fmt(rp.get('steps_per_s')):>8s} {_fmt(ratio(rp), '.2f'):>6s} {_fmt(floor(rp), '.2f'):>6s}"
+            f"{_fmt(rp.get('steps_per_s')):>8s} {_fmt(ratio(rp), '.2f'):>6s} {_fmt(_floor_ratio(rp), '.2f'):>6s}"
         )
         for kind, r in (("step", step), ("black_box", bb), ("replan", rp)):
             if "steps_per_s" in r:
                 figure(f"envs.{env_id}.{kind}_steps_per_s", r["steps_per_s"], "steps/s")
             if (replayed := ratio(r)) is not None:
                 figure(f"envs.{env_id}.{kind}_over_replayed_step", replayed, "ratio")
-            if (of_floor := floor(r)) is not None:
+            if (of_floor := _floor_ratio(r)) is not None:
                 figure(f"envs.{env_id}.{kind}_over_physics_floor", of_floor, "ratio")
     batched = [(e, r) for e, r in results.items() if r.get("batch")]
     if batched:
@@ -408,8 +411,7 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
                 r = res.get(kind, {})
                 if "error" in r:
                     errors.append(f"{env_id} [{kind}]: {r['error']}")
-                floor_rate = r.get("physics_floor_steps_per_s")
-                of_floor = r["steps_per_s"] / floor_rate if floor_rate and "steps_per_s" in r else None
+                of_floor = _floor_ratio(r)
                 row += f" {_fmt(r.get('steps_per_s')):>{width}s} {_fmt(of_floor, '.2f'):>6s} |"
                 if "steps_per_s" in r:
                     figure(f"envs.{env_id}.{kind}_steps_per_s", r["steps_per_s"], "steps/s")
@@ -453,9 +455,8 @@ def _report_targets(results: dict[str, dict[str, Any]], log: Callable[[str], Non
             res = results.get(env_id, {})
             parts = []
             for kind in kinds:
-                r = res.get(kind, {})
-                if r.get("physics_floor_steps_per_s") and "steps_per_s" in r:
-                    value = r["steps_per_s"] / r["physics_floor_steps_per_s"]
+                value = _floor_ratio(res.get(kind, {}))
+                if value is not None:
                     verdict = "met" if value >= GOAL_FLOOR_RATIO else "NOT met"
                     name = "black-box" if kind.startswith("black_box") else f"replanning k={res['replan_every']}"
                     parts.append(f"{name} {value:.2f} ({verdict})")

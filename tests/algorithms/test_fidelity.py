@@ -74,6 +74,20 @@ def synthetic_batch(algo_cls, obs_dim, act_dim, rng):
     )
 
 
+def record_clip_norms(monkeypatch) -> list[float]:
+    """Spy on ``torch.nn.utils.clip_grad_norm_``: the list it returns gets each call's total norm (before clipping)."""
+    norms: list[float] = []
+    real_clip = torch.nn.utils.clip_grad_norm_
+
+    def spy(parameters, max_norm, *args, **kw):
+        total = real_clip(parameters, max_norm, *args, **kw)
+        norms.append(float(total))
+        return total
+
+    monkeypatch.setattr(torch.nn.utils, "clip_grad_norm_", spy)
+    return norms
+
+
 @pytest.mark.parametrize("algo_cls,config_cls", [(TRPL, TRPLConfig), (MP3BB, MP3Config)])
 def test_update_without_clipping_equals_the_unclipped_update(algo_cls, config_cls, monkeypatch):
     """Default (no clip) is bit-identical to a clip that can never bind, while the gradient norms it saw exceed
@@ -92,15 +106,7 @@ def test_update_without_clipping_equals_the_unclipped_update(algo_cls, config_cl
         normalize_advantages=False,
     )
 
-    norms: list[float] = []
-    real_clip = torch.nn.utils.clip_grad_norm_
-
-    def spy(parameters, max_norm, *args, **kw):
-        total = real_clip(parameters, max_norm, *args, **kw)
-        norms.append(float(total))
-        return total
-
-    monkeypatch.setattr(torch.nn.utils, "clip_grad_norm_", spy)
+    norms = record_clip_norms(monkeypatch)
 
     def run(max_grad_norm):
         config = build_config(config_cls, dict(kwargs, max_grad_norm=max_grad_norm), "test")
@@ -144,13 +150,10 @@ def test_joint_update_is_one_adam_over_both_networks_on_the_joint_loss(monkeypat
     seen = []
     policy_loss = joint.policy_loss
     monkeypatch.setattr(joint, "policy_loss", lambda mb: seen.append(mb) or policy_loss(mb))
-    clips = []
     real_clip = torch.nn.utils.clip_grad_norm_
-    monkeypatch.setattr(
-        torch.nn.utils, "clip_grad_norm_", lambda p, m, *a, **k: clips.append(real_clip(p, m, *a, **k)) or clips[-1]
-    )
+    clips = record_clip_norms(monkeypatch)
     joint.update(synthetic_batch(PPO, 3, 2, np.random.default_rng(0)))
-    assert len(seen) == 1 and len(clips) == 1 and float(clips[0]) > 0.5  # one step, one binding joint clip
+    assert len(seen) == 1 and len(clips) == 1 and clips[0] > 0.5  # one step, one binding joint clip
     params = [*before.policy.parameters(), *before.critic.parameters()]
     adam = torch.optim.Adam(params, lr=1e-3, eps=1e-5)
     loss = before.policy_loss(seen[0])[0] + 0.5 * before.critic_loss(seen[0])
