@@ -96,6 +96,12 @@ def staging_pair(sweep_name: str, file_names: list[str], roots: list[Path]) -> P
     return None
 
 
+def _files_were(paths: list[Path]) -> str:
+    """``Tune state file A was`` or ``Tune state files A, B were``: the start of a note on damaged files."""
+    names = ", ".join(p.name for p in paths)
+    return f"Tune state file {names} was" if len(paths) == 1 else f"Tune state files {names} were"
+
+
 def repair_before_restore(run_dir: Path, roots: list[Path] | None = None) -> list[str]:
     """Make the newest Tune state of the sweep in ``run_dir`` readable (see the module docstring); returns one line
     per change made, for the user. Raises :class:`SweepError` (field ``NAME``) when no readable state is left."""
@@ -113,8 +119,8 @@ def repair_before_restore(run_dir: Path, roots: list[Path] | None = None) -> lis
                 shutil.copyfile(staged / path.name, tmp)
                 os.replace(tmp, path)
             notes.append(
-                f"Tune state file {', '.join(p.name for p in damaged)} was cut short (driver killed while copying "
-                f"it): the state of session {session} restored from Ray's complete copy in {staged}"
+                f"{_files_were(damaged)} cut short (driver killed while copying): the state of session {session} "
+                f"restored from Ray's complete copy in {staged}"
             )
             return notes
         for path in files:

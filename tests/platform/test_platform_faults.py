@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -180,7 +181,9 @@ def test_driver_killed_then_resume(ray_address, workdir, capsys):
     searcher_state.write_bytes(searcher_state.read_bytes()[:20])
 
     assert cli.main(["resume", "resumable"]) == 0
-    assert f"Tune state file {searcher_state.name} was cut short" in capsys.readouterr().out
+    # the experiment state may be cut short by the kill itself (seen on CI): then the note names both files
+    repaired = re.search(r"Tune state files? (.*?) (?:was|were) cut short", capsys.readouterr().out)
+    assert repaired and searcher_state.name in repaired.group(1).split(", ")
     assert not list(searcher_state.parent.glob("damaged-*"))  # repaired from Ray's copy, not set aside
 
     runs = runs_by_label(client, "resumable")

@@ -88,6 +88,28 @@ def test_damaged_file_is_replaced_with_its_pair_from_rays_staging_copy(tmp_path)
     assert not list(run_dir.glob("damaged-*")) and not list(run_dir.glob(".repair-*"))
 
 
+def test_both_files_cut_short_are_named_and_restored(tmp_path):
+    # the case CI met: the kill cut the experiment state short as well as the searcher state
+    run_dir = _run_dir(tmp_path)
+    staged = _stage(
+        tmp_path,
+        "sweepname",
+        "job1",
+        {
+            f"experiment_state-{NEW}.json": {"trials": NEW, "staged": True},
+            f"basic-variant-state-{NEW}.json": {"searcher": NEW, "staged": True},
+        },
+    )
+    _cut_short(run_dir / f"experiment_state-{NEW}.json")
+    _cut_short(run_dir / f"basic-variant-state-{NEW}.json")
+    notes = tune_state.repair_before_restore(run_dir, roots=[tmp_path / "ray"])
+    assert notes == [
+        f"Tune state files experiment_state-{NEW}.json, basic-variant-state-{NEW}.json were cut short (driver "
+        f"killed while copying): the state of session {NEW} restored from Ray's complete copy in {staged}"
+    ]
+    assert _what_tune_loads(run_dir) == (f"experiment_state-{NEW}.json", {"searcher": NEW, "staged": True})
+
+
 def test_a_staging_folder_without_the_whole_pair_is_not_used(tmp_path):
     run_dir = _run_dir(tmp_path)
     _stage(tmp_path, "sweepname", "job1", {f"basic-variant-state-{NEW}.json": {"searcher": NEW}})  # half a pair
