@@ -71,7 +71,12 @@ class MPTaskEnv(Protocol):
 #       contract is in its module docstring). Only for tasks whose episodes end at the horizon alone. Same results
 #       as each task's fast_step, bit for bit.
 #
-#   batch_alone: bool (class attribute; default False)
-#       batch_fast_step is faster than fast_step for a single env too (Reacher5d: it computes the segment's rewards
-#       once, vectorised). A lone env's segment (SegmentWrapper.step, or a lockstep group of one) is then tracked
-#       through batch_fast_step as well; otherwise through fast_step.
+#   lone_segment_records() -> tuple of MjData views (each [...], e.g. a body's xpos [3])
+#   end_lone_segment(actions: [L, nu], records: tuple of [L, ...] arrays, rewards: [L]) -> bool
+#       A lone env's segment without task code per step (SegmentWrapper.step, or a lockstep group of one; with
+#       batch_fast_step's conditions, and mp_state() returning views of MjData): mp3rl.envs.segment_batch runs
+#       the PD law into data.ctrl, do_simulation inlined (mj_step of frame_skip steps, mj_kinematics) and copies
+#       each view of lone_segment_records() into its row after every env step; then end_lone_segment advances the
+#       task's step count by L, writes the L rewards, leaves step_outputs() answering for the last step, and returns
+#       whether the episode ended. The record rows are only valid during the call. Same results as fast_step bit
+#       for bit (Reacher5d alone: 1.12x / 1.17x the env steps/s of the lockstep path, black-box / k = 25).

@@ -13,6 +13,12 @@ result. Where it can, it tracks the M plans together, one env step of all M envs
 Why: a Reacher5d env step is ~17 us of physics, and per-env Python (controller, reward, bookkeeping) costs about a
 third of that; over a batch those ufunc calls are shared by the M envs (issue 17, goal 1).
 
+An env tracked on its own (a group of one, or ``SegmentWrapper.step`` through :func:`step_one`) whose task has a
+lone segment (``end_lone_segment``: Reacher5d) runs no task code per step (:func:`_track_alone`): the PD law
+clipped straight into ``data.ctrl``, ``mj_step`` and ``mj_kinematics``, copies of the action, the measured state
+and the task's ``lone_segment_records`` views; the task computes the rewards once at the segment's end. Any other
+env tracked alone takes :meth:`~mp3rl.envs.segment_wrapper.SegmentWrapper.track_plan`.
+
 Envs are tracked together when they have the same task class with ``batch_fast_step`` and equal ``batch_key``, a PD
 controller without bias with the same gains, the same action bounds and trajectory recording, start their
 segments at the same env step with the same length, use the fast path, and have no event triggers (those read
@@ -33,6 +39,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from mp3rl.envs.controllers import PDController, clip_into
@@ -64,14 +71,31 @@ def step_segments(envs: Sequence[Any], params: Sequence[np.ndarray] | np.ndarray
             continue
         groups.setdefault(_group_key(env, plan), []).append((j, env, plan))
     for key, members in groups.items():
-        # a group of one gains from the lockstep path only where the task says so (mp_task: batch_alone)
-        if key[0] is None or (len(members) == 1 and not getattr(key[0], "batch_alone", False)):
+        if key[0] is None or len(members) == 1:
             for j, env, plan in members:
-                results[j] = env.end_segment(plan, env.track_plan(plan))
+                results[j] = env.end_segment(plan, _track_one(env, plan, key))
             continue
         for (j, env, plan), tracked in zip(members, _track_together(members)):
             results[j] = env.end_segment(plan, tracked)
     return results  # type: ignore[return-value]
+
+
+def step_one(env: SegmentWrapper, params: np.ndarray) -> tuple:
+    """``step_segments([env], [params])[0]`` for one segment wrapper, without the grouping: what
+    ``SegmentWrapper.step`` does with the fast path on."""
+    plan = env.begin_segment(params)
+    if not isinstance(plan, SegmentPlan):  # rejected by the task: already finished
+        return plan
+    return env.end_segment(plan, _track_one(env, plan, _group_key(env, plan)))
+
+
+def _track_one(env: SegmentWrapper, plan: SegmentPlan, key: tuple) -> tuple:
+    """The ``track_plan`` result of an env tracked on its own (``key``: its :func:`_group_key`): through its task's
+    lone segment (:func:`_track_alone`) where the task has one and the env fits the lockstep path, else
+    :meth:`~mp3rl.envs.segment_wrapper.SegmentWrapper.track_plan`."""
+    if key[0] is not None and hasattr(key[0], "end_lone_segment"):
+        return _track_alone(env, plan)
+    return env.track_plan(plan)
 
 
 def _group_key(env: SegmentWrapper, plan: SegmentPlan) -> tuple:
@@ -114,6 +138,56 @@ def _tiled_gains(controller: PDController, m: int) -> tuple[np.ndarray, np.ndarr
     if m not in cache:
         cache[m] = (np.tile(controller.p_gains, (m, 1)), np.tile(controller.d_gains, (m, 1)))
     return cache[m]
+
+
+def _track_alone(env: SegmentWrapper, plan: SegmentPlan) -> tuple:
+    """Track the plan of one env whose task has ``end_lone_segment`` (mp_task contract): per env step only the PD
+    law (clipped straight into ``data.ctrl``), ``do_simulation`` inlined (``mj_step`` of ``frame_skip`` steps, then
+    ``mj_kinematics``) and copies of the measured state and of the task's ``lone_segment_records`` views; the task
+    computes the segment's rewards from those rows at its end. Fills the wrapper's action / measured-state / reward
+    rows; returns the ``track_plan`` result."""
+    task, controller = env.task, env.controller
+    length = plan.length
+    controller.prepare(plan.des_pos, plan.des_vel)
+    feedforward = controller.feedforward
+    pos, vel = task.mp_state()  # views of MjData (contract): the measured state after every step
+    model, data, nstep = task.model, task.data, task.frame_skip
+    ctrl = data.ctrl
+    sources = task.lone_segment_records()  # views of MjData: asked for every segment (never kept)
+    cache = env.__dict__.setdefault("_lone_records", {})  # per segment length: the record buffers and their rows
+    if length not in cache:
+        buffers = tuple(np.empty((length, *source.shape)) for source in sources)
+        cache[length] = (buffers, tuple(list(rows) for rows in buffers))
+    records, record_rows = cache[length]
+    pairs = tuple(zip(sources, record_rows))
+    # the wrapper's buffers as lists of row views: "row[...] = x" is half the cost of "buffer[i] = x"
+    action_rows, pos_rows = env._action_rows, env._measured_pos_rows
+    vel_rows = env._measured_vel_rows if env.segment_config.return_trajectories else None
+    torque, scratch = np.empty(pos.shape), np.empty(pos.shape)
+    p_gains, d_gains, unit_p = controller.p_gains, controller.d_gains, controller.unit_p
+    low, high = env._act_low, env._act_high
+    step, kinematics = mujoco.mj_step, mujoco.mj_kinematics
+    # The PD law of PDController.step_clipped (as in _track_together), the action clipped into data.ctrl.
+    for i in range(length):
+        if unit_p:
+            _subtract(feedforward[i], pos, torque)
+        else:
+            _multiply(p_gains, pos, scratch)
+            _subtract(feedforward[i], scratch, torque)
+        _multiply(d_gains, vel, scratch)
+        _subtract(torque, scratch, torque)
+        clip_into(torque, low, high, ctrl)
+        step(model, data, nstep)
+        kinematics(model, data)
+        action_rows[i][...] = ctrl
+        pos_rows[i][...] = pos
+        if vel_rows is not None:
+            vel_rows[i][...] = vel
+        for source, rows in pairs:
+            rows[i][...] = source
+    last = task.end_lone_segment(env._actions[:length], records, env._rewards[:length])
+    obs, info = task.step_outputs()
+    return (obs, length, "horizon", False, bool(last), info)
 
 
 def _track_together(members: list[tuple[int, SegmentWrapper, SegmentPlan]]) -> list[tuple]:

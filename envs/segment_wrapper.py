@@ -42,8 +42,9 @@ itself (truncated at step T), so its per-step overhead is one controller call (c
 record, ``step_clipped``) and a few in-place updates. A task with the contract's fast path (``fast_step`` /
 ``step_outputs``, :mod:`mp3rl.envs.mp_task`: Reacher5d, box pushing) builds no observation and info per step: a
 segment of L steps builds one of each, at its end (the same episode bit for bit; not with an observation-change
-trigger, which reads the observation every step). A task that asks for it (``batch_alone``: Reacher5d) has even a
-lone env's segment tracked by :mod:`mp3rl.envs.segment_batch`, which computes the segment's rewards at once.
+trigger, which reads the observation every step). A task with a lone segment (``end_lone_segment``: Reacher5d) has
+no task code per step at all: :mod:`mp3rl.envs.segment_batch` runs the PD law and the physics, records what the task
+asks for, and the task computes the segment's rewards at its end.
 """
 
 from __future__ import annotations
@@ -253,12 +254,13 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """One segment (steps 1-6 of the module docstring): plan from ``params`` [num_params], track the plan for
         up to L env steps. Returns (observation, segment reward R, terminated, truncated, info).
 
-        With the fast path on (``use_fast_path``), this is :func:`~mp3rl.envs.segment_batch.step_segments` of this
-        one env: a task that asks for it (``batch_alone``: Reacher5d) tracks the plan through its lockstep step,
-        which computes the segment's rewards at once; any other through :meth:`track_plan` (the same episodes bit
-        for bit; tests/envs/test_segment_batch.py, tests/envs/test_fast_segment_path.py)."""
+        With the fast path on (``use_fast_path``), this is :func:`~mp3rl.envs.segment_batch.step_one`, i.e.
+        ``step_segments`` of this one env: a task with a lone segment (``end_lone_segment``: Reacher5d) has the plan
+        tracked without task code per step, its rewards computed at the segment's end; any other task through
+        :meth:`track_plan` (the same episodes bit for bit; tests/envs/test_segment_batch.py,
+        tests/envs/test_fast_segment_path.py)."""
         if self.use_fast_path:
-            return _segment_batch.step_segments([self], [params])[0]
+            return _segment_batch.step_one(self, params)
         plan = self.begin_segment(params)
         if not isinstance(plan, SegmentPlan):  # rejected: the finished step result
             return plan

@@ -73,10 +73,6 @@ class Reacher5dEnv(MujocoTaskEnv):
         render_mode: ``None`` or ``"rgb_array"``.
     """
 
-    # A lone env's segment is tracked through batch_fast_step too (mp_task contract): its vectorised rewards make it
-    # ~1.1x faster than per-step fast_step calls (mp3rl bench envs; the same episodes bit for bit).
-    batch_alone = True
-
     def __init__(self, sparse: bool = False, render_mode: str | None = None) -> None:
         super().__init__("reacher5d.xml", frame_skip=2, mp_qpos_idx=slice(0, N_LINKS), render_mode=render_mode)
         self.sparse = bool(sparse)
@@ -123,18 +119,19 @@ class Reacher5dEnv(MujocoTaskEnv):
         self.set_state(qpos, qvel)
 
     def _get_obs(self) -> np.ndarray:
-        theta = self.data.qpos[:N_LINKS]
-        target = self.data.xpos[self._target_id]
-        parts = [
-            np.cos(theta),
-            np.sin(theta),
-            target[:2],
-            self.data.qvel[:N_LINKS],
-            self.data.xpos[self._tip_id] - target,
-        ]
+        """[cos theta (5), sin theta (5), target xy (2), joint velocities (5), tip - target (3)] (+ [step] if
+        sparse), written part by part into one new array (once per segment on the fast path)."""
+        *_, theta, joint_vel, tip, target = self._batch_refs
+        n = 3 * N_LINKS + 5
+        obs = np.empty(n + 1 if self.sparse else n)
+        np.cos(theta, obs[:N_LINKS])
+        np.sin(theta, obs[N_LINKS : 2 * N_LINKS])
+        obs[2 * N_LINKS : 2 * N_LINKS + 2] = target[:2]
+        obs[2 * N_LINKS + 2 : 3 * N_LINKS + 2] = joint_vel
+        np.subtract(tip, target, obs[3 * N_LINKS + 2 : n])
         if self.sparse:
-            parts.append(np.array([float(self._steps)]))
-        return np.concatenate(parts)
+            obs[n] = float(self._steps)
+        return obs
 
     # -- gymnasium API -----------------------------------------------------------------------------------------------
     def reset_model(self) -> np.ndarray:
@@ -209,17 +206,42 @@ class Reacher5dEnv(MujocoTaskEnv):
             tips[j] = tip
         last = self._steps >= EPISODE_STEPS
         if i + 1 == length:
-            self._batch_rewards(tasks, actions, rewards, vel, last)
+            self._segment_rewards(tasks, actions, self._batch_tips[:length], self._batch_targets, rewards, vel, last)
         return last
 
-    def _batch_rewards(
-        self, tasks: list[Reacher5dEnv], actions: np.ndarray, rewards: np.ndarray, vel: np.ndarray, last: bool
+    def lone_segment_records(self) -> tuple[np.ndarray]:
+        """The MjData view a lone segment records after every env step (mp_task contract): the fingertip ``[3]``."""
+        return (self._batch_refs[-2],)
+
+    def end_lone_segment(self, actions: np.ndarray, records: tuple[np.ndarray], rewards: np.ndarray) -> bool:
+        """The end of a lone L-step segment tracked by :mod:`mp3rl.envs.segment_batch` (mp_task contract): from its
+        actions ``[L, 5]`` and fingertip positions ``records[0]`` ``[L, 3]``, write the rewards ``[L]`` (vectorised,
+        the lockstep path's computation for a batch of one: the same values as :meth:`fast_step` bit for bit) and
+        return whether the episode ended."""
+        self._steps += len(rewards)
+        last = self._steps >= EPISODE_STEPS
+        target = self._batch_refs[-1][None]  # [1, 3]: fixed within an episode
+        tips = records[0][:, None]  # [L, 1, 3]
+        vel = self._batch_refs[5][None]  # [1, 5]
+        self._segment_rewards([self], actions[:, None], tips, target, rewards[:, None], vel, last)
+        return last
+
+    def _segment_rewards(
+        self,
+        tasks: list[Reacher5dEnv],
+        actions: np.ndarray,
+        tips: np.ndarray,
+        targets: np.ndarray,
+        rewards: np.ndarray,
+        vel: np.ndarray,
+        last: bool,
     ) -> None:
-        """The rewards ``[L, M]`` of a lockstep segment (:meth:`batch_fast_step`), and each task's values for
+        """The rewards ``[L, M]`` (written into ``rewards``) of a segment of M tasks from their actions
+        ``[L, M, 5]``, fingertip positions ``tips [L, M, 3]`` and targets ``[M, 3]``, and each task's values for
         :meth:`step_outputs`; ``vel`` ``[M, 5]`` is the joint velocity after the segment's last step."""
-        length, m = rewards.shape
+        m = rewards.shape[1]
         tau = _sum(actions * actions, 2)  # [L, M]
-        gap = self._batch_tips[:length] - self._batch_targets
+        gap = tips - targets
         r_goal = np.sqrt(_sum(gap * gap, 2))  # [L, M]
         # the scalar path's (-tau + goal_term) + velocity_term, term by term (+ 0.0 included: same rounding)
         np.negative(tau, rewards)
@@ -232,14 +254,9 @@ class Reacher5dEnv(MujocoTaskEnv):
             final_goal = -SPARSE_GOAL_WEIGHT * r_goal[-1]
             final_velocity = -SPARSE_VELOCITY_WEIGHT * _sum(vel * vel, 1)
             rewards[-1] = (-tau[-1] + final_goal) + final_velocity
-        for j, task in enumerate(tasks):
-            task._last_step = (
-                float(tau[-1, j]),
-                float(r_goal[-1, j]),
-                float(final_goal[j]),
-                float(final_velocity[j]),
-                last,
-            )
+        last_values = zip(tau[-1].tolist(), r_goal[-1].tolist(), final_goal.tolist(), final_velocity.tolist())
+        for task, (tau_j, r_goal_j, goal_j, velocity_j) in zip(tasks, last_values):
+            task._last_step = (tau_j, r_goal_j, goal_j, velocity_j, last)
 
     def step_outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
         """(observation, info) of the last :meth:`fast_step` (module docstring)."""

@@ -11,6 +11,8 @@ CASES = [
     ("mp3rl/Reacher5dSparse-v0", {"mp": "promp"}),
     ("mp3rl/Reacher5d-v0", {"mp": "prodmp", "replan_every": 25, "segment": {"return_trajectories": True}}),
     ("mp3rl/Reacher5d-v0", {"mp": "prodmp", "replan_every": 50, "segment": {"tracking_error_threshold": 0.002}}),
+    # a lone Reacher5d segment's PD law with gains other than p = 1 (the task's default takes a shortcut)
+    ("mp3rl/Reacher5dSparse-v0", {"mp": "prodmp", "replan_every": 25, "controller": {"p_gains": 2.0, "d_gains": 0.2}}),
     ("mp3rl/BoxPushingDense-v0", {"mp": "promp"}),
     ("mp3rl/BoxPushingTemporalSparse-v0", {"mp": "promp"}),
     ("mp3rl/BoxPushingGoalSwitch-v0", {"mp": "prodmp", "replan_every": 25, "segment": {"return_trajectories": True}}),
@@ -61,8 +63,10 @@ def test_fast_path_gives_the_generic_paths_episodes_bit_for_bit(env_id, kwargs):
 
 def test_every_task_with_a_fast_path_has_its_pair_and_a_batch_key():
     """The contract (mp3rl.envs.mp_task): ``fast_step`` comes with ``step_outputs``; ``batch_fast_step`` with a
-    ``fast_step`` and a hashable ``batch_key`` that tells apart the settings changing the reward."""
-    fast = set()
+    ``fast_step`` and a hashable ``batch_key`` that tells apart the settings changing the reward; a lone segment
+    (``end_lone_segment``) with ``batch_fast_step``, ``lone_segment_records`` views of MjData and views of MjData
+    from ``mp_state``."""
+    fast, lone = set(), set()
     for env_id in envs.list_tasks("paper"):
         task = envs.make(env_id, mp="prodmp").unwrapped
         if hasattr(task, "fast_step"):
@@ -70,7 +74,14 @@ def test_every_task_with_a_fast_path_has_its_pair_and_a_batch_key():
             assert callable(task.step_outputs), env_id
         if hasattr(task, "batch_fast_step"):
             assert callable(task.fast_step) and hash(task.batch_key) is not None, env_id
+        if hasattr(task, "end_lone_segment"):
+            lone.add(type(task).__name__)
+            assert hasattr(task, "batch_fast_step"), env_id
+            views = (*task.lone_segment_records(), *task.mp_state())
+            assert all(isinstance(v, np.ndarray) and v.base is not None for v in views), env_id
+            assert all(any(np.shares_memory(v, getattr(task.data, f)) for f in ("qpos", "qvel", "xpos")) for v in views)
     assert {"Reacher5dEnv", "BoxPushingEnv"} <= fast
+    assert lone == {"Reacher5dEnv"}
     dense, sparse = (envs.make(i, mp="prodmp").unwrapped for i in ("mp3rl/Reacher5d-v0", "mp3rl/Reacher5dSparse-v0"))
     assert dense.batch_key != sparse.batch_key
     boxes = [envs.make(i, mp="prodmp").unwrapped for i in ("mp3rl/BoxPushingDense-v0", "mp3rl/BoxPushingGoalSwitch-v0")]

@@ -58,14 +58,7 @@ def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypa
     that should not be, and every result is the env's own."""
     import gymnasium as gym
 
-    original = segment_batch._track_together
-
-    def track_together(members):  # a lone Reacher5d env's segment may take the lockstep path (batch_alone)
-        if len(members) > 1:
-            pytest.fail("tracked together")
-        return original(members)
-
-    monkeypatch.setattr(segment_batch, "_track_together", track_together)
+    monkeypatch.setattr(segment_batch, "_track_together", lambda members: pytest.fail("tracked together"))
 
     def build():
         a = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
@@ -103,17 +96,19 @@ def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypa
 
 
 @pytest.mark.parametrize(("env_id", "alone"), [("mp3rl/Reacher5d-v0", True), ("mp3rl/BoxPushingDense-v0", False)])
-def test_a_lone_env_takes_the_lockstep_path_where_its_task_asks(env_id, alone, monkeypatch):
-    """``SegmentWrapper.step`` of one env is ``step_segments`` of that env: the task's ``batch_alone`` decides
-    whether its segment is tracked by the lockstep path (Reacher5d) or by its fast_step (box pushing). Either way the
-    episode is the generic path's (tests/envs/test_fast_segment_path.py checks that for both tasks)."""
+def test_a_lone_env_takes_its_tasks_lone_segment_where_it_has_one(env_id, alone, monkeypatch):
+    """``SegmentWrapper.step`` of one env is ``step_segments`` of that env: a task with ``end_lone_segment``
+    (Reacher5d) has its segment tracked by ``_track_alone``, any other (box pushing) by its fast_step; never by the
+    lockstep path of several envs. Either way the episode is the generic path's (tests/envs/test_fast_segment_path.py
+    checks that for both tasks)."""
     calls = []
-    original = segment_batch._track_together
-    monkeypatch.setattr(segment_batch, "_track_together", lambda m: calls.append(len(m)) or original(m))
+    original = segment_batch._track_alone
+    monkeypatch.setattr(segment_batch, "_track_alone", lambda e, p: calls.append(e) or original(e, p))
+    monkeypatch.setattr(segment_batch, "_track_together", lambda m: pytest.fail("tracked together"))
     env = envs.make(env_id, mp="prodmp", replan_every=25)
     env.reset(seed=0)
     env.step(np.zeros(env.action_space.shape))
-    assert calls == ([1] if alone else [])
+    assert len(calls) == (1 if alone else 0)
     env.use_fast_path = False
     env.step(np.zeros(env.action_space.shape))
-    assert calls == ([1] if alone else []), "the generic path tracks the env itself"
+    assert len(calls) == (1 if alone else 0), "the generic path tracks the env itself"
