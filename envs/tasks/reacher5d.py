@@ -86,7 +86,8 @@ class Reacher5dEnv(MujocoTaskEnv):
         self.goal = np.zeros(2)
         self._steps = 0
         self._last_step = (0.0, 0.0, 0.0, 0.0, False)  # fast_step's values for step_outputs
-        # batch_fast_step: tasks with equal keys step together; views of MjData rows (never reallocated)
+        # batch_fast_step: tasks with equal keys step together. _batch_refs: views of MjData rows (never reallocated),
+        # read by the lockstep and lone segments and by _get_obs
         self.batch_key = ("reacher5d", self.sparse)
         data = self.data
         self._batch_refs = (
