@@ -96,7 +96,8 @@ class RunData:
 def resolve_tracking_uri(tracking_uri: str | None) -> str:
     """The tracking URI of the contract: the given one, else ``$MLFLOW_TRACKING_URI``, else ``sqlite:///mlflow.db``
     in the current directory. A ``sqlite:`` URI whose file does not exist is refused (MLflow would silently create an
-    empty store there)."""
+    empty store there); a relative one is returned absolute: MLflow keeps one store per URI string in a process, so
+    a relative URI would go on reading the file of the directory it was first opened in."""
     uri = tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
     if uri.startswith("sqlite:///"):
         path = Path(uri[len("sqlite:///") :])
@@ -105,6 +106,8 @@ def resolve_tracking_uri(tracking_uri: str | None) -> str:
                 f"tracking_uri: no MLflow SQLite store at {str(path)!r} (from {uri!r}); "
                 "pass --tracking-uri or set MLFLOW_TRACKING_URI"
             )
+        if not path.is_absolute():
+            uri = "sqlite:///" + str(path.resolve())
     return uri
 
 

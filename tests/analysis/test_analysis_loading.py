@@ -143,6 +143,24 @@ def test_unknown_sweep_and_missing_store_are_refused(synthetic_store, tmp_path):
     assert not (tmp_path / "absent.db").exists()
 
 
+def test_a_relative_sqlite_uri_reads_the_store_of_the_current_directory(tmp_path, monkeypatch):
+    """MLflow keeps one store per URI string in a process: the default ``sqlite:///mlflow.db`` must not go on reading
+    the file of the first directory it was opened in (seen in make test-full: a report read another test's store)."""
+    from mlflow.tracking import MlflowClient
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    for name in ("first", "second"):
+        folder = tmp_path / name
+        folder.mkdir()
+        MlflowClient(f"sqlite:///{folder / 'mlflow.db'}").create_experiment(name)
+        monkeypatch.chdir(folder)
+        assert resolve_tracking_uri(None) == f"sqlite:///{(folder / 'mlflow.db').resolve()}"
+        with pytest.raises(AnalysisInputError, match="experiments in the store") as refused:
+            load_runs("absent", METRIC)
+        other = "second" if name == "first" else "first"
+        assert f"'{name}'" in str(refused.value) and f"'{other}'" not in str(refused.value)
+
+
 def test_default_tracking_uri_comes_from_the_environment(monkeypatch, synthetic_store):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", synthetic_store.uri)
     assert resolve_tracking_uri(None) == synthetic_store.uri
