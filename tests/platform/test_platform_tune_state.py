@@ -64,9 +64,9 @@ def _stage(tmp_path: Path, sweep: str, job: str, states: dict[str, dict]) -> Pat
     return staged
 
 
-def test_damaged_file_is_replaced_with_its_pair_from_rays_staging_copy(tmp_path):
-    run_dir = _run_dir(tmp_path)
-    staged = _stage(
+def _stage_newest_pair(tmp_path: Path) -> Path:
+    """Ray's complete staging copy of the newest session's pair (each file marked ``"staged": True``)."""
+    return _stage(
         tmp_path,
         "sweepname",
         "job1",
@@ -75,6 +75,11 @@ def test_damaged_file_is_replaced_with_its_pair_from_rays_staging_copy(tmp_path)
             f"basic-variant-state-{NEW}.json": {"searcher": NEW, "staged": True},
         },
     )
+
+
+def test_damaged_file_is_replaced_with_its_pair_from_rays_staging_copy(tmp_path):
+    run_dir = _run_dir(tmp_path)
+    staged = _stage_newest_pair(tmp_path)
     _cut_short(run_dir / f"basic-variant-state-{NEW}.json")
     with pytest.raises((EOFError, pickle.UnpicklingError)):  # what Tune's restore would have met
         _load_newest_checkpoint(str(run_dir), tune_state.SEARCHER_PATTERN)
@@ -91,15 +96,7 @@ def test_damaged_file_is_replaced_with_its_pair_from_rays_staging_copy(tmp_path)
 def test_both_files_cut_short_are_named_and_restored(tmp_path):
     # the case CI met: the kill cut the experiment state short as well as the searcher state
     run_dir = _run_dir(tmp_path)
-    staged = _stage(
-        tmp_path,
-        "sweepname",
-        "job1",
-        {
-            f"experiment_state-{NEW}.json": {"trials": NEW, "staged": True},
-            f"basic-variant-state-{NEW}.json": {"searcher": NEW, "staged": True},
-        },
-    )
+    staged = _stage_newest_pair(tmp_path)
     _cut_short(run_dir / f"experiment_state-{NEW}.json")
     _cut_short(run_dir / f"basic-variant-state-{NEW}.json")
     notes = tune_state.repair_before_restore(run_dir, roots=[tmp_path / "ray"])
