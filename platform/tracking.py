@@ -5,9 +5,12 @@ One experiment per sweep (named the sweep name), one run per trial (run name ``<
 ``mp3rl.*``, the resolved config flattened as params and whole as ``config.yaml``, metrics with ``step`` = env steps,
 the final checkpoint as artifacts under ``checkpoint/``, run status FINISHED / FAILED / RUNNING.
 
-Live and exactly-once metric steps: the trial logs every iteration's metrics as soon as the iteration ends (the
-dashboard lags by at most one iteration), and :meth:`RunTracker.log` drops every step at or below the largest step
-already in the run. A retry or resume continues from its checkpoint at env step S while the run may already hold
+Live and exactly-once metric steps: the trial hands every iteration's metrics over as soon as the iteration ends and
+goes on; a thread of the run writes them in order (:mod:`.tracking_writer`: bounded queue, back-pressure, never a
+drop), so the dashboard lags by one server round trip and training never waits on the server. :meth:`RunTracker.flush`
+waits until everything handed over is in the store (before a checkpoint is declared; every other call of the tracker
+and the run's end do it first). :meth:`RunTracker.log` drops every step at or below the largest step already in the
+run. A retry or resume continues from its checkpoint at env step S while the run may already hold
 steps up to M > S from the attempt that failed: those stay (MLflow cannot delete metric steps), the continuing
 attempt logs nothing until it passes M, and the run's tag ``mp3rl.superseded_steps`` records ``S-M`` (comma-separated
 if it happens more than once), so no step is ever logged twice and the superseded range is known.
@@ -27,6 +30,7 @@ from typing import Any
 import yaml
 
 from mp3rl.analysis import run_schema as schema
+from mp3rl.platform.tracking_writer import BackgroundWriter, TrackingWriteError
 
 
 def absolute_tracking_uri(sweep_uri: str | None) -> str:
@@ -104,14 +108,20 @@ class RunTracker:
     Args:
         uri: tracking URI; sweep: sweep name (= experiment name); trial: the :class:`TrialSpec`;
         config: the resolved algorithm config as a nested dict; extra_tags: more ``mp3rl.*`` tags (experiment, replan trigger).
+        background: metrics are written by the run's writer thread (``False``: each :meth:`log` writes before it
+        returns, the platform's behaviour before the writer; benchmarks compare the two).
     """
 
-    def __init__(self, uri: str, sweep: str, trial, config: dict[str, Any], extra_tags: dict[str, str]):
+    def __init__(
+        self, uri: str, sweep: str, trial, config: dict[str, Any], extra_tags: dict[str, str], background: bool = True
+    ):
         self.uri, self.sweep, self.trial, self.config = uri, sweep, trial, config
         self.extra_tags = extra_tags
         self.client = client(uri)
         self.run_id: str | None = None
         self.last_step = -1
+        self.background = background
+        self.writer: BackgroundWriter | None = None  # made with the first log() of a run
 
     # -------------------------------------------------------------------------------------------------- runs
 
@@ -168,6 +178,7 @@ class RunTracker:
         return self.run_id
 
     def status(self) -> str:
+        self.flush()
         return self.client.get_run(self.run_id).info.status
 
     def committed_step(self) -> int:
@@ -181,9 +192,11 @@ class RunTracker:
     # ----------------------------------------------------------------------------------------------- metrics
 
     def log(self, records: list[tuple[int, dict[str, float]]]) -> int:
-        """Commit ``[(env_steps, {name: value})]`` in order; steps at or below the last committed one are dropped.
+        """Hand ``[(env_steps, {name: value})]`` over to the run's writer, in order (returns at once unless its
+        queue is full); steps at or below the last one handed over are dropped. Raises
+        :class:`~.tracking_writer.TrackingWriteError` if an earlier write failed for good.
 
-        Returns the number of records written.
+        Returns the number of records taken.
         """
         from mlflow.entities import Metric
 
@@ -198,15 +211,29 @@ class RunTracker:
                 if isinstance(value, (int, float)) and math.isfinite(value):
                     metrics.append(Metric(name, float(value), now, int(step)))
         for i in range(0, len(metrics), 1000):
-            self.client.log_batch(self.run_id, metrics=metrics[i : i + 1000])
+            if not self.background:
+                self.client.log_batch(self.run_id, metrics=metrics[i : i + 1000])
+                continue
+            if self.writer is None or self.writer.run_id != self.run_id:
+                self.writer = BackgroundWriter(self.client, self.run_id)
+            self.writer.submit(metrics[i : i + 1000])
         return written
+
+    def flush(self) -> None:
+        """Wait until every metric handed to :meth:`log` is in the store (call it before declaring a checkpoint that
+        records :attr:`last_step`). Raises :class:`~.tracking_writer.TrackingWriteError` if a write failed for good:
+        then the store holds the steps before the failed batch, none after it."""
+        if self.writer is not None:
+            self.writer.flush()
 
     def set_tag(self, tag: str, value: Any) -> None:
         """Set tag ``tag`` (a full name of :mod:`~mp3rl.analysis.run_schema`, e.g. ``VIDEO_TAG``) to ``str(value)``."""
+        self.flush()  # after the metrics handed over before it, as the calls were made
         self.client.set_tag(self.run_id, tag, str(value))
 
     def tag(self, tag: str) -> str | None:
         """The run's current value of tag ``tag`` (``None`` if unset)."""
+        self.flush()
         return self.client.get_run(self.run_id).data.tags.get(tag)
 
     def append_to_tag(self, tag: str, item: str) -> None:
@@ -215,18 +242,29 @@ class RunTracker:
         self.set_tag(tag, f"{before},{item}" if before else item)
 
     def log_artifacts(self, local_dir: str, artifact_path: str) -> None:
+        self.flush()
         self.client.log_artifacts(self.run_id, local_dir, artifact_path)
 
     def log_dict(self, data: dict, artifact_file: str) -> None:
+        self.flush()
         self.client.log_dict(self.run_id, data, artifact_file)
 
     # -------------------------------------------------------------------------------------------------- ends
 
     def finish(self) -> None:
+        """Write what is handed over (:meth:`flush`), mark the run FINISHED."""
+        self.flush()
         self.client.set_terminated(self.run_id, status="FINISHED")
+        self.writer = None
 
     def fail(self, error: str) -> None:
-        """Record ``error`` (tag ``mp3rl.error``), count the failure, mark the run FAILED."""
+        """Write the metrics handed over (those before a failed write, if one failed), record ``error`` (tag
+        ``mp3rl.error``), count the failure, mark the run FAILED."""
+        try:
+            self.flush()
+        except TrackingWriteError:
+            pass  # the store keeps the steps before the failed batch; the trial's error says why it stopped
+        self.writer = None
         run = self.client.get_run(self.run_id)
         failures = int(run.data.tags.get(schema.FAILURES_TAG, "0")) + 1
         self.set_tag(schema.FAILURES_TAG, failures)
