@@ -152,7 +152,8 @@ class MetaWorldTask(gym.Env):
         task_instances: ``50`` (default): each reset picks one of the 50 instances of ``metaworld.MT1(task_name,
             seed)`` with ``seed`` the last ``reset`` seed; ``None``: a fresh instance per reset from the same
             distribution.
-        render_mode, camera_name, camera_id, width, height: passed to Meta-World (``"rgb_array"`` renders frames).
+        render_mode, camera_name, camera_id, width, height: passed to Meta-World (``"rgb_array"`` renders frames;
+            :meth:`render` turns those of cameras mounted upside down, such as ``"corner"``, the right way up).
 
     Attributes:
         dt: seconds per env step (0.0125).
@@ -289,7 +290,24 @@ class MetaWorldTask(gym.Env):
         return obs, float(reward), False, truncated, info
 
     def render(self):
-        return self.raw.render()
+        """Meta-World's frame for ``render_mode``, upright: ``rgb_array`` ``[H, W, 3]`` uint8, ``depth_array``
+        ``[H, W]``.
+
+        Meta-World's ``corner`` cameras point their image y axis down at the floor (a convention of renderers that read
+        frames bottom row first, mujoco-py), so through gymnasium's renderer they show the table's underside; such a
+        frame is turned by 180 degrees here (a rotation: a vertical flip alone would give the mirror image)."""
+        frame = self.raw.render()
+        if self.render_mode in ("rgb_array", "depth_array") and frame is not None and self._camera_upside_down():
+            frame = np.ascontiguousarray(frame[::-1, ::-1])
+        return frame
+
+    def _camera_upside_down(self) -> bool:
+        """Whether the rendering camera's image y axis points down in the world (free camera: never)."""
+        cam_id = getattr(getattr(self.raw, "mujoco_renderer", None), "camera_id", None)
+        if cam_id is None or cam_id < 0:
+            return False
+        # cam_xmat: the camera frame's axes as the columns of a row-major 3x3; [7] is the world z of the image y axis
+        return bool(self.raw.data.cam_xmat[cam_id][7] < 0.0)
 
     def close(self) -> None:
         self.raw.close()

@@ -77,16 +77,89 @@ def renderable(task_id: str) -> str | None:
     return None
 
 
-def _mujoco_scene(task: Any) -> tuple[Any, Any, str | None]:
-    """(model, data, camera) of a task env: mp3rl's MuJoCo tasks hold them, the Meta-World adapter's raw env too."""
-    for holder, camera in ((task, None), (getattr(task, "raw", None), "corner")):
+def _mujoco_scene(task: Any) -> tuple[Any, Any]:
+    """(model, data) of a task env: mp3rl's MuJoCo tasks hold them, the Meta-World adapter's raw env too."""
+    for holder in (task, getattr(task, "raw", None)):
         if holder is not None and hasattr(holder, "model") and hasattr(holder, "data"):
-            import mujoco
-
-            if camera is not None and mujoco.mj_name2id(holder.model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
-                camera = None
-            return holder.model, holder.data, camera
+            return holder.model, holder.data
     raise RenderError(f"{type(task).__name__} has no MuJoCo scene (model / data) to render")
+
+
+@dataclass(frozen=True)
+class VideoCamera:
+    """The camera a task's videos are filmed with.
+
+    Attributes:
+        name: a camera of the task's MuJoCo model, or ``None`` for MuJoCo's free camera.
+        lookat: the free camera's target point (world frame, m); ``None`` keeps MuJoCo's default view of the model
+            (centred on the model's extent, ``<visual><global>`` angles). distance: from the target (m).
+        azimuth, elevation: the free camera's viewing direction (degrees; elevation < 0 looks down).
+    """
+
+    name: str | None = None
+    lookat: tuple[float, float, float] | None = None
+    distance: float = 1.0
+    azimuth: float = 90.0
+    elevation: float = -45.0
+
+
+#: Per task env class, the camera that shows what the task is about; any other class gets MuJoCo's default view
+#: (:class:`VideoCamera` ``()``, centred on the model's extent), which frames the box pushing and table tennis scenes
+#: whole. Reacher5d: from above, the whole 0.5 m reach circle around the base in view. Beer pong: over the robot's
+#: shoulder towards the table, so that the arm, the ball's flight and the cup (y -1.3 .. -4.3 m) are all in view (the
+#: default view frames the 3 x 3 m table and leaves the arm a few pixels). Meta-World: a free camera over the
+#: front-left corner of the table, aimed at the hand's workspace (Meta-World's hand range is x -0.2 .. 0.2,
+#: y 0.55 .. 0.75, z 0.05 .. 0.3 m), close enough to see the objects; Meta-World's own ``corner`` cameras point their
+#: image "up" at the floor, a convention of renderers that read frames bottom row first (mujoco-py), so through
+#: MuJoCo's and gymnasium's renderers they film the table's underside. Hopper jump: the model's ``track`` camera,
+#: which follows the hopper sideways.
+VIDEO_CAMERAS: dict[str, VideoCamera] = {
+    "Reacher5dEnv": VideoCamera(lookat=(0.0, 0.0, 0.0), distance=1.5, azimuth=90.0, elevation=-70.0),
+    "BeerPongEnv": VideoCamera(lookat=(0.0, -1.4, 1.0), distance=3.8, azimuth=-30.0, elevation=-25.0),
+    "MetaWorldTask": VideoCamera(lookat=(0.0, 0.7, 0.2), distance=1.5, azimuth=145.0, elevation=-28.0),
+    "HopperJumpEnv": VideoCamera(name="track"),
+}
+
+
+def video_camera(task: Any) -> VideoCamera:
+    """The :class:`VideoCamera` of a task env (``env.unwrapped``), by its class (:data:`VIDEO_CAMERAS`)."""
+    return VIDEO_CAMERAS.get(type(task).__name__, VideoCamera())
+
+
+def point_camera(renderer: Any, model: Any, data: Any, camera: VideoCamera) -> bool:
+    """Update ``renderer``'s scene from ``data`` as seen by ``camera``; returns whether the rendered image must be
+    turned by 180 degrees to stand upright (a named camera whose image y axis points down in the world, as Meta-World's
+    ``corner`` cameras do). A free camera is upright by construction (MuJoCo keeps its up vector at world +z)."""
+    import mujoco
+
+    if camera.name is not None:
+        cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera.name)
+        if cam_id < 0:
+            raise RenderError(f"the task's model has no camera {camera.name!r}")
+        renderer.update_scene(data, camera=cam_id)
+        # cam_xmat: the camera frame's axes as the columns of a row-major 3x3; [7] is the world z of the image y axis
+        return bool(data.cam_xmat[cam_id][7] < 0.0)
+    if camera.lookat is None:
+        renderer.update_scene(data)
+        return False
+    free = mujoco.MjvCamera()
+    free.type = mujoco.mjtCamera.mjCAMERA_FREE
+    free.lookat[:] = camera.lookat
+    free.distance, free.azimuth, free.elevation = camera.distance, camera.azimuth, camera.elevation
+    renderer.update_scene(data, camera=free)
+    return False
+
+
+def upright(pixels: np.ndarray, turn: bool) -> np.ndarray:
+    """``pixels`` ``[H, W, C]`` turned by 180 degrees if ``turn`` (rows and columns reversed: a rotation, not the
+    mirror image a vertical flip alone would give), as a contiguous copy either way."""
+    return np.ascontiguousarray(pixels[::-1, ::-1] if turn else pixels)
+
+
+def render_frame(renderer: Any, model: Any, data: Any, camera: VideoCamera) -> np.ndarray:
+    """One upright ``[H, W, 3]`` uint8 frame of ``data`` through ``camera``."""
+    turn = point_camera(renderer, model, data, camera)
+    return upright(renderer.render(), turn)
 
 
 def _renderer(model: Any, width: int, height: int):
@@ -139,11 +212,12 @@ class _Recorder:
 
     def __init__(self, env: Any, width: int, height: int, max_fps: float):
         self.env, self.task = env, env.unwrapped
-        model, self.data, self.camera = _mujoco_scene(self.task)
+        self.model, self.data = _mujoco_scene(self.task)
+        self.camera = video_camera(self.task)
         self.dt = float(getattr(self.task, "dt", 0.0) or getattr(getattr(self.task, "raw", None), "dt", 0.0) or 0.02)
         self.stride = max(1, math.ceil((1.0 / self.dt) / max_fps))
         self.fps = 1.0 / (self.dt * self.stride)
-        self.renderer = _renderer(model, width, height)
+        self.renderer = _renderer(self.model, width, height)
         self.frames: list[np.ndarray] = []
         self.segments: list[dict[str, Any]] = []
         self._steps = 0
@@ -186,11 +260,7 @@ class _Recorder:
         env.reset = env_reset_recorded
 
     def _frame(self) -> None:
-        if self.camera is None:
-            self.renderer.update_scene(self.data)
-        else:
-            self.renderer.update_scene(self.data, camera=self.camera)
-        self.frames.append(self.renderer.render().copy())
+        self.frames.append(render_frame(self.renderer, self.model, self.data, self.camera))
 
     def close(self) -> None:
         self.renderer.close()  # explicitly: left to interpreter shutdown, EGL's __del__ prints an error
