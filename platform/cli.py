@@ -25,6 +25,7 @@ BENCHMARKS = {
     "analysis": "mp3rl.platform.bench.analysis",
     "sweep-overhead": "mp3rl.platform.bench.sweep_overhead",
     "iteration": "mp3rl.platform.bench.iteration",
+    "tracking": "mp3rl.platform.bench.tracking",
     "paired": "mp3rl.platform.bench.paired",  # a tool: one benchmark on a base revision and this tree; not in `all`
 }
 
