@@ -241,17 +241,32 @@ def cmd_ui(args: argparse.Namespace) -> int:
 
 
 def cmd_server(args: argparse.Namespace) -> int:
-    from mp3rl.platform.tracking_server import serve
+    from mp3rl.platform.tracking_server import ServerAuth, ServerError, serve
 
-    if not is_loopback(args.host):
+    # off loopback, authentication is on unless refused explicitly; on loopback it is opt-in (--auth)
+    if args.auth and args.insecure_no_auth:
+        raise UsageError("--auth and --insecure-no-auth exclude each other")
+    auth = None
+    if args.auth or not (is_loopback(args.host) or args.insecure_no_auth):
+        try:
+            auth = ServerAuth.for_server(args.auth_dir, args.admin_password_file)
+        except ServerError as err:
+            raise UsageError(str(err)) from None
+    elif not is_loopback(args.host):
         print(
-            f"mp3rl server: warning: --host {args.host} serves MLflow without authentication to every machine "
-            "that reaches this one",
+            f"mp3rl server: warning: --insecure-no-auth: anyone who reaches {args.host}:{args.port} can read, "
+            "change and delete every run",
             file=sys.stderr,
             flush=True,
         )
     return serve(
-        args.backend_store_uri, args.postgres_dir, args.artifacts_destination, args.host, args.port, args.postgres_port
+        args.backend_store_uri,
+        args.postgres_dir,
+        args.artifacts_destination,
+        args.host,
+        args.port,
+        args.postgres_port,
+        auth=auth,
     )
 
 
@@ -430,9 +445,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--host",
         default="127.0.0.1",
         help="bind address (default 127.0.0.1; give this machine's address or 0.0.0.0 for a cluster: "
-        "the server has no authentication)",
+        "authentication is then on)",
     )
     p.add_argument("--port", type=int, default=5000)
+    p.add_argument(
+        "--admin-password-file",
+        default=None,
+        help="file whose first line is the admin password, for the first start with authentication (else "
+        "$MLFLOW_AUTH_ADMIN_PASSWORD; admin name $MLFLOW_AUTH_ADMIN_USERNAME, default admin)",
+    )
+    p.add_argument(
+        "--auth-dir",
+        default="mlflow-auth",
+        help="folder of MLflow's user store and auth settings (kept: users survive a restart; default mlflow-auth/)",
+    )
+    p.add_argument("--auth", action="store_true", help="authentication on a loopback address too")
+    p.add_argument(
+        "--insecure-no-auth",
+        action="store_true",
+        help="serve a non-loopback address without authentication (anyone reaching it can change every run)",
+    )
 
     sub.add_parser(
         "render",

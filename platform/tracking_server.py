@@ -13,7 +13,14 @@ nodes; MLflow's guidance is a tracking server in front of a database. This modul
   artifacts through the server (``mlflow-artifacts:/``), so the artifact folder needs to exist only where the server
   runs. One worker keeps it at ~1.6 GB instead of 4 workers' 3.5 GB, and ``mlflow server`` leaves its workers
   behind on SIGTERM, so :meth:`TrackingServer.stop` signals the whole group (ANCHORS.md).
+* :class:`ServerAuth` - MLflow's basic authentication (``mlflow server --app-name basic-auth``): users and
+  permissions in the server's own SQLite file (``basic_auth.db`` in the auth folder), an admin user created at the
+  first start with a password read from a file or from ``MLFLOW_AUTH_ADMIN_PASSWORD``; the password reaches the
+  server through its environment only, never its command line, a file of ours or a log line.
 * :func:`serve` - what ``mp3rl server`` runs: both of the above until Ctrl-C / SIGTERM, then both stopped.
+* :func:`credentials_problem` - the check that sweeps and ``mp3rl report`` run before any compute: one line naming
+  the variable when the server wants credentials that ``MLFLOW_TRACKING_USERNAME`` / ``MLFLOW_TRACKING_PASSWORD``
+  (MLflow's own client variables) do not give.
 
 Sweeps use the server through ``tracking_uri: http://HOST:PORT`` (or ``MLFLOW_TRACKING_URI``); ``mp3rl report
 --tracking-uri http://HOST:PORT`` reads from it.
@@ -21,10 +28,12 @@ Sweeps use the server through ``tracking_uri: http://HOST:PORT`` (or ``MLFLOW_TR
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import glob
 import os
 import pwd
+import secrets
 import shutil
 import signal
 import socket
@@ -32,7 +41,10 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.error
+import urllib.parse
 import urllib.request
+from dataclasses import dataclass
 from pathlib import Path
 
 from mp3rl.platform.ui import stop_group
@@ -215,10 +227,118 @@ def _has_c_utf8() -> bool:
     return "c.utf8" in out or "c.utf-8" in out
 
 
+#: MLflow's client variables (``mlflow.environment_variables``): every request of the MLflow client carries them as
+#: HTTP basic authentication; the sweep hands them to its Ray workers (:func:`credentials_env`).
+USERNAME_ENV = "MLFLOW_TRACKING_USERNAME"
+PASSWORD_ENV = "MLFLOW_TRACKING_PASSWORD"
+#: MLflow's server-side variables for the admin user that basic-auth creates on its first start.
+ADMIN_USERNAME_ENV = "MLFLOW_AUTH_ADMIN_USERNAME"
+ADMIN_PASSWORD_ENV = "MLFLOW_AUTH_ADMIN_PASSWORD"
+DEFAULT_ADMIN_USERNAME = "admin"
+
+
+def read_admin_password(password_file: str | Path | None) -> str:
+    """The admin password: the first line of ``password_file`` (whitespace stripped), else ``$MLFLOW_AUTH_ADMIN_
+    PASSWORD``; :class:`ServerError` naming both sources when neither gives one. MLflow itself refuses passwords
+    under 12 characters, which it reports when the server starts."""
+    if password_file is not None:
+        path = Path(password_file)
+        try:
+            lines = path.read_text().splitlines()
+        except OSError as err:
+            raise ServerError(f"--admin-password-file: cannot read {path}: {err.strerror}") from None
+        password = lines[0].strip() if lines else ""
+        if not password:
+            raise ServerError(f"--admin-password-file: {path} is empty (the password is its first line)")
+        return password
+    password = os.environ.get(ADMIN_PASSWORD_ENV, "")
+    if not password:
+        raise ServerError(
+            f"authentication is on, but no admin password: set {ADMIN_PASSWORD_ENV} or pass "
+            "--admin-password-file FILE (or --insecure-no-auth to serve without authentication)"
+        )
+    return password
+
+
+@dataclass
+class ServerAuth:
+    """MLflow basic authentication for a :class:`TrackingServer`.
+
+    Attributes:
+        folder: holds MLflow's auth configuration (``basic_auth.ini``), its user store (``basic_auth.db``: users,
+            password hashes, permissions) and the server's session secret (``secret_key``, mode 0600; kept so that
+            a restart keeps browser sessions). Kept across restarts: the admin is created only on the first start,
+            later starts keep the users and passwords it holds.
+        admin_password: the password of ``admin_username`` for that first start (never written by mp3rl); ``None``
+            once the user store exists.
+        default_permission: what an authenticated user may do on experiments and runs nobody granted them
+            (MLflow's ``READ``: everyone reads, only a run's creator and admins change it).
+    """
+
+    folder: Path
+    admin_password: str | None
+    admin_username: str = DEFAULT_ADMIN_USERNAME
+    default_permission: str = "READ"
+
+    def config_file(self) -> Path:
+        """Write (again) ``basic_auth.ini`` without any password; returns its path."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        ini = self.folder / "basic_auth.ini"
+        ini.write_text(
+            "[mlflow]\n"
+            f"default_permission = {self.default_permission}\n"
+            f"database_uri = sqlite:///{(self.folder / 'basic_auth.db').resolve()}\n"
+            f"admin_username = {self.admin_username}\n"
+            "authorization_function = mlflow.server.auth:authenticate_request_basic_auth\n"
+        )
+        return ini
+
+    def secret_key(self) -> str:
+        """The server's session secret (Flask's CSRF protection needs a static one): made once, mode 0600."""
+        path = self.folder / "secret_key"
+        if not path.is_file():
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            with os.fdopen(fd, "w") as f:
+                f.write(secrets.token_hex(32))
+        return path.read_text().strip()
+
+    def server_env(self) -> dict[str, str]:
+        """The variables the ``mlflow server`` process needs for basic-auth (its environment only)."""
+        env = {
+            "MLFLOW_AUTH_CONFIG_PATH": str(self.config_file()),
+            ADMIN_USERNAME_ENV: self.admin_username,
+            "MLFLOW_FLASK_SERVER_SECRET_KEY": self.secret_key(),
+        }
+        if self.admin_password is not None:
+            env[ADMIN_PASSWORD_ENV] = self.admin_password
+        return env
+
+    @classmethod
+    def for_server(cls, folder: str | Path, password_file: str | Path | None) -> ServerAuth:
+        """The auth of ``mp3rl server``: the admin password from :func:`read_admin_password`, needed only while
+        ``folder`` holds no user store yet; the admin's name from ``$MLFLOW_AUTH_ADMIN_USERNAME`` (default
+        ``admin``)."""
+        folder = Path(folder).resolve()
+        try:
+            password: str | None = read_admin_password(password_file)
+        except ServerError:
+            if password_file is not None or not (folder / "basic_auth.db").is_file():
+                raise
+            password = None
+        return cls(folder, password, os.environ.get(ADMIN_USERNAME_ENV) or DEFAULT_ADMIN_USERNAME)
+
+
 def server_command(
-    backend_uri: str, artifacts: str | Path, host: str = "127.0.0.1", port: int = 5000, workers: int = 1
+    backend_uri: str,
+    artifacts: str | Path,
+    host: str = "127.0.0.1",
+    port: int = 5000,
+    workers: int = 1,
+    auth: bool = False,
 ) -> list[str]:
-    """The ``mlflow server`` command line (artifacts proxied by the server from ``artifacts``)."""
+    """The ``mlflow server`` command line (artifacts proxied by the server from ``artifacts``; ``auth``: MLflow's
+    ``basic-auth`` app). No secret is on it: :meth:`ServerAuth.server_env` passes them."""
     return [
         sys.executable,
         "-m",
@@ -235,6 +355,7 @@ def server_command(
         str(port),
         "--workers",
         str(workers),
+        *(["--app-name", "basic-auth"] if auth else []),
     ]
 
 
@@ -244,8 +365,9 @@ class TrackingServer:
     Args:
         backend_uri: the database (``postgresql://...``; any SQLAlchemy URI MLflow accepts).
         artifacts: the folder the server stores artifacts in (clients reach it through the server).
-        host: bind address (127.0.0.1 by default: the server has no authentication); port: TCP port.
+        host: bind address (127.0.0.1 by default); port: TCP port.
         log_path: where the server's output goes (default ``<artifacts>/../mlflow-server.log``).
+        auth: MLflow's basic authentication (:class:`ServerAuth`), or ``None`` for none.
     """
 
     def __init__(
@@ -255,8 +377,9 @@ class TrackingServer:
         host: str = "127.0.0.1",
         port: int | None = None,
         log_path: str | Path | None = None,
+        auth: ServerAuth | None = None,
     ):
-        self.backend_uri, self.artifacts, self.host = backend_uri, Path(artifacts).resolve(), host
+        self.backend_uri, self.artifacts, self.host, self.auth = backend_uri, Path(artifacts).resolve(), host, auth
         self.port = port or free_port(host if host not in ("0.0.0.0", "::") else "127.0.0.1")
         self.log_path = Path(log_path) if log_path else self.artifacts.parent / "mlflow-server.log"
         self.proc: subprocess.Popen | None = None
@@ -278,10 +401,12 @@ class TrackingServer:
                 ) from None
         self.artifacts.mkdir(parents=True, exist_ok=True)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        env = {**os.environ, **(self.auth.server_env() if self.auth is not None else {})}
         log = open(self.log_path, "ab")
         try:
             self.proc = subprocess.Popen(
-                server_command(self.backend_uri, self.artifacts, self.host, self.port),
+                server_command(self.backend_uri, self.artifacts, self.host, self.port, auth=self.auth is not None),
+                env=env,
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 start_new_session=True,
@@ -344,9 +469,11 @@ def serve(
     host: str = "127.0.0.1",
     port: int = 5000,
     postgres_port: int | None = None,
+    auth: ServerAuth | None = None,
 ) -> int:
     """``mp3rl server``: the database (``backend_uri``, or a :class:`LocalPostgres` in ``postgres_dir``) and the
-    tracking server until Ctrl-C / SIGTERM; then both are stopped. Returns the exit status."""
+    tracking server (with ``auth``, MLflow's basic authentication) until Ctrl-C / SIGTERM; then both are stopped.
+    Returns the exit status."""
     stopping = {"flag": False}
 
     def on_signal(signum, frame):
@@ -361,12 +488,17 @@ def serve(
             print(f"mp3rl server: PostgreSQL in {database.directory} on 127.0.0.1:{database.port}", flush=True)
         uri = backend_uri or database.uri
         server = TrackingServer(
-            uri, artifacts, host, port, log_path=Path(artifacts).resolve().parent / "mlflow-server.log"
+            uri, artifacts, host, port, log_path=Path(artifacts).resolve().parent / "mlflow-server.log", auth=auth
         ).start()
         shown = server.uri if host not in ("0.0.0.0", "::") else f"http://{socket.gethostname()}:{server.port}"
+        login = (
+            f"; authentication on (users in {auth.folder}; clients set {USERNAME_ENV} and {PASSWORD_ENV})"
+            if auth is not None
+            else "; no authentication"
+        )
         print(
             f"mp3rl server: MLflow tracking server on {server.uri} (store {_redact(uri)}, artifacts "
-            f"{server.artifacts}, log {server.log_path}); sweeps: tracking_uri: {shown}; Ctrl-C stops it",
+            f"{server.artifacts}, log {server.log_path}){login}; sweeps: tracking_uri: {shown}; Ctrl-C stops it",
             flush=True,
         )
         while not stopping["flag"] and server.proc is not None and server.proc.poll() is None:
@@ -401,3 +533,47 @@ def _redact(uri: str) -> str:
             creds = creds.split(":", 1)[0] + ":***"
         return f"{scheme}://{creds}@{host}"
     return uri
+
+
+def _is_http(uri: str) -> bool:
+    return uri.split(":", 1)[0].lower() in ("http", "https")
+
+
+def credentials_problem(tracking_uri: str, timeout_s: float = 10.0) -> str | None:
+    """``None`` if the MLflow client's credentials (:data:`USERNAME_ENV`, :data:`PASSWORD_ENV`) are what the
+    tracking server at ``tracking_uri`` wants (or it wants none, or the URI is no server), else one line naming the
+    variable to set or fix.
+
+    One authenticated request (``experiments/search``, 1 result) with the credentials MLflow's client would send.
+    A server that does not answer gives ``None``: whether it is down for long is the retrying client's business
+    (:mod:`mp3rl.platform.mlflow_retry`)."""
+    if not _is_http(tracking_uri):
+        return None
+    user, password = os.environ.get(USERNAME_ENV), os.environ.get(PASSWORD_ENV)
+    if bool(user) != bool(password):
+        missing = PASSWORD_ENV if user else USERNAME_ENV
+        return f"{missing} is not set ({USERNAME_ENV} and {PASSWORD_ENV} go together)"
+    url = tracking_uri.rstrip("/") + "/api/2.0/mlflow/experiments/search?" + urllib.parse.urlencode({"max_results": 1})
+    request = urllib.request.Request(url)
+    if user:
+        token = base64.b64encode(f"{user}:{password}".encode()).decode()
+        request.add_header("Authorization", f"Basic {token}")
+    try:
+        with urllib.request.urlopen(request, timeout=timeout_s):
+            return None
+    except urllib.error.HTTPError as err:
+        if err.code == 401 and not user:
+            return f"the tracking server {tracking_uri} requires authentication: set {USERNAME_ENV} and {PASSWORD_ENV}"
+        if err.code == 401:
+            return f"{USERNAME_ENV} / {PASSWORD_ENV}: the tracking server {tracking_uri} rejects user {user!r}"
+        if err.code == 403:
+            return f"{USERNAME_ENV}: user {user!r} may not read experiments on {tracking_uri} (ask its admin)"
+        return None
+    except (OSError, ValueError):
+        return None
+
+
+def credentials_env() -> dict[str, str]:
+    """The MLflow client credentials of this process (:data:`USERNAME_ENV`, :data:`PASSWORD_ENV`, where set), for
+    the Ray runtime env of a sweep: every worker on every node then authenticates as the driver does."""
+    return {name: os.environ[name] for name in (USERNAME_ENV, PASSWORD_ENV) if os.environ.get(name)}
