@@ -273,13 +273,29 @@ def init_ray() -> None:
     address = os.environ.get("RAY_ADDRESS")
     # "local", not None: None would attach to whatever cluster `ray start` (or a test cluster) last recorded in
     # /tmp/ray/ray_current_cluster
+    from mp3rl.platform.tracking_server import credentials_env
+
+    # the MLflow credentials travel in the job's runtime env: workers on other nodes do not inherit this process's
+    # environment (Ray keeps the runtime env in its GCS, which Ray's own token authentication protects)
+    credentials = credentials_env()
     ray.init(
         address=address or "local",
         include_dashboard=False,
         log_to_driver=False,
         configure_logging=True,
         logging_level="WARNING",
+        runtime_env={"env_vars": credentials} if credentials else None,
     )
+
+
+def check_credentials(tracking_uri: str) -> None:
+    """:class:`SweepError` on ``tracking_uri`` (one line naming the variable) when the tracking server wants
+    credentials that ``MLFLOW_TRACKING_USERNAME`` / ``MLFLOW_TRACKING_PASSWORD`` do not give: before any compute."""
+    from mp3rl.platform.tracking_server import credentials_problem
+
+    problem = credentials_problem(tracking_uri)
+    if problem is not None:
+        raise SweepError("tracking_uri", problem)
 
 
 def _node_cpus() -> list[float]:
@@ -399,8 +415,9 @@ def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dic
         if tune.Tuner.can_restore(str(run_dir)):
             print(f"[{spec.name}] this sweep ran here before: continuing it (finished trials are kept)", flush=True)
             return resume_sweep(spec.name, spec.storage_path)
-    check_cluster_fits(sweep)  # before the MLflow experiment or the run folder exist
     uri = absolute_tracking_uri(spec.tracking_uri)
+    check_credentials(uri)
+    check_cluster_fits(sweep)  # before the MLflow experiment or the run folder exist
     ensure_experiment(uri, spec.name)  # creates the sqlite store once, before trials race to do it
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / SWEEP_COPY).write_text(
@@ -446,6 +463,7 @@ def resume_sweep(name: str, storage_path: str = "runs") -> dict[str, int]:
         raise SweepError("NAME", f"sweep {name!r} has no Tune state in {run_dir} to resume from")
     for note in tune_state.repair_before_restore(run_dir):
         print(f"[{name}] {note}", flush=True)
+    check_credentials(saved.get("tracking_uri") or absolute_tracking_uri(sweep.spec.tracking_uri))
     check_cluster_fits(sweep)  # e.g. resumed on a smaller cluster than the one it started on
     init_ray()
     trainable, run_config = _tuner_parts(sweep)
