@@ -277,6 +277,17 @@ def cmd_render(rest: list[str]) -> int:
 
 
 def cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
+    import os
+
+    from mp3rl.platform.tracking_server import credentials_problem
+
+    # an authenticated tracking server without (right) credentials: one line before any query
+    uri_flag = argparse.ArgumentParser(add_help=False)
+    uri_flag.add_argument("--tracking-uri", default=None)
+    uri = uri_flag.parse_known_args(rest)[0].tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
+    problem = credentials_problem(uri) if uri else None
+    if problem is not None:
+        return _fail_input(f"tracking_uri: {problem}")
     report = importlib.import_module("mp3rl.analysis.report")
     return int(report.main(rest) or 0)
 
