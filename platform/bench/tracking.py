@@ -1,0 +1,639 @@
+"""``mp3rl bench tracking``: the tracking server under a cluster's load, and a trial's speed with a slow server.
+
+1. **Load** - ``--trials`` (e.g. ``8,64,256``) simulated trials at once, each a thread that replays the platform's
+   own write pattern through the platform's own :class:`~mp3rl.platform.tracking.RunTracker` (its retrying client
+   and background writer): the run-creation burst (experiment lookup, ``create_run`` with the ``mp3rl.*`` tags,
+   :data:`PARAMS` config params in batches of 100, ``config.yaml``, the overrides tag, ``layout.json``); then one
+   batch of :data:`ITERATION_METRICS` metrics per iteration every ``--iteration-s`` seconds (evaluation metrics every
+   ``--eval-every``-th), a checkpoint every ``--checkpoint-every`` iterations (the tracker's flush, then one tag);
+   at the end the final checkpoint's upload (``--checkpoint-kb``) and ``FINISHED``. A trial runs
+   ``--iterations`` iterations or ``--duration-s`` seconds of them after its run exists, whichever comes first; the
+   whole load is cut off ``--duration-s`` + ``--grace-s`` after it started. Printed per trial count: MLflow calls/s (every attempt the retrying client made),
+   latency p50/p99 of a call, failed attempts, trials that failed, the time the training loops waited on tracking
+   (hand-overs, checkpoint flushes) as a share of their wall time, and whether every write is in the store
+   afterwards (each run FINISHED with all its params, tags, metric keys and every step of ``env_steps`` and of one
+   evaluation metric). The benchmark's own process runs every simulated trial (threads): its CPU time is printed
+   too, since on this machine it shares the cores with the server and the database.
+2. **Delay** - one real trial (the platform's :class:`~mp3rl.platform.trial.TrialSession`: Ray actors, PPO on the
+   demo's task) against the fast server and against the same server behind a loopback proxy that holds every
+   request ``--delay-s`` seconds, alternating, ``--delay-rounds`` times. Printed: env steps/s over the iteration
+   loop (every iteration but the first, whose actors warm up, and the last, which uploads the final checkpoint;
+   checkpoints every ``--trial-checkpoint-every`` iterations included, each followed by the tracker's flush), the
+   ratio delayed / fast, and the same with ``--sync`` writes (each ``log`` waits for its call: the platform before
+   the background writer) for comparison.
+
+The server: by default what ``mp3rl server`` runs (:mod:`~mp3rl.platform.tracking_server`: a throwaway PostgreSQL on
+127.0.0.1 and ``mlflow server`` in front of it), started for the benchmark and stopped after it; ``--tracking-uri``
+uses a running one instead (loopback only). ``--skip load,delay`` leaves parts out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import http.server
+import os
+import sys
+import tempfile
+import threading
+import time
+import urllib.parse
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mp3rl.analysis import run_schema as schema
+from mp3rl.platform.bench import figure
+
+#: The metrics of one iteration: the platform's own keys (:mod:`~mp3rl.analysis.run_schema`) and a PPO-family
+#: learner's, 40 in all (a trial's iteration logs 35-45 depending on the algorithm and its rollout actors).
+ITERATION_METRICS = (
+    schema.ENV_STEPS_METRIC,
+    schema.ITERATION_METRIC,
+    *schema.TRAIN_KEYS,
+    schema.ACTOR_RESTARTS_METRIC,
+    schema.RESAMPLED_BATCHES_METRIC,
+    schema.SAMPLE_TIME_METRIC,
+    schema.UPDATE_TIME_METRIC,
+    schema.EVAL_TIME_METRIC,
+    schema.ITERATION_TIME_METRIC,
+    schema.ENV_STEPS_PER_S_METRIC,
+    *(f"{schema.PEAK_RSS_PREFIX}{p}" for p in ("driver", "learner", "rollout0", "rollout1", "rollout2", "rollout3")),
+    *(f"loss/{k}" for k in ("policy", "critic", "surrogate", "trust_region", "ratio_mean", "grad_norm")),
+    *(f"loss/{k}" for k in ("clip_fraction", "dual_success", "entropy", "kl_mean", "kl_max", "value_mean")),
+    *(f"train/{k}" for k in ("entropy", "return_mean", "return_max", "decision_reward", "theta_norm", "updates")),
+    *(f"train/{k}" for k in ("advantage_mean", "advantage_std", "value_target_mean", "explained_variance")),
+)
+#: Evaluation metrics, logged with every ``--eval-every``-th iteration's batch.
+EVAL_METRICS = (schema.EVAL_RETURN, schema.EVAL_SUCCESS_RATE, schema.EVAL_EPISODE_LENGTH)
+PARAMS = 60  #: config params of a trial (a preset's flattened config has 50-70)
+CHECKPOINT_TAG = "mp3rl.bench.checkpoint_iteration"  #: the tag each simulated checkpoint sets
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+DEMO_TASK = "mp3rl/Reacher5dSparse-v0"
+
+
+# ------------------------------------------------------------------------------------------- a delaying proxy
+
+
+class DelayProxy:
+    """An HTTP proxy on 127.0.0.1 that forwards every request to ``upstream`` after holding it ``delay_s`` seconds
+    (a tracking server that answers every call ``delay_s`` late). Bodies are read whole and forwarded with their
+    length; the answer's body likewise (MLflow's REST calls and artifact uploads are plain requests)."""
+
+    HOP_BY_HOP = frozenset(
+        {"connection", "keep-alive", "transfer-encoding", "content-encoding", "content-length", "host", "upgrade"}
+    )
+
+    def __init__(self, upstream: str, delay_s: float):
+        if delay_s < 0:
+            raise ValueError(f"delay_s: expected seconds >= 0, got {delay_s}")
+        self.upstream, self.delay_s = upstream.rstrip("/"), delay_s
+        self.requests = 0
+        proxy = self
+        local = threading.local()
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+
+            def log_message(self, *args):  # quiet: the benchmark prints its own figures
+                pass
+
+            def _forward(self):
+                import requests
+
+                session = getattr(local, "session", None)
+                if session is None:
+                    session = local.session = requests.Session()
+                length = int(self.headers.get("Content-Length") or 0)
+                body = self.rfile.read(length) if length else None
+                headers = {k: v for k, v in self.headers.items() if k.lower() not in proxy.HOP_BY_HOP}
+                time.sleep(proxy.delay_s)
+                proxy.requests += 1
+                try:
+                    answer = session.request(
+                        self.command, proxy.upstream + self.path, data=body, headers=headers, allow_redirects=False
+                    )
+                except requests.RequestException as err:
+                    self.send_error(502, f"upstream: {type(err).__name__}")
+                    return
+                content = answer.content
+                self.send_response(answer.status_code)
+                for key, value in answer.headers.items():
+                    if key.lower() not in proxy.HOP_BY_HOP:
+                        self.send_header(key, value)
+                self.send_header("Content-Length", str(len(content)))
+                self.end_headers()
+                if self.command != "HEAD":
+                    self.wfile.write(content)
+
+            do_GET = do_POST = do_PUT = do_PATCH = do_DELETE = do_HEAD = _forward
+
+        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.server.daemon_threads = True
+        self.thread = threading.Thread(target=self.server.serve_forever, name="delay-proxy", daemon=True)
+
+    @property
+    def uri(self) -> str:
+        return f"http://127.0.0.1:{self.server.server_address[1]}"
+
+    def __enter__(self) -> DelayProxy:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+
+
+# ---------------------------------------------------------------------------------------------- the server
+
+
+def check_loopback(uri: str) -> None:
+    """Refuse a tracking URI that is not on this machine (the benchmark loads a server hard: never a shared one)."""
+    parsed = urllib.parse.urlparse(uri)
+    if parsed.scheme in ("http", "https") and parsed.hostname not in LOOPBACK:
+        raise ValueError(f"--tracking-uri: {uri!r} is not a loopback address ({', '.join(LOOPBACK)})")
+
+
+@contextlib.contextmanager
+def tracking_server(uri: str | None, out: Path):
+    """``uri`` as it is, or a throwaway PostgreSQL + ``mlflow server`` as ``mp3rl server`` starts them (stopped on
+    exit); yields the tracking URI."""
+    if uri is not None:
+        check_loopback(uri)
+        yield uri
+        return
+    from mp3rl.platform.tracking_server import TrackingServer, throwaway_postgres
+
+    with throwaway_postgres() as database:
+        with TrackingServer(database.uri, out / "artifacts", log_path=out / "mlflow-server.log") as server:
+            yield server.uri
+
+
+# ------------------------------------------------------------------------------------------- load: the trials
+
+
+@dataclass
+class CallStats:
+    """Every MLflow attempt of the load: (start s, latency s, ok) and the trials' time spent waiting on tracking."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    calls: list[tuple[float, float, bool]] = field(default_factory=list)
+
+    def add(self, start: float, latency: float, ok: bool) -> None:
+        with self.lock:
+            self.calls.append((start, latency, ok))
+
+
+class TimedClient:
+    """An ``MlflowClient`` whose method calls are timed into :class:`CallStats` (one entry per attempt: it sits
+    under the platform's retrying client)."""
+
+    def __init__(self, inner: Any, stats: CallStats):
+        self.inner, self.stats = inner, stats
+
+    def __getattr__(self, name: str) -> Any:
+        attr = getattr(self.inner, name)
+        if not callable(attr) or name.startswith("_"):
+            return attr
+
+        def call(*args, **kwargs):
+            t = time.perf_counter()
+            ok = False
+            try:
+                result = attr(*args, **kwargs)
+                ok = True
+                return result
+            finally:
+                self.stats.add(t, time.perf_counter() - t, ok)
+
+        return call
+
+
+@dataclass
+class TrialResult:
+    run_id: str | None = None
+    steps: list[int] = field(default_factory=list)  # env steps handed over, in order
+    evaluated: list[int] = field(default_factory=list)  # the steps that carried the evaluation metrics
+    wall_s: float = 0.0  # from the first iteration to the end of the last one
+    waited_s: float = 0.0  # of which in tracker calls (hand-over, checkpoint flush + tag)
+    error: str | None = None
+
+
+def simulated_trial(
+    uri: str,
+    sweep: str,
+    index: int,
+    stats: CallStats,
+    iteration_s: float,
+    iterations: int,
+    duration_s: float,
+    eval_every: int,
+    checkpoint_every: int,
+    checkpoint_kb: int,
+    background: bool,
+    start_gate: threading.Event,
+) -> TrialResult:
+    """One simulated trial (see the module docstring); never raises: a failure is in ``TrialResult.error``."""
+    from mp3rl.platform.sweep_spec import TrialSpec
+    from mp3rl.platform.tracking import RunTracker
+
+    result = TrialResult()
+    trial = TrialSpec(
+        trial_id=f"{index:05d}",
+        label="bench",
+        algorithm="ppo",
+        task="mp3rl/MetaWorld-bench-v3",
+        seed=index,
+        overrides={"lr": 3e-4},
+        grid={},
+        budget_env_steps=iterations * 1000,
+    )
+    config = {"section": {f"key{j:02d}": j * 0.5 for j in range(PARAMS)}}
+    rng = np.random.default_rng(index)
+    start_gate.wait()
+    tracker = RunTracker(uri, sweep, trial, config, {schema.EXPERIMENT_TAG: "bench"}, background=background)
+    tracker.client.inner = TimedClient(tracker.client.inner, stats)
+    try:
+        tracker.start()
+        tracker.log_dict({"learner": {"node": "bench"}, "rollout": [{"node": "bench"}]}, schema.LAYOUT_ARTIFACT)
+        t0 = time.perf_counter()
+        deadline = t0 + duration_s
+        for it in range(1, iterations + 1):
+            if time.perf_counter() >= deadline:
+                break
+            time.sleep(iteration_s)  # the iteration's sampling and update
+            step = it * 1000
+            values = {k: float(rng.normal()) for k in ITERATION_METRICS}
+            values[schema.ENV_STEPS_METRIC], values[schema.ITERATION_METRIC] = float(step), float(it)
+            if it % eval_every == 0:
+                values.update({k: float(rng.uniform()) for k in EVAL_METRICS})
+                result.evaluated.append(step)
+            w = time.perf_counter()
+            tracker.log([(step, values)])
+            result.steps.append(step)
+            if it % checkpoint_every == 0:
+                tracker.flush()
+                tracker.set_tag(CHECKPOINT_TAG, it)
+            result.waited_s += time.perf_counter() - w
+        result.wall_s = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory(prefix="mp3rl-bench-ckpt-") as tmp:
+            (Path(tmp) / "trial_state.pt").write_bytes(os.urandom(checkpoint_kb * 1024))
+            tracker.log_artifacts(tmp, schema.CHECKPOINT_ARTIFACT_DIR)
+        tracker.finish()
+    except Exception as err:
+        result.error = f"{type(err).__name__}: {str(err)[:300]}"
+    result.run_id = tracker.run_id
+    return result
+
+
+def verify(uri: str, results: list[TrialResult], threads: int = 8) -> list[str]:
+    """What is missing from the store: per trial, its run FINISHED with every param, tag, metric key, every step of
+    ``env_steps`` and of the evaluation metric. Returns one line per problem (empty: all there)."""
+    from mp3rl.platform.tracking import client as make_client
+
+    c = make_client(uri)
+
+    def check(r: TrialResult) -> list[str]:
+        if r.run_id is None:
+            return [f"trial without a run ({r.error})"]
+        run = c.get_run(r.run_id)
+        problems = []
+        if run.info.status != "FINISHED":
+            problems.append(f"{r.run_id}: status {run.info.status}")
+        if len(run.data.params) != PARAMS:
+            problems.append(f"{r.run_id}: {len(run.data.params)} of {PARAMS} params")
+        for tag in (schema.TRIAL_ID_TAG, schema.OVERRIDES_TAG, schema.SEED_TAG):
+            if tag not in run.data.tags:
+                problems.append(f"{r.run_id}: tag {tag} missing")
+        keys = set(ITERATION_METRICS) | (set(EVAL_METRICS) if r.evaluated else set())
+        if r.steps and set(run.data.metrics) != keys:
+            problems.append(f"{r.run_id}: metric keys differ by {sorted(keys ^ set(run.data.metrics))}")
+        for metric, expected in ((schema.ENV_STEPS_METRIC, r.steps), (schema.EVAL_SUCCESS_RATE, r.evaluated)):
+            got = sorted(m.step for m in c.get_metric_history(r.run_id, metric)) if expected else []
+            if got != expected:
+                problems.append(f"{r.run_id}: {metric} has {len(got)} of {len(expected)} steps")
+        return problems
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        return [p for problems in pool.map(check, results) for p in problems]
+
+
+def run_load(
+    uri: str,
+    trials: int,
+    iteration_s: float,
+    iterations: int,
+    duration_s: float,
+    grace_s: float,
+    eval_every: int,
+    checkpoint_every: int,
+    checkpoint_kb: int,
+    background: bool = True,
+) -> dict[str, Any]:
+    """``trials`` simulated trials at once against ``uri``, each in a new experiment; returns the figures."""
+    sweep = f"bench-tracking-{trials}-{os.getpid()}-{int(time.time())}"
+    from mp3rl.platform.tracking import ensure_experiment
+
+    ensure_experiment(uri, sweep)
+    stats = CallStats()
+    gate = threading.Event()
+    cpu0, t0 = time.process_time(), time.perf_counter()
+    deadline = t0 + duration_s  # and the runs' creation: each trial iterates duration_s after its run exists
+    pool = ThreadPoolExecutor(max_workers=trials, thread_name_prefix="trial")
+    futures = [
+        pool.submit(
+            simulated_trial,
+            uri,
+            sweep,
+            i,
+            stats,
+            iteration_s,
+            iterations,
+            duration_s,
+            eval_every,
+            checkpoint_every,
+            checkpoint_kb,
+            background,
+            gate,
+        )
+        for i in range(trials)
+    ]
+    gate.set()  # every trial starts at once: the run-creation burst of a sweep's first wave
+    results, unfinished = [], 0
+    for f in futures:
+        remaining = deadline + grace_s - time.perf_counter()
+        try:
+            results.append(f.result(timeout=max(0.0, remaining)))
+        except TimeoutError:
+            unfinished += 1
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
+    pool.shutdown(wait=False, cancel_futures=True)
+    with stats.lock:
+        calls = list(stats.calls)
+    latencies = np.array([lat for _, lat, _ in calls]) if calls else np.zeros(1)
+    failed_attempts = sum(1 for *_, ok in calls if not ok)
+    problems = verify(uri, [r for r in results if r.error is None]) if not unfinished else []
+    waited = sum(r.waited_s for r in results)
+    loop_wall = sum(r.wall_s for r in results)
+    return {
+        "trials": trials,
+        "background": background,
+        "wall_s": wall,
+        "calls": len(calls),
+        "calls_per_s": len(calls) / wall,
+        "p50_s": float(np.percentile(latencies, 50)),
+        "p99_s": float(np.percentile(latencies, 99)),
+        "failed_attempts": failed_attempts,
+        "failed_trials": sum(1 for r in results if r.error is not None) + unfinished,
+        "unfinished": unfinished,
+        "errors": sorted({r.error for r in results if r.error})[:3],
+        "iterations": sum(len(r.steps) for r in results),
+        "waited_share": waited / loop_wall if loop_wall else 0.0,
+        "missing": problems,
+        "all_written": not problems and not unfinished and all(r.error is None for r in results),
+        "cpu_s": cpu,
+    }
+
+
+def print_load(rows: list[dict[str, Any]], iteration_s: float) -> None:
+    print(
+        f"\nload: simulated trials at once, {len(ITERATION_METRICS)} metrics per iteration every {iteration_s:g} s "
+        "(MLflow calls: every attempt of the retrying client)"
+    )
+    print(
+        f"{'trials':>7} {'wall s':>7} {'calls':>7} {'calls/s':>8} {'p50 s':>7} {'p99 s':>7} {'failed':>7} "
+        f"{'failed':>7} {'iters':>7} {'loop':>6} {'bench':>6}  all written"
+    )
+    print(
+        f"{'':>7} {'':>7} {'':>7} {'':>8} {'':>7} {'':>7} {'calls':>7} {'trials':>7} {'':>7} {'waits':>6} {'CPU s':>6}"
+    )
+    for r in rows:
+        print(
+            f"{r['trials']:>7}{'' if r['background'] else ' (sync)'} {r['wall_s']:>7.1f} {r['calls']:>7} {r['calls_per_s']:>8.1f} {r['p50_s']:>7.3f} "
+            f"{r['p99_s']:>7.3f} {r['failed_attempts']:>7} {r['failed_trials']:>7} {r['iterations']:>7} "
+            f"{100 * r['waited_share']:>5.1f}% {r['cpu_s']:>6.0f}  {'yes' if r['all_written'] else 'NO'}"
+        )
+        for line in r["errors"] + r["missing"][:5]:
+            print(f"{'':>9}{line}")
+        n = f"t{r['trials']}" if r["background"] else f"sync.t{r['trials']}"
+        figure(f"tracking.load.{n}.calls_per_s", r["calls_per_s"], "calls/s")
+        figure(f"tracking.load.{n}.p50_s", r["p50_s"], "s")
+        figure(f"tracking.load.{n}.p99_s", r["p99_s"], "s")
+        figure(f"tracking.load.{n}.failed_calls", r["failed_attempts"], "calls")
+        figure(f"tracking.load.{n}.failed_trials", r["failed_trials"], "trials")
+        figure(f"tracking.load.{n}.loop_wait_share", r["waited_share"], "fraction")
+        figure(f"tracking.load.{n}.all_written", float(r["all_written"]), "bool")
+
+
+# --------------------------------------------------------------------------------- delay: one real trial
+
+
+def delay_sweep_document(uri: str, out: Path, iterations: int, checkpoint_every: int) -> dict[str, Any]:
+    """PPO on the demo's task with the demo's layout (one rollout actor of 8 envs, 0.5 CPU each), ``iterations``
+    iterations of the preset's 16,000 env steps, no video."""
+    return {
+        "name": f"bench-tracking-delay-{os.getpid()}",
+        "tasks": [DEMO_TASK],
+        "algorithms": [{"algorithm": "ppo", "label": "PPO"}],
+        "seeds": 1,
+        "budget": {"env_steps": 16_000 * iterations},
+        "evaluation": {"every": 1, "episodes": 10, "deterministic": True, "video": False},
+        "resources": {"rollout_actors": 1, "envs_per_actor": 8, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        "checkpoint": {"every": checkpoint_every, "keep": 2},
+        "failure": {"max_failures": 0},
+        "tracking_uri": uri,
+        "storage_path": str(out / "runs"),
+    }
+
+
+def run_trial(uri: str, out: Path, iterations: int, checkpoint_every: int, background: bool, seed: int) -> dict:
+    """One trial as ``mp3rl train`` runs it (a checkpoint every ``checkpoint_every`` iterations, each followed by
+    the tracker's flush); returns env steps/s over iterations 2..n-1 and the whole trial's wall time."""
+    from mp3rl.platform.sweep_spec import validate_sweep
+    from mp3rl.platform.trial import TrialSession, TrialSettings
+    from mp3rl.platform.tune_sweep import init_ray
+
+    doc = delay_sweep_document(uri, out, iterations, checkpoint_every)
+    doc["name"] += f"-{seed}-{'bg' if background else 'sync'}"
+    sweep = validate_sweep(doc)
+    trial = sweep.trials[0]
+    init_ray()
+    t_start = time.perf_counter()
+    session = TrialSession(sweep.spec.name, trial, TrialSettings.of(sweep.spec), uri)
+    session.tracker.background = background
+    start_s = time.perf_counter() - t_start
+    marks: list[tuple[float, int]] = []
+    it = 0
+    try:
+        while not session.done:
+            session.step()
+            it += 1
+            if not session.done and it % checkpoint_every == 0:
+                path = out / "runs" / f"{doc['name']}-checkpoint_{it:06d}"
+                session.save(path)
+                session.tracker.flush()  # before the checkpoint is declared
+            marks.append((time.perf_counter(), session.env_steps))
+    finally:
+        session.close()
+    wall = time.perf_counter() - t_start
+    (t1, s1), (t2, s2) = marks[0], marks[-2]
+    return {"steps_per_s": (s2 - s1) / (t2 - t1), "wall_s": wall, "start_s": start_s, "iterations": it}
+
+
+def run_delay(
+    uri: str, out: Path, delay_s: float, rounds: int, iterations: int, checkpoint_every: int, sync: bool
+) -> dict[str, Any]:
+    """Fast vs delayed server, alternating (the machine is shared: a slow spell hits both alike)."""
+    modes = [True, False] if sync else [True]
+    got: dict[tuple[bool, bool], list[dict]] = {(bg, d): [] for bg in modes for d in (False, True)}
+    with DelayProxy(uri, delay_s) as proxy:
+        for r in range(rounds):
+            for background in modes:
+                order = (False, True) if r % 2 == 0 else (True, False)
+                for delayed in order:
+                    res = run_trial(
+                        proxy.uri if delayed else uri, out, iterations, checkpoint_every, background, seed=r
+                    )
+                    got[(background, delayed)].append(res)
+                    print(
+                        f"  round {r + 1}: {'background' if background else 'sync'} writes, "
+                        f"{'delayed' if delayed else 'fast'} server: {res['steps_per_s']:.0f} env steps/s over the "
+                        f"loop; trial {res['wall_s']:.1f} s (its run start {res['start_s']:.1f} s)",
+                        flush=True,
+                    )
+    return {
+        mode: {
+            "fast": float(np.median([x["steps_per_s"] for x in got[(mode, False)]])),
+            "delayed": float(np.median([x["steps_per_s"] for x in got[(mode, True)]])),
+            "fast_wall": float(np.median([x["wall_s"] for x in got[(mode, False)]])),
+            "delayed_wall": float(np.median([x["wall_s"] for x in got[(mode, True)]])),
+        }
+        for mode in modes
+    }
+
+
+def print_delay(res: dict[bool, dict[str, float]], delay_s: float) -> None:
+    print(f"\ndelay: one PPO trial on {DEMO_TASK}, server fast vs every call held {delay_s:g} s (medians)")
+    for background, r in res.items():
+        name = "background" if background else "sync"
+        ratio = r["delayed"] / r["fast"]
+        print(
+            f"  {name:>10} writes: {r['fast']:.0f} -> {r['delayed']:.0f} env steps/s over the loop = {ratio:.3f} "
+            f"(goal >= 0.95); whole trial {r['fast_wall']:.1f} -> {r['delayed_wall']:.1f} s"
+        )
+        figure(f"tracking.delay.{name}.steps_per_s_ratio", ratio, "ratio")
+        figure(f"tracking.delay.{name}.fast_steps_per_s", r["fast"], "steps/s")
+        figure(f"tracking.delay.{name}.delayed_steps_per_s", r["delayed"], "steps/s")
+
+
+# -------------------------------------------------------------------------------------------------------- main
+
+
+def _counts(text: str) -> list[int]:
+    try:
+        counts = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated trial counts, got {text!r}") from None
+    if not counts or any(not 1 <= n <= 1024 for n in counts):
+        raise argparse.ArgumentTypeError(f"expected trial counts within 1..1024, got {text!r}")
+    return counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="mp3rl bench tracking", description=__doc__.splitlines()[0])
+    p.add_argument("--tracking-uri", default=None, help="a running server on loopback (default: start one)")
+    p.add_argument("--trials", type=_counts, default=[8, 64, 256], help="simulated trials at once (8,64,256)")
+    p.add_argument("--iteration-s", type=float, default=1.0, help="seconds per simulated iteration (1.0)")
+    p.add_argument("--iterations", type=int, default=600, help="iterations per simulated trial at most (600)")
+    p.add_argument("--duration-s", type=float, default=30.0, help="seconds of iterations per load at most (30)")
+    p.add_argument("--grace-s", type=float, default=300.0, help="seconds after --duration-s before a load is cut off")
+    p.add_argument("--eval-every", type=int, default=1, help="iterations between evaluation metrics (1)")
+    p.add_argument("--checkpoint-every", type=int, default=20, help="iterations between checkpoints (20)")
+    p.add_argument("--checkpoint-kb", type=int, default=256, help="size of the final checkpoint's upload (256 KiB)")
+    p.add_argument("--sync", action="store_true", help="also measure synchronous writes (each log waits)")
+    p.add_argument("--delay-s", type=float, default=1.0, help="seconds the proxy holds every call (1.0)")
+    p.add_argument("--delay-rounds", type=int, default=1, help="rounds of (fast, delayed) trials (1)")
+    p.add_argument("--trial-iterations", type=int, default=12, help="iterations of the real trial (12)")
+    p.add_argument(
+        "--trial-checkpoint-every", type=int, default=5, help="real trial: iterations between checkpoints (5)"
+    )
+    p.add_argument("--skip", default="", help="comma-separated parts to leave out: load, delay")
+    p.add_argument("--out", default=None, help="folder for the server's files (default: a temp folder, deleted)")
+    args = p.parse_args(argv)
+    skip = {s.strip() for s in args.skip.split(",") if s.strip()}
+    bad = []
+    if skip - {"load", "delay"}:
+        bad.append(f"--skip: unknown parts {sorted(skip - {'load', 'delay'})}; allowed: load, delay")
+    for name in ("iterations", "eval_every", "checkpoint_every", "delay_rounds", "trial_checkpoint_every"):
+        if getattr(args, name) < 1:
+            bad.append(f"--{name.replace('_', '-')}: expected >= 1, got {getattr(args, name)}")
+    if args.trial_iterations < 3:
+        bad.append(f"--trial-iterations: expected >= 3 (the first and last are not timed), got {args.trial_iterations}")
+    for name in ("iteration_s", "duration_s", "grace_s", "delay_s"):
+        if getattr(args, name) < 0:
+            bad.append(f"--{name.replace('_', '-')}: expected seconds >= 0, got {getattr(args, name)}")
+    if args.tracking_uri is not None:
+        try:
+            check_loopback(args.tracking_uri)
+        except ValueError as err:
+            bad.append(str(err))
+    if bad:
+        for line in bad:
+            print(f"mp3rl bench tracking: error: {line}", file=sys.stderr)
+        return 2
+    # each simulated trial is a process of its own on a cluster, with its own connection pool: here they share
+    # one process, so its pool must hold a connection per writer thread
+    os.environ.setdefault("MLFLOW_HTTP_POOL_MAXSIZE", str(2 * max(args.trials) + 8))
+    os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")
+    out = Path(args.out).resolve() if args.out else Path(tempfile.mkdtemp(prefix="mp3rl-bench-tracking-"))
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"load before: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} CPUs; files in {out}", flush=True)
+    try:
+        with tracking_server(args.tracking_uri, out) as uri:
+            print(f"tracking server: {uri}{'' if args.tracking_uri else ' (mp3rl server: PostgreSQL, 1 worker)'}")
+            if "load" not in skip:
+                rows = []
+                for n in args.trials:
+                    for background in (True, False) if args.sync else (True,):
+                        row = run_load(
+                            uri,
+                            n,
+                            args.iteration_s,
+                            args.iterations,
+                            args.duration_s,
+                            args.grace_s,
+                            args.eval_every,
+                            args.checkpoint_every,
+                            args.checkpoint_kb,
+                            background,
+                        )
+                        rows.append(row)
+                        print(
+                            f"  {n} trials ({'background' if background else 'sync'} writes): "
+                            f"{row['calls_per_s']:.1f} calls/s, p99 {row['p99_s']:.2f} s, "
+                            f"{row['failed_attempts']} failed calls, all written: {row['all_written']}",
+                            flush=True,
+                        )
+                print_load(rows, args.iteration_s)
+            if "delay" not in skip:
+                res = run_delay(
+                    uri,
+                    out,
+                    args.delay_s,
+                    args.delay_rounds,
+                    args.trial_iterations,
+                    args.trial_checkpoint_every,
+                    args.sync,
+                )
+                print_delay(res, args.delay_s)
+    finally:
+        if not args.out:
+            import shutil
+
+            shutil.rmtree(out, ignore_errors=True)
+    return 0
