@@ -1,4 +1,4 @@
-"""The ``mp3rl`` command line: validate / sweep / train / resume / envs / ui / report / bench / demo.
+"""The ``mp3rl`` command line: validate / estimate / sweep / train / resume / envs / ui / report / bench / demo.
 
 Exit status: 0 success, 1 a run ended with failed trials or an error while running, 2 bad input (a sweep file, a
 flag, an unknown name): checked before Ray or MLflow start, nothing written.
@@ -7,6 +7,7 @@ flag, an unknown name): checked before Ray or MLflow start, nothing written.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import sys
 from collections.abc import Sequence
@@ -91,7 +92,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
         f"{spec.resources.cpus_per_trial:g} CPUs"
     )
     if spec.estimate.cpu_hours is not None:
-        print(f"  stated estimate: {spec.estimate.cpu_hours:g} CPU-hours")
+        from mp3rl.platform.estimate import stated_source
+
+        source = stated_source(args.file, spec.estimate.cpu_hours, spec.name)
+        print(f"  stated estimate: {spec.estimate.cpu_hours:g} CPU-hours, {source}")
     return 0
 
 
@@ -181,7 +185,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     from mp3rl.platform.train import train_one_trial
 
     try:
-        sweep = validate_sweep(train_sweep_document(args))
+        document = train_sweep_document(args)
+        sweep = validate_sweep(document)
     except SweepError as err:
         flag = _FLAG_OF_FIELD.get(err.field)
         if flag is None and err.field.startswith("algorithms[0].overrides."):
@@ -189,7 +194,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         if flag is None and err.field.startswith("resources."):
             flag = "--" + err.field.split(".", 1)[1].replace("_", "-")
         raise UsageError(f"{flag or err.field}: {str(err).split(': ', 1)[1]}") from None
-    return train_one_trial(sweep)
+    # the sweep document the flags make stands for the sweep file in the run's provenance
+    text = "# made by: mp3rl " + " ".join(sys.argv[1:]) + "\n" + yaml.safe_dump(document, sort_keys=False)
+    return train_one_trial(dataclasses.replace(sweep, source_text=text))
 
 
 def cmd_envs(args: argparse.Namespace) -> int:
@@ -485,6 +492,12 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluation episodes to MP4 / GIF; see `mp3rl render --help`.",
     )
     sub.add_parser(
+        "estimate",
+        help="measure what a sweep costs: a short calibration trial per variant (mp3rl estimate --help)",
+        add_help=False,
+        description="mp3rl estimate FILE [--cpus N] [--iterations N]: see `mp3rl estimate --help`.",
+    )
+    sub.add_parser(
         "results",
         help="run sweeps/small/ and write docs/results.md (mp3rl results --help; from a source checkout)",
         add_help=False,
@@ -525,6 +538,8 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_report(argparse.Namespace(), argv[1:])
     if argv and argv[0] == "render":
         return cmd_render(argv[1:])
+    if argv and argv[0] == "estimate":
+        return int(importlib.import_module("mp3rl.platform.estimate").main(argv[1:]) or 0)
     if argv and argv[0] == "results":
         return int(importlib.import_module("mp3rl.platform.results").main(argv[1:]) or 0)
     parser = build_parser()
