@@ -22,6 +22,11 @@
    ratio delayed / fast, and the same with ``--sync`` writes (each ``log`` waits for its call: the platform before
    the background writer) for comparison.
 
+3. **Report** - ``mp3rl report`` on a synthetic store shaped like the paper's Meta-World sweep with full histories
+   (:func:`write_metaworld_store`: ``--report-runs`` x ``--report-iterations`` x the 43 metrics above), timed with
+   its loading of the one metric it reports (``eval/success_rate``) timed alone. ``--report-full-share`` writes the
+   full histories for a share of the runs only (the full store is 53 GB of SQLite).
+
 The server: by default what ``mp3rl server`` runs (:mod:`~mp3rl.platform.tracking_server`: a throwaway PostgreSQL on
 127.0.0.1 and ``mlflow server`` in front of it), started for the benchmark and stopped after it; ``--tracking-uri``
 uses a running one instead (loopback only). ``--skip load,delay`` leaves parts out.
@@ -73,6 +78,7 @@ PARAMS = 60  #: config params of a trial (a preset's flattened config has 50-70)
 CHECKPOINT_TAG = "mp3rl.bench.checkpoint_iteration"  #: the tag each simulated checkpoint sets
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 DEMO_TASK = "mp3rl/Reacher5dSparse-v0"
+PARTS = frozenset({"load", "delay", "report"})
 
 
 # ------------------------------------------------------------------------------------------- a delaying proxy
@@ -531,6 +537,154 @@ def print_delay(res: dict[bool, dict[str, float]], delay_s: float) -> None:
         figure(f"tracking.delay.{name}.delayed_steps_per_s", r["delayed"], "steps/s")
 
 
+# ------------------------------------------------------------------------------- report: reading at scale
+
+REPORT_SWEEP = "bench-report-metaworld"
+
+
+def write_metaworld_store(
+    path: Path,
+    runs: int = 8000,
+    iterations: int = 600,
+    full_share: float = 1.0,
+    labels: int = 8,
+    tasks: int = 50,
+    steps_per_iteration: int = 16_667,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """A SQLite MLflow store at ``path`` shaped like the paper's Meta-World sweep with full histories: ``runs``
+    FINISHED runs (``labels`` x ``tasks`` x seeds), each with the platform's tags, :data:`PARAMS` params, and
+    ``iterations`` points of every metric of :data:`ITERATION_METRICS` + :data:`EVAL_METRICS` (43; evaluation after
+    every iteration, as ``sweeps/metaworld50.yaml``), step = env steps. ``full_share`` < 1 writes the full histories
+    for that share of the runs only (evenly spread), the others the report's ``eval/success_rate`` history alone
+    (every run keeps all 43 latest values): the full store is ~250 bytes per metric point on disk, 53 GB at 8,000 x
+    600 x 43. Rows go straight into MLflow's tables (schema made by MLflow) with sqlite3. Returns the store's
+    figures (uri, points, bytes, seconds)."""
+    import sqlite3
+    import uuid
+
+    from mlflow.tracking import MlflowClient
+
+    if path.exists():
+        path.unlink()
+    uri = f"sqlite:///{path}"
+    experiment_id = int(MlflowClient(uri).create_experiment(REPORT_SWEEP))
+    keys = (*ITERATION_METRICS, *EVAL_METRICS)
+    steps = np.arange(1, iterations + 1, dtype=np.int64) * steps_per_iteration
+    budget = int(steps[-1])
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    con = sqlite3.connect(path)
+    con.execute("PRAGMA journal_mode=OFF")
+    con.execute("PRAGMA synchronous=OFF")
+    points, made, full_every = 0, 0, max(1, round(1 / full_share)) if full_share > 0 else 0
+    seeds = max(1, -(-runs // (labels * tasks)))
+    now = int(time.time() * 1000)
+    for li in range(labels):
+        for ti in range(tasks):
+            ceiling = float(rng.uniform(0.2, 1.0))
+            for s in range(seeds):
+                if made >= runs:
+                    break
+                run_id, label, task = uuid.uuid4().hex, f"algo{li}", f"mp3rl/MetaWorld-task{ti:02d}-v3"
+                run_name = f"{label}/{task}/seed{s}"
+                con.execute(
+                    "INSERT INTO runs (run_uuid, name, source_type, source_name, entry_point_name, user_id, status, "
+                    "start_time, end_time, source_version, lifecycle_stage, artifact_uri, experiment_id) VALUES "
+                    "(?, ?, 'LOCAL', '', '', 'bench', 'FINISHED', ?, ?, '', 'active', ?, ?)",
+                    (run_id, run_name, now, now + 1, f"{path.parent}/artifacts/{run_id}", experiment_id),
+                )
+                tags = {
+                    "mlflow.runName": run_name,
+                    schema.SWEEP_TAG: REPORT_SWEEP,
+                    schema.ALGORITHM_TAG: label,
+                    schema.LABEL_TAG: label,
+                    schema.TASK_TAG: task,
+                    schema.EXPERIMENT_TAG: "metaworld",
+                    schema.SEED_TAG: str(s),
+                    schema.TRIAL_ID_TAG: f"{li}_{ti}_{s}",
+                    schema.BUDGET_TAG: str(budget),
+                    schema.FAILURES_TAG: "0",
+                    schema.OVERRIDES_TAG: "{}",
+                    schema.VIDEO_TAG: "not available: bench",
+                }
+                con.executemany(
+                    "INSERT INTO tags (key, value, run_uuid) VALUES (?, ?, ?)",
+                    [(k, v, run_id) for k, v in tags.items()],
+                )
+                con.executemany(
+                    "INSERT INTO params (key, value, run_uuid) VALUES (?, ?, ?)",
+                    [(f"section.key{j:02d}", str(j * 0.5), run_id) for j in range(PARAMS)],
+                )
+                success = np.round(ceiling / (1 + np.exp(-8 * (steps / budget - 0.4 - 0.03 * li))) * 10) / 10
+                written = keys if full_every and made % full_every == 0 else (schema.EVAL_SUCCESS_RATE,)
+                rows = []
+                for key in written:
+                    values = success if key == schema.EVAL_SUCCESS_RATE else rng.normal(size=iterations)
+                    if key == schema.ENV_STEPS_METRIC:
+                        values = steps.astype(float)
+                    rows.extend(
+                        zip([key] * iterations, values.tolist(), (now + steps // 1000).tolist(), steps.tolist())
+                    )
+                con.executemany(
+                    "INSERT INTO metrics (key, value, timestamp, step, is_nan, run_uuid) VALUES (?, ?, ?, ?, 0, ?)",
+                    [(*r, run_id) for r in rows],
+                )
+                con.executemany(
+                    "INSERT INTO latest_metrics (key, value, timestamp, step, is_nan, run_uuid) VALUES "
+                    "(?, ?, ?, ?, 0, ?)",
+                    [(key, 0.5, now + budget // 1000, budget, run_id) for key in keys],
+                )
+                points += len(rows)
+                made += 1
+    con.commit()
+    con.close()
+    return {
+        "uri": uri,
+        "runs": made,
+        "points": points,
+        "bytes": path.stat().st_size,
+        "write_s": time.perf_counter() - t0,
+        "full_runs": sum(1 for i in range(made) if full_every and i % full_every == 0),
+    }
+
+
+def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: int) -> dict[str, Any]:
+    """Write the store, then time :func:`~mp3rl.analysis.loading.load_runs` of the report's metric alone and
+    ``mp3rl report`` on it (in this process)."""
+    from mp3rl.analysis.loading import load_runs
+    from mp3rl.analysis.report import main as report_main
+
+    store = write_metaworld_store(out / "report-mlflow.db", runs, iterations, full_share)
+    t = time.perf_counter()
+    data = load_runs(REPORT_SWEEP, schema.EVAL_SUCCESS_RATE, tracking_uri=store["uri"])
+    load_s = time.perf_counter() - t
+    if len(data.runs) != store["runs"] or len(data.history) != store["runs"] * iterations:
+        raise RuntimeError(f"loaded {len(data.runs)} runs and {len(data.history)} points of {store}")
+    args = [REPORT_SWEEP, "--metric", schema.EVAL_SUCCESS_RATE, "--tracking-uri", store["uri"]]
+    args += ["--out", str(out / "report")] + (["--reps", str(reps)] if reps else [])
+    t = time.perf_counter()
+    code = report_main(args)
+    report_s = time.perf_counter() - t
+    if code != 0:
+        raise RuntimeError(f"mp3rl report exited {code}")
+    return {**store, "iterations": iterations, "load_s": load_s, "report_s": report_s}
+
+
+def print_report(r: dict[str, Any]) -> None:
+    print(
+        f"\nreport: {r['runs']:,} runs x {r['iterations']} iterations, {r['full_runs']:,} of them with the full "
+        f"histories of {len(ITERATION_METRICS) + len(EVAL_METRICS)} metrics, the others eval/success_rate's: "
+        f"{r['points']:,} metric points, {r['bytes'] / 2**30:.1f} GiB, written in {r['write_s']:.0f} s"
+    )
+    print(
+        f"  loading eval/success_rate: {r['load_s']:.1f} s; mp3rl report: {r['report_s']:.1f} s in all (goal <= 300 s)"
+    )
+    figure("tracking.report.points", r["points"], "points")
+    figure("tracking.report.load_s", r["load_s"], "s")
+    figure("tracking.report.report_s", r["report_s"], "s")
+
+
 # -------------------------------------------------------------------------------------------------------- main
 
 
@@ -562,14 +716,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--trial-checkpoint-every", type=int, default=5, help="real trial: iterations between checkpoints (5)"
     )
-    p.add_argument("--skip", default="", help="comma-separated parts to leave out: load, delay")
+    p.add_argument("--report-runs", type=int, default=8000, help="runs of the synthetic report store (8000)")
+    p.add_argument("--report-iterations", type=int, default=600, help="iterations per run in it (600)")
+    p.add_argument(
+        "--report-full-share",
+        type=float,
+        default=1.0,
+        help="share of the runs with the full histories of all 43 metrics (1.0; the others: the report's only)",
+    )
+    p.add_argument("--report-reps", type=int, default=0, help="bootstrap reps of the report (0: its default)")
+    p.add_argument("--skip", default="", help="comma-separated parts to leave out: load, delay, report")
     p.add_argument("--out", default=None, help="folder for the server's files (default: a temp folder, deleted)")
     args = p.parse_args(argv)
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     bad = []
-    if skip - {"load", "delay"}:
-        bad.append(f"--skip: unknown parts {sorted(skip - {'load', 'delay'})}; allowed: load, delay")
-    for name in ("iterations", "eval_every", "checkpoint_every", "delay_rounds", "trial_checkpoint_every"):
+    if skip - PARTS:
+        bad.append(f"--skip: unknown parts {sorted(skip - PARTS)}; allowed: {', '.join(sorted(PARTS))}")
+    if not 0.0 <= args.report_full_share <= 1.0:
+        bad.append(f"--report-full-share: expected a share within [0, 1], got {args.report_full_share}")
+    for name in ("iterations", "eval_every", "checkpoint_every", "delay_rounds", "trial_checkpoint_every") + (
+        "report_runs",
+        "report_iterations",
+    ):
         if getattr(args, name) < 1:
             bad.append(f"--{name.replace('_', '-')}: expected >= 1, got {getattr(args, name)}")
     if args.trial_iterations < 3:
@@ -594,7 +762,9 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} CPUs; files in {out}", flush=True)
     try:
-        with tracking_server(args.tracking_uri, out) as uri:
+        with (
+            tracking_server(args.tracking_uri, out) if PARTS - {"report"} - skip else contextlib.nullcontext("") as uri
+        ):
             print(f"tracking server: {uri}{'' if args.tracking_uri else ' (mp3rl server: PostgreSQL, 1 worker)'}")
             if "load" not in skip:
                 rows = []
@@ -631,6 +801,10 @@ def main(argv: list[str] | None = None) -> int:
                     args.sync,
                 )
                 print_delay(res, args.delay_s)
+        if "report" not in skip:
+            print_report(
+                run_report(out, args.report_runs, args.report_iterations, args.report_full_share, args.report_reps)
+            )
     finally:
         if not args.out:
             import shutil
