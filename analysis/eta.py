@@ -121,19 +121,21 @@ def sweep_makespan_s(durations_s: Iterable[float], slots: int, busy_s: Sequence[
     return max(free_at)
 
 
-def _measured(trials: Sequence[TrialProgress], now: float) -> list[TrialProgress]:
-    """The trials that have a rate: they ran for some time and trained some env steps in it."""
-    return [t for t in trials if t.ran_s(now) > 0 and t.trained > 0]
+def _ran(trials: Sequence[TrialProgress], now: float) -> list[TrialProgress]:
+    """The trials that ran for some time and did not fail (a running one that has reported nothing yet too: its
+    start-up is part of what its label's trials cost; a failed one says little of the others' rate)."""
+    return [t for t in trials if t.ran_s(now) > 0 and not t.failed]
 
 
 def label_rates(trials: Sequence[TrialProgress], now: float) -> dict[str, float]:
-    """Env steps per second per label: total env steps its trials trained / total seconds they ran."""
+    """Env steps per second per label: total env steps its trials trained / total seconds they ran (labels whose
+    trials trained nothing yet have no rate)."""
     steps: dict[str, float] = {}
     seconds: dict[str, float] = {}
-    for t in _measured(trials, now):
+    for t in _ran(trials, now):
         steps[t.label] = steps.get(t.label, 0.0) + t.trained
         seconds[t.label] = seconds.get(t.label, 0.0) + t.ran_s(now)
-    return {label: steps[label] / seconds[label] for label in steps}
+    return {label: steps[label] / seconds[label] for label in steps if steps[label] > 0}
 
 
 def estimate_eta(trials: Sequence[TrialProgress], now: float, sweep_started_at: float, slots: int | None = None) -> Eta:
@@ -144,8 +146,8 @@ def estimate_eta(trials: Sequence[TrialProgress], now: float, sweep_started_at: 
     elapsed = max(0.0, now - sweep_started_at)
     if not rates:
         return Eta(elapsed, None)
-    measured = _measured(trials, now)
-    overall = sum(t.trained for t in measured) / sum(t.ran_s(now) for t in measured)
+    ran = _ran(trials, now)
+    overall = sum(t.trained for t in ran) / sum(t.ran_s(now) for t in ran)
     running = [t for t in trials if t.started_at is not None and not t.done]
     pending = [t for t in trials if t.started_at is None and not t.done]
     n_slots = max(1, slots if slots is not None else len(running), len(running))

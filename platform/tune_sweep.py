@@ -27,9 +27,10 @@ from typing import Any
 import yaml
 
 from mp3rl.analysis import run_schema as schema
+from mp3rl.analysis.eta import PLAN_TAG, EtaTracker, plan_tag
 from mp3rl.platform import checkpoints, tune_state
 from mp3rl.platform.sweep_spec import SweepError, SweepSpec, TrialSpec, ValidatedSweep, load_sweep_file
-from mp3rl.platform.tracking import absolute_tracking_uri, ensure_experiment
+from mp3rl.platform.tracking import absolute_tracking_uri, client, ensure_experiment
 
 SWEEP_COPY = "sweep.yaml"
 # the metrics a trial reports to Tune (every metric goes to MLflow)
@@ -177,15 +178,18 @@ def _make_trainable():
     return TrialTrainable
 
 
-def _progress_callback(sweep_name: str, total: int):
+def _progress_callback(sweep_name: str, total: int, plan: dict[str, tuple[str, int]] | None = None):
+    """``plan``: every trial's (label, budget env steps) by trial id, for the ETA (:mod:`mp3rl.analysis.eta`)."""
     from ray.tune import Callback
 
     class Progress(Callback):
-        """Prints trials done / running / failed, env steps and the latest success, at most every 2 s."""
+        """Prints trials done / running / failed, env steps, the latest success, the elapsed time and the ETA (from
+        the measured rates of the finished and running trials per label), at most every 2 s."""
 
         def __init__(self):
             self.latest: dict[str, dict] = {}
             self.last_print = 0.0
+            self.eta = EtaTracker(dict(plan or {}), time.monotonic)
 
         def _line(self, trials, note: str = "") -> None:
             done = sum(t.status == "TERMINATED" for t in trials)
@@ -196,15 +200,20 @@ def _progress_callback(sweep_name: str, total: int):
             success = f" | latest eval success {succ[-1]:.2f}" if succ else ""
             print(
                 f"[{sweep_name}] trials done {done}/{total}, running {running}, failed {failed} | "
-                f"env steps {steps:,}{success}{note}",
+                f"env steps {steps:,}{success} | {self.eta.text()}{note}",
                 file=sys.stdout,
                 flush=True,
             )  # looked up per call: the callback is pickled
             self.last_print = time.time()
 
+        def on_trial_start(self, iteration, trials, trial, **info):
+            if trial.checkpoint is None:  # a restored trial counts from its first result (its env steps then)
+                self.eta.started(trial.config["trial"]["trial_id"])
+
         def on_trial_result(self, iteration, trials, trial, result, **info):
             name = trial.config["trial"]
             self.latest[trial.trial_id] = result
+            self.eta.result(name["trial_id"], int(result.get(schema.ENV_STEPS_METRIC, 0)))
             if time.time() - self.last_print > 2.0:
                 self._line(
                     trials,
@@ -212,9 +221,11 @@ def _progress_callback(sweep_name: str, total: int):
                 )
 
         def on_trial_complete(self, iteration, trials, trial, **info):
+            self.eta.finished(trial.config["trial"]["trial_id"])
             self._line(trials)
 
         def on_trial_error(self, iteration, trials, trial, **info):
+            self.eta.failed(trial.config["trial"]["trial_id"])
             self._line(trials, f" | trial {trial.config['trial']['trial_id']} failed")
 
     return Progress()
@@ -379,7 +390,12 @@ def _tuner_parts(sweep: ValidatedSweep):
         checkpoint_config=tune.CheckpointConfig(
             num_to_keep=spec.checkpoint.keep, checkpoint_frequency=spec.checkpoint.every, checkpoint_at_end=True
         ),
-        callbacks=[_progress_callback(spec.name, len(sweep.trials)), _memory_trim_callback()],
+        callbacks=[
+            _progress_callback(
+                spec.name, len(sweep.trials), {t.trial_id: (t.label, t.budget_env_steps) for t in sweep.trials}
+            ),
+            _memory_trim_callback(),
+        ],
     )
     return trainable, run_config
 
@@ -418,7 +434,11 @@ def run_sweep(sweep: ValidatedSweep, extra_callbacks: list | None = None) -> dic
     uri = absolute_tracking_uri(spec.tracking_uri)
     check_credentials(uri)
     check_cluster_fits(sweep)  # before the MLflow experiment or the run folder exist
-    ensure_experiment(uri, spec.name)  # creates the sqlite store once, before trials race to do it
+    experiment_id = ensure_experiment(uri, spec.name)  # creates the sqlite store once, before trials race to do it
+    # the trials by label, so that `mp3rl report` on the running sweep counts those not started yet in its ETA
+    client(uri).set_experiment_tag(
+        experiment_id, PLAN_TAG, plan_tag((t.label, t.budget_env_steps) for t in sweep.trials)
+    )
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / SWEEP_COPY).write_text(
         yaml.safe_dump({"spec": spec.model_dump(mode="json"), "tracking_uri": uri}, sort_keys=False)
