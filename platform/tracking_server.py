@@ -399,6 +399,11 @@ class TrackingServer:
                 raise ServerError(
                     "the PostgreSQL driver is missing: pip install 'mp3rl[server]' (psycopg2-binary)"
                 ) from None
+        if self.auth is not None:
+            try:
+                import flask_wtf  # noqa: F401  (MLflow's basic-auth app refuses to start without it)
+            except ImportError:
+                raise ServerError("authentication needs Flask-WTF: pip install 'mp3rl[server]'") from None
         self.artifacts.mkdir(parents=True, exist_ok=True)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         env = {**os.environ, **(self.auth.server_env() if self.auth is not None else {})}
