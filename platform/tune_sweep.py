@@ -286,9 +286,11 @@ def init_ray() -> None:
     # /tmp/ray/ray_current_cluster
     from mp3rl.platform.tracking_server import credentials_env
 
-    # the MLflow credentials travel in the job's runtime env: workers on other nodes do not inherit this process's
-    # environment (Ray keeps the runtime env in its GCS, which Ray's own token authentication protects)
-    credentials = credentials_env()
+    # The MLflow credentials: a local Ray's workers inherit them from this process (its raylet is started from here);
+    # a cluster's workers on other nodes do not, so they travel in the job's runtime env. Ray keeps that in its GCS
+    # and its runtime-env agent logs it (session folder, logs/runtime_env_agent.log, on every node): hence only on a
+    # cluster, where exporting them on every node before `ray start` is the alternative (docs/cluster.md).
+    credentials = credentials_env() if address else {}
     ray.init(
         address=address or "local",
         include_dashboard=False,
