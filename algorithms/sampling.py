@@ -214,6 +214,44 @@ class RolloutWorker:
             return self._step_segments(envs, actions)
         return [env.step(action) for env, action in zip(envs, actions)]
 
+    def state(self) -> dict[str, Any]:
+        """Everything the next :meth:`sample` depends on, as plain data (:mod:`mp3rl.envs.snapshot`): each env
+        (MuJoCo state, RNGs, the segment wrapper's plan and trigger state, the task's episode state), the policy
+        (its noise generator, per-env state such as NDP's plans, the installed weights), the current observations,
+        episode-start flags, partial-episode returns and lengths.
+
+        Evaluation needs nothing of it: :meth:`evaluate` reseeds its envs and its policy on every call, so a worker
+        restored with :meth:`load_state` evaluates exactly as the one it replaces."""
+        from mp3rl.envs.snapshot import capture
+
+        return {
+            "envs": [capture(env) for env in self.envs],
+            "policy": capture(self.policy),
+            "obs": self.obs.copy(),
+            "episode_start": self.episode_start.copy(),
+            "fresh": self._fresh.copy(),
+            "episode_return": self.episode_return.copy(),
+            "episode_length": self.episode_length.copy(),
+            "weights_version": self._weights_version,
+        }
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`state` of a worker built with the same arguments (same task, env count, index):
+        the next :meth:`sample` is then bit-identical to that worker's."""
+        from mp3rl.envs.snapshot import SnapshotError, restore
+
+        if len(state["envs"]) != self.num_envs:
+            raise SnapshotError(f"the state holds {len(state['envs'])} envs, this worker has {self.num_envs}")
+        for env, env_state in zip(self.envs, state["envs"]):
+            restore(env, env_state)
+        restore(self.policy, state["policy"])
+        self.obs = np.array(state["obs"])
+        self.episode_start = np.array(state["episode_start"])
+        self._fresh = np.array(state["fresh"])
+        self.episode_return = np.array(state["episode_return"])
+        self.episode_length = np.array(state["episode_length"])
+        self._weights_version = state["weights_version"]
+
     def _load(self, weights: Any, version: int) -> None:
         if version != self._weights_version:
             self.policy.load_weights(weights)
@@ -225,7 +263,7 @@ class RolloutWorker:
 
     # ---------------------------------------------------------------------------------------------- sampling
 
-    def sample(self, weights: Any, version: int, decisions_per_env: int, total_envs: int):
+    def sample(self, weights: Any, version: int, decisions_per_env: int, total_envs: int, with_state: bool = False):
         """Collect ``decisions_per_env`` decisions from each of the M envs.
 
         Args:
@@ -234,8 +272,11 @@ class RolloutWorker:
             decisions_per_env: T of the returned batch.
             total_envs: N*M over the whole trial (for ``sample_index = t * total_envs + n``).
 
+            with_state: also return :meth:`state` after the batch (what a replacement of this worker continues
+                from).
+
         Returns:
-            ``(Transitions [T, M, ...], stats)`` with stats ``{"env_steps", "episode_returns", "episode_lengths",
+            ``(Transitions [T, M, ...], stats)`` (``+ (state,)`` with ``with_state``) with stats ``{"env_steps", "episode_returns", "episode_lengths",
             "episode_successes"}`` over the episodes that ended in this batch (successes only where reported;
             ``infos["success"]`` is NaN for decisions whose env reports none).
         """
@@ -313,7 +354,7 @@ class RolloutWorker:
             "episode_lengths": finished_lengths,
             "episode_successes": finished_success,
         }
-        return batch, stats
+        return (batch, stats, self.state()) if with_state else (batch, stats)
 
     # -------------------------------------------------------------------------------------------- evaluation
 
@@ -329,6 +370,9 @@ class RolloutWorker:
         if version != self._eval_weights_version:
             self.eval_policy.load_weights(weights)
             self._eval_weights_version = version
+        # every evaluation starts from the same noise stream, as from the same contexts: an evaluation is a function
+        # of the weights alone, whichever worker process runs it
+        self.eval_policy.seed(derived_seed(self.seed, POLICY_STREAM, EVAL_STREAM, self.worker_index))
         while len(self.eval_envs) < len(episode_ids):
             self.eval_envs.append(self._make())
         envs = self.eval_envs[: len(episode_ids)]

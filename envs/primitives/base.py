@@ -33,6 +33,9 @@ class MovementPrimitive:
     """
 
     has_goal = False
+    # A primitive holds its configuration, the time grid it is bound to and memoised tables of them; no episode
+    # state (plans live in the segment wrapper). A freshly built one plans the same (mp3rl.envs.snapshot).
+    snapshot_stateless = True
 
     def __init__(
         self,

@@ -1,0 +1,374 @@
+"""Snapshots of live objects as plain data: what an env (or an actor-side policy) needs to continue exactly.
+
+:func:`capture` turns an object graph (a gymnasium wrapper stack and its task env, the segment wrapper's plan and
+trigger state, a Meta-World task, a policy with its noise generator) into a tree of plain values: dicts, lists,
+numbers, strings, ``None``, numpy arrays and torch tensors. :func:`restore` writes such a tree back into an object
+graph built the same way (the same constructor arguments), so that every later step is bit-identical to the
+original's. The tree holds no class or function (only the type tags below), so a checkpoint made of it loads with
+``torch.load(weights_only=True)`` and runs no code on loading.
+
+What is captured, per kind of value:
+
+* numpy arrays and numpy / Python scalars, strings, ``None``: the value (arrays copied).
+* ``list`` / ``tuple`` / ``dict`` (named tuples included): their items, recursively.
+* ``numpy.random.Generator`` / ``RandomState``, ``random.Random``, ``torch.Generator``: the generator's state.
+* ``mujoco.MjData``: every array field (integration state, warm start, derived kinematics, actuator and
+  sensor values) and the simulation time. MuJoCo documents its integration state (``mjSTATE_INTEGRATION``) as
+  what makes ``mj_step`` reproducible; the derived fields are kept too because task code may read them between
+  steps. Fields whose size changes with the number of contacts or constraints (``efc_*``, ...) are recomputed by
+  the next ``mj_forward`` and restored only where their size matches.
+* ``mujoco.MjModel``: the per-element fields that tasks change at reset (body, geom, site, joint, dof,
+  actuator, equality and tendon fields, e.g. a goal site's position or Meta-World's mocap weld) and the scalar
+  and vector fields of ``opt``; constant bulk data (meshes, textures, height fields, names) is left out.
+* objects of mp3rl, gymnasium and Meta-World classes: their instance attributes, recursively. Spaces, env specs,
+  renderers, callables and objects of other libraries are skipped: they hold configuration, not episode state.
+  A class says what of it is no state with two class attributes: ``snapshot_stateless = True`` (the object is
+  configuration and memoised pure functions of it, e.g. a movement primitive bound to its time grid: a fresh one
+  computes the same), ``snapshot_skip = frozenset({...})`` (attributes that are caches or scratch buffers, written
+  before they are read).
+
+Restoring copies arrays in place where the live object holds an array of the same shape and dtype, so views keep
+aliasing what they view (a task's view of ``MjData.qpos``); MuJoCo state is written last, after every Python
+attribute, so that it wins over any stale copy of it held elsewhere.
+"""
+
+from __future__ import annotations
+
+import inspect
+import random
+from typing import Any
+
+import numpy as np
+
+#: The packages whose objects are walked into (by the module their class is defined in).
+WALKED_PACKAGES = ("mp3rl", "gymnasium", "metaworld")
+#: Classes of those packages that are never walked into (configuration, or handles to rendering contexts).
+_SKIPPED_CLASS_PREFIXES = (
+    "gymnasium.spaces.",
+    "gymnasium.envs.registration.",
+    "gymnasium.envs.mujoco.mujoco_rendering.",
+)
+#: MjModel fields captured (prefix): per-element data that a task may change at reset.
+_MODEL_PREFIXES = ("body_", "geom_", "site_", "jnt_", "dof_", "actuator_", "eq_", "tendon_", "light_", "cam_")
+
+_TAG = "__snapshot__"  # the key of a tagged node: {_TAG: kind, "value": ...}
+
+
+class SnapshotError(RuntimeError):
+    """A snapshot that does not fit the object it is restored into (another task, another env stack)."""
+
+
+def _tagged(kind: str, value: Any) -> dict[str, Any]:
+    return {_TAG: kind, "value": value}
+
+
+def _walked(obj: Any) -> bool:
+    cls = type(obj)
+    module = cls.__module__ or ""
+    if module.split(".")[0] not in WALKED_PACKAGES:
+        return False
+    qualified = f"{module}.{cls.__qualname__}"
+    return not qualified.startswith(_SKIPPED_CLASS_PREFIXES) and hasattr(obj, "__dict__")
+
+
+def _attributes(obj: Any) -> list[tuple[str, Any]]:
+    """The instance attributes of a walked object that are state (``snapshot_stateless`` / ``snapshot_skip``)."""
+    if getattr(type(obj), "snapshot_stateless", False):
+        return []
+    skip = getattr(type(obj), "snapshot_skip", frozenset())
+    return [(k, v) for k, v in vars(obj).items() if k not in skip and _keep(v)]
+
+
+# ------------------------------------------------------------------------------------------------------- capture
+
+
+def capture(obj: Any) -> Any:
+    """The plain-data snapshot of ``obj`` (see the module docstring). Objects reached twice are captured once:
+    the second place holds a reference to the first."""
+    return _Capture().value(obj, "")
+
+
+class _Capture:
+    def __init__(self) -> None:
+        self.paths: dict[int, str] = {}  # id(object) -> path of its first capture
+        self.keep: list[Any] = []  # keeps captured objects alive so that their ids stay unique
+
+    def value(self, obj: Any, path: str) -> Any:
+        if obj is None or isinstance(obj, (bool, int, float, str, bytes, complex)):
+            return obj
+        if isinstance(obj, np.ndarray):
+            return obj.copy()
+        if isinstance(obj, np.generic):
+            return obj.copy()
+        module = type(obj).__module__ or ""
+        if module.startswith("torch"):
+            return self.torch_value(obj)
+        if module.startswith("mujoco"):
+            if id(obj) in self.paths:  # a task's second handle on its MjData / MjModel
+                return _tagged("ref", self.paths[id(obj)])
+            self.paths[id(obj)] = path
+            self.keep.append(obj)
+            return self.mujoco_value(obj)
+        if isinstance(obj, np.random.Generator):
+            return _tagged("generator", obj.bit_generator.state)
+        if isinstance(obj, np.random.RandomState):
+            return _tagged("random_state", obj.get_state(legacy=False))
+        if isinstance(obj, random.Random):
+            return _tagged("python_random", _plain_tuple(obj.getstate()))
+        if isinstance(obj, dict):
+            return _tagged("dict", [(k, self.value(v, f"{path}[{k!r}]")) for k, v in obj.items() if _keep(v)])
+        if isinstance(obj, (list, tuple)):
+            items = [self.value(v, f"{path}[{i}]") for i, v in enumerate(obj)]
+            return _tagged("list" if isinstance(obj, list) else "tuple", items)
+        if _walked(obj):
+            if id(obj) in self.paths:
+                return _tagged("ref", self.paths[id(obj)])
+            self.paths[id(obj)] = path
+            self.keep.append(obj)
+            attrs = {k: self.value(v, f"{path}.{k}") for k, v in _attributes(obj)}
+            return _tagged("object", attrs)
+        return _tagged("skipped", type(obj).__qualname__)
+
+    @staticmethod
+    def torch_value(obj: Any) -> Any:
+        import torch
+
+        if isinstance(obj, torch.Generator):
+            return _tagged("torch_generator", obj.get_state())
+        if isinstance(obj, torch.Tensor):
+            return obj.detach().clone()
+        if isinstance(obj, torch.nn.Module):
+            return _tagged("torch_module", {k: v.detach().clone() for k, v in obj.state_dict().items()})
+        return _tagged("skipped", type(obj).__qualname__)
+
+    @staticmethod
+    def mujoco_value(obj: Any) -> Any:
+        import mujoco
+
+        if isinstance(obj, mujoco.MjData):
+            fields = {name: value.copy() for name, value in _array_fields(obj)}
+            return _tagged("mjdata", {"time": float(obj.time), "fields": fields})
+        if isinstance(obj, mujoco.MjModel):
+            fields = {name: value.copy() for name, value in _array_fields(obj) if name.startswith(_MODEL_PREFIXES)}
+            opt = {name: _copy(value) for name, value in _option_fields(obj.opt)}
+            return _tagged("mjmodel", {"fields": fields, "opt": opt})
+        return _tagged("skipped", type(obj).__qualname__)
+
+
+def _keep(value: Any) -> bool:
+    """Whether an attribute is captured at all: functions, methods, classes and modules are code, not state."""
+    return not (
+        inspect.isroutine(value) or inspect.isclass(value) or inspect.ismodule(value) or isinstance(value, np.ufunc)
+    )
+
+
+def _plain_tuple(value: Any) -> Any:
+    return [_plain_tuple(v) for v in value] if isinstance(value, tuple) else value
+
+
+def _copy(value: Any) -> Any:
+    return value.copy() if isinstance(value, np.ndarray) else value
+
+
+_ARRAY_FIELDS: dict[tuple[type, int], tuple[str, ...]] = {}
+
+
+def _array_fields(obj: Any) -> list[tuple[str, np.ndarray]]:
+    """``(name, array)`` of every numpy-array attribute of a MuJoCo struct (the names cached per type)."""
+    key = (type(obj), 0)
+    names = _ARRAY_FIELDS.get(key)
+    if names is None:
+        names = tuple(n for n in dir(obj) if not n.startswith("_") and isinstance(getattr(obj, n, None), np.ndarray))
+        _ARRAY_FIELDS[key] = names
+    return [(n, getattr(obj, n)) for n in names]
+
+
+def _option_fields(opt: Any) -> list[tuple[str, Any]]:
+    out = []
+    for name in dir(opt):
+        if name.startswith("_"):
+            continue
+        value = getattr(opt, name)
+        if isinstance(value, (np.ndarray, int, float)) and not isinstance(value, bool):
+            out.append((name, value))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------------- restore
+
+
+def restore(obj: Any, snapshot: Any) -> None:
+    """Write ``snapshot`` (from :func:`capture` of an object built the same way) into ``obj`` in place.
+
+    Raises:
+        SnapshotError: the snapshot does not fit (another kind of object, an attribute holding an object that the
+            live object lacks, an array of another shape where it must be copied in place).
+    """
+    job = _Restore()
+    result = job.value(obj, snapshot, "")
+    if result is not obj:
+        raise SnapshotError(f"the snapshot of a {_kind(snapshot)} cannot be restored into a {type(obj).__name__}")
+    for apply in job.mujoco_last:
+        apply()
+
+
+def _kind(node: Any) -> str:
+    return node.get(_TAG, "value") if isinstance(node, dict) else type(node).__name__
+
+
+class _Restore:
+    def __init__(self) -> None:
+        self.mujoco_last: list[Any] = []
+
+    def value(self, live: Any, node: Any, path: str) -> Any:
+        """The value the attribute at ``path`` takes: ``live`` itself, updated in place where it can be, or a
+        new plain value."""
+        if isinstance(node, np.ndarray):
+            if (
+                isinstance(live, np.ndarray)
+                and live.shape == node.shape
+                and live.dtype == node.dtype
+                and live.flags.writeable
+            ):
+                np.copyto(live, node)
+                return live
+            return node.copy()
+        if not isinstance(node, dict) or _TAG not in node:
+            if type(node).__module__.startswith("torch"):
+                return self.tensor(live, node)
+            return node.copy() if isinstance(node, np.generic) else node
+        kind, value = node[_TAG], node["value"]
+        if kind == "skipped" or kind == "ref":
+            return live
+        if kind == "generator":
+            gen = live if isinstance(live, np.random.Generator) else _new_generator(value, path)
+            gen.bit_generator.state = value
+            return gen
+        if kind == "random_state":
+            state = live if isinstance(live, np.random.RandomState) else np.random.RandomState()
+            state.set_state(value)
+            return state
+        if kind == "python_random":
+            rng = live if isinstance(live, random.Random) else random.Random()
+            rng.setstate(_as_tuple(value))
+            return rng
+        if kind == "torch_generator":
+            import torch
+
+            gen = live if isinstance(live, torch.Generator) else torch.Generator()
+            gen.set_state(value)
+            return gen
+        if kind == "torch_module":
+            if live is None:
+                raise SnapshotError(f"{path}: a torch module is missing from the live object")
+            live.load_state_dict(value)
+            return live
+        if kind == "dict":
+            return self.mapping(live, value, path)
+        if kind in ("list", "tuple"):
+            return self.sequence(live, kind, value, path)
+        if kind == "object":
+            return self.object(live, value, path)
+        if kind == "mjdata":
+            self.mujoco_last.append(lambda: _restore_mjdata(live, value, path))
+            return live
+        if kind == "mjmodel":
+            self.mujoco_last.insert(0, lambda: _restore_mjmodel(live, value, path))
+            return live
+        raise SnapshotError(f"{path}: unknown snapshot node {kind!r}")
+
+    def tensor(self, live: Any, node: Any) -> Any:
+        import torch
+
+        if isinstance(live, torch.Tensor) and live.shape == node.shape and live.dtype == node.dtype:
+            with torch.no_grad():
+                live.copy_(node)
+            return live
+        return node.clone()
+
+    def mapping(self, live: Any, items: list, path: str) -> Any:
+        target = live if isinstance(live, dict) else {}
+        for key, node in items:
+            new = self.value(target.get(key), node, f"{path}[{key!r}]")
+            if key not in target or target[key] is not new:
+                target[key] = new
+        return target
+
+    def sequence(self, live: Any, kind: str, items: list, path: str) -> Any:
+        same = isinstance(live, (list, tuple)) and len(live) == len(items)
+        values = [self.value(live[i] if same else None, node, f"{path}[{i}]") for i, node in enumerate(items)]
+        if kind == "list":
+            if isinstance(live, list) and same:
+                live[:] = values
+                return live
+            return values
+        if same and isinstance(live, tuple):
+            if all(a is b for a, b in zip(live, values)):
+                return live
+            return type(live)(*values) if hasattr(live, "_fields") else tuple(values)
+        return tuple(values)
+
+    def object(self, live: Any, attrs: dict[str, Any], path: str) -> Any:
+        if live is None or not hasattr(live, "__dict__"):
+            raise SnapshotError(f"{path}: the snapshot holds an object where the live env has {live!r}")
+        state = vars(live)
+        for name, node in attrs.items():
+            current = state.get(name)
+            new = self.value(current, node, f"{path}.{name}")
+            if name not in state or current is not new:
+                object.__setattr__(live, name, new)  # frozen dataclasses too
+        return live
+
+
+def _new_generator(state: dict[str, Any], path: str) -> np.random.Generator:
+    name = state.get("bit_generator")
+    bit_generator = getattr(np.random, str(name), None)
+    if not (isinstance(bit_generator, type) and issubclass(bit_generator, np.random.BitGenerator)):
+        raise SnapshotError(f"{path}: unknown numpy bit generator {name!r}")
+    return np.random.Generator(bit_generator())
+
+
+def _as_tuple(value: Any) -> Any:
+    return tuple(_as_tuple(v) for v in value) if isinstance(value, list) else value
+
+
+def _restore_mjdata(data: Any, value: dict[str, Any], path: str) -> None:
+    if data is None:
+        raise SnapshotError(f"{path}: MuJoCo data is missing from the live env")
+    for name, array in value["fields"].items():
+        live = getattr(data, name, None)
+        if isinstance(live, np.ndarray) and live.shape == array.shape:
+            live[...] = array
+    data.time = value["time"]
+
+
+def _restore_mjmodel(model: Any, value: dict[str, Any], path: str) -> None:
+    if model is None:
+        raise SnapshotError(f"{path}: the MuJoCo model is missing from the live env")
+    for name, array in value["fields"].items():
+        live = getattr(model, name, None)
+        if not (isinstance(live, np.ndarray) and live.shape == array.shape):
+            raise SnapshotError(f"{path}.{name}: the MuJoCo model differs (another scene?)")
+        live[...] = array
+    for name, field in value["opt"].items():
+        current = getattr(model.opt, name)
+        if isinstance(current, np.ndarray):
+            current[...] = field
+        else:
+            setattr(model.opt, name, field)
+
+
+def snapshot_nbytes(snapshot: Any) -> int:
+    """Bytes of the arrays and tensors in a snapshot (its size on disk, about)."""
+    if isinstance(snapshot, np.ndarray):
+        return int(snapshot.nbytes)
+    if type(snapshot).__module__.startswith("torch") and hasattr(snapshot, "element_size"):
+        return int(snapshot.element_size() * snapshot.nelement())
+    if isinstance(snapshot, dict):
+        return sum(snapshot_nbytes(v) for v in snapshot.values())
+    if isinstance(snapshot, (list, tuple)):
+        return sum(snapshot_nbytes(v) for v in snapshot)
+    return 0
+
+
+__all__ = ["SnapshotError", "capture", "restore", "snapshot_nbytes"]
