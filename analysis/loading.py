@@ -20,6 +20,7 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -149,8 +150,93 @@ def _experiment(tags: dict[str, str]) -> str | None:
     return tags.get(schema.EXPERIMENT_TAG, tags.get(schema.LEGACY_EXPERIMENT_TAG))
 
 
-def _run_row(sweep: str, run) -> dict:
-    tags = run.data.tags
+@dataclass(frozen=True)
+class _StoredRun:
+    """What the analysis reads of one run: its info, its tags, the largest step of its latest metric values (NaN:
+    none) and the keys of the metrics it logged."""
+
+    run_id: str
+    run_name: str
+    status: str
+    start_time: int | None
+    tags: dict[str, str]
+    reached: float
+    metric_keys: frozenset[str]
+
+    @classmethod
+    def of(cls, run) -> _StoredRun:
+        """From an MLflow ``Run`` (any store)."""
+        return cls(
+            run.info.run_id,
+            run.info.run_name,
+            run.info.status,
+            run.info.start_time,
+            dict(run.data.tags),
+            _latest_step(run),
+            frozenset(run.data.metrics),
+        )
+
+
+def _stored_runs_sql(uri: str, experiment_id: str, metrics: Sequence[str]) -> list[_StoredRun]:
+    """Every active run of one experiment read from a SQL store's tables: the run rows, the ``mp3rl.*`` tags (and
+    MLflow's own), the largest latest step, and which of ``metrics`` each run logged. The same as
+    :meth:`_StoredRun.of` over ``search_runs``, without the params and the other metrics' values that
+    ``search_runs`` builds objects for (8,000 Meta-World runs: ~0.9 M objects)."""
+    import sqlalchemy as sa
+
+    active = "FROM runs r WHERE r.experiment_id = :e AND r.lifecycle_stage = 'active'"
+    engine = sa.create_engine(uri)
+    try:
+        with engine.connect() as conn:
+            e = {"e": int(experiment_id)}
+            rows = conn.execute(sa.text(f"SELECT r.run_uuid, r.name, r.status, r.start_time {active}"), e).all()
+            tags: dict[str, dict[str, str]] = {row[0]: {} for row in rows}
+            for run_id, key, value in conn.execute(
+                sa.text(
+                    "SELECT t.run_uuid, t.key, t.value FROM tags t JOIN runs r ON t.run_uuid = r.run_uuid WHERE "
+                    "r.experiment_id = :e AND r.lifecycle_stage = 'active' AND (t.key LIKE 'mp3rl.%' OR t.key LIKE "
+                    "'mlflow.%')"
+                ),
+                e,
+            ):
+                tags[run_id][key] = value
+            reached: dict[str, Any] = dict(
+                conn.execute(
+                    sa.text(
+                        "SELECT m.run_uuid, MAX(m.step) FROM latest_metrics m JOIN runs r ON m.run_uuid = r.run_uuid "
+                        "WHERE r.experiment_id = :e AND r.lifecycle_stage = 'active' GROUP BY m.run_uuid"
+                    ),
+                    e,
+                ).all()
+            )
+            logged: dict[str, set[str]] = {row[0]: set() for row in rows}
+            query = sa.text(
+                "SELECT m.run_uuid, m.key FROM latest_metrics m JOIN runs r ON m.run_uuid = r.run_uuid WHERE "
+                "r.experiment_id = :e AND r.lifecycle_stage = 'active' AND m.key IN :keys"
+            ).bindparams(sa.bindparam("keys", expanding=True))
+            for run_id, key in conn.execute(query, {**e, "keys": list(metrics)}):
+                logged[run_id].add(key)
+    finally:
+        engine.dispose()
+    return [
+        _StoredRun(
+            run_id,
+            name,
+            status,
+            start_time,
+            tags[run_id],
+            float(reached[run_id]) if reached.get(run_id) is not None else float("nan"),
+            frozenset(logged[run_id]),
+        )
+        for run_id, name, status, start_time in rows
+    ]
+
+
+def _run_row(sweep: str, run: Any) -> dict:
+    """One row of :attr:`RunData.runs` from a :class:`_StoredRun` or an MLflow ``Run``."""
+    if not isinstance(run, _StoredRun):
+        run = _StoredRun.of(run)
+    tags = run.tags
     experiment = _experiment(tags)
     missing = [
         t for t in REQUIRED_TAGS if t not in tags and not (t == schema.EXPERIMENT_TAG and experiment is not None)
@@ -165,14 +251,14 @@ def _run_row(sweep: str, run) -> dict:
     if budget is not None and not isinstance(budget, (int, float)):
         excluded = excluded or f"tag {schema.BUDGET_TAG}={tags.get(schema.BUDGET_TAG)!r} is not a number"
         budget = None
-    status = run.info.status
-    reached = _latest_step(run)
+    status = run.status
+    reached = run.reached
     budget_value = float(budget) if budget is not None else float("nan")
     complete = status == "FINISHED" and (np.isnan(budget_value) or (not np.isnan(reached) and reached >= budget_value))
     row = {
         "sweep": sweep,
-        "run_id": run.info.run_id,
-        "run_name": run.info.run_name,
+        "run_id": run.run_id,
+        "run_name": run.run_name,
         "status": status,
         "algorithm": tags.get(schema.ALGORITHM_TAG),
         "label": tags.get(schema.LABEL_TAG) or tags.get(schema.ALGORITHM_TAG),
@@ -185,7 +271,7 @@ def _run_row(sweep: str, run) -> dict:
         "failed": status in FAILED_STATUSES,
         "error": tags.get(schema.ERROR_TAG),
         "excluded": excluded,
-        "start_time": run.info.start_time,
+        "start_time": run.start_time,
         "video": tags.get(schema.VIDEO_TAG),
     }
     for key, value in tags.items():
@@ -294,6 +380,7 @@ def load_runs(
         raise AnalysisInputError("metrics: give at least one metric name, e.g. 'eval/success_rate'")
     uri = resolve_tracking_uri(tracking_uri)
     client = MlflowClient(tracking_uri=uri)
+    sql_store = uri.split(":", 1)[0].split("+", 1)[0] in SQL_SCHEMES
     rows, runs_by_id = [], {}
     for sweep in dict.fromkeys(sweeps):
         experiment = client.get_experiment_by_name(sweep)
@@ -302,9 +389,13 @@ def load_runs(
             raise AnalysisInputError(
                 f"sweep {sweep!r}: no MLflow experiment of that name; experiments in the store: {names}"
             )
-        for run in _search_all_runs(client, experiment.experiment_id):
+        if sql_store:  # only what the analysis uses, straight from the tables
+            stored = _stored_runs_sql(uri, experiment.experiment_id, metrics)
+        else:
+            stored = [_StoredRun.of(run) for run in _search_all_runs(client, experiment.experiment_id)]
+        for run in stored:
             rows.append(_run_row(sweep, run))
-            runs_by_id[run.info.run_id] = run
+            runs_by_id[run.run_id] = run
     runs = pd.DataFrame(rows, columns=list(RUN_COLUMNS) if not rows else None)
     for column in RUN_COLUMNS:
         if column not in runs.columns:
@@ -326,9 +417,9 @@ def load_runs(
         (row, metric)
         for row in usable.itertuples(index=False)
         for metric in metrics
-        if metric in runs_by_id[row.run_id].data.metrics
+        if metric in runs_by_id[row.run_id].metric_keys
     ]
-    if uri.split(":", 1)[0].split("+", 1)[0] in SQL_SCHEMES:  # a database: one query per metric and 500 runs
+    if sql_store:  # a database: one query per metric and 500 runs
         bulk = {
             metric: _metric_histories_sql(uri, [row.run_id for row, m in jobs if m == metric], metric)
             for metric in metrics
