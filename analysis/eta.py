@@ -330,3 +330,17 @@ def sweep_eta_from_mlflow(tracking_uri: str, sweep: str, now: float | None = Non
     starts = [t.started_at for t in known if t.started_at is not None]
     now = time.time() if now is None else now
     return estimate_eta(trials, now, min(starts) if starts else now)
+
+
+def running_sweep_lines(tracking_uri: str | None, sweeps: Sequence[str]) -> list[str]:
+    """``"<sweep> is running: elapsed ..., ETA ..."`` for each of ``sweeps`` with a RUNNING run (``mp3rl report``;
+    the tracking URI as :func:`mp3rl.analysis.loading.resolve_tracking_uri` resolves it)."""
+    from mp3rl.analysis.loading import resolve_tracking_uri
+
+    uri = resolve_tracking_uri(tracking_uri)
+    lines = []
+    for sweep in sweeps:
+        e = sweep_eta_from_mlflow(uri, sweep)
+        if e is not None:
+            lines.append(f"{sweep} is running: {e.text()}")
+    return lines

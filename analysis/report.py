@@ -29,6 +29,7 @@ from rliable import metrics as rly_metrics
 
 from mp3rl.analysis import run_schema as schema
 from mp3rl.analysis.alignment import DEFAULT_GRID_POINTS, align, final_scores
+from mp3rl.analysis.eta import running_sweep_lines
 from mp3rl.analysis.loading import AnalysisInputError, RunData, load_runs, logged_metric_names
 from mp3rl.analysis.metrics import (
     AGGREGATE_METRICS,
@@ -630,6 +631,8 @@ def main(argv: list[str] | None = None) -> int:
         y_scale=args.y_scale,
     )
     print(f"mp3rl report: wrote {index}{' (partial sweep)' if data.partial else ''}")
+    for line in running_sweep_lines(args.tracking_uri, args.sweeps):  # elapsed and ETA of a sweep still running
+        print(f"mp3rl report: {line}")
     return 0
 
 
