@@ -40,6 +40,11 @@ RESTORED_ITERATION_TAG = "mp3rl.restored_iteration"  #: the iteration of the che
 SUPERSEDED_STEPS_TAG = "mp3rl.superseded_steps"  #: ``"S-M"`` (comma-separated): env steps a restore skipped
 UNREADABLE_CHECKPOINTS_TAG = "mp3rl.unreadable_checkpoints"  #: checkpoint folders set aside (comma-separated)
 VIDEO_TAG = "mp3rl.video"  #: :data:`VIDEO_ARTIFACT`, or "not available: ..." / "failed: ..."
+#: how the run continued after its last restore: "exact" (from a checkpoint holding every actor's envs and RNGs:
+#: the history is the uninterrupted run's) or "approximate" (a checkpoint without them: fresh env seeds from there
+#: on); absent on a run that was never restored
+RESUME_TAG = "mp3rl.resume"
+RESUME_EXACT, RESUME_APPROXIMATE = "exact", "approximate"
 
 # ----------------------------------------------------------------------------------------------------- artifacts
 CONFIG_ARTIFACT = "config.yaml"  #: the resolved algorithm config
@@ -69,3 +74,10 @@ EVAL_TIME_METRIC = "time/eval_s"
 ITERATION_TIME_METRIC = "time/iteration_s"  #: seconds of the whole iteration
 ENV_STEPS_PER_S_METRIC = "time/env_steps_per_s"  #: env steps sampled per second of sampling
 PEAK_RSS_PREFIX = "system/peak_rss_mb_"  #: ``<prefix>driver`` / ``learner`` / ``rollout<j>``: peak RSS in MiB
+
+
+def is_measurement(metric: str) -> bool:
+    """Whether ``metric`` measures the run's execution (timings, memory, actor restarts and re-sampled batches)
+    rather than its learning: these differ between two runs of the same record, and exactness comparisons
+    (a resumed run against the uninterrupted one, ``mp3rl reproduce``) leave them out."""
+    return metric.startswith(("time/", "system/")) or metric in (ACTOR_RESTARTS_METRIC, RESAMPLED_BATCHES_METRIC)

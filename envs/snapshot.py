@@ -20,7 +20,8 @@ What is captured, per kind of value:
 * ``mujoco.MjModel``: the per-element fields that tasks change at reset (body, geom, site, joint, dof,
   actuator, equality and tendon fields, e.g. a goal site's position or Meta-World's mocap weld) and the scalar
   and vector fields of ``opt``; constant bulk data (meshes, textures, height fields, names) is left out.
-* objects of mp3rl, gymnasium and Meta-World classes: their instance attributes, recursively. Spaces, env specs,
+* objects of mp3rl, gymnasium and Meta-World classes, and of the package that defines the captured object (a
+  plugin's env or policy): their instance attributes, recursively. Spaces, env specs,
   renderers, callables and objects of other libraries are skipped: they hold configuration, not episode state.
   A class says what of it is no state with two class attributes: ``snapshot_stateless = True`` (the object is
   configuration and memoised pure functions of it, e.g. a movement primitive bound to its time grid: a fresh one
@@ -40,7 +41,8 @@ from typing import Any
 
 import numpy as np
 
-#: The packages whose objects are walked into (by the module their class is defined in).
+#: The packages whose objects are always walked into (by the module their class is defined in); :func:`capture` adds
+#: the package of the captured object itself and, for an env, of its innermost env (a plugin's env or policy).
 WALKED_PACKAGES = ("mp3rl", "gymnasium", "metaworld")
 #: Classes of those packages that are never walked into (configuration, or handles to rendering contexts).
 _SKIPPED_CLASS_PREFIXES = (
@@ -62,10 +64,14 @@ def _tagged(kind: str, value: Any) -> dict[str, Any]:
     return {_TAG: kind, "value": value}
 
 
-def _walked(obj: Any) -> bool:
+def _package(obj: Any) -> str:
+    return (type(obj).__module__ or "").split(".")[0]
+
+
+def _walked(obj: Any, packages: frozenset[str]) -> bool:
     cls = type(obj)
     module = cls.__module__ or ""
-    if module.split(".")[0] not in WALKED_PACKAGES:
+    if module.split(".")[0] not in packages:
         return False
     qualified = f"{module}.{cls.__qualname__}"
     return not qualified.startswith(_SKIPPED_CLASS_PREFIXES) and hasattr(obj, "__dict__")
@@ -85,11 +91,13 @@ def _attributes(obj: Any) -> list[tuple[str, Any]]:
 def capture(obj: Any) -> Any:
     """The plain-data snapshot of ``obj`` (see the module docstring). Objects reached twice are captured once:
     the second place holds a reference to the first."""
-    return _Capture().value(obj, "")
+    roots = {_package(obj), _package(getattr(obj, "unwrapped", obj))} - {"builtins", ""}
+    return _Capture(frozenset(WALKED_PACKAGES) | roots).value(obj, "")
 
 
 class _Capture:
-    def __init__(self) -> None:
+    def __init__(self, packages: frozenset[str]) -> None:
+        self.packages = packages
         self.paths: dict[int, str] = {}  # id(object) -> path of its first capture
         self.keep: list[Any] = []  # keeps captured objects alive so that their ids stay unique
 
@@ -120,7 +128,7 @@ class _Capture:
         if isinstance(obj, (list, tuple)):
             items = [self.value(v, f"{path}[{i}]") for i, v in enumerate(obj)]
             return _tagged("list" if isinstance(obj, list) else "tuple", items)
-        if _walked(obj):
+        if _walked(obj, self.packages):
             if id(obj) in self.paths:
                 return _tagged("ref", self.paths[id(obj)])
             self.paths[id(obj)] = path

@@ -68,5 +68,33 @@ class Learner:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.algorithm.load_state_dict(state)
 
+    def process_rng_state(self) -> dict[str, Any]:
+        """The process-wide generators (torch's, numpy's legacy global, Python's ``random``) as plain data. The
+        algorithms draw from generators of their own (in :meth:`state_dict`); these are kept too so that code
+        drawing from a global one (a plugin algorithm, a library) also continues exactly after a restore."""
+        import random
+
+        import numpy as np
+        import torch
+
+        kind, keys, pos, has_gauss, cached = np.random.get_state()
+        return {
+            "torch": torch.get_rng_state(),
+            "numpy": {"keys": keys, "pos": int(pos), "has_gauss": int(has_gauss), "cached_gaussian": float(cached)},
+            "python": {"internal": list(random.getstate()[1]), "gauss_next": random.getstate()[2]},
+        }
+
+    def load_process_rng_state(self, state: dict[str, Any]) -> None:
+        """Set the generators :meth:`process_rng_state` returned."""
+        import random
+
+        import numpy as np
+        import torch
+
+        torch.set_rng_state(state["torch"])
+        n = state["numpy"]
+        np.random.set_state(("MT19937", n["keys"], n["pos"], n["has_gauss"], n["cached_gaussian"]))
+        random.setstate((3, tuple(state["python"]["internal"]), state["python"]["gauss_next"]))
+
     def peak_rss_mb(self) -> float:
         return peak_rss_mb()

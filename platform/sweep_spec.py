@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import functools
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -240,6 +240,8 @@ class ValidatedSweep:
     spec: SweepSpec
     trials: tuple[TrialSpec, ...]
     episode_lengths: dict[str, int] = field(default_factory=dict)
+    #: the sweep file's text as read (every run keeps it as provenance); ``None`` for a document built in code
+    source_text: str | None = None
 
     @property
     def total_env_steps(self) -> int:
@@ -323,7 +325,7 @@ def load_sweep_file(path: str | Path) -> ValidatedSweep:
         raise SweepError(
             "(file)", f"not UTF-8 text (byte 0x{raw[err.start]:02x} at offset {err.start}): a sweep file is YAML text"
         ) from None
-    return validate_sweep(parse_sweep_text(text))
+    return replace(validate_sweep(parse_sweep_text(text)), source_text=text)
 
 
 def parse_sweep_text(text: str) -> Any:

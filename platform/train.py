@@ -30,7 +30,8 @@ def train_one_trial(sweep: ValidatedSweep) -> int:
     ensure_experiment(uri, spec.name)
     init_ray()
     ckpt_root = Path(spec.storage_path).resolve() / spec.name / trial.trial_id
-    session = TrialSession(spec.name, trial, TrialSettings.of(spec), uri)
+    provenance = {"source_name": " ".join(["mp3rl", *sys.argv[1:]]), "sweep_file": sweep.source_text}
+    session = TrialSession(spec.name, trial, TrialSettings.of(spec), uri, provenance=provenance)
     kept = _continue_from_checkpoint(session, ckpt_root, spec.name)
     try:
         while not session.done:

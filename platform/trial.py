@@ -155,6 +155,13 @@ class TrialLoop:
         self.actor_restarts = 0
         self.learner: Any = None
         self.actors: list[Any] = []
+        # per rollout actor, its state (RolloutWorker.state) after its last gathered batch: what a replacement
+        # continues from, and what a checkpoint holds of the actors; None before an actor's first batch (a fresh
+        # actor built with generation 0 is then the same)
+        self.actor_states: list[dict[str, Any] | None] = [None] * self.num_actors
+        # False once the trial continued from a checkpoint without actor states (written before they were kept):
+        # its actors then restarted with fresh env seeds, and the history is not the uninterrupted one
+        self.exact = True
         if processes is not None and len(processes.actors) != self.num_actors:
             processes.kill()
             processes = None
@@ -273,7 +280,9 @@ class TrialLoop:
         return processes
 
     def _replace_actor(self, j: int, err: Exception) -> None:
-        """Start a fresh rollout actor j (same bundle) after it died; too many restarts fail the trial."""
+        """Start rollout actor j afresh (same bundle) after it died, continuing from its state after its last
+        gathered batch, so that it samples exactly what the dead actor would have; too many restarts fail the
+        trial."""
         self.actor_restarts += 1
         if self.actor_restarts > self.max_restarts:
             raise RuntimeError(
@@ -281,7 +290,19 @@ class TrialLoop:
                 f"{self.max_restarts} is used up: {err}"
             ) from err
         self.ray.kill(self.actors[j], no_restart=True)
-        self.actors[j] = self._start_actor(j, generation=self.iteration + 1000 * self.actor_restarts)
+        self._restart_actor(j)
+
+    def _restart_actor(self, j: int) -> None:
+        """A new rollout actor j that continues from :attr:`actor_states` ``[j]`` (actor calls from this driver run
+        in order: the state is loaded before any call made after this one). Without a kept state (a trial
+        continued from a checkpoint that holds none) it starts with fresh env seeds instead."""
+        state = self.actor_states[j]
+        if state is None and not self.exact:
+            self.actors[j] = self._start_actor(j, generation=self.iteration + 1000 * self.actor_restarts)
+            return
+        self.actors[j] = self._start_actor(j, generation=0)
+        if state is not None:
+            self.actors[j].load_state.remote(state)
 
     def _dispatch(self, call) -> list[tuple[Any, Any]]:
         """Start ``call(actor, j) -> refs`` on every rollout actor; returns ``[(actor, refs)]`` for :meth:`_gather`."""
@@ -296,7 +317,7 @@ class TrialLoop:
         for j, (actor, refs) in enumerate(started):
             while True:
                 try:
-                    # a sample call returns [batch, stats]: waiting on stats is enough to see the actor die
+                    # a sample call returns [batch, stats, state]: waiting on the last is enough to see it die
                     self.ray.get(refs[-1] if isinstance(refs, list) else refs)
                     results.append(refs)
                     break
@@ -330,8 +351,8 @@ class TrialLoop:
 
         def sample(actor, j):
             return list(
-                actor.sample.options(num_returns=2).remote(
-                    self.weights_ref, self.iteration, self.decisions_per_env, self.total_envs
+                actor.sample.options(num_returns=3).remote(
+                    self.weights_ref, self.iteration, self.decisions_per_env, self.total_envs, True
                 )
             )
 
@@ -341,6 +362,8 @@ class TrialLoop:
         out = self._gather(started, sample)
         batch_refs = [r[0] for r in out]
         stats = self.ray.get([r[1] for r in out])
+        # held by the driver (not as refs): a replacement on another node must still find them
+        self.actor_states = self.ray.get([r[2] for r in out])
         t1 = time.perf_counter()
         update_ref = self.learner.update.remote(*batch_refs)
         records: list[tuple[int, dict[str, float]]] = []
@@ -466,23 +489,54 @@ class TrialLoop:
     def state_dict(self) -> dict[str, Any]:
         return {
             "algorithm": self.ray.get(self.learner.state_dict.remote()),
+            "learner_rng": self.ray.get(self.learner.process_rng_state.remote()),
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "actor_restarts": self.actor_restarts,
             "held": self.held,  # its evaluation runs after the restore, with the same (restored) weights
+            "actors": self.actor_states,
+            "exact": self.exact,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Continue from ``state``: learner restored, rollout actors restarted with fresh env seeds."""
+        """Continue from ``state``: learner restored, each rollout actor loads its state (the trial goes on as if
+        never interrupted). A checkpoint written before actor states were kept has none: the actors then restart
+        with fresh env seeds and :attr:`exact` turns False."""
+        from ray.exceptions import RayActorError
+
         self.ray.get(self.learner.load_state_dict.remote(state["algorithm"]))
+        if "learner_rng" in state:
+            self.ray.get(self.learner.load_process_rng_state.remote(state["learner_rng"]))
         self.iteration, self.env_steps = int(state["iteration"]), int(state["env_steps"])
         self.actor_restarts = int(state["actor_restarts"])
         held = state.get("held")  # absent in checkpoints written before evaluation overlapped
         self.held = None if held is None else (int(held[0]), dict(held[1]))
         self.weights_ref = self.learner.policy_weights.remote()
-        for j, actor in enumerate(self.actors):
-            self.ray.kill(actor, no_restart=True)
-            self.actors[j] = self._start_actor(j, generation=self.iteration)
+        actor_states = state.get("actors")
+        self.exact = bool(state.get("exact", True)) and actor_states is not None
+        if actor_states is None:
+            actor_states = [None] * self.num_actors
+            for j, actor in enumerate(self.actors):
+                self.ray.kill(actor, no_restart=True)
+                self.actors[j] = self._start_actor(j, generation=self.iteration)
+            self.actor_states = actor_states
+            return
+        if len(actor_states) != self.num_actors:
+            raise checkpoints.CheckpointError(
+                f"the checkpoint holds {len(actor_states)} rollout actors' states, the trial has "
+                f"resources.rollout_actors={self.num_actors}"
+            )
+        self.actor_states = list(actor_states)
+        loads = [
+            actor.load_state.remote(s) if s is not None else actor.reset.remote(*self._actor_args(j, 0))
+            for j, (actor, s) in enumerate(zip(self.actors, self.actor_states))
+        ]
+        for j, ref in enumerate(loads):
+            try:
+                self.ray.get(ref)
+            except RayActorError:  # died meanwhile: a new one continues from the same state
+                self.ray.kill(self.actors[j], no_restart=True)
+                self._restart_actor(j)
 
     def close(self) -> None:
         """Kill the learner and the rollout actors (nothing after :meth:`detach`)."""
@@ -510,6 +564,7 @@ class TrialSession:
         tracking_uri: str,
         placement_group: Any = None,
         processes: TrialProcesses | None = None,
+        provenance: dict[str, Any] | None = None,
     ):
         from mp3rl.platform.tracking import RunTracker
 
@@ -536,7 +591,31 @@ class TrialSession:
         if trigger is not None:
             self.tracker.extra_tags[schema.REPLAN_TRIGGER_TAG] = trigger
         self.tracker.start(existing.info.run_id if existing is not None else None)
+        self._record_provenance(provenance or {}, reopened=existing is not None)
         self.tracker.log_dict(self.loop.layout(), schema.LAYOUT_ARTIFACT)
+
+    def _record_provenance(self, given: dict[str, Any], reopened: bool) -> None:
+        """Tag the run with :func:`mp3rl.platform.provenance.run_provenance` (``given``: ``source_name``,
+        ``sweep_file``). A re-opened run keeps its first attempt's provenance; the compared fields in which this
+        attempt differs are named in :data:`~mp3rl.platform.provenance.CHANGED_ON_RESUME_TAG`."""
+        from mlflow.entities import RunTag
+
+        from mp3rl.platform import provenance
+
+        tags, artifacts = provenance.run_provenance(given.get("source_name"), given.get("sweep_file"))
+        client, run_id = self.tracker.client, self.tracker.run_id
+        if reopened:
+            recorded = client.get_run(run_id).data.tags
+            if provenance.GIT_COMMIT_TAG in recorded:
+                changed = sorted({k for k, _, _ in provenance.differences(recorded, tags)})
+                before = recorded.get(provenance.CHANGED_ON_RESUME_TAG, "")
+                names = sorted(set(filter(None, before.split(","))) | set(changed))
+                if names:
+                    client.set_tag(run_id, provenance.CHANGED_ON_RESUME_TAG, ",".join(names))
+                return
+        client.log_batch(run_id, tags=[RunTag(k, v) for k, v in sorted(tags.items())])
+        for path, text in artifacts.items():
+            client.log_text(run_id, text, path)
 
     @property
     def done(self) -> bool:
@@ -580,6 +659,7 @@ class TrialSession:
             checkpoints.write_state(directory, {"already_finished": True, "run_id": self.tracker.run_id})
             return
         self.commit()
+        self.tracker.flush()  # a checkpoint is declared only with every metric before it in the store
         state = {
             "loop": self.loop.state_dict(),
             "run_id": self.tracker.run_id,
@@ -599,6 +679,7 @@ class TrialSession:
         self.last_metrics = dict(state["last_metrics"])
         self.pending = []
         self.tracker.set_tag(schema.RESTORED_ITERATION_TAG, self.loop.iteration)
+        self.tracker.set_tag(schema.RESUME_TAG, schema.RESUME_EXACT if self.loop.exact else schema.RESUME_APPROXIMATE)
         restored, logged = self.loop.env_steps, self.tracker.last_step
         if logged > restored:
             # the failed attempt logged steps (restored, logged] after this checkpoint; they stay, and the tracker

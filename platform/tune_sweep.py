@@ -80,6 +80,7 @@ def _make_trainable():
                     config["tracking_uri"],
                     ray.util.get_current_placement_group(),
                     processes,
+                    provenance=config.get("provenance"),
                 )
             return self._session
 
@@ -373,6 +374,8 @@ def tune_config_of(sweep: ValidatedSweep, tracking_uri: str) -> dict[str, Any]:
         "settings": TrialSettings.of(spec).to_config(),
         "tracking_uri": tracking_uri,
         "trials": [asdict(t) for t in sweep.trials],
+        # what every run records of where it came from (mp3rl.platform.provenance)
+        "provenance": {"source_name": " ".join(["mp3rl", *sys.argv[1:]]), "sweep_file": sweep.source_text},
     }
 
 

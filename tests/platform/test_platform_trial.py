@@ -197,8 +197,8 @@ def test_rollout_actors_start_while_the_learner_builds(ray_address, workdir):
 def test_a_checkpoint_keeps_the_iteration_awaiting_its_evaluation(ray_address, workdir):
     """Saved while iteration 2's evaluation is still to run (overlap), the trial continues in a new session from
     that checkpoint: the record of iteration 2 reaches MLflow once, with the evaluation of iteration 2's policy,
-    equal to what a trial that never stopped and evaluated at once logged (a restore samples with fresh env seeds,
-    so the records after the checkpoint differ)."""
+    equal to what a trial that never stopped and evaluated at once logged, and so are the records after it (the
+    checkpoint holds the rollout actors' envs: the restored trial samples what the uninterrupted one did)."""
 
     def sweep_of(name: str, overlap: bool):
         return validate_sweep(
@@ -248,6 +248,6 @@ def test_a_checkpoint_keeps_the_iteration_awaiting_its_evaluation(ray_address, w
     def values(rid: str, key: str) -> list[float]:
         return [m.value for m in sorted(client.get_metric_history(rid, key), key=lambda m: m.step)]
 
-    # up to the checkpoint (steps 40, 80); after it the restored trial samples with fresh env seeds
-    for key in ("eval/return", "eval/success_rate", "train/return"):
-        assert values(run_id, key)[:2] == values(session.tracker.run_id, key)[:2], key
+    for key in ("eval/return", "eval/success_rate", "train/return", "train/updates"):
+        assert values(run_id, key) == values(session.tracker.run_id, key), key
+    assert client.get_run(run_id).data.tags["mp3rl.resume"] == "exact"

@@ -1,0 +1,188 @@
+"""Provenance of a run: which code, libraries, numerics and machine made it, as MLflow tags and artifacts.
+
+Every trial's MLflow run carries (MLflow's own tag names where MLflow has one):
+
+* ``mlflow.source.git.commit``, ``mlflow.source.git.branch``, ``mlflow.source.name`` (the command that started the
+  sweep), ``mlflow.source.type`` (``LOCAL``); ``mp3rl.git.dirty`` ("true" / "false" / "unknown") and, on a dirty
+  tree, the uncommitted change as artifact :data:`DIFF_ARTIFACT` (``git diff HEAD`` plus the untracked files' names);
+* ``mp3rl.version`` and ``mp3rl.versions.<library>`` for Python and every library a number depends on;
+* ``mp3rl.blas.<library>``: each BLAS / OpenMP library loaded in the process (threadpoolctl: implementation,
+  version, the CPU kernel it selected, threads), and ``mp3rl.numerics.<VAR>`` for the environment variables that
+  choose kernels (``OPENBLAS_CORETYPE``, ``MKL_CBWR``, ``ATEN_CPU_CAPABILITY``, ...), with torch's CPU capability;
+* ``mp3rl.host``, ``mp3rl.cpu`` (model name), ``mp3rl.platform`` (OS and machine);
+* ``mp3rl.sweep_file.sha256`` and the sweep file itself as artifact :data:`SWEEP_FILE_ARTIFACT`.
+
+The git fields describe the source tree the ``mp3rl`` package was imported from (an editable install's checkout); an
+installed wheel has no git tree and says ``unknown``. The fields are collected in the process that opens the run
+(the trial's driver); the rollout actors and the learner import the same installation on a laptop, and on a cluster
+the nodes are expected to run one image (``mp3rl report`` warns when runs differ).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import socket
+import subprocess
+import sys
+from functools import lru_cache
+from importlib import metadata
+from pathlib import Path
+
+GIT_COMMIT_TAG = "mlflow.source.git.commit"
+GIT_BRANCH_TAG = "mlflow.source.git.branch"
+SOURCE_NAME_TAG = "mlflow.source.name"
+SOURCE_TYPE_TAG = "mlflow.source.type"
+DIRTY_TAG = "mp3rl.git.dirty"
+VERSION_TAG = "mp3rl.version"
+VERSIONS_PREFIX = "mp3rl.versions."
+BLAS_PREFIX = "mp3rl.blas."
+NUMERICS_PREFIX = "mp3rl.numerics."
+HOST_TAG = "mp3rl.host"
+CPU_TAG = "mp3rl.cpu"
+PLATFORM_TAG = "mp3rl.platform"
+SWEEP_FILE_HASH_TAG = "mp3rl.sweep_file.sha256"
+#: fields that changed when an attempt re-opened the run (comma-separated ``tag`` names; the run keeps the first
+#: attempt's values)
+CHANGED_ON_RESUME_TAG = "mp3rl.provenance_changed_on_resume"
+
+DIFF_ARTIFACT = "provenance/git_diff.patch"
+SWEEP_FILE_ARTIFACT = "provenance/sweep.yaml"
+
+#: the distributions whose versions are recorded (``mp3rl.versions.<name>``)
+LIBRARIES = ("torch", "numpy", "scipy", "mujoco", "gymnasium", "metaworld", "ray", "mlflow", "threadpoolctl")
+#: environment variables that select numeric kernels or their reproducibility modes
+NUMERICS_VARIABLES = (
+    "OPENBLAS_CORETYPE",
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_CBWR",
+    "MKL_NUM_THREADS",
+    "MKL_ENABLE_INSTRUCTIONS",
+    "ATEN_CPU_CAPABILITY",
+)
+#: the tags that make two runs' numbers comparable bit for bit (what ``mp3rl report`` and ``mp3rl reproduce``
+#: compare); host and CPU are recorded but are not in it (the numerics tags say what of the CPU matters)
+COMPARED_PREFIXES = (GIT_COMMIT_TAG, DIRTY_TAG, VERSION_TAG, VERSIONS_PREFIX, BLAS_PREFIX, NUMERICS_PREFIX)
+
+
+def source_root() -> Path:
+    """The folder the ``mp3rl`` package's modules are imported from (the checkout of an editable install)."""
+    import mp3rl.platform
+
+    return Path(mp3rl.platform.__path__[0]).resolve().parent
+
+
+def _git(*args: str) -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(source_root()), *args], capture_output=True, text=True, timeout=30, check=False
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout if out.returncode == 0 else None
+
+
+def git_state() -> tuple[str, str, str, str | None]:
+    """``(commit, branch, dirty, diff)`` of the source tree: dirty is "true" / "false" / "unknown" (no git tree),
+    diff the uncommitted change (``git diff HEAD`` and the untracked files' names) or ``None`` when clean."""
+    commit = _git("rev-parse", "HEAD")
+    if commit is None:
+        return "unknown", "unknown", "unknown", None
+    branch = (_git("rev-parse", "--abbrev-ref", "HEAD") or "unknown").strip()
+    diff = _git("diff", "HEAD", "--no-color", "--", ".") or ""
+    untracked = _git("ls-files", "--others", "--exclude-standard", "--", ".") or ""
+    if untracked.strip():
+        diff += "\n# untracked files (not in the diff above):\n" + "".join(f"#   {n}\n" for n in untracked.splitlines())
+    dirty = bool(diff.strip())
+    return commit.strip(), branch, "true" if dirty else "false", diff if dirty else None
+
+
+def _version(name: str) -> str:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux, :func:`platform.processor` elsewhere)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def blas_tags() -> dict[str, str]:
+    """``mp3rl.blas.<prefix>`` per BLAS / OpenMP library loaded in this process (numpy and torch loaded first, so
+    that their libraries are among them): ``"<implementation> <version> kernel=<architecture> threads=<n>"``."""
+    import numpy  # noqa: F401  (loads numpy's BLAS)
+    import torch
+    from threadpoolctl import threadpool_info
+
+    tags = {}
+    for lib in threadpool_info():
+        name = lib.get("prefix") or lib.get("internal_api") or "unknown"
+        value = f"{lib.get('internal_api')} {lib.get('version') or ''} kernel={lib.get('architecture') or '-'}"
+        tags[f"{BLAS_PREFIX}{name}"] = f"{' '.join(value.split())} threads={lib.get('num_threads')}"
+    # torch links its BLAS (MKL on x86-64) statically: threadpoolctl cannot see it; torch says which it uses
+    config = torch.__config__.show()
+    blas = next((p.split("=", 1)[1] for p in config.replace(",", " ").split() if p.startswith("BLAS_INFO=")), "?")
+    tags[f"{BLAS_PREFIX}torch"] = f"{blas} (static) cpu_capability={torch.backends.cpu.get_cpu_capability()}"
+    return tags
+
+
+def numerics_tags() -> dict[str, str]:
+    """``mp3rl.numerics.<VAR>`` = the variable's value in this process, ``unset`` where it is not set."""
+    return {f"{NUMERICS_PREFIX}{v}": os.environ.get(v, "unset") for v in NUMERICS_VARIABLES}
+
+
+@lru_cache(maxsize=1)
+def _process_fields() -> tuple[tuple[tuple[str, str], ...], str | None]:
+    commit, branch, dirty, diff = git_state()
+    tags = {
+        GIT_COMMIT_TAG: commit,
+        GIT_BRANCH_TAG: branch,
+        SOURCE_TYPE_TAG: "LOCAL",
+        DIRTY_TAG: dirty,
+        VERSION_TAG: _version("mp3rl"),
+        f"{VERSIONS_PREFIX}python": platform.python_version(),
+        **{f"{VERSIONS_PREFIX}{lib}": _version(lib) for lib in LIBRARIES},
+        **blas_tags(),
+        **numerics_tags(),
+        HOST_TAG: socket.gethostname(),
+        CPU_TAG: cpu_model(),
+        PLATFORM_TAG: platform.platform(),
+    }
+    return tuple(sorted(tags.items())), diff
+
+
+def run_provenance(source_name: str | None = None, sweep_file: str | None = None) -> tuple[dict[str, str], dict]:
+    """``(tags, artifacts)`` for a run made in this process: the tags above, and ``{artifact path: text}`` (the
+    diff of a dirty tree, the sweep file). ``source_name``: the command that started it (``mlflow.source.name``;
+    default: this process's command line); ``sweep_file``: the sweep file's text."""
+    fields, diff = _process_fields()
+    tags = dict(fields)
+    tags[SOURCE_NAME_TAG] = (source_name or " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]))[:500]
+    artifacts = {}
+    if diff is not None:
+        artifacts[DIFF_ARTIFACT] = diff
+    if sweep_file is not None:
+        tags[SWEEP_FILE_HASH_TAG] = hashlib.sha256(sweep_file.encode()).hexdigest()
+        artifacts[SWEEP_FILE_ARTIFACT] = sweep_file
+    return tags, artifacts
+
+
+def compared(tags: dict[str, str]) -> dict[str, str]:
+    """The tags of ``tags`` that decide bit-for-bit comparability (:data:`COMPARED_PREFIXES`)."""
+    return {k: v for k, v in tags.items() if k.startswith(COMPARED_PREFIXES)}
+
+
+def differences(recorded: dict[str, str], current: dict[str, str]) -> list[tuple[str, str, str]]:
+    """``[(tag, recorded value, current value)]`` for the compared tags that differ (``"-"`` where absent)."""
+    a, b = compared(recorded), compared(current)
+    return [(k, a.get(k, "-"), b.get(k, "-")) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
