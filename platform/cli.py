@@ -199,6 +199,19 @@ def cmd_train(args: argparse.Namespace) -> int:
     return train_one_trial(dataclasses.replace(sweep, source_text=text))
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from mp3rl.platform.reproduce import ReproduceError, describe, reproduce
+    from mp3rl.platform.tracking import absolute_tracking_uri
+
+    try:
+        result = reproduce(args.run_id, absolute_tracking_uri(args.tracking_uri), args.until)
+    except ReproduceError as err:
+        raise UsageError(str(err)) from None
+    for line in describe(result):
+        print(line)
+    return 0 if result.identical else 1
+
+
 def cmd_envs(args: argparse.Namespace) -> int:
     from mp3rl.envs import list_tasks, task_spec, variant_info
     from mp3rl.envs.registry import env_ids
@@ -411,6 +424,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--storage-path", default="runs")
 
     p = sub.add_parser(
+        "reproduce",
+        help="rerun one run from its MLflow record and compare",
+        description="Rebuild run RUN_ID's trial from its record (sweep file artifact, trial id), rerun it into a "
+        "scratch store and print 'identical' or the first metric and env step that differ, with the resolved-config "
+        "keys and provenance fields that differ between the record and this machine. Exit status 0 identical, "
+        "1 differs.",
+    )
+    p.add_argument("run_id", metavar="RUN_ID")
+    p.add_argument("--until", type=int, default=None, metavar="STEP", help="compare up to this env step only")
+    p.add_argument("--tracking-uri", default=None, help="the store holding RUN_ID (default as mp3rl report)")
+
+    p = sub.add_parser(
         "envs",
         help="list env ids",
         description="List the registered env ids: step-based and MP "
@@ -557,6 +582,7 @@ def main(argv: list[str] | None = None) -> int:
         "sweep": cmd_sweep,
         "train": cmd_train,
         "resume": cmd_resume,
+        "reproduce": cmd_reproduce,
         "envs": cmd_envs,
         "ui": cmd_ui,
         "demo": cmd_demo,
