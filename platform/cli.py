@@ -181,6 +181,7 @@ _FLAG_OF_FIELD = {
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from mp3rl.platform import provenance
     from mp3rl.platform.sweep_spec import SweepError, validate_sweep
     from mp3rl.platform.train import train_one_trial
 
@@ -195,7 +196,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             flag = "--" + err.field.split(".", 1)[1].replace("_", "-")
         raise UsageError(f"{flag or err.field}: {str(err).split(': ', 1)[1]}") from None
     # the sweep document the flags make stands for the sweep file in the run's provenance
-    text = "# made by: mp3rl " + " ".join(sys.argv[1:]) + "\n" + yaml.safe_dump(document, sort_keys=False)
+    text = f"# made by: {provenance.command_line()}\n" + yaml.safe_dump(document, sort_keys=False)
     return train_one_trial(dataclasses.replace(sweep, source_text=text))
 
 
@@ -559,6 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    from mp3rl.platform import provenance
+
+    provenance.set_command_line(argv)
     if argv and argv[0] == "report":
         return cmd_report(argparse.Namespace(), argv[1:])
     if argv and argv[0] == "render":

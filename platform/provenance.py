@@ -141,6 +141,24 @@ def numerics_tags() -> dict[str, str]:
     return {f"{NUMERICS_PREFIX}{v}": os.environ.get(v, "unset") for v in NUMERICS_VARIABLES}
 
 
+_command_line: list[str] | None = None
+
+
+def set_command_line(argv: list[str]) -> None:
+    """Record the ``mp3rl`` command this process runs (its arguments without the program name), for
+    ``mlflow.source.name``; :func:`mp3rl.platform.cli.main` calls it."""
+    global _command_line
+    _command_line = list(argv)
+
+
+def command_line() -> str:
+    """``mp3rl <arguments>`` of the command this process runs (:func:`set_command_line`, else ``sys.argv``)."""
+    import shlex
+
+    argv = _command_line if _command_line is not None else sys.argv[1:]
+    return " ".join(["mp3rl", *(shlex.quote(a) for a in argv)])
+
+
 @lru_cache(maxsize=1)
 def _process_fields() -> tuple[tuple[tuple[str, str], ...], str | None]:
     commit, branch, dirty, diff = git_state()
@@ -164,10 +182,10 @@ def _process_fields() -> tuple[tuple[tuple[str, str], ...], str | None]:
 def run_provenance(source_name: str | None = None, sweep_file: str | None = None) -> tuple[dict[str, str], dict]:
     """``(tags, artifacts)`` for a run made in this process: the tags above, and ``{artifact path: text}`` (the
     diff of a dirty tree, the sweep file). ``source_name``: the command that started it (``mlflow.source.name``;
-    default: this process's command line); ``sweep_file``: the sweep file's text."""
+    default: :func:`command_line`); ``sweep_file``: the sweep file's text."""
     fields, diff = _process_fields()
     tags = dict(fields)
-    tags[SOURCE_NAME_TAG] = (source_name or " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]))[:500]
+    tags[SOURCE_NAME_TAG] = (source_name or command_line())[:500]
     artifacts = {}
     if diff is not None:
         artifacts[DIFF_ARTIFACT] = diff

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from mp3rl.analysis import run_schema as schema
-from mp3rl.platform import checkpoints
+from mp3rl.platform import checkpoints, provenance
 from mp3rl.platform.sweep_spec import ValidatedSweep
 from mp3rl.platform.tracking import absolute_tracking_uri, ensure_experiment
 
@@ -30,8 +30,8 @@ def train_one_trial(sweep: ValidatedSweep) -> int:
     ensure_experiment(uri, spec.name)
     init_ray()
     ckpt_root = Path(spec.storage_path).resolve() / spec.name / trial.trial_id
-    provenance = {"source_name": " ".join(["mp3rl", *sys.argv[1:]]), "sweep_file": sweep.source_text}
-    session = TrialSession(spec.name, trial, TrialSettings.of(spec), uri, provenance=provenance)
+    recorded = {"source_name": provenance.command_line(), "sweep_file": sweep.source_text}
+    session = TrialSession(spec.name, trial, TrialSettings.of(spec), uri, provenance=recorded)
     kept = _continue_from_checkpoint(session, ckpt_root, spec.name)
     try:
         while not session.done:

@@ -28,7 +28,7 @@ import yaml
 
 from mp3rl.analysis import run_schema as schema
 from mp3rl.analysis.eta import PLAN_TAG, EtaTracker, plan_tag
-from mp3rl.platform import checkpoints, tune_state
+from mp3rl.platform import checkpoints, provenance, tune_state
 from mp3rl.platform.sweep_spec import SweepError, SweepSpec, TrialSpec, ValidatedSweep, load_sweep_file
 from mp3rl.platform.tracking import absolute_tracking_uri, client, ensure_experiment
 
@@ -375,7 +375,7 @@ def tune_config_of(sweep: ValidatedSweep, tracking_uri: str) -> dict[str, Any]:
         "tracking_uri": tracking_uri,
         "trials": [asdict(t) for t in sweep.trials],
         # what every run records of where it came from (mp3rl.platform.provenance)
-        "provenance": {"source_name": " ".join(["mp3rl", *sys.argv[1:]]), "sweep_file": sweep.source_text},
+        "provenance": {"source_name": provenance.command_line(), "sweep_file": sweep.source_text},
     }
 
 
