@@ -27,7 +27,9 @@ BENCHMARKS = {
     "sweep-overhead": "mp3rl.platform.bench.sweep_overhead",
     "iteration": "mp3rl.platform.bench.iteration",
     "tracking": "mp3rl.platform.bench.tracking",
+    "chaos": "mp3rl.platform.bench.chaos",
     "paired": "mp3rl.platform.bench.paired",  # a tool: one benchmark on a base revision and this tree; not in `all`
+    "peer": "mp3rl.platform.bench.peer",  # mp3rl's PPO / SAC against Stable-Baselines3 (the `peer` extra); not in `all`
 }
 
 
@@ -320,7 +322,7 @@ def cmd_bench(args: argparse.Namespace, rest: list[str]) -> int:
     if args.name != "all":
         return int(importlib.import_module(BENCHMARKS[args.name]).main(argv) or 0)
     failed = []
-    for name in (n for n in BENCHMARKS if n != "paired"):  # paired is a tool that runs another benchmark
+    for name in (n for n in BENCHMARKS if n not in ("paired", "peer")):  # tools: another benchmark, SB3 training
         print(f"== mp3rl bench {name} ==", flush=True)
         try:
             code = importlib.import_module(BENCHMARKS[name]).main(argv)
