@@ -1,12 +1,12 @@
-"""Peer validation against Stable-Baselines3 (mp3rl.algorithms.peer).
+"""Peer validation against Stable-Baselines3 (mp3rl.platform.bench.peer, ``mp3rl bench peer``).
 
 Default run: the mapping table turns the paper's table-1 columns into SB3 arguments with table 1's numbers (written
 out here from the paper, appendix F table 1, not read from the presets), refuses what SB3 cannot express, and the
 criterion's arithmetic; the SB3 evaluation adapter (needs the ``peer`` extra, skipped without it in the default
 run) acts as SB3's own ``predict`` on ``VecNormalize``-normalised observations.
 
-``full``: peer runs on Pendulum-v1 (the README's PPO and SAC rows, 3 seeds each, SB3's forms) must meet
-issue 12's criterion, and SB3 must have learned in them (so the comparison means something). It imports SB3
+``full``: peer runs on Pendulum-v1 (docs/peers.md's PPO and SAC rows, 3 seeds each, SB3's forms) must meet
+the peer criterion (:func:`~mp3rl.platform.bench.peer.criterion`), and SB3 must have learned in them (so the comparison means something). It imports SB3
 unconditionally: in ``make test-full`` (which installs the ``peer`` extra) it runs, never skips.
 """
 
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from torch import nn
 
-from mp3rl.algorithms import peer
 from mp3rl.algorithms.registry import resolve_config
+from mp3rl.platform.bench import peer
 
 # Paper, appendix F, table 1 (5D Reacher), with the platform's 8 envs.
 NUM_ENVS = 8
@@ -192,10 +192,10 @@ def test_sb3_actor_matches_sb3_predict_on_normalised_observations():
 @pytest.mark.parametrize(
     "algorithm, config_from, env_steps, seeds, eval_every",
     [
-        # The README's PPO Pendulum-v1 row exactly (the CI column: table 1's needs far more steps on Pendulum);
+        # docs/peers.md's PPO Pendulum-v1 row exactly (the CI column: table 1's needs far more steps on Pendulum);
         # about 10 CPU-minutes.
         ("ppo", "mp3rl/PointReach-v0", 61_440, [0, 1, 2], 5),
-        # The README's SAC Pendulum-v1 row exactly: table 1's column (10k random steps, then 10 iterations of 1000
+        # docs/peers.md's SAC Pendulum-v1 row exactly: table 1's column (10k random steps, then 10 iterations of 1000
         # updates), three seeds (with seeds 0 1 alone mp3rl's seed 1, whose last two evaluations lose ~1.5 of 10
         # swing-ups, fails it); about 12 CPU-minutes.
         ("sac", None, 20_000, [0, 1, 2], 2),

@@ -2,7 +2,7 @@
 
 Run::
 
-    python -m mp3rl.algorithms.peer --algorithm ppo --task mp3rl/Reacher5d-v0 --env-steps 160000 --seeds 0 1 2 \
+    mp3rl bench peer --algorithm ppo --task mp3rl/Reacher5d-v0 --env-steps 160000 --seeds 0 1 2 \
         --out peer_ppo_reacher5d.json
 
 Both sides get the config that :func:`mp3rl.algorithms.registry.resolve_config` gives the task (its appendix-F
@@ -28,7 +28,7 @@ sides see the same 10 evaluation contexts.
 Wall time is the whole training call of each side, evaluations included (the same schedule and the same evaluation
 code on both sides); env steps/s is the budget over that time. Both sides run in this process with one torch thread.
 
-The criterion of issue 12 (:func:`criterion`): mp3rl's mean final return >= SB3's mean - 1 pooled std of the final
+The criterion (:func:`criterion`): mp3rl's mean final return >= SB3's mean - 1 pooled std of the final
 returns, and mp3rl's mean learning curve does not degrade where SB3's does not (a curve degrades when its final
 value is more than one pooled std below its best value).
 """
@@ -563,7 +563,7 @@ def mean_curve(runs: list[SideRun]) -> tuple[list[int], list[float]]:
 
 @dataclass
 class Verdict:
-    """The issue-12 criterion on one (algorithm, task).
+    """The peer criterion on one (algorithm, task).
 
     Attributes:
         mp3rl_mean, sb3_mean: mean final return over seeds; mp3rl_std, sb3_std: their sample std.
@@ -591,7 +591,7 @@ class Verdict:
 
 
 def criterion(mp3rl_runs: list[SideRun], sb3_runs: list[SideRun]) -> Verdict:
-    """Issue 12's criterion (module docstring); needs >= 2 seeds per side (the pooled std)."""
+    """The peer criterion (module docstring); needs >= 2 seeds per side (the pooled std)."""
     a = [r.final_return for r in mp3rl_runs]
     b = [r.final_return for r in sb3_runs]
     pooled = pooled_std(a, b)
@@ -723,7 +723,7 @@ def format_table(report: dict[str, Any]) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m mp3rl.algorithms.peer", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="mp3rl bench peer", description=__doc__.split("\n\n")[0])
     p.add_argument("--algorithm", required=True, choices=PEER_ALGORITHMS)
     p.add_argument("--task", required=True, help="mp3rl task id or gymnasium id (e.g. Pendulum-v1)")
     p.add_argument("--env-steps", type=int, help="budget of each run (env steps)")
