@@ -273,6 +273,11 @@ def _run_row(sweep: str, run: Any) -> dict:
         "excluded": excluded,
         "start_time": run.start_time,
         "video": tags.get(schema.VIDEO_TAG),
+        "commit": tags.get(schema.GIT_COMMIT_TAG),
+        "dirty": tags.get(schema.DIRTY_TAG),
+        "resume": tags.get(schema.RESUME_TAG),
+        # the compared provenance as one sortable string: runs with equal strings are comparable bit for bit
+        "provenance": "; ".join(f"{k}={v}" for k, v in sorted(schema.compared_provenance(tags).items())) or None,
     }
     for key, value in tags.items():
         if key.startswith(schema.GRID_TAG_PREFIX):

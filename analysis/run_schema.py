@@ -46,12 +46,40 @@ VIDEO_TAG = "mp3rl.video"  #: :data:`VIDEO_ARTIFACT`, or "not available: ..." / 
 RESUME_TAG = "mp3rl.resume"
 RESUME_EXACT, RESUME_APPROXIMATE = "exact", "approximate"
 
+# ---------------------------------------------------------------------------- provenance (set when the run opens)
+GIT_COMMIT_TAG = "mlflow.source.git.commit"  #: the source tree's commit ("unknown" without a git tree)
+GIT_BRANCH_TAG = "mlflow.source.git.branch"
+SOURCE_NAME_TAG = "mlflow.source.name"  #: the mp3rl command that started the run
+SOURCE_TYPE_TAG = "mlflow.source.type"  #: "LOCAL"
+DIRTY_TAG = "mp3rl.git.dirty"  #: "true" (uncommitted changes: artifact DIFF_ARTIFACT) / "false" / "unknown"
+VERSION_TAG = "mp3rl.version"
+VERSIONS_PREFIX = "mp3rl.versions."  #: ``<prefix><library>``: python, torch, numpy, mujoco, gymnasium, ...
+BLAS_PREFIX = "mp3rl.blas."  #: ``<prefix><library>``: implementation, version, CPU kernel, threads
+NUMERICS_PREFIX = "mp3rl.numerics."  #: ``<prefix><VAR>``: environment variables that select numeric kernels
+HOST_TAG = "mp3rl.host"
+CPU_TAG = "mp3rl.cpu"  #: the CPU's model name
+PLATFORM_TAG = "mp3rl.platform"  #: OS and machine
+SWEEP_FILE_HASH_TAG = "mp3rl.sweep_file.sha256"  #: of artifact SWEEP_FILE_ARTIFACT
+#: compared fields in which a later attempt (a resume) differed from the run's first one (comma-separated tags)
+CHANGED_ON_RESUME_TAG = "mp3rl.provenance_changed_on_resume"
+#: the tags that decide whether two runs' numbers may be compared bit for bit: code, libraries, kernels (host and
+#: CPU model are recorded, not compared: the kernel tags say what of the CPU enters the numbers)
+COMPARED_PROVENANCE_PREFIXES = (GIT_COMMIT_TAG, DIRTY_TAG, VERSION_TAG, VERSIONS_PREFIX, BLAS_PREFIX, NUMERICS_PREFIX)
+
+
+def compared_provenance(tags: dict[str, str]) -> dict[str, str]:
+    """The tags of ``tags`` named by :data:`COMPARED_PROVENANCE_PREFIXES`."""
+    return {k: v for k, v in tags.items() if k.startswith(COMPARED_PROVENANCE_PREFIXES)}
+
+
 # ----------------------------------------------------------------------------------------------------- artifacts
 CONFIG_ARTIFACT = "config.yaml"  #: the resolved algorithm config
 LAYOUT_ARTIFACT = "layout.json"  #: node ids and pids of the trial's processes
 CHECKPOINT_ARTIFACT_DIR = "checkpoint"  #: the final checkpoint's files
 VIDEO_ARTIFACT_DIR = "evaluation"  #: the evaluation video (and trajectory figure of an MP policy)
 VIDEO_ARTIFACT = "evaluation/video.mp4"
+DIFF_ARTIFACT = "provenance/git_diff.patch"  #: the uncommitted change of a dirty source tree
+SWEEP_FILE_ARTIFACT = "provenance/sweep.yaml"  #: the sweep file as read (mp3rl train: the document of its flags)
 
 # ------------------------------------------------------------------------------------------------------- metrics
 ENV_STEPS_METRIC = "env_steps"  #: env steps so far (also every metric's MLflow step)

@@ -30,25 +30,15 @@ from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
-GIT_COMMIT_TAG = "mlflow.source.git.commit"
-GIT_BRANCH_TAG = "mlflow.source.git.branch"
-SOURCE_NAME_TAG = "mlflow.source.name"
-SOURCE_TYPE_TAG = "mlflow.source.type"
-DIRTY_TAG = "mp3rl.git.dirty"
-VERSION_TAG = "mp3rl.version"
-VERSIONS_PREFIX = "mp3rl.versions."
-BLAS_PREFIX = "mp3rl.blas."
-NUMERICS_PREFIX = "mp3rl.numerics."
-HOST_TAG = "mp3rl.host"
-CPU_TAG = "mp3rl.cpu"
-PLATFORM_TAG = "mp3rl.platform"
-SWEEP_FILE_HASH_TAG = "mp3rl.sweep_file.sha256"
-#: fields that changed when an attempt re-opened the run (comma-separated ``tag`` names; the run keeps the first
-#: attempt's values)
-CHANGED_ON_RESUME_TAG = "mp3rl.provenance_changed_on_resume"
+from mp3rl.analysis import run_schema as schema
 
-DIFF_ARTIFACT = "provenance/git_diff.patch"
-SWEEP_FILE_ARTIFACT = "provenance/sweep.yaml"
+GIT_COMMIT_TAG, GIT_BRANCH_TAG = schema.GIT_COMMIT_TAG, schema.GIT_BRANCH_TAG
+SOURCE_NAME_TAG, SOURCE_TYPE_TAG = schema.SOURCE_NAME_TAG, schema.SOURCE_TYPE_TAG
+DIRTY_TAG, VERSION_TAG, VERSIONS_PREFIX = schema.DIRTY_TAG, schema.VERSION_TAG, schema.VERSIONS_PREFIX
+BLAS_PREFIX, NUMERICS_PREFIX = schema.BLAS_PREFIX, schema.NUMERICS_PREFIX
+HOST_TAG, CPU_TAG, PLATFORM_TAG = schema.HOST_TAG, schema.CPU_TAG, schema.PLATFORM_TAG
+SWEEP_FILE_HASH_TAG, CHANGED_ON_RESUME_TAG = schema.SWEEP_FILE_HASH_TAG, schema.CHANGED_ON_RESUME_TAG
+DIFF_ARTIFACT, SWEEP_FILE_ARTIFACT = schema.DIFF_ARTIFACT, schema.SWEEP_FILE_ARTIFACT
 
 #: the distributions whose versions are recorded (``mp3rl.versions.<name>``)
 LIBRARIES = ("torch", "numpy", "scipy", "mujoco", "gymnasium", "metaworld", "ray", "mlflow", "threadpoolctl")
@@ -62,9 +52,6 @@ NUMERICS_VARIABLES = (
     "MKL_ENABLE_INSTRUCTIONS",
     "ATEN_CPU_CAPABILITY",
 )
-#: the tags that make two runs' numbers comparable bit for bit (what ``mp3rl report`` and ``mp3rl reproduce``
-#: compare); host and CPU are recorded but are not in it (the numerics tags say what of the CPU matters)
-COMPARED_PREFIXES = (GIT_COMMIT_TAG, DIRTY_TAG, VERSION_TAG, VERSIONS_PREFIX, BLAS_PREFIX, NUMERICS_PREFIX)
 
 
 def source_root() -> Path:
@@ -195,12 +182,7 @@ def run_provenance(source_name: str | None = None, sweep_file: str | None = None
     return tags, artifacts
 
 
-def compared(tags: dict[str, str]) -> dict[str, str]:
-    """The tags of ``tags`` that decide bit-for-bit comparability (:data:`COMPARED_PREFIXES`)."""
-    return {k: v for k, v in tags.items() if k.startswith(COMPARED_PREFIXES)}
-
-
 def differences(recorded: dict[str, str], current: dict[str, str]) -> list[tuple[str, str, str]]:
-    """``[(tag, recorded value, current value)]`` for the compared tags that differ (``"-"`` where absent)."""
-    a, b = compared(recorded), compared(current)
+    """``[(tag, recorded value, current value)]`` for the compared tags (:data:`~mp3rl.analysis.run_schema.COMPARED_PROVENANCE_PREFIXES`) that differ (``"-"`` where absent)."""
+    a, b = schema.compared_provenance(recorded), schema.compared_provenance(current)
     return [(k, a.get(k, "-"), b.get(k, "-")) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
