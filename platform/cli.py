@@ -317,24 +317,12 @@ def cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
 
 
 def cmd_bench(args: argparse.Namespace, rest: list[str]) -> int:
-    """Run one benchmark (its own exit status) or ``all`` of them but ``paired`` (1 if any failed, after the rest
-    ran). The arguments after the name go to the benchmark (``mp3rl bench NAME --help``: the benchmark's help)."""
-    argv = list(getattr(args, "args", [])) + list(rest)
-    if args.name != "all":
-        return int(importlib.import_module(BENCHMARKS[args.name]).main(argv) or 0)
-    failed = []
-    for name in (n for n in BENCHMARKS if n not in ("paired", "peer")):  # tools: another benchmark, SB3 training
-        print(f"== mp3rl bench {name} ==", flush=True)
-        try:
-            code = importlib.import_module(BENCHMARKS[name]).main(argv)
-        except SystemExit as exc:  # a benchmark's own argparse error or sys.exit
-            code = exc.code if isinstance(exc.code, int) else 1
-        if code:
-            failed.append(f"{name} (exit {int(code)})")
-    if failed:
-        print("mp3rl bench all: failed: " + ", ".join(failed), file=sys.stderr)
-        return 1
-    return 0
+    """Run one benchmark (its own exit status) or ``all`` of them but the tools ``paired`` and ``peer`` (1 if any
+    failed, after the rest ran); ``--write PAGE`` also records their output in PAGE (platform/bench/page.py). The
+    arguments after the name go to the benchmark (``mp3rl bench NAME --help``: the benchmark's help)."""
+    from mp3rl.platform.bench import page
+
+    return page.run(args.name, list(getattr(args, "args", [])) + list(rest), BENCHMARKS)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -542,7 +530,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "bench",
         help="run a benchmark",
-        description="Benchmarks: " + ", ".join(BENCHMARKS) + ", all. Extra arguments go to the benchmark.",
+        description="Benchmarks: " + ", ".join(BENCHMARKS) + ", all. Extra arguments go to the benchmark; "
+        "--write PAGE also records the output as the benchmark's section of a Markdown page (docs/benchmarks.md).",
     )
     p.add_argument("name", choices=[*BENCHMARKS, "all"])
     p.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the benchmark (NAME --help lists them)")

@@ -11,7 +11,9 @@ per subject.
     sweep_overhead  the platform's cost per trial, the driver's memory over a long sweep, the report on 8,000 runs
     iteration       the demo's time per iteration, evaluation in sequence vs overlapped with the next update
 
-Tools: ``paired`` (``mp3rl bench paired``: one benchmark, base revision vs this tree). Helpers: :func:`figure`,
+Tools (not run by ``all``): ``paired`` (``mp3rl bench paired``: one benchmark, base revision vs this tree) and
+``peer`` (``mp3rl bench peer``: mp3rl's PPO / SAC against Stable-Baselines3's). ``page`` runs them for the CLI and,
+with ``--write PAGE``, records each benchmark's output as its section of docs/benchmarks.md. Helpers: :func:`figure`,
 ``projection_reference`` (the scipy solve: the projections benchmark's baseline and the tests' reference).
 Benchmarks may import anything (Ray, MLflow, every mp3rl package); nothing outside platform/bench/ imports them.
 """
