@@ -62,6 +62,14 @@ TRANSIENT_TEXT = (
     "temporarily unavailable",
     "terminating connection",
 )
+#: Answers that are transient whatever their error code: the server's connection pool ran dry (SQLAlchemy's
+#: ``TimeoutError``, which MLflow answers as ``400 BAD_REQUEST`` although the request was never run) or the database
+#: refuses more connections for now. The request touched no data, so repeating it is safe.
+TRANSIENT_ANY_CODE_TEXT = (
+    "queuepool limit",
+    "too many clients already",
+    "remaining connection slots are reserved",
+)
 
 
 @dataclass(frozen=True)
@@ -105,7 +113,8 @@ def _error_code(err: BaseException) -> str | None:
 
 def is_transient(err: BaseException) -> bool:
     """Whether repeating the call may succeed: connection failures, time-outs, 5xx answers, a locked or unreachable
-    database; not bad input, missing or duplicate objects, or a permission error."""
+    database, a server whose connection pool ran dry (:data:`TRANSIENT_ANY_CODE_TEXT`); not bad input, missing or
+    duplicate objects, or a permission error."""
     import requests
     from mlflow.exceptions import MlflowException
 
@@ -115,6 +124,8 @@ def is_transient(err: BaseException) -> bool:
         status = getattr(err.response, "status_code", None)
         return status is not None and (status >= 500 or status in (408, 429))
     text = str(err).lower()
+    if any(t in text for t in TRANSIENT_ANY_CODE_TEXT):
+        return True
     if isinstance(err, MlflowException):
         code = _error_code(err)
         if code in TRANSIENT_CODES:

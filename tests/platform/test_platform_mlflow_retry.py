@@ -157,3 +157,72 @@ def test_a_repeated_log_batch_stores_each_metric_once(monkeypatch, store):
     RetryingClient(_LostAnswer(inner, "log_batch", error, times=2)).log_batch(run_id, metrics=metrics)
     history = inner.get_metric_history(run_id, "env_steps")
     assert sorted(m.step for m in history) == [10, 20]
+
+
+def _pool_exhausted_answer() -> bytes:
+    """The body ``mlflow server`` answers (HTTP 400) when its SQLAlchemy pool runs dry: SQLAlchemy's own
+    ``TimeoutError``, wrapped as MLflow's session maker wraps every non-operational SQLAlchemy error."""
+    import sqlite3
+
+    import sqlalchemy.exc
+    import sqlalchemy.pool
+    from mlflow.protos.databricks_pb2 import BAD_REQUEST
+
+    pool = sqlalchemy.pool.QueuePool(lambda: sqlite3.connect(":memory:"), pool_size=1, max_overflow=0, timeout=0.01)
+    held = pool.connect()  # the only connection, taken
+    try:
+        with pytest.raises(sqlalchemy.exc.TimeoutError) as info:
+            pool.connect()
+    finally:
+        held.close()
+        pool.dispose()
+    return MlflowException(message=info.value, error_code=BAD_REQUEST).serialize_as_json().encode()
+
+
+def test_a_server_whose_connection_pool_ran_dry_is_waited_for(monkeypatch):
+    """'QueuePool limit ... reached' comes as 400 BAD_REQUEST, though the request never ran: it is repeated (the
+    call succeeds once the server has a connection again); a real bad request is still raised at once."""
+    import http.server
+    import json
+    import threading
+
+    monkeypatch.setenv("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "0")
+    dry = _pool_exhausted_answer()
+    assert b"QueuePool limit" in dry and b"BAD_REQUEST" in dry
+    bad = MlflowException("Invalid value", error_code=INVALID_PARAMETER_VALUE).serialize_as_json().encode()
+    seen: list[str] = []
+    answers = {"dry": 2}
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+        def do_GET(self):
+            seen.append(self.path)
+            if "bad-name" in self.path:
+                status, body = 400, bad
+            elif answers["dry"] > 0:
+                answers["dry"] -= 1
+                status, body = 400, dry
+            else:
+                experiment = {"experiment_id": "7", "name": "x", "lifecycle_stage": "active"}
+                status, body = 200, json.dumps({"experiment": experiment}).encode()
+            self.send_response(status)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        uri = f"http://127.0.0.1:{server.server_address[1]}"
+        client = RetryingClient(MlflowClient(uri), RetryPolicy(total_s=30.0, base_s=0.01, max_s=0.05))
+        assert client.get_experiment_by_name("x").experiment_id == "7"
+        assert len(seen) == 3  # two dry answers, then the real one
+        with pytest.raises(MlflowException, match="Invalid value"):
+            client.get_experiment_by_name("bad-name")
+        assert len(seen) == 4  # not repeated
+    finally:
+        server.shutdown()
+        server.server_close()
