@@ -1,4 +1,4 @@
-# Beyond the paper (issue 13 section 3): event-triggered replanning. The paper replans on a fixed clock (every k
+# Beyond the paper: event-triggered replanning. The paper replans on a fixed clock (every k
 # env steps) and names that as a limitation; here MP3 replans when the observed goal changes instead.
 # Task: PointReach goal switch (mp3rl/PointReachGoalSwitch-v0, group "test": 2-DoF point mass, T = 50 steps, the
 # goal jumps to a new random goal after step 20; dense reward -||p - g||; success: within 0.05 m at the end).
@@ -12,11 +12,7 @@
 # Budget: 300,000 env steps per trial (tests/algorithms/test_learning.py: MP3 k=10 ends ~0.3 m from the switched goal
 # after 160,000): k=10 = 188 iterations of 160 segments x 10 steps, k=25 and the event = 75 iterations of 160 x ~25.
 # Total: 9 trials x 300,000 = 2,700,000 env steps. Estimated 0.7 CPU-hours, about 25 min wall on 2 cores (two trials
-# at a time), from the 1-seed smoke run's iteration times (k=10: ~2.5 s per iteration, k=25 / event: ~2 s, on a
-# loaded 2-core machine). Measured (2026-12-15): 14 min wall (847 s) for the 9 trials, load average 5-8 from
-# other jobs; results in docs/results.md.
-# Smoke run (1 seed, 8,000 env steps per trial, 3 trials): `mp3rl sweep` 6 min 42 s wall, mostly Ray/actor start-up
-# on a machine shared with other jobs; `mp3rl report etgs-tiny --metric eval/final_distance` 1 min 31 s.
+# at a time); results in docs/results.md.
 # Run: mp3rl sweep sweeps/small/event_trigger_goal_switch.yaml && mp3rl report event-trigger-goal-switch --metric eval/return
 name: event-trigger-goal-switch
 description: 'MP3 with a fixed replanning clock (k=10, k=25) vs MP3 replanning when the observed goal changes,

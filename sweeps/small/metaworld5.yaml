@@ -3,15 +3,11 @@
 # needs one smooth reaching/pushing motion, so a small budget can show success at all; they span
 # free-space reaching, pressing, closing and pulling/opening against a joint. The hard, multi-stage tasks
 # (assembly, pick-place, disassemble, ...) would show 0 for both methods at this budget and tell nothing apart.
-# Budget: 64,000 env steps per trial (MP3-BB 8 iterations of 16 episodes x 500 steps; PPO 4 of 16,000), the largest
-# that fits the hour here: in the box-pushing sweep PPO's trials advanced ~2.9x slower per env step than the MP
-# methods', and a Meta-World step costs ~2.9x a box-pushing step (150 vs 430 env steps/s, one process, loaded
-# machine, 2026-12-18). From the box-pushing sweep's rates (two trials at a time, beside other work: MP 137k, PPO 46k
-# env steps/min) divided by 2.9: MP3-BB's 960k steps ~20 min, PPO's ~58 min; 300,000 per trial, the first choice,
-# would take ~6 h. Expect the first iterations only. (The estimate was pessimistic: measured below.)
-# Total: 30 trials x 64,000 = 1,920,000 env steps; measured 44 min wall on 2 cores (2026-12-21, one run, test runs at
-# nice 19 beside it for ~30 of the 44 min; each MP3-BB and PPO trial 95-110 s, two at a time).
-# Laptop scale (issue 13): appendix F presets as in the full file; only the budget and seeds are smaller.
+# Budget: 64,000 env steps per trial (MP3-BB 8 iterations of 16 episodes x 500 steps; PPO 4 of 16,000), about an hour
+# on 2 cores: PPO's trials advance ~2.9x slower per env step than the MP methods', and a Meta-World step costs ~2.9x
+# a box-pushing step, so 300,000 per trial would take ~6 h. Expect the first iterations only.
+# Total: 30 trials x 64,000 = 1,920,000 env steps.
+# Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only metaworld5-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
 name: metaworld5-small

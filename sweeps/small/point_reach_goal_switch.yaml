@@ -2,9 +2,8 @@
 # MP3 (replans every k steps and sees the new goal) vs MP3-BB (one plan per episode from the first goal).
 # Presets: the 'test' table of algorithms/presets.py (PointReach is not a paper task).
 # Budget: 400,000 env steps per trial (MP3 50 iterations of 160 segments; MP3-BB 125 of 64 episodes x 50 steps).
-# Total: 6 trials x 400,000 = 2,400,000 env steps; measured 20 min wall on 2 cores (2026-12-15, while four other
-# jobs shared the machine: load average 8-12), so about 15 min on an idle one.
-# Laptop scale (issue 13): appendix F presets as in the full file; only the budget and seeds are smaller.
+# Total: 6 trials x 400,000 = 2,400,000 env steps; about 15 min wall on 2 idle cores.
+# Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only point-reach-goal-switch-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
 name: point-reach-goal-switch-small

@@ -2,12 +2,8 @@
 # (table 1: 1000 updates per 1000 samples), so its wall time per env step is ~20x the on-policy methods': it gets
 # its own, smaller budget, which the report shows as a shorter curve.
 # Budget: 100,000 env steps per trial (100 iterations of 1000 steps + 1000 updates); evaluation every 5 iterations.
-# Total: 3 trials x 100,000 = 300,000 env steps; estimated ~30 min wall on 2 cores. Measured (2026-12-17/18, across
-# two sessions, beside the test suite, benchmarks and peer runs): the timed part ~3,640 s (61 min); the part run in
-# the earlier session was not timed. Re-timed 2026-12-21 with that day's code, one uninterrupted run with only
-# nice-19 work beside it: 2,175 s (36 min) wall; final eval/return -28.9 / -29.9 / -29.6 (mean -29.5; the results
-# page's run: mean -23.7, resumed across sessions, older code).
-# Laptop scale (issue 13): appendix F presets as in the full file; only the budget and seeds are smaller.
+# Total: 3 trials x 100,000 = 300,000 env steps; about 36 min wall on 2 idle cores.
+# Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only reacher5d-dense-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
 name: reacher5d-dense-sac-small

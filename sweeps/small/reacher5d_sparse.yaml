@@ -1,11 +1,7 @@
 # Figure 3b (sparse 5D reacher) at laptop scale: MP3-BB, PPO, TRPL; SAC in reacher5d_sparse_sac.yaml (own budget).
 # Budget: 1,000,000 env steps per trial (MP3-BB 79 iterations of 64 episodes x 200 steps; PPO/TRPL 63 of 16,000).
-# Total: 9 trials x 1,000,000 = 9,000,000 env steps; measured 78 min wall on 2 cores (2026-12-15, sharing the
-# machine with test runs and benchmarks for most of it; the estimate was ~50 min). Re-timed 2026-12-21 with that
-# day's code (process reuse on), one uninterrupted run with only nice-19 work beside it: 925 s (15.4 min) wall;
-# final eval/return means MP3-BB -20.4, PPO -219.0, TRPL -168.8 (the results page's run: -20.4, -337.4, -145.1;
-# same ordering, MP3-BB far ahead).
-# Laptop scale (issue 13): appendix F presets as in the full file; only the budget and seeds are smaller.
+# Total: 9 trials x 1,000,000 = 9,000,000 env steps; about 15 min wall on 2 idle cores.
+# Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only reacher5d-sparse-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
 name: reacher5d-sparse-small

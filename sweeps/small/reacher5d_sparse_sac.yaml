@@ -2,12 +2,8 @@
 # (table 1: 1000 updates per 1000 samples), so its wall time per env step is ~20x the on-policy methods': it gets
 # its own, smaller budget, which the report shows as a shorter curve.
 # Budget: 100,000 env steps per trial (100 iterations of 1000 steps + 1000 updates); evaluation every 5 iterations.
-# Total: 3 trials x 100,000 = 300,000 env steps; estimated ~30 min wall on 2 cores. Measured (2026-12-17/18, across
-# sessions, beside other work): 1,714 s + 3,303 s (84 min) timed; the first ~30k steps (an earlier session) were not
-# timed. Re-timed 2026-12-21 with that day's code, one uninterrupted run with only nice-19 work beside it (and one
-# 2-min benchmark at nice 10 while its last trial ran alone): 2,270 s (38 min) wall; final eval/return -21,447 /
-# -107,019 / -22,746 (the results page's run: -3,886 / -28,380 / -58,803; SAC far below the others either way).
-# Laptop scale (issue 13): appendix F presets as in the full file; only the budget and seeds are smaller.
+# Total: 3 trials x 100,000 = 300,000 env steps; about 38 min wall on 2 idle cores.
+# Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only reacher5d-sparse-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
 name: reacher5d-sparse-sac-small
