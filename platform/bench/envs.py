@@ -20,13 +20,13 @@ variant's env steps/s by the step-based env's steps/s on the *same* trajectories
 produced, replayed through ``gymnasium.make(id)``): random actions put a robot into different contact states than
 tracked trajectories, and physics cost depends on the state, so only a replay isolates the MP machinery's cost.
 MP episodes and their replays alternate episode by episode. The "floor" columns divide the MP variant's env
-steps/s by the physics floor on the same trajectories (issue 17): each env step's recorded ``ctrl`` written and
+steps/s by the physics floor on the same trajectories: each env step's recorded ``ctrl`` written and
 ``mj_step(nstep=frame_skip)`` called, nothing else (MuJoCo's step rate / frame skip), for the tasks whose steps
 all go through ``do_simulation`` (table tennis steps MuJoCo itself: no floor). Each variant is measured ``rounds``
-times, interleaved with the others; the best round is reported. fancy_gym 0.3.0 reference figures (mujoco 2.3.3,
-one thread, ANCHORS.md) are printed where known, with our multiple. Last, issue 17's goal 1 (>= 0.80 of the floor
-on Reacher5d and box pushing, black-box and replanning) is checked for one env and for the M envs of a rollout
-actor.
+times, interleaved with the others; the best round is reported. Reference figures of the authors' fancy_gym 0.3.0
+(mujoco 2.3.3, one thread) are printed where known, with our multiple. Last, the performance goal (>= 0.80 of the
+floor on Reacher5d and box pushing, black-box and replanning: the MP machinery may cost at most a quarter of the
+physics) is checked for one env and for the M envs of a rollout actor.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import numpy as np
 
 from mp3rl.platform.bench import figure
 
-# fancy_gym 0.3.0 on mujoco 2.3.3, one thread (ANCHORS.md): (step-based steps/s, black-box episodes/s,
+# The authors' fancy_gym 0.3.0 on mujoco 2.3.3, one thread: (step-based steps/s, black-box episodes/s,
 # replanning segments/s) for the tasks where they were measured.
 FANCY_GYM = {
     "mp3rl/Reacher5d-v0": {"step": 17.6e3, "black_box_eps": 26.8},
@@ -442,12 +442,12 @@ def report(results: dict[str, dict[str, Any]], mp: str, log: Callable[[str], Non
         log(f"ERROR {line}")
 
 
-GOAL_TASKS = ("mp3rl/Reacher5d-v0", "mp3rl/BoxPushingDense-v0")  # issue 17, goal 1
+GOAL_TASKS = ("mp3rl/Reacher5d-v0", "mp3rl/BoxPushingDense-v0")  # the tasks of the floor goal
 GOAL_FLOOR_RATIO = 0.80
 
 
 def _report_targets(results: dict[str, dict[str, Any]], log: Callable[[str], None]) -> None:
-    """Issue 17's goal 1: MP rollouts >= 0.80 of the physics floor on Reacher5d and box pushing (black-box and
+    """The floor goal: MP rollouts >= 0.80 of the physics floor on Reacher5d and box pushing (black-box and
     replanning), for one env (``env.step``) and for M envs in lockstep (a rollout actor's step), where measured."""
     lines = []
     for kinds, label in ((("black_box", "replan"), "one env"), (("black_box_batch", "replan_batch"), "M envs")):
@@ -465,7 +465,7 @@ def _report_targets(results: dict[str, dict[str, Any]], log: Callable[[str], Non
                 lines.append(f"{env_id}, {label}{m}: " + ", ".join(parts))
     if lines:
         log("")
-        log(f"targets (issue 17, goal 1: >= {GOAL_FLOOR_RATIO:.2f} of the physics floor):")
+        log(f"targets (MP rollouts >= {GOAL_FLOOR_RATIO:.2f} of the physics floor):")
         for line in lines:
             log("  " + line)
 

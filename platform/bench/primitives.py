@@ -1,6 +1,6 @@
 """Benchmark: ProDMP trajectory generation, mp3rl (numpy and torch) beside MP_PyTorch 0.1.4 on the same config.
 
-Config (issue 17's): 7 DoF, 5 basis functions, 100 steps of 0.01 s, tau = 1 s, alpha = 25, alpha_phase = 3,
+Config (the performance goal's): 7 DoF, 5 basis functions, 100 steps of 0.01 s, tau = 1 s, alpha = 25, alpha_phase = 3,
 replanning from t_b = 0.5 s (``--t-b``) with a random position and a non-zero random velocity there, batch 1, 64
 and 1024. Inputs in MP_PyTorch's convention (times [B, T], t_b [B], also handed to mp3rl), and mp3rl's own shared
 grid (times [T], one t_b) for comparison. Timed: one call producing positions and velocities from parameters (the
@@ -30,7 +30,7 @@ from mp3rl.envs.primitives.prodmp import ProDMP
 from mp3rl.platform.bench import figure, one_blas_thread
 
 NUM_DOF, NUM_BASIS, NUM_STEPS, DT, TAU, T_B = 7, 5, 100, 0.01, 1.0, 0.5
-TARGETS = {1: 30.0, 1024: 8.0}  # issue 17: speed-up over MP_PyTorch at these batch sizes
+TARGETS = {1: 30.0, 1024: 8.0}  # the performance goal: speed-up over MP_PyTorch at these batch sizes
 
 
 def _median_time(fn, min_seconds: float, min_calls: int = 5) -> float:
@@ -279,7 +279,7 @@ def main(argv: list[str] | None = None) -> None:
                     f"{'met' if got >= target else 'NOT met'}"
                 )
     if checks:
-        print("targets (issue 17): " + "; ".join(checks))
+        print("targets (speed-up over MP_PyTorch): " + "; ".join(checks))
     for r in rows:
         for name in ("numpy", "torch", "numpy_shared", "plan", "mp_pytorch"):
             if f"{name}_s" in r:

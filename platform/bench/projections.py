@@ -259,7 +259,7 @@ def _print_targets(results: dict) -> None:
             value = float(np.median(r))
             lines.append(
                 f"full {n} x 35 forward+backward {value:.2f}x one float64 eigvalsh ({r.min():.2f}-"
-                f"{r.max():.2f}; target <= 1.0x, issue 17): {'met' if value <= 1.0 else 'NOT met'}; the "
+                f"{r.max():.2f}; target <= 1.0x): {'met' if value <= 1.0 else 'NOT met'}; the "
                 f"chain besides the dual solve alone costs {float(np.median(chain)):.2f}x eigvalsh, one "
                 f"eigenvalue-free Newton evaluation (float64 Cholesky + inverse) {newton:.2f}x"
             )

@@ -61,8 +61,8 @@ def test_env_benchmark_prints_all_three_variants(capsys):
         assert figures[f"envs.mp3rl/Reacher5d-v0.{kind}_over_physics_floor"][0] == pytest.approx(
             res[kind]["steps_per_s"] / floor, rel=1e-5
         )
-    # goal 1 of issue 17 is checked against the same ratios, for one env and for the M envs
-    targets = out[out.index("targets (issue 17, goal 1") :]
+    # the floor goal is checked against the same ratios, for one env and for the M envs
+    targets = out[out.index("targets (MP rollouts >= 0.80 of the physics floor") :]
     for label, kinds in (("one env", ("black_box", "replan")), ("M envs (M=3)", ("black_box_batch", "replan_batch"))):
         line = next(t for t in targets.splitlines() if t.strip().startswith(f"mp3rl/Reacher5d-v0, {label}:"))
         for kind in kinds:
