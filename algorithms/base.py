@@ -13,7 +13,7 @@ rewards (e.g. a control cost sum a^2) therefore only ever see in-bound actions. 
 MP parameter vector and the bounds are the MP env's (learned tau / delay; weights are unbounded); the segment
 wrapper clips them once more before they reach the primitive.
 
-Sample kinds (DESIGN.md, data flow step 2):
+Sample kinds (what a rollout worker returns for one decision of the policy):
     STEPS     one env step per decision (PPO, TRPL, SAC, NDP) on the step-based env.
     SEGMENTS  one MP segment per decision (MP3, MP3-PPO) on the replanning MP env; segments may differ in length.
     EPISODES  one decision per episode (MP3-BB, MP3-BB-PPO, ES, CMORE) on the black-box MP env (k = T).

@@ -15,7 +15,7 @@ Envs: ``task`` is an env id or a zero-argument factory. An id registered with :m
 ``gymnasium.make(task, **env_kwargs)`` (e.g. ``"Pendulum-v1"``); a factory is called as is (``env_kwargs`` must then
 be empty). All envs of a worker, training and evaluation, come from the same source.
 
-Seeding (DESIGN.md): env i of worker j is seeded from ``SeedSequence([trial_seed, j, i, generation])`` where
+Seeding: env i of worker j is seeded from ``SeedSequence([trial_seed, j, i, generation])`` where
 ``generation`` is the iteration at which the worker was (re)started (0 at trial start), so a restarted worker does
 not replay the contexts of the trial's first episodes; later resets continue each env's own RNG. Evaluation episode
 e uses ``[trial_seed, EVAL_STREAM, e]``: every evaluation sees the same contexts. The policy's sampling noise is
