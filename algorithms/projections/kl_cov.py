@@ -29,12 +29,12 @@ the "upper" Cholesky M = U U^T (U upper triangular, from the Cholesky of the fli
 and L U^-T is lower triangular with positive diagonal: it is the projected Cholesky factor, formed as the product
 L (U^-1)^T with the triangular inverse U^-1, which the backward reuses.
 
-Cost floor (issue 17; ``mp3rl bench projections`` prints it): forward+backward cannot reach one batched float64
-``eigvalsh`` of the same states. The dual needs the relative spectrum (that eigvalsh itself), or, without
-eigenvalues, a Cholesky and a triangular inverse of M per Newton evaluation (measured 0.27-0.45x eigvalsh each at
-256 x 35, and a safeguarded Newton needs 3-6); and the Cholesky, triangular inverse, solves and products for the
-factor and its gradient alone cost ~1.5-2.0x eigvalsh on one CPU thread in float32, ~3x in float64 (a batched
-float64 product of 35 x 35 matrices costs ~2.3x a float32 one; the eigvalsh floor is float64 either way).
+Cost floor (``mp3rl bench projections`` measures it against one batched float64 ``eigvalsh`` of the same states;
+figures in docs/benchmarks.md): forward+backward cannot reach that eigvalsh. The dual needs the relative spectrum
+(that eigvalsh itself), or, without eigenvalues, a Cholesky and a triangular inverse of M per Newton evaluation, of
+which a safeguarded Newton needs 3-6; and the Cholesky, triangular inverse, solves and products for the factor and
+its gradient alone cost more than the eigvalsh, in float64 more than in float32 (batched float64 products of small
+matrices are slower than float32 ones, while the eigvalsh floor is float64 either way).
 
 Backward: the full-covariance projection is one custom autograd Function with a hand-derived reverse pass through
 that chain (see `_KLCovProjectFull`); tau* is differentiated implicitly through the active constraint
@@ -64,9 +64,9 @@ MAX_ITERATIONS = 40
 LOG_TOLERANCE = 1e-12
 _TINY = np.finfo(np.float64).tiny
 # The full-covariance projection runs on chunks of states whose [n, d, d] tensors take at most this many bytes each:
-# glibc serves allocations above 32 MiB with a fresh mmap (page faults on every temporary): 4096 x 35 in float64
-# (40 MB per tensor) took 300k page faults per forward+backward and ~1.7x the time per state of 256 x 35. Results are
-# the same per state bit for bit.
+# glibc serves allocations above 32 MiB with a fresh mmap, so every temporary of a large batch would pay its page
+# faults again; chunks keep each temporary below that and the heap reuses it. Results are the same per state bit
+# for bit.
 CHUNK_BYTES = 8 << 20
 
 
