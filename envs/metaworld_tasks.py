@@ -330,7 +330,7 @@ class MetaWorldTask(gym.Env):
 
 # -- registration ------------------------------------------------------------------------------------------------------
 
-# Appendix F table 3 (the paper) over the authors' Meta-World code (ANCHORS.md) where the table is silent.
+# Appendix F table 3 (the paper) over the authors' Meta-World settings in fancy_gym where the table is silent.
 #  * black-box (MP3-BB): ProMP, 5 basis + 1 zero basis at the start (the trajectory starts at the current position
 #    and the weights are offsets from it), weight scale 10; linear phase (fancy_gym's Meta-World ProMP).
 #  * replanning (MP3): ProDMP, 3 basis, k = 100, weight scale 10; from the code: exponential phase, alpha 10,
