@@ -2,7 +2,7 @@
 
 ``mlflow ui`` forks workers (uvicorn / gunicorn); starting it with ``start_new_session=True`` puts all of them in
 one new process group, so a single ``killpg`` stops every one of them and nothing is left listening. One worker
-(``--workers 1``) keeps it at about 1.6 GB instead of 4 workers' 3.5 GB (ANCHORS.md).
+(``--workers 1``) keeps its memory to less than half of the default 4 workers' (figures in docs/benchmarks.md).
 
 MLflow 3.18's UI shows every experiment either as "GenAI" or as "Model training" after one global switch (URL query
 ``workflowType``, else the browser's local storage, default GenAI: the page opens on "Send your first trace"); the
