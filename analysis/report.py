@@ -40,6 +40,7 @@ from mp3rl.analysis.metrics import (
     probability_of_improvement,
     sample_efficiency,
 )
+from mp3rl.analysis.provenance import mixing_warnings, provenance_table
 from mp3rl.analysis.scores import ScoreMatrix, ablation_table, is_ablation_run, score_matrix
 
 DEFAULT_METRIC = schema.EVAL_SUCCESS_RATE
@@ -391,6 +392,9 @@ def write_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     csv_files = _write_csv_files(tables, out)
+    provenance = provenance_table(tables.runs)
+    provenance.to_csv(out / "provenance.csv", index=False)
+    csv_files["provenance"] = provenance
     sweeps = sorted(data.runs["sweep"].unique()) if len(data.runs) else []
     ci = f"{confidence:.0%}"
     page = _render(
@@ -405,6 +409,8 @@ def write_report(
         poi_reps=poi_reps or reps,
         status=_run_status(data, tables.runs),
         notes=tables.notes,
+        provenance_warnings=mixing_warnings(tables.runs),
+        provenance=_table_html(provenance),
         experiments=_experiment_sections(tables, out, metric, ci, y_scale),
         ablation=_ablation_section(tables.ablation, out, metric),
         videos=_videos(tables.runs, tracking_uri, out) if videos and len(tables.runs) else [],
@@ -631,6 +637,8 @@ def main(argv: list[str] | None = None) -> int:
         y_scale=args.y_scale,
     )
     print(f"mp3rl report: wrote {index}{' (partial sweep)' if data.partial else ''}")
+    for line in mixing_warnings(data.runs):
+        print(f"mp3rl report: warning: {line}", file=sys.stderr)
     for line in running_sweep_lines(args.tracking_uri, args.sweeps):  # elapsed and ETA of a sweep still running
         print(f"mp3rl report: {line}")
     return 0
