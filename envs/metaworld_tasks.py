@@ -108,8 +108,8 @@ def _scratch_env(task_name: str) -> Any:
         env._freeze_rand_vec = False  # draw a new rand_vec on every reset_model ...
         env.seeded_rand_vec = True  # ... from env.np_random instead of numpy's global RNG
         # The hand-reset simulation (50 x 5 physics steps per call) draws no random numbers and no rejection rule
-        # looks at its result, so it is skipped here: 45x faster, and the instances stay identical to
-        # metaworld.MT1's (asserted on all 50 tasks by the tests). Only this scratch instance is patched.
+        # looks at its result, so it is skipped here (it dominates the scratch reset), and the instances stay
+        # identical to metaworld.MT1's (asserted on all 50 tasks by the tests). Only this scratch instance is patched.
         env._reset_hand = lambda steps=50, _env=env: setattr(_env, "init_tcp", _env.tcp_center)
         _SCRATCH_ENVS[task_name] = env
     return env

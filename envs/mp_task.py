@@ -79,4 +79,4 @@ class MPTaskEnv(Protocol):
 #       each view of lone_segment_records() into its row after every env step; then end_lone_segment advances the
 #       task's step count by L, writes the L rewards, leaves step_outputs() answering for the last step, and returns
 #       whether the episode ended. The record rows are only valid during the call. Same results as fast_step bit
-#       for bit (Reacher5d alone: 1.05-1.13x the lockstep path's ratio to the physics floor, mp3rl bench envs).
+#       for bit.

@@ -377,7 +377,7 @@ class BoxPushingEnv(MujocoTaskEnv):
         """:meth:`fast_step` of each of ``tasks`` (box pushing envs with this one's ``batch_key``, all at the same
         step) with its action ``actions[i, j]`` (``[L, M, 7]``); writes ``rewards[i]`` (``[L, M]``) and the joint
         positions / velocities ``[M, 7]``, returns whether the episode ended (:mod:`mp3rl.envs.segment_batch`). One
-        env at a time: the physics (~100 us per env step) dwarfs the reward's Python here."""
+        env at a time: box pushing's physics per env step dwarfs the reward's Python here."""
         last = False
         step_actions, step_rewards = actions[i], rewards[i]
         for j, task in enumerate(tasks):
