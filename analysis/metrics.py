@@ -131,7 +131,8 @@ def iqm_per_step(scores: np.ndarray) -> np.ndarray:
     """rliable's ``aggregate_iqm`` of each step of ``scores[runs, tasks, steps]`` -> ``[steps]``.
 
     Same computation (scipy's 25% trimmed mean over all runs and tasks of a step), done for all steps in one
-    ``trim_mean`` call: the per-step loop costs one scipy call per step and bootstrap sample, ~20x slower.
+    ``trim_mean`` call instead of one per step and bootstrap sample: the curves' bootstrap evaluates it ``reps``
+    times per block of steps (``mp3rl bench analysis`` times it). Tested against rliable's on random inputs.
     """
     return scipy.stats.trim_mean(scores.reshape(-1, scores.shape[-1]), proportiontocut=0.25, axis=0)
 
@@ -214,7 +215,7 @@ def sample_efficiency(
 def fraction_above(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """rliable's score distribution (``library.score_distributions``: for each tau the fraction of all run-task
     scores above it) in one comparison ``[scores, taus]`` instead of one ``np.mean`` per tau; counts of booleans,
-    so identical to rliable's (tested)."""
+    so identical to rliable's (tested on random inputs)."""
     flat = np.asarray(scores, dtype=float).reshape(-1, 1)
     return (flat > np.asarray(taus, dtype=float)[None, :]).mean(axis=0)
 
@@ -258,8 +259,8 @@ def improvement_probability(scores_x: np.ndarray, scores_y: np.ndarray) -> float
     Mann-Whitney statistic U / (n_x n_y) = P(X_m > Y_m) + P(X_m = Y_m) / 2 over all run pairs, counted by
     broadcasting, averaged over tasks. ``scores_x`` ``[n_x, M]``, ``scores_y`` ``[n_y, M]``. Identical to
     rliable's (scipy's ``mannwhitneyu`` computes U from midranks: the same half-integer count; a test compares
-    them on data with ties); about 400x faster at 20 runs x 50 tasks, the difference between seconds and minutes
-    for the report on a Meta-World-sized sweep."""
+    them on random data with ties). Kept because rliable's statistic runs one scipy test per task and bootstrap
+    sample, the report's largest cost on a Meta-World-sized sweep (``mp3rl bench analysis`` times both)."""
     x, y = np.asarray(scores_x, dtype=float), np.asarray(scores_y, dtype=float)
     greater = (x[:, None, :] > y[None, :, :]).sum(axis=(0, 1))
     ties = (x[:, None, :] == y[None, :, :]).sum(axis=(0, 1))

@@ -189,10 +189,40 @@ def test_performance_profile_is_the_fraction_of_runs_above_tau():
 
 
 def test_iqm_per_step_is_rliables_iqm_of_each_step():
-    cube = np.random.default_rng(0).normal(size=(7, 4, 9))
-    np.testing.assert_allclose(
-        iqm_per_step(cube), [rly_metrics.aggregate_iqm(cube[..., s]) for s in range(9)], atol=1e-12
-    )
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        runs, tasks, steps = rng.integers(1, 10), rng.integers(1, 7), rng.integers(1, 12)
+        cube = rng.normal(size=(runs, tasks, steps))
+        if rng.uniform() < 0.5:
+            cube = np.round(cube, 1)  # ties at the trimming boundary
+        np.testing.assert_allclose(
+            iqm_per_step(cube), [rly_metrics.aggregate_iqm(cube[..., s]) for s in range(steps)], rtol=0, atol=1e-12
+        )
+
+
+def test_sample_efficiency_intervals_are_rliables_with_its_own_statistic():
+    """The vectorised statistic inside the bootstrap gives rliable's per-step intervals exactly (same resamples)."""
+    from rliable import library as rly
+
+    rng = np.random.default_rng(9)
+    cube = np.round(rng.uniform(size=(5, 3, 4)), 2)
+    rows = [
+        ("A", f"t{m}", seed, int(step), float(cube[seed, m, j]))
+        for seed in range(5)
+        for m in range(3)
+        for j, step in enumerate((100, 200, 300, 400))
+    ]
+    aligned = pd.DataFrame(rows, columns=["label", "task", "seed", "env_steps", "value"])
+    ours = sample_efficiency(aligned, reps=150, seed=3)
+
+    def per_step(x: np.ndarray) -> np.ndarray:
+        return np.array([rly_metrics.aggregate_iqm(x[..., s]) for s in range(x.shape[-1])])
+
+    with seeded_global_numpy(3, "curve", "A"):
+        point, interval = rly.get_interval_estimates({"A": cube}, per_step, reps=150, confidence_interval_size=0.95)
+    np.testing.assert_allclose(ours["iqm"], point["A"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ours["lower"], interval["A"][0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ours["upper"], interval["A"][1], rtol=0, atol=1e-12)
 
 
 def test_sample_efficiency_uses_the_runs_present_at_each_step():
