@@ -24,6 +24,11 @@ def parse(provenance: str | None) -> dict[str, str]:
     return dict(item.partition("=")[::2] for item in provenance.split("; "))
 
 
+def _short(commit: str | None) -> str:
+    """A commit's first 12 hex digits; ``"(not recorded)"`` for a run made before runs recorded it."""
+    return commit[:12] if commit else "(not recorded)"
+
+
 def _usable(runs: pd.DataFrame) -> pd.DataFrame:
     return runs[runs["excluded"].isna()] if "excluded" in runs else runs
 
@@ -46,7 +51,7 @@ def provenance_table(runs: pd.DataFrame) -> pd.DataFrame:
     table = []
     for tags, rows in groups:
         commit = tags.get(schema.GIT_COMMIT_TAG)
-        row = {"commit": commit[:12] if commit else "(not recorded)", "dirty": tags.get(schema.DIRTY_TAG, "-")}
+        row = {"commit": _short(commit), "dirty": tags.get(schema.DIRTY_TAG, "-")}
         for key in shown + extra:
             name = key[len(schema.TAG_PREFIX) :] if key.startswith(schema.TAG_PREFIX) else key
             row[name] = tags.get(key, "-")
@@ -65,9 +70,7 @@ def mixing_warnings(runs: pd.DataFrame) -> list[str]:
         return lines
     for experiment, rows in usable.groupby("experiment", sort=True):
         parsed = [parse(p) for p in rows["provenance"]]
-        commits = sorted(
-            {p.get(schema.GIT_COMMIT_TAG, "(not recorded)")[:12] if p else "(not recorded)" for p in parsed}
-        )
+        commits = sorted({_short(p.get(schema.GIT_COMMIT_TAG)) for p in parsed})
         problems = []
         if len(commits) > 1:
             problems.append(f"commits {', '.join(commits)}")
