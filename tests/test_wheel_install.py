@@ -1,4 +1,4 @@
-"""A non-editable install (issue 14 item 4): the wheel built from this tree, installed into a fresh virtual
+"""A non-editable install: the wheel built from this tree, installed into a fresh virtual
 environment, gives a working ``mp3rl`` from any directory: ``mp3rl envs``, ``mp3rl validate`` of shipped sweeps (by
 name: they are package data), and a one-iteration ``mp3rl train``.
 

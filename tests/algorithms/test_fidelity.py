@@ -1,4 +1,4 @@
-"""Paper / authors'-code fidelity choices of issue 12 section 4 (docs/deviations.md), each pinned by behaviour:
+"""Paper / authors'-code fidelity choices (the rows of docs/deviations.md), each pinned by behaviour:
 4.1 no gradient clipping for the TRPL family, 4.6 ES's own parameter noise, 4.7 MP3's lambda = 1 (eq. 5),
 4.12 the contextual-std network of networks.py."""
 

@@ -97,7 +97,7 @@ def test_segments_from_the_wrapper_carry_their_own_lengths():
     assert batch.env_steps == 2 * 100
 
 
-# ---- time limits (issue 12, item 4.2) ----------------------------------------------------------------------------
+# ---- time limits (docs/deviations.md 4.2) ------------------------------------------------------------------------
 def _targets(gamma, lam=0.5):
     """PPO's advantages_and_returns on a hand-made batch: 2 columns x 3 steps, column 0 hits the time limit at t=1,
     column 1 terminates at t=2."""

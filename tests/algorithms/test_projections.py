@@ -1,5 +1,5 @@
 """Trust-region projections: bounds, pass-through, equality with per-state scipy solutions, gradients, positive
-definiteness and near-singular inputs (issue 3).
+definiteness and near-singular inputs.
 
 Test Gaussians are built with numpy/scipy only: "far" states are independent random Gaussians (parts far above the
 bounds); "just" states lie on a geodesic from the old Gaussian at a point solved (brentq) so that each part is

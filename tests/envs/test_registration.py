@@ -1,4 +1,4 @@
-"""gymnasium registration on import (issue 14 item 1): every step-based id and its MP variants, in a fresh interpreter
+"""gymnasium registration on import: every step-based id and its MP variants, in a fresh interpreter
 that imports nothing but ``gymnasium`` and ``mp3rl.envs``.
 
 The reference for what an MP variant id must build is :func:`mp3rl.envs.make` with the MP arguments spelled out

@@ -33,7 +33,7 @@ class Facts(NamedTuple):
     mp_num_dof: int  # joints an MP drives
     nq: int  # MJCF generalised coordinates
     nu: int  # MJCF actuators (the step-based action dimension)
-    black_box_mp: str = "prodmp"  # the MP of the black-box variant checked here (ANCHORS: Beer Pong's is ProMP)
+    black_box_mp: str = "prodmp"  # the MP of the black-box variant checked here (Beer Pong's is ProMP, paper table 5)
 
 
 REACHER = Facts("reacher5d.xml", 0.01, 2, 0.02, 200, 5, 7, 5)  # 5 hinges + 2 goal slides

@@ -1,4 +1,4 @@
-"""The MLflow dashboard (issue 14 item 2): experiments are model-training experiments and ``mp3rl ui`` links each
+"""The MLflow dashboard: experiments are model-training experiments and ``mp3rl ui`` links each
 experiment's runs page; the ``full`` test opens that page in headless Chromium and finds every run on it."""
 
 from __future__ import annotations

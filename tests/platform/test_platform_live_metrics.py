@@ -1,4 +1,4 @@
-"""Live metrics (issue 14 item 6): every iteration reaches MLflow when it ends, not with the next checkpoint, and a
+"""Live metrics: every iteration reaches MLflow when it ends, not with the next checkpoint, and a
 rerun from an older checkpoint still logs no step twice (the failed attempt's later steps are kept and marked)."""
 
 from __future__ import annotations

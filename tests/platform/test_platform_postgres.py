@@ -1,4 +1,4 @@
-"""A sweep on a two-node Ray cluster tracked in SQLite or in an MLflow server on PostgreSQL, with faults (issue 16).
+"""A sweep on a two-node Ray cluster tracked in SQLite or in an MLflow server on PostgreSQL, with faults.
 
 Both backends, the same sweep and the same checks of the MLflow contract: 6 concurrent small trials on a two-node
 ``ray.cluster_utils.Cluster``; the worker node is removed while trials run on it (its trials are retried from their

@@ -1,4 +1,4 @@
-"""``mp3rl render`` (issue 14 item 3): videos of a policy's deterministic evaluation episodes, step-based and MP,
+"""``mp3rl render``: videos of a policy's deterministic evaluation episodes, step-based and MP,
 the MP trajectory figure, the one-line error without a GL backend, and (``full``) the trial's video artifact and
 the report embedding it.
 
