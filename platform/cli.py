@@ -29,6 +29,7 @@ BENCHMARKS = {
     "tracking": "mp3rl.platform.bench.tracking",
     "chaos": "mp3rl.platform.bench.chaos",
     "checkpoint": "mp3rl.platform.bench.checkpoint",
+    "kernels": "mp3rl.platform.bench.kernels",
     "paired": "mp3rl.platform.bench.paired",  # a tool: one benchmark on a base revision and this tree; not in `all`
     "peer": "mp3rl.platform.bench.peer",  # mp3rl's PPO / SAC against Stable-Baselines3 (the `peer` extra); not in `all`
 }

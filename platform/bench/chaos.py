@@ -1,0 +1,253 @@
+"""``mp3rl bench chaos``: one sweep run calmly and once under chaos gives, run by run, the same MLflow histories.
+
+The sweep (``--seeds`` seeds of PPO, SAC, MP3 and MP3-BB on PointReach: 12 trials by default, six iterations each,
+checkpointed every iteration) runs twice through ``mp3rl sweep`` on one Ray instance, each time into its own tracking store:
+
+* calmly;
+* under chaos: rollout actors and learners of the sweep's trials are SIGKILLed at random moments (``--kills`` in
+  all, spread over the calm run's duration; a rollout actor is replaced inside its trial, a learner's death fails
+  the trial and Tune retries it from its newest checkpoint), and the sweep's driver is SIGKILLed once (at
+  ``--driver-kill-at`` of the calm run's duration) and the sweep finished with ``mp3rl resume``.
+
+Then every run of the chaos store is compared with the calm run of the same trial id: every metric at every step,
+leaving out the measurements of the run itself (:func:`mp3rl.analysis.run_schema.is_measurement`). Prints trials,
+kills survived, runs identical; exit status 0 only if every run finished and is identical.
+
+Only the processes of this benchmark's Ray instance are killed: rollout actors and learners are found among the
+children of the raylet serving this benchmark's GCS address.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mp3rl.platform.bench import figure
+
+TASK = "mp3rl/PointReach-v0"  # 50-step episodes; MP3's preset replans every k = 10 steps
+#: (algorithm, overrides): 540 env steps per iteration (MP3-BB: 12 episodes, 600), batches ending mid-episode
+#: (270 decisions per env for PPO and SAC, 27 segments of 5 per episode for MP3)
+ENTRIES = [
+    ("ppo", {"num_samples": 540, "num_minibatches": 2, "epochs": 2}),
+    ("sac", {"num_samples": 540, "learning_starts": 540, "updates_per_iteration": 10}),
+    ("mp3", {"num_samples": 54, "epochs": 2, "epochs_critic": 2}),
+    ("mp3-bb", {"num_samples": 12, "epochs": 5, "epochs_critic": 5}),
+]
+ENV_STEPS = 6 * 540  # six iterations each
+
+
+def sweep_document(name: str, root: Path, seeds: int) -> dict[str, Any]:
+    """The benchmark's sweep: every entry of :data:`ENTRIES` x ``seeds`` seeds on :data:`TASK`, checkpoints
+    every iteration, retries enough for every kill."""
+    return {
+        "name": name,
+        "tasks": [TASK],
+        "algorithms": [{"algorithm": a, "overrides": o} for a, o in ENTRIES],
+        "seeds": seeds,
+        "budget": {"env_steps": ENV_STEPS},
+        "evaluation": {"every": 1, "episodes": 2},
+        "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        "checkpoint": {"every": 1, "keep": 2},
+        "failure": {"max_failures": 20, "max_actor_restarts": 50},
+        "tracking_uri": f"sqlite:///{root / 'mlflow.db'}",
+        "storage_path": str(root / "runs"),
+    }
+
+
+def _mp3rl() -> list[str]:
+    return [sys.executable, "-m", "mp3rl.platform.cli"]
+
+
+def _start(args: list[str], cwd: Path, ray_address: str, log) -> subprocess.Popen:
+    return subprocess.Popen(
+        [*_mp3rl(), *args],
+        cwd=cwd,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env={**os.environ, "RAY_ADDRESS": ray_address},
+        start_new_session=True,
+    )
+
+
+def trial_processes(gcs_address: str) -> list[tuple[int, str]]:
+    """``[(pid, "RolloutWorker" | "Learner")]`` of the live trial processes of the Ray instance at ``gcs_address``
+    (children of its raylet whose process title names the actor class)."""
+    import psutil
+
+    found = []
+    for proc in psutil.process_iter(["name", "cmdline"]):
+        cmdline = " ".join(proc.info.get("cmdline") or [])
+        if "raylet" in (proc.info.get("name") or "") and gcs_address in cmdline:
+            for child in proc.children(recursive=True):
+                try:
+                    title = " ".join(child.cmdline())
+                except (psutil.NoSuchProcess, psutil.AccessDenied):
+                    continue
+                for kind in ("RolloutWorker", "Learner"):
+                    if title.startswith(f"ray::{kind}"):
+                        found.append((child.pid, kind))
+    return found
+
+
+class Chaos:
+    """Kills ``kills`` trial processes at random moments within ``span_s`` seconds (a seeded generator)."""
+
+    def __init__(self, gcs_address: str, kills: int, span_s: float, seed: int):
+        self.gcs, self.rng = gcs_address, random.Random(seed)
+        self.moments = sorted(self.rng.uniform(0.1, 1.0) * span_s for _ in range(kills))
+        self.killed: list[str] = []
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        start = time.monotonic()
+        for moment in self.moments:
+            while time.monotonic() - start < moment:
+                if self.stop.wait(0.05):
+                    return
+            while not self.stop.is_set():  # the next live target, whenever there is one
+                targets = trial_processes(self.gcs)
+                if targets:
+                    pid, kind = self.rng.choice(sorted(targets))
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                        self.killed.append(kind)
+                        break
+                    except ProcessLookupError:
+                        continue
+                self.stop.wait(0.2)
+
+
+def run_sweep(root: Path, doc: dict[str, Any], gcs: str, chaos: Chaos | None, driver_kill_s: float | None) -> dict:
+    """Run the sweep into ``root`` (calm, or with ``chaos`` and one driver kill after ``driver_kill_s``);
+    returns ``{"wall_s", "driver_killed"}``."""
+    root.mkdir(parents=True, exist_ok=True)
+    path = root / f"{doc['name']}.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    log = open(root / "driver.log", "w")
+    start = time.monotonic()
+    if chaos is not None:
+        chaos.thread.start()
+    driver = _start(["sweep", str(path)], root, gcs, log)
+    killed = False
+    try:
+        if driver_kill_s is not None:
+            try:
+                driver.wait(timeout=driver_kill_s)
+            except subprocess.TimeoutExpired:
+                os.kill(driver.pid, signal.SIGKILL)
+                killed = True
+        driver.wait()
+        if killed:
+            time.sleep(2.0)  # the dead job's actors are torn down by Ray
+            resume = _start(["resume", doc["name"], "--storage-path", doc["storage_path"]], root, gcs, log)
+            resume.wait()
+    finally:
+        if chaos is not None:
+            chaos.stop.set()
+            chaos.thread.join()
+        log.close()
+    return {"wall_s": time.monotonic() - start, "driver_killed": killed}
+
+
+def compare_stores(calm_uri: str, chaos_uri: str, sweep: str) -> list[dict[str, Any]]:
+    """Per calm run: ``{"run", "trial_id", "steps", "finished", "identical", "first_difference"}`` against the
+    chaos store's run of the same trial."""
+    from mp3rl.analysis import run_schema as schema
+    from mp3rl.platform.reproduce import first_difference, histories
+    from mp3rl.platform.tracking import client
+
+    a, b = client(calm_uri), client(chaos_uri)
+
+    def runs(c):
+        exp = c.get_experiment_by_name(sweep)
+        return {r.data.tags[schema.TRIAL_ID_TAG]: r for r in c.search_runs([exp.experiment_id], max_results=10000)}
+
+    calm, chaotic = runs(a), runs(b)
+    rows = []
+    for trial_id, run in sorted(calm.items()):
+        other = chaotic.get(trial_id)
+        expected = histories(a, run.info.run_id)
+        got = histories(b, other.info.run_id) if other is not None else {}
+        diff = first_difference(expected, got)
+        rows.append(
+            {
+                "run": run.info.run_name,
+                "trial_id": trial_id,
+                "steps": len(expected.get(schema.ENV_STEPS_METRIC, {})),
+                "finished": other is not None and other.info.status == "FINISHED",
+                "resume": (other.data.tags.get(schema.RESUME_TAG, "-") if other is not None else "-"),
+                "identical": diff is None,
+                "first_difference": diff,
+            }
+        )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="mp3rl bench chaos", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, default=3, help="seeds per entry (4 entries; default 3: 12 trials)")
+    parser.add_argument("--kills", type=int, default=6, help="rollout actors and learners to SIGKILL (default 6)")
+    parser.add_argument("--driver-kill-at", type=float, default=0.4, help="fraction of the calm run's duration")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the chaos (which process, when)")
+    parser.add_argument("--cpus", type=int, default=2, help="CPUs of the Ray instance the benchmark starts")
+    parser.add_argument("--ray-address", default=None, help="use this Ray instance instead of starting one")
+    parser.add_argument("--keep", default=None, help="keep both stores in this folder (default: a temporary one)")
+    args = parser.parse_args(argv)
+    for flag in ("seeds", "cpus"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag} must be >= 1")
+    if args.kills < 0 or not 0.0 < args.driver_kill_at < 1.0:
+        parser.error("--kills must be >= 0 and --driver-kill-at in (0, 1)")
+    import ray
+
+    if args.ray_address:
+        gcs = args.ray_address
+    else:
+        ray.init(address="local", num_cpus=args.cpus, include_dashboard=False, logging_level="WARNING")
+        gcs = ray.get_runtime_context().gcs_address
+    base = Path(args.keep or tempfile.mkdtemp(prefix="mp3rl-chaos-")).resolve()
+    try:
+        calm_doc = sweep_document("chaos", base / "calm", args.seeds)
+        chaos_doc = sweep_document("chaos", base / "chaos", args.seeds)
+        print(f"{len(ENTRIES) * args.seeds} trials, calm run ...", flush=True)
+        calm = run_sweep(base / "calm", calm_doc, gcs, None, None)
+        chaos = Chaos(gcs, args.kills, calm["wall_s"], args.seed)
+        print(f"calm: {calm['wall_s']:.0f} s; chaos run ({args.kills} kills + the driver) ...", flush=True)
+        run = run_sweep(base / "chaos", chaos_doc, gcs, chaos, args.driver_kill_at * calm["wall_s"])
+        rows = compare_stores(calm_doc["tracking_uri"], chaos_doc["tracking_uri"], "chaos")
+    finally:
+        if not args.ray_address:
+            ray.shutdown()
+    print(f"\n{'run':<48} {'steps':>5} {'finished':>8} {'resume':>9} {'identical':>9}")
+    for r in rows:
+        print(f"{r['run']:<48} {r['steps']:>5} {r['finished']!s:>8} {r['resume']:>9} {r['identical']!s:>9}")
+        if r["first_difference"]:
+            step, key, a, b = r["first_difference"]
+            print(f"    first difference at env step {step}: {key} calm {a!r} chaos {b!r}")
+    identical = sum(r["identical"] and r["finished"] for r in rows)
+    kinds = {k: chaos.killed.count(k) for k in ("RolloutWorker", "Learner")}
+    print(
+        f"\ntrials {len(rows)}, kills survived: {kinds['RolloutWorker']} rollout actors, {kinds['Learner']} learners, "
+        f"{int(run['driver_killed'])} driver (then mp3rl resume); runs identical {identical}/{len(rows)}; "
+        f"calm {calm['wall_s']:.0f} s, chaos {run['wall_s']:.0f} s; stores in {base}"
+    )
+    figure("chaos_runs_identical", identical, "runs")
+    figure("chaos_trials", len(rows), "runs")
+    figure("chaos_kills", len(chaos.killed) + int(run["driver_killed"]), "processes")
+    return 0 if identical == len(rows) and rows else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
