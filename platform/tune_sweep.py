@@ -241,8 +241,8 @@ def _memory_trim_callback():
     class MemoryTrim(Callback):
         """Hands the driver's freed heap back to the OS every ``TRIM_EVERY_TRIALS`` finished trials (glibc
         ``malloc_trim(0)``; nothing elsewhere). Tune's per-trial bookkeeping frees most of what it allocates, but
-        glibc keeps the freed memory: without this the driver's RSS grew ~200 KB per trial (+17 % from trial 100
-        to 500 of ``mp3rl bench sweep-overhead``), with it ~2 % (README, "Overhead")."""
+        glibc keeps the freed memory, and the driver's RSS would grow with every trial of a long sweep (``mp3rl
+        bench sweep-overhead`` measures it; figures in docs/benchmarks.md, "Sweep overhead")."""
 
         def __init__(self):
             self.finished = 0
