@@ -39,8 +39,8 @@ _SECTIONS_END = "<!-- bench: sections end -->"
 _PAGE_TEMPLATE = f"""# Benchmarks
 
 Written by `mp3rl bench all --write docs/benchmarks.md` (or `mp3rl bench NAME [ARGS] --write docs/benchmarks.md`
-for one benchmark's section); every figure below is that command's output on the machine, date and commit its
-section names. Speeds are ratios against a floor or a peer measured in the same run, so they are comparable across
+for one benchmark's section); every figure in a generated section (between its `<!-- bench: NAME -->` markers) is
+that command's output on the machine, date and commit the section names. Speeds are ratios against a floor or a peer measured in the same run, so they are comparable across
 machines; absolute times are not.
 
 {_HEADER_START}
