@@ -56,27 +56,20 @@ class MPTaskEnv(Protocol):
 #   observation_groups: dict[str, list[int]]
 #       Named observation index groups (e.g. {"goal": [4, 5]}) that segment={"replan_on_obs_change": name} can use.
 #
-#   fast_step(action: [nu] float64 array) -> tuple[float, bool, bool]
-#       The env step that `step(action)` takes (same physics, same reward, same task state afterwards), returning
-#       only (reward, terminated, truncated). `step_outputs()` -> (obs, info) then gives the observation and info
-#       `step` would have returned for the last fast step. Inside a segment the wrapper needs neither per step (unless
-#       an observation-change trigger watches the observation), so with these a segment of L steps builds one
-#       observation and one info instead of L. A task that has them implements `step` as `fast_step` followed by
-#       `step_outputs`: both paths run the same code, and give the same episode bit for bit.
-#
-#   batch_fast_step(tasks, actions: [L, M, nu], rewards: [L, M], i: int, pos: [M, dof], vel: [M, dof]) -> bool
-#   batch_key: hashable
-#       Step i of an L-step segment of M tasks of one class with equal batch_key, all at the same step, called on
-#       tasks[0] by mp3rl.envs.segment_batch.step_segments (a rollout actor's M envs tracked in lockstep; the exact
-#       contract is in its module docstring). Only for tasks whose episodes end at the horizon alone. Same results
-#       as each task's fast_step, bit for bit.
-#
-#   lone_segment_records() -> tuple of MjData views (each [...], e.g. a body's xpos [3])
-#   end_lone_segment(actions: [L, nu], records: tuple of [L, ...] arrays, rewards: [L]) -> bool
-#       A lone env's segment without task code per step (SegmentWrapper.step, or a lockstep group of one; with
-#       batch_fast_step's conditions, and mp_state() returning views of MjData): mp3rl.envs.segment_batch runs
-#       the PD law into data.ctrl, do_simulation inlined (mj_step of frame_skip steps, mj_kinematics) and copies
-#       each view of lone_segment_records() into its row after every env step; then end_lone_segment advances the
-#       task's step count by L, writes the L rewards, leaves step_outputs() answering for the last step, and returns
-#       whether the episode ended. The record rows are only valid during the call. Same results as fast_step bit
-#       for bit.
+#   segment_hook(tasks: list of M envs of this class) -> hook          (a classmethod)
+#   segment_key: hashable
+#       The task's segment hook for the segment engine (mp3rl.envs.segment_batch), which tracks one planned segment
+#       of each of M envs of this class with equal segment_key in lockstep (M = 1: SegmentWrapper.step). A task
+#       without it gets the engine's StepHook: its own `step` at every env step (the generic path). The hook has
+#         begin(L) -> None                    before a segment of at most L env steps;
+#         step(i, active, actions [M, nu], pos [M, dof], vel [M, dof], rewards [M, L]) -> ended
+#                                             env step i of each env j in `active` (a list of indices) with its
+#                                             command actions[j]: write its measured position / velocity of the
+#                                             controlled DoF into pos[j] / vel[j] and, where it computes rewards per
+#                                             step, its reward into rewards[j, i]; return the envs whose episode
+#                                             ended (terminated or truncated) at this step (empty if none);
+#         end(lengths [M], actions [M, L, nu], rewards [M, L]) -> [(obs, info, terminated, truncated)] * M
+#                                             env j took lengths[j] steps: write the rewards of its first lengths[j]
+#                                             steps not written per step and give what its last step's `step` would
+#                                             have returned.
+#       Same results as `step` at every env step, bit for bit (tests/envs/test_fast_segment_path.py).

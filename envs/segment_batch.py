@@ -1,56 +1,318 @@
-"""One segment of each of M MP envs, tracked in lockstep: the rollout actor's step of its M envs.
+"""The segment engine: one planned segment of each of M MP envs, tracked in lockstep (paper section 3, Figure 1).
 
-``step_segments(envs, params)`` returns what ``[env.step(p) for env, p in zip(envs, params)]`` returns, result for
-result. Where it can, it tracks the M plans together, one env step of all M envs at a time:
+The segment wrapper (:mod:`mp3rl.envs.segment_wrapper`) plans a segment and turns a tracked one into its step result;
+this module tracks the plans. ``SegmentWrapper.step(params)`` tracks its one plan with its own
+:class:`SegmentTracker` of M = 1 envs; :func:`step_segments` (the rollout actor's step of its M envs) tracks the plans
+of compatible envs with one tracker of M envs. Either way each env's segment is the one of the generic per-step path
+(the task's ``step`` at every env step, ``SegmentWrapper.track_plan``), bit for bit.
 
-* the PD law and the clip to the action bounds run once on the ``[M, dof]`` batch (elementwise, so each env's
-  action is the one its own controller computes, bit for bit),
-* the task's ``batch_fast_step`` advances every env's physics and computes the rewards (Reacher5d vectorised over
-  the batch and the segment, once at its end; box pushing calls each env's ``fast_step``),
-* at the end each wrapper gets its rows (actions, measured states, rewards) and finishes its segment
-  (:meth:`~mp3rl.envs.segment_wrapper.SegmentWrapper.end_segment`) as if it had tracked the plan alone.
+Per env step i = 0 .. L-1 of the M plans, a :class:`SegmentTracker`
 
-Why: a Reacher5d env step is ~17 us of physics, and per-env Python (controller, reward, bookkeeping) costs about a
-third of that; over a batch those ufunc calls are shared by the M envs (issue 17, goal 1).
+1. computes the commands a_i = clip(f(q^d_{t+i+1}, q_{t+i})) of the M envs into its action record ``[M, L, nu]``: the
+   PD law once on the ``[M, dof]`` batch where the M controllers are PD controllers with the same gains (elementwise,
+   so each env's command is the one its own controller computes, bit for bit), else each env's controller;
+2. calls the task hook's ``step``: each env still running takes its env step with its command, and the hook writes the
+   measured position / velocity of the controlled DoF into the records ``[M, L, dof]`` (and a reward it computes per
+   step into the rewards ``[M, L]``);
+3. ends an env's segment after this step when its episode ended (terminated / truncated), its plan is done, or, where
+   the plan allows events, the tracking error ||q^d - q|| exceeds ``segment.tracking_error_threshold`` or a watched
+   observation entry changed since the segment start.
 
-An env tracked on its own (a group of one, or ``SegmentWrapper.step`` through :func:`step_one`) whose task has a
-lone segment (``end_lone_segment``: Reacher5d) runs no task code per step (:func:`_track_alone`): the PD law
-clipped straight into ``data.ctrl``, ``mj_step`` and ``mj_kinematics``, copies of the action, the measured state
-and the task's ``lone_segment_records`` views; the task computes the rewards once at the segment's end. Any other
-env tracked alone takes :meth:`~mp3rl.envs.segment_wrapper.SegmentWrapper.track_plan`.
+When every env's segment has ended, the hook's ``end`` fills the rewards it did not write per step (a task may compute
+a segment's rewards at once from what its ``step`` recorded) and gives each env's observation, info, terminated and
+truncated of its last step.
 
-Envs are tracked together when they have the same task class with ``batch_fast_step`` and equal ``batch_key``, a PD
-controller without bias with the same gains, the same action bounds and trajectory recording, start their
-segments at the same env step with the same length, use the fast path, and have no event triggers (those read
-every env's state per step; such segments are tracked one env at a time, as is any env that fits no group).
-Tasks with ``batch_fast_step`` end episodes only at the horizon (no termination inside a segment).
+The hook (the contract in :mod:`mp3rl.envs.mp_task`): a task class with ``segment_hook(tasks)`` makes the hook of M of
+its envs (Reacher5d: only the physics per step, the rewards at the segment's end; box pushing: no observation or
+info per step). Every other env, and an env watched for observation changes (its observation is needed every step) or
+wrapped in gymnasium wrappers below the segment wrapper, gets :class:`StepHook`: each env's own ``step`` per env step.
 
-The task contract (:mod:`mp3rl.envs.mp_task`):
-``batch_fast_step(tasks, actions [L, M, nu], rewards [L, M], i, pos [M, dof], vel [M, dof]) -> last`` is called on
-``tasks[0]`` once per step i = 0 .. L-1 of the segment: it takes each task's env step with its action
-``actions[i, j]``, writes the measured positions / velocities of the controlled DoF into ``pos`` / ``vel``, and
-returns whether this was the episode's last step (the same for all: they step in lockstep from the same step). The
-rewards ``rewards[:, j]`` must be written by the segment's last call (i = L-1), which may compute them for the
-whole segment at once; afterwards each task answers ``step_outputs()`` for its last step.
+Envs are tracked together (:func:`step_segments`) when their :func:`lane_key` is equal: the same task class and hook
+(``segment_key`` of a task with a hook), the same controller gains (PD) or controller class, and the same action
+bounds. Their plans may differ in start step and length.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
-import mujoco
 import numpy as np
 
 from mp3rl.envs.controllers import PDController, clip_into
-from mp3rl.envs.segment_wrapper import SegmentPlan, SegmentWrapper
 
 _multiply, _subtract = np.multiply, np.subtract
 
 
+class SegmentPlan(NamedTuple):
+    """A planned segment, between ``SegmentWrapper.begin_segment`` and ``SegmentWrapper.end_segment``.
+
+    Attributes:
+        t0: env step index the segment starts at. length: L, env steps planned.
+        des_pos, des_vel: the desired positions / velocities ``[L, dof]`` for the env times t0+1 .. t0+L.
+        events: whether event triggers may cut the segment (never for the last allowed plan).
+        watched: the watched observation entries at the segment start (``segment.replan_on_obs_change``), or None.
+    """
+
+    t0: int
+    length: int
+    des_pos: np.ndarray
+    des_vel: np.ndarray
+    events: bool
+    watched: np.ndarray | None = None
+
+
+class Lane(NamedTuple):
+    """What the engine needs of one MP env, fixed when its segment wrapper is built.
+
+    Attributes:
+        env: what the wrapper steps (the task env, or a gymnasium wrapper stack over it).
+        task: ``env.unwrapped`` (implements :class:`~mp3rl.envs.mp_task.MPTaskEnv`).
+        controller: the tracking controller (``prepare`` / ``step_clipped``, :mod:`mp3rl.envs.controllers`).
+        action_low, action_high: the env's action bounds ``[nu]``.
+        tracking_error_threshold: ||q^d - q|| above which an event ends the segment, or None.
+        watch: the observation indices whose change ends the segment, or None.
+    """
+
+    env: Any
+    task: Any
+    controller: Any
+    action_low: np.ndarray
+    action_high: np.ndarray
+    tracking_error_threshold: float | None
+    watch: np.ndarray | None
+
+
+class Tracked(NamedTuple):
+    """One env's tracked segment. The arrays are views of the tracker's records, valid until its next segment.
+
+    Attributes:
+        obs, info: the observation and info of the segment's last env step.
+        executed: n, the env steps taken. trigger: ``"horizon"`` or the event that cut the segment.
+        terminated, truncated: as the last env step returned them.
+        actions: ``[n, nu]`` the executed (clipped) commands. pos, vel: ``[n, dof]`` the measured state after each step.
+        rewards: ``[n]`` the env steps' rewards.
+    """
+
+    obs: Any
+    executed: int
+    trigger: str
+    terminated: Any
+    truncated: Any
+    info: dict[str, Any]
+    actions: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    rewards: np.ndarray
+
+
+class StepHook:
+    """The per-step hook of every task without ``segment_hook``: each env's own ``step`` at every env step.
+
+    Args:
+        lanes: the M envs' lanes.
+    """
+
+    def __init__(self, lanes: Sequence[Lane]):
+        self.envs = [lane.env for lane in lanes]
+        self.tasks = [lane.task for lane in lanes]
+        m = len(self.envs)
+        self.obs: list[Any] = [None] * m  # each env's last observation, read by the observation-change trigger
+        self._last: list[tuple] = [(None, False, False)] * m  # (info, terminated, truncated) of the last step
+        self._steps: list[Any] = []
+
+    def begin(self, length: int) -> None:
+        """Called once per segment: the env's ``step`` is looked up here (a recorder may shadow it)."""
+        self._steps = [env.step for env in self.envs]
+
+    def step(self, i: int, active: list[int], actions, pos, vel, rewards) -> list[int]:
+        """Env step ``i`` of each env in ``active`` with its command ``actions[j]`` ([M, nu]); writes its measured
+        state into ``pos[j]`` / ``vel[j]`` ([M, dof]) and its reward into ``rewards[j, i]``; returns the envs whose
+        episode ended."""
+        ended: list[int] = []
+        steps, tasks, obs_out, last = self._steps, self.tasks, self.obs, self._last
+        for j in active:
+            obs, reward, terminated, truncated, info = steps[j](actions[j])
+            rewards[j, i] = reward
+            p, v = tasks[j].mp_state()
+            pos[j] = p
+            vel[j] = v
+            obs_out[j] = obs
+            last[j] = (info, terminated, truncated)
+            if terminated or truncated:
+                ended.append(j)
+        return ended
+
+    def end(self, lengths: list[int], actions, rewards) -> list[tuple]:
+        """(observation, info, terminated, truncated) of each env's last step (the rewards are all written)."""
+        return [(obs, *last) for obs, last in zip(self.obs, self._last)]
+
+
+def lane_key(lane: Lane) -> tuple:
+    """Lanes with equal keys can be tracked by one tracker: the same hook and task class, controller gains (PD) or
+    controller class, and action bounds."""
+    task, controller = lane.task, lane.controller
+    own_hook = lane.env is task and lane.watch is None and getattr(task, "segment_hook", None) is not None
+    hook = ("task", type(task), getattr(task, "segment_key", None)) if own_hook else ("step", type(task))
+    if type(controller) is PDController and controller.bias is None:
+        # read-only arrays: fixed for the controller's life
+        control: tuple = ("pd", controller.p_gains.tobytes(), controller.d_gains.tobytes())
+    else:
+        control = ("own", type(controller))
+    return (*hook, *control, lane.action_low.tobytes(), lane.action_high.tobytes())
+
+
+class SegmentTracker:
+    """Tracks one planned segment of each of M envs in lockstep (module docstring); owns the records.
+
+    Args:
+        lanes: the M envs' lanes, with equal :func:`lane_key`.
+    """
+
+    # records and scratch, written before they are read in every segment; the lanes and the hook are configuration
+    snapshot_skip = frozenset(
+        {"lanes", "hook", "_pd", "_records", "_start_pos", "_start_vel", "_torque", "_scratch", "_err"}
+    )
+
+    def __init__(self, lanes: Sequence[Lane]):
+        self.lanes = tuple(lanes)
+        if not self.lanes:
+            raise ValueError("SegmentTracker: no lanes")
+        keys = {lane_key(lane) for lane in self.lanes}
+        if len(keys) != 1:
+            raise ValueError("SegmentTracker: the lanes differ in hook, controller or action bounds")
+        first = self.lanes[0]
+        m, dof = len(self.lanes), int(first.task.mp_num_dof)
+        if lane_key(first)[0] == "task":
+            self.hook = type(first.task).segment_hook([lane.task for lane in self.lanes])
+        else:
+            self.hook = StepHook(self.lanes)
+        controller = first.controller
+        self._pd = None
+        if type(controller) is PDController and controller.bias is None:
+            # gains tiled to [M, dof]: a flat elementwise product is faster than a broadcast over rows of dof entries
+            self._pd = (np.tile(controller.p_gains, (m, 1)), np.tile(controller.d_gains, (m, 1)), controller.unit_p)
+        self._records: dict[int, tuple] = {}  # per segment length L: the record buffers and their per-step views
+        self._start_pos, self._start_vel = np.zeros((m, dof)), np.zeros((m, dof))
+        self._torque, self._scratch = np.zeros((m, dof)), np.zeros((m, dof))
+        self._err = np.zeros(dof)
+
+    def _buffers(self, length: int) -> tuple:
+        """The records of an L-step segment (zeros at first: rows an env did not reach stay finite): feedforward,
+        actions, positions, velocities ``[M, L, ...]``, rewards ``[M, L]``, and the per-step ``[M, ...]`` views of
+        the first four."""
+        if length not in self._records:
+            m, dof = len(self.lanes), self._start_pos.shape[1]
+            nu = self.lanes[0].action_low.shape[0]
+            arrays = (np.zeros((m, length, dof)), np.zeros((m, length, nu)), np.zeros((m, length, dof)))
+            arrays += (np.zeros((m, length, dof)), np.zeros((m, length)))
+            self._records[length] = (*arrays, *(list(a.transpose(1, 0, 2)) for a in arrays[:4]))
+        return self._records[length]
+
+    def track(self, plans: Sequence[SegmentPlan]) -> list[Tracked]:
+        """Track plan j on env j (module docstring, steps 1-3); one :class:`Tracked` per env."""
+        lanes, hook, m = self.lanes, self.hook, len(self.lanes)
+        if len(plans) != m:
+            raise ValueError(f"SegmentTracker.track: {m} envs but {len(plans)} plans")
+        lengths = [plan.length for plan in plans]
+        length = max(lengths)
+        ff, actions, pos_rec, vel_rec, rewards, ff_rows, act_rows, pos_rows, vel_rows = self._buffers(length)
+        prev_pos, prev_vel = self._start_pos, self._start_vel
+        pd = self._pd
+        for j, (lane, plan) in enumerate(zip(lanes, plans)):
+            lane.controller.prepare(plan.des_pos, plan.des_vel)
+            if pd is not None:
+                ff[j, : plan.length] = lane.controller.feedforward
+            p, v = lane.task.mp_state()
+            prev_pos[j] = p
+            prev_vel[j] = v
+        active = list(range(m))
+        executed, triggers = list(lengths), ["horizon"] * m
+        watching = any(plan.events for plan in plans)
+        uneven = min(lengths) != length
+        torque, scratch = self._torque, self._scratch
+        low, high = lanes[0].action_low, lanes[0].action_high
+        hook.begin(length)
+        step = hook.step
+        for i in range(length):
+            act = act_rows[i]
+            if pd is not None:  # PDController.step_clipped on the [M, dof] batch
+                p_gains, d_gains, unit_p = pd
+                if unit_p:
+                    _subtract(ff_rows[i], prev_pos, torque)
+                else:
+                    _multiply(p_gains, prev_pos, scratch)
+                    _subtract(ff_rows[i], scratch, torque)
+                _multiply(d_gains, prev_vel, scratch)
+                _subtract(torque, scratch, torque)
+                clip_into(torque, low, high, act)
+            else:
+                for j in active:
+                    lanes[j].controller.step_clipped(i, prev_pos[j], prev_vel[j], low, high, act[j])
+            prev_pos, prev_vel = pos_rows[i], vel_rows[i]
+            ended = step(i, active, act, prev_pos, prev_vel, rewards)
+            if ended or watching or uneven:
+                active = self._still_running(i, active, ended, plans, executed, triggers, prev_pos)
+                if not active:
+                    break
+        outputs = hook.end(executed, actions, rewards)
+        results = []
+        for j, (n, trigger, (obs, info, terminated, truncated)) in enumerate(zip(executed, triggers, outputs)):
+            views = (actions[j, :n], pos_rec[j, :n], vel_rec[j, :n], rewards[j, :n])
+            results.append(Tracked(obs, n, trigger, terminated, truncated, info, *views))
+        return results
+
+    def _still_running(self, i, active, ended, plans, executed, triggers, pos) -> list[int]:
+        """The envs of ``active`` whose segment goes on after env step ``i``; for the others, the steps executed and
+        the trigger (an ended episode first, then the plan's end, then an event: tracking error before an
+        observation change)."""
+        running = []
+        for j in active:
+            plan = plans[j]
+            stop = j in ended or i + 1 >= plan.length
+            if not stop and plan.events:
+                trigger = self._event(j, plan.des_pos[i], pos[j], plan.watched)
+                if trigger is not None:
+                    stop, triggers[j] = True, trigger
+            if stop:
+                executed[j] = i + 1
+            else:
+                running.append(j)
+        return running
+
+    def _event(self, j: int, desired: np.ndarray, pos: np.ndarray, watched: np.ndarray | None) -> str | None:
+        """:func:`event_trigger` of env ``j`` (a watched env has the StepHook: :func:`lane_key`)."""
+        lane = self.lanes[j]
+        obs = self.hook.obs[j] if lane.watch is not None else None
+        return event_trigger(lane, desired, pos, obs, watched, self._err)
+
+
+def event_trigger(lane: Lane, desired, pos, obs, watched, err: np.ndarray) -> str | None:
+    """The event that ends a segment after an env step, if any: ``"tracking_error"`` (||q^d - q|| of the desired and
+    measured positions ``[dof]`` above ``lane.tracking_error_threshold``) or ``"observation_change"`` (an entry of
+    ``obs`` at ``lane.watch`` differs from ``watched``, its value at the segment start); ``err`` is a ``[dof]``
+    scratch."""
+    threshold = lane.tracking_error_threshold
+    if threshold is not None:
+        np.subtract(desired, pos, out=err)
+        if math.sqrt(float(err @ err)) > threshold:
+            return "tracking_error"
+    if lane.watch is not None and not np.array_equal(np.asarray(obs).reshape(-1)[lane.watch], watched):
+        return "observation_change"
+    return None
+
+
+# Trackers of the groups step_segments has seen, by the ids of their envs (the tracker holds the envs, so an id is
+# not reused while it is cached); cleared when it outgrows a rollout actor's few groups.
+_TRACKERS: dict[tuple[int, ...], SegmentTracker] = {}
+_MAX_TRACKERS = 64
+
+
 def step_segments(envs: Sequence[Any], params: Sequence[np.ndarray] | np.ndarray) -> list[tuple]:
-    """``[env.step(p) for env, p in zip(envs, params)]``, with the plans of compatible MP envs tracked in lockstep
-    (module docstring). ``envs`` may mix any gymnasium envs; those that are not segment wrappers are stepped as is.
+    """``[env.step(p) for env, p in zip(envs, params)]``, with the plans of MP envs of equal :func:`lane_key` tracked
+    by one tracker (module docstring). ``envs`` may mix any gymnasium envs; those that are not segment wrappers (no
+    ``lane``), or have the fast path off (``use_fast_path``), are stepped as they are.
 
     Returns:
         one ``(observation, reward, terminated, truncated, info)`` per env, in the order of ``envs``.
@@ -60,182 +322,38 @@ def step_segments(envs: Sequence[Any], params: Sequence[np.ndarray] | np.ndarray
     if len({id(env) for env in envs}) != len(envs):  # an env listed twice takes its steps one after the other
         return [env.step(p) for env, p in zip(envs, params)]
     results: list[tuple | None] = [None] * len(envs)
-    groups: dict[tuple, list[tuple[int, SegmentWrapper, SegmentPlan]]] = {}
+    groups: dict[tuple, list[tuple[int, Any, np.ndarray]]] = {}
     for j, (env, p) in enumerate(zip(envs, params)):
-        if not isinstance(env, SegmentWrapper):
+        key = getattr(env, "lane_key", None)
+        if key is None or not env.use_fast_path:
+            results[j] = env.step(p)
+        else:
+            groups.setdefault(key, []).append((j, env, p))
+    for members in groups.values():
+        if len(members) == 1:  # the env's own tracker (M = 1)
+            j, env, p = members[0]
             results[j] = env.step(p)
             continue
-        plan = env.begin_segment(p)
-        if not isinstance(plan, SegmentPlan):  # rejected by the task: already finished
-            results[j] = plan
-            continue
-        groups.setdefault(_group_key(env, plan), []).append((j, env, plan))
-    for key, members in groups.items():
-        if key[0] is None or len(members) == 1:
-            for j, env, plan in members:
-                results[j] = env.end_segment(plan, _track_one(env, plan, key))
-            continue
-        for (j, env, plan), tracked in zip(members, _track_together(members)):
-            results[j] = env.end_segment(plan, tracked)
+        planned = []
+        for j, env, p in members:
+            plan = env.begin_segment(p)
+            if isinstance(plan, SegmentPlan):
+                planned.append((j, env, plan))
+            else:  # rejected by the task: already finished
+                results[j] = plan
+        if planned:
+            for (j, env, plan), tracked in zip(planned, _track_together(planned)):
+                results[j] = env.end_segment(plan, tracked)
     return results  # type: ignore[return-value]
 
 
-def step_one(env: SegmentWrapper, params: np.ndarray) -> tuple:
-    """``step_segments([env], [params])[0]`` for one segment wrapper, without the grouping: what
-    ``SegmentWrapper.step`` does with the fast path on."""
-    plan = env.begin_segment(params)
-    if not isinstance(plan, SegmentPlan):  # rejected by the task: already finished
-        return plan
-    return env.end_segment(plan, _track_one(env, plan, _group_key(env, plan)))
-
-
-def _track_one(env: SegmentWrapper, plan: SegmentPlan, key: tuple) -> tuple:
-    """The ``track_plan`` result of an env tracked on its own (``key``: its :func:`_group_key`): through its task's
-    lone segment (:func:`_track_alone`) where the task has one and the env fits the lockstep path, else
-    :meth:`~mp3rl.envs.segment_wrapper.SegmentWrapper.track_plan`."""
-    if key[0] is not None and hasattr(key[0], "end_lone_segment"):
-        return _track_alone(env, plan)
-    return env.track_plan(plan)
-
-
-def _group_key(env: SegmentWrapper, plan: SegmentPlan) -> tuple:
-    """Envs with equal keys can be tracked together; a key starting with None means "track this one alone"."""
-    if plan.events or not env.use_fast_path or env._obs_change_idx is not None:
-        return (None, id(env))
-    static = env.__dict__.get("_lockstep_key")
-    if static is None:  # what never changes for an env: computed once
-        static = env._lockstep_key = _static_key(env)
-    if static[0] is None:
-        return (None, id(env))
-    return (*static, plan.t0, plan.length)
-
-
-def _static_key(env: SegmentWrapper) -> tuple:
-    """The part of :func:`_group_key` fixed at the env's construction (task, controller, bounds, recording)."""
-    task, controller = env.task, env.controller
-    if (
-        env.env is not task
-        or getattr(task, "batch_fast_step", None) is None
-        or type(controller) is not PDController
-        or controller.bias is not None
-    ):
-        return (None,)
-    return (
-        type(task),
-        getattr(task, "batch_key", None),
-        controller.p_gains.tobytes(),  # read-only arrays: fixed for the controller's life
-        controller.d_gains.tobytes(),
-        env._act_low.tobytes(),
-        env._act_high.tobytes(),
-        bool(env.segment_config.return_trajectories),
-    )
-
-
-def _tiled_gains(controller: PDController, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """The controller's gains tiled to ``[m, dof]`` (a flat elementwise product is faster than a broadcast over rows
-    of dof entries), made once per batch size and kept on the controller (its gains are read-only)."""
-    cache = controller.__dict__.setdefault("_lockstep_gains", {})
-    if m not in cache:
-        cache[m] = (np.tile(controller.p_gains, (m, 1)), np.tile(controller.d_gains, (m, 1)))
-    return cache[m]
-
-
-def _track_alone(env: SegmentWrapper, plan: SegmentPlan) -> tuple:
-    """Track the plan of one env whose task has ``end_lone_segment`` (mp_task contract): per env step only the PD
-    law (clipped straight into ``data.ctrl``), ``do_simulation`` inlined (``mj_step`` of ``frame_skip`` steps, then
-    ``mj_kinematics``) and copies of the measured state and of the task's ``lone_segment_records`` views; the task
-    computes the segment's rewards from those rows at its end. Fills the wrapper's action / measured-state / reward
-    rows; returns the ``track_plan`` result."""
-    task, controller = env.task, env.controller
-    length = plan.length
-    controller.prepare(plan.des_pos, plan.des_vel)
-    feedforward = controller.feedforward
-    pos, vel = task.mp_state()  # views of MjData (contract): the measured state after every step
-    model, data, nstep = task.model, task.data, task.frame_skip
-    ctrl = data.ctrl
-    sources = task.lone_segment_records()  # views of MjData: asked for every segment (never kept)
-    cache = env.__dict__.setdefault("_lone_records", {})  # per segment length: the record buffers and their rows
-    if length not in cache:
-        buffers = tuple(np.empty((length, *source.shape)) for source in sources)
-        cache[length] = (buffers, tuple(list(rows) for rows in buffers))
-    records, record_rows = cache[length]
-    pairs = tuple(zip(sources, record_rows))
-    # the wrapper's buffers as lists of row views: "row[...] = x" is half the cost of "buffer[i] = x"
-    action_rows, pos_rows = env._action_rows, env._measured_pos_rows
-    vel_rows = env._measured_vel_rows if env.segment_config.return_trajectories else None
-    torque, scratch = np.empty(pos.shape), np.empty(pos.shape)
-    p_gains, d_gains, unit_p = controller.p_gains, controller.d_gains, controller.unit_p
-    low, high = env._act_low, env._act_high
-    step, kinematics = mujoco.mj_step, mujoco.mj_kinematics
-    # The PD law of PDController.step_clipped (as in _track_together), the action clipped into data.ctrl.
-    for i in range(length):
-        if unit_p:
-            _subtract(feedforward[i], pos, torque)
-        else:
-            _multiply(p_gains, pos, scratch)
-            _subtract(feedforward[i], scratch, torque)
-        _multiply(d_gains, vel, scratch)
-        _subtract(torque, scratch, torque)
-        clip_into(torque, low, high, ctrl)
-        step(model, data, nstep)
-        kinematics(model, data)
-        action_rows[i][...] = ctrl
-        pos_rows[i][...] = pos
-        if vel_rows is not None:
-            vel_rows[i][...] = vel
-        for source, rows in pairs:
-            rows[i][...] = source
-    last = task.end_lone_segment(env._actions[:length], records, env._rewards[:length])
-    obs, info = task.step_outputs()
-    return (obs, length, "horizon", False, bool(last), info)
-
-
-def _track_together(members: list[tuple[int, SegmentWrapper, SegmentPlan]]) -> list[tuple]:
-    """Track the plans of ``members`` (one group of :func:`_group_key`) one env step of all at a time; fill each
-    wrapper's action / measured-state / reward rows. Returns each member's ``track_plan`` result."""
-    wrappers = [env for _, env, _ in members]
-    first = wrappers[0]
-    length, m, dof = members[0][2].length, len(members), first.num_dof
-    controller: PDController = first.controller  # type: ignore[assignment]
-    feedforward = np.empty((length, m, dof))
-    pos, vel = np.empty((m, dof)), np.empty((m, dof))
-    for g, (_, env, plan) in enumerate(members):
-        env.controller.prepare(plan.des_pos, plan.des_vel)
-        feedforward[:, g] = env.controller.feedforward
-        pos[g], vel[g] = env.task.mp_state()
-    record = bool(first.segment_config.return_trajectories)
-    actions = np.empty((length, m, first._act_low.shape[0]))
-    rewards = np.empty((length, m))
-    pos_rows = np.empty((length, m, dof))
-    vel_rows = np.empty((length, m, dof)) if record else None
-    torque, scratch = np.empty((m, dof)), np.empty((m, dof))
-    tasks = [env.task for env in wrappers]
-    batch_step = tasks[0].batch_fast_step
-    p_gains, d_gains = _tiled_gains(controller, m)
-    unit_p = controller.unit_p
-    low, high = first._act_low, first._act_high
-    last = False
-    # The PD law of PDController.step_clipped, elementwise over the batch, then every env's step.
-    for i in range(length):
-        if unit_p:
-            _subtract(feedforward[i], pos, torque)
-        else:
-            _multiply(p_gains, pos, scratch)
-            _subtract(feedforward[i], scratch, torque)
-        _multiply(d_gains, vel, scratch)
-        _subtract(torque, scratch, torque)
-        clip_into(torque, low, high, actions[i])
-        last = batch_step(tasks, actions, rewards, i, pos, vel)
-        pos_rows[i] = pos
-        if vel_rows is not None:
-            vel_rows[i] = vel
-    tracked = []
-    for g, env in enumerate(wrappers):
-        env._actions[:length] = actions[:, g]
-        env._rewards[:length] = rewards[:, g]
-        env._measured_pos[:length] = pos_rows[:, g]
-        if vel_rows is not None:
-            env._measured_vel[:length] = vel_rows[:, g]
-        obs, info = env.task.step_outputs()
-        tracked.append((obs, length, "horizon", False, bool(last), info))
-    return tracked
+def _track_together(members: list[tuple[int, Any, SegmentPlan]]) -> list[Tracked]:
+    """The plans of ``members`` ((index, wrapper, plan) of envs with equal :func:`lane_key`) tracked by one tracker."""
+    envs = [env for _, env, _ in members]
+    key = tuple(id(env) for env in envs)
+    tracker = _TRACKERS.get(key)
+    if tracker is None or any(a is not env.lane for a, env in zip(tracker.lanes, envs)):
+        if len(_TRACKERS) >= _MAX_TRACKERS:
+            _TRACKERS.clear()
+        tracker = _TRACKERS[key] = SegmentTracker([env.lane for env in envs])
+    return tracker.track([plan for _, _, plan in members])

@@ -38,20 +38,18 @@ plans of the episode including a rejected one, merged into the task's own episod
 ``actual_vel`` [L, dof] (actual = measured after each step).
 
 The wrapper drives the task env directly (no gymnasium wrapper stack between them) and enforces the horizon T
-itself (truncated at step T), so its per-step overhead is one controller call (command clipped into the action
-record, ``step_clipped``) and a few in-place updates. A task with the contract's fast path (``fast_step`` /
-``step_outputs``, :mod:`mp3rl.envs.mp_task`: Reacher5d, box pushing) builds no observation and info per step: a
-segment of L steps builds one of each, at its end (the same episode bit for bit; not with an observation-change
-trigger, which reads the observation every step). A task with a lone segment (``end_lone_segment``: Reacher5d) has
-no task code per step at all: :mod:`mp3rl.envs.segment_batch` runs the PD law and the physics, records what the task
-asks for, and the task computes the segment's rewards at its end.
+itself (truncated at step T). It plans (steps 1-4) and finishes (step 6) a segment; step 5, the tracking, is the
+segment engine's (:mod:`mp3rl.envs.segment_batch`): the wrapper's own :class:`~mp3rl.envs.segment_batch.SegmentTracker`
+of one env, or with :func:`~mp3rl.envs.segment_batch.step_segments` one tracker for the M envs of a rollout actor. The
+engine calls the task through its segment hook (:mod:`mp3rl.envs.mp_task`). :meth:`SegmentWrapper.track_plan`, the
+generic per-step path (the task's ``step`` at every env step, ``use_fast_path = False``), gives the same episodes bit
+for bit and is the engine's test oracle.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict
-from typing import Any, NamedTuple
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -60,24 +58,11 @@ from mp3rl.envs.controllers import clip_into as _clip
 from mp3rl.envs.controllers import make_controller
 from mp3rl.envs.mp_config import ControllerConfig, MPConfig, SegmentConfig, from_dict
 from mp3rl.envs.primitives import MP_TYPES, build_primitive
+from mp3rl.envs.segment_batch import Lane, SegmentPlan, SegmentTracker, Tracked, event_trigger, lane_key
+
+__all__ = ["SegmentPlan", "SegmentWrapper", "build_mp_env"]
 
 _sum = np.add.reduce
-
-
-class SegmentPlan(NamedTuple):
-    """A planned segment, between :meth:`SegmentWrapper.begin_segment` and :meth:`SegmentWrapper.end_segment`.
-
-    Attributes:
-        t0: env step index the segment starts at. length: L, env steps planned.
-        des_pos, des_vel: the desired positions / velocities ``[L, dof]`` for the env times t0+1 .. t0+L.
-        events: whether event triggers may cut the segment (never for the last allowed plan).
-    """
-
-    t0: int
-    length: int
-    des_pos: np.ndarray
-    des_vel: np.ndarray
-    events: bool
 
 
 class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -95,9 +80,14 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         controller: the tracking controller.
         episode_steps: T. replan_every: k. black_box: True when the policy sees only the context (k = T and no
             event trigger).
-        use_fast_path: the task's fast path and lockstep step (default True); False: the generic path, the task's
-            ``step`` at every env step (what a recorder that intercepts it needs; the same episodes bit for bit).
+        use_fast_path: the segment engine (default True); False: the generic path, the task's ``step`` at every env
+            step (:meth:`track_plan`; what a recorder that intercepts it needs; the same episodes bit for bit).
+        lane: what the segment engine needs of this env (:class:`~mp3rl.envs.segment_batch.Lane`); lane_key: its
+            :func:`~mp3rl.envs.segment_batch.lane_key` (envs with equal keys are tracked together).
     """
+
+    # configuration fixed at construction and the engine's records (scratch, written before they are read)
+    snapshot_skip = frozenset({"lane", "lane_key", "_tracker"})
 
     def __init__(
         self,
@@ -132,6 +122,17 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._on_plan = getattr(task, "on_plan", None)
         self._set_spaces(obs_dim)
         self._allocate_buffers()
+        self.lane = Lane(
+            self.env,
+            task,
+            self.controller,
+            self._act_low,
+            self._act_high,
+            segment.tracking_error_threshold,
+            self._obs_change_idx,
+        )
+        self.lane_key = lane_key(self.lane)
+        self._tracker = SegmentTracker([self.lane])
 
     # ----- construction ---------------------------------------------------------------------------------------------
     def _build_primitive(self, mp: MPConfig) -> None:
@@ -196,8 +197,8 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
 
     def _allocate_buffers(self) -> None:
-        """Per-episode buffers [T, ...], written in place every step (no per-step allocation), and the episode
-        state (``reset()`` starts an episode)."""
+        """The generic path's buffers [T, ...], written in place every step (no per-step allocation), and the
+        episode state (``reset()`` starts an episode)."""
         T, dof = self.episode_steps, self.num_dof
         self._actions = np.empty((T, self._act_low.shape[0]))
         self._measured_pos = np.empty((T, dof))
@@ -254,17 +255,13 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """One segment (steps 1-6 of the module docstring): plan from ``params`` [num_params], track the plan for
         up to L env steps. Returns (observation, segment reward R, terminated, truncated, info).
 
-        With the fast path on (``use_fast_path``), this is :func:`~mp3rl.envs.segment_batch.step_one`, i.e.
-        ``step_segments`` of this one env: a task with a lone segment (``end_lone_segment``: Reacher5d) has the plan
-        tracked without task code per step, its rewards computed at the segment's end; any other task through
-        :meth:`track_plan` (the same episodes bit for bit; tests/envs/test_segment_batch.py,
-        tests/envs/test_fast_segment_path.py)."""
-        if self.use_fast_path:
-            return _segment_batch.step_one(self, params)
+        With the fast path on (``use_fast_path``) the plan is tracked by the segment engine (this env's own tracker,
+        M = 1), else by :meth:`track_plan`: the same episodes bit for bit (tests/envs/test_fast_segment_path.py)."""
         plan = self.begin_segment(params)
         if not isinstance(plan, SegmentPlan):  # rejected: the finished step result
             return plan
-        return self.end_segment(plan, self.track_plan(plan))
+        tracked = self._tracker.track((plan,))[0] if self.use_fast_path else self.track_plan(plan)
+        return self.end_segment(plan, tracked)
 
     def begin_segment(self, params) -> SegmentPlan | tuple:
         """Steps 1-4 of the module docstring: the segment's :class:`SegmentPlan`, or the finished step result of a
@@ -287,12 +284,14 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             tau, delay = self._phase_values(params)
             self._on_plan(tau, delay, des_pos, des_vel)
         events = self._has_events and not last_plan  # the last plan runs to the episode end
-        return SegmentPlan(t0, length, des_pos, des_vel, events)
+        watch = self._obs_change_idx
+        watched = self._last_obs[watch].copy() if events and watch is not None else None
+        return SegmentPlan(t0, length, des_pos, des_vel, events, watched)
 
-    def end_segment(self, plan: SegmentPlan, tracked: tuple):
-        """Step 6 of the module docstring: the step result of ``plan`` once tracked (``tracked`` as
-        :meth:`track_plan` returns it; the action / measured-state / reward buffers hold its rows)."""
-        obs, executed, trigger, terminated, truncated, info = tracked
+    def end_segment(self, plan: SegmentPlan, tracked: Tracked):
+        """Step 6 of the module docstring: the step result of ``plan`` once tracked (by the segment engine or
+        :meth:`track_plan`)."""
+        obs, executed, trigger, terminated, truncated, info = tracked[:6]
         seg = self.segment_config
         t0, des_pos, des_vel = plan.t0, plan.des_pos, plan.des_vel
         self._t = t = t0 + executed
@@ -304,9 +303,9 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._last_obs = np.asarray(obs).reshape(-1)
         if seg.condition_on_desired:  # only read by the next plan in that case
             self._last_desired = (np.array(des_pos[executed - 1]), np.array(des_vel[executed - 1]))
-        step_rewards = self._rewards[:executed]
+        step_rewards = tracked.rewards
         total = float(step_rewards @ self._discounts[:executed] if seg.gamma != 1.0 else _sum(step_rewards))  # eq. 1
-        out = self._segment_info(info, t0, executed, trigger, des_pos, des_vel)
+        out = self._segment_info(tracked, info, t0, trigger, des_pos, des_vel)
         return self._observe(obs), total, terminated, truncated, out
 
     def _checked_params(self, params) -> np.ndarray:
@@ -354,47 +353,20 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         return self._observe(self._last_obs), float(penalty), True, False, info
 
-    def track_plan(self, plan: SegmentPlan):
-        """Step 5 of the module docstring: track the plan's ``des_pos`` / ``des_vel`` [L, dof] with the controller,
-        one env step per desired state, until its L steps are done, the episode terminates / is truncated, or (with
-        ``plan.events``) an event trigger fires. Fills the action / measured-state / reward buffers' first rows.
-
-        Returns (last observation, steps executed, trigger, terminated, truncated, last step's info); trigger is
-        "horizon" unless an event cut the segment.
-        """
-        des_pos, des_vel, length, events = plan.des_pos, plan.des_vel, plan.length, plan.events
+    def track_plan(self, plan: SegmentPlan) -> Tracked:
+        """Step 5 of the module docstring on the generic path, the segment engine's test oracle: track the plan's
+        ``des_pos`` / ``des_vel`` [L, dof] with the controller, the env's ``step`` at every env step, until its L
+        steps are done, the episode terminates / is truncated, or (with ``plan.events``) an event trigger fires.
+        The returned arrays are views of this wrapper's buffers, valid until its next segment."""
+        des_pos, length, events = plan.des_pos, plan.length, plan.events
         env_step, mp_state, track = self.env.step, self.task.mp_state, self._track
         low, high = self._act_low, self._act_high
         action_rows, pos_rows, vel_rows = self._action_rows, self._measured_pos_rows, self._measured_vel_rows
         rewards = self._rewards
-        record = self.segment_config.return_trajectories
-        watch = self._obs_change_idx
-        self.controller.prepare(des_pos, des_vel)
+        self.controller.prepare(plan.des_pos, plan.des_vel)
         pos, vel = mp_state()
-        # looked up per segment (a benchmark may shadow it); only when no gymnasium wrapper sits in between
-        fast = self.use_fast_path and self.env is self.task
-        fast_step = getattr(self.task, "fast_step", None) if fast else None
-        if fast_step is not None and watch is None:
-            # The task's fast path (mp_task contract): no observation or info per step, one pair at the end.
-            executed, trigger, terminated, truncated = length, "horizon", False, False
-            for i in range(length):
-                rewards[i], terminated, truncated = fast_step(track(i, pos, vel, low, high, action_rows[i]))
-                pos, vel = mp_state()
-                pos_rows[i][...] = pos
-                if record:
-                    vel_rows[i][...] = vel
-                if terminated or truncated:
-                    executed = i + 1
-                    break
-                if events and i + 1 < length:
-                    event = self._event_trigger(des_pos[i], pos, None, None)
-                    if event is not None:
-                        executed, trigger = i + 1, event
-                        break
-            obs, info = self.task.step_outputs()
-            return obs, executed, trigger, terminated, truncated, info
-        watched = self._last_obs[watch].copy() if watch is not None else None
         obs, terminated, truncated, info = self._last_obs, False, False, {}
+        executed, trigger = length, "horizon"
         # The per-step loop: controller + clip (into the action record), env step, measured state. Nothing else.
         for i in range(length):
             act = track(i, pos, vel, low, high, action_rows[i])
@@ -402,41 +374,31 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             rewards[i] = reward
             pos, vel = mp_state()
             pos_rows[i][...] = pos
-            if record:
-                vel_rows[i][...] = vel
+            vel_rows[i][...] = vel
             if terminated or truncated:
-                return obs, i + 1, "horizon", terminated, truncated, info
+                executed = i + 1
+                break
             if events and i + 1 < length:
-                trigger = self._event_trigger(des_pos[i], pos, obs, watched)
-                if trigger is not None:
-                    return obs, i + 1, trigger, terminated, truncated, info
-        return obs, length, "horizon", terminated, truncated, info
-
-    def _event_trigger(self, desired: np.ndarray, pos: np.ndarray, obs, watched: np.ndarray | None) -> str | None:
-        """The event that ends the segment after this step, if any: "tracking_error" (||q^d - q|| above the
-        threshold) or "observation_change" (a watched observation entry changed since the segment start)."""
-        threshold = self.segment_config.tracking_error_threshold
-        if threshold is not None:
-            err = self._err
-            np.subtract(desired, pos, out=err)
-            if math.sqrt(float(err @ err)) > threshold:
-                return "tracking_error"
-        watch = self._obs_change_idx
-        if watch is not None and not np.array_equal(np.asarray(obs).reshape(-1)[watch], watched):
-            return "observation_change"
-        return None
+                event = event_trigger(self.lane, des_pos[i], pos, obs, plan.watched, self._err)
+                if event is not None:
+                    executed, trigger = i + 1, event
+                    break
+        n = executed
+        views = (self._actions[:n], self._measured_pos[:n], self._measured_vel[:n], rewards[:n])
+        return Tracked(obs, n, trigger, terminated, truncated, info, *views)
 
     def _segment_info(
-        self, info: dict[str, Any], t0: int, executed: int, trigger: str, des_pos: np.ndarray, des_vel: np.ndarray
+        self, tracked: Tracked, info: dict[str, Any], t0: int, trigger: str, des_pos: np.ndarray, des_vel: np.ndarray
     ) -> dict[str, Any]:
         """The segment's info (module docstring): the last env step's ``info`` with the segment's entries."""
+        executed = tracked.executed
         gap = self._gap[:executed]
-        np.subtract(des_pos[:executed], self._measured_pos[:executed], gap)
+        np.subtract(des_pos[:executed], tracked.pos, gap)
         gap *= gap
         distances = _sum(gap, 1)
         np.sqrt(distances, distances)
         tracking = float(_sum(distances)) / executed
-        executed_actions = self._actions[:executed].reshape(-1)  # contiguous rows: a view
+        executed_actions = tracked.actions.reshape(-1)  # contiguous rows: a view
         control = float(executed_actions @ executed_actions)
         out = dict(info)
         out.update(
@@ -448,11 +410,11 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             out["success"] = bool(info["success"])
         if self.segment_config.return_trajectories:
             out.update(
-                step_rewards=self._rewards[:executed].copy(),
+                step_rewards=tracked.rewards.copy(),
                 desired_pos=np.array(des_pos[:executed]),
                 desired_vel=np.array(des_vel[:executed]),
-                actual_pos=self._measured_pos[:executed].copy(),
-                actual_vel=self._measured_vel[:executed].copy(),
+                actual_pos=tracked.pos.copy(),
+                actual_vel=tracked.vel.copy(),
             )
         return out
 
@@ -613,7 +575,3 @@ def _mp_values(defaults: dict[str, Any], setting: str, user_mp: dict[str, Any]) 
     mp_values.update(by_type)
     mp_values.update(user_mp)
     return mp_values
-
-
-# At the end: segment_batch imports this module's classes (a circular import, resolved at call time).
-import mp3rl.envs.segment_batch as _segment_batch  # noqa: E402

@@ -177,7 +177,7 @@ class BoxPushingEnv(MujocoTaskEnv):
         self._energy = 0.0
         self._next_goal: tuple[np.ndarray, np.ndarray] | None = None
         self._action = np.empty(N_JOINTS)  # the clipped action of the current step
-        self.batch_key = ("box_pushing", self.reward_type, self.goal_switching)  # batch_fast_step's grouping
+        self.segment_key = ("box_pushing", self.reward_type, self.goal_switching)  # envs sharing a segment hook
         # What the reward reads, as views of MjData rows (its buffers are never reallocated): box position and
         # orientation, goal position and orientation (mocap), rod tip, rod orientation, joint positions, velocities.
         data = self.data
@@ -191,7 +191,7 @@ class BoxPushingEnv(MujocoTaskEnv):
             data.qpos[:N_JOINTS],
             data.qvel[:N_JOINTS],
         )
-        self._last_step: tuple = ((0.0,) * 8, False, False)  # fast_step's values for step_outputs
+        self._last_step: tuple = ((0.0,) * 8, False, False)  # the last step's values, for _outputs
 
     # -- kinematics ---------------------------------------------------------------------------------------------------
     def solve_ik(
@@ -344,13 +344,14 @@ class BoxPushingEnv(MujocoTaskEnv):
         return self._get_obs()
 
     def step(self, action: np.ndarray):
-        reward, terminated, truncated = self.fast_step(np.asarray(action, dtype=np.float64))
-        obs, info = self.step_outputs()
+        reward = self.segment_step(np.asarray(action, dtype=np.float64))
+        obs, info, terminated, truncated = self.segment_outputs()
         return obs, reward, terminated, truncated, info
 
-    def fast_step(self, action: np.ndarray) -> tuple[float, bool, bool]:
-        """The env step of :meth:`step` for a float64 ``action`` ``[7]``: (reward, terminated, truncated), without
-        the observation and info (:meth:`step_outputs` builds them; the MP task contract in ``mp_task``)."""
+    def segment_step(self, action: np.ndarray) -> float:
+        """The first half of :meth:`step` (what the segment hook calls per env step): the env step with a float64
+        ``action`` ``[7]``, without its observation and info (:meth:`segment_outputs`, the second half, builds them
+        once per segment); returns the reward."""
         a = _clip(action, -1.0, 1.0, self._action)
         self.do_simulation(a)
         self._steps += 1
@@ -363,30 +364,10 @@ class BoxPushingEnv(MujocoTaskEnv):
         if switched:
             self.set_goal(*self._next_goal)
         self._last_step = (values, last, switched)
-        return reward, False, last
+        return reward
 
-    def batch_fast_step(
-        self,
-        tasks: list[BoxPushingEnv],
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        i: int,
-        pos: np.ndarray,
-        vel: np.ndarray,
-    ) -> bool:
-        """:meth:`fast_step` of each of ``tasks`` (box pushing envs with this one's ``batch_key``, all at the same
-        step) with its action ``actions[i, j]`` (``[L, M, 7]``); writes ``rewards[i]`` (``[L, M]``) and the joint
-        positions / velocities ``[M, 7]``, returns whether the episode ended (:mod:`mp3rl.envs.segment_batch`). One
-        env at a time: box pushing's physics per env step dwarfs the reward's Python here."""
-        last = False
-        step_actions, step_rewards = actions[i], rewards[i]
-        for j, task in enumerate(tasks):
-            step_rewards[j], _, last = task.fast_step(step_actions[j])
-            pos[j], vel[j] = task._mp_views
-        return last
-
-    def step_outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
-        """(observation, info) of the last :meth:`fast_step` (module docstring)."""
+    def segment_outputs(self) -> tuple[np.ndarray, dict[str, Any], bool, bool]:
+        """(observation, info, terminated, truncated) of the last :meth:`segment_step` (module docstring)."""
         values, last, switched = self._last_step
         pos_err, rot_err = values[6], values[7]
         info: dict[str, Any] = {
@@ -402,7 +383,45 @@ class BoxPushingEnv(MujocoTaskEnv):
                 "final_rotation_error": rot_err,
                 "episode_energy": self._energy,
             }
-        return self._get_obs(), info
+        return self._get_obs(), info, False, last
+
+    @classmethod
+    def segment_hook(cls, tasks: list[BoxPushingEnv]) -> BoxPushingSegments:
+        """The segment hook of ``tasks`` (mp_task contract): :class:`BoxPushingSegments`."""
+        return BoxPushingSegments(tasks)
+
+
+class BoxPushingSegments:
+    """The segment hook of M box pushing envs (:mod:`mp3rl.envs.segment_batch`): per env step each env's
+    :meth:`BoxPushingEnv.step` without its observation and info (one env at a time: the physics, ~100 us per env
+    step, dwarfs the reward's Python here), which are built once, at the segment's end.
+
+    Args:
+        tasks: the M envs.
+    """
+
+    def __init__(self, tasks: list[BoxPushingEnv]):
+        self.tasks = list(tasks)
+        self._steps = [task.segment_step for task in tasks]
+        self._views = [task.mp_state() for task in tasks]  # views of MjData
+
+    def begin(self, length: int) -> None:
+        """Nothing to prepare."""
+
+    def step(self, i: int, active: list[int], actions, pos, vel, rewards) -> tuple:
+        """Env step ``i`` of the envs in ``active`` with their commands ``actions`` ``[M, 7]``; writes the rewards
+        ``rewards[:, i]`` and the joint positions / velocities ``[M, 7]``. No episode ends inside a segment."""
+        advance, views = self._steps, self._views
+        for j in active:
+            rewards[j, i] = advance[j](actions[j])
+            p, v = views[j]
+            pos[j] = p
+            vel[j] = v
+        return ()
+
+    def end(self, lengths: list[int], actions, rewards) -> list[tuple]:
+        """(observation, info, terminated, truncated) of each env's last step."""
+        return [task.segment_outputs() for task in self.tasks]
 
 
 # MP settings (Table 2 of the paper; the authors' code where the table is silent; docs/deviations.md 4.4, 4.9):

@@ -85,22 +85,11 @@ class Reacher5dEnv(MujocoTaskEnv):
         self.context_mask = mask
         self.goal = np.zeros(2)
         self._steps = 0
-        self._last_step = (0.0, 0.0, 0.0, 0.0, False)  # fast_step's values for step_outputs
-        # batch_fast_step: tasks with equal keys step together. _batch_refs: views of MjData rows (never reallocated),
-        # read by the lockstep and lone segments and by _get_obs
-        self.batch_key = ("reacher5d", self.sparse)
-        data = self.data
-        self._batch_refs = (
-            data.ctrl,
-            self.model,
-            data,
-            self.frame_skip,
-            data.qpos[:N_LINKS],
-            data.qvel[:N_LINKS],
-            data.xpos[self._tip_id],
-            data.xpos[self._target_id],
-        )
-        self._batch_tips, self._batch_targets = np.empty((0, 0, 3)), np.empty((0, 3))
+        self._last_step = (0.0, 0.0, 0.0, 0.0, False)  # the last step's reward terms, for _outputs
+        self.segment_key = ("reacher5d", self.sparse)  # envs with equal keys share a segment hook (mp_task)
+        # Views of MjData rows (its buffers are never reallocated), read by the observation, the reward and the
+        # segment hook: the fingertip and target positions [3] (m).
+        self.fingertip_xpos, self.target_xpos = self.data.xpos[self._tip_id], self.data.xpos[self._target_id]
 
     # -- task quantities ---------------------------------------------------------------------------------------------
     def tip_position(self) -> np.ndarray:
@@ -121,15 +110,15 @@ class Reacher5dEnv(MujocoTaskEnv):
 
     def _get_obs(self) -> np.ndarray:
         """[cos theta (5), sin theta (5), target xy (2), joint velocities (5), tip - target (3)] (+ [step] if
-        sparse), written part by part into one new array (once per segment on the fast path)."""
-        *_, theta, joint_vel, tip, target = self._batch_refs
+        sparse), written part by part into one new array."""
+        theta, joint_vel = self.mp_state()
         n = 3 * N_LINKS + 5
         obs = np.empty(n + 1 if self.sparse else n)
         np.cos(theta, obs[:N_LINKS])
         np.sin(theta, obs[N_LINKS : 2 * N_LINKS])
-        obs[2 * N_LINKS : 2 * N_LINKS + 2] = target[:2]
+        obs[2 * N_LINKS : 2 * N_LINKS + 2] = self.target_xpos[:2]
         obs[2 * N_LINKS + 2 : 3 * N_LINKS + 2] = joint_vel
-        np.subtract(tip, target, obs[3 * N_LINKS + 2 : n])
+        np.subtract(self.fingertip_xpos, self.target_xpos, obs[3 * N_LINKS + 2 : n])
         if self.sparse:
             obs[n] = float(self._steps)
         return obs
@@ -148,21 +137,22 @@ class Reacher5dEnv(MujocoTaskEnv):
         return self._get_obs()
 
     def step(self, action: np.ndarray):
-        reward, terminated, truncated = self.fast_step(np.asarray(action, dtype=np.float64))
-        obs, info = self.step_outputs()
-        return obs, reward, terminated, truncated, info
-
-    def fast_step(self, action: np.ndarray) -> tuple[float, bool, bool]:
-        """The env step of :meth:`step` for a float64 ``action`` ``[5]``: (reward, terminated, truncated), without
-        the observation and info (:meth:`step_outputs` builds them; the MP task contract in ``mp_task``)."""
+        action = np.asarray(action, dtype=np.float64)
         self.do_simulation(action)
         self._steps += 1
         last = self._steps >= EPISODE_STEPS
-        # Sums of squares with add.reduce, as the lockstep path's vectorised rewards take them (batch_fast_step): the
-        # two agree bit for bit on any machine (a BLAS dot may round differently); here they also equal np.dot.
+        # Sums of squares with add.reduce, as the segment hook's vectorised rewards take them: the two agree bit for
+        # bit on any machine (a BLAS dot may round differently).
         tau = float(_sum(action * action))
-        gap = self.data.xpos[self._tip_id] - self.data.xpos[self._target_id]
-        r_goal = math.sqrt(float(_sum(gap * gap)))
+        gap = self.fingertip_xpos - self.target_xpos
+        reward = self._finish_step(tau, math.sqrt(float(_sum(gap * gap))), last)
+        obs, info = self._outputs()
+        return obs, reward, False, last, info
+
+    def reward_terms_of(self, tau, r_goal, last: bool):
+        """(reward, goal term, velocity term) of D.1 from tau_t and R_goal (floats, or arrays of any shape: the
+        same formula, elementwise), ``last`` whether this is the episode's last step (then the velocity term reads
+        the current joint velocities)."""
         goal_term = velocity_term = 0.0
         if not self.sparse:
             goal_term = -r_goal
@@ -170,97 +160,25 @@ class Reacher5dEnv(MujocoTaskEnv):
             qdot = self.data.qvel[:N_LINKS]
             goal_term = -SPARSE_GOAL_WEIGHT * r_goal
             velocity_term = -SPARSE_VELOCITY_WEIGHT * float(_sum(qdot * qdot))
+        return -tau + goal_term + velocity_term, goal_term, velocity_term
+
+    def _finish_step(self, tau: float, r_goal: float, last: bool) -> float:
+        """The reward of the env step just taken, from its tau_t and R_goal; keeps its terms for :meth:`_outputs`."""
+        reward, goal_term, velocity_term = self.reward_terms_of(tau, r_goal, last)
         self._last_step = (tau, r_goal, goal_term, velocity_term, last)
-        return -tau + goal_term + velocity_term, False, last
+        return reward
 
-    def batch_fast_step(
-        self,
-        tasks: list[Reacher5dEnv],
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        i: int,
-        pos: np.ndarray,
-        vel: np.ndarray,
-    ) -> bool:
-        """:meth:`fast_step` of each of ``tasks`` (Reacher5d envs with this one's ``batch_key``, all at the same
-        step) with its action ``actions[i, j]`` (``[L, M, 5]``); writes the joint positions / velocities
-        ``[M, 5]`` and returns whether the episode ended (:mod:`mp3rl.envs.segment_batch`). The rewards
-        ``rewards [L, M]`` are computed once, at the segment's last step, vectorised over the batch and the segment
-        from the recorded fingertip positions: the same values as :meth:`fast_step` bit for bit (both sum squares
-        with ``add.reduce``, which adds <= 5 entries in order)."""
-        length, m = rewards.shape
-        if i == 0:
-            if self._batch_tips.shape[:2] != (length, m):
-                self._batch_tips, self._batch_targets = np.empty((length, m, 3)), np.empty((m, 3))
-            for j, task in enumerate(tasks):  # the goal is fixed within an episode
-                self._batch_targets[j] = task._batch_refs[-1]
-        tips = self._batch_tips[i]
-        step, kinematics = mujoco.mj_step, mujoco.mj_kinematics
-        for j, task in enumerate(tasks):  # do_simulation, inlined
-            ctrl, model, data, frame_skip, joint_pos, joint_vel, tip, _ = task._batch_refs
-            ctrl[:] = actions[i, j]
-            step(model, data, frame_skip)
-            kinematics(model, data)
-            task._steps += 1
-            pos[j] = joint_pos
-            vel[j] = joint_vel
-            tips[j] = tip
+    def finish_segment(self, steps: int, tau: float, r_goal: float) -> tuple:
+        """The end of a segment of ``steps`` env steps that :class:`Reacher5dSegments` took: the step count moves
+        on, and the last step's reward comes from its tau_t and R_goal. Returns (last step's reward, observation,
+        info, terminated, truncated)."""
+        self._steps += steps
         last = self._steps >= EPISODE_STEPS
-        if i + 1 == length:
-            self._segment_rewards(tasks, actions, self._batch_tips[:length], self._batch_targets, rewards, vel, last)
-        return last
+        reward = self._finish_step(float(tau), float(r_goal), last)
+        return (reward, *self._outputs(), False, last)
 
-    def lone_segment_records(self) -> tuple[np.ndarray]:
-        """The MjData view a lone segment records after every env step (mp_task contract): the fingertip ``[3]``."""
-        return (self._batch_refs[-2],)
-
-    def end_lone_segment(self, actions: np.ndarray, records: tuple[np.ndarray], rewards: np.ndarray) -> bool:
-        """The end of a lone L-step segment tracked by :mod:`mp3rl.envs.segment_batch` (mp_task contract): from its
-        actions ``[L, 5]`` and fingertip positions ``records[0]`` ``[L, 3]``, write the rewards ``[L]`` (vectorised,
-        the lockstep path's computation for a batch of one: the same values as :meth:`fast_step` bit for bit) and
-        return whether the episode ended."""
-        self._steps += len(rewards)
-        last = self._steps >= EPISODE_STEPS
-        target = self._batch_refs[-1][None]  # [1, 3]: fixed within an episode
-        tips = records[0][:, None]  # [L, 1, 3]
-        vel = self._batch_refs[5][None]  # [1, 5]
-        self._segment_rewards([self], actions[:, None], tips, target, rewards[:, None], vel, last)
-        return last
-
-    def _segment_rewards(
-        self,
-        tasks: list[Reacher5dEnv],
-        actions: np.ndarray,
-        tips: np.ndarray,
-        targets: np.ndarray,
-        rewards: np.ndarray,
-        vel: np.ndarray,
-        last: bool,
-    ) -> None:
-        """The rewards ``[L, M]`` (written into ``rewards``) of a segment of M tasks from their actions
-        ``[L, M, 5]``, fingertip positions ``tips [L, M, 3]`` and targets ``[M, 3]``, and each task's values for
-        :meth:`step_outputs`; ``vel`` ``[M, 5]`` is the joint velocity after the segment's last step."""
-        m = rewards.shape[1]
-        tau = _sum(actions * actions, 2)  # [L, M]
-        gap = tips - targets
-        r_goal = np.sqrt(_sum(gap * gap, 2))  # [L, M]
-        # the scalar path's (-tau + goal_term) + velocity_term, term by term (+ 0.0 included: same rounding)
-        np.negative(tau, rewards)
-        final_goal, final_velocity = np.zeros(m), np.zeros(m)
-        if not self.sparse:
-            rewards -= r_goal
-            final_goal = -r_goal[-1]
-        rewards += 0.0
-        if self.sparse and last:
-            final_goal = -SPARSE_GOAL_WEIGHT * r_goal[-1]
-            final_velocity = -SPARSE_VELOCITY_WEIGHT * _sum(vel * vel, 1)
-            rewards[-1] = (-tau[-1] + final_goal) + final_velocity
-        last_values = zip(tau[-1].tolist(), r_goal[-1].tolist(), final_goal.tolist(), final_velocity.tolist())
-        for task, (tau_j, r_goal_j, goal_j, velocity_j) in zip(tasks, last_values):
-            task._last_step = (tau_j, r_goal_j, goal_j, velocity_j, last)
-
-    def step_outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
-        """(observation, info) of the last :meth:`fast_step` (module docstring)."""
+    def _outputs(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """(observation, info) of the last env step (module docstring)."""
         tau, r_goal, goal_term, velocity_term, last = self._last_step
         terms = {"action_cost": -tau, "goal_distance": goal_term, "velocity_penalty": velocity_term}
         info: dict[str, Any] = {"reward_terms": terms, "goal_distance": r_goal}
@@ -270,6 +188,71 @@ class Reacher5dEnv(MujocoTaskEnv):
                 "final_velocity_norm": float(np.linalg.norm(self.data.qvel[:N_LINKS])),
             }
         return self._get_obs(), info
+
+    @classmethod
+    def segment_hook(cls, tasks: list[Reacher5dEnv]) -> Reacher5dSegments:
+        """The segment hook of ``tasks`` (mp_task contract): :class:`Reacher5dSegments`."""
+        return Reacher5dSegments(tasks)
+
+
+class Reacher5dSegments:
+    """The segment hook of M Reacher5d envs of one ``segment_key`` (:mod:`mp3rl.envs.segment_batch`): per env step
+    only the physics (``do_simulation`` inlined: ctrl, ``mj_step`` of ``frame_skip`` steps, ``mj_kinematics``) and a
+    copy of the measured state and of the fingertip; the rewards of the whole segment at its end, vectorised over the
+    M envs and the L steps (the same values as :meth:`Reacher5dEnv.step`, bit for bit: both sum squares with
+    ``add.reduce``, which adds <= 5 entries in order, and share :meth:`Reacher5dEnv.reward_terms_of`).
+
+    Args:
+        tasks: the M envs.
+    """
+
+    def __init__(self, tasks: list[Reacher5dEnv]):
+        self.tasks = list(tasks)
+        # per env: the MjData views the physics step writes and reads (never reallocated)
+        self._refs = [(t.data.ctrl, t.model, t.data, t.frame_skip, *t.mp_state(), t.fingertip_xpos) for t in tasks]
+        self._targets = np.zeros((len(tasks), 3))
+        self._tips = np.zeros((len(tasks), 0, 3))
+        self._tip_rows: list[np.ndarray] = []
+
+    def begin(self, length: int) -> None:
+        """Before a segment of ``length`` env steps: the fingertip record ``[M, L, 3]`` and the targets ``[M, 3]``
+        (fixed within an episode)."""
+        if self._tips.shape[1] < length:
+            self._tips = np.zeros((len(self.tasks), length, 3))
+            self._tip_rows = list(self._tips.transpose(1, 0, 2))
+        for j, task in enumerate(self.tasks):
+            self._targets[j] = task.target_xpos
+
+    def step(self, i: int, active: list[int], actions, pos, vel, rewards) -> tuple:
+        """Env step ``i`` of the envs in ``active`` with their commands ``actions`` ``[M, 5]``; writes the joint
+        positions / velocities into ``pos`` / ``vel`` ``[M, 5]``. No episode ends inside a segment."""
+        tips = self._tip_rows[i]
+        refs = self._refs
+        step, kinematics = mujoco.mj_step, mujoco.mj_kinematics
+        for j in active:
+            ctrl, model, data, frame_skip, joint_pos, joint_vel, tip = refs[j]
+            ctrl[:] = actions[j]
+            step(model, data, frame_skip)
+            kinematics(model, data)
+            pos[j] = joint_pos
+            vel[j] = joint_vel
+            tips[j] = tip
+        return ()
+
+    def end(self, lengths: list[int], actions: np.ndarray, rewards: np.ndarray) -> list[tuple]:
+        """The rewards ``[M, L]`` from the actions ``[M, L, 5]`` and the recorded fingertips (env j's first
+        ``lengths[j]`` steps); (observation, info, terminated, truncated) of each env's last step."""
+        length = actions.shape[1]
+        tau = _sum(actions * actions, 2)  # [M, L]
+        gap = self._tips[:, :length] - self._targets[:, None]
+        r_goal = np.sqrt(_sum(gap * gap, 2))  # [M, L]
+        # every step but an episode's last: the same formula as Reacher5dEnv.step's, elementwise
+        rewards[...] = self.tasks[0].reward_terms_of(tau, r_goal, False)[0]
+        out = []
+        for j, (task, n) in enumerate(zip(self.tasks, lengths)):
+            rewards[j, n - 1], *outputs = task.finish_segment(n, tau[j, n - 1], r_goal[j, n - 1])
+            out.append(tuple(outputs))
+        return out
 
 
 _MP_DEFAULTS = {

@@ -1,5 +1,5 @@
-"""The segment wrapper's fast path (a task's ``fast_step`` / ``step_outputs``, mp_task contract) gives the episodes of
-the generic per-step path (``env.step`` every step) bit for bit: observations, segment rewards, infos, trajectories."""
+"""The segment engine (``use_fast_path``, through the task's segment hook, mp_task contract) gives the episodes of the
+generic per-step path (``env.step`` every step) bit for bit: observations, segment rewards, infos, trajectories."""
 
 import numpy as np
 import pytest
@@ -53,7 +53,7 @@ def _assert_identical(a, b, path: str = "") -> None:
 
 @pytest.mark.parametrize(("env_id", "kwargs"), CASES, ids=lambda c: str(c))
 def test_fast_path_gives_the_generic_paths_episodes_bit_for_bit(env_id, kwargs):
-    assert callable(getattr(envs.make(env_id, **kwargs).unwrapped, "fast_step", None)), "the task has a fast path"
+    assert callable(getattr(envs.make(env_id, **kwargs).unwrapped, "segment_hook", None)), "the task has a hook"
     fast, generic = _episodes(env_id, kwargs, fast=True), _episodes(env_id, kwargs, fast=False)
     _assert_identical(fast, generic)
     triggers = {step[4]["trigger"] for episode in fast for step in episode[1:]}
@@ -61,28 +61,42 @@ def test_fast_path_gives_the_generic_paths_episodes_bit_for_bit(env_id, kwargs):
         assert "tracking_error" in triggers  # the event cut segments on the fast path too
 
 
-def test_every_task_with_a_fast_path_has_its_pair_and_a_batch_key():
-    """The contract (mp3rl.envs.mp_task): ``fast_step`` comes with ``step_outputs``; ``batch_fast_step`` with a
-    ``fast_step`` and a hashable ``batch_key`` that tells apart the settings changing the reward; a lone segment
-    (``end_lone_segment``) with ``batch_fast_step``, ``lone_segment_records`` views of MjData and views of MjData
-    from ``mp_state``."""
-    fast, lone = set(), set()
+# Tasks without a segment hook (the engine's StepHook), terminations inside a segment, an observation-change trigger
+# (the StepHook even for a task with a hook), other controllers (Meta-World's)
+STEP_HOOK_CASES = [
+    (
+        "mp3rl/PointReachGoalSwitch-v0",
+        {"mp": "prodmp", "replan_every": 7, "segment": {"replan_on_obs_change": "goal"}},
+    ),
+    ("mp3rl/BoxPushingGoalSwitch-v0", {"mp": "prodmp", "replan_every": 25, "segment": {"replan_on_obs_change": [21]}}),
+    ("mp3rl/HopperJump-v0", {"mp": "prodmp", "replan_every": 25, "segment": {"return_trajectories": True}}),
+    ("mp3rl/TableTennis-v0", {"mp": "prodmp"}),
+    ("mp3rl/MetaWorld-reach-v3", {"mp": "prodmp", "replan_every": 100}),
+]
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), STEP_HOOK_CASES, ids=lambda c: str(c))
+def test_the_step_hook_gives_the_generic_paths_episodes_bit_for_bit(env_id, kwargs):
+    fast, generic = _episodes(env_id, kwargs, fast=True, n=2), _episodes(env_id, kwargs, fast=False, n=2)
+    _assert_identical(fast, generic)
+    if "replan_on_obs_change" in kwargs.get("segment", {}):
+        triggers = {step[4]["trigger"] for episode in fast for step in episode[1:]}
+        assert "observation_change" in triggers  # the event cut segments on the engine's path too
+
+
+def test_the_tasks_with_a_segment_hook_have_a_segment_key():
+    """The contract (mp3rl.envs.mp_task): ``segment_hook`` comes with a hashable ``segment_key`` that tells apart the
+    settings changing the reward; Reacher5d and box pushing have a hook, the other paper tasks the StepHook."""
+    hooked = set()
     for env_id in envs.list_tasks("paper"):
         task = envs.make(env_id, mp="prodmp").unwrapped
-        if hasattr(task, "fast_step"):
-            fast.add(type(task).__name__)
-            assert callable(task.step_outputs), env_id
-        if hasattr(task, "batch_fast_step"):
-            assert callable(task.fast_step) and hash(task.batch_key) is not None, env_id
-        if hasattr(task, "end_lone_segment"):
-            lone.add(type(task).__name__)
-            assert hasattr(task, "batch_fast_step"), env_id
-            views = (*task.lone_segment_records(), *task.mp_state())
-            assert all(isinstance(v, np.ndarray) and v.base is not None for v in views), env_id
-            assert all(any(np.shares_memory(v, getattr(task.data, f)) for f in ("qpos", "qvel", "xpos")) for v in views)
-    assert {"Reacher5dEnv", "BoxPushingEnv"} <= fast
-    assert lone == {"Reacher5dEnv"}
+        if hasattr(task, "segment_hook"):
+            hooked.add(type(task).__name__)
+            assert hash(task.segment_key) is not None, env_id
+            hook = task.segment_hook([task])
+            assert all(callable(getattr(hook, name)) for name in ("begin", "step", "end")), env_id
+    assert hooked == {"Reacher5dEnv", "BoxPushingEnv"}
     dense, sparse = (envs.make(i, mp="prodmp").unwrapped for i in ("mp3rl/Reacher5d-v0", "mp3rl/Reacher5dSparse-v0"))
-    assert dense.batch_key != sparse.batch_key
+    assert dense.segment_key != sparse.segment_key
     boxes = [envs.make(i, mp="prodmp").unwrapped for i in ("mp3rl/BoxPushingDense-v0", "mp3rl/BoxPushingGoalSwitch-v0")]
-    assert boxes[0].batch_key != boxes[1].batch_key
+    assert boxes[0].segment_key != boxes[1].segment_key

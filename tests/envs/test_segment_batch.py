@@ -53,39 +53,47 @@ def test_lockstep_segments_equal_one_env_at_a_time_bit_for_bit(env_id, kwargs, m
     _assert_identical(together, _run(env_id, kwargs, together=False))
 
 
-def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypatch):
-    """Different start steps, an event trigger and a plain gymnasium env in one call: nothing is tracked together
-    that should not be, and every result is the env's own."""
+def test_mixed_envs_in_one_call_each_get_their_own_results(monkeypatch):
+    """Different start steps, an event trigger, other gains, the sparse reward and a plain gymnasium env in one call:
+    the envs of one lane key (the first three: plans of different start steps and an event trigger) are tracked
+    together, the others alone, and every result is the env's own."""
     import gymnasium as gym
 
-    monkeypatch.setattr(segment_batch, "_track_together", lambda members: pytest.fail("tracked together"))
+    groups = []
+    original = segment_batch._track_together
+    monkeypatch.setattr(segment_batch, "_track_together", lambda m: groups.append(len(m)) or original(m))
 
     def build():
         a = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
         b = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
         c = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20, segment={"tracking_error_threshold": 0.002})
-        d = gym.make("mp3rl/Reacher5d-v0")
-        for i, env in enumerate((a, b, c, d)):
+        d = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20, controller={"p_gains": 2.0})
+        e = envs.make("mp3rl/Reacher5dSparse-v0", mp="prodmp", replan_every=20)
+        f = gym.make("mp3rl/Reacher5d-v0")
+        for i, env in enumerate((a, b, c, d, e, f)):
             env.reset(seed=i)
-        return a, b, c, d
+        return a, b, c, d, e, f
 
     rng = np.random.default_rng(0)
     group = build()
     params = [
         np.clip(rng.normal(0, 0.3, env.action_space.shape), env.action_space.low, env.action_space.high)
-        if i < 3
+        if i < 5
         else env.action_space.sample()
         for i, env in enumerate(group)
     ]
     group[1].step(params[1])  # b is one segment ahead of a
     alone = build()
-    for env in alone[:3]:
+    for env in alone[:5]:
         env.use_fast_path = False
     alone[1].step(params[1])
-    together = step_segments(group, params)
-    _assert_identical(together, [env.step(p) for env, p in zip(alone, params)])
-    with pytest.raises(ValueError, match="4 envs but 3"):
-        step_segments(group, params[:3])
+    for _ in range(3):
+        groups.clear()
+        together = step_segments(group, params)
+        _assert_identical(together, [env.step(p) for env, p in zip(alone, params)])
+        assert groups == [3]
+    with pytest.raises(ValueError, match="6 envs but 5"):
+        step_segments(group, params[:5])
     # an env listed twice takes two segments, one after the other, as stepping it twice does
     twice = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
     twice_alone = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=20)
@@ -95,20 +103,28 @@ def test_envs_that_fit_no_group_are_stepped_alone_with_the_same_results(monkeypa
     _assert_identical(step_segments([twice, twice], params[:2]), [twice_alone.step(p) for p in params[:2]])
 
 
-@pytest.mark.parametrize(("env_id", "alone"), [("mp3rl/Reacher5d-v0", True), ("mp3rl/BoxPushingDense-v0", False)])
-def test_a_lone_env_takes_its_tasks_lone_segment_where_it_has_one(env_id, alone, monkeypatch):
-    """``SegmentWrapper.step`` of one env is ``step_segments`` of that env: a task with ``end_lone_segment``
-    (Reacher5d) has its segment tracked by ``_track_alone``, any other (box pushing) by its fast_step; never by the
-    lockstep path of several envs. Either way the episode is the generic path's (tests/envs/test_fast_segment_path.py
-    checks that for both tasks)."""
-    calls = []
-    original = segment_batch._track_alone
-    monkeypatch.setattr(segment_batch, "_track_alone", lambda e, p: calls.append(e) or original(e, p))
-    monkeypatch.setattr(segment_batch, "_track_together", lambda m: pytest.fail("tracked together"))
+@pytest.mark.parametrize("env_id", ["mp3rl/Reacher5d-v0", "mp3rl/BoxPushingDense-v0", "mp3rl/PointReach-v0"])
+def test_a_lone_env_is_tracked_by_its_own_tracker_through_its_tasks_hook(env_id, monkeypatch):
+    """``SegmentWrapper.step`` of one env tracks the plan with the engine (its tracker of M = 1): a task with a segment
+    hook (Reacher5d, box pushing) runs no ``step`` of its own; a task without one (PointReach) its ``step`` once per
+    env step (the StepHook). The generic path calls the task's ``step`` every env step and not the engine."""
+    from mp3rl.envs.segment_batch import SegmentTracker
+
+    tracked, stepped = [], []
+    original_track = SegmentTracker.track
+    monkeypatch.setattr(
+        SegmentTracker, "track", lambda self, plans: tracked.append(len(plans)) or original_track(self, plans)
+    )
     env = envs.make(env_id, mp="prodmp", replan_every=25)
+    task = env.unwrapped
+    original_step = task.step
+    task.step = lambda action: stepped.append(1) or original_step(action)
     env.reset(seed=0)
-    env.step(np.zeros(env.action_space.shape))
-    assert len(calls) == (1 if alone else 0)
+    _, _, _, _, info = env.step(np.zeros(env.action_space.shape))
+    hooked = hasattr(task, "segment_hook")
+    assert tracked == [1] and len(stepped) == (0 if hooked else info["segment_length"])
     env.use_fast_path = False
-    env.step(np.zeros(env.action_space.shape))
-    assert len(calls) == (1 if alone else 0), "the generic path tracks the env itself"
+    stepped.clear()
+    _, _, _, _, info = env.step(np.zeros(env.action_space.shape))
+    assert tracked == [1], "the generic path tracks the env itself"
+    assert len(stepped) == info["segment_length"] > 0
