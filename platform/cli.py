@@ -27,6 +27,7 @@ BENCHMARKS = {
     "sweep-overhead": "mp3rl.platform.bench.sweep_overhead",
     "iteration": "mp3rl.platform.bench.iteration",
     "tracking": "mp3rl.platform.bench.tracking",
+    "learner": "mp3rl.platform.bench.learner",
     "chaos": "mp3rl.platform.bench.chaos",
     "checkpoint": "mp3rl.platform.bench.checkpoint",
     "kernels": "mp3rl.platform.bench.kernels",
