@@ -123,9 +123,29 @@ def blas_tags() -> dict[str, str]:
     return tags
 
 
+def cpu_isa() -> str:
+    """The widest x86-64 vector extension this CPU reports (``avx512f``, ``avx2``, ``avx``, ``sse4_2``; ``unknown``
+    off Linux / x86-64): what MKL and torch's kernels dispatch on when no variable forces a level."""
+    try:
+        flags = next(
+            (
+                line.split(":", 1)[1].split()
+                for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("flags")
+            ),
+            [],
+        )
+    except OSError:
+        return "unknown"
+    return next((isa for isa in ("avx512f", "avx2", "avx", "sse4_2") if isa in flags), "unknown")
+
+
 def numerics_tags() -> dict[str, str]:
-    """``mp3rl.numerics.<VAR>`` = the variable's value in this process, ``unset`` where it is not set."""
-    return {f"{NUMERICS_PREFIX}{v}": os.environ.get(v, "unset") for v in NUMERICS_VARIABLES}
+    """``mp3rl.numerics.<VAR>`` = the variable's value in this process (``unset`` where it is not set), and
+    ``mp3rl.numerics.cpu_isa`` (:func:`cpu_isa`)."""
+    tags = {f"{NUMERICS_PREFIX}{v}": os.environ.get(v, "unset") for v in NUMERICS_VARIABLES}
+    tags[f"{NUMERICS_PREFIX}cpu_isa"] = cpu_isa()
+    return tags
 
 
 _command_line: list[str] | None = None
