@@ -1,13 +1,15 @@
 """``mp3rl estimate FILE``: what a sweep will cost, measured on this machine.
 
 Each distinct variant of the sweep, (task family, label, resources), runs a short calibration trial through the
-platform's own trial loop, :class:`~mp3rl.platform.trial.TrialSession` as ``mp3rl train`` drives it: its processes
-start, it runs ``--iterations`` iterations (sampling, the updates, the evaluation), writes one checkpoint and
-finishes (final checkpoint artifacts, the evaluation video if the sweep renders one), in a temporary MLflow store
-and folder. Off-policy methods (a config with ``learning_starts``) are calibrated with ``learning_starts: 0`` so
-that every calibration iteration includes its updates; the projection then takes the updates out of the iterations
-that a real trial spends before ``learning_starts``. The calibration evaluates after every iteration; a sweep that
-evaluates every n-th iteration is projected with the evaluation taken out of the other iterations.
+platform's own trial loop, :class:`~mp3rl.platform.trial.TrialSession` as a Tune trial and ``mp3rl train`` drive
+it: its processes start, it runs ``--iterations`` iterations (sampling, the updates, the evaluation), writes one
+checkpoint and finishes (final checkpoint artifacts, the evaluation video if the sweep renders one), in a temporary
+MLflow store and folder. Off-policy methods (a config with ``learning_starts``) are calibrated with
+``learning_starts: 0`` so that every calibration iteration includes its updates; the projection then takes the
+updates out of the iterations that a real trial spends before ``learning_starts``. The calibration evaluates after
+every iteration; a sweep that evaluates every n-th iteration is projected with the evaluation taken out of the
+other iterations. With ``resources.reuse_processes`` each calibration after the first resets the previous one's
+processes, as most trials of such a sweep start.
 
 The projection of one trial of budget B (:meth:`Calibration.trial_wall_s`)::
 
@@ -15,17 +17,18 @@ The projection of one trial of budget B (:meth:`Calibration.trial_wall_s`)::
              + checkpoints x checkpoint + finish
 
 (steady iteration: the mean of the calibration's iterations after the first, each the wall time of one
-``TrialSession.step``). CPU-hours are reserved CPU-hours: the trial's wall time x its CPUs (``resources``: driver +
-learner + rollout actors), what a cluster bills. The sweep's wall time on ``--cpus N`` runs floor(N / CPUs per
-trial) trials at a time (``max_concurrent_trials`` if lower) in sweep order (:func:`~mp3rl.analysis.eta.
-sweep_makespan_s`). The figures are this machine's: a trial that reserves more CPUs than the machine has is
-calibrated oversubscribed (the output says so) and its wall time is then an upper bound; a task family is
-represented by its first task; start-up is that of fresh processes (``reuse_processes`` saves part of it on later
-trials); Tune's own per-trial bookkeeping is not in the figure.
+``TrialSession.step``; checkpoints: every ``checkpoint.every`` iterations and at the end, as Tune writes them).
+CPU-hours are reserved CPU-hours: the trial's wall time x its CPUs (``resources``: driver + learner + rollout
+actors), what a cluster bills. The sweep's wall time on ``--cpus N`` runs floor(N / CPUs per trial) trials at a time
+(``max_concurrent_trials`` if lower) in sweep order (:func:`~mp3rl.analysis.eta.sweep_makespan_s`). The figures are
+this machine's, under its load at the time (the page states the load average): a trial that reserves more CPUs
+than the machine has is calibrated oversubscribed (the output says so) and its wall time is then an upper bound; a
+task family is represented by its first task; Tune's own per-trial bookkeeping is not in the figure.
 
-``--page FILE`` writes (or updates) this sweep's section of a Markdown page with the machine and the date;
-``--update`` writes the measured CPU-hours into the file's ``estimate.cpu_hours`` and its header's cost lines
-(``# Cost (measured by `mp3rl estimate` ...``), which ``mp3rl validate`` reads to say where its figure comes from.
+``--page FILE`` writes (or updates) this sweep's section of a Markdown page with the machine, the date and the
+load; ``--update`` writes the measured CPU-hours into the file's ``estimate.cpu_hours`` and its header's cost lines
+(``# Cost (measured by `mp3rl estimate` ...``), which ``mp3rl validate`` reads to say where its figure comes from;
+``--save`` / ``--load`` keep the measurements to project them again (another ``--cpus``) without measuring.
 """
 
 from __future__ import annotations
@@ -183,11 +186,6 @@ class Calibration:
         checkpoints = n // checkpoint_every + (1 if n % checkpoint_every else 0)
         setup = self.setup_s if setup_s is None else setup_s
         return setup + iterations_s + self.last_eval_s + checkpoints * self.checkpoint_s + self.finish_s
-
-    @property
-    def measured_wall_s(self) -> float:
-        """Wall time the calibration trial itself took (its iterations and fixed costs)."""
-        return self.setup_s + sum(self.step_s) + self.last_eval_s + self.checkpoint_s + self.finish_s
 
 
 def _calibration_trial(variant: Variant) -> tuple[TrialSpec, int | None]:
@@ -357,6 +355,17 @@ class SweepEstimate:
                 out[tid] = cal.trial_wall_s(budget, every, setups[cal.variant.name])
         return out
 
+    @property
+    def loaded(self) -> bool:
+        """The machine had other work: its 1-minute load average, before or after, above its CPUs."""
+        cpus = max((c.machine_cpus for c in self.calibrations), default=0.0)
+        return any(load > cpus for load in self.load_average if load == load)  # nan: unknown
+
+    @property
+    def iterations(self) -> int:
+        """Calibration iterations per variant (fewer where a trial reached its budget first)."""
+        return max((len(c.step_s) for c in self.calibrations), default=0)
+
     def variant_walls_s(self, calibration: Calibration) -> list[float]:
         """Projected wall time (s) of each trial of the calibration's variant, in sweep order."""
         walls = self.trial_walls_s()
@@ -492,6 +501,22 @@ def start_ray(cpus_per_trial: float) -> tuple[bool, float]:
     return True, cpus
 
 
+def warm_up(variant: Variant, sweep: ValidatedSweep, sessions: Callable[[Path, str], Any] = MlflowSessions) -> None:
+    """Open the variant's trial once and close it, untimed: the first processes a fresh Ray starts import
+    everything from a cold disk cache (measured here: 16.7 s to open a PPO trial of one rollout actor, against
+    ~2.5 s for the next one), a cost a sweep pays once per machine, not per trial."""
+    from mp3rl.platform.trial import TrialSettings
+
+    tmp = Path(tempfile.mkdtemp(prefix="mp3rl-estimate-"))
+    try:
+        session = sessions(tmp, f"estimate-{sweep.spec.name}"[:100]).open(
+            _calibration_trial(variant)[0], TrialSettings.of(sweep.spec), None
+        )
+        session.close()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def estimate_sweep(
     sweep: ValidatedSweep, iterations: int = DEFAULT_ITERATIONS, say: Callable[[str], None] = print
 ) -> SweepEstimate:
@@ -505,6 +530,8 @@ def estimate_sweep(
     processes = None
     try:
         variants = variants_of(sweep)
+        say(f"[estimate {sweep.spec.name}] starting the first variant's processes once, untimed (warm-up)")
+        warm_up(variants[0], sweep)
         calibrations = []
         for i, variant in enumerate(variants):
             say(f"[estimate {sweep.spec.name}] variant {i + 1}/{len(variants)}: {variant.name} on {variant.trial.task}")
@@ -568,15 +595,28 @@ def cost_lines(estimate: SweepEstimate, cpus: float) -> list[str]:
         f"{COST_LINE} {_one_decimal(estimate.cpu_hours(cpus)):,} CPU-hours at {estimate.cpus_per_trial:g} CPUs per trial; "
         f"{_hours(estimate.wall_s(cpus))} wall on {cpus:g} CPUs"
     )
+    if estimate.loaded or any(c.oversubscribed for c in estimate.calibrations):
+        total += " (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)"
     return [total, f"{PER_TRIAL_LINE} {per}"]
 
 
 _CPU_HOURS = re.compile(r"(cpu_hours:\s*)([0-9][0-9_.eE+]*)")
 
 
+#: the guessed figure a header's ``# Total:`` line carried before it was measured (taken out by --update)
+_GUESS = re.compile(
+    r"; estimated (?:[0-9][0-9,.]* CPU-hours(?: at ~[0-9,]+ env steps/s per CPU incl\. updates)?|"
+    r"~[0-9]+ min wall on [0-9]+ cores)(?=[.,]|$)"
+)
+#: a header line that starts a new entry (``# Layout: ...``), not the continuation of the one before
+_HEADER_KEY = re.compile(r"^# [A-Z][A-Za-z0-9 ()/-]{0,40}:")
+
+
 def update_sweep_file(path: Path, estimate: SweepEstimate, cpus: float) -> None:
     """Write the measured CPU-hours into ``estimate.cpu_hours`` and the two cost lines into the header (replacing
-    earlier ones; else after the header's ``# Total:`` line, else at the end of the header). Nothing else changes."""
+    earlier ones; else after the header's ``# Total:`` entry and its continuation lines, else at the end of the
+    header); the guessed figure of the ``# Total:`` line (``estimated N CPU-hours at ~R env steps/s ...``) is
+    taken out. Nothing else changes."""
     text = path.read_text()
     found = _CPU_HOURS.findall(text)
     if len(found) != 1:
@@ -585,8 +625,10 @@ def update_sweep_file(path: Path, estimate: SweepEstimate, cpus: float) -> None:
     lines = [ln for ln in text.splitlines() if not ln.startswith((COST_LINE, PER_TRIAL_LINE))]
     header_end = next((i for i, ln in enumerate(lines) if not ln.startswith("#")), len(lines))
     totals = [i for i in range(header_end) if lines[i].startswith("# Total:")]
+    if totals:
+        lines[totals[-1]] = _GUESS.sub("", lines[totals[-1]])
     at = totals[-1] + 1 if totals else header_end
-    while totals and at < header_end and lines[at].startswith("#  "):  # the Total line's continuation lines
+    while totals and at < header_end and not _HEADER_KEY.match(lines[at]):  # the Total entry's continuation
         at += 1
     lines[at:at] = cost_lines(estimate, cpus)
     path.write_text("\n".join(lines) + "\n")
@@ -626,7 +668,7 @@ def stated_source(path: str | Path, cpu_hours: float | None, name: str, page: Pa
     if figure is None or cpu_hours is None or float(figure.group(1).replace(",", "")) != float(cpu_hours):
         return "stated by the file; its header's measured cost line states another figure (rerun `mp3rl estimate`)"
     when = measured_when(name, page)
-    where = f"{when} ({page.name})" if when else "machine and date in docs/estimates.md"
+    where = f"{when} (docs/estimates.md)" if when else "machine and date in docs/estimates.md"
     return f"measured by `mp3rl estimate` {where}; `mp3rl estimate FILE` measures it on this machine"
 
 
@@ -639,7 +681,8 @@ def page_section(estimate: SweepEstimate, cpus: float, command: str) -> str:
         f"## {name}",
         "",
         f"Measured {estimate.measured_at} on {estimate.machine} (1-min load average {estimate.load_average[0]:.1f} "
-        f"before, {estimate.load_average[1]:.1f} after); `{command}`.",
+        f"before, {estimate.load_average[1]:.1f} after); {estimate.iterations} calibration iterations per variant: "
+        f"`{command}`.",
         "",
         "| variant | task calibrated | trials | env steps / s | s / iteration | one trial | CPU-hours |",
         "|---|---|---:|---:|---:|---:|---:|",
@@ -660,9 +703,15 @@ def update_page(path: Path, section: str, name: str) -> None:
     """Replace sweep ``name``'s section of the page at ``path`` (or append it; the page is made if missing)."""
     intro = (
         f"{PAGE_TITLE}\n\n"
-        "Generated by `mp3rl estimate FILE --page docs/estimates.md --update` (see `mp3rl estimate --help` and\n"
-        "`platform/estimate.py` for the model). Each section names the machine and the date it was measured on: the\n"
-        "figures are that machine's. CPU-hours are reserved CPU-hours (wall time x the trial's CPUs).\n\n"
+        "Generated by `mp3rl estimate FILE --page docs/estimates.md --update` (`platform/estimate.py` states the\n"
+        "model): per variant of a sweep (task family, label, resources) a short calibration trial through the\n"
+        "platform's trial loop (start-up, sampling, updates, evaluation, a checkpoint, the finish), projected to\n"
+        "the sweep's budgets. CPU-hours are reserved CPU-hours (wall time x the CPUs a trial reserves); the wall\n"
+        "time on N CPUs runs floor(N / CPUs per trial) trials at a time.\n\n"
+        "The figures are those of the machine and the moment each section names, with its 1-minute load average:\n"
+        "on a machine shared with other work they are upper bounds, and a trial reserving more CPUs than the\n"
+        "machine has was calibrated oversubscribed (upper bounds again). Rerun `mp3rl estimate FILE --cpus N` on\n"
+        "the machines that will run the sweep before renting them.\n\n"
     )
     text = path.read_text() if path.is_file() else intro
     start, end = f"<!-- estimate: {name} -->", f"<!-- /estimate: {name} -->"
@@ -753,7 +802,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"[estimate {sweep.spec.name}] measured {estimate.measured_at} on {estimate.machine}")
     for row in report_lines(estimate, cpus):
         print(row)
-    command = "mp3rl estimate " + " ".join(argv if argv is not None else sys.argv[1:])
+    # the measuring command (not --load / --save / --page / --update, which only write its figures)
+    command = f"mp3rl estimate {args.file} --iterations {estimate.iterations} --cpus {cpus:g}"
     if args.page:
         update_page(Path(args.page), page_section(estimate, cpus, command), sweep.spec.name)
         print(f"[estimate {sweep.spec.name}] wrote its section of {args.page}")

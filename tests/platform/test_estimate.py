@@ -305,3 +305,11 @@ def test_cli_bad_input_is_refused_before_any_compute(capsys, tmp_path):
     assert est.main(["demo.yaml", "--load", str(tmp_path / "missing.json")]) == 2
     assert "--load" in capsys.readouterr().err
     assert not math.isnan(est.default_cpus(validate_sweep(sweep_doc())))
+
+
+def test_cost_line_says_upper_bound_when_measured_under_load(sweep):
+    cals = tuple(calibrated(sweep))  # machine_cpus 2
+    quiet = est.SweepEstimate(sweep, cals, "d", "m", (1.5, 1.9))
+    busy = est.SweepEstimate(sweep, cals, "d", "m", (1.5, 6.0))
+    assert "upper bound" not in est.cost_lines(quiet, 2)[0]
+    assert "upper bound" in est.cost_lines(busy, 2)[0] and busy.loaded and not quiet.loaded
