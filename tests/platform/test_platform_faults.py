@@ -447,3 +447,68 @@ def test_read_checkpoint_names_what_is_wrong(tmp_path):
             read_checkpoint(tmp_path / name, "t0001")
     assert read_checkpoint(tmp_path / "good", "t0001") == good
     assert read_checkpoint(tmp_path / "finished", "t0001")["already_finished"] is True
+
+
+def test_sweep_through_an_actor_kill_a_driver_kill_and_resume_logs_the_calm_histories(ray_address, workdir, capsys):
+    """The same sweep run calmly, and with a rollout actor SIGKILLed mid-trial, then its driver SIGKILLed and the
+    sweep finished by `mp3rl resume`: every trial's metrics, at every step, equal the calm run's (leaving out the
+    measurements of the run itself: timings, memory, restart counts)."""
+    from mp3rl.analysis.run_schema import TRIAL_ID_TAG
+    from mp3rl.platform.bench.chaos import trial_processes
+    from mp3rl.platform.reproduce import first_difference, histories
+
+    def doc_of(name: str) -> dict:
+        doc = sweep_doc(
+            name,
+            [
+                {"algorithm": "test-linear", "label": "quick", "overrides": {"num_samples": 20}},
+                {"algorithm": "test-linear", "label": "slow", "overrides": {"num_samples": 20, "step_sleep_s": 0.01}},
+            ],
+            seeds=1,
+            env_steps=8 * PER_ITERATION,
+            checkpoint_every=1,
+            eval_every=1,
+            max_failures=3,
+        )
+        doc["resources"]["max_concurrent_trials"] = 2
+        return doc
+
+    assert cli.main(["sweep", str(write_sweep(workdir, doc_of("calm")))]) == 0
+    path = write_sweep(workdir, doc_of("chaos"))
+    log = open(workdir / "driver.log", "w")
+    driver = _start_driver(Path(sys.executable).parent / "mp3rl", path, ray_address, log)
+    client = mlflow_client(workdir)
+
+    def slow_running():
+        try:
+            runs = runs_by_label(client, "chaos").get("slow", [])
+        except Exception:
+            return None
+        return next((r for r in runs if r.data.metrics.get("env_steps", 0) >= 2 * PER_ITERATION), None)
+
+    try:
+        _wait_for(slow_running, 240, "a slow trial past its second checkpoint")
+        workers = [pid for pid, kind in trial_processes(ray_address) if kind == "RolloutWorker"]
+        assert workers, "no rollout actor found to kill"
+        os.kill(workers[0], signal.SIGKILL)
+        time.sleep(1.5)  # the trial replaces it and goes on
+    finally:
+        os.kill(driver.pid, signal.SIGKILL)
+        driver.wait(timeout=30)
+        log.close()
+    time.sleep(2.0)
+    assert cli.main(["resume", "chaos"]) == 0
+
+    def by_trial(sweep: str) -> dict:
+        return {r.data.tags[TRIAL_ID_TAG]: r for rs in runs_by_label(client, sweep).values() for r in rs}
+
+    calm, chaos = by_trial("calm"), by_trial("chaos")
+    assert sorted(calm) == sorted(chaos) and len(calm) == 2
+    assert all(r.info.status == "FINISHED" for r in chaos.values())
+    for trial_id, run in calm.items():
+        expected = histories(client, run.info.run_id)
+        assert len(expected["env_steps"]) == 8
+        assert first_difference(expected, histories(client, chaos[trial_id].info.run_id)) is None, trial_id
+    restarts = [r.data.metrics.get("rollout/actor_restarts", 0) for r in chaos.values()]
+    resumed = [r for r in chaos.values() if "mp3rl.restored_iteration" in r.data.tags]
+    assert max(restarts) >= 1 or resumed, "neither the actor kill nor the driver kill interrupted a trial"
