@@ -235,10 +235,10 @@ class SegmentTracker:
         low, high = lanes[0].action_low, lanes[0].action_high
         hook.begin(length)
         step = hook.step
+        p_gains, d_gains, unit_p = pd if pd is not None else (None, None, False)
         for i in range(length):
             act = act_rows[i]
             if pd is not None:  # PDController.step_clipped on the [M, dof] batch
-                p_gains, d_gains, unit_p = pd
                 if unit_p:
                     _subtract(ff_rows[i], prev_pos, torque)
                 else:

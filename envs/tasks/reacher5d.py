@@ -63,6 +63,7 @@ SPARSE_VELOCITY_WEIGHT = 10.0
 PD_P_GAIN = 1.0
 PD_D_GAIN = 0.1
 _sum = np.add.reduce
+_mj_step, _mj_kinematics = mujoco.mj_step, mujoco.mj_kinematics  # one lookup each in the per-step loop
 
 
 class Reacher5dEnv(MujocoTaskEnv):
@@ -228,12 +229,11 @@ class Reacher5dSegments:
         positions / velocities into ``pos`` / ``vel`` ``[M, 5]``. No episode ends inside a segment."""
         tips = self._tip_rows[i]
         refs = self._refs
-        step, kinematics = mujoco.mj_step, mujoco.mj_kinematics
         for j in active:
             ctrl, model, data, frame_skip, joint_pos, joint_vel, tip = refs[j]
             ctrl[:] = actions[j]
-            step(model, data, frame_skip)
-            kinematics(model, data)
+            _mj_step(model, data, frame_skip)
+            _mj_kinematics(model, data)
             pos[j] = joint_pos
             vel[j] = joint_vel
             tips[j] = tip
