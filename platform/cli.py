@@ -255,7 +255,7 @@ def is_loopback(host: str) -> bool:
 
 
 def cmd_ui(args: argparse.Namespace) -> int:
-    from mp3rl.platform.ui import serve_ui
+    from mp3rl.platform.ui import DashboardInputError, serve_ui
 
     # the MLflow UI has no authentication: it is served on this machine only (ssh -L to see it from elsewhere)
     if not is_loopback(args.host):
@@ -263,7 +263,10 @@ def cmd_ui(args: argparse.Namespace) -> int:
             f"--host: {args.host!r} is not a loopback address; allowed: localhost, 127.0.0.0/8, ::1 "
             "(use ssh -L to reach the UI from another machine)"
         )
-    return serve_ui(args.tracking_uri, args.host, args.port)
+    try:
+        return serve_ui(args.tracking_uri, args.host, args.port, sweep=args.sweep, open_browser=args.open)
+    except DashboardInputError as e:
+        raise UsageError(str(e)) from None
 
 
 def cmd_server(args: argparse.Namespace) -> int:
@@ -443,9 +446,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "ui",
-        help="MLflow UI on 127.0.0.1",
-        description="Start the MLflow UI on 127.0.0.1 in its own process group; Ctrl-C stops it.",
+        help="MLflow UI on 127.0.0.1, with a link per sweep to its learning curves and runs table",
+        description="Start the MLflow UI on 127.0.0.1 in its own process group; Ctrl-C stops it. Prints per sweep "
+        "the link to its chart view (eval curves over env_steps, one line per label) and to its runs table (label, "
+        "task, seed, env_steps, eval metrics), written as the experiment's view mlflow.sharedViewState.mp3rl.",
     )
+    p.add_argument("sweep", nargs="?", default=None, metavar="SWEEP", help="only this sweep (default: every sweep)")
+    p.add_argument("--open", action="store_true", help="open the (first) sweep's chart link in the browser")
     p.add_argument("--port", type=int, default=5000)
     p.add_argument(
         "--host", default="127.0.0.1", help="loopback bind address: localhost, 127.x.x.x or ::1 (default 127.0.0.1)"
