@@ -10,7 +10,7 @@ original's. The tree holds no class or function (only the type tags below), so a
 What is captured, per kind of value:
 
 * numpy arrays and numpy / Python scalars, strings, ``None``: the value (arrays copied).
-* ``list`` / ``tuple`` / ``dict`` (named tuples included): their items, recursively.
+* ``list`` / ``tuple`` / ``dict`` (named tuples included) / ``set`` / ``frozenset``: their items, recursively.
 * ``numpy.random.Generator`` / ``RandomState``, ``random.Random``, ``torch.Generator``: the generator's state.
 * ``mujoco.MjData``: every array field (integration state, warm start, derived kinematics, actuator and
   sensor values) and the simulation time. MuJoCo documents its integration state (``mjSTATE_INTEGRATION``) as
@@ -128,6 +128,9 @@ class _Capture:
         if isinstance(obj, (list, tuple)):
             items = [self.value(v, f"{path}[{i}]") for i, v in enumerate(obj)]
             return _tagged("list" if isinstance(obj, list) else "tuple", items)
+        if isinstance(obj, (set, frozenset)):
+            items = [self.value(v, f"{path}{{}}") for v in sorted(obj, key=repr)]
+            return _tagged("set" if isinstance(obj, set) else "frozenset", items)
         if _walked(obj, self.packages):
             if id(obj) in self.paths:
                 return _tagged("ref", self.paths[id(obj)])
@@ -275,6 +278,13 @@ class _Restore:
             return self.mapping(live, value, path)
         if kind in ("list", "tuple"):
             return self.sequence(live, kind, value, path)
+        if kind in ("set", "frozenset"):
+            items = [self.value(None, v, f"{path}{{}}") for v in value]
+            if kind == "set" and isinstance(live, set):
+                live.clear()
+                live.update(items)
+                return live
+            return set(items) if kind == "set" else frozenset(items)
         if kind == "object":
             return self.object(live, value, path)
         if kind == "mjdata":
