@@ -275,6 +275,8 @@ def cmd_server(args: argparse.Namespace) -> int:
     # off loopback, authentication is on unless refused explicitly; on loopback it is opt-in (--auth)
     if args.auth and args.insecure_no_auth:
         raise UsageError("--auth and --insecure-no-auth exclude each other")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers: expected at least 1 worker, got {args.workers}")
     auth = None
     if args.auth or not (is_loopback(args.host) or args.insecure_no_auth):
         try:
@@ -296,6 +298,7 @@ def cmd_server(args: argparse.Namespace) -> int:
         args.port,
         args.postgres_port,
         auth=auth,
+        workers=args.workers,
     )
 
 
@@ -462,7 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "server",
         help="MLflow tracking server on PostgreSQL (for sweeps on a cluster)",
-        description="Start an MLflow tracking server (one worker, own process group) on a PostgreSQL "
+        description="Start an MLflow tracking server (--workers worker processes, own process group) on a PostgreSQL "
         "database, serving artifacts to every node; Ctrl-C stops it (and the database it started). "
         "Sweeps use it with tracking_uri: http://HOST:PORT.",
     )
@@ -502,6 +505,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--auth-dir",
         default="mlflow-auth",
         help="folder of MLflow's user store and auth settings (kept: users survive a restart; default mlflow-auth/)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="server worker processes, each with a database pool of 40 + 10 connections (default: one per CPU core, "
+        "fewer where memory is short, at most 8; printed at start)",
     )
     p.add_argument("--auth", action="store_true", help="authentication on a loopback address too")
     p.add_argument(

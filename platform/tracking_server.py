@@ -9,10 +9,14 @@ nodes; MLflow's guidance is a tracking server in front of a database. This modul
   to that user. For tests (a temp folder, stopped at the end) and for users on one machine (a kept folder: the
   runs survive a restart). A cluster with its own database server passes ``--backend-store-uri`` instead.
 * :class:`TrackingServer` - ``mlflow server --backend-store-uri postgresql://... --serve-artifacts
-  --artifacts-destination DIR --workers 1`` in its own process group: clients on any node upload and download
+  --artifacts-destination DIR --workers N`` in its own process group: clients on any node upload and download
   artifacts through the server (``mlflow-artifacts:/``), so the artifact folder needs to exist only where the server
-  runs. One worker keeps it at ~1.6 GB instead of 4 workers' 3.5 GB, and ``mlflow server`` leaves its workers
-  behind on SIGTERM, so :meth:`TrackingServer.stop` signals the whole group (ANCHORS.md).
+  runs. ``mlflow server`` leaves its workers behind on SIGTERM, so :meth:`TrackingServer.stop` signals the whole
+  group.
+* :class:`ServerSizing` - how many workers (:func:`default_workers`: one per CPU core, fewer where memory is short)
+  and the database connection pool of each, sized so that no request waits for a connection (see
+  :data:`THREADS_PER_WORKER`); without it MLflow's pool (SQLAlchemy's 5 + 10 overflow) runs dry under a few dozen
+  concurrent trials and answers ``400 QueuePool limit ... reached`` after 30 s.
 * :class:`ServerAuth` - MLflow's basic authentication (``mlflow server --app-name basic-auth``): users and
   permissions in the server's own SQLite file (``basic_auth.db`` in the auth folder), an admin user created at the
   first start with a password read from a file or from ``MLFLOW_AUTH_ADMIN_PASSWORD``; the password reaches the
@@ -57,6 +61,117 @@ class ServerError(RuntimeError):
     """The database or the tracking server could not be started; the message says what to do."""
 
 
+#: Requests one worker of ``mlflow server`` runs at once: MLflow serves its Flask app from uvicorn through a WSGI
+#: middleware that runs every request in anyio's worker threads, 40 at most by default (``anyio.to_thread``'s default
+#: capacity limiter). Each request holds one database connection while it runs.
+THREADS_PER_WORKER = 40
+#: Connections a worker may open beyond its pool (SQLAlchemy's ``max_overflow``): headroom for the rare request
+#: that holds a second one; MLflow passes the variable on only when it is non-zero.
+POOL_OVERFLOW = 10
+#: Resident memory of one more server worker (MLflow's app with its imports and SQLAlchemy engine), measured on
+#: this platform's server: ~0.4 GiB each once it has served requests; rounded up.
+WORKER_MEMORY_BYTES = 640 * 2**20
+#: Seconds uvicorn's supervisor waits for a worker's answer to its health check before it kills the worker (see
+#: :func:`server_command`): long enough for a worker starved of CPU, short enough to replace one that hangs.
+WORKER_HEALTHCHECK_S = 120
+#: Workers :func:`default_workers` never exceeds: past this, add servers instead (docs/cluster.md).
+MAX_DEFAULT_WORKERS = 8
+#: Database connections left for what reads the store beside the server (``mp3rl report``, ``psql``, MLflow's job
+#: runner).
+READER_CONNECTIONS = 20
+#: MLflow's switch for its job runner (a separate process that runs GenAI scorers and trace archival and polls the
+#: database while idle): the platform logs training runs only, so the server runs without it unless this variable is
+#: set in its environment.
+JOB_EXECUTION_ENV = "MLFLOW_SERVER_ENABLE_JOB_EXECUTION"
+#: MLflow's variables for its SQLAlchemy engine (``mlflow.environment_variables``), read by every worker.
+POOL_SIZE_ENV = "MLFLOW_SQLALCHEMYSTORE_POOL_SIZE"
+MAX_OVERFLOW_ENV = "MLFLOW_SQLALCHEMYSTORE_MAX_OVERFLOW"
+
+
+def available_cpus() -> int:
+    """CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where there is none)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def available_memory_bytes() -> int:
+    """Memory available to new processes now (``MemAvailable`` of the kernel, via psutil), bytes."""
+    import psutil
+
+    return int(psutil.virtual_memory().available)
+
+
+def default_workers(cpus: int | None = None, memory_bytes: int | None = None) -> int:
+    """Server workers for this machine: one per CPU core (a worker is one Python process, busy on one core while it
+    serves), fewer where half the available memory (the other half is left to the database and the rest of the
+    machine) does not hold :data:`WORKER_MEMORY_BYTES` per worker; 1 to :data:`MAX_DEFAULT_WORKERS`.
+
+    Args:
+        cpus: cores (default :func:`available_cpus`); memory_bytes: available memory (default
+            :func:`available_memory_bytes`).
+    """
+    cpus = available_cpus() if cpus is None else cpus
+    memory_bytes = available_memory_bytes() if memory_bytes is None else memory_bytes
+    by_memory = (memory_bytes // 2) // WORKER_MEMORY_BYTES
+    return int(max(1, min(cpus, by_memory, MAX_DEFAULT_WORKERS)))
+
+
+@dataclass(frozen=True)
+class ServerSizing:
+    """The workers of ``mlflow server`` and the database connection pool of each.
+
+    Attributes:
+        workers: uvicorn worker processes (>= 1).
+        pool_size: connections each worker keeps (SQLAlchemy's ``pool_size``): :data:`THREADS_PER_WORKER`, so that
+            every request a worker runs at once has one and none waits on the pool.
+        max_overflow: connections a worker may open beyond ``pool_size`` at a peak (:data:`POOL_OVERFLOW`).
+        chosen: how ``workers`` was chosen, for the start line ("--workers" or the machine's figures).
+    """
+
+    workers: int
+    pool_size: int = THREADS_PER_WORKER
+    max_overflow: int = POOL_OVERFLOW
+    chosen: str = "--workers"
+
+    @classmethod
+    def for_machine(cls, workers: int | None = None) -> ServerSizing:
+        """``workers`` as given (``--workers``; :class:`ServerError` naming it when < 1), else
+        :func:`default_workers` of this machine."""
+        if workers is not None:
+            if workers < 1:
+                raise ServerError(f"--workers: expected at least 1 worker, got {workers}")
+            return cls(int(workers))
+        cpus, memory = available_cpus(), available_memory_bytes()
+        return cls(
+            default_workers(cpus, memory),
+            chosen=f"default for {cpus} CPU cores and {memory / 2**30:.1f} GiB available memory",
+        )
+
+    @property
+    def database_connections(self) -> int:
+        """Connections the server may hold at most (every worker's pool and overflow)."""
+        return self.workers * (self.pool_size + self.max_overflow)
+
+    def env(self) -> dict[str, str]:
+        """The variables that size MLflow's connection pool (the server's environment)."""
+        return {POOL_SIZE_ENV: str(self.pool_size), MAX_OVERFLOW_ENV: str(self.max_overflow)}
+
+    @property
+    def postgres_connections(self) -> int:
+        """PostgreSQL ``max_connections`` for this server: its :attr:`database_connections` and
+        :data:`READER_CONNECTIONS` more, at least PostgreSQL's default 100."""
+        return max(100, self.database_connections + READER_CONNECTIONS)
+
+    def describe(self) -> str:
+        return (
+            f"{self.workers} worker{'s' if self.workers != 1 else ''} ({self.chosen}), each with "
+            f"{THREADS_PER_WORKER} request threads and a database pool of {self.pool_size} + {self.max_overflow} "
+            f"connections: up to {self.database_connections} database connections"
+        )
+
+
 def free_port(host: str = "127.0.0.1") -> int:
     """A TCP port nobody listens on right now."""
     with socket.socket() as s:
@@ -95,10 +210,15 @@ class LocalPostgres:
         port: TCP port; ``None`` picks a free one.
         os_user: the system user running PostgreSQL when this process is root (default ``postgres``); ignored for
             a non-root process, which runs it itself.
+        max_connections: PostgreSQL's ``max_connections``: at least the tracking server's
+            :attr:`ServerSizing.database_connections` and room for readers (``mp3rl report``, ``psql``).
     """
 
-    def __init__(self, directory: str | Path, port: int | None = None, os_user: str = "postgres"):
+    def __init__(
+        self, directory: str | Path, port: int | None = None, os_user: str = "postgres", max_connections: int = 200
+    ):
         self.directory = Path(directory).resolve()
+        self.max_connections = max_connections
         self.data = self.directory / "data"
         self.socket_dir = self.directory / "socket"
         self.log = self.directory / "postgres.log"
@@ -166,7 +286,8 @@ class LocalPostgres:
                 "--no-instructions",
             )
         options = (
-            f"-c listen_addresses=127.0.0.1 -p {self.port} -k {self.socket_dir} -c max_connections=200 -c fsync=on"
+            f"-c listen_addresses=127.0.0.1 -p {self.port} -k {self.socket_dir} -c max_connections={self.max_connections} "
+            "-c fsync=on"
         )
         self._run(
             str(self.bin / "pg_ctl"),
@@ -208,10 +329,10 @@ class LocalPostgres:
 
 
 @contextlib.contextmanager
-def throwaway_postgres(port: int | None = None, prefix: str = "mp3rl-pg-"):
+def throwaway_postgres(port: int | None = None, prefix: str = "mp3rl-pg-", max_connections: int = 200):
     """A :class:`LocalPostgres` in a new temp folder, started; stopped and deleted on exit (tests, trials)."""
     directory = tempfile.mkdtemp(prefix=prefix)
-    database = LocalPostgres(directory, port=port)
+    database = LocalPostgres(directory, port=port, max_connections=max_connections)
     try:
         yield database.start()
     finally:
@@ -338,7 +459,12 @@ def server_command(
     auth: bool = False,
 ) -> list[str]:
     """The ``mlflow server`` command line (artifacts proxied by the server from ``artifacts``; ``auth``: MLflow's
-    ``basic-auth`` app). No secret is on it: :meth:`ServerAuth.server_env` passes them."""
+    ``basic-auth`` app). No secret is on it: :meth:`ServerAuth.server_env` passes them.
+
+    With more than one worker, uvicorn's supervisor pings each worker and kills one that does not answer within
+    ``--timeout-worker-healthcheck`` seconds (5 by default), dropping every request it holds; a worker busy with
+    its 40 request threads on a loaded machine misses 5 s, so the server gives it :data:`WORKER_HEALTHCHECK_S`."""
+    uvicorn = ["--uvicorn-opts", f"--timeout-worker-healthcheck {WORKER_HEALTHCHECK_S}"] if workers > 1 else []
     return [
         sys.executable,
         "-m",
@@ -355,6 +481,7 @@ def server_command(
         str(port),
         "--workers",
         str(workers),
+        *uvicorn,
         *(["--app-name", "basic-auth"] if auth else []),
     ]
 
@@ -368,6 +495,8 @@ class TrackingServer:
         host: bind address (127.0.0.1 by default); port: TCP port.
         log_path: where the server's output goes (default ``<artifacts>/../mlflow-server.log``).
         auth: MLflow's basic authentication (:class:`ServerAuth`), or ``None`` for none.
+        sizing: workers and connection pool (default :meth:`ServerSizing.for_machine`); a database of one's own
+            must accept :attr:`ServerSizing.database_connections` connections.
     """
 
     def __init__(
@@ -378,8 +507,10 @@ class TrackingServer:
         port: int | None = None,
         log_path: str | Path | None = None,
         auth: ServerAuth | None = None,
+        sizing: ServerSizing | None = None,
     ):
         self.backend_uri, self.artifacts, self.host, self.auth = backend_uri, Path(artifacts).resolve(), host, auth
+        self.sizing = sizing or ServerSizing.for_machine()
         self.port = port or free_port(host if host not in ("0.0.0.0", "::") else "127.0.0.1")
         self.log_path = Path(log_path) if log_path else self.artifacts.parent / "mlflow-server.log"
         self.proc: subprocess.Popen | None = None
@@ -406,11 +537,23 @@ class TrackingServer:
                 raise ServerError("authentication needs Flask-WTF: pip install 'mp3rl[server]'") from None
         self.artifacts.mkdir(parents=True, exist_ok=True)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        env = {**os.environ, **(self.auth.server_env() if self.auth is not None else {})}
+        env = {
+            JOB_EXECUTION_ENV: "false",  # unless the environment asks for MLflow's job runner
+            **os.environ,
+            **self.sizing.env(),
+            **(self.auth.server_env() if self.auth is not None else {}),
+        }
         log = open(self.log_path, "ab")
         try:
             self.proc = subprocess.Popen(
-                server_command(self.backend_uri, self.artifacts, self.host, self.port, auth=self.auth is not None),
+                server_command(
+                    self.backend_uri,
+                    self.artifacts,
+                    self.host,
+                    self.port,
+                    workers=self.sizing.workers,
+                    auth=self.auth is not None,
+                ),
                 env=env,
                 stdout=log,
                 stderr=subprocess.STDOUT,
@@ -475,10 +618,12 @@ def serve(
     port: int = 5000,
     postgres_port: int | None = None,
     auth: ServerAuth | None = None,
+    workers: int | None = None,
 ) -> int:
     """``mp3rl server``: the database (``backend_uri``, or a :class:`LocalPostgres` in ``postgres_dir``) and the
-    tracking server (with ``auth``, MLflow's basic authentication) until Ctrl-C / SIGTERM; then both are stopped.
-    Returns the exit status."""
+    tracking server (with ``auth``, MLflow's basic authentication; ``workers`` worker processes, default
+    :func:`default_workers`, each with its connection pool: :class:`ServerSizing`) until Ctrl-C / SIGTERM; then both
+    are stopped. Returns the exit status."""
     stopping = {"flag": False}
 
     def on_signal(signum, frame):
@@ -488,12 +633,32 @@ def serve(
     database = None
     server = None
     try:
+        sizing = ServerSizing.for_machine(workers)
+        print(f"mp3rl server: {sizing.describe()}", flush=True)
         if backend_uri is None:
-            database = LocalPostgres(postgres_dir, port=postgres_port).start()
-            print(f"mp3rl server: PostgreSQL in {database.directory} on 127.0.0.1:{database.port}", flush=True)
+            database = LocalPostgres(
+                postgres_dir, port=postgres_port, max_connections=sizing.postgres_connections
+            ).start()
+            print(
+                f"mp3rl server: PostgreSQL in {database.directory} on 127.0.0.1:{database.port} "
+                f"(max_connections {database.max_connections})",
+                flush=True,
+            )
+        else:
+            print(
+                f"mp3rl server: the database must accept {sizing.database_connections} connections from this server "
+                "(PostgreSQL: max_connections)",
+                flush=True,
+            )
         uri = backend_uri or database.uri
         server = TrackingServer(
-            uri, artifacts, host, port, log_path=Path(artifacts).resolve().parent / "mlflow-server.log", auth=auth
+            uri,
+            artifacts,
+            host,
+            port,
+            log_path=Path(artifacts).resolve().parent / "mlflow-server.log",
+            auth=auth,
+            sizing=sizing,
         ).start()
         shown = server.uri if host not in ("0.0.0.0", "::") else f"http://{socket.gethostname()}:{server.port}"
         login = (
