@@ -43,6 +43,7 @@ from mp3rl.algorithms.networks import (
     gaussian_log_prob,
 )
 from mp3rl.algorithms.normalization import ObservationNormalizer, RewardNormalizer
+from mp3rl.algorithms.optim import adam, load_adam_state, zero_grad
 from mp3rl.algorithms.projections import gaussian_kl
 
 
@@ -131,12 +132,15 @@ class OnPolicyAlgorithm(Algorithm):
         self.obs_dim, self.act_dim = space_dims(obs_space, action_space)
         self.policy = self.build_policy_net()
         self.critic = ValueNet(self.obs_dim, config.hidden_layers_critic, config.activation)
-        self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.lr, eps=config.adam_eps)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic, eps=config.adam_eps)
+        self.policy_optimizer = adam(self.policy.parameters(), lr=config.lr, eps=config.adam_eps)
+        self.critic_optimizer = adam(self.critic.parameters(), lr=config.lr_critic, eps=config.adam_eps)
         self.obs_norm = ObservationNormalizer(self.obs_dim, config.normalize_obs, config.obs_clip)
         self.reward_norm = RewardNormalizer(config.gamma, config.normalize_rewards, config.reward_clip)
         self.generator = torch.Generator().manual_seed(seed)
         self.iteration = 0
+        self._parameter_lists: dict[tuple[torch.nn.Module, ...], list[torch.nn.Parameter]] = {}
+        self._policy_params = list(self.policy.parameters())  # the optimisers' parameters, listed once
+        self._critic_params = list(self.critic.parameters())
 
     # ---- what subclasses change ------------------------------------------------------------------------------
     def build_policy_net(self) -> torch.nn.Module:
@@ -198,53 +202,67 @@ class OnPolicyAlgorithm(Algorithm):
             adv = standardize(adv)
         data["advantages"] = adv
 
-        sums: dict[str, float] = {}
-        counts: dict[str, int] = {}
+        # Per-minibatch metrics stay tensors until the end of the update: one conversion instead of one per
+        # minibatch and metric; summed in the same order as Python floats, so the means are unchanged.
+        recorded: dict[str, list[torch.Tensor]] = {}
 
         def record(name: str, value: torch.Tensor) -> None:
-            sums[name] = sums.get(name, 0.0) + float(value)
-            counts[name] = counts.get(name, 0) + 1
+            recorded.setdefault(name, []).append(value.detach())
 
         num = adv.numel()
+        # the minibatch steps read every per-decision tensor but next_obs (only the critic's targets above use it)
+        keys = [k for k in data if k != "next_obs"]
         joint = c.update_form == "joint"  # one loss, one clip over both networks (config: SB3's form)
         for epoch in range(max(c.epochs, c.epochs_critic if c.use_critic else 0)):
             for index in minibatches(num, c.num_minibatches, self.generator):
-                mb = {k: v[index] for k, v in data.items()}
+                # index_select: the same copy as data[k][index], several times faster than advanced indexing
+                mb = {k: data[k].index_select(0, index) for k in keys}
                 if per_minibatch:
                     mb["advantages"] = standardize(mb["advantages"])
                 if joint:
                     loss, info = self.policy_loss(mb)
                     critic_loss = self.critic_loss(mb)
-                    self.policy_optimizer.zero_grad()
-                    self.critic_optimizer.zero_grad()
+                    zero_grad(self._policy_params)
+                    zero_grad(self._critic_params)
                     (loss + c.value_coef * critic_loss).backward()
                     self.clip_grad(self.policy, self.critic)
                     self.policy_optimizer.step()
                     self.critic_optimizer.step()
-                    record("loss/policy", loss.detach())
-                    record("loss/critic", critic_loss.detach())
+                    record("loss/policy", loss)
+                    record("loss/critic", critic_loss)
                     for k, v in info.items():
                         record(k, v)
                     continue
-                if epoch < c.epochs:
+                policy_step = epoch < c.epochs
+                critic_step = c.use_critic and epoch < c.epochs_critic
+                # The two networks share no parameter and the critic loss does not read the policy, so one backward
+                # pass of the sum gives each network exactly the gradient of its own loss (the sum's backward hands
+                # the same gradient to both terms); the clips and steps follow in the separate form's order.
+                losses = []
+                if policy_step:
                     loss, info = self.policy_loss(mb)
-                    self.policy_optimizer.zero_grad()
-                    loss.backward()
+                    zero_grad(self._policy_params)
+                    losses.append(loss)
+                if critic_step:
+                    critic_loss = self.critic_loss(mb)
+                    zero_grad(self._critic_params)
+                    losses.append(critic_loss)
+                if not losses:
+                    continue
+                (losses[0] + losses[1] if len(losses) == 2 else losses[0]).backward()
+                if policy_step:
                     self.clip_grad(self.policy)
                     self.policy_optimizer.step()
-                    record("loss/policy", loss.detach())
+                    record("loss/policy", loss)
                     for k, v in info.items():
                         record(k, v)
-                if c.use_critic and epoch < c.epochs_critic:
-                    critic_loss = self.critic_loss(mb)
-                    self.critic_optimizer.zero_grad()
-                    critic_loss.backward()
+                if critic_step:
                     self.clip_grad(self.critic)
                     self.critic_optimizer.step()
-                    record("loss/critic", critic_loss.detach())
+                    record("loss/critic", critic_loss)
         self.after_policy_epochs(data)
         self.iteration += 1
-        metrics = {k: sums[k] / counts[k] for k in sums}
+        metrics = {k: sum(torch.stack(v).tolist(), 0.0) / len(v) for k, v in recorded.items()}
         metrics.update(self.change_metrics(data))
         metrics["train/decision_reward"] = float(np.mean(batch.rewards))
         self.obs_norm.update(batch.obs.reshape(-1, self.obs_dim))
@@ -301,7 +319,9 @@ class OnPolicyAlgorithm(Algorithm):
     def clip_grad(self, *modules: torch.nn.Module) -> None:
         """Clip the gradient norm of ``modules``' parameters taken together to ``max_grad_norm`` (if set)."""
         if self.config.max_grad_norm is not None:
-            params = [p for module in modules for p in module.parameters()]
+            params = self._parameter_lists.get(modules)
+            if params is None:  # listed once: walking the modules costs more than the clip of a small network
+                params = self._parameter_lists[modules] = [p for module in modules for p in module.parameters()]
             torch.nn.utils.clip_grad_norm_(params, self.config.max_grad_norm)
 
     @torch.no_grad()
@@ -332,8 +352,8 @@ class OnPolicyAlgorithm(Algorithm):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.policy.load_state_dict(state["policy"])
         self.critic.load_state_dict(state["critic"])
-        self.policy_optimizer.load_state_dict(state["policy_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        load_adam_state(self.policy_optimizer, state["policy_optimizer"])
+        load_adam_state(self.critic_optimizer, state["critic_optimizer"])
         self.obs_norm.load_state_dict(state["obs_norm"])
         self.reward_norm.load_state_dict(state["reward_norm"])
         self.generator.set_state(state["generator"])

@@ -26,6 +26,7 @@ from mp3rl.algorithms.base import Algorithm, SampleKind, Transitions
 from mp3rl.algorithms.config import SACConfig
 from mp3rl.algorithms.networks import GaussianPolicyNet, NumpyGaussianPolicy, QNet
 from mp3rl.algorithms.onpolicy import space_dims
+from mp3rl.algorithms.optim import adam, load_adam_state, zero_grad
 
 LOG_STD_MIN_STD = 1e-3  # lower bound of the pre-squash std (keeps log pi finite)
 
@@ -41,6 +42,13 @@ def squashed_sample(net: GaussianPolicyNet, obs: torch.Tensor, noise: torch.Tens
     # log |d tanh(u) / du| = log(1 - tanh(u)^2), in the numerically stable form 2 (log 2 - u - softplus(-2u)).
     log_prob = log_prob - (2 * (np.log(2.0) - pre - torch.nn.functional.softplus(-2 * pre))).sum(-1)
     return action, log_prob
+
+
+def twin_q(qs: torch.nn.ModuleList, obs: torch.Tensor, action: torch.Tensor) -> list[torch.Tensor]:
+    """``[Q_j(obs, action)]`` ``[B]`` of each :class:`~mp3rl.algorithms.networks.QNet` in ``qs``, the input
+    ``[obs, action]`` concatenated once for all of them (what each QNet's forward would build)."""
+    x = torch.cat([obs, action], dim=-1)
+    return [q.net(x).squeeze(-1) for q in qs]
 
 
 class SACActor:
@@ -93,12 +101,22 @@ class ReplayBuffer:
         self.pos = 0
 
     def add(self, obs, actions, rewards, next_obs, terminated) -> None:
-        for i in range(len(rewards)):
-            p = self.pos
-            self.obs[p], self.actions[p], self.rewards[p] = obs[i], actions[i], rewards[i]
-            self.next_obs[p], self.terminated[p] = next_obs[i], terminated[i]
-            self.pos = (p + 1) % self.capacity
-            self.size = min(self.size + 1, self.capacity)
+        """Append ``n`` transitions (``obs, next_obs [n, obs_dim]``, ``actions [n, act_dim]``, ``rewards,
+        terminated [n]``) at the ring position, overwriting the oldest once full: what appending them one at a time
+        leaves, written as one slice assignment per field (the last ``capacity`` of them if ``n`` exceeds it)."""
+        n = len(rewards)
+        keep = min(n, self.capacity)
+        positions = (self.pos + n - keep + np.arange(keep)) % self.capacity
+        for store, values in (
+            (self.obs, obs),
+            (self.actions, actions),
+            (self.rewards, rewards),
+            (self.next_obs, next_obs),
+            (self.terminated, terminated),
+        ):
+            store[positions] = np.asarray(values)[n - keep :]
+        self.pos = (self.pos + n) % self.capacity
+        self.size = min(self.size + n, self.capacity)
 
     def sample(self, batch_size: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
         index = torch.randint(0, self.size, (batch_size,), generator=generator).numpy()
@@ -158,9 +176,12 @@ class SAC(Algorithm):
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.log_alpha = torch.tensor(float(np.log(c.init_alpha)), requires_grad=True)
         self.target_entropy = -float(self.act_dim) if c.target_entropy is None else c.target_entropy
-        self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=c.lr)
-        self.q_optimizer = torch.optim.Adam(self.q.parameters(), lr=c.lr_critic)
-        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=c.lr_critic)
+        self.policy_optimizer = adam(self.policy.parameters(), lr=c.lr)
+        self.q_optimizer = adam(self.q.parameters(), lr=c.lr_critic)
+        self.alpha_optimizer = adam([self.log_alpha], lr=c.lr_critic)
+        self._q_params = list(self.q.parameters())  # the optimisers' parameters, listed once
+        self._policy_params = list(self.policy.parameters())
+        self._q_target_params = list(self.q_target.parameters())
         self.buffer = ReplayBuffer(c.buffer_size, self.obs_dim, self.act_dim)
         self.generator = torch.Generator().manual_seed(seed)
         self.env_steps = 0
@@ -192,42 +213,50 @@ class SAC(Algorithm):
         self.env_steps += batch.env_steps
         if self.env_steps < c.learning_starts:
             return {"train/buffer_size": float(self.buffer.size)}
-        sums = {"loss/critic": 0.0, "loss/policy": 0.0, "loss/alpha": 0.0, "train/alpha": 0.0, "train/entropy": 0.0}
+        # Metrics stay tensors until the end of the update (one conversion, not five per gradient step); summed in
+        # the same order as Python floats, so the means are those of the per-step sum.
+        names = ("loss/critic", "loss/policy", "loss/alpha", "train/alpha", "train/entropy")
+        recorded: list[torch.Tensor] = []
         for _ in range(c.updates_per_iteration):
             mb = self.buffer.sample(c.batch_size, self.generator)
             alpha = self.log_alpha.exp().detach()
             with torch.no_grad():
                 noise = torch.randn((c.batch_size, self.act_dim), generator=self.generator)
                 next_a, next_logp = squashed_sample(self.policy, mb["next_obs"], noise)
-                next_q = torch.minimum(*(q(mb["next_obs"], next_a) for q in self.q_target))
+                next_q = torch.minimum(*twin_q(self.q_target, mb["next_obs"], next_a))
                 target = mb["rewards"] + c.gamma * (1 - mb["terminated"]) * (next_q - alpha * next_logp)
-            q_loss = sum(((q(mb["obs"], mb["actions"]) - target) ** 2).mean() for q in self.q)
-            self.q_optimizer.zero_grad()
+            q_loss = sum(((q - target) ** 2).mean() for q in twin_q(self.q, mb["obs"], mb["actions"]))
+            zero_grad(self._q_params)
             q_loss.backward()
             self.q_optimizer.step()
 
             noise = torch.randn((c.batch_size, self.act_dim), generator=self.generator)
             a, logp = squashed_sample(self.policy, mb["obs"], noise)
-            q_pi = torch.minimum(*(q(mb["obs"], a) for q in self.q))
+            # The policy loss needs the critics' gradient with respect to the action only: their weights are
+            # excluded from this backward pass (the weight gradients are not computed; the action gradient is the
+            # same), and the next critic step starts from zeroed gradients anyway.
+            for p in self._q_params:
+                p.requires_grad_(False)
+            q_pi = torch.minimum(*twin_q(self.q, mb["obs"], a))
+            for p in self._q_params:
+                p.requires_grad_(True)
             pi_loss = (alpha * logp - q_pi).mean()
-            self.policy_optimizer.zero_grad()
-            pi_loss.backward()
-            self.policy_optimizer.step()
-
             alpha_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
-            self.alpha_optimizer.zero_grad()
-            alpha_loss.backward()
+            # the temperature loss shares no parameter with the policy loss (logp enters it detached): one backward
+            # pass of the sum gives each its own gradient; the steps keep their order
+            zero_grad(self._policy_params)
+            self.log_alpha.grad = None
+            (pi_loss + alpha_loss).backward()
+            self.policy_optimizer.step()
             self.alpha_optimizer.step()
 
             with torch.no_grad():
-                for p, pt in zip(self.q.parameters(), self.q_target.parameters()):
-                    pt.mul_(1 - c.polyak).add_(c.polyak * p)
-            sums["loss/critic"] += q_loss.item()
-            sums["loss/policy"] += pi_loss.item()
-            sums["loss/alpha"] += alpha_loss.item()
-            sums["train/alpha"] += float(alpha)
-            sums["train/entropy"] += -logp.mean().item()
-        metrics = {k: v / c.updates_per_iteration for k, v in sums.items()}
+                # the same two operations per target tensor as mul_(1 - polyak).add_(polyak * p), once over all
+                torch._foreach_mul_(self._q_target_params, 1 - c.polyak)
+                torch._foreach_add_(self._q_target_params, torch._foreach_mul(self._q_params, c.polyak))
+            recorded.append(torch.stack([q_loss.detach(), pi_loss.detach(), alpha_loss.detach(), alpha, -logp.mean()]))
+        columns = torch.stack(recorded).T.tolist() if recorded else [[] for _ in names]
+        metrics = {k: sum(column, 0.0) / c.updates_per_iteration for k, column in zip(names, columns)}
         metrics["train/buffer_size"] = float(self.buffer.size)
         return metrics
 
@@ -251,9 +280,9 @@ class SAC(Algorithm):
         self.q_target.load_state_dict(state["q_target"])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
-        self.policy_optimizer.load_state_dict(state["policy_optimizer"])
-        self.q_optimizer.load_state_dict(state["q_optimizer"])
-        self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
+        load_adam_state(self.policy_optimizer, state["policy_optimizer"])
+        load_adam_state(self.q_optimizer, state["q_optimizer"])
+        load_adam_state(self.alpha_optimizer, state["alpha_optimizer"])
         self.buffer.load_state_dict(state["buffer"])
         self.generator.set_state(state["generator"])
         self.env_steps = state["env_steps"]
