@@ -68,8 +68,9 @@ THREADS_PER_WORKER = 40
 #: Connections a worker may open beyond its pool (SQLAlchemy's ``max_overflow``): headroom for the rare request
 #: that holds a second one; MLflow passes the variable on only when it is non-zero.
 POOL_OVERFLOW = 10
-#: Resident memory of one more server worker (MLflow's app with its imports and SQLAlchemy engine), measured on
-#: this platform's server: ~0.4 GiB each once it has served requests; rounded up.
+#: Memory budgeted per server worker: a uvicorn worker of MLflow's app (its imports, SQLAlchemy engine, request
+#: buffers) holds ~0.3 GiB resident once it has served requests (``mlflow server``'s own process another ~0.3 GiB);
+#: twice that leaves room for large requests and for the database's connections.
 WORKER_MEMORY_BYTES = 640 * 2**20
 #: Seconds uvicorn's supervisor waits for a worker's answer to its health check before it kills the worker (see
 #: :func:`server_command`): long enough for a worker starved of CPU, short enough to replace one that hangs.

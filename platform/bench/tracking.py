@@ -165,18 +165,50 @@ def check_loopback(uri: str) -> None:
 
 
 @contextlib.contextmanager
-def tracking_server(uri: str | None, out: Path):
-    """``uri`` as it is, or a throwaway PostgreSQL + ``mlflow server`` as ``mp3rl server`` starts them (stopped on
-    exit); yields the tracking URI."""
+def tracking_server(uri: str | None, out: Path, workers: int | None = None):
+    """``uri`` as it is, or a throwaway PostgreSQL + ``mlflow server`` as ``mp3rl server`` starts them, with
+    ``workers`` workers (default: ``mp3rl server``'s for this machine) and the connection pools that go with them
+    (stopped on exit); yields ``(tracking URI, what serves it, CPU seconds the server and its database have used
+    so far: a function giving ``{"server": s, "database": s}``, None for a given URI)``."""
     if uri is not None:
         check_loopback(uri)
-        yield uri
+        yield uri, "given by --tracking-uri", None
         return
-    from mp3rl.platform.tracking_server import TrackingServer, throwaway_postgres
+    from mp3rl.platform.tracking_server import ServerSizing, TrackingServer, throwaway_postgres
 
-    with throwaway_postgres() as database:
-        with TrackingServer(database.uri, out / "artifacts", log_path=out / "mlflow-server.log") as server:
-            yield server.uri
+    sizing = ServerSizing.for_machine(workers)
+    with throwaway_postgres(max_connections=sizing.postgres_connections) as database:
+        with TrackingServer(
+            database.uri, out / "artifacts", log_path=out / "mlflow-server.log", sizing=sizing
+        ) as server:
+            postmaster = int((database.data / "postmaster.pid").read_text().split()[0])
+            roots = [server.proc.pid, postmaster]
+            yield (
+                server.uri,
+                f"mp3rl server: PostgreSQL, {sizing.describe()}",
+                lambda: {"server": tree_cpu_s(roots[:1]), "database": tree_cpu_s(roots[1:])},
+            )
+
+
+def tree_cpu_s(pids: list[int]) -> float:
+    """CPU seconds (user + system) the processes ``pids`` and their descendants have used, the ended ones among
+    them included (each live process's own times and those of its children that it has waited for)."""
+    import psutil
+
+    total = 0.0
+    for pid in pids:
+        try:
+            root = psutil.Process(pid)
+            tree = [root, *root.children(recursive=True)]
+        except psutil.NoSuchProcess:
+            continue
+        for proc in tree:
+            try:
+                t = proc.cpu_times()
+            except psutil.NoSuchProcess:
+                continue
+            total += t.user + t.system + t.children_user + t.children_system
+    return total
 
 
 # ------------------------------------------------------------------------------------------- load: the trials
@@ -188,10 +220,12 @@ class CallStats:
 
     lock: threading.Lock = field(default_factory=threading.Lock)
     calls: list[tuple[float, float, bool]] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)  # the client method of each entry of calls
 
-    def add(self, start: float, latency: float, ok: bool) -> None:
+    def add(self, start: float, latency: float, ok: bool, name: str = "") -> None:
         with self.lock:
             self.calls.append((start, latency, ok))
+            self.names.append(name)
 
 
 class TimedClient:
@@ -214,7 +248,7 @@ class TimedClient:
                 ok = True
                 return result
             finally:
-                self.stats.add(t, time.perf_counter() - t, ok)
+                self.stats.add(t, time.perf_counter() - t, ok, name)
 
         return call
 
@@ -339,14 +373,18 @@ def run_load(
     checkpoint_every: int,
     checkpoint_kb: int,
     background: bool = True,
+    server_cpu: Any = None,
 ) -> dict[str, Any]:
-    """``trials`` simulated trials at once against ``uri``, each in a new experiment; returns the figures."""
+    """``trials`` simulated trials at once against ``uri``, each in a new experiment; returns the figures.
+    ``server_cpu``: a function giving the CPU seconds the server and its database have used so far (``None``: not
+    known), read before and after the trials."""
     sweep = f"bench-tracking-{trials}-{os.getpid()}-{int(time.time())}"
     from mp3rl.platform.tracking import ensure_experiment
 
     ensure_experiment(uri, sweep)
     stats = CallStats()
     gate = threading.Event()
+    server0 = server_cpu() if server_cpu is not None else None
     cpu0, t0 = time.process_time(), time.perf_counter()
     deadline = t0 + duration_s  # and the runs' creation: each trial iterates duration_s after its run exists
     pool = ThreadPoolExecutor(max_workers=trials, thread_name_prefix="trial")
@@ -378,9 +416,13 @@ def run_load(
             unfinished += 1
     wall = time.perf_counter() - t0
     cpu = time.process_time() - cpu0
+    server_s = {k: v - server0[k] for k, v in server_cpu().items()} if server0 is not None else {}
     pool.shutdown(wait=False, cancel_futures=True)
     with stats.lock:
-        calls = list(stats.calls)
+        calls, names = list(stats.calls), list(stats.names)
+    by_method: dict[str, list[float]] = {}
+    for (_, lat, _), name in zip(calls, names, strict=True):
+        by_method.setdefault(name, []).append(lat)
     latencies = np.array([lat for _, lat, _ in calls]) if calls else np.zeros(1)
     failed_attempts = sum(1 for *_, ok in calls if not ok)
     problems = verify(uri, [r for r in results if r.error is None]) if not unfinished else []
@@ -403,7 +445,24 @@ def run_load(
         "missing": problems,
         "all_written": not problems and not unfinished and all(r.error is None for r in results),
         "cpu_s": cpu,
+        "server_cpu_s": server_s["server"] if server0 is not None else float("nan"),
+        "database_cpu_s": server_s["database"] if server0 is not None else float("nan"),
+        "methods": {
+            name: (len(lats), float(np.percentile(lats, 50)), float(np.percentile(lats, 99)))
+            for name, lats in sorted(by_method.items(), key=lambda kv: -len(kv[1]))
+        },
+        "server_ms_per_call": 1000 * sum(server_s.values()) / max(1, len(calls)) if server0 else float("nan"),
+        "load_avg": os.getloadavg()[0],  # the machine's 1-minute load at the end: the run's last minute
     }
+
+
+def method_line(r: dict[str, Any]) -> str:
+    """Server CPU split and the calls by client method (count, p50 / p99 s) of one load row."""
+    methods = ", ".join(f"{name} {n} ({p50:.2f} / {p99:.2f} s)" for name, (n, p50, p99) in r["methods"].items())
+    return (
+        f"server CPU {r['server_cpu_s']:.0f} s + database {r['database_cpu_s']:.0f} s; calls by method "
+        f"(count, p50 / p99): {methods}"
+    )
 
 
 def print_load(rows: list[dict[str, Any]], iteration_s: float) -> None:
@@ -413,19 +472,22 @@ def print_load(rows: list[dict[str, Any]], iteration_s: float) -> None:
     )
     print(
         f"{'trials':>7} {'wall s':>7} {'calls':>7} {'calls/s':>8} {'p50 s':>7} {'p99 s':>7} {'failed':>7} "
-        f"{'failed':>7} {'iters':>7} {'loop':>6} {'bench':>6}  all written"
+        f"{'failed':>7} {'iters':>7} {'loop':>6} {'bench':>6} {'server':>7} {'server':>7}  all written"
     )
     print(
-        f"{'':>7} {'':>7} {'':>7} {'':>8} {'':>7} {'':>7} {'calls':>7} {'trials':>7} {'':>7} {'waits':>6} {'CPU s':>6}"
+        f"{'':>7} {'':>7} {'':>7} {'':>8} {'':>7} {'':>7} {'calls':>7} {'trials':>7} {'':>7} {'waits':>6} {'CPU s':>6} "
+        f"{'CPU s':>7} {'ms/call':>7}"
     )
     for r in rows:
         print(
             f"{r['trials']:>7}{'' if r['background'] else ' (sync)'} {r['wall_s']:>7.1f} {r['calls']:>7} {r['calls_per_s']:>8.1f} {r['p50_s']:>7.3f} "
             f"{r['p99_s']:>7.3f} {r['failed_attempts']:>7} {r['failed_trials']:>7} {r['iterations']:>7} "
-            f"{100 * r['waited_share']:>5.1f}% {r['cpu_s']:>6.0f}  {'yes' if r['all_written'] else 'NO'}"
+            f"{100 * r['waited_share']:>5.1f}% {r['cpu_s']:>6.0f} {r['server_cpu_s'] + r['database_cpu_s']:>7.0f} "
+            f"{r['server_ms_per_call']:>7.1f}  {'yes' if r['all_written'] else 'NO'}"
         )
         for line in r["errors"] + r["missing"][:5]:
             print(f"{'':>9}{line}")
+        print(f"{'':>9}{method_line(r)}")
         n = f"t{r['trials']}" if r["background"] else f"sync.t{r['trials']}"
         figure(f"tracking.load.{n}.calls_per_s", r["calls_per_s"], "calls/s")
         figure(f"tracking.load.{n}.p50_s", r["p50_s"], "s")
@@ -434,6 +496,8 @@ def print_load(rows: list[dict[str, Any]], iteration_s: float) -> None:
         figure(f"tracking.load.{n}.failed_trials", r["failed_trials"], "trials")
         figure(f"tracking.load.{n}.loop_wait_share", r["waited_share"], "fraction")
         figure(f"tracking.load.{n}.all_written", float(r["all_written"]), "bool")
+        if r["server_cpu_s"] == r["server_cpu_s"]:  # known (not NaN): the server was started here
+            figure(f"tracking.load.{n}.server_cpu_ms_per_call", r["server_ms_per_call"], "ms")
 
 
 # --------------------------------------------------------------------------------- delay: one real trial
@@ -457,15 +521,19 @@ def delay_sweep_document(uri: str, out: Path, iterations: int, checkpoint_every:
     }
 
 
-def run_trial(uri: str, out: Path, iterations: int, checkpoint_every: int, background: bool, seed: int) -> dict:
+def run_trial(
+    uri: str, out: Path, iterations: int, checkpoint_every: int, background: bool, seed: int, name: str = ""
+) -> dict:
     """One trial as ``mp3rl train`` runs it (a checkpoint every ``checkpoint_every`` iterations, each followed by
-    the tracker's flush); returns env steps/s over iterations 2..n-1 and the whole trial's wall time."""
+    the tracker's flush), in a sweep of its own (``name`` tells the runs of one call apart: the fast and the delayed
+    server write into the same store, and a sweep whose trial is FINISHED already is not trained again); returns env
+    steps/s over iterations 2..n-1, the whole trial's wall time and the time its checkpoints' saves took."""
     from mp3rl.platform.sweep_spec import validate_sweep
     from mp3rl.platform.trial import TrialSession, TrialSettings
     from mp3rl.platform.tune_sweep import init_ray
 
     doc = delay_sweep_document(uri, out, iterations, checkpoint_every)
-    doc["name"] += f"-{seed}-{'bg' if background else 'sync'}"
+    doc["name"] += f"-{seed}-{'bg' if background else 'sync'}{'-' + name if name else ''}"
     sweep = validate_sweep(doc)
     trial = sweep.trials[0]
     init_ray()
@@ -474,21 +542,33 @@ def run_trial(uri: str, out: Path, iterations: int, checkpoint_every: int, backg
     session.tracker.background = background
     start_s = time.perf_counter() - t_start
     marks: list[tuple[float, int]] = []
-    it = 0
+    it, save_s = 0, 0.0
     try:
         while not session.done:
             session.step()
             it += 1
             if not session.done and it % checkpoint_every == 0:
-                path = out / "runs" / f"{doc['name']}-checkpoint_{it:06d}"
-                session.save(path)
-                session.tracker.flush()  # before the checkpoint is declared
+                t = time.perf_counter()
+                session.save(out / "runs" / f"{doc['name']}-checkpoint_{it:06d}")  # flushes the tracker first
+                save_s += time.perf_counter() - t
             marks.append((time.perf_counter(), session.env_steps))
     finally:
         session.close()
     wall = time.perf_counter() - t_start
+    if len(marks) < 3:
+        raise RuntimeError(
+            f"trial {doc['name']}: {len(marks)} iterations ran, the loop's rate needs 3 (--trial-iterations)"
+        )
     (t1, s1), (t2, s2) = marks[0], marks[-2]
-    return {"steps_per_s": (s2 - s1) / (t2 - t1), "wall_s": wall, "start_s": start_s, "iterations": it}
+    return {
+        "steps_per_s": (s2 - s1) / (t2 - t1),
+        "steps_per_s_without_saves": (s2 - s1) / max(t2 - t1 - save_s, 1e-9),
+        "wall_s": wall,
+        "start_s": start_s,
+        "iterations": it,
+        "save_s": save_s,
+        "loop_s": t2 - t1,
+    }
 
 
 def run_delay(
@@ -503,13 +583,20 @@ def run_delay(
                 order = (False, True) if r % 2 == 0 else (True, False)
                 for delayed in order:
                     res = run_trial(
-                        proxy.uri if delayed else uri, out, iterations, checkpoint_every, background, seed=r
+                        proxy.uri if delayed else uri,
+                        out,
+                        iterations,
+                        checkpoint_every,
+                        background,
+                        seed=r,
+                        name="delayed" if delayed else "fast",
                     )
                     got[(background, delayed)].append(res)
                     print(
                         f"  round {r + 1}: {'background' if background else 'sync'} writes, "
                         f"{'delayed' if delayed else 'fast'} server: {res['steps_per_s']:.0f} env steps/s over the "
-                        f"loop; trial {res['wall_s']:.1f} s (its run start {res['start_s']:.1f} s)",
+                        f"loop; trial {res['wall_s']:.1f} s (its run start {res['start_s']:.1f} s; checkpoint saves "
+                        f"{res['save_s']:.2f} s)",
                         flush=True,
                     )
     return {
@@ -518,6 +605,16 @@ def run_delay(
             "delayed": float(np.median([x["steps_per_s"] for x in got[(mode, True)]])),
             "fast_wall": float(np.median([x["wall_s"] for x in got[(mode, False)]])),
             "delayed_wall": float(np.median([x["wall_s"] for x in got[(mode, True)]])),
+            "fast_save": float(np.median([x["save_s"] for x in got[(mode, False)]])),
+            "fast_without_saves": float(np.median([x["steps_per_s_without_saves"] for x in got[(mode, False)]])),
+            "delayed_without_saves": float(np.median([x["steps_per_s_without_saves"] for x in got[(mode, True)]])),
+            "delayed_save": float(np.median([x["save_s"] for x in got[(mode, True)]])),
+            "delayed_loop": float(np.median([x["loop_s"] for x in got[(mode, True)]])),
+            "rounds": rounds,
+            "delay_s": delay_s,
+            "iterations": iterations,
+            "checkpoint_every": checkpoint_every,
+            "load_avg": os.getloadavg()[0],
         }
         for mode in modes
     }
@@ -532,6 +629,13 @@ def print_delay(res: dict[bool, dict[str, float]], delay_s: float) -> None:
             f"  {name:>10} writes: {r['fast']:.0f} -> {r['delayed']:.0f} env steps/s over the loop = {ratio:.3f} "
             f"(goal >= 0.95); whole trial {r['fast_wall']:.1f} -> {r['delayed_wall']:.1f} s"
         )
+        print(
+            f"  {'':>10}  checkpoint saves (each flushes the tracker): {r['fast_save']:.2f} -> {r['delayed_save']:.2f} s"
+            f", {100 * r['delayed_save'] / r['delayed_loop']:.1f}% of the delayed trial's timed loop; without the saves' "
+            f"time: {r['fast_without_saves']:.0f} -> {r['delayed_without_saves']:.0f} env steps/s = "
+            f"{r['delayed_without_saves'] / r['fast_without_saves']:.3f}"
+        )
+        figure(f"tracking.delay.{name}.delayed_save_s", r["delayed_save"], "s")
         figure(f"tracking.delay.{name}.steps_per_s_ratio", ratio, "ratio")
         figure(f"tracking.delay.{name}.fast_steps_per_s", r["fast"], "steps/s")
         figure(f"tracking.delay.{name}.delayed_steps_per_s", r["delayed"], "steps/s")
@@ -668,7 +772,14 @@ def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: i
     report_s = time.perf_counter() - t
     if code != 0:
         raise RuntimeError(f"mp3rl report exited {code}")
-    return {**store, "iterations": iterations, "load_s": load_s, "report_s": report_s}
+    return {
+        **store,
+        "iterations": iterations,
+        "load_s": load_s,
+        "report_s": report_s,
+        "load_avg": os.getloadavg()[0],
+        "full_share": full_share,
+    }
 
 
 def print_report(r: dict[str, Any]) -> None:
@@ -683,6 +794,130 @@ def print_report(r: dict[str, Any]) -> None:
     figure("tracking.report.points", r["points"], "points")
     figure("tracking.report.load_s", r["load_s"], "s")
     figure("tracking.report.report_s", r["report_s"], "s")
+
+
+# ------------------------------------------------------------------------------------------ the generated page
+
+PAGE_MARK = "bench-tracking"  #: the page's sections are between <!-- bench-tracking:PART --> and its end mark
+PAGE_HEADER = """# Benchmarks: tracking at cluster scale
+
+Generated by `mp3rl bench tracking --page docs/benchmarks-tracking.md` (each run rewrites the sections of the parts it
+ran and keeps the others; the command line of each section is in it). What is measured and how: the docstring of
+`platform/bench/tracking.py`. How many trials one server holds and when to add servers: `docs/cluster.md`.
+
+The machine: 2 CPU cores and 23 GiB of memory **shared with several other agents' work** (test suites, sweeps,
+benchmarks) while these figures were taken; the 1-minute load average at the end of each row is printed beside it. A
+load of 20-40 on 2 cores means this benchmark, the server and PostgreSQL got a small share of the CPUs: the figures
+are lower bounds of what the same server does on a machine of its own, not benchmarks of it.
+"""
+
+
+def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by: str) -> str:
+    """The load part as Markdown: one table row per trial count."""
+    lines = [
+        "## Load: N simulated trials against one server",
+        "",
+        f"`mp3rl bench tracking --skip delay,report --trials {','.join(str(r['trials']) for r in rows)} "
+        f"--iteration-s {args.iteration_s:g} --duration-s {args.duration_s:g}`; server: {served_by}. Each trial: the "
+        f"run-creation burst, {len(ITERATION_METRICS)} metrics every {args.iteration_s:g} s (+{len(EVAL_METRICS)} "
+        f"evaluation metrics every {args.eval_every}), a checkpoint (flush + tag) every {args.checkpoint_every} "
+        f"iterations, a {args.checkpoint_kb} KiB final upload, FINISHED. Calls: every attempt of the retrying client; "
+        "loop waits: the share of the trials' wall time spent in tracker calls (hand-overs, checkpoint flushes).",
+        "",
+        "| trials | writes | calls | calls/s | p50 s | p99 s | failed calls | failed trials | iterations | loop waits "
+        "| server CPU ms per call | all written | load avg |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['trials']} | {'background' if r['background'] else 'sync'} | {r['calls']} | {r['calls_per_s']:.1f} "
+            f"| {r['p50_s']:.3f} | {r['p99_s']:.3f} | {r['failed_attempts']} | {r['failed_trials']} | "
+            f"{r['iterations']} | {100 * r['waited_share']:.1f}% | {r['server_ms_per_call']:.1f} | "
+            f"{'yes' if r['all_written'] else 'NO'} | "
+            f"{r['load_avg']:.0f} |"
+        )
+    lines.append("")
+    for r in rows:
+        lines.append(f"- {r['trials']} trials: {method_line(r)}")
+        for line in r["errors"] + r["missing"][:3]:
+            lines.append(f"- {r['trials']} trials: `{line}`")
+    return "\n".join(lines)
+
+
+def delay_section(res: dict[bool, dict[str, Any]]) -> str:
+    """The delay part as Markdown."""
+    any_r = next(iter(res.values()))
+    lines = [
+        "## Delay: one real trial, fast server vs every call held",
+        "",
+        f"`mp3rl bench tracking --skip load,report --delay-s {any_r['delay_s']:g} --delay-rounds {any_r['rounds']} "
+        f"--trial-iterations {any_r['iterations']} --trial-checkpoint-every {any_r['checkpoint_every']}`: PPO on "
+        f"{DEMO_TASK} (one rollout actor of 8 envs), env steps/s over iterations 2..n-1 (checkpoints included, each "
+        "flushing the tracker before it is declared), medians over the rounds; the goal is delayed >= 95 % of fast.",
+        "",
+        "| writes | fast steps/s | delayed steps/s | delayed / fast | checkpoint saves fast -> delayed | share of the "
+        "delayed loop | delayed / fast without the saves' time | load avg |",
+        "|---|---:|---:|---:|---|---:|---:|---:|",
+    ]
+    for background, r in res.items():
+        lines.append(
+            f"| {'background' if background else 'sync'} | {r['fast']:.0f} | {r['delayed']:.0f} | "
+            f"{r['delayed'] / r['fast']:.3f} | {r['fast_save']:.2f} -> {r['delayed_save']:.2f} s | "
+            f"{100 * r['delayed_save'] / r['delayed_loop']:.1f}% | "
+            f"{r['delayed_without_saves'] / r['fast_without_saves']:.3f} | {r['load_avg']:.0f} |"
+        )
+    return "\n".join(lines)
+
+
+def report_section(r: dict[str, Any], target_runs: int = 8000) -> str:
+    """The report part as Markdown, with what the measured store says about the full-size one."""
+    keys = len(ITERATION_METRICS) + len(EVAL_METRICS)
+    full_points = target_runs * r["iterations"] * keys
+    lines = [
+        "## Report: `mp3rl report` on a Meta-World-sized store",
+        "",
+        f"`mp3rl bench tracking --skip load,delay --report-runs {r['runs']} --report-iterations {r['iterations']} "
+        f"--report-full-share {r['full_share']:g}`: a SQLite store of {r['runs']:,} FINISHED runs x "
+        f"{r['iterations']} iterations, {r['full_runs']:,} of them with the full histories of {keys} metrics, the "
+        f"others `eval/success_rate`'s alone: {r['points']:,} metric points, {r['bytes'] / 2**30:.1f} GiB.",
+        "",
+        "| runs | iterations | metric points | store GiB | loading eval/success_rate s | mp3rl report s | load avg |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+        f"| {r['runs']:,} | {r['iterations']} | {r['points']:,} | {r['bytes'] / 2**30:.1f} | {r['load_s']:.1f} | "
+        f"{r['report_s']:.1f} | {r['load_avg']:.0f} |",
+    ]
+    if r["points"] < full_points:
+        lines += [
+            "",
+            f"The full store ({target_runs:,} x {r['iterations']} x {keys} = {full_points:,} points, about "
+            f"{r['bytes'] / max(r['points'], 1) * full_points / 2**30:.0f} GiB at this store's bytes per point) did "
+            "not fit this machine's time and disk. What carries over: the report reads one metric, by the metrics "
+            "table's primary key (key, timestamp, step, run, value), a covering index in which one key's rows are "
+            "contiguous, so the rows of the other metrics are not read; the measured store holds every run's "
+            "complete `eval/success_rate` history, the same rows the full store gives that query. What does not: "
+            "the full file is larger than this machine's memory, so a first read after writing it comes from disk "
+            "(that key's index range, about 1/43 of the file) rather than the page cache; the measured figure is "
+            "with a warm cache.",
+        ]
+    return "\n".join(lines)
+
+
+def update_page(path: Path, sections: dict[str, str]) -> None:
+    """Write ``path``: :data:`PAGE_HEADER` and a section per part, ``sections`` where given, else the section the
+    page held before (a part not measured yet says so)."""
+    import re
+
+    old = path.read_text() if path.is_file() else ""
+    parts = ("load", "delay", "report")
+    body = []
+    for part in parts:
+        text = sections.get(part)
+        if text is None:
+            found = re.search(rf"<!-- {PAGE_MARK}:{part} -->\n(.*?)\n<!-- /{PAGE_MARK}:{part} -->", old, re.S)
+            text = found.group(1) if found else f"## {part}\n\n_not measured yet_"
+        body.append(f"<!-- {PAGE_MARK}:{part} -->\n{text}\n<!-- /{PAGE_MARK}:{part} -->")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(PAGE_HEADER + "\n" + "\n\n".join(body) + "\n")
 
 
 # -------------------------------------------------------------------------------------------------------- main
@@ -701,6 +936,9 @@ def _counts(text: str) -> list[int]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="mp3rl bench tracking", description=__doc__.splitlines()[0])
     p.add_argument("--tracking-uri", default=None, help="a running server on loopback (default: start one)")
+    p.add_argument(
+        "--workers", type=int, default=None, help="workers of the server it starts (default: mp3rl server's default)"
+    )
     p.add_argument("--trials", type=_counts, default=[8, 64, 256], help="simulated trials at once (8,64,256)")
     p.add_argument("--iteration-s", type=float, default=1.0, help="seconds per simulated iteration (1.0)")
     p.add_argument("--iterations", type=int, default=600, help="iterations per simulated trial at most (600)")
@@ -727,6 +965,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--report-reps", type=int, default=0, help="bootstrap reps of the report (0: its default)")
     p.add_argument("--skip", default="", help="comma-separated parts to leave out: load, delay, report")
     p.add_argument("--out", default=None, help="folder for the server's files (default: a temp folder, deleted)")
+    p.add_argument(
+        "--page",
+        default=None,
+        help="Markdown page to write the measured parts' sections into (e.g. docs/benchmarks-tracking.md; the "
+        "sections of parts left out are kept)",
+    )
     args = p.parse_args(argv)
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     bad = []
@@ -745,6 +989,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("iteration_s", "duration_s", "grace_s", "delay_s"):
         if getattr(args, name) < 0:
             bad.append(f"--{name.replace('_', '-')}: expected seconds >= 0, got {getattr(args, name)}")
+    if args.workers is not None and args.workers < 1:
+        bad.append(f"--workers: expected >= 1, got {args.workers}")
     if args.tracking_uri is not None:
         try:
             check_loopback(args.tracking_uri)
@@ -761,12 +1007,18 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out).resolve() if args.out else Path(tempfile.mkdtemp(prefix="mp3rl-bench-tracking-"))
     out.mkdir(parents=True, exist_ok=True)
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} CPUs; files in {out}", flush=True)
+    sections: dict[str, str] = {}
     try:
         with (
-            tracking_server(args.tracking_uri, out) if PARTS - {"report"} - skip else contextlib.nullcontext("") as uri
+            tracking_server(args.tracking_uri, out, args.workers)
+            if PARTS - {"report"} - skip
+            else contextlib.nullcontext(("", "", None)) as (uri, served_by, server_cpu)
         ):
-            print(f"tracking server: {uri}{'' if args.tracking_uri else ' (mp3rl server: PostgreSQL, 1 worker)'}")
+            if uri:
+                print(f"tracking server: {uri} ({served_by})", flush=True)
             if "load" not in skip:
+                if server_cpu is not None:  # a fresh server: its workers' first requests import and connect
+                    run_load(uri, 4, 0.2, 10, 2.0, args.grace_s, 1, 5, 4)
                 rows = []
                 for n in args.trials:
                     for background in (True, False) if args.sync else (True,):
@@ -781,6 +1033,7 @@ def main(argv: list[str] | None = None) -> int:
                             args.checkpoint_every,
                             args.checkpoint_kb,
                             background,
+                            server_cpu,
                         )
                         rows.append(row)
                         print(
@@ -790,6 +1043,7 @@ def main(argv: list[str] | None = None) -> int:
                             flush=True,
                         )
                 print_load(rows, args.iteration_s)
+                sections["load"] = load_section(rows, args, served_by)
             if "delay" not in skip:
                 res = run_delay(
                     uri,
@@ -801,11 +1055,17 @@ def main(argv: list[str] | None = None) -> int:
                     args.sync,
                 )
                 print_delay(res, args.delay_s)
+                sections["delay"] = delay_section(res)
         if "report" not in skip:
-            print_report(
-                run_report(out, args.report_runs, args.report_iterations, args.report_full_share, args.report_reps)
+            reported = run_report(
+                out, args.report_runs, args.report_iterations, args.report_full_share, args.report_reps
             )
+            print_report(reported)
+            sections["report"] = report_section(reported)
     finally:
+        if args.page and sections:
+            update_page(Path(args.page), sections)
+            print(f"page: {args.page} ({', '.join(sections)})", flush=True)
         if not args.out:
             import shutil
 
