@@ -193,22 +193,22 @@ class SegmentTracker:
         if type(controller) is PDController and controller.bias is None:
             # gains tiled to [M, dof]: a flat elementwise product is faster than a broadcast over rows of dof entries
             self._pd = (np.tile(controller.p_gains, (m, 1)), np.tile(controller.d_gains, (m, 1)), controller.unit_p)
-        self._records: dict[int, tuple] = {}  # per segment length L: the record buffers and their per-step views
+        self._records: tuple = ()  # the record buffers, grown to the longest segment, and their per-step views
         self._start_pos, self._start_vel = np.zeros((m, dof)), np.zeros((m, dof))
         self._torque, self._scratch = np.zeros((m, dof)), np.zeros((m, dof))
         self._err = np.zeros(dof)
 
     def _buffers(self, length: int) -> tuple:
-        """The records of an L-step segment (zeros at first: rows an env did not reach stay finite): feedforward,
-        actions, positions, velocities ``[M, L, ...]``, rewards ``[M, L]``, and the per-step ``[M, ...]`` views of
-        the first four."""
-        if length not in self._records:
+        """The records for segments of up to ``length`` env steps, grown to the longest one (zeros at first: rows an
+        env did not reach stay finite): feedforward, actions, positions, velocities ``[M, capacity, ...]``, rewards
+        ``[M, capacity]``, and the per-step ``[M, ...]`` views of the first four."""
+        if not self._records or self._records[4].shape[1] < length:
             m, dof = len(self.lanes), self._start_pos.shape[1]
             nu = self.lanes[0].action_low.shape[0]
             arrays = (np.zeros((m, length, dof)), np.zeros((m, length, nu)), np.zeros((m, length, dof)))
             arrays += (np.zeros((m, length, dof)), np.zeros((m, length)))
-            self._records[length] = (*arrays, *(list(a.transpose(1, 0, 2)) for a in arrays[:4]))
-        return self._records[length]
+            self._records = (*arrays, *(list(a.transpose(1, 0, 2)) for a in arrays[:4]))
+        return self._records
 
     def track(self, plans: Sequence[SegmentPlan]) -> list[Tracked]:
         """Track plan j on env j (module docstring, steps 1-3); one :class:`Tracked` per env."""
@@ -256,7 +256,7 @@ class SegmentTracker:
                 active = self._still_running(i, active, ended, plans, executed, triggers, prev_pos)
                 if not active:
                     break
-        outputs = hook.end(executed, actions, rewards)
+        outputs = hook.end(executed, actions[:, :length], rewards[:, :length])
         results = []
         for j, (n, trigger, (obs, info, terminated, truncated)) in enumerate(zip(executed, triggers, outputs)):
             views = (actions[j, :n], pos_rec[j, :n], vel_rec[j, :n], rewards[j, :n])
