@@ -283,7 +283,7 @@ def plain_sac(algo) -> Callable[[], None]:
                 for q, t in zip(qs, targets):
                     for p, pt in zip(q.parameters(), t.parameters()):
                         pt.mul_(1 - c.polyak).add_(c.polyak * p)
-            float(q_loss), float(pi_loss), float(alpha_loss)  # the logged values
+            q_loss.item(), pi_loss.item(), alpha_loss.item()  # the logged values, one sync each
 
     return update
 
