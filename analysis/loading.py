@@ -55,6 +55,10 @@ RUN_COLUMNS = (
     "excluded",
     "start_time",
     "video",
+    "commit",  # provenance (mp3rl.analysis.provenance): the source commit, the dirty flag, the resume tag and
+    "dirty",  # the compared provenance tags as one string
+    "resume",
+    "provenance",
 )
 
 
