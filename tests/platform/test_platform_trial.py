@@ -251,3 +251,51 @@ def test_a_checkpoint_keeps_the_iteration_awaiting_its_evaluation(ray_address, w
     for key in ("eval/return", "eval/success_rate", "train/return", "train/updates"):
         assert values(run_id, key) == values(session.tracker.run_id, key), key
     assert client.get_run(run_id).data.tags["mp3rl.resume"] == "exact"
+
+
+def test_a_checkpoint_without_actor_states_resumes_approximately_and_says_so(ray_address, workdir):
+    """A checkpoint written before checkpoints held the rollout actors' states (here: the key removed) still
+    continues, with fresh env seeds: the run is tagged mp3rl.resume=approximate, keeps the tag through later
+    checkpoints, and the report's provenance warnings name it."""
+    from mp3rl.analysis.loading import load_runs
+    from mp3rl.analysis.provenance import mixing_warnings
+    from mp3rl.platform import checkpoints
+
+    sweep = validate_sweep(
+        {
+            "name": "old-ckpt",
+            "tasks": ["mp3rl/PlatformTestLine-v0"],
+            "seeds": [0],
+            "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
+            "budget": {"env_steps": 160},
+            "evaluation": {"every": 1, "episodes": 2},
+            "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        }
+    )
+    uri = absolute_tracking_uri(None)
+    session = TrialSession("old-ckpt", sweep.trials[0], TrialSettings.of(sweep.spec), uri)
+    try:
+        session.step()
+        session.step()
+        session.save(workdir / "ckpt")
+    finally:
+        session.close()
+    state = checkpoints.read_checkpoint(workdir / "ckpt")
+    del state["loop"]["actors"], state["loop"]["exact"]
+    checkpoints.write_state(workdir / "ckpt", state)
+
+    session = TrialSession("old-ckpt", sweep.trials[0], TrialSettings.of(sweep.spec), uri)
+    try:
+        session.load(workdir / "ckpt")
+        assert session.loop.exact is False
+        session.step()
+        session.save(workdir / "later")
+        assert checkpoints.read_checkpoint(workdir / "later")["loop"]["exact"] is False  # sticky
+        while not session.done:
+            session.step()
+    finally:
+        session.close()
+    run = mlflow_client(workdir).get_run(session.tracker.run_id)
+    assert run.info.status == "FINISHED" and run.data.tags["mp3rl.resume"] == "approximate"
+    warnings = mixing_warnings(load_runs(["old-ckpt"], ["eval/return"], tracking_uri=uri).runs)
+    assert any("approximate resume" in w for w in warnings), warnings
