@@ -13,7 +13,7 @@ for the values of every column):
     observation / reward clip -> obs_clip / reward_clip                      critic clip -> critic_clip
     importance ratio clip -> ratio_clip      hidden layers (critic) -> hidden_layers (hidden_layers_critic)
     hidden activation -> activation          initial std -> init_std
-    MP type -> mp_type    number basis functions -> num_basis    number zero basis -> num_zero_basis
+    MP type -> mp_type    number basis functions -> num_basis    number zero basis -> num_basis_zero_start
     k -> replan_every     weight scale -> weights_scale
 
 Fields the tables do not give keep the reference implementations' value (documented per field). MP fields left at
@@ -266,7 +266,8 @@ class MPFields(_Config):
     Attributes:
         mp_type: ``"prodmp"``, ``"promp"`` or ``"dmp"``.
         num_basis: basis functions per DoF.
-        num_zero_basis: ProMP zero basis at the start ("number zero basis").
+        num_basis_zero_start: ProMP zero basis at the start ("number zero basis"; the env's
+            ``MPConfig.num_basis_zero_start``, MP_PyTorch's name).
         weights_scale: factor on the weights ("weight scale").
         replan_every: k in env steps for replanning methods; ``None`` is black-box (k = T).
         tracking_error_threshold: event trigger (replanning methods only): also replan as soon as the tracking
@@ -281,7 +282,7 @@ class MPFields(_Config):
 
     mp_type: MPType | None = "prodmp"
     num_basis: int | None = None
-    num_zero_basis: int | None = None
+    num_basis_zero_start: int | None = None
     weights_scale: float | None = None
     replan_every: int | None = None
     tracking_error_threshold: float | None = None
@@ -289,7 +290,8 @@ class MPFields(_Config):
     max_plans: int | None = None
 
     check_mp = _check(_positive, "replan_every", "weights_scale", "tracking_error_threshold", "max_plans")
-    check_mp_basis = _check(_non_negative, "num_basis", "num_zero_basis")  # 0 basis = goal basis only (fig. 7's N=0)
+    # 0 basis = goal basis only (fig. 7's N = 0)
+    check_mp_basis = _check(_non_negative, "num_basis", "num_basis_zero_start")
 
     @field_validator("replan_on_obs_change", mode="before")
     @classmethod

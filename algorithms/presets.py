@@ -102,7 +102,7 @@ _SAC = dict(
     activation="relu",
     init_std=1.0,
 )
-_CMORE = dict(kl_bound=0.1, init_std=1.0, mp_type="promp", num_basis=5, num_zero_basis=1)
+_CMORE = dict(kl_bound=0.1, init_std=1.0, mp_type="promp", num_basis=5, num_basis_zero_start=1)
 _ES = dict(num_samples=200, lr=1e-2, activation="tanh")
 _MP3_BB_PPO = dict(
     _BB,
@@ -115,7 +115,7 @@ _MP3_BB_PPO = dict(
     activation="tanh",
     mp_type="promp",
     num_basis=5,
-    num_zero_basis=1,
+    num_basis_zero_start=1,
 )
 _MP3_BB = dict(
     _BB,
@@ -129,7 +129,7 @@ _MP3_BB = dict(
     activation="tanh",
     mp_type="promp",
     num_basis=5,
-    num_zero_basis=1,
+    num_basis_zero_start=1,
 )
 _MP3 = dict(  # tables 2, 3 and 6
     gamma=1.0,
@@ -196,7 +196,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
             lr=3e-4,
             lr_critic=3e-4,
             num_basis=4,
-            num_zero_basis=0,
+            num_basis_zero_start=0,
             replan_every=25,
             **_hidden([128, 128], [32, 32]),
         ),
@@ -262,8 +262,10 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # Table 5: beer pong (BBRL-PPO = mp3-bb-ppo, BBRL-TRPL = mp3-bb).
     "beer_pong": {
         "ppo": dict(_PPO, num_samples=16384, **_hidden([128, 128])),
-        "cmore": dict(_CMORE, num_samples=60, num_basis=2, num_zero_basis=2),
-        "mp3-bb-ppo": dict(_MP3_BB_PPO, num_samples=160, lr=1e-4, num_basis=2, num_zero_basis=2, **_hidden([32, 32])),
+        "cmore": dict(_CMORE, num_samples=60, num_basis=2, num_basis_zero_start=2),
+        "mp3-bb-ppo": dict(
+            _MP3_BB_PPO, num_samples=160, lr=1e-4, num_basis=2, num_basis_zero_start=2, **_hidden([32, 32])
+        ),
         "mp3-bb": dict(
             _MP3_BB,
             num_samples=160,
@@ -271,7 +273,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
             lr=5e-5,
             trust_region_loss_weight=25.0,
             num_basis=2,
-            num_zero_basis=2,
+            num_basis_zero_start=2,
             **_hidden([32, 32]),
         ),
     },
@@ -288,7 +290,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
             lr=2e-4,
             lr_critic=2e-4,
             num_basis=3,
-            num_zero_basis=0,
+            num_basis_zero_start=0,
             replan_every=50,
             **_hidden([256]),
         ),

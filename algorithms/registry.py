@@ -42,6 +42,9 @@ from mp3rl.algorithms.presets import EXPERIMENTS, PRESETS, TABLES
 # Config keys that become the segment wrapper's settings (``segment={...}`` of mp3rl.envs.make): the event triggers
 # and the plan limit. Only replanning methods may set them.
 REPLANNING_KEYS = ("tracking_error_threshold", "replan_on_obs_change", "max_plans")
+# Config keys that become MPConfig overrides (``mp={...}`` of mp3rl.envs.make), under the same names: the tables'
+# "MP type", "number basis functions", "number zero basis" and "weight scale" rows.
+MP_KEYS = ("mp_type", "num_basis", "num_basis_zero_start", "weights_scale")
 
 
 @dataclass(frozen=True)
@@ -197,8 +200,8 @@ def env_kwargs(algorithm: str, config: Any) -> dict[str, Any]:
     """Keyword arguments of ``mp3rl.envs.make(task_id, **kwargs)`` for this algorithm and config.
 
     Step-based methods (PPO, TRPL, SAC, NDP: NDP's DMP lives in its policy) get ``{}``, the plain env. MP methods
-    get ``mp`` as a dict of MPConfig overrides (only what the tables give: ``mp_type``, ``num_basis``,
-    ``num_basis_zero_start`` from "number zero basis", ``weights_scale``; the rest stays the task's default) and
+    get ``mp`` as a dict of MPConfig overrides (only what the tables give, :data:`MP_KEYS`; the rest stays the
+    task's default) and
     ``replan_every`` (k, ``None`` for black-box). Methods with a discount factor (MP3, MP3-BB, MP3-PPO,
     MP3-BB-PPO) also get ``segment={"gamma": config.gamma}``: the within-segment discount of eq. 1 (and of eq. 3
     for k = T) is the method's gamma; ES and CMORE have none (the tables' "n.a.") and keep the wrapper's plain sum.
@@ -207,15 +210,7 @@ def env_kwargs(algorithm: str, config: Any) -> dict[str, Any]:
     """
     if not algorithm_spec(algorithm).mp:
         return {}
-    mp: dict[str, Any] = {}
-    for field, key in (
-        ("mp_type", "mp_type"),
-        ("num_basis", "num_basis"),
-        ("num_zero_basis", "num_basis_zero_start"),
-        ("weights_scale", "weights_scale"),
-    ):
-        if getattr(config, field) is not None:
-            mp[key] = getattr(config, field)
+    mp = {key: getattr(config, key) for key in MP_KEYS if getattr(config, key) is not None}
     kwargs: dict[str, Any] = {"mp": mp, "replan_every": config.replan_every}
     if hasattr(config, "gamma"):
         kwargs["segment"] = {"gamma": config.gamma}

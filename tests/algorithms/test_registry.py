@@ -93,7 +93,7 @@ def test_table_values_spot_checks():
     c = resolve_config("mp3-bb", TASK_OF["hopper_jump"], {})
     assert (c.trust_region_loss_weight, c.lr) == (25.0, 5e-5)
     c = resolve_config("cmore", TASK_OF["beer_pong"], {})
-    assert (c.num_samples, c.num_basis, c.num_zero_basis, c.init_std) == (60, 2, 2, 1.0)
+    assert (c.num_samples, c.num_basis, c.num_basis_zero_start, c.init_std) == (60, 2, 2, 1.0)
     assert resolve_config("cmore", TASK_OF["hopper_jump"], {}).init_std == 1.0  # table 4's "initial std" row
     c = resolve_config("mp3", TASK_OF["table_tennis"], {})
     assert (c.replan_every, c.hidden_layers, c.num_samples) == (50, (256,), 360)
