@@ -109,8 +109,8 @@ def _line_chart(uuid: str, metric: str, section: str, deleted: bool = False) -> 
 def dashboard_view_state(several_tasks: bool) -> dict[str, Any]:
     """The view state of a sweep's runs page (the value of :data:`VIEW_TAG`, as a dict).
 
-    Table: run name, created, label, task, seed, then ``env_steps``, ``eval/return``, ``eval/success_rate`` (latest
-    value; a group row shows its runs' average). Runs grouped by ``mp3rl.label`` (and ``mp3rl.task`` when the sweep
+    Table: run name, created, ``env_steps``, ``eval/return``, ``eval/success_rate`` (latest value; a group row shows
+    its runs' average), label, task, seed. Runs grouped by ``mp3rl.label`` (and ``mp3rl.task`` when the sweep
     has ``several_tasks``: one group per method and task, never an average across tasks), all runs shown (MLflow's
     default shows the first 10 only). Charts: a "Learning curves" section first with the group averages (min-max
     band) of ``eval/success_rate`` and ``eval/return`` over the metric ``env_steps``; MLflow adds charts for the other
@@ -127,8 +127,10 @@ def dashboard_view_state(several_tasks: bool) -> dict[str, Any]:
     charts += [_line_chart(f"mp3rl-nochart-{i}", m, section, deleted=True) for i, m in enumerate(NO_CHART_METRICS)]
     return {
         "selectedColumns": tags + metrics,
-        "columnOrder": [name, created, *tags, *metrics, duration],
-        "columnWidths": {name: 260, _column("tags", schema.TASK_TAG): 220},
+        # the numbers first, next to the run name (which already says label, task and seed)
+        "columnOrder": [name, created, *metrics, *tags, duration],
+        # wide enough for a return like -9988.23 and a group's "(average)", and for a Meta-World task id
+        "columnWidths": {name: 260, **{m: 160 for m in metrics}, _column("tags", schema.TASK_TAG): 240},
         "runsHiddenMode": "SHOW_ALL",
         "groupBy": {"aggregateFunction": "average", "groupByKeys": group_keys},
         "groupsExpanded": {},
@@ -136,7 +138,16 @@ def dashboard_view_state(several_tasks: bool) -> dict[str, Any]:
         "hideEmptyCharts": True,
         "compareRunCharts": charts,
         "compareRunSections": [
-            {"uuid": section, "name": CURVES_SECTION, "display": True, "isReordered": False, "deleted": False}
+            # two charts a row, taller than MLflow's 3 x 360 px: the curves are what the page is for
+            {
+                "uuid": section,
+                "name": CURVES_SECTION,
+                "display": True,
+                "isReordered": False,
+                "deleted": False,
+                "columns": 2,
+                "cardHeight": 420,
+            }
         ],
         "isAccordionReordered": True,  # keeps the curves first: MLflow sorts the sections by name otherwise
         "globalLineChartConfig": {
