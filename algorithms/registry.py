@@ -3,7 +3,7 @@
     ALGORITHMS: dict[str, AlgorithmSpec]             the table; every list below is derived from it
     ALGORITHM_NAMES                                  the ten canonical names, in the table's order
     experiment_of(task_id) -> str                    which appendix-F table a task belongs to (its TaskSpec's)
-    preset(algorithm, experiment) -> dict            one column of that table
+    preset(algorithm, experiment) -> dict | None     one column of that table (what differs from the defaults)
     resolve_config(algorithm, task_id, overrides)    the table's preset + overrides, validated
     env_kwargs(algorithm, config) -> dict            kwargs of mp3rl.envs.make(task_id, **kwargs)
     make_algorithm(algorithm, obs_space, action_space, config, seed) -> Algorithm
@@ -139,12 +139,13 @@ def experiment_of(task_id: str) -> str:
     return experiment
 
 
-def preset(algorithm: str, experiment: str) -> dict[str, Any]:
-    """The table's values for one column (empty if the paper gives none for this pair)."""
+def preset(algorithm: str, experiment: str) -> dict[str, Any] | None:
+    """Where one column of the table differs from the config defaults; ``None`` if the paper has no such column."""
     algorithm_spec(algorithm)
     if experiment not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {experiment!r}; allowed: {', '.join(EXPERIMENTS)}")
-    return dict(PRESETS[experiment].get(algorithm, {}))
+    column = PRESETS[experiment].get(algorithm)
+    return None if column is None else dict(column)
 
 
 def resolve_config(algorithm: str, task_id: str, overrides: dict[str, Any] | None = None) -> Any:
@@ -156,8 +157,9 @@ def resolve_config(algorithm: str, task_id: str, overrides: dict[str, Any] | Non
     """
     spec = algorithm_spec(algorithm)
     experiment = experiment_of(task_id)
-    values = preset(algorithm, experiment)
-    values["preset"] = f"{TABLES[experiment]}/{algorithm}" if values else "defaults"
+    column = preset(algorithm, experiment)
+    values = dict(column or {})
+    values["preset"] = "defaults" if column is None else f"{TABLES[experiment]}/{algorithm}"
     values.update(overrides or {})
     if spec.replanning and values.get("replan_every") is None:
         values["replan_every"] = _task_replan_every(task_id)  # no table value: the task's own k
