@@ -64,3 +64,42 @@ def _in_group(proc: psutil.Process, group: int | None) -> bool:
         return group is not None and os.getpgid(proc.pid) == group and proc.status() != psutil.STATUS_ZOMBIE
     except (ProcessLookupError, psutil.Error):
         return False
+
+
+def test_open_waits_for_the_ui_then_opens_the_link(monkeypatch):
+    """``mp3rl ui --open``: the browser is asked only once ``/health`` answers, and for the link given."""
+    import http.server
+    import threading
+    import webbrowser
+
+    from mp3rl.platform.ui import _open_when_up
+
+    class Health(http.server.BaseHTTPRequestHandler):
+        up = threading.Event()
+
+        def do_GET(self):
+            self.send_response(200 if self.up.is_set() else 503)
+            self.end_headers()
+            self.wfile.write(b"OK")
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.HTTPServer(("127.0.0.1", 0), Health)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    base = f"http://127.0.0.1:{server.server_address[1]}"
+    opened: list[tuple[str, float]] = []
+    monkeypatch.setattr(webbrowser, "open", lambda url: opened.append((url, time.time())) or True)
+
+    class Running:  # the UI process, still running
+        def poll(self):
+            return None
+
+    threading.Timer(1.5, Health.up.set).start()
+    started = time.time()
+    try:
+        _open_when_up(base, base + "/#/experiments/1/runs?viewStateShareKey=mp3rl", Running(), timeout_s=30)
+    finally:
+        server.shutdown()
+    assert [url for url, _ in opened] == [base + "/#/experiments/1/runs?viewStateShareKey=mp3rl"]
+    assert opened[0][1] - started >= 1.5  # not before the server answered 200
