@@ -127,12 +127,12 @@ def _config_changes(client: Any, run_id: str, now: dict[str, Any]) -> list[tuple
 
 def reproduce(run_id: str, tracking_uri: str, until: int | None = None, log=print) -> Comparison:
     """Rerun ``run_id`` of store ``tracking_uri`` in a scratch store (this process drives it, on the Ray that
-    :func:`~mp3rl.platform.tune_sweep.init_ray` finds) and compare; ``until``: stop at the first iteration that
+    :func:`~mp3rl.platform.ray_cluster.init_ray` finds) and compare; ``until``: stop at the first iteration that
     reaches this env step and compare up to it."""
     from mp3rl.platform import algorithm_catalog
+    from mp3rl.platform.ray_cluster import init_ray
     from mp3rl.platform.tracking import client as tracking_client
     from mp3rl.platform.trial import TrialSession, TrialSettings
-    from mp3rl.platform.tune_sweep import init_ray
 
     client = tracking_client(tracking_uri)
     run, sweep, trial = _recorded_trial(client, run_id)

@@ -1,7 +1,7 @@
 """Tune orchestration of a validated sweep: one Tune trial per :class:`TrialSpec`, resume after a dead driver.
 
-* Each trial is :class:`TrialTrainable` (a class trainable: ``step`` = one iteration) with the placement group of
-  :func:`mp3rl.platform.trial.bundles_for`; checkpoints every ``checkpoint.every`` iterations and at the end;
+* Each trial is :class:`~mp3rl.platform.tune_trainable.TrialTrainable` (a class trainable: ``step`` = one
+  iteration) with the placement group of :func:`mp3rl.platform.trial.bundles_for`; checkpoints every ``checkpoint.every`` iterations and at the end;
   ``FailureConfig(max_failures)`` retries a raising trial from its latest checkpoint. With
   ``resources.reuse_processes`` (default) Tune reuses a finished trial's trainable, and with it the learner and
   rollout actors, for the next trial (``reuse_actors``; see :mod:`mp3rl.platform.trial`).
@@ -18,254 +18,19 @@ import contextlib
 import logging
 import os
 import re
-import sys
-import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from mp3rl.analysis import run_schema as schema
-from mp3rl.analysis.eta import PLAN_TAG, EtaTracker, plan_tag
-from mp3rl.platform import checkpoints, provenance, tune_state
-from mp3rl.platform.sweep_spec import SweepError, SweepSpec, TrialSpec, ValidatedSweep, load_sweep_file
+from mp3rl.analysis.eta import PLAN_TAG, plan_tag
+from mp3rl.platform import provenance, tune_state
+from mp3rl.platform.ray_cluster import check_cluster_fits, check_credentials, init_ray
+from mp3rl.platform.sweep_spec import SweepError, SweepSpec, ValidatedSweep, load_sweep_file
 from mp3rl.platform.tracking import absolute_tracking_uri, client, ensure_experiment
 
 SWEEP_COPY = "sweep.yaml"
-# the metrics a trial reports to Tune (every metric goes to MLflow)
-TUNE_RESULT_KEYS = (
-    schema.EVAL_SUCCESS_RATE,
-    schema.EVAL_RETURN,
-    schema.ITERATION_METRIC,
-    schema.ITERATION_TIME_METRIC,
-)
-
-
-def _make_trainable():
-    from ray import tune
-
-    class TrialTrainable(tune.Trainable):
-        """One mp3rl trial (any algorithm) under Tune: a :class:`~mp3rl.platform.trial.TrialSession` driven one
-        iteration per ``step``. Config (:func:`tune_config_of`): ``sweep`` (name), ``trial`` (the
-        :class:`TrialSpec` as a dict: Tune names the trial's folder after it), ``settings``
-        (:meth:`mp3rl.platform.trial.TrialSettings.to_config`), ``tracking_uri``."""
-
-        def setup(self, config: dict[str, Any]) -> None:
-            """No side effects: the trial's session (its MLflow run, its processes) opens at the first ``step`` or
-            ``restore``. Tune may start a trainable for a pending trial and then give the trial to a cached
-            (reused) trainable instead; the discarded one must not have opened the trial's run."""
-            import torch
-
-            torch.set_num_threads(1)
-            self._trial_config = config
-            self._session = None
-            self._processes = None  # a previous trial's learner and rollout actors, reset by the next session
-
-        @property
-        def session(self):
-            """The trial's :class:`~mp3rl.platform.trial.TrialSession`, opened on first use."""
-            if self._session is None:
-                import ray
-
-                from mp3rl.platform.trial import TrialSession, TrialSettings
-
-                config = self._trial_config
-                os.environ["MP3RL_TRIAL"] = config["trial"]["trial_id"]
-                processes, self._processes = self._processes, None
-                self._session = TrialSession(
-                    config["sweep"],
-                    TrialSpec(**config["trial"]),
-                    TrialSettings.from_config(config["settings"]),
-                    config["tracking_uri"],
-                    ray.util.get_current_placement_group(),
-                    processes,
-                    provenance=config.get("provenance"),
-                )
-            return self._session
-
-        def reset_config(self, new_config: dict[str, Any]) -> bool:
-            """Serve the next trial in this process (``resources.reuse_processes``: Tune reuses a trainable whose
-            trial finished for a pending trial with the same placement group). The finished trial's learner and
-            rollout actors stay alive and are reset by the new trial's session; its MLflow run is closed already
-            (FINISHED by the last ``step``)."""
-            from mp3rl.platform.rollout import reset_peak_rss
-
-            if self._session is not None:
-                processes = self._session.detach()
-                self._session.close()
-                self._session = None
-                if processes is not None:
-                    if self._processes is not None:
-                        self._processes.kill()
-                    self._processes = processes
-            self._trial_config = new_config
-            reset_peak_rss()
-            return True
-
-        def step(self) -> dict[str, Any]:
-            try:
-                metrics = self.session.step()
-            except Exception as err:
-                self.session.fail(err)
-                raise
-            # Tune gets only what it and the progress line use: MLflow has every metric. Tune keeps per-trial
-            # statistics of every number it is given for the whole sweep (``Trial.run_metadata``), ~1.4 KB per
-            # metric per trial in the driver; the full record would make the driver grow ~100 KB per trial.
-            result = {k: metrics[k] for k in TUNE_RESULT_KEYS if k in metrics}
-            result[schema.ENV_STEPS_METRIC] = int(self.session.env_steps)
-            result["done"] = self.session.done
-            return result
-
-        def save_checkpoint(self, checkpoint_dir: str) -> None:
-            self.session.save(checkpoint_dir)
-
-        def load_checkpoint(self, checkpoint: str) -> None:
-            """Load a checkpoint; one that is truncated or not a checkpoint fails the trial with a clear
-            ``mp3rl.error`` and is set aside (``trial_state.pt.unreadable``), so that Tune's retry continues from
-            the previous one (``checkpoint.keep`` >= 2 keeps it)."""
-            try:
-                self.session.load(checkpoint)
-            except checkpoints.CheckpointError as err:
-                raise self._unusable(Path(checkpoint), err) from None
-
-        def _unusable(self, folder: Path, err: Exception) -> Exception:
-            if checkpoints.set_aside(folder):  # a checkpoint of the trial's folder
-                previous = checkpoints.newest_checkpoint(folder.parent)
-                then = (
-                    f"set aside as {checkpoints.STATE_FILE}{checkpoints.UNREADABLE_SUFFIX}; a retry continues from "
-                    f"{previous.name if previous else 'nothing (no other readable checkpoint is kept)'}"
-                )
-                tracker = self.session.tracker
-                if tracker.run_id is not None:
-                    tracker.append_to_tag(schema.UNREADABLE_CHECKPOINTS_TAG, folder.name)
-            else:
-                then = "not set aside (not a checkpoint folder of the trial)"
-            error = checkpoints.CheckpointError(f"{err}; {then}")
-            self.session.fail(error)
-            return error
-
-        def restore(self, checkpoint_path):
-            """Tune's restore, made safe for a resume after the driver died and for unusable checkpoints: Tune's
-            saved experiment state may be older than the trial, pointing at a checkpoint that the trial has since
-            replaced (``checkpoint.keep``) or belonging to a trial that has finished since (its MLflow run says
-            FINISHED); the checkpoint Tune names may have been set aside as unreadable (see
-            :meth:`load_checkpoint`). Then the newest readable checkpoint of the trial is used."""
-            if self.session.already_finished:
-                return None  # step() reports done at once; nothing is trained again
-            ckpt = getattr(checkpoint_path, "checkpoint", None)
-            if (
-                ckpt is not None
-                and ckpt.filesystem.type_name == "local"
-                and not (Path(ckpt.path) / checkpoints.STATE_FILE).is_file()
-            ):
-                newest = checkpoints.newest_checkpoint(Path(ckpt.path).parent)
-                if newest is None:
-                    error = checkpoints.CheckpointError(
-                        f"{Path(ckpt.path) / checkpoints.STATE_FILE} is gone (set aside or removed) and no "
-                        f"other readable checkpoint of the trial is kept in {Path(ckpt.path).parent}"
-                    )
-                    self.session.fail(error)
-                    raise error
-                checkpoint_path = checkpoints.tune_restore_argument(newest)
-            return super().restore(checkpoint_path)
-
-        def cleanup(self) -> None:
-            if self._session is not None:
-                self._session.close()
-            if self._processes is not None:
-                self._processes.kill()
-
-    return TrialTrainable
-
-
-def _progress_callback(sweep_name: str, total: int, plan: dict[str, tuple[str, int]] | None = None):
-    """``plan``: every trial's (label, budget env steps) by trial id, for the ETA (:mod:`mp3rl.analysis.eta`)."""
-    from ray.tune import Callback
-
-    class Progress(Callback):
-        """Prints trials done / running / failed, env steps, the latest success, the elapsed time and the ETA (from
-        the measured rates of the finished and running trials per label), at most every 2 s."""
-
-        def __init__(self):
-            self.latest: dict[str, dict] = {}
-            self.last_print = 0.0
-            self.eta = EtaTracker(dict(plan or {}), time.monotonic)
-
-        def _line(self, trials, note: str = "") -> None:
-            done = sum(t.status == "TERMINATED" for t in trials)
-            running = sum(t.status == "RUNNING" for t in trials)
-            failed = sum(t.status == "ERROR" for t in trials)
-            steps = sum(int(r.get(schema.ENV_STEPS_METRIC, 0)) for r in self.latest.values())
-            succ = [r[schema.EVAL_SUCCESS_RATE] for r in self.latest.values() if schema.EVAL_SUCCESS_RATE in r]
-            success = f" | latest eval success {succ[-1]:.2f}" if succ else ""
-            print(
-                f"[{sweep_name}] trials done {done}/{total}, running {running}, failed {failed} | "
-                f"env steps {steps:,}{success} | {self.eta.text()}{note}",
-                file=sys.stdout,
-                flush=True,
-            )  # looked up per call: the callback is pickled
-            self.last_print = time.time()
-
-        def on_trial_start(self, iteration, trials, trial, **info):
-            if trial.checkpoint is None:  # a restored trial counts from its first result (its env steps then)
-                self.eta.started(trial.config["trial"]["trial_id"])
-
-        def on_trial_result(self, iteration, trials, trial, result, **info):
-            name = trial.config["trial"]
-            self.latest[trial.trial_id] = result
-            self.eta.result(name["trial_id"], int(result.get(schema.ENV_STEPS_METRIC, 0)))
-            if time.time() - self.last_print > 2.0:
-                self._line(
-                    trials,
-                    f" | {name['label']}/{name['task']}/seed{name['seed']} at {int(result.get(schema.ENV_STEPS_METRIC, 0)):,}",
-                )
-
-        def on_trial_complete(self, iteration, trials, trial, **info):
-            self.eta.finished(trial.config["trial"]["trial_id"])
-            self._line(trials)
-
-        def on_trial_error(self, iteration, trials, trial, **info):
-            self.eta.failed(trial.config["trial"]["trial_id"])
-            self._line(trials, f" | trial {trial.config['trial']['trial_id']} failed")
-
-    return Progress()
-
-
-TRIM_EVERY_TRIALS = 20
-
-
-def _memory_trim_callback():
-    from ray.tune import Callback
-
-    class MemoryTrim(Callback):
-        """Hands the driver's freed heap back to the OS every ``TRIM_EVERY_TRIALS`` finished trials (glibc
-        ``malloc_trim(0)``; nothing elsewhere). Tune's per-trial bookkeeping frees most of what it allocates, but
-        glibc keeps the freed memory, and the driver's RSS would grow with every trial of a long sweep (``mp3rl
-        bench sweep-overhead`` measures it; figures in docs/benchmarks.md, "Sweep overhead")."""
-
-        def __init__(self):
-            self.finished = 0
-
-        def on_trial_complete(self, iteration, trials, trial, **info):
-            self.finished += 1
-            if self.finished % TRIM_EVERY_TRIALS == 0:
-                release_freed_memory()
-
-    return MemoryTrim()
-
-
-def release_freed_memory() -> bool:
-    """``malloc_trim(0)``: return the freed memory glibc still holds to the OS; False where there is no glibc."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.malloc_trim(0)  # returns 1 if it released memory, 0 if there was none to release
-    except (OSError, AttributeError):
-        return False
-    return True
 
 
 def _quiet_tune() -> None:
@@ -274,93 +39,6 @@ def _quiet_tune() -> None:
     os.environ.setdefault("TUNE_GLOBAL_CHECKPOINT_S", "1")
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
-
-
-def init_ray() -> None:
-    """Connect to ``RAY_ADDRESS`` if set (a cluster), else start a local Ray with this machine's CPUs."""
-    import ray
-
-    if ray.is_initialized():
-        return
-    address = os.environ.get("RAY_ADDRESS")
-    # "local", not None: None would attach to whatever cluster `ray start` (or a test cluster) last recorded in
-    # /tmp/ray/ray_current_cluster
-    from mp3rl.platform.tracking_server import credentials_env
-
-    # The MLflow credentials: a local Ray's workers inherit them from this process (its raylet is started from here);
-    # a cluster's workers on other nodes do not, so they travel in the job's runtime env. Ray keeps that in its GCS
-    # and its runtime-env agent logs it (session folder, logs/runtime_env_agent.log, on every node): hence only on a
-    # cluster, where exporting them on every node before `ray start` is the alternative (docs/cluster.md).
-    credentials = credentials_env() if address else {}
-    ray.init(
-        address=address or "local",
-        include_dashboard=False,
-        log_to_driver=False,
-        configure_logging=True,
-        logging_level="WARNING",
-        runtime_env={"env_vars": credentials} if credentials else None,
-    )
-
-
-def check_credentials(tracking_uri: str) -> None:
-    """:class:`SweepError` on ``tracking_uri`` (one line naming the variable) when the tracking server wants
-    credentials that ``MLFLOW_TRACKING_USERNAME`` / ``MLFLOW_TRACKING_PASSWORD`` do not give: before any compute."""
-    from mp3rl.platform.tracking_server import credentials_problem
-
-    problem = credentials_problem(tracking_uri)
-    if problem is not None:
-        raise SweepError("tracking_uri", problem)
-
-
-def _node_cpus() -> list[float]:
-    """CPUs of each alive node of the cluster the sweep will run on. A local Ray that is not started yet is not
-    started for this: its CPUs are this machine's, as Ray itself counts them (cgroup limits included)."""
-    import ray
-
-    if not ray.is_initialized() and not os.environ.get("RAY_ADDRESS"):
-        try:  # Ray's own count (cgroup limits included); Ray has no public API for it
-            from ray._private.utils import get_num_cpus
-        except ImportError:  # pragma: no cover - Ray moved it
-            return [float(os.cpu_count() or 1)]
-        return [float(get_num_cpus())]
-    init_ray()
-    return [float(node["Resources"].get("CPU", 0.0)) for node in ray.nodes() if node.get("Alive")]
-
-
-def check_cluster_fits(sweep: ValidatedSweep, node_cpus: list[float] | None = None) -> None:
-    """Refuse a sweep whose trials can never be placed on the cluster (Tune would wait for them forever):
-    :class:`SweepError` on ``resources`` with the numbers. ``node_cpus``: CPUs per node, default the cluster's."""
-    res = sweep.spec.resources
-    nodes = sorted(_node_cpus() if node_cpus is None else node_cpus, reverse=True)
-    total, largest = sum(nodes), (nodes[0] if nodes else 0.0)
-    need = res.cpus_per_trial
-    parts = (
-        f"driver_cpus {res.driver_cpus:g} + learner_cpus {res.learner_cpus:g} + rollout_actors "
-        f"{res.rollout_actors} x cpus_per_actor {res.cpus_per_actor:g}"
-    )
-    where = f"the Ray cluster has {total:g} CPUs" + (
-        f" on {len(nodes)} nodes (largest {largest:g})" if len(nodes) > 1 else ""
-    )
-    if need > total + 1e-9:
-        raise SweepError(
-            "resources",
-            f"one trial needs {need:g} CPUs ({parts}) but {where}; lower the trial's resources or add nodes",
-        )
-    bundle = max(float(res.driver_cpus), float(res.learner_cpus), float(res.cpus_per_actor))
-    if bundle > largest + 1e-9:
-        raise SweepError("resources", f"a {bundle:g}-CPU actor of the trial fits on no node: {where}")
-    if res.placement_strategy == "STRICT_PACK" and need > largest + 1e-9:
-        raise SweepError(
-            "resources.placement_strategy",
-            f"STRICT_PACK puts the whole trial ({need:g} CPUs: {parts}) on one node but {where}",
-        )
-    bundles = 1 + res.rollout_actors + (1 if res.driver_cpus > 0 else 0)
-    if res.placement_strategy == "STRICT_SPREAD" and bundles > len(nodes):
-        raise SweepError(
-            "resources.placement_strategy",
-            f"STRICT_SPREAD puts each of the trial's {bundles} actors on "
-            f"its own node but the Ray cluster has {len(nodes)} node(s)",
-        )
 
 
 def tune_config_of(sweep: ValidatedSweep, tracking_uri: str) -> dict[str, Any]:
@@ -383,10 +61,12 @@ def _tuner_parts(sweep: ValidatedSweep):
     from ray import tune
 
     from mp3rl.platform.trial import bundles_for
+    from mp3rl.platform.tune_callbacks import MemoryTrim, Progress
+    from mp3rl.platform.tune_trainable import TrialTrainable
 
     spec = sweep.spec
     resources = tune.PlacementGroupFactory(bundles_for(spec.resources), strategy=spec.resources.placement_strategy)
-    trainable = tune.with_resources(_make_trainable(), resources)
+    trainable = tune.with_resources(TrialTrainable, resources)
     run_config = tune.RunConfig(
         name=spec.name,
         storage_path=str(Path(spec.storage_path).resolve()),
@@ -396,10 +76,8 @@ def _tuner_parts(sweep: ValidatedSweep):
             num_to_keep=spec.checkpoint.keep, checkpoint_frequency=spec.checkpoint.every, checkpoint_at_end=True
         ),
         callbacks=[
-            _progress_callback(
-                spec.name, len(sweep.trials), {t.trial_id: (t.label, t.budget_env_steps) for t in sweep.trials}
-            ),
-            _memory_trim_callback(),
+            Progress(spec.name, len(sweep.trials), {t.trial_id: (t.label, t.budget_env_steps) for t in sweep.trials}),
+            MemoryTrim(),
         ],
     )
     return trainable, run_config

@@ -169,9 +169,9 @@ def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
     import ray
     from ray.util.placement_group import placement_group, remove_placement_group
 
+    from mp3rl.platform.ray_cluster import init_ray
     from mp3rl.platform.sweep_spec import TrialSpec, validate_sweep
     from mp3rl.platform.trial import TrialLoop, TrialSession, TrialSettings, bundles_for
-    from mp3rl.platform.tune_sweep import init_ray
 
     init_ray()
     uri = f"sqlite:///{out / 'parts-mlflow.db'}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from mp3rl.platform import tune_sweep
+from mp3rl.platform import tune_callbacks
 
 
 class FakeClock:
@@ -27,7 +27,7 @@ def fake_trial(tid: str, status: str = "RUNNING", checkpoint=None):
 
 def test_progress_line_shows_elapsed_and_eta(capsys):
     clock = FakeClock()
-    progress = tune_sweep._progress_callback("s", 3, {f"t{i}": ("A", 1000) for i in range(3)})
+    progress = tune_callbacks.Progress("s", 3, {f"t{i}": ("A", 1000) for i in range(3)})
     progress.eta.clock = clock
     progress.eta.started_at = clock.t
     t0, t1 = fake_trial("t0"), fake_trial("t1")
@@ -50,7 +50,7 @@ def test_progress_line_shows_elapsed_and_eta(capsys):
 
 def test_restored_trial_counts_from_its_first_result(capsys):
     clock = FakeClock()
-    progress = tune_sweep._progress_callback("s", 1, {"t0": ("A", 10_000)})
+    progress = tune_callbacks.Progress("s", 1, {"t0": ("A", 10_000)})
     progress.eta.clock = clock
     trial = fake_trial("t0", checkpoint=object())  # restored from a checkpoint
     progress.on_trial_start(0, [trial], trial)

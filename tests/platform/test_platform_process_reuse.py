@@ -162,7 +162,7 @@ def test_the_driver_hands_freed_heap_back():
     but for every 50th, stay in the RSS until ``release_freed_memory`` returns them to the OS."""
     import psutil
 
-    from mp3rl.platform.tune_sweep import release_freed_memory
+    from mp3rl.platform.tune_callbacks import release_freed_memory
 
     def rss() -> float:
         return psutil.Process().memory_info().rss / 2**20

@@ -468,10 +468,10 @@ def test_sweep_larger_than_the_cluster_is_refused_before_it_starts(ray_address, 
 
 
 def test_cluster_fit_rules():
-    from mp3rl.platform.tune_sweep import check_cluster_fits
+    from mp3rl.platform.ray_cluster import check_cluster_fits
 
     def check(nodes, **resources):
-        check_cluster_fits(validate_sweep(_doc(resources=resources)), node_cpus=nodes)
+        check_cluster_fits(validate_sweep(_doc(resources=resources)), cpus=nodes)
 
     check([2.0], rollout_actors=1, cpus_per_actor=1.0, learner_cpus=1.0)  # exactly fits
     check([1.0, 1.0, 1.0], rollout_actors=2, cpus_per_actor=1.0, learner_cpus=1.0)  # PACK may spread over nodes
