@@ -189,13 +189,12 @@ def resolve_config(algorithm: str, task_id: str, overrides: dict[str, Any] | Non
 
 def _task_replan_every(task_id: str) -> int | None:
     """The replanning horizon k of the task's "replan" MP defaults, if the task is registered and has one."""
-    try:
-        from mp3rl.envs.registry import task_spec
+    from mp3rl.envs.registry import default_replan_every
 
-        spec = task_spec(task_id)
+    try:
+        return default_replan_every(task_id)
     except KeyError:
         return None
-    return (spec.mp_defaults or {}).get("replan", {}).get("segment", {}).get("replan_every")
 
 
 def env_kwargs(algorithm: str, config: Any) -> dict[str, Any]:

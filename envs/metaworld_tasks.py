@@ -49,14 +49,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mp3rl.envs.registry import METAWORLD_TASK_NAMES, register_catalog_tasks
+from mp3rl.envs.registry import METAWORLD_TASK_NAMES, catalog_horizon, register_catalog_tasks
 
 ENV_ID_PREFIX = "mp3rl/MetaWorld-"
 
 #: The 50 registered env ids, in Meta-World's order (the sweep group ``metaworld50``).
 METAWORLD_50: tuple[str, ...] = tuple(ENV_ID_PREFIX + name for name in METAWORLD_TASK_NAMES)
 
-EPISODE_STEPS = 500  # Meta-World's max_path_length
+EPISODE_STEPS = catalog_horizon("mp3rl.envs.metaworld_tasks:MetaWorldTask")  # Meta-World's max_path_length
 MT1_NUM_INSTANCES = 50  # Meta-World's _N_GOALS: task instances per MT1 benchmark
 OBS_DIM = 39
 MP_NUM_DOF = 4
@@ -364,8 +364,8 @@ _MP_DEFAULTS: dict[str, dict[str, Any]] = {
             **_PRODMP_CODE,
         },
         "controller": dict(_CONTROLLER),
-        "segment": {"replan_every": 100},
+        "segment": {},
     },
 }
 
-register_catalog_tasks("mp3rl.envs.metaworld_tasks:MetaWorldTask", EPISODE_STEPS, _MP_DEFAULTS)
+register_catalog_tasks("mp3rl.envs.metaworld_tasks:MetaWorldTask", _MP_DEFAULTS)  # T and k: the CATALOG's

@@ -24,17 +24,18 @@ override the registered settings: ``replan_every=k``, ``mp_config={...}`` (MPCon
 ``segment={...}``, ``env_kwargs={...}`` (the task env's constructor) and ``render_mode="rgb_array"``; for a step-based
 id they are the task env's constructor arguments. :func:`env_ids` lists every id (``mp3rl envs`` prints them).
 
-The :data:`CATALOG` below is the one list of task ids with their constructor kwargs, horizon T, group (the task
-family: ``paper``, ``metaworld``, ``test``) and experiment (the appendix-F table of their hyperparameters). Every task
-module calls :func:`register_catalog_tasks` at import with its MP defaults and its own T, which are checked against
-the catalog (so the catalog cannot drift from the task modules unnoticed); :func:`make` and :func:`task_spec` import
-the one task module they need, and :func:`task_experiment` answers from the catalog without importing any. Tasks
-outside the catalog (plugins, tests) call :func:`register_task` with a full :class:`TaskSpec`. Per-task MP defaults
-are nested dicts with the keys of :mod:`mp3rl.envs.mp_config`::
+The :data:`CATALOG` below is the one home of the task ids with their constructor kwargs, horizon T, default
+planning horizon k, group (the task family: ``paper``, ``metaworld``, ``test``) and experiment (the appendix-F table
+of their hyperparameters). A task module reads its T from it (:func:`catalog_horizon`) and calls
+:func:`register_catalog_tasks` at import with what only it knows, its MP defaults; the registry adds the catalog's k
+to their "replan" setting. :func:`make` and :func:`task_spec` import the one task module they need, and
+:func:`task_experiment` answers from the catalog without importing any. Tasks outside the catalog (plugins, tests)
+call :func:`register_task` with a full :class:`TaskSpec`. Per-task MP defaults are nested dicts with the keys of
+:mod:`mp3rl.envs.mp_config`::
 
     mp_defaults = {
         "black_box": {"mp": {...MPConfig fields...}, "controller": {...}, "segment": {...}},
-        "replan":    {"mp": {...}, "controller": {...}, "segment": {"replan_every": 25, ...}},
+        "replan":    {"mp": {...}, "controller": {...}, "segment": {...}},  # + replan_every: k (catalog tasks)
     }
 
 ``make(env_id, mp="prodmp")`` uses the "black_box" setting (k = T); ``make(env_id, mp="prodmp",
@@ -75,8 +76,9 @@ class CatalogEntry(NamedTuple):
     Attributes:
         env_id: step-based id. entry_point: ``"module:Class"``. max_episode_steps: T in env steps.
         kwargs: constructor kwargs. group, experiment: as :attr:`TaskSpec.group` and :attr:`TaskSpec.experiment`.
-        replan_every: the task's default planning horizon k in env steps (its
-        ``mp_defaults["replan"]["segment"]["replan_every"]``), ``None`` if it has none.
+        replan_every: the task's default planning horizon k in env steps (registered as its
+        ``mp_defaults["replan"]["segment"]["replan_every"]``), ``None`` if it has none (then its module gives no
+        "replan" setting).
     """
 
     env_id: str
@@ -151,8 +153,7 @@ def _entries(
     return tuple(CatalogEntry(i, entry_point, T, kw, group, experiment, k) for i, kw in ids_kwargs)
 
 
-#: Every task of TASK_MODULES, as its module registers it (checked by :func:`register_task` and by
-#: tests/envs/test_registration.py).
+#: Every task of TASK_MODULES (tests/envs/test_registration.py checks that each module registers exactly these).
 CATALOG: tuple[CatalogEntry, ...] = (
     *_entries(
         "mp3rl.envs.tasks.point_reach:PointReachEnv",
@@ -338,33 +339,20 @@ def _default_k(spec: TaskSpec) -> int | None:
 
 
 def register_task(spec: TaskSpec) -> None:
-    """Register ``spec`` with mp3rl and with gymnasium, its MP variants too (idempotent for an identical spec).
-
-    A task of the catalog must match its :data:`CATALOG` entry (entry point, T, kwargs, group, experiment,
-    default k): ``ValueError`` naming the differing fields otherwise.
-    """
+    """Register ``spec`` (a task outside the :data:`CATALOG`) with mp3rl and with gymnasium, its MP variants too
+    (idempotent for a registered id). ``ValueError`` for a catalog id: its module registers it
+    (:func:`register_catalog_tasks`), from the catalog."""
     if spec.env_id in _TASKS:
         return
-    entry = _CATALOG.get(spec.env_id)
-    if entry is not None:
-        actual = CatalogEntry(
-            spec.env_id,
-            spec.entry_point,
-            spec.max_episode_steps,
-            dict(spec.kwargs),
-            spec.group,
-            spec.experiment,
-            _default_k(spec),
+    if spec.env_id in _CATALOG:
+        raise ValueError(
+            f"{spec.env_id} is a task of mp3rl.envs.registry.CATALOG: its module registers it with "
+            "register_catalog_tasks (T and k come from the catalog)"
         )
-        diff = [
-            f"{name}: catalog {a!r}, task module {b!r}" for name, a, b in zip(entry._fields, entry, actual) if a != b
-        ]
-        if diff:
-            raise ValueError(
-                f"{spec.env_id}: the task module and mp3rl.envs.registry.CATALOG disagree ("
-                + "; ".join(diff)
-                + "): update CATALOG"
-            )
+    _register(spec)
+
+
+def _register(spec: TaskSpec) -> None:
     _TASKS[spec.env_id] = spec
     _gym_register(
         _gym_specs(
@@ -379,22 +367,51 @@ def register_task(spec: TaskSpec) -> None:
     )
 
 
-def register_catalog_tasks(entry_point: str, max_episode_steps: int, mp_defaults: dict[str, dict[str, Any]]) -> None:
-    """Register every :data:`CATALOG` entry of ``entry_point`` (what a task module calls at import).
-
-    The ids, constructor kwargs, group and experiment come from the catalog; the module gives what only it knows
-    (its MP defaults) and its own horizon T, which :func:`register_task` checks against the catalog together with
-    the default k of ``mp_defaults``. ``ValueError`` if the catalog has no entry of ``entry_point``.
-    """
+def _catalog_entries(entry_point: str) -> list[CatalogEntry]:
     entries = [e for e in CATALOG if e.entry_point == entry_point]
     if not entries:
         raise ValueError(f"mp3rl.envs.registry.CATALOG has no task of entry point {entry_point!r}: add its ids there")
+    return entries
+
+
+def catalog_horizon(entry_point: str) -> int:
+    """The horizon T in env steps of the :data:`CATALOG` tasks of ``entry_point`` (``"module:Class"``): what a
+    task module takes as its episode length. ``ValueError`` if the catalog has no task of it."""
+    return _catalog_entries(entry_point)[0].max_episode_steps
+
+
+def register_catalog_tasks(entry_point: str, mp_defaults: dict[str, dict[str, Any]]) -> None:
+    """Register every :data:`CATALOG` entry of ``entry_point`` (what a task module calls at import).
+
+    The ids, constructor kwargs, T, group, experiment and default k come from the catalog; the module gives what
+    only it knows, its MP defaults, whose "replan" setting gets the catalog's k as ``segment.replan_every``.
+    ``ValueError`` if the catalog has no entry of ``entry_point``, if the module's "replan" setting names a k of its
+    own, or if it has a "replan" setting exactly when the catalog gives no k.
+    """
+    entries = _catalog_entries(entry_point)
+    k = entries[0].replan_every
+    replan = mp_defaults.get("replan")
+    if (replan is None) != (k is None):
+        raise ValueError(
+            f"{entry_point}: CATALOG gives replan_every {k!r} but the module's mp_defaults "
+            + ("have no 'replan' setting" if replan is None else "have a 'replan' setting")
+        )
+    if replan is not None:
+        if "replan_every" in replan.get("segment", {}):
+            raise ValueError(
+                f"{entry_point}: mp_defaults['replan']['segment'] sets replan_every; the default k is the "
+                "CATALOG's replan_every"
+            )
+        segment = {"replan_every": k, **replan.get("segment", {})}
+        mp_defaults = {**mp_defaults, "replan": {**replan, "segment": segment}}
     for e in entries:
-        register_task(
+        if e.env_id in _TASKS:  # registered already (a module imported twice)
+            continue
+        _register(
             TaskSpec(
                 env_id=e.env_id,
                 entry_point=entry_point,
-                max_episode_steps=max_episode_steps,
+                max_episode_steps=e.max_episode_steps,
                 kwargs=dict(e.kwargs),
                 mp_defaults=mp_defaults,
                 group=e.group,
@@ -480,6 +497,14 @@ def task_spec(env_id: str) -> TaskSpec:
             hint = f" ({env_id!r} is an MP variant of {_VARIANTS[env_id].task!r}: use gymnasium.make)"
         raise KeyError(f"unknown env id {env_id!r}{hint}; known ids: {', '.join(sorted(_TASKS))}")
     return _TASKS[env_id]
+
+
+def default_replan_every(env_id: str) -> int | None:
+    """The default planning horizon k of the step-based ``env_id`` (its "replan" MP setting), ``None`` if it has
+    none; catalog ids are answered without importing their module. ``KeyError`` as :func:`task_spec`."""
+    if env_id in _CATALOG:
+        return _CATALOG[env_id].replan_every
+    return _default_k(task_spec(env_id))
 
 
 def make_mp_env(

@@ -66,10 +66,10 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import register_catalog_tasks
+from mp3rl.envs.registry import catalog_horizon, register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv, contacts_of
 
-EPISODE_STEPS = 300
+EPISODE_STEPS = catalog_horizon("mp3rl.envs.tasks.beer_pong:BeerPongEnv")
 FRAME_SKIP = 2
 NUM_DOF = 7
 PD_P_GAINS = [1.5, 5.0, 2.55, 3.0, 2.0, 2.0, 1.25]
@@ -344,4 +344,4 @@ _MP_DEFAULTS = {
     },
 }
 
-register_catalog_tasks("mp3rl.envs.tasks.beer_pong:BeerPongEnv", EPISODE_STEPS, _MP_DEFAULTS)
+register_catalog_tasks("mp3rl.envs.tasks.beer_pong:BeerPongEnv", _MP_DEFAULTS)  # T and k: the CATALOG's

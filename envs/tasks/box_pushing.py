@@ -78,10 +78,10 @@ import mujoco
 import numpy as np
 
 from mp3rl.envs.controllers import clip_into as _clip
-from mp3rl.envs.registry import register_catalog_tasks
+from mp3rl.envs.registry import catalog_horizon, register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
-EPISODE_STEPS = 100
+EPISODE_STEPS = catalog_horizon("mp3rl.envs.tasks.box_pushing:BoxPushingEnv")
 FRAME_SKIP = 10
 N_JOINTS = 7
 TORQUE_SCALE = 10.0  # N m per unit action (motor gear)
@@ -468,8 +468,8 @@ _MP_DEFAULTS = {
         },
         "mp_by_type": {"prodmp": {"alpha": 10.0, "tau": 1.5}},
         "controller": _CONTROLLER,
-        "segment": {"replan_every": 25, "max_plans": None, "condition_on_desired": False},
+        "segment": {"max_plans": None, "condition_on_desired": False},
     },
 }
 
-register_catalog_tasks("mp3rl.envs.tasks.box_pushing:BoxPushingEnv", EPISODE_STEPS, _MP_DEFAULTS)
+register_catalog_tasks("mp3rl.envs.tasks.box_pushing:BoxPushingEnv", _MP_DEFAULTS)  # T and k: the CATALOG's

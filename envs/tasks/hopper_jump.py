@@ -64,10 +64,10 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import register_catalog_tasks
+from mp3rl.envs.registry import catalog_horizon, register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
-EPISODE_STEPS = 250
+EPISODE_STEPS = catalog_horizon("mp3rl.envs.tasks.hopper_jump:HopperJumpEnv")
 FRAME_SKIP = 4
 INIT_TORSO_Z = 1.5  # m (code)
 INIT_ANGLE_LOW = np.array([-0.5, -0.2, 0.0])  # theta, gamma, phi (rad)
@@ -255,7 +255,7 @@ _CONTROLLER = {"type": "pd", "p_gains": PD_P_GAIN, "d_gains": PD_D_GAIN}
 _MP_DEFAULTS = {
     "black_box": {"mp": {"num_basis": 5, "num_basis_zero_start": 1}, "controller": _CONTROLLER, "segment": {}},
     # The paper runs no replanning on this task; this setting only serves `make(..., replan_every=k)`.
-    "replan": {"mp": {"num_basis": 5}, "controller": _CONTROLLER, "segment": {"replan_every": 50}},
+    "replan": {"mp": {"num_basis": 5}, "controller": _CONTROLLER, "segment": {}},
 }
 
-register_catalog_tasks("mp3rl.envs.tasks.hopper_jump:HopperJumpEnv", EPISODE_STEPS, _MP_DEFAULTS)
+register_catalog_tasks("mp3rl.envs.tasks.hopper_jump:HopperJumpEnv", _MP_DEFAULTS)  # T and k: the CATALOG's

@@ -24,10 +24,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mp3rl.envs.registry import register_catalog_tasks
+from mp3rl.envs.registry import catalog_horizon, register_catalog_tasks
 
 DT = 0.02
-EPISODE_STEPS = 50
+EPISODE_STEPS = catalog_horizon("mp3rl.envs.tasks.point_reach:PointReachEnv")
 SUCCESS_DISTANCE = 0.05
 SWITCH_FRACTION = 0.4
 
@@ -159,8 +159,8 @@ _MP_DEFAULTS = {
     "replan": {
         "mp": {"mp_type": "prodmp", "num_basis": 2, "alpha": 25.0, "alpha_phase": 3.0, "auto_scale_basis": True},
         "controller": _CONTROLLER,
-        "segment": {"replan_every": 10},
+        "segment": {},
     },
 }
 
-register_catalog_tasks("mp3rl.envs.tasks.point_reach:PointReachEnv", EPISODE_STEPS, _MP_DEFAULTS)
+register_catalog_tasks("mp3rl.envs.tasks.point_reach:PointReachEnv", _MP_DEFAULTS)  # T and k: the CATALOG's

@@ -52,10 +52,10 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import register_catalog_tasks
+from mp3rl.envs.registry import catalog_horizon, register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
-EPISODE_STEPS = 200
+EPISODE_STEPS = catalog_horizon("mp3rl.envs.tasks.reacher5d:Reacher5dEnv")
 N_LINKS = 5
 GOAL_RADIUS = 0.5  # m; goals are sampled with ||goal|| < GOAL_RADIUS and y >= 0
 SPARSE_GOAL_WEIGHT = 200.0
@@ -268,8 +268,8 @@ _MP_DEFAULTS = {
     "replan": {
         "mp": {"num_basis": 5},
         "controller": {"type": "pd", "p_gains": PD_P_GAIN, "d_gains": PD_D_GAIN},
-        "segment": {"replan_every": 25},
+        "segment": {},
     },
 }
 
-register_catalog_tasks("mp3rl.envs.tasks.reacher5d:Reacher5dEnv", EPISODE_STEPS, _MP_DEFAULTS)
+register_catalog_tasks("mp3rl.envs.tasks.reacher5d:Reacher5dEnv", _MP_DEFAULTS)  # T and k: the CATALOG's

@@ -76,10 +76,10 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mp3rl.envs.registry import register_catalog_tasks
+from mp3rl.envs.registry import catalog_horizon, register_catalog_tasks
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv, contacts_of
 
-EPISODE_STEPS = 350
+EPISODE_STEPS = catalog_horizon("mp3rl.envs.tasks.table_tennis:TableTennisEnv")
 FRAME_SKIP = 4
 NUM_DOF = 7
 PD_P_GAINS = (0.5 * np.array([1.0, 4.0, 2.0, 4.0, 1.0, 4.0, 1.0])).tolist()
@@ -401,8 +401,8 @@ _MP_DEFAULTS = {
             "disable_goal": False,
         },
         "controller": _CONTROLLER,
-        "segment": {"replan_every": 50, "max_plans": 3},
+        "segment": {"max_plans": 3},
     },
 }
 
-register_catalog_tasks("mp3rl.envs.tasks.table_tennis:TableTennisEnv", EPISODE_STEPS, _MP_DEFAULTS)
+register_catalog_tasks("mp3rl.envs.tasks.table_tennis:TableTennisEnv", _MP_DEFAULTS)  # T and k: the CATALOG's

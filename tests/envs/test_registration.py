@@ -7,6 +7,7 @@ The reference for what an MP variant id must build is :func:`mp3rl.envs.make` wi
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
@@ -183,17 +184,23 @@ def test_catalog_matches_the_task_modules(monkeypatch):
     assert catalog <= set(E.list_tasks())
     assert not any(str(E.task_spec(i).entry_point).startswith("mp3rl.envs.") for i in extra), extra
     assert sorted(R.BLACK_BOX_VARIANTS.values()) == sorted(MP_TYPES)
-    for entry in R.CATALOG:  # register_task already checked these on import; check again explicitly
+    for entry in R.CATALOG:  # the task modules registered their ids with the catalog's T and k
         spec = E.task_spec(entry.env_id)
         assert (spec.entry_point, spec.max_episode_steps, spec.kwargs, spec.group, spec.experiment) == entry[1:6]
+        assert R.default_replan_every(entry.env_id) == R._default_k(spec) == entry.replan_every
         assert gym.spec(entry.env_id).entry_point == entry.entry_point
-    # a task module that disagrees with the catalog is refused, naming the field
+        module = importlib.import_module(entry.entry_point.split(":")[0])
+        assert module.EPISODE_STEPS == entry.max_episode_steps
+    # the catalog is the one home of T and k: a catalog id registered by hand, or a module's own k, is refused
     spec = E.task_spec("mp3rl/Reacher5d-v0")
     monkeypatch.delitem(R._TASKS, "mp3rl/Reacher5d-v0")
-    from dataclasses import replace
-
-    with pytest.raises(ValueError, match="max_episode_steps: catalog 200, task module 199"):
-        R.register_task(replace(spec, max_episode_steps=199))
+    with pytest.raises(ValueError, match="is a task of mp3rl.envs.registry.CATALOG"):
+        R.register_task(spec)
+    own_k = {"replan": {"segment": {"replan_every": 30}}}
+    with pytest.raises(ValueError, match="sets replan_every; the default k is the CATALOG's"):
+        R.register_catalog_tasks("mp3rl.envs.tasks.reacher5d:Reacher5dEnv", own_k)
+    with pytest.raises(ValueError, match="CATALOG gives replan_every None but the module's mp_defaults have a"):
+        R.register_catalog_tasks("mp3rl.envs.tasks.beer_pong:BeerPongEnv", {"replan": {}})
 
 
 def test_every_task_and_variant_names_its_appendix_f_experiment():
@@ -233,7 +240,7 @@ def test_a_misspelt_task_module_fails_loudly(monkeypatch):
 
 def test_a_task_module_without_catalog_entries_is_refused():
     with pytest.raises(ValueError, match="CATALOG has no task of entry point 'mp3rl.envs.tasks.nope:Env'"):
-        R.register_catalog_tasks("mp3rl.envs.tasks.nope:Env", 10, {})
+        R.register_catalog_tasks("mp3rl.envs.tasks.nope:Env", {})
 
 
 def test_cli_envs_lists_step_based_and_mp_ids(capsys):
