@@ -8,8 +8,9 @@
     env_kwargs(algorithm, config) -> dict            kwargs of mp3rl.envs.make(task_id, **kwargs)
     make_algorithm(algorithm, obs_space, action_space, config, seed) -> Algorithm
 
-These are the contract with ``mp3rl.platform.algorithm_catalog`` (the platform's one door to the algorithms): the names
-and signatures above stay; a bad name, key or value is a ``ValueError`` naming it and the allowed ones
+These are the contract with ``mp3rl.platform.algorithm_catalog`` (the platform's one door to the algorithms, which
+looks methods up in ``ALGORITHMS``, each row a provider of ``resolve_config``, ``env_kwargs`` and
+``make_algorithm``, beside the plugins' providers): the names and signatures above stay; a bad name, key or value is a ``ValueError`` naming it and the allowed ones
 (:class:`mp3rl.algorithms.config.ConfigError` with the config field's path for a config field).
 
 Nothing here touches Ray or builds envs (``experiment_of`` reads the task registry's catalog; only tasks outside the
@@ -81,6 +82,20 @@ class AlgorithmSpec:
     def algorithm_class(self) -> type[Algorithm]:
         module, cls = self.algorithm.split(":")
         return getattr(importlib.import_module(module), cls)
+
+    # The three methods of ``mp3rl.platform.algorithm_catalog.AlgorithmProvider``: the platform looks a method up
+    # in one table of providers, this registry's rows and the plugins' alike.
+    def resolve_config(self, task_id: str, overrides: dict[str, Any]) -> Any:
+        """:func:`resolve_config` of this method."""
+        return resolve_config(self.name, task_id, overrides)
+
+    def env_kwargs(self, config: Any) -> dict[str, Any]:
+        """:func:`env_kwargs` of this method."""
+        return env_kwargs(self.name, config)
+
+    def make_algorithm(self, obs_space: Any, action_space: Any, config: Any, seed: int) -> Algorithm:
+        """:func:`make_algorithm` of this method."""
+        return make_algorithm(self.name, obs_space, action_space, config, seed)
 
 
 _ALG = "mp3rl.algorithms."

@@ -2,11 +2,12 @@
 algorithm plugins.
 
 The platform never imports an algorithm class directly; it asks this module for names, presets, env kwargs and
-instances (:func:`resolve` then :meth:`ResolvedAlgorithm.build` is the whole sequence for one task). The registry
-supplies ``ALGORITHM_NAMES``, ``experiment_of``, ``resolve_config``, ``env_kwargs`` and ``make_algorithm`` (a bad
-name, key or value is a ``ValueError`` naming it). Extra algorithms can be plugged in without touching the registry:
-set ``MP3RL_ALGORITHM_PLUGINS`` to a comma-separated list of importable modules, each defining
-``ALGORITHMS: dict[str, provider]`` where a provider has the three methods of :class:`AlgorithmProvider`. The
+instances (:func:`resolve` then :meth:`ResolvedAlgorithm.build` is the whole sequence for one task). Every lookup
+goes through one table, :func:`providers`: the registry's ``ALGORITHMS`` (each row has the three methods of
+:class:`AlgorithmProvider`; a bad name, key or value is a ``ValueError`` naming it) and the plugins'. Extra
+algorithms can be plugged in without touching the registry: set ``MP3RL_ALGORITHM_PLUGINS`` to a comma-separated
+list of importable modules, each defining ``ALGORITHMS: dict[str, provider]`` where a provider has the three methods
+of :class:`AlgorithmProvider`. The
 variable is read in every process (driver, Tune trainables, Ray actors inherit the driver's environment), so a
 plugin works everywhere an algorithm is built; a plugin module that does not import fails loudly. The platform's
 fault-injection tests use this.
@@ -41,12 +42,25 @@ def load_plugins() -> dict[str, AlgorithmProvider]:
     return found
 
 
-def algorithm_names() -> tuple[str, ...]:
-    """Every algorithm name a sweep may use: the registry's ``ALGORITHM_NAMES`` then plugin names."""
+def providers() -> dict[str, AlgorithmProvider]:
+    """Every algorithm a sweep may name, by name, in order: the rows of the registry's ``ALGORITHMS`` (each one a
+    provider), then the plugins' (a plugin of a registry name replaces that row)."""
     from mp3rl.algorithms import registry
 
-    names = tuple(registry.ALGORITHM_NAMES)
-    return names + tuple(n for n in load_plugins() if n not in names)
+    return {**registry.ALGORITHMS, **load_plugins()}
+
+
+def provider(algorithm: str) -> AlgorithmProvider:
+    """The provider of ``algorithm``; ``ValueError`` naming the allowed names if there is none."""
+    found = providers()
+    if algorithm not in found:
+        raise ValueError(f"unknown algorithm {algorithm!r}; allowed: {', '.join(found) or '(none registered)'}")
+    return found[algorithm]
+
+
+def algorithm_names() -> tuple[str, ...]:
+    """Every algorithm name a sweep may use: the registry's ``ALGORITHM_NAMES`` then plugin names."""
+    return tuple(providers())
 
 
 def experiment_of(task_id: str) -> str:
@@ -56,41 +70,19 @@ def experiment_of(task_id: str) -> str:
     return registry.experiment_of(task_id)
 
 
-def _check_name(algorithm: str) -> None:
-    names = algorithm_names()
-    if algorithm not in names:
-        raise ValueError(f"unknown algorithm {algorithm!r}; allowed: {', '.join(names) or '(none registered)'}")
-
-
 def resolve_config(algorithm: str, task_id: str, overrides: dict[str, Any]) -> Any:
     """The preset of ``algorithm`` for ``task_id``'s table with ``overrides`` applied (``ValueError`` if bad)."""
-    _check_name(algorithm)
-    plugins = load_plugins()
-    if algorithm in plugins:
-        return plugins[algorithm].resolve_config(task_id, dict(overrides))
-    from mp3rl.algorithms import registry
-
-    return registry.resolve_config(algorithm, task_id, dict(overrides))
+    return provider(algorithm).resolve_config(task_id, dict(overrides))
 
 
 def env_kwargs(algorithm: str, config: Any) -> dict[str, Any]:
     """Keyword arguments for ``mp3rl.envs.make(task_id, **kwargs)`` (MP type, replan_every, MP overrides)."""
-    plugins = load_plugins()
-    if algorithm in plugins:
-        return dict(plugins[algorithm].env_kwargs(config))
-    from mp3rl.algorithms import registry
-
-    return dict(registry.env_kwargs(algorithm, config))
+    return dict(provider(algorithm).env_kwargs(config))
 
 
 def make_algorithm(algorithm: str, obs_space: Any, action_space: Any, config: Any, seed: int) -> Any:
     """A fresh :class:`mp3rl.algorithms.base.Algorithm` for the given spaces."""
-    plugins = load_plugins()
-    if algorithm in plugins:
-        return plugins[algorithm].make_algorithm(obs_space, action_space, config, seed)
-    from mp3rl.algorithms import registry
-
-    return registry.make_algorithm(algorithm, obs_space, action_space, config, seed)
+    return provider(algorithm).make_algorithm(obs_space, action_space, config, seed)
 
 
 @dataclasses.dataclass(frozen=True)

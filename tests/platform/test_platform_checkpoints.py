@@ -81,6 +81,23 @@ def test_a_plugin_module_that_does_not_import_fails_loudly(monkeypatch):
         algorithm_catalog.load_plugins()
 
 
+def test_the_catalog_looks_every_algorithm_up_in_one_table():
+    """The registry's rows and the plugins' providers, one table: names, configs, env kwargs and builds."""
+    from mp3rl.algorithms import registry
+
+    table = algorithm_catalog.providers()
+    plugins = algorithm_catalog.load_plugins()  # conftest names plugin_algorithms
+    assert list(table) == list(registry.ALGORITHM_NAMES) + [n for n in plugins if n not in registry.ALGORITHMS]
+    assert algorithm_catalog.algorithm_names() == tuple(table)
+    assert table["mp3"] is registry.ALGORITHMS["mp3"] and plugins
+    assert all(table[name] is provider for name, provider in plugins.items())
+    config = algorithm_catalog.resolve_config("mp3-bb", "mp3rl/PointReach-v0", {})
+    assert config == registry.resolve_config("mp3-bb", "mp3rl/PointReach-v0", {})
+    assert algorithm_catalog.env_kwargs("mp3-bb", config) == registry.env_kwargs("mp3-bb", config)
+    with pytest.raises(ValueError, match="unknown algorithm 'nope'; allowed: mp3, mp3-bb, .*, cmore, "):
+        algorithm_catalog.env_kwargs("nope", config)
+
+
 def test_train_rerun_sets_an_unreadable_newest_checkpoint_aside_and_continues_from_the_one_before(tmp_path, capsys):
     """``mp3rl train`` run again (platform/train.py): the newest checkpoint cut in half is set aside with a message
     naming it, and the trial continues from the previous one (as a Tune retry does), not from nothing."""
