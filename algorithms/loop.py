@@ -30,6 +30,7 @@ import numpy as np
 
 from mp3rl.algorithms.base import Algorithm
 from mp3rl.algorithms.sampling import EnvSource, RolloutWorker
+from mp3rl.analysis import run_schema as schema
 
 
 @dataclass
@@ -41,9 +42,9 @@ class TrainLog:
         eval_return: mean undiscounted return of the evaluation episodes.
         eval_success: mean success of the evaluation episodes, ``None`` for tasks that report no success.
         eval_metrics: mean over the evaluation episodes of each ``info["episode_metrics"]`` entry.
-        metrics: one dict per iteration: ``algorithm.update``'s metrics plus ``train/return``,
-            ``train/episode_length``, ``train/success_rate`` (episodes that ended in the iteration's batch, where
-            any did), ``env_steps`` and ``iteration``.
+        metrics: one dict per iteration, :func:`iteration_metrics` (``algorithm.update``'s metrics, the training
+            episodes' return, length and success, env steps and iteration, under the names of
+            :mod:`mp3rl.analysis.run_schema`).
         wall_s: wall-clock seconds of the whole call.
     """
 
@@ -57,6 +58,35 @@ class TrainLog:
 
 def _mean(values: list[float]) -> float:
     return float(np.mean(values))
+
+
+def iteration_metrics(
+    update_metrics: dict[str, float], stats: list[dict[str, Any]], env_steps: int, iteration: int
+) -> dict[str, float]:
+    """What one iteration measured of its learning, under the names a trial logs (:mod:`mp3rl.analysis.run_schema`).
+
+    Args:
+        update_metrics: ``algorithm.update``'s metrics (any of ``run_schema.TRAIN_KEYS`` among them is dropped:
+            those are computed here, from the episodes).
+        stats: the ``RolloutWorker.sample`` statistics of each worker of the iteration.
+        env_steps, iteration: the totals after the iteration.
+
+    Returns:
+        the update metrics, then the mean return and length in env steps of the training episodes that ended in
+        the iteration's batch (where any did), their success rate (where any reports one), env steps and
+        iteration.
+    """
+    metrics = {k: v for k, v in update_metrics.items() if k not in schema.TRAIN_KEYS}
+    returns = [r for s in stats for r in s["episode_returns"]]
+    successes = [x for s in stats for x in s["episode_successes"]]
+    if returns:
+        metrics[schema.TRAIN_RETURN] = _mean(returns)
+        metrics[schema.TRAIN_EPISODE_LENGTH] = _mean([x for s in stats for x in s["episode_lengths"]])
+    if successes:
+        metrics[schema.TRAIN_SUCCESS_RATE] = _mean(successes)
+    metrics[schema.ENV_STEPS_METRIC] = float(env_steps)
+    metrics[schema.ITERATION_METRIC] = float(iteration)
+    return metrics
 
 
 def summarize_episodes(episodes: list[dict[str, Any]]) -> tuple[float, float | None, dict[str, float]]:
@@ -130,17 +160,11 @@ def train(
         evaluate()
         while steps < env_steps:
             batch, stats = worker.sample(weights, iteration, decisions_per_env, num_envs)
-            metrics = dict(algorithm.update(batch))
+            update_metrics = algorithm.update(batch)
             steps += stats["env_steps"]
             iteration += 1
             weights = algorithm.policy_weights()
-            if stats["episode_returns"]:
-                metrics["train/return"] = _mean(stats["episode_returns"])
-                metrics["train/episode_length"] = _mean(stats["episode_lengths"])
-            if stats["episode_successes"]:
-                metrics["train/success_rate"] = _mean(stats["episode_successes"])
-            metrics["env_steps"] = float(steps)
-            metrics["iteration"] = float(iteration)
+            metrics = iteration_metrics(update_metrics, [stats], steps, iteration)
             log.metrics.append(metrics)
             if callback is not None:
                 callback(iteration, metrics)

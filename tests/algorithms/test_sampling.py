@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from mp3rl.algorithms.base import SampleKind
-from mp3rl.algorithms.loop import train
+from mp3rl.algorithms.loop import iteration_metrics, train
 from mp3rl.algorithms.registry import make_algorithm, resolve_config
 from mp3rl.algorithms.sampling import EVAL_STREAM, RolloutWorker, derived_seed, make_env
 
@@ -177,6 +177,27 @@ def test_train_evaluates_with_the_workers_contexts_and_counts_env_steps():
     assert log.env_steps == [0, 36, 54]  # before training, after iteration 2 (eval_every), after the last
     assert per_iteration == 18 and len(log.eval_success) == 3 and log.eval_success[0] is None
     assert all("train/return" in m for m in log.metrics)
+
+
+def test_iteration_metrics_pool_the_workers_episodes_under_the_run_schema_names():
+    from mp3rl.analysis import run_schema as schema
+
+    stats = [
+        {"episode_returns": [1.0, 2.0], "episode_lengths": [4, 6], "episode_successes": [1.0, 0.0]},
+        {"episode_returns": [6.0], "episode_lengths": [8], "episode_successes": [1.0]},
+    ]
+    update = {"loss": 0.5, schema.TRAIN_RETURN: -99.0}  # the episodes decide the train keys, not the update
+    metrics = iteration_metrics(update, stats, 54, 3)
+    assert metrics == {
+        "loss": 0.5,
+        schema.TRAIN_RETURN: 3.0,
+        schema.TRAIN_EPISODE_LENGTH: 6.0,
+        schema.TRAIN_SUCCESS_RATE: 2 / 3,
+        schema.ENV_STEPS_METRIC: 54.0,
+        schema.ITERATION_METRIC: 3.0,
+    }
+    none_ended = [{"episode_returns": [], "episode_lengths": [], "episode_successes": []}]
+    assert iteration_metrics({"loss": 0.5}, none_ended, 18, 1) == {"loss": 0.5, "env_steps": 18.0, "iteration": 1.0}
 
 
 @pytest.mark.parametrize(
