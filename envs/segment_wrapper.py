@@ -452,10 +452,19 @@ def _horizon(env: gym.Env, episode_steps: int | None) -> int:
 
 
 def _replan_every(segment: SegmentConfig, episode_steps: int) -> int:
-    """k (at most T; ``replan_every=None`` is T), after checking the segment settings' ranges."""
+    """k in env steps (``replan_every=None`` is T), after checking the segment settings' ranges.
+
+    A k above T is refused, as the sweep validation refuses it: no plan can be longer than the episode, and a clamp
+    would record a k that never ran (the paper's black-box setting is k = T, ``replan_every=None``).
+    """
     k = segment.replan_every if segment.replan_every is not None else episode_steps
     if int(k) != k or k < 1:
         raise ValueError(f"segment.replan_every must be a positive integer (env steps) or None, got {k!r}")
+    if k > episode_steps:
+        raise ValueError(
+            f"segment.replan_every must be at most the episode length T = {episode_steps} env steps, got {k!r}; "
+            "None is black-box (k = T)"
+        )
     if segment.max_plans is not None and (int(segment.max_plans) != segment.max_plans or segment.max_plans < 1):
         raise ValueError(f"segment.max_plans must be a positive integer or None, got {segment.max_plans!r}")
     if not 0.0 < segment.gamma <= 1.0:
@@ -464,7 +473,7 @@ def _replan_every(segment: SegmentConfig, episode_steps: int) -> int:
         raise ValueError(
             f"segment.tracking_error_threshold must be > 0 or None, got {segment.tracking_error_threshold}"
         )
-    return min(int(k), episode_steps)
+    return int(k)
 
 
 def _watched_indices(task, watch, obs_dim: int) -> np.ndarray | None:

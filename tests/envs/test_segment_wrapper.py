@@ -360,6 +360,10 @@ def test_make_overrides_and_errors():
         envs.make("mp3rl/PointReach-v0", mp="vmp")
     with pytest.raises(ValueError, match="replan_every"):
         envs.make("mp3rl/PointReach-v0", mp="prodmp", replan_every=0)
+    # k > T is refused, as the sweep validation refuses it (no clamp: the recorded k would not be the one run)
+    assert envs.make("mp3rl/PointReach-v0", mp="prodmp", replan_every=50).replan_every == 50
+    with pytest.raises(ValueError, match=r"segment.replan_every must be at most the episode length T = 50 .* got 51"):
+        envs.make("mp3rl/PointReach-v0", mp="prodmp", replan_every=51)
     with pytest.raises(ValueError, match="controller.type"):
         envs.make("mp3rl/PointReach-v0", mp="prodmp", controller={"type": "impedance"})
     with pytest.raises(ValueError, match="replan_on_obs_change"):
