@@ -332,8 +332,37 @@ def _metric_history(client, run_id: str, metric: str) -> list[tuple[int, float]]
     return [(step, value) for step, (_, value) in sorted(latest.items())]
 
 
-#: URI schemes of MLflow's SQL stores, whose metric table :func:`_metric_histories_sql` reads in bulk.
+#: URI schemes of MLflow's SQL stores, whose tables :func:`_stored_runs_sql` and :func:`_metric_histories_sql` read
+#: in bulk.
 SQL_SCHEMES = ("sqlite", "postgresql", "mysql", "mssql")
+
+
+def _is_sql_store(uri: str) -> bool:
+    return uri.split(":", 1)[0].split("+", 1)[0] in SQL_SCHEMES
+
+
+# One way per need, by store: a SQL store's tables are read in bulk (the speed copy: one query per table, or per
+# metric and 500 runs), a tracking server through the MLflow client (one request per page of runs, or per run and
+# metric). tests/analysis/test_analysis_loading.py holds the two to the same frames on one store.
+def _stored_runs(client: Any, uri: str, experiment_id: str, metrics: Sequence[str]) -> list[_StoredRun]:
+    """Every active run of one experiment, with what the analysis reads of it."""
+    if _is_sql_store(uri):
+        return _stored_runs_sql(uri, experiment_id, metrics)
+    return [_StoredRun.of(run) for run in _search_all_runs(client, experiment_id)]
+
+
+def _metric_histories(
+    client: Any, uri: str, jobs: Sequence[tuple[str, str]], max_workers: int
+) -> list[list[tuple[int, float]]]:
+    """The :func:`_metric_history` of each ``(run_id, metric)`` of ``jobs``, in order."""
+    if _is_sql_store(uri):
+        bulk = {
+            metric: _metric_histories_sql(uri, [run_id for run_id, m in jobs if m == metric], metric)
+            for metric in dict.fromkeys(m for _, m in jobs)
+        }
+        return [bulk[metric][run_id] for run_id, metric in jobs]
+    with ThreadPoolExecutor(max_workers=max(1, max_workers)) as pool:
+        return list(pool.map(lambda job: _metric_history(client, *job), jobs))
 
 
 def _metric_histories_sql(
@@ -389,7 +418,6 @@ def load_runs(
         raise AnalysisInputError("metrics: give at least one metric name, e.g. 'eval/success_rate'")
     uri = resolve_tracking_uri(tracking_uri)
     client = MlflowClient(tracking_uri=uri)
-    sql_store = uri.split(":", 1)[0].split("+", 1)[0] in SQL_SCHEMES
     rows, runs_by_id = [], {}
     for sweep in dict.fromkeys(sweeps):
         experiment = client.get_experiment_by_name(sweep)
@@ -398,11 +426,7 @@ def load_runs(
             raise AnalysisInputError(
                 f"sweep {sweep!r}: no MLflow experiment of that name; experiments in the store: {names}"
             )
-        if sql_store:  # only what the analysis uses, straight from the tables
-            stored = _stored_runs_sql(uri, experiment.experiment_id, metrics)
-        else:
-            stored = [_StoredRun.of(run) for run in _search_all_runs(client, experiment.experiment_id)]
-        for run in stored:
+        for run in _stored_runs(client, uri, experiment.experiment_id, metrics):
             rows.append(_run_row(sweep, run))
             runs_by_id[run.run_id] = run
     runs = pd.DataFrame(rows, columns=list(RUN_COLUMNS) if not rows else None)
@@ -428,15 +452,7 @@ def load_runs(
         for metric in metrics
         if metric in runs_by_id[row.run_id].metric_keys
     ]
-    if sql_store:  # a database: one query per metric and 500 runs
-        bulk = {
-            metric: _metric_histories_sql(uri, [row.run_id for row, m in jobs if m == metric], metric)
-            for metric in metrics
-        }
-        histories = [bulk[metric][row.run_id] for row, metric in jobs]
-    else:  # a tracking server: one request per run and metric, in threads
-        with ThreadPoolExecutor(max_workers=max(1, max_workers)) as pool:
-            histories = list(pool.map(lambda job: _metric_history(client, job[0].run_id, job[1]), jobs))
+    histories = _metric_histories(client, uri, [(row.run_id, metric) for row, metric in jobs], max_workers)
     records = []
     for (row, metric), history in zip(jobs, histories):
         for step, value in history:

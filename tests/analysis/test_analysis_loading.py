@@ -134,6 +134,19 @@ def test_ablation_table_median_and_std_over_seeds(demo_data):
             assert table.loc[(k, n), "task"] == BOX_TASK and table.loc[(k, n), "n_runs"] == 3
 
 
+def test_a_sql_stores_bulk_reads_equal_the_mlflow_clients(demo_data, synthetic_store, monkeypatch):
+    """The SQL tables are read in bulk for speed; the MLflow client's answers on the same store are the reference."""
+    from mp3rl.analysis import loading
+
+    if not loading._is_sql_store(synthetic_store.uri):
+        pytest.skip("a tracking server is read through the client only")
+    monkeypatch.setattr(loading, "SQL_SCHEMES", ())  # every read through the client
+    through_client = load_runs(["demo", "mw", "abl"], METRIC, tracking_uri=synthetic_store.uri)
+    pd.testing.assert_frame_equal(through_client.runs, demo_data.runs)
+    pd.testing.assert_frame_equal(through_client.history, demo_data.history)
+    assert len(demo_data.history) > 0
+
+
 def test_unknown_sweep_and_missing_store_are_refused(synthetic_store, tmp_path):
     with pytest.raises(AnalysisInputError, match=r"sweep 'nope'.*experiments in the store: .*'demo'"):
         load_runs(["demo", "nope"], METRIC, tracking_uri=synthetic_store.uri)
