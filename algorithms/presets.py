@@ -48,6 +48,7 @@ _TRPL = dict(obs_clip=None)  # step-based TRPL: normalised observations, "observ
 _PROMP = dict(num_basis=5, num_basis_zero_start=1)  # the black-box columns' ProMP: 5 basis, 1 zero basis
 _BB_PROMP = dict(_PROMP, mp_type="promp")  # MP3-BB(-PPO), whose configs default to the ProDMP
 _MP3 = dict(epochs=20, use_critic=True)  # replanning MP3 of tables 2 and 6 (MP3Config's defaults are MP3-BB's)
+_BB_CRITIC = dict(use_critic=True, epochs_critic=100)  # the black-box columns of tables 2 and 6 with a critic
 
 # The test table's shared rows: the step-based policy-gradient columns and the replanning MP3 columns (TRPL and PPO
 # objective).
@@ -86,10 +87,9 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         ),
         "mp3-bb-ppo": dict(
             _BB_PROMP,
+            **_BB_CRITIC,
             num_samples=160,
             lr=1e-4,
-            use_critic=True,
-            epochs_critic=100,
             lr_critic=1e-4,
             hidden_layers=(128, 128),
         ),
@@ -165,21 +165,19 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         ),
         "mp3-bb-ppo": dict(
             _BB_PROMP,
+            **_BB_CRITIC,
             num_samples=200,
             lr=1e-4,
-            use_critic=True,
-            epochs_critic=100,
             lr_critic=1e-4,
             num_basis=3,
             **_hidden([256]),
         ),
         "mp3-bb": dict(
             _BB_PROMP,
+            **_BB_CRITIC,
             num_samples=200,
             eps_mean=0.0005,
             eps_cov=0.00005,
-            use_critic=True,
-            epochs_critic=100,
             trust_region_loss_weight=25.0,
             activation="relu",
             num_basis=3,
