@@ -51,7 +51,7 @@ def provenance_table(runs: pd.DataFrame) -> pd.DataFrame:
     table = []
     for tags, rows in groups:
         commit = tags.get(schema.GIT_COMMIT_TAG)
-        row = {"commit": _short(commit), "dirty": tags.get(schema.DIRTY_TAG, "-")}
+        row: dict[str, str | int] = {"commit": _short(commit), "dirty": tags.get(schema.DIRTY_TAG, "-")}
         for key in shown + extra:
             name = key[len(schema.TAG_PREFIX) :] if key.startswith(schema.TAG_PREFIX) else key
             row[name] = tags.get(key, "-")
@@ -65,7 +65,7 @@ def mixing_warnings(runs: pd.DataFrame) -> list[str]:
     """One line per experiment whose usable runs mix commits, dirty trees or library / kernel versions, and one
     for runs that continued after an approximate resume (fresh env seeds after a restore)."""
     usable = _usable(runs)
-    lines = []
+    lines: list[str] = []
     if usable.empty or "provenance" not in usable:
         return lines
     for experiment, rows in usable.groupby("experiment", sort=True):
