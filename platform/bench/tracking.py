@@ -221,6 +221,7 @@ class CallStats:
     lock: threading.Lock = field(default_factory=threading.Lock)
     calls: list[tuple[float, float, bool]] = field(default_factory=list)
     names: list[str] = field(default_factory=list)  # the client method of each entry of calls
+    iterations: int = 0  # iterations handed over by every trial, those still running at the cut-off included
 
     def add(self, start: float, latency: float, ok: bool, name: str = "") -> None:
         with self.lock:
@@ -315,6 +316,8 @@ def simulated_trial(
             w = time.perf_counter()
             tracker.log([(step, values)])
             result.steps.append(step)
+            with stats.lock:
+                stats.iterations += 1
             if it % checkpoint_every == 0:
                 tracker.flush()
                 tracker.set_tag(CHECKPOINT_TAG, it)
@@ -437,13 +440,14 @@ def run_load(
         "p50_s": float(np.percentile(latencies, 50)),
         "p99_s": float(np.percentile(latencies, 99)),
         "failed_attempts": failed_attempts,
-        "failed_trials": sum(1 for r in results if r.error is not None) + unfinished,
+        "failed_trials": sum(1 for r in results if r.error is not None),
         "unfinished": unfinished,
         "errors": sorted({r.error for r in results if r.error})[:3],
-        "iterations": sum(len(r.steps) for r in results),
+        "iterations": stats.iterations,
         "waited_share": waited / loop_wall if loop_wall else 0.0,
         "missing": problems,
-        "all_written": not problems and not unfinished and all(r.error is None for r in results),
+        # None: not checked, trials were still running at the cut-off
+        "all_written": None if unfinished else not problems and all(r.error is None for r in results),
         "cpu_s": cpu,
         "server_cpu_s": server_s["server"] if server0 is not None else float("nan"),
         "database_cpu_s": server_s["database"] if server0 is not None else float("nan"),
@@ -454,6 +458,11 @@ def run_load(
         "server_ms_per_call": 1000 * sum(server_s.values()) / max(1, len(calls)) if server0 else float("nan"),
         "load_avg": os.getloadavg()[0],  # the machine's 1-minute load at the end: the run's last minute
     }
+
+
+def written(r: dict[str, Any]) -> str:
+    """``yes`` / ``NO`` / ``not checked`` (trials were still running when the load was cut off)."""
+    return "not checked" if r["all_written"] is None else "yes" if r["all_written"] else "NO"
 
 
 def method_line(r: dict[str, Any]) -> str:
@@ -472,18 +481,19 @@ def print_load(rows: list[dict[str, Any]], iteration_s: float) -> None:
     )
     print(
         f"{'trials':>7} {'wall s':>7} {'calls':>7} {'calls/s':>8} {'p50 s':>7} {'p99 s':>7} {'failed':>7} "
-        f"{'failed':>7} {'iters':>7} {'loop':>6} {'bench':>6} {'server':>7} {'server':>7}  all written"
+        f"{'failed':>7} {'running':>7} {'iters':>7} {'loop':>6} {'bench':>6} {'server':>7} {'server':>7}  all written"
     )
     print(
-        f"{'':>7} {'':>7} {'':>7} {'':>8} {'':>7} {'':>7} {'calls':>7} {'trials':>7} {'':>7} {'waits':>6} {'CPU s':>6} "
+        f"{'':>7} {'':>7} {'':>7} {'':>8} {'':>7} {'':>7} {'calls':>7} {'trials':>7} {'at end':>7} {'':>7} {'waits':>6} {'CPU s':>6} "
         f"{'CPU s':>7} {'ms/call':>7}"
     )
     for r in rows:
         print(
             f"{r['trials']:>7}{'' if r['background'] else ' (sync)'} {r['wall_s']:>7.1f} {r['calls']:>7} {r['calls_per_s']:>8.1f} {r['p50_s']:>7.3f} "
-            f"{r['p99_s']:>7.3f} {r['failed_attempts']:>7} {r['failed_trials']:>7} {r['iterations']:>7} "
+            f"{r['p99_s']:>7.3f} {r['failed_attempts']:>7} {r['failed_trials']:>7} {r['unfinished']:>7} "
+            f"{r['iterations']:>7} "
             f"{100 * r['waited_share']:>5.1f}% {r['cpu_s']:>6.0f} {r['server_cpu_s'] + r['database_cpu_s']:>7.0f} "
-            f"{r['server_ms_per_call']:>7.1f}  {'yes' if r['all_written'] else 'NO'}"
+            f"{r['server_ms_per_call']:>7.1f}  {written(r)}"
         )
         for line in r["errors"] + r["missing"][:5]:
             print(f"{'':>9}{line}")
@@ -495,7 +505,9 @@ def print_load(rows: list[dict[str, Any]], iteration_s: float) -> None:
         figure(f"tracking.load.{n}.failed_calls", r["failed_attempts"], "calls")
         figure(f"tracking.load.{n}.failed_trials", r["failed_trials"], "trials")
         figure(f"tracking.load.{n}.loop_wait_share", r["waited_share"], "fraction")
-        figure(f"tracking.load.{n}.all_written", float(r["all_written"]), "bool")
+        figure(f"tracking.load.{n}.unfinished_trials", r["unfinished"], "trials")
+        if r["all_written"] is not None:
+            figure(f"tracking.load.{n}.all_written", float(r["all_written"]), "bool")
         if r["server_cpu_s"] == r["server_cpu_s"]:  # known (not NaN): the server was started here
             figure(f"tracking.load.{n}.server_cpu_ms_per_call", r["server_ms_per_call"], "ms")
 
@@ -528,9 +540,9 @@ def run_trial(
     the tracker's flush), in a sweep of its own (``name`` tells the runs of one call apart: the fast and the delayed
     server write into the same store, and a sweep whose trial is FINISHED already is not trained again); returns env
     steps/s over iterations 2..n-1, the whole trial's wall time and the time its checkpoints' saves took."""
+    from mp3rl.platform.ray_cluster import init_ray
     from mp3rl.platform.sweep_spec import validate_sweep
     from mp3rl.platform.trial import TrialSession, TrialSettings
-    from mp3rl.platform.tune_sweep import init_ray
 
     doc = delay_sweep_document(uri, out, iterations, checkpoint_every)
     doc["name"] += f"-{seed}-{'bg' if background else 'sync'}{'-' + name if name else ''}"
@@ -541,7 +553,21 @@ def run_trial(
     session = TrialSession(sweep.spec.name, trial, TrialSettings.of(sweep.spec), uri)
     session.tracker.background = background
     start_s = time.perf_counter() - t_start
-    marks: list[tuple[float, int]] = []
+    waited = [0.0]  # seconds the loop spent in the tracker's log (hand-over) and flush (checkpoints)
+
+    def timed(call):
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return call(*args, **kwargs)
+            finally:
+                waited[0] += time.perf_counter() - t
+
+        return wrapper
+
+    session.tracker.log = timed(session.tracker.log)
+    session.tracker.flush = timed(session.tracker.flush)
+    marks: list[tuple[float, int, float]] = []
     it, save_s = 0, 0.0
     try:
         while not session.done:
@@ -551,7 +577,7 @@ def run_trial(
                 t = time.perf_counter()
                 session.save(out / "runs" / f"{doc['name']}-checkpoint_{it:06d}")  # flushes the tracker first
                 save_s += time.perf_counter() - t
-            marks.append((time.perf_counter(), session.env_steps))
+            marks.append((time.perf_counter(), session.env_steps, waited[0]))
     finally:
         session.close()
     wall = time.perf_counter() - t_start
@@ -559,8 +585,9 @@ def run_trial(
         raise RuntimeError(
             f"trial {doc['name']}: {len(marks)} iterations ran, the loop's rate needs 3 (--trial-iterations)"
         )
-    (t1, s1), (t2, s2) = marks[0], marks[-2]
+    (t1, s1, w1), (t2, s2, w2) = marks[0], marks[-2]
     return {
+        "tracking_share": (w2 - w1) / (t2 - t1),
         "steps_per_s": (s2 - s1) / (t2 - t1),
         "steps_per_s_without_saves": (s2 - s1) / max(t2 - t1 - save_s, 1e-9),
         "wall_s": wall,
@@ -610,6 +637,8 @@ def run_delay(
             "delayed_without_saves": float(np.median([x["steps_per_s_without_saves"] for x in got[(mode, True)]])),
             "delayed_save": float(np.median([x["save_s"] for x in got[(mode, True)]])),
             "delayed_loop": float(np.median([x["loop_s"] for x in got[(mode, True)]])),
+            "fast_tracking_share": float(np.median([x["tracking_share"] for x in got[(mode, False)]])),
+            "delayed_tracking_share": float(np.median([x["tracking_share"] for x in got[(mode, True)]])),
             "rounds": rounds,
             "delay_s": delay_s,
             "iterations": iterations,
@@ -618,6 +647,12 @@ def run_delay(
         }
         for mode in modes
     }
+
+
+def tracking_bound_ratio(r: dict[str, Any]) -> float:
+    """Delayed / fast env steps/s if the two trials differed only in the time their loops spent in the tracker:
+    ``(1 - delayed share) / (1 - fast share)``; unlike the measured ratio, other work on the machine cancels out."""
+    return (1.0 - r["delayed_tracking_share"]) / (1.0 - r["fast_tracking_share"])
 
 
 def print_delay(res: dict[bool, dict[str, float]], delay_s: float) -> None:
@@ -635,7 +670,14 @@ def print_delay(res: dict[bool, dict[str, float]], delay_s: float) -> None:
             f"time: {r['fast_without_saves']:.0f} -> {r['delayed_without_saves']:.0f} env steps/s = "
             f"{r['delayed_without_saves'] / r['fast_without_saves']:.3f}"
         )
+        print(
+            f"  {'':>10}  time in the tracker (hand-overs, flushes) over the loop: {100 * r['fast_tracking_share']:.2f}% "
+            f"-> {100 * r['delayed_tracking_share']:.2f}%: the delayed server costs the loop "
+            f"{100 * (r['delayed_tracking_share'] - r['fast_tracking_share']):.2f}% of its time, a ratio of "
+            f"{tracking_bound_ratio(r):.3f} whatever the machine's load"
+        )
         figure(f"tracking.delay.{name}.delayed_save_s", r["delayed_save"], "s")
+        figure(f"tracking.delay.{name}.tracking_bound_ratio", tracking_bound_ratio(r), "ratio")
         figure(f"tracking.delay.{name}.steps_per_s_ratio", ratio, "ratio")
         figure(f"tracking.delay.{name}.fast_steps_per_s", r["fast"], "steps/s")
         figure(f"tracking.delay.{name}.delayed_steps_per_s", r["delayed"], "steps/s")
@@ -805,17 +847,31 @@ Generated by `mp3rl bench tracking --page docs/benchmarks-tracking.md` (each run
 ran and keeps the others; the command line of each section is in it). What is measured and how: the docstring of
 `platform/bench/tracking.py`. How many trials one server holds and when to add servers: `docs/cluster.md`.
 
-The machine: 2 CPU cores and 23 GiB of memory **shared with several other agents' work** (test suites, sweeps,
-benchmarks) while these figures were taken; the 1-minute load average at the end of each row is printed beside it. A
-load of 20-40 on 2 cores means this benchmark, the server and PostgreSQL got a small share of the CPUs: the figures
-are lower bounds of what the same server does on a machine of its own, not benchmarks of it.
+Each section names the machine it ran on. The figures below were taken on a 2-core machine **shared with several
+other agents' work** (test suites, sweeps, benchmarks); the 1-minute load average at the end of each row is printed
+beside it. A load of 20-50 on 2 cores means this benchmark, the server and PostgreSQL together got a small share of
+the CPUs: the latencies and rates are lower bounds of what the same server does on a machine of its own; the server's
+CPU time per call is the figure that carries over (it grows somewhat under contention too).
 """
+
+
+def provenance() -> str:
+    """One line: the machine, its memory, the date and the commit of a section (``mp3rl bench --write``'s)."""
+    import psutil
+
+    from mp3rl.platform.bench.page import Where
+
+    where = Where.here()
+    memory = psutil.virtual_memory().total / 2**30
+    return f"Measured {where.date} on {where.machine}, {memory:.0f} GiB memory, commit {where.commit}."
 
 
 def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by: str) -> str:
     """The load part as Markdown: one table row per trial count."""
     lines = [
         "## Load: N simulated trials against one server",
+        "",
+        provenance(),
         "",
         f"`mp3rl bench tracking --skip delay,report --trials {','.join(str(r['trials']) for r in rows)} "
         f"--iteration-s {args.iteration_s:g} --duration-s {args.duration_s:g}`; server: {served_by}. Each trial: the "
@@ -824,16 +880,16 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
         f"iterations, a {args.checkpoint_kb} KiB final upload, FINISHED. Calls: every attempt of the retrying client; "
         "loop waits: the share of the trials' wall time spent in tracker calls (hand-overs, checkpoint flushes).",
         "",
-        "| trials | writes | calls | calls/s | p50 s | p99 s | failed calls | failed trials | iterations | loop waits "
-        "| server CPU ms per call | all written | load avg |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
+        "| trials | writes | calls | calls/s | p50 s | p99 s | failed calls | failed trials | running at the cut-off "
+        "| iterations | loop waits | server CPU ms per call | all written | load avg |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['trials']} | {'background' if r['background'] else 'sync'} | {r['calls']} | {r['calls_per_s']:.1f} "
-            f"| {r['p50_s']:.3f} | {r['p99_s']:.3f} | {r['failed_attempts']} | {r['failed_trials']} | "
+            f"| {r['p50_s']:.3f} | {r['p99_s']:.3f} | {r['failed_attempts']} | {r['failed_trials']} | {r['unfinished']} | "
             f"{r['iterations']} | {100 * r['waited_share']:.1f}% | {r['server_ms_per_call']:.1f} | "
-            f"{'yes' if r['all_written'] else 'NO'} | "
+            f"{written(r)} | "
             f"{r['load_avg']:.0f} |"
         )
     lines.append("")
@@ -850,21 +906,24 @@ def delay_section(res: dict[bool, dict[str, Any]]) -> str:
     lines = [
         "## Delay: one real trial, fast server vs every call held",
         "",
+        provenance(),
+        "",
         f"`mp3rl bench tracking --skip load,report --delay-s {any_r['delay_s']:g} --delay-rounds {any_r['rounds']} "
         f"--trial-iterations {any_r['iterations']} --trial-checkpoint-every {any_r['checkpoint_every']}`: PPO on "
         f"{DEMO_TASK} (one rollout actor of 8 envs), env steps/s over iterations 2..n-1 (checkpoints included, each "
         "flushing the tracker before it is declared), medians over the rounds; the goal is delayed >= 95 % of fast.",
         "",
         "| writes | fast steps/s | delayed steps/s | delayed / fast | checkpoint saves fast -> delayed | share of the "
-        "delayed loop | delayed / fast without the saves' time | load avg |",
-        "|---|---:|---:|---:|---|---:|---:|---:|",
+        "delayed loop | loop time in the tracker fast -> delayed | delayed / fast from that time alone | load avg |",
+        "|---|---:|---:|---:|---|---:|---|---:|---:|",
     ]
     for background, r in res.items():
         lines.append(
             f"| {'background' if background else 'sync'} | {r['fast']:.0f} | {r['delayed']:.0f} | "
             f"{r['delayed'] / r['fast']:.3f} | {r['fast_save']:.2f} -> {r['delayed_save']:.2f} s | "
             f"{100 * r['delayed_save'] / r['delayed_loop']:.1f}% | "
-            f"{r['delayed_without_saves'] / r['fast_without_saves']:.3f} | {r['load_avg']:.0f} |"
+            f"{100 * r['fast_tracking_share']:.2f}% -> {100 * r['delayed_tracking_share']:.2f}% | "
+            f"{tracking_bound_ratio(r):.3f} | {r['load_avg']:.0f} |"
         )
     return "\n".join(lines)
 
@@ -875,6 +934,8 @@ def report_section(r: dict[str, Any], target_runs: int = 8000) -> str:
     full_points = target_runs * r["iterations"] * keys
     lines = [
         "## Report: `mp3rl report` on a Meta-World-sized store",
+        "",
+        provenance(),
         "",
         f"`mp3rl bench tracking --skip load,delay --report-runs {r['runs']} --report-iterations {r['iterations']} "
         f"--report-full-share {r['full_share']:g}`: a SQLite store of {r['runs']:,} FINISHED runs x "
