@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from mp3rl.algorithms.loop import iteration_metrics
 from mp3rl.analysis import run_schema as schema
 from mp3rl.platform import algorithm_catalog, checkpoints
 from mp3rl.platform.rollout import peak_rss_mb
@@ -389,17 +390,8 @@ class TrialLoop:
         self.env_steps += sampled
         self.weights_ref = self.learner.policy_weights.remote()
 
-        metrics: dict[str, float] = {k: v for k, v in alg_metrics.items() if k not in schema.TRAIN_KEYS}
-        returns = [r for s in stats for r in s["episode_returns"]]
-        successes = [x for s in stats for x in s["episode_successes"]]
-        lengths = [x for s in stats for x in s["episode_lengths"]]
-        if returns:
-            metrics[schema.TRAIN_RETURN] = _mean(returns)
-            metrics[schema.TRAIN_EPISODE_LENGTH] = _mean(lengths)
-        if successes:
-            metrics[schema.TRAIN_SUCCESS_RATE] = _mean(successes)
-        metrics[schema.ENV_STEPS_METRIC] = float(self.env_steps)
-        metrics[schema.ITERATION_METRIC] = float(self.iteration)
+        # the learning metrics are the single-process loop's (one definition); the rest measures this trial's run
+        metrics = iteration_metrics(alg_metrics, stats, self.env_steps, self.iteration)
         metrics[schema.ACTOR_RESTARTS_METRIC] = float(self.actor_restarts)
         metrics[schema.RESAMPLED_BATCHES_METRIC] = float(self.actor_restarts - restarts_before)
         metrics[schema.EVAL_TIME_METRIC] = 0.0
