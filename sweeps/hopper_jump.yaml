@@ -1,7 +1,9 @@
 # Figure 4a-b: hopper jump, non-Markovian reward, the methods of table 4, 20 seeds
 # Hyperparameters: the presets of appendix F (table 4) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 10,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
-# Total: 140 trials x 10,000,000 = 1,400,000,000 env steps; estimated 116.7 CPU-hours at ~5,000 env steps/s per CPU incl. updates.
+# Total: 140 trials x 10,000,000 = 1,400,000,000 env steps.
+# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 12,804.1 CPU-hours at 5 CPUs per trial; 4d 09h wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
+# Cost per trial (measured by `mp3rl estimate`): hopper_jump ppo 7h 25m, hopper_jump trpl 6h 45m, hopper_jump sac 4d 09h, hopper_jump cmore 1h 28m, hopper_jump es 1h 28m, hopper_jump mp3-bb-ppo 2h 43m, hopper_jump mp3-bb 2h 51m
 # Run: mp3rl sweep sweeps/hopper_jump.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/hopper_jump.yaml)
 name: hopper-jump
 description: 'Figure 4a-b: hopper jump, non-Markovian reward, the methods of table 4, 20 seeds'
@@ -34,4 +36,4 @@ failure:
   max_failures: 3
 estimate:
   total_env_steps: 1400000000
-  cpu_hours: 116.7
+  cpu_hours: 12804.1
