@@ -330,9 +330,12 @@ class LocalPostgres:
 
 
 @contextlib.contextmanager
-def throwaway_postgres(port: int | None = None, prefix: str = "mp3rl-pg-", max_connections: int = 200):
-    """A :class:`LocalPostgres` in a new temp folder, started; stopped and deleted on exit (tests, trials)."""
+def throwaway_postgres(port: int | None = None, prefix: str = "mp3rl-pg-", max_connections: int | None = None):
+    """A :class:`LocalPostgres` in a new temp folder, started; stopped and deleted on exit (tests, trials).
+    ``max_connections``: default what a :class:`TrackingServer` of this machine's default size needs."""
     directory = tempfile.mkdtemp(prefix=prefix)
+    if max_connections is None:
+        max_connections = ServerSizing.for_machine().postgres_connections
     database = LocalPostgres(directory, port=port, max_connections=max_connections)
     try:
         yield database.start()

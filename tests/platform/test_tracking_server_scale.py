@@ -127,24 +127,45 @@ def test_server_workers_carry_the_pool_settings(sized_server):
     assert cmdline[cmdline.index("--workers") + 1] == str(sized_server.sizing.workers)
 
 
-@pytest.mark.full
-def test_64_simulated_trials_without_an_error_and_p99_within_5_s(sized_server, monkeypatch):
+@pytest.fixture(scope="module")
+def load_64(sized_server):
     """The platform's write pattern of 64 trials (run creation burst, 40 metrics per 1 s iteration, checkpoint
-    tags, final upload) for 20 s: no failed call, no failed trial, every write in the store, p99 <= 5 s."""
-    monkeypatch.setenv("MLFLOW_HTTP_POOL_MAXSIZE", "200")
-    row = bench.run_load(
-        sized_server.uri,
-        trials=64,
-        iteration_s=1.0,
-        iterations=600,
-        duration_s=20.0,
-        grace_s=300.0,
-        eval_every=1,
-        checkpoint_every=10,
-        checkpoint_kb=64,
-    )
+    tags, final upload) for 20 s against the server: the benchmark's row."""
+    before = os.environ.get("MLFLOW_HTTP_POOL_MAXSIZE")
+    os.environ["MLFLOW_HTTP_POOL_MAXSIZE"] = "200"  # one process holds all 64 trials' connections here
+    try:
+        row = bench.run_load(
+            sized_server.uri,
+            trials=64,
+            iteration_s=1.0,
+            iterations=600,
+            duration_s=20.0,
+            grace_s=300.0,
+            eval_every=1,
+            checkpoint_every=10,
+            checkpoint_kb=64,
+        )
+    finally:
+        if before is None:
+            os.environ.pop("MLFLOW_HTTP_POOL_MAXSIZE")
+        else:
+            os.environ["MLFLOW_HTTP_POOL_MAXSIZE"] = before
     summary = {k: row[k] for k in ("calls", "calls_per_s", "p50_s", "p99_s", "failed_attempts", "errors", "missing")}
-    summary["load"] = os.getloadavg()[0]
-    assert row["failed_attempts"] == 0 and row["failed_trials"] == 0, summary
+    return row, {**summary, "load": os.getloadavg()[0]}
+
+
+@pytest.mark.full
+def test_64_simulated_trials_without_an_error(load_64):
+    """The collapse of a one-worker server with MLflow's default pool is gone: no failed call or trial, every write
+    in the store."""
+    row, summary = load_64
+    assert row["failed_attempts"] == 0 and row["failed_trials"] == 0 and row["unfinished"] == 0, summary
     assert row["all_written"], summary
+
+
+@pytest.mark.full
+def test_64_simulated_trials_p99_within_5_s(load_64):
+    """The latency goal on a 2-core machine. It needs the machine's cores for the server: under other work (a load
+    average far above the cores) the server's share of them, and with it the latency, is the other work's."""
+    row, summary = load_64
     assert row["p99_s"] <= 5.0, summary
