@@ -56,19 +56,30 @@ class MPTaskEnv(Protocol):
 #   observation_groups: dict[str, list[int]]
 #       Named observation index groups (e.g. {"goal": [4, 5]}) that segment={"replan_on_obs_change": name} can use.
 #
+#   mp_state_views: (pos [mp_num_dof], vel [mp_num_dof]) or None
+#       Views that hold the controlled DoF's current state at all times (MuJoCo's qpos / qvel, never reallocated):
+#       the segment engine reads a lone env's state straight from them instead of copying mp_state after each step.
+#
 #   segment_hook(tasks: list of M envs of this class) -> hook          (a classmethod)
 #   segment_key: hashable
 #       The task's segment hook for the segment engine (mp3rl.envs.segment_batch), which tracks one planned segment
 #       of each of M envs of this class with equal segment_key in lockstep (M = 1: SegmentWrapper.step). A task
 #       without it gets the engine's StepHook: its own `step` at every env step (the generic path). The hook has
-#         begin(L) -> None                    before a segment of at most L env steps;
-#         step(i, active, actions [M, nu], pos [M, dof], vel [M, dof], rewards [M, L]) -> ended
-#                                             env step i of each env j in `active` (a list of indices) with its
-#                                             command actions[j]: write its measured position / velocity of the
-#                                             controlled DoF into pos[j] / vel[j] and, where it computes rewards per
-#                                             step, its reward into rewards[j, i]; return the envs whose episode
-#                                             ended (terminated or truncated) at this step (empty if none);
-#         end(lengths [M], actions [M, L, nu], rewards [M, L]) -> [(obs, info, terminated, truncated)] * M
+#         ctrl [M, nu], pos [M, dof], vel [M, dof]
+#                                             arrays fixed for the hook's life: the engine clips env j's command into
+#                                             ctrl[j] before each step and reads env j's measured position / velocity
+#                                             of the controlled DoF from pos[j] / vel[j] (at the segment start and
+#                                             after each step); one env may hand MuJoCo's own arrays (data.ctrl, its
+#                                             mp_state_views: segment_batch.state_arrays), M envs buffers it fills;
+#         begin(L, actions [M, >= L, nu], rewards [M, >= L]) -> None
+#                                             before a segment of at most L env steps: the engine's records (the
+#                                             actions are written after each step); pos / vel hold the start state;
+#         step(i, active) -> ended            env step i of each env j in `active` (a list of indices) with its
+#                                             command ctrl[j]: its state into pos[j] / vel[j] and, where the hook
+#                                             computes rewards per step, its reward into rewards[j, i]; returns the
+#                                             envs whose episode ended (terminated or truncated) at this step (empty
+#                                             if none);
+#         end(lengths [M]) -> [(obs, info, terminated, truncated)] * M
 #                                             env j took lengths[j] steps: write the rewards of its first lengths[j]
 #                                             steps not written per step and give what its last step's `step` would
 #                                             have returned.

@@ -8,12 +8,14 @@ of compatible envs with one tracker of M envs. Either way each env's segment is 
 
 Per env step i = 0 .. L-1 of the M plans, a :class:`SegmentTracker`
 
-1. computes the commands a_i = clip(f(q^d_{t+i+1}, q_{t+i})) of the M envs into its action record ``[M, L, nu]``: the
-   PD law once on the ``[M, dof]`` batch where the M controllers are PD controllers with the same gains (elementwise,
-   so each env's command is the one its own controller computes, bit for bit), else each env's controller;
-2. calls the task hook's ``step``: each env still running takes its env step with its command, and the hook writes the
-   measured position / velocity of the controlled DoF into the records ``[M, L, dof]`` (and a reward it computes per
-   step into the rewards ``[M, L]``);
+1. computes the commands a_i = clip(f(q^d_{t+i+1}, q_{t+i})) of the M envs into the hook's ``ctrl`` ``[M, nu]`` from
+   its measured state ``pos`` / ``vel`` ``[M, dof]``: the PD law once on the batch where the M controllers are PD
+   controllers with the same gains (elementwise, so each env's command is the one its own controller computes, bit
+   for bit), else each env's controller;
+2. calls the hook's ``step``: each env still running takes its env step with its command, and its measured state
+   lands in ``pos`` / ``vel`` (a reward the hook computes per step in the rewards record ``[M, L]``); the tracker
+   copies the commands and positions (and the velocities where a lane records them) into its records
+   ``[M, L, ...]``;
 3. ends an env's segment after this step when its episode ended (terminated / truncated), its plan is done, or, where
    the plan allows events, the tracking error ||q^d - q|| exceeds ``segment.tracking_error_threshold`` or a watched
    observation entry changed since the segment start.
@@ -26,6 +28,8 @@ The hook (the contract in :mod:`mp3rl.envs.mp_task`): a task class with ``segmen
 its envs (Reacher5d: only the physics per step, the rewards at the segment's end; box pushing: no observation or
 info per step). Every other env, and an env watched for observation changes (its observation is needed every step) or
 wrapped in gymnasium wrappers below the segment wrapper, gets :class:`StepHook`: each env's own ``step`` per env step.
+Which arrays a hook hands the engine is the hook's choice: one env with live views of its state hands MuJoCo's own
+(:func:`state_arrays`; Reacher5d also its ``data.ctrl``), so that nothing is copied between the engine and MuJoCo.
 
 Envs are tracked together (:func:`step_segments`) when their :func:`lane_key` is equal: the same task class and hook
 (``segment_key`` of a task with a hook), the same controller gains (PD) or controller class, and the same action
@@ -73,6 +77,8 @@ class Lane(NamedTuple):
         action_low, action_high: the env's action bounds ``[nu]``.
         tracking_error_threshold: ||q^d - q|| above which an event ends the segment, or None.
         watch: the observation indices whose change ends the segment, or None.
+        record_velocity: whether the segment's measured velocities are recorded (``Tracked.vel``; the wrapper
+            returns them with ``segment.return_trajectories``).
     """
 
     env: Any
@@ -82,6 +88,7 @@ class Lane(NamedTuple):
     action_high: np.ndarray
     tracking_error_threshold: float | None
     watch: np.ndarray | None
+    record_velocity: bool = True
 
 
 class Tracked(NamedTuple):
@@ -91,7 +98,8 @@ class Tracked(NamedTuple):
         obs, info: the observation and info of the segment's last env step.
         executed: n, the env steps taken. trigger: ``"horizon"`` or the event that cut the segment.
         terminated, truncated: as the last env step returned them.
-        actions: ``[n, nu]`` the executed (clipped) commands. pos, vel: ``[n, dof]`` the measured state after each step.
+        actions: ``[n, nu]`` the executed (clipped) commands. pos, vel: ``[n, dof]`` the measured state after each step
+            (``vel`` None where no lane of the tracker records velocities, :attr:`Lane.record_velocity`).
         rewards: ``[n]`` the env steps' rewards.
     """
 
@@ -103,50 +111,76 @@ class Tracked(NamedTuple):
     info: dict[str, Any]
     actions: np.ndarray
     pos: np.ndarray
-    vel: np.ndarray
+    vel: np.ndarray | None
     rewards: np.ndarray
+
+
+def state_arrays(tasks: Sequence[Any]) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The measured-state arrays ``pos`` / ``vel`` ``[M, dof]`` a hook of M envs hands the engine, and whether they are
+    live. One env with live views of its state (``mp_state_views``, :mod:`mp3rl.envs.mp_task`: MuJoCo's own arrays)
+    hands those views as ``[1, dof]``: the engine reads the state straight from them and nothing is copied per step.
+    Otherwise buffers, into which the hook copies each env's ``mp_state`` after its step."""
+    views = getattr(tasks[0], "mp_state_views", None) if len(tasks) == 1 else None
+    if views is not None:
+        return views[0][None], views[1][None], True
+    dof = int(tasks[0].mp_num_dof)
+    return np.zeros((len(tasks), dof)), np.zeros((len(tasks), dof)), False
 
 
 class StepHook:
     """The per-step hook of every task without ``segment_hook``: each env's own ``step`` at every env step.
 
+    Each env's ``step`` gets its row of the buffer ``ctrl`` ``[M, nu]``; the measured state is :func:`state_arrays`'
+    (an env's ``mp_state`` copied into its rows after its step, unless the views are live).
+
     Args:
         lanes: the M envs' lanes.
+
+    Attributes:
+        last: per env, (observation, info, terminated, truncated) of its last env step (the observation-change
+            trigger reads the observation).
     """
 
     def __init__(self, lanes: Sequence[Lane]):
         self.envs = [lane.env for lane in lanes]
-        self.tasks = [lane.task for lane in lanes]
-        m = len(self.envs)
-        self.obs: list[Any] = [None] * m  # each env's last observation, read by the observation-change trigger
-        self._last: list[tuple] = [(None, False, False)] * m  # (info, terminated, truncated) of the last step
-        self._steps: list[Any] = []
+        self._states = [lane.task.mp_state for lane in lanes]
+        m, nu = len(self.envs), lanes[0].action_low.shape[0]
+        self.ctrl = np.zeros((m, nu))
+        self.pos, self.vel, self._live = state_arrays([lane.task for lane in lanes])
+        self.last: list[tuple] = [(None, {}, False, False)] * m
+        self._refs: list[tuple] = []
 
-    def begin(self, length: int) -> None:
-        """Called once per segment: the env's ``step`` is looked up here (a recorder may shadow it)."""
-        self._steps = [env.step for env in self.envs]
+    def begin(self, length: int, actions: np.ndarray, rewards: np.ndarray) -> None:
+        """Called once per segment: each env's ``step`` is looked up here (a recorder may shadow it); the start state
+        into the buffers."""
+        rows = zip(self.envs, self.ctrl, self.pos, self.vel, self._states, rewards)
+        self._refs = [(env.step, ctrl, pos, vel, state, reward) for env, ctrl, pos, vel, state, reward in rows]
+        if not self._live:
+            for _, _, pos, vel, state, _ in self._refs:
+                p, v = state()
+                pos[...] = p
+                vel[...] = v
 
-    def step(self, i: int, active: list[int], actions, pos, vel, rewards) -> list[int]:
-        """Env step ``i`` of each env in ``active`` with its command ``actions[j]`` ([M, nu]); writes its measured
-        state into ``pos[j]`` / ``vel[j]`` ([M, dof]) and its reward into ``rewards[j, i]``; returns the envs whose
-        episode ended."""
-        ended: list[int] = []
-        steps, tasks, obs_out, last = self._steps, self.tasks, self.obs, self._last
+    def step(self, i: int, active: list[int]) -> Sequence[int]:
+        """Env step ``i`` of each env in ``active`` with its row of ``ctrl``: its reward into ``rewards[j, i]``, its
+        measured state into its rows of ``pos`` / ``vel`` (buffers); returns the envs whose episode ended."""
+        ended: Sequence[int] = ()
+        refs, last, live = self._refs, self.last, self._live
         for j in active:
-            obs, reward, terminated, truncated, info = steps[j](actions[j])
-            rewards[j, i] = reward
-            p, v = tasks[j].mp_state()
-            pos[j] = p
-            vel[j] = v
-            obs_out[j] = obs
-            last[j] = (info, terminated, truncated)
+            env_step, ctrl, pos, vel, state, reward = refs[j]
+            obs, reward[i], terminated, truncated, info = env_step(ctrl)
+            if not live:
+                p, v = state()
+                pos[...] = p
+                vel[...] = v
+            last[j] = (obs, info, terminated, truncated)
             if terminated or truncated:
-                ended.append(j)
+                ended = [*ended, j]
         return ended
 
-    def end(self, lengths: list[int], actions, rewards) -> list[tuple]:
+    def end(self, lengths: list[int]) -> list[tuple]:
         """(observation, info, terminated, truncated) of each env's last step (the rewards are all written)."""
-        return [(obs, *last) for obs, last in zip(self.obs, self._last)]
+        return self.last
 
 
 def lane_key(lane: Lane) -> tuple:
@@ -172,7 +206,7 @@ class SegmentTracker:
 
     # records and scratch, written before they are read in every segment; the lanes and the hook are configuration
     snapshot_skip = frozenset(
-        {"lanes", "hook", "_pd", "_records", "_start_pos", "_start_vel", "_torque", "_scratch", "_err"}
+        {"lanes", "hook", "_pd", "_bounds", "_rows", "_records", "_torque", "_scratch", "_err", "_record_velocity"}
     )
 
     def __init__(self, lanes: Sequence[Lane]):
@@ -193,21 +227,29 @@ class SegmentTracker:
         if type(controller) is PDController and controller.bias is None:
             # gains tiled to [M, dof]: a flat elementwise product is faster than a broadcast over rows of dof entries
             self._pd = (np.tile(controller.p_gains, (m, 1)), np.tile(controller.d_gains, (m, 1)), controller.unit_p)
-        self._records: tuple = ()  # the record buffers, grown to the longest segment, and their per-step views
-        self._start_pos, self._start_vel = np.zeros((m, dof)), np.zeros((m, dof))
+        # the action bounds tiled to [M, nu] likewise: a clip that broadcasts [nu] bounds costs ~3x one of equal shapes
+        self._bounds = (np.tile(first.action_low, (m, 1)), np.tile(first.action_high, (m, 1)))
+        # per env, its rows of the hook's arrays and of the bounds (the controllers of other classes take [dof] rows)
+        self._rows = list(zip(self.hook.ctrl, self.hook.pos, self.hook.vel, *self._bounds))
+        self._record_velocity = any(lane.record_velocity for lane in self.lanes)
         self._torque, self._scratch = np.zeros((m, dof)), np.zeros((m, dof))
+        self._records: tuple = ()  # the record buffers, grown to the longest segment, and their views
+        self._grow(0)
         self._err = np.zeros(dof)
 
-    def _buffers(self, length: int) -> tuple:
-        """The records for segments of up to ``length`` env steps, grown to the longest one (zeros at first: rows an
-        env did not reach stay finite): feedforward, actions, positions, velocities ``[M, capacity, ...]``, rewards
-        ``[M, capacity]``, and the per-step ``[M, ...]`` views of the first four."""
-        if not self._records or self._records[4].shape[1] < length:
-            m, dof = len(self.lanes), self._start_pos.shape[1]
-            nu = self.lanes[0].action_low.shape[0]
-            arrays = (np.zeros((m, length, dof)), np.zeros((m, length, nu)), np.zeros((m, length, dof)))
-            arrays += (np.zeros((m, length, dof)), np.zeros((m, length)))
-            self._records = (*arrays, *(list(a.transpose(1, 0, 2)) for a in arrays[:4]))
+    def _grow(self, length: int) -> tuple:
+        """The records for segments of up to ``length`` env steps (zeros at first: rows an env did not reach stay
+        finite): feedforward, actions, positions, velocities (None where not recorded) ``[M, capacity, ...]``,
+        rewards ``[M, capacity]``, the per-step ``[M, ...]`` views of the first four, and per env its views of the
+        actions, positions, velocities and rewards (what :class:`Tracked` slices)."""
+        m, dof = len(self.lanes), self._torque.shape[1]
+        nu = self.lanes[0].action_low.shape[0]
+        ff, actions, pos = np.zeros((m, length, dof)), np.zeros((m, length, nu)), np.zeros((m, length, dof))
+        vel = np.zeros((m, length, dof)) if self._record_velocity else None
+        arrays = (ff, actions, pos, vel, np.zeros((m, length)))
+        rows = tuple(None if a is None else list(a.transpose(1, 0, 2)) for a in arrays[:4])
+        per_env = list(zip(actions, pos, [None] * m if vel is None else vel, arrays[4]))
+        self._records = (*arrays, *rows, per_env)
         return self._records
 
     def track(self, plans: Sequence[SegmentPlan]) -> list[Tracked]:
@@ -217,50 +259,60 @@ class SegmentTracker:
             raise ValueError(f"SegmentTracker.track: {m} envs but {len(plans)} plans")
         lengths = [plan.length for plan in plans]
         length = max(lengths)
-        ff, actions, pos_rec, vel_rec, rewards, ff_rows, act_rows, pos_rows, vel_rows = self._buffers(length)
-        prev_pos, prev_vel = self._start_pos, self._start_vel
+        records = self._records
+        if records[4].shape[1] < length:  # grown to the longest segment
+            records = self._grow(length)
+        ff, actions, _, _, rewards, ff_rows, act_rows, pos_rows, vel_rows, per_env = records
         pd = self._pd
         for j, (lane, plan) in enumerate(zip(lanes, plans)):
             lane.controller.prepare(plan.des_pos, plan.des_vel)
             if pd is not None:
                 ff[j, : plan.length] = lane.controller.feedforward
-            p, v = lane.task.mp_state()
-            prev_pos[j] = p
-            prev_vel[j] = v
         active = list(range(m))
         executed, triggers = list(lengths), ["horizon"] * m
-        watching = any(plan.events for plan in plans)
-        uneven = min(lengths) != length
+        # per step only where a segment can end before the longest plan: an event, or plans of unequal length
+        checking = min(lengths) != length or any([plan.events for plan in plans])
+        # the hook's arrays: the commands are clipped into ctrl, the measured state is read from pos / vel
+        ctrl, pos, vel = hook.ctrl, hook.pos, hook.vel
         torque, scratch = self._torque, self._scratch
-        low, high = lanes[0].action_low, lanes[0].action_high
-        hook.begin(length)
+        low, high = self._bounds
+        hook.begin(length, actions, rewards)
         step = hook.step
         p_gains, d_gains, unit_p = pd if pd is not None else (None, None, False)
+        controllers = None if pd is not None else [lane.controller for lane in lanes]
+        rows = self._rows
         for i in range(length):
-            act = act_rows[i]
-            if pd is not None:  # PDController.step_clipped on the [M, dof] batch
+            if controllers is None:  # PDController.step_clipped on the [M, dof] batch
                 if unit_p:
-                    _subtract(ff_rows[i], prev_pos, torque)
+                    _subtract(ff_rows[i], pos, torque)
                 else:
-                    _multiply(p_gains, prev_pos, scratch)
+                    _multiply(p_gains, pos, scratch)
                     _subtract(ff_rows[i], scratch, torque)
-                _multiply(d_gains, prev_vel, scratch)
+                _multiply(d_gains, vel, scratch)
                 _subtract(torque, scratch, torque)
-                clip_into(torque, low, high, act)
+                clip_into(torque, low, high, ctrl)
             else:
                 for j in active:
-                    lanes[j].controller.step_clipped(i, prev_pos[j], prev_vel[j], low, high, act[j])
-            prev_pos, prev_vel = pos_rows[i], vel_rows[i]
-            ended = step(i, active, act, prev_pos, prev_vel, rewards)
-            if ended or watching or uneven:
-                active = self._still_running(i, active, ended, plans, executed, triggers, prev_pos)
+                    ctrl_row, pos_row, vel_row, low_row, high_row = rows[j]
+                    controllers[j].step_clipped(i, pos_row, vel_row, low_row, high_row, ctrl_row)
+            ended = step(i, active)
+            act_rows[i][...] = ctrl
+            pos_rows[i][...] = pos
+            if vel_rows is not None:
+                vel_rows[i][...] = vel
+            if ended or checking:
+                active = self._still_running(i, active, ended, plans, executed, triggers, pos)
                 if not active:
                     break
-        outputs = hook.end(executed, actions[:, :length], rewards[:, :length])
+        outputs = hook.end(executed)
         results = []
-        for j, (n, trigger, (obs, info, terminated, truncated)) in enumerate(zip(executed, triggers, outputs)):
-            views = (actions[j, :n], pos_rec[j, :n], vel_rec[j, :n], rewards[j, :n])
-            results.append(Tracked(obs, n, trigger, terminated, truncated, info, *views))
+        for n, trigger, (obs, info, terminated, truncated), (act, pos_j, vel_j, rew) in zip(
+            executed, triggers, outputs, per_env
+        ):
+            velocities = None if vel_j is None else vel_j[:n]
+            results.append(
+                Tracked(obs, n, trigger, terminated, truncated, info, act[:n], pos_j[:n], velocities, rew[:n])
+            )
         return results
 
     def _still_running(self, i, active, ended, plans, executed, triggers, pos) -> list[int]:
@@ -284,7 +336,7 @@ class SegmentTracker:
     def _event(self, j: int, desired: np.ndarray, pos: np.ndarray, watched: np.ndarray | None) -> str | None:
         """:func:`event_trigger` of env ``j`` (a watched env has the StepHook: :func:`lane_key`)."""
         lane = self.lanes[j]
-        obs = self.hook.obs[j] if lane.watch is not None else None
+        obs = self.hook.last[j][0] if lane.watch is not None else None
         return event_trigger(lane, desired, pos, obs, watched, self._err)
 
 

@@ -130,6 +130,7 @@ class SegmentWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self._act_high,
             segment.tracking_error_threshold,
             self._obs_change_idx,
+            bool(segment.return_trajectories),
         )
         self.lane_key = lane_key(self.lane)
         self._tracker = SegmentTracker([self.lane])

@@ -79,6 +79,7 @@ import numpy as np
 
 from mp3rl.envs.controllers import clip_into as _clip
 from mp3rl.envs.registry import catalog_horizon, register_catalog_tasks
+from mp3rl.envs.segment_batch import state_arrays
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
 EPISODE_STEPS = catalog_horizon("mp3rl.envs.tasks.box_pushing:BoxPushingEnv")
@@ -394,7 +395,10 @@ class BoxPushingEnv(MujocoTaskEnv):
 class BoxPushingSegments:
     """The segment hook of M box pushing envs (:mod:`mp3rl.envs.segment_batch`): per env step each env's
     :meth:`BoxPushingEnv.step` without its observation and info (one env at a time: the physics, ~100 us per env
-    step, dwarfs the reward's Python here), which are built once, at the segment's end.
+    step, dwarfs the reward's Python here), which are built once, at the segment's end. The commands come in a
+    buffer ``ctrl`` ``[M, 7]`` (the step clips them into the env's own action buffer); one env hands MuJoCo's joint
+    position / velocity views as its measured state, M envs buffers that each env step fills
+    (:func:`~mp3rl.envs.segment_batch.state_arrays`).
 
     Args:
         tasks: the M envs.
@@ -402,24 +406,38 @@ class BoxPushingSegments:
 
     def __init__(self, tasks: list[BoxPushingEnv]):
         self.tasks = list(tasks)
-        self._steps = [task.segment_step for task in tasks]
-        self._views = [task.mp_state() for task in tasks]  # views of MjData
+        self.pos, self.vel, self._live = state_arrays(self.tasks)
+        self.ctrl = np.zeros((len(self.tasks), N_JOINTS))
+        self._rewards: list[np.ndarray] = []  # per env, its reward record row [capacity]
+        self._refs = [
+            (task.segment_step, ctrl_row, pos_row, vel_row, *task.mp_state())
+            for task, ctrl_row, pos_row, vel_row in zip(self.tasks, self.ctrl, self.pos, self.vel)
+        ]
 
-    def begin(self, length: int) -> None:
-        """Nothing to prepare."""
+    def begin(self, length: int, actions: np.ndarray, rewards: np.ndarray) -> None:
+        """Before a segment: the engine's reward record ``[M, >= length]``, and the start state into the buffers."""
+        self._rewards = list(rewards)
+        if not self._live:
+            for _, _, pos, vel, joint_pos, joint_vel in self._refs:
+                pos[...] = joint_pos
+                vel[...] = joint_vel
 
-    def step(self, i: int, active: list[int], actions, pos, vel, rewards) -> tuple:
-        """Env step ``i`` of the envs in ``active`` with their commands ``actions`` ``[M, 7]``; writes the rewards
-        ``rewards[:, i]`` and the joint positions / velocities ``[M, 7]``. No episode ends inside a segment."""
-        advance, views = self._steps, self._views
+    def step(self, i: int, active: list[int]) -> tuple:
+        """Env step ``i`` of the envs in ``active`` with their rows of ``ctrl``; writes the rewards ``rewards[:, i]``
+        and (buffers) the joint positions / velocities. No episode ends inside a segment."""
+        refs, rewards = self._refs, self._rewards
+        if self._live:
+            advance, command = refs[0][:2]
+            rewards[0][i] = advance(command)
+            return ()
         for j in active:
-            rewards[j, i] = advance[j](actions[j])
-            p, v = views[j]
-            pos[j] = p
-            vel[j] = v
+            advance, command, pos, vel, joint_pos, joint_vel = refs[j]
+            rewards[j][i] = advance(command)
+            pos[...] = joint_pos
+            vel[...] = joint_vel
         return ()
 
-    def end(self, lengths: list[int], actions, rewards) -> list[tuple]:
+    def end(self, lengths: list[int]) -> list[tuple]:
         """(observation, info, terminated, truncated) of each env's last step."""
         return [task.segment_outputs() for task in self.tasks]
 

@@ -104,7 +104,8 @@ class MujocoTaskEnv(gym.Env):
         self._mp_vel_view = self.data.qvel[self._mp_qvel_idx]
         self.mp_num_dof = int(self._mp_pos_view.shape[0])
         slices = isinstance(self._mp_qpos_idx, slice) and isinstance(self._mp_qvel_idx, slice)
-        self._mp_views = (self._mp_pos_view, self._mp_vel_view) if slices else None
+        # the MP task contract's live views (mp3rl.envs.mp_task): the segment engine may read them without a copy
+        self.mp_state_views = (self._mp_pos_view, self._mp_vel_view) if slices else None
 
         low, high = self.model.actuator_ctrlrange.T.astype(np.float32)
         self.action_space = gym.spaces.Box(low=low, high=high, dtype=np.float32)
@@ -115,7 +116,7 @@ class MujocoTaskEnv(gym.Env):
 
         Views of ``MjData`` (no copy) when the indices are slices: copy them if you keep them across steps.
         """
-        views = self._mp_views  # called twice per env step by the segment wrapper: keep it to one lookup
+        views = self.mp_state_views  # called twice per env step by the segment wrapper: keep it to one lookup
         if views is not None:
             return views
         return self.data.qpos[self._mp_qpos_idx], self.data.qvel[self._mp_qvel_idx]

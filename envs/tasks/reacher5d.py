@@ -53,6 +53,7 @@ import mujoco
 import numpy as np
 
 from mp3rl.envs.registry import catalog_horizon, register_catalog_tasks
+from mp3rl.envs.segment_batch import state_arrays
 from mp3rl.envs.tasks.mujoco_base import MujocoTaskEnv
 
 EPISODE_STEPS = catalog_horizon("mp3rl.envs.tasks.reacher5d:Reacher5dEnv")
@@ -198,10 +199,15 @@ class Reacher5dEnv(MujocoTaskEnv):
 
 class Reacher5dSegments:
     """The segment hook of M Reacher5d envs of one ``segment_key`` (:mod:`mp3rl.envs.segment_batch`): per env step
-    only the physics (``do_simulation`` inlined: ctrl, ``mj_step`` of ``frame_skip`` steps, ``mj_kinematics``) and a
-    copy of the measured state and of the fingertip; the rewards of the whole segment at its end, vectorised over the
-    M envs and the L steps (the same values as :meth:`Reacher5dEnv.step`, bit for bit: both sum squares with
-    ``add.reduce``, which adds <= 5 entries in order, and share :meth:`Reacher5dEnv.reward_terms_of`).
+    only the physics (``do_simulation`` inlined: ``mj_step`` of ``frame_skip`` steps, ``mj_kinematics``) and a copy
+    of the fingertip; the rewards of the whole segment at its end, vectorised over the M envs and the L steps (the
+    same values as :meth:`Reacher5dEnv.step`, bit for bit: both sum squares with ``add.reduce``, which adds <= 5
+    entries in order, and share :meth:`Reacher5dEnv.reward_terms_of`).
+
+    The arrays handed to the engine: one env hands MuJoCo's own (``data.ctrl``, the joint position / velocity views,
+    :func:`~mp3rl.envs.segment_batch.state_arrays`), so the engine clips the command straight into
+    ``data.ctrl`` and reads the state MuJoCo wrote; M envs hand buffers, and each env step copies an env's command
+    in and its state out.
 
     Args:
         tasks: the M envs.
@@ -209,40 +215,70 @@ class Reacher5dSegments:
 
     def __init__(self, tasks: list[Reacher5dEnv]):
         self.tasks = list(tasks)
-        # per env: the MjData views the physics step writes and reads (never reallocated)
-        self._refs = [(t.data.ctrl, t.model, t.data, t.frame_skip, *t.mp_state(), t.fingertip_xpos) for t in tasks]
-        self._targets = np.zeros((len(tasks), 3))
-        self._tips = np.zeros((len(tasks), 0, 3))
-        self._tip_rows: list[np.ndarray] = []
+        m = len(self.tasks)
+        self.pos, self.vel, live = state_arrays(self.tasks)
+        self.ctrl = self.tasks[0].data.ctrl[None] if live else np.zeros((m, N_LINKS))
+        self._live = live
+        self._targets = np.zeros((m, 3))
+        self._tips = np.zeros((m, 0, 3))
+        self._tip_rows: list[np.ndarray] = []  # per env step, the fingertips [M, 3]: grown with the record
+        self._records: tuple = ()  # the segment's length and the engine's action / reward records
+        self.step = self._live_step() if live else self._copying_step()
 
-    def begin(self, length: int) -> None:
-        """Before a segment of ``length`` env steps: the fingertip record ``[M, L, 3]`` and the targets ``[M, 3]``
-        (fixed within an episode)."""
-        if self._tips.shape[1] < length:
-            self._tips = np.zeros((len(self.tasks), length, 3))
-            self._tip_rows = list(self._tips.transpose(1, 0, 2))
-        for j, task in enumerate(self.tasks):
-            self._targets[j] = task.target_xpos
+    def _live_step(self):
+        """``step`` of one env on MuJoCo's arrays: the physics and the fingertip's copy, nothing else."""
+        task, tip_rows = self.tasks[0], self._tip_rows
+        model, data, frame_skip, tip = task.model, task.data, task.frame_skip, task.fingertip_xpos
 
-    def step(self, i: int, active: list[int], actions, pos, vel, rewards) -> tuple:
-        """Env step ``i`` of the envs in ``active`` with their commands ``actions`` ``[M, 5]``; writes the joint
-        positions / velocities into ``pos`` / ``vel`` ``[M, 5]``. No episode ends inside a segment."""
-        tips = self._tip_rows[i]
-        refs = self._refs
-        for j in active:
-            ctrl, model, data, frame_skip, joint_pos, joint_vel, tip = refs[j]
-            ctrl[:] = actions[j]
+        def step(i: int, active: list[int]) -> tuple:
             _mj_step(model, data, frame_skip)
             _mj_kinematics(model, data)
-            pos[j] = joint_pos
-            vel[j] = joint_vel
-            tips[j] = tip
-        return ()
+            tip_rows[i][...] = tip
+            return ()
 
-    def end(self, lengths: list[int], actions: np.ndarray, rewards: np.ndarray) -> list[tuple]:
+        return step
+
+    def _copying_step(self):
+        """``step`` of M envs on the hook's buffers: env j's command row into its ``data.ctrl``, its joint state out
+        after the physics."""
+        tip_rows = self._tip_rows
+        refs = [
+            (ctrl_row, pos_row, vel_row, t.data.ctrl, t.model, t.data, t.frame_skip, *t.mp_state(), t.fingertip_xpos)
+            for t, ctrl_row, pos_row, vel_row in zip(self.tasks, self.ctrl, self.pos, self.vel)
+        ]
+
+        def step(i: int, active: list[int]) -> tuple:
+            tips = tip_rows[i]
+            for j in active:
+                command, pos, vel, ctrl, model, data, frame_skip, joint_pos, joint_vel, tip = refs[j]
+                ctrl[...] = command
+                _mj_step(model, data, frame_skip)
+                _mj_kinematics(model, data)
+                pos[...] = joint_pos
+                vel[...] = joint_vel
+                tips[j] = tip
+            return ()
+
+        return step
+
+    def begin(self, length: int, actions: np.ndarray, rewards: np.ndarray) -> None:
+        """Before a segment of ``length`` env steps: the engine's action and reward records ``[M, >= L, ...]`` (the
+        rewards are written at the end), the start state into the buffers, the fingertip record ``[M, L, 3]`` and
+        the targets ``[M, 3]`` (fixed within an episode)."""
+        self._records = (length, actions, rewards)
+        if self._tips.shape[1] < length:
+            self._tips = np.zeros((len(self.tasks), length, 3))
+            self._tip_rows[:] = list(self._tips.transpose(1, 0, 2))  # in place: the step functions hold the list
+        for j, task in enumerate(self.tasks):
+            self._targets[j] = task.target_xpos
+            if not self._live:
+                self.pos[j], self.vel[j] = task.mp_state()
+
+    def end(self, lengths: list[int]) -> list[tuple]:
         """The rewards ``[M, L]`` from the actions ``[M, L, 5]`` and the recorded fingertips (env j's first
         ``lengths[j]`` steps); (observation, info, terminated, truncated) of each env's last step."""
-        length = actions.shape[1]
+        length, actions, rewards = self._records
+        actions, rewards = actions[:, :length], rewards[:, :length]
         tau = _sum(actions * actions, 2)  # [M, L]
         gap = self._tips[:, :length] - self._targets[:, None]
         r_goal = np.sqrt(_sum(gap * gap, 2))  # [M, L]

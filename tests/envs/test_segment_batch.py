@@ -128,3 +128,25 @@ def test_a_lone_env_is_tracked_by_its_own_tracker_through_its_tasks_hook(env_id,
     _, _, _, _, info = env.step(np.zeros(env.action_space.shape))
     assert tracked == [1], "the generic path tracks the env itself"
     assert len(stepped) == info["segment_length"] > 0
+
+
+def test_a_lone_env_hands_the_engine_mujocos_own_arrays_and_m_envs_buffers():
+    """The hook of one Reacher5d env hands MuJoCo's ``data.ctrl`` and joint state views (the engine clips into
+    ``data.ctrl`` and reads the state where MuJoCo wrote it), a StepHook of one MuJoCo task the live state views,
+    M envs buffers of their own; velocities are recorded only where trajectories are returned."""
+    from mp3rl.envs.segment_batch import SegmentTracker
+
+    env = envs.make("mp3rl/Reacher5d-v0", mp="prodmp", replan_every=25)
+    task, hook = env.unwrapped, env._tracker.hook
+    assert np.shares_memory(hook.ctrl, task.data.ctrl) and np.shares_memory(hook.pos, task.data.qpos)
+    env.reset(seed=0)
+    tracked = env._tracker.track([env.begin_segment(np.zeros(env.action_space.shape))])[0]
+    np.testing.assert_array_equal(task.data.ctrl, tracked.actions[-1])  # the last command is MuJoCo's ctrl
+    np.testing.assert_array_equal(task.data.qpos[:5], tracked.pos[-1])
+    assert tracked.vel is None
+    hopper = envs.make("mp3rl/HopperJump-v0", mp="prodmp", segment={"return_trajectories": True})
+    assert np.shares_memory(hopper._tracker.hook.pos, hopper.unwrapped.data.qpos)
+    assert not np.shares_memory(hopper._tracker.hook.ctrl, hopper.unwrapped.data.ctrl)
+    pair = [envs.make("mp3rl/Reacher5d-v0", mp="prodmp") for _ in range(2)]
+    batch = SegmentTracker([e.lane for e in pair]).hook
+    assert batch.ctrl.shape == (2, 5) and not any(np.shares_memory(batch.ctrl, e.unwrapped.data.ctrl) for e in pair)
