@@ -2,7 +2,8 @@
 
 Run: ``mp3rl bench envs`` or ``python -m mp3rl.platform.bench.envs [--tasks Reacher5d,BoxPushingDense] [--mp prodmp]
 [--seconds 1] [--rounds 2]``. One torch / BLAS thread. Every task of ``mp3rl.envs.list_tasks("paper")`` is
-measured, so tasks registered later appear automatically.
+measured, so tasks registered later appear automatically; ``--tasks`` picks some of them by substring, and a
+substring that matches no paper task picks registered tasks of the other groups (``--tasks MetaWorld-reach-v3``).
 
 What is timed (whole episodes, resets included, inputs drawn before the clock starts; the clock is this process's
 CPU time, which equals wall time on an idle core and is not inflated by other processes on a shared machine):
@@ -228,10 +229,11 @@ def _run_mp_batch(
 
 
 def _record_episodes(env, params: np.ndarray, seed: int, indices: list[int]):
-    """Untimed recording pass over the episodes ``indices`` of :func:`_mp_episode`: the task env's step (and fast
-    step), shadowed on the instance, logs each executed action; its do_simulation (MuJoCo tasks), likewise, logs the
-    ctrl written and the physics steps taken. Returns (actions per episode, (ctrl, nstep) per episode, whether every
-    env step went through do_simulation: the physics floor needs that; table tennis steps MuJoCo itself)."""
+    """Untimed recording pass over the episodes ``indices`` of :func:`_mp_episode` on the generic path (the task's
+    ``step`` at every env step): the task env's step, shadowed on the instance, logs each executed action; its
+    do_simulation (MuJoCo tasks), likewise, logs the ctrl written and the physics steps taken. Returns (actions per
+    episode, (ctrl, nstep) per episode, whether every env step went through do_simulation: the physics floor needs
+    that; table tennis steps MuJoCo itself)."""
     task = env.unwrapped
     recorded: list[list[np.ndarray]] = []
     simulated: list[list[tuple[np.ndarray, int]]] = []
@@ -246,29 +248,17 @@ def _record_episodes(env, params: np.ndarray, seed: int, indices: list[int]):
         simulated[-1].append((np.array(ctrl, dtype=np.float64), int(task.frame_skip if n_frames is None else n_frames)))
         return original_simulation(ctrl, n_frames)
 
-    original_fast_step = getattr(task, "fast_step", None)  # the wrapper's per-step call where the task has one
-
-    def recording_fast_step(action):
-        recorded[-1].append(np.array(action, dtype=np.float64))
-        return original_fast_step(action)
-
-    if original_fast_step is not None:  # its step calls fast_step: shadow that one only
-        task.fast_step = recording_fast_step
-    else:
-        task.step = recording_step
+    task.step = recording_step
     if original_simulation is not None:
         task.do_simulation = recording_simulation
-    # the per-step path, which calls the (shadowed) fast_step and do_simulation: the lockstep path inlines them
+    # the generic path calls the (shadowed) step every env step; the segment engine's hooks inline the physics
     fast_path, env.use_fast_path = env.use_fast_path, False
     for i in indices:
         recorded.append([])
         simulated.append([])
         _mp_episode(env, params, seed, i)
     env.use_fast_path = fast_path
-    if original_fast_step is not None:  # back to the class's methods
-        del task.fast_step
-    else:
-        del task.step
+    del task.step  # back to the class's methods
     if original_simulation is not None:
         del task.do_simulation
     floor_model = original_simulation is not None and all(len(r) == len(m) for r, m in zip(recorded, simulated))
@@ -498,9 +488,12 @@ def main(argv: list[str] | None = None) -> None:
     tasks = E.list_tasks("paper")
     if args.tasks:
         wanted = [w.strip() for w in args.tasks.split(",") if w.strip()]
-        tasks = [t for t in tasks if any(w in t for w in wanted)]
-        if not tasks:
-            parser.error(f"--tasks {args.tasks!r} matches none of {E.list_tasks('paper')}")
+        every = E.list_tasks()
+        # a substring picks the paper tasks it matches, or where it matches none, the other tasks it matches
+        picked = {t for w in wanted for t in ([p for p in tasks if w in p] or [e for e in every if w in e])}
+        if not picked:
+            parser.error(f"--tasks {args.tasks!r} matches none of {every}")
+        tasks = sorted(picked)
     print(f"mp3rl env benchmark: {len(tasks)} tasks, {args.mp}, {args.seconds:g} s x {args.rounds} rounds each")
     results = measure(tasks, args.mp, args.seconds, args.rounds, args.seed, batch=args.batch)
     report(results, args.mp)
