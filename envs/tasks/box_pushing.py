@@ -409,9 +409,12 @@ class BoxPushingSegments:
         self.pos, self.vel, self._live = state_arrays(self.tasks)
         self.ctrl = np.zeros((len(self.tasks), N_JOINTS))
         self._rewards: list[np.ndarray] = []  # per env, its reward record row [capacity]
+        # per env: its step, its command row, its state rows (MuJoCo's views themselves where live), MuJoCo's views
+        views = [task.mp_state() for task in self.tasks]
+        rows = [views[0]] if self._live else list(zip(self.pos, self.vel))
         self._refs = [
-            (task.segment_step, ctrl_row, pos_row, vel_row, *task.mp_state())
-            for task, ctrl_row, pos_row, vel_row in zip(self.tasks, self.ctrl, self.pos, self.vel)
+            (task.segment_step, ctrl_row, *state_rows, *view)
+            for task, ctrl_row, state_rows, view in zip(self.tasks, self.ctrl, rows, views)
         ]
 
     def begin(self, length: int, actions: np.ndarray, rewards: np.ndarray) -> None:
@@ -426,15 +429,12 @@ class BoxPushingSegments:
         """Env step ``i`` of the envs in ``active`` with their rows of ``ctrl``; writes the rewards ``rewards[:, i]``
         and (buffers) the joint positions / velocities. No episode ends inside a segment."""
         refs, rewards = self._refs, self._rewards
-        if self._live:
-            advance, command = refs[0][:2]
-            rewards[0][i] = advance(command)
-            return ()
         for j in active:
             advance, command, pos, vel, joint_pos, joint_vel = refs[j]
             rewards[j][i] = advance(command)
-            pos[...] = joint_pos
-            vel[...] = joint_vel
+            if pos is not joint_pos:  # buffers (M envs), not MuJoCo's arrays
+                pos[...] = joint_pos
+                vel[...] = joint_vel
         return ()
 
     def end(self, lengths: list[int]) -> list[tuple]:
