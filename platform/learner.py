@@ -65,6 +65,10 @@ class Learner:
     def state_dict(self) -> dict[str, Any]:
         return self.algorithm.state_dict()
 
+    def checkpoint_state(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """``(state_dict(), process_rng_state())`` in one call: what a trial checkpoint holds of the learner."""
+        return self.state_dict(), self.process_rng_state()
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.algorithm.load_state_dict(state)
 

@@ -479,9 +479,10 @@ class TrialLoop:
     # ------------------------------------------------------------------------------------------------- state
 
     def state_dict(self) -> dict[str, Any]:
+        algorithm, learner_rng = self.ray.get(self.learner.checkpoint_state.remote())
         return {
-            "algorithm": self.ray.get(self.learner.state_dict.remote()),
-            "learner_rng": self.ray.get(self.learner.process_rng_state.remote()),
+            "algorithm": algorithm,
+            "learner_rng": learner_rng,
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "actor_restarts": self.actor_restarts,

@@ -101,7 +101,8 @@ def trial_processes(gcs_address: str) -> list[tuple[int, str]]:
 
 
 class Chaos:
-    """Kills ``kills`` trial processes at random moments within ``span_s`` seconds (a seeded generator)."""
+    """Kills ``kills`` trial processes at random moments within ``span_s`` seconds (a seeded generator), rollout
+    actors and learners in turn."""
 
     def __init__(self, gcs_address: str, kills: int, span_s: float, seed: int):
         self.gcs, self.rng = gcs_address, random.Random(seed)
@@ -116,10 +117,12 @@ class Chaos:
             while time.monotonic() - start < moment:
                 if self.stop.wait(0.05):
                     return
-            while not self.stop.is_set():  # the next live target, whenever there is one
+            wanted = ("RolloutWorker", "Learner")[len(self.killed) % 2]  # both kinds, in turn
+            while not self.stop.is_set():  # the next live target of that kind (else any), whenever there is one
                 targets = trial_processes(self.gcs)
                 if targets:
-                    pid, kind = self.rng.choice(sorted(targets))
+                    of_kind = sorted(t for t in targets if t[1] == wanted) or sorted(targets)
+                    pid, kind = self.rng.choice(of_kind)
                     try:
                         os.kill(pid, signal.SIGKILL)
                         self.killed.append(kind)
