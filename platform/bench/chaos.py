@@ -191,6 +191,8 @@ def compare_stores(calm_uri: str, chaos_uri: str, sweep: str) -> list[dict[str, 
                 "steps": len(expected.get(schema.ENV_STEPS_METRIC, {})),
                 "finished": other is not None and other.info.status == "FINISHED",
                 "resume": (other.data.tags.get(schema.RESUME_TAG, "-") if other is not None else "-"),
+                # what the chaos made this trial go through: actor replacements inside the trial
+                "restarts": int(other.data.metrics.get(schema.ACTOR_RESTARTS_METRIC, 0)) if other is not None else 0,
                 "identical": diff is None,
                 "first_difference": diff,
             }
@@ -233,9 +235,12 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if not args.ray_address:
             ray.shutdown()
-    print(f"\n{'run':<48} {'steps':>5} {'finished':>8} {'resume':>9} {'identical':>9}")
+    print(f"\n{'run':<48} {'steps':>5} {'finished':>8} {'resume':>9} {'restarts':>8} {'identical':>9}")
     for r in rows:
-        print(f"{r['run']:<48} {r['steps']:>5} {r['finished']!s:>8} {r['resume']:>9} {r['identical']!s:>9}")
+        print(
+            f"{r['run']:<48} {r['steps']:>5} {r['finished']!s:>8} {r['resume']:>9} {r['restarts']:>8} "
+            f"{r['identical']!s:>9}"
+        )
         if r["first_difference"]:
             step, key, a, b = r["first_difference"]
             print(f"    first difference at env step {step}: {key} calm {a!r} chaos {b!r}")
@@ -243,7 +248,10 @@ def main(argv: list[str] | None = None) -> int:
     kinds = {k: chaos.killed.count(k) for k in ("RolloutWorker", "Learner")}
     print(
         f"\ntrials {len(rows)}, kills survived: {kinds['RolloutWorker']} rollout actors, {kinds['Learner']} learners, "
-        f"{int(run['driver_killed'])} driver (then mp3rl resume); runs identical {identical}/{len(rows)}; "
+        f"{int(run['driver_killed'])} driver (then mp3rl resume); of the runs, "
+        f"{sum(r['resume'] != '-' for r in rows)} continued from a checkpoint and "
+        f"{sum(r['restarts'] > 0 for r in rows)} replaced a rollout actor mid-trial (a kill between trials hits "
+        f"a process waiting for reuse, which is replaced unseen); runs identical {identical}/{len(rows)}; "
         f"calm {calm['wall_s']:.0f} s, chaos {run['wall_s']:.0f} s; stores in {base}"
     )
     figure("chaos_runs_identical", identical, "runs")
