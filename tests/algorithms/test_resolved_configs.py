@@ -24,6 +24,15 @@ from mp3rl.algorithms import presets, registry
 RECORD = Path(__file__).with_name("resolved_configs.json")
 
 
+def _defined_by_mp3rl(env_id: str) -> bool:
+    """Whether gymnasium's entry point of ``env_id`` is in the mp3rl package."""
+    import gymnasium as gym
+
+    entry = gym.spec(env_id).entry_point
+    module = entry.split(":")[0] if isinstance(entry, str) else getattr(entry, "__module__", "")
+    return module.startswith("mp3rl.")
+
+
 def resolve_everything() -> dict[str, dict[str, Any]]:
     """``{"<algorithm>|<id>": {"config": ..., "env_kwargs": ...} or {"error": "<Type>: <message>"}}``."""
     from mp3rl.envs import registry as tasks
@@ -31,6 +40,8 @@ def resolve_everything() -> dict[str, dict[str, Any]]:
     tasks.list_tasks()  # every task module, so that every id of the catalog is registered
     out: dict[str, dict[str, Any]] = {}
     for task in tasks.env_ids():
+        if not _defined_by_mp3rl(task):
+            continue  # an id a plugin registered (the platform tests' env, when they ran first in this process)
         for algorithm in registry.ALGORITHM_NAMES:
             try:
                 config = registry.resolve_config(algorithm, task, {})
