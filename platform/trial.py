@@ -458,10 +458,15 @@ class TrialLoop:
         return self._finish_evaluation(self._start_evaluation())
 
     def memory(self) -> dict[str, float]:
-        """Peak RSS (MiB) of the trial driver, the learner and each rollout actor."""
-        rss = self.ray.get([self.learner.peak_rss_mb.remote()] + [a.peak_rss_mb.remote() for a in self.actors])
-        metrics = {f"{schema.PEAK_RSS_PREFIX}driver": peak_rss_mb(), f"{schema.PEAK_RSS_PREFIX}learner": rss[0]}
-        metrics.update({f"{schema.PEAK_RSS_PREFIX}rollout{j}": v for j, v in enumerate(rss[1:])})
+        """Peak RSS (MiB) of the trial driver, the learner and each rollout actor (an actor that died since its
+        last batch is replaced first, as for any other call: it continues from its state)."""
+        learner = self.learner.peak_rss_mb.remote()
+        rollout = self.ray.get(self._on_all_actors(lambda actor, j: actor.peak_rss_mb.remote()))
+        metrics = {
+            f"{schema.PEAK_RSS_PREFIX}driver": peak_rss_mb(),
+            f"{schema.PEAK_RSS_PREFIX}learner": self.ray.get(learner),
+        }
+        metrics.update({f"{schema.PEAK_RSS_PREFIX}rollout{j}": v for j, v in enumerate(rollout)})
         return metrics
 
     def layout(self) -> dict[str, Any]:
