@@ -132,7 +132,7 @@ FULL_CASES = [
         {"learning_starts": 200, "batch_size": 64, "num_samples": 120, "updates_per_iteration": 20},
         5 * 120,
     ),
-    ("mp3", "mp3rl/MetaWorld-reach-v3", {"num_samples": 12, "num_minibatches": 2}, 5 * 12 * 50),
+    ("mp3", "mp3rl/MetaWorld-reach-v3", {"num_samples": 12, "num_minibatches": 2}, 6 * 12 * 100),  # k = 100
     ("ppo", "mp3rl/MetaWorld-drawer-close-v3", {"num_samples": 600, "num_minibatches": 4}, 3000),
     ("ndp", "mp3rl/Reacher5d-v0", {"num_samples": 120, "num_minibatches": 2}, 5 * 120 * 5),
     ("es", "mp3rl/Reacher5d-v0", {"num_samples": 8}, 5 * 8 * 200),
