@@ -4,6 +4,7 @@ records it gives in fresh processes, in the trial loop and under Tune."""
 from __future__ import annotations
 
 import json
+import mmap
 import sys
 
 import pytest
@@ -146,10 +147,13 @@ def test_peak_rss_restarts_at_the_current_rss():
     from mp3rl.platform.rollout import peak_rss_mb, reset_peak_rss
 
     assert reset_peak_rss()  # on Linux it must work: a reused process would report its predecessors' peak
-    block = bytearray(200 * 2**20)
-    block[::4096] = b"x" * len(block[::4096])  # touch every page
+    # An anonymous mapping, not a bytearray: malloc may serve a bytearray from heap pages the (long-lived, xdist)
+    # process already holds resident, so touching it need not raise the RSS nor freeing it lower it.
+    block = mmap.mmap(-1, 200 * 2**20)
+    for offset in range(0, len(block), mmap.PAGESIZE):
+        block[offset] = 1  # touch every page
     high = peak_rss_mb()
-    del block
+    block.close()  # munmap: the pages leave the RSS now
     current = psutil.Process().memory_info().rss / 2**20
     assert high >= current + 150  # the freed block still counts in the peak
     assert reset_peak_rss()
