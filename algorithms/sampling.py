@@ -215,31 +215,36 @@ class RolloutWorker:
         return [env.step(action) for env, action in zip(envs, actions)]
 
     def state(self) -> dict[str, Any]:
-        """Everything the next :meth:`sample` depends on, as plain data (:mod:`mp3rl.envs.snapshot`): each env
-        (MuJoCo state, RNGs, the segment wrapper's plan and trigger state, the task's episode state), the policy
+        """Everything the next :meth:`sample` depends on, as plain data packed into a few buffers
+        (:func:`mp3rl.envs.snapshot.pack`): each env (MuJoCo state, RNGs, the segment wrapper's plan and trigger state, the task's episode state), the policy
         (its noise generator, per-env state such as NDP's plans, the installed weights), the current observations,
         episode-start flags, partial-episode returns and lengths.
 
         Evaluation needs nothing of it: :meth:`evaluate` reseeds its envs and its policy on every call, so a worker
         restored with :meth:`load_state` evaluates exactly as the one it replaces."""
-        from mp3rl.envs.snapshot import capture
+        from mp3rl.envs.snapshot import Packer, capture
 
-        return {
-            "envs": [capture(env) for env in self.envs],
-            "policy": capture(self.policy),
-            "obs": self.obs.copy(),
-            "episode_start": self.episode_start.copy(),
-            "fresh": self._fresh.copy(),
-            "episode_return": self.episode_return.copy(),
-            "episode_length": self.episode_length.copy(),
-            "weights_version": self._weights_version,
-        }
+        packer = Packer()
+        return packer.pack(
+            {
+                "envs": [capture(env, packer) for env in self.envs],
+                "policy": capture(self.policy, packer),
+                "obs": packer.add(self.obs),
+                "episode_start": packer.add(self.episode_start),
+                "fresh": packer.add(self._fresh),
+                "episode_return": packer.add(self.episode_return),
+                "episode_length": packer.add(self.episode_length),
+                "weights_version": self._weights_version,
+            }
+        )
 
     def load_state(self, state: dict[str, Any]) -> None:
         """Continue from :meth:`state` of a worker built with the same arguments (same task, env count, index):
         the next :meth:`sample` is then bit-identical to that worker's."""
-        from mp3rl.envs.snapshot import SnapshotError, restore
+        from mp3rl.envs.snapshot import SnapshotError, is_packed, restore, unpack
 
+        if is_packed(state):  # what :meth:`state` returns; a checkpoint written before packing holds the tree
+            state = unpack(state)
         if len(state["envs"]) != self.num_envs:
             raise SnapshotError(f"the state holds {len(state['envs'])} envs, this worker has {self.num_envs}")
         for env, env_state in zip(self.envs, state["envs"]):

@@ -28,6 +28,9 @@ What is captured, per kind of value:
   computes the same), ``snapshot_skip = frozenset({...})`` (attributes that are caches or scratch buffers, written
   before they are read).
 
+:func:`pack` moves a tree's arrays into one buffer per dtype (what crosses process boundaries and goes into
+checkpoints: serialising costs per object), :func:`unpack` gives the tree back bit for bit.
+
 Restoring copies arrays in place where the live object holds an array of the same shape and dtype, so views keep
 aliasing what they view (a task's view of ``MjData.qpos``); MuJoCo state is written last, after every Python
 attribute, so that it wins over any stale copy of it held elsewhere.
@@ -36,6 +39,8 @@ attribute, so that it wins over any stale copy of it held elsewhere.
 from __future__ import annotations
 
 import inspect
+import io
+import pickle
 import random
 from typing import Any
 
@@ -88,26 +93,41 @@ def _attributes(obj: Any) -> list[tuple[str, Any]]:
 # ------------------------------------------------------------------------------------------------------- capture
 
 
-def capture(obj: Any) -> Any:
+def capture(obj: Any, packer: Packer | None = None) -> Any:
     """The plain-data snapshot of ``obj`` (see the module docstring). Objects reached twice are captured once:
-    the second place holds a reference to the first."""
+    the second place holds a reference to the first. With ``packer``, the arrays go to it instead of into the tree
+    (the tree holds their slots): :meth:`Packer.pack` then makes the packed snapshot of what was captured."""
     roots = {_package(obj), _package(getattr(obj, "unwrapped", obj))} - {"builtins", ""}
-    return _Capture(frozenset(WALKED_PACKAGES) | roots).value(obj, "")
+    return _Capture(frozenset(WALKED_PACKAGES) | roots, packer).value(obj, "")
 
 
 class _Capture:
-    def __init__(self, packages: frozenset[str]) -> None:
+    def __init__(self, packages: frozenset[str], packer: Packer | None) -> None:
         self.packages = packages
+        self.packer = packer
         self.paths: dict[int, str] = {}  # id(object) -> path of its first capture
         self.keep: list[Any] = []  # keeps captured objects alive so that their ids stay unique
+
+    def leaf(self, value: Any) -> Any:
+        """A numpy array or scalar, or a tensor that is already the snapshot's own copy: its slot in the packer, or
+        (without one) a copy of it."""
+        if self.packer is not None:
+            return self.packer.add(value)
+        return value.copy() if isinstance(value, (np.ndarray, np.generic)) else value
+
+    def plain(self, value: Any) -> Any:
+        """A library's state in plain containers (``RandomState.get_state`` holds an array), its arrays as leaves."""
+        if isinstance(value, dict):
+            return {k: self.plain(v) for k, v in value.items()}
+        if isinstance(value, (np.ndarray, np.generic)):
+            return self.leaf(value)
+        return value
 
     def value(self, obj: Any, path: str) -> Any:
         if obj is None or isinstance(obj, (bool, int, float, str, bytes, complex)):
             return obj
-        if isinstance(obj, np.ndarray):
-            return obj.copy()
-        if isinstance(obj, np.generic):
-            return obj.copy()
+        if isinstance(obj, (np.ndarray, np.generic)):
+            return self.leaf(obj)
         module = type(obj).__module__ or ""
         if module.startswith("torch"):
             return self.torch_value(obj)
@@ -118,9 +138,9 @@ class _Capture:
             self.keep.append(obj)
             return self.mujoco_value(obj)
         if isinstance(obj, np.random.Generator):
-            return _tagged("generator", obj.bit_generator.state)
+            return _tagged("generator", self.plain(obj.bit_generator.state))
         if isinstance(obj, np.random.RandomState):
-            return _tagged("random_state", obj.get_state(legacy=False))
+            return _tagged("random_state", self.plain(obj.get_state(legacy=False)))
         if isinstance(obj, random.Random):
             return _tagged("python_random", _plain_tuple(obj.getstate()))
         if isinstance(obj, dict):
@@ -140,28 +160,26 @@ class _Capture:
             return _tagged("object", attrs)
         return _tagged("skipped", type(obj).__qualname__)
 
-    @staticmethod
-    def torch_value(obj: Any) -> Any:
+    def torch_value(self, obj: Any) -> Any:
         import torch
 
         if isinstance(obj, torch.Generator):
-            return _tagged("torch_generator", obj.get_state())
+            return _tagged("torch_generator", self.leaf(obj.get_state()))
         if isinstance(obj, torch.Tensor):
-            return obj.detach().clone()
+            return self.leaf(obj.detach().clone())
         if isinstance(obj, torch.nn.Module):
-            return _tagged("torch_module", {k: v.detach().clone() for k, v in obj.state_dict().items()})
+            return _tagged("torch_module", {k: self.leaf(v.detach().clone()) for k, v in obj.state_dict().items()})
         return _tagged("skipped", type(obj).__qualname__)
 
-    @staticmethod
-    def mujoco_value(obj: Any) -> Any:
+    def mujoco_value(self, obj: Any) -> Any:
         import mujoco
 
         if isinstance(obj, mujoco.MjData):
-            fields = {name: value.copy() for name, value in _array_fields(obj)}
+            fields = {name: self.leaf(value) for name, value in _array_fields(obj)}
             return _tagged("mjdata", {"time": float(obj.time), "fields": fields})
         if isinstance(obj, mujoco.MjModel):
-            fields = {name: value.copy() for name, value in _array_fields(obj) if name.startswith(_MODEL_PREFIXES)}
-            opt = {name: _copy(value) for name, value in _option_fields(obj.opt)}
+            fields = {name: self.leaf(value) for name, value in _array_fields(obj) if name.startswith(_MODEL_PREFIXES)}
+            opt = {name: self.plain(value) for name, value in _option_fields(obj.opt)}
             return _tagged("mjmodel", {"fields": fields, "opt": opt})
         return _tagged("skipped", type(obj).__qualname__)
 
@@ -175,10 +193,6 @@ def _keep(value: Any) -> bool:
 
 def _plain_tuple(value: Any) -> Any:
     return [_plain_tuple(v) for v in value] if isinstance(value, tuple) else value
-
-
-def _copy(value: Any) -> Any:
-    return value.copy() if isinstance(value, np.ndarray) else value
 
 
 _ARRAY_FIELDS: dict[tuple[type, int], tuple[str, ...]] = {}
@@ -376,6 +390,160 @@ def _restore_mjmodel(model: Any, value: dict[str, Any], path: str) -> None:
             setattr(model.opt, name, field)
 
 
+# ---------------------------------------------------------------------------------------------- pack / unpack
+
+
+def _packable(array: np.ndarray) -> bool:
+    return array.dtype.kind in "biufc" and array.dtype.fields is None
+
+
+class _NotPlainData(TypeError):
+    pass
+
+
+class _PlainDataPickler(pickle.Pickler):
+    """Pickles builtin containers and values only (the C pickler, fast; ``complex`` is the one global it names)."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        # called for every object the pickler has no opcode of its own for (the class ``complex`` too, which a
+        # complex number's reduction names)
+        if obj is complex or type(obj) is complex:
+            return NotImplemented
+        raise _NotPlainData(type(obj).__qualname__)
+
+
+class _PlainDataUnpickler(pickle.Unpickler):
+    """Builds builtin containers and values only: it resolves no global but ``builtins.complex``, so loading runs no
+    code (the restriction the Python documentation gives for unpickling data that is not trusted)."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("builtins", "complex"):
+            return complex
+        raise SnapshotError(f"a packed snapshot's tree names {module}.{name}; refused without loading it")
+
+
+class Packer:
+    """Collects a snapshot's leaves while it is captured (``capture(obj, packer)``): numeric numpy arrays into one
+    buffer per dtype, other leaves (tensors, numpy scalars) into a list; the tree left holds slots and builtin
+    values only and is pickled into bytes.
+
+    Why: an env's snapshot holds hundreds of small arrays (the MjData and MjModel fields) in thousands of nodes, and
+    serialising it (Ray's transfer of a worker's state after every batch, ``torch.save`` of a checkpoint, whose
+    pickler calls back into Python for every object) costs per object; a few buffers and one bytes object cost
+    about as much as their bytes. Arrays are not copied when added: :meth:`pack` copies them, so call it before
+    the captured objects change.
+    """
+
+    def __init__(self) -> None:
+        self.arrays: list[np.ndarray] = []
+        self.values: list[Any] = []
+
+    def add(self, value: Any) -> Any:
+        """The slot that stands for ``value`` (a numpy array or scalar, or a tensor the caller copied) in the tree."""
+        if isinstance(value, np.ndarray) and _packable(value):
+            self.arrays.append(value)
+            return _tagged("packed_array", len(self.arrays) - 1)
+        self.values.append(value.copy() if isinstance(value, np.ndarray) else value)
+        return _tagged("packed_value", len(self.values) - 1)
+
+    def pack(self, tree: Any) -> dict[str, Any]:
+        """The packed snapshot of ``tree`` (holding this packer's slots): ``{"__snapshot__": "packed", "tree":
+        bytes, "values": [leaf], "dtypes": [str], "buffers": [1-d array per dtype], "dtype_index": int16[A],
+        "ndim": int8[A], "dims": int64[sum of ndim]}`` for the A arrays added, in order (each array's elements
+        follow the previous one's of its dtype, in C order). A tree holding other than builtin values (an object
+        the caller put there) is kept as it is instead of as bytes. :func:`unpack` turns it back into the tree.
+        The packer is empty afterwards."""
+        arrays, values, self.arrays, self.values = self.arrays, self.values, [], []
+        dtypes = sorted({a.dtype.str for a in arrays})
+        code = {d: i for i, d in enumerate(dtypes)}
+        index = [code[a.dtype.str] for a in arrays]
+        buffers = [np.concatenate([a.ravel() for a, i in zip(arrays, index) if i == c]) for c in range(len(dtypes))]
+        stream = io.BytesIO()
+        try:
+            _PlainDataPickler(stream, protocol=5).dump(tree)
+            encoded: Any = stream.getvalue()
+        except _NotPlainData:
+            encoded = tree
+        return {
+            _TAG: "packed",
+            "tree": encoded,
+            "values": values,
+            "dtypes": dtypes,
+            "buffers": buffers,
+            "dtype_index": np.array(index, np.int16),
+            "ndim": np.array([a.ndim for a in arrays], np.int8),
+            "dims": np.array([d for a in arrays for d in a.shape], np.int64),
+        }
+
+
+def pack(tree: Any) -> dict[str, Any]:
+    """``tree`` (plain data, e.g. from :func:`capture`) packed (see :class:`Packer`); :func:`unpack` gives back the
+    same tree, its arrays bit for bit."""
+    packer = Packer()
+
+    def walk(node: Any) -> Any:
+        if isinstance(node, (np.ndarray, np.generic)) or type(node).__module__.startswith("torch"):
+            return packer.add(node.clone() if hasattr(node, "clone") else node)
+        if isinstance(node, dict):
+            return {k: walk(v) for k, v in node.items()}
+        if isinstance(node, list):
+            return [walk(v) for v in node]
+        if isinstance(node, tuple):
+            return tuple(walk(v) for v in node)
+        return node
+
+    return packer.pack(walk(tree))
+
+
+def is_packed(node: Any) -> bool:
+    """Whether ``node`` is a packed snapshot (:meth:`Packer.pack`, :func:`pack`)."""
+    return isinstance(node, dict) and node.get(_TAG) == "packed"
+
+
+def unpack(packed: dict[str, Any]) -> Any:
+    """The tree a packed snapshot stands for: each array and tensor a new (writable) copy of what was packed."""
+    if not is_packed(packed):
+        raise SnapshotError(f"not a packed snapshot (a {_kind(packed)})")
+    buffers = [np.asarray(b, dtype=np.dtype(d)) for d, b in zip(packed["dtypes"], packed["buffers"])]
+    dims = packed["dims"].tolist()
+    arrays, offsets, d = [], [0] * len(buffers), 0
+    for code, ndim in zip(packed["dtype_index"].tolist(), packed["ndim"].tolist()):
+        shape = tuple(dims[d : d + ndim])
+        d += ndim
+        count = int(np.prod(shape, dtype=np.int64))
+        arrays.append(buffers[code][offsets[code] : offsets[code] + count].reshape(shape).copy())
+        offsets[code] += count
+    if offsets != [b.size for b in buffers] or d != len(dims):
+        raise SnapshotError("a packed snapshot whose buffers do not match its arrays' shapes")
+    values = [_copied(v) for v in packed["values"]]
+    tree = packed["tree"]
+    if isinstance(tree, bytes):
+        tree = _PlainDataUnpickler(io.BytesIO(tree)).load()
+
+    def walk(node: Any) -> Any:
+        if isinstance(node, dict):
+            kind = node.get(_TAG)
+            if kind == "packed_array":
+                return arrays[node["value"]]
+            if kind == "packed_value":
+                return values[node["value"]]
+            return {k: walk(v) for k, v in node.items()}
+        if isinstance(node, list):
+            return [walk(v) for v in node]
+        if isinstance(node, tuple):
+            return tuple(walk(v) for v in node)
+        return node
+
+    return walk(tree)
+
+
+def _copied(value: Any) -> Any:
+    """A copy of a tensor or numpy array (unpacking the same packed snapshot twice gives two independent trees)."""
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    return value.clone() if hasattr(value, "clone") else value
+
+
 def snapshot_nbytes(snapshot: Any) -> int:
     """Bytes of the arrays and tensors in a snapshot (its size on disk, about)."""
     if isinstance(snapshot, np.ndarray):
@@ -389,4 +557,4 @@ def snapshot_nbytes(snapshot: Any) -> int:
     return 0
 
 
-__all__ = ["SnapshotError", "capture", "restore", "snapshot_nbytes"]
+__all__ = ["Packer", "SnapshotError", "capture", "is_packed", "pack", "restore", "snapshot_nbytes", "unpack"]

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,11 @@ def folder_name(iteration: int) -> str:
     return f"{FOLDER_PREFIX}{iteration:06d}"
 
 
+#: numpy arrays at least this large (bytes) are written as tensors (see :func:`_large_arrays_as_tensors`).
+_TENSOR_MIN_BYTES = 64 * 2**10
+_NUMPY_TAG = "__numpy_array__"  # the key of a large numpy array written as a tensor: {_NUMPY_TAG: tensor}
+
+
 def write_state(directory: str | Path, state: dict[str, Any]) -> None:
     """Write ``state`` as ``directory/STATE_FILE`` (created if needed) atomically: a reader sees the old file or
     the whole new one, never a partial write."""
@@ -39,8 +45,59 @@ def write_state(directory: str | Path, state: dict[str, Any]) -> None:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     tmp = directory / (STATE_FILE + ".tmp")
-    torch.save(state, tmp)
+    torch.save(_large_arrays_as_tensors(state), tmp)
     os.replace(tmp, directory / STATE_FILE)
+
+
+def _large_arrays_as_tensors(node: Any) -> Any:
+    """``node`` with each large numpy array replaced by ``{_NUMPY_TAG: torch.from_numpy(array)}`` (no copy).
+
+    Why: ``torch.save`` pickles a numpy array through numpy's reduce, which copies its bytes into the pickle
+    stream at about 0.1 GB/s, while a tensor's storage is written as a raw record at disk speed; a full replay
+    buffer (10^6 transitions, 0.3 GB) takes seconds the one way and a tenth of a second the other. The packed
+    snapshots' trees (:func:`mp3rl.envs.snapshot.pack`) hold no large array and are not walked.
+    """
+    import numpy as np
+    import torch
+
+    from mp3rl.envs.snapshot import is_packed
+
+    if isinstance(node, np.ndarray):
+        if node.nbytes < _TENSOR_MIN_BYTES or not node.dtype.isnative or node.dtype.kind not in "biufc":
+            return node
+        try:
+            with warnings.catch_warnings():
+                # a read-only array (one Ray handed over) makes a read-only tensor; it is only written to the file
+                warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+                return {_NUMPY_TAG: torch.from_numpy(np.ascontiguousarray(node))}
+        except TypeError:  # a dtype torch lacks (long double): pickled as it is
+            return node
+    if isinstance(node, dict):
+        if is_packed(node):
+            return {k: (_large_arrays_as_tensors(v) if k != "tree" else v) for k, v in node.items()}
+        return {k: _large_arrays_as_tensors(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_large_arrays_as_tensors(v) for v in node]
+    if isinstance(node, tuple):
+        return tuple(_large_arrays_as_tensors(v) for v in node)
+    return node
+
+
+def _tensors_back_to_arrays(node: Any) -> Any:
+    """The inverse of :func:`_large_arrays_as_tensors` on a loaded state."""
+    from mp3rl.envs.snapshot import is_packed
+
+    if isinstance(node, dict):
+        if len(node) == 1 and _NUMPY_TAG in node:
+            return node[_NUMPY_TAG].numpy()
+        if is_packed(node):
+            return {k: (_tensors_back_to_arrays(v) if k != "tree" else v) for k, v in node.items()}
+        return {k: _tensors_back_to_arrays(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_tensors_back_to_arrays(v) for v in node]
+    if isinstance(node, tuple):
+        return tuple(_tensors_back_to_arrays(v) for v in node)
+    return node
 
 
 def _numpy_globals() -> list[Any]:
@@ -88,6 +145,7 @@ def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[
         ) from None
     if not isinstance(state, dict):
         raise CheckpointError(f"{path} holds a {type(state).__name__}, not an mp3rl trial checkpoint")
+    state = _tensors_back_to_arrays(state)
     if not state.get("already_finished"):
         missing = sorted({"loop", "run_id", "trial", "last_metrics"} - set(state))
         if missing:

@@ -13,8 +13,8 @@ benchmark's own local Ray, then:
 * ``iteration``: the median iteration time (``time/iteration_s``) of the run.
 
 ``save / iteration`` is the cost of ``checkpoint.every: 1``. SAC's replay buffer grows with the run: its row is
-taken at the fill the run reached, and one more row times saving a full buffer (``buffer_size`` transitions of
-the task's shapes, synthetic arrays) against the same iteration time.
+taken at the fill the run reached, and one more row times the same save once the learner's buffer is full
+(``buffer_size`` transitions of the task's shapes, synthetic values) against the same iteration time.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from mp3rl.platform.bench import figure
 
@@ -79,7 +80,7 @@ def measure(algorithm: str, task: str, overrides: dict, iterations: int, scratch
     from mp3rl.platform.trial import TrialSession, TrialSettings
 
     name = f"ckpt-{algorithm}-{task.split('/')[1]}"
-    sweep, resolved = _sweep(name, algorithm, task, overrides, iterations)
+    sweep, _ = _sweep(name, algorithm, task, overrides, iterations)
     uri = f"sqlite:///{scratch / 'mlflow.db'}"
     settings = TrialSettings.of(sweep.spec)
     session = TrialSession(name, sweep.trials[0], settings, uri)
@@ -90,6 +91,7 @@ def measure(algorithm: str, task: str, overrides: dict, iterations: int, scratch
             t0 = time.perf_counter()
             session.save(scratch / name / str(i))
             saves.append(time.perf_counter() - t0)
+        full = full_buffer_save(session, scratch / f"{name}-full") if algorithm == "sac" else None
     finally:
         session.close()
     restored = TrialSession(name, sweep.trials[0], settings, uri)
@@ -106,35 +108,38 @@ def measure(algorithm: str, task: str, overrides: dict, iterations: int, scratch
         "size_mb": (scratch / name / "0" / STATE_FILE).stat().st_size / 2**20,
         "capture_s": capture_seconds(algorithm, task, overrides),
     }
-    if algorithm == "sac":
-        row["full_buffer"] = full_buffer_save(resolved, scratch)
+    if full is not None:
+        row["full_buffer"] = full
     return row
 
 
-def full_buffer_save(resolved, scratch: Path) -> dict[str, float]:
-    """Size and save time of a replay buffer filled to ``buffer_size`` with the task's shapes (synthetic)."""
+def _fill_replay_buffer(learner: Any) -> int:
+    """(Runs in the learner actor.) Fill SAC's replay buffer to its capacity with synthetic transitions of the
+    task's shapes; returns the capacity."""
     import numpy as np
-    import torch
 
-    from mp3rl.algorithms.onpolicy import space_dims
-
-    env = resolved.make_env()
-    obs_dim, act_dim = space_dims(env.observation_space, env.action_space)
-    env.close()
-    n = int(resolved.config.buffer_size)
+    buffer = learner.algorithm.buffer
     rng = np.random.default_rng(0)
-    state = {
-        "obs": rng.standard_normal((n, obs_dim), dtype=np.float32),
-        "actions": rng.standard_normal((n, act_dim), dtype=np.float32),
-        "rewards": rng.standard_normal(n, dtype=np.float32),
-        "next_obs": rng.standard_normal((n, obs_dim), dtype=np.float32),
-        "terminated": np.zeros(n, np.float32),
-    }
-    path = scratch / "full_buffer.pt"
-    t0 = time.perf_counter()
-    torch.save(state, path)
-    seconds = time.perf_counter() - t0
-    return {"transitions": n, "size_mb": path.stat().st_size / 2**20, "save_s": seconds}
+    for key in ("obs", "actions", "rewards", "next_obs"):
+        array = getattr(buffer, key)
+        array[...] = rng.standard_normal(array.shape, dtype=np.float32)
+    buffer.size, buffer.pos = buffer.capacity, 0
+    return int(buffer.capacity)
+
+
+def full_buffer_save(session: Any, directory: Path) -> dict[str, float]:
+    """Size and save time of the trial's checkpoint once SAC's replay buffer holds ``buffer_size`` transitions:
+    the path of every save (the learner's state through Ray, the actor states, the file), median of three."""
+    from mp3rl.platform.checkpoints import STATE_FILE
+
+    n = session.loop.ray.get(session.loop.learner.__ray_call__.remote(_fill_replay_buffer))
+    saves = []
+    for i in range(3):
+        t0 = time.perf_counter()
+        session.save(directory / str(i))
+        saves.append(time.perf_counter() - t0)
+    size = (directory / "0" / STATE_FILE).stat().st_size / 2**20
+    return {"transitions": n, "size_mb": size, "save_s": statistics.median(saves)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -161,6 +161,32 @@ def test_every_algorithms_state_reads_back_and_a_pickle_naming_code_is_refused(t
     assert not marker.exists()
 
 
+def test_large_arrays_come_back_as_the_same_numpy_arrays(tmp_path):
+    """Large numpy arrays are written as tensor storages (fast) and read back as numpy arrays of the same dtype,
+    shape and bytes, writable; tensors stay tensors, small arrays and odd dtypes go through as they are."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    read_only = rng.standard_normal(50_000)
+    read_only.flags.writeable = False  # as Ray hands arrays over
+    loop = {
+        "buffer": {"obs": rng.standard_normal((40_000, 7), dtype=np.float32), "done": np.zeros(70_000, bool)},
+        "strided": np.arange(200_000.0).reshape(400, 500)[:, ::3],
+        "uint64": np.arange(30_000, dtype=np.uint64),
+        "read_only": read_only,
+        "long_double": np.ones(10_000, np.longdouble),
+        "small": np.ones(3),
+        "tensor": torch.arange(100_000.0),
+        "nested": [(np.full(20_000, np.nan), "x")],
+    }
+    checkpoints.write_state(tmp_path, {**_state(1), "loop": loop})
+    back = checkpoints.read_checkpoint(tmp_path)["loop"]
+    assert _same(back, loop)
+    assert back["buffer"]["obs"].tobytes() == loop["buffer"]["obs"].tobytes()
+    assert back["buffer"]["obs"].flags.writeable and back["read_only"].flags.writeable
+    assert isinstance(back["tensor"], torch.Tensor)
+
+
 def _same(a, b) -> bool:
     """Deep equality of nested states: dicts, lists, tuples, tensors, numpy arrays, numbers."""
     import numpy as np
