@@ -174,6 +174,12 @@ class Algorithm(ABC):
         (RNG states as ``bit_generator.state`` dicts, not generator objects): checkpoints are read with
         ``torch.load(weights_only=True)``, which refuses every other class (``mp3rl.platform.checkpoints``)."""
 
+    def checkpoint_state_dict(self) -> dict[str, Any]:
+        """:meth:`state_dict` for serialising at once (a checkpoint, Ray's transfer of it): it may hold views of
+        live arrays instead of copies, so it must be written before the next ``update``. Default:
+        :meth:`state_dict`; SAC leaves out the copy of its replay buffer (0.2-0.3 GB when full)."""
+        return self.state_dict()
+
     @abstractmethod
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Inverse of :meth:`state_dict`; the next ``update`` is then bit-identical."""

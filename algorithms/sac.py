@@ -128,14 +128,13 @@ class ReplayBuffer:
             "terminated": torch.from_numpy(self.terminated[index]),
         }
 
-    def state_dict(self) -> dict[str, Any]:
+    def state_dict(self, copy: bool = True) -> dict[str, Any]:
+        """The filled rows and the write position; ``copy=False``: views of the live arrays (serialise them before
+        the next :meth:`add`)."""
         n = self.size
+        rows = {key: getattr(self, key)[:n] for key in ("obs", "actions", "rewards", "next_obs", "terminated")}
         return {
-            "obs": self.obs[:n].copy(),
-            "actions": self.actions[:n].copy(),
-            "rewards": self.rewards[:n].copy(),
-            "next_obs": self.next_obs[:n].copy(),
-            "terminated": self.terminated[:n].copy(),
+            **({key: value.copy() for key, value in rows.items()} if copy else rows),
             "size": self.size,
             "pos": self.pos,
         }
@@ -261,6 +260,12 @@ class SAC(Algorithm):
         return metrics
 
     def state_dict(self) -> dict[str, Any]:
+        return self._state_dict(copy_buffer=True)
+
+    def checkpoint_state_dict(self) -> dict[str, Any]:
+        return self._state_dict(copy_buffer=False)
+
+    def _state_dict(self, copy_buffer: bool) -> dict[str, Any]:
         return {
             "policy": copy.deepcopy(self.policy.state_dict()),
             "q": copy.deepcopy(self.q.state_dict()),
@@ -269,7 +274,7 @@ class SAC(Algorithm):
             "policy_optimizer": copy.deepcopy(self.policy_optimizer.state_dict()),
             "q_optimizer": copy.deepcopy(self.q_optimizer.state_dict()),
             "alpha_optimizer": copy.deepcopy(self.alpha_optimizer.state_dict()),
-            "buffer": self.buffer.state_dict(),
+            "buffer": self.buffer.state_dict(copy=copy_buffer),
             "generator": self.generator.get_state(),
             "env_steps": self.env_steps,
         }

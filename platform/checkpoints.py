@@ -1,9 +1,10 @@
 """Trial checkpoints on disk: the format, reading it back safely, finding the newest, keeping the newest few.
 
-A checkpoint is a folder ``checkpoint_<iteration:06d>`` (Tune names its own the same way) holding one file,
+A checkpoint is a folder ``checkpoint_<iteration:06d>`` (Tune names its own the same way) holding
 :data:`STATE_FILE`: a ``torch.save`` pickle of the trial state :meth:`mp3rl.platform.trial.TrialSession.save` writes
 (``{"loop", "run_id", "trial", "metric_step", "last_metrics"}``, or ``{"already_finished": True, "run_id"}`` for a
-trial whose MLflow run had finished). A trial's checkpoints sit side by side in its trial folder (Tune's trial
+trial whose MLflow run had finished), and, when the learner ran on the trial driver's node, the learner's state in
+:data:`LEARNER_STATE_FILE` beside it (written first; the state file refers to it). A trial's checkpoints sit side by side in its trial folder (Tune's trial
 folder, or ``<storage_path>/<sweep>/<trial_id>`` for ``mp3rl train``). A state file that failed to load is set aside
 as ``<STATE_FILE><UNREADABLE_SUFFIX>``, so that the folder no longer counts as a checkpoint.
 """
@@ -18,6 +19,10 @@ from pathlib import Path
 from typing import Any
 
 STATE_FILE = "trial_state.pt"
+#: The learner's state, written by the learner itself when it runs on the trial driver's node (a full replay buffer
+#: then never crosses Ray's object store); the state file refers to it.
+LEARNER_STATE_FILE = "learner_state.pt"
+_FILE_REFERENCE = "__checkpoint_file__"  # {_FILE_REFERENCE: name}: the value is the file `name` beside the state file
 UNREADABLE_SUFFIX = ".unreadable"  # a checkpoint's state file that failed to load is set aside under this name
 FOLDER_PREFIX = "checkpoint_"
 
@@ -39,14 +44,27 @@ _NUMPY_TAG = "__numpy_array__"  # the key of a large numpy array written as a te
 
 def write_state(directory: str | Path, state: dict[str, Any]) -> None:
     """Write ``state`` as ``directory/STATE_FILE`` (created if needed) atomically: a reader sees the old file or
-    the whole new one, never a partial write."""
+    the whole new one, never a partial write. Files the state refers to (:func:`file_reference`) must be written
+    before it."""
+    write_file(Path(directory) / STATE_FILE, state)
+
+
+def write_file(path: str | Path, value: Any) -> None:
+    """Write plain data ``value`` (dicts, lists, numbers, strings, numpy arrays, tensors) to ``path`` (its folder
+    created if needed) atomically, in the format :func:`read_checkpoint` reads."""
     import torch
 
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    tmp = directory / (STATE_FILE + ".tmp")
-    torch.save(_large_arrays_as_tensors(state), tmp)
-    os.replace(tmp, directory / STATE_FILE)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(_large_arrays_as_tensors(value), tmp)
+    os.replace(tmp, path)
+
+
+def file_reference(name: str) -> dict[str, str]:
+    """What a state holds in place of a value written to the file ``name`` beside its state file (read back by
+    :func:`read_checkpoint`)."""
+    return {_FILE_REFERENCE: name}
 
 
 def _large_arrays_as_tensors(node: Any) -> Any:
@@ -120,18 +138,43 @@ def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[
     function (a pickle that would run code on loading) is refused without running it.
 
     Raises :class:`CheckpointError` naming the file and what is wrong with it. ``trial_id``: also refuse the
-    checkpoint of another trial.
+    checkpoint of another trial. The learner's state, where it is a file of its own (:data:`LEARNER_STATE_FILE`),
+    is read the same way and put back in its place: the state returned is the same either way.
     """
-    import torch
-
     path = Path(directory)
     if not path.is_file():
         path = path / STATE_FILE
     if not path.is_file():
         raise CheckpointError(f"{path}: no such file (not an mp3rl trial checkpoint)")
+    state = _load(path)
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{path} holds a {type(state).__name__}, not an mp3rl trial checkpoint")
+    loop = state.get("loop")
+    if isinstance(loop, dict) and isinstance(loop.get("algorithm"), dict) and _FILE_REFERENCE in loop["algorithm"]:
+        name = str(loop["algorithm"][_FILE_REFERENCE])
+        if Path(name).name != name:
+            raise CheckpointError(f"{path} refers to {name!r}, not a file beside it")
+        if not (path.parent / name).is_file():
+            raise CheckpointError(f"{path} refers to {name}, which is not beside it (an incomplete checkpoint)")
+        loop["algorithm"] = _load(path.parent / name)
+    if not state.get("already_finished"):
+        missing = sorted({"loop", "run_id", "trial", "last_metrics"} - set(state))
+        if missing:
+            raise CheckpointError(f"{path} is not an mp3rl trial checkpoint: keys {missing} missing")
+        owner = (state.get("trial") or {}).get("trial_id")
+        if trial_id is not None and owner != trial_id:
+            raise CheckpointError(f"{path} belongs to trial {owner}, not {trial_id}")
+    return state
+
+
+def _load(path: Path) -> Any:
+    """One file of a checkpoint, read with ``torch.load(weights_only=True)`` and numpy's types (see
+    :func:`read_checkpoint`)."""
+    import torch
+
     try:
         with torch.serialization.safe_globals(_numpy_globals()):
-            state = torch.load(path, weights_only=True, map_location="cpu")
+            value = torch.load(path, weights_only=True, map_location="cpu")
     except Exception as err:  # truncated zip, random bytes, a pickle of something else, ...
         unsupported = re.search(r"(?:Unsupported global: GLOBAL|unsupported GLOBAL) ([\w.]+)", str(err))
         if unsupported:
@@ -143,17 +186,7 @@ def read_checkpoint(directory: str | Path, trial_id: str | None = None) -> dict[
             f"{path} is unreadable, truncated or not a checkpoint "
             f"({type(err).__name__}: {' '.join(str(err).split())[:300]})"
         ) from None
-    if not isinstance(state, dict):
-        raise CheckpointError(f"{path} holds a {type(state).__name__}, not an mp3rl trial checkpoint")
-    state = _tensors_back_to_arrays(state)
-    if not state.get("already_finished"):
-        missing = sorted({"loop", "run_id", "trial", "last_metrics"} - set(state))
-        if missing:
-            raise CheckpointError(f"{path} is not an mp3rl trial checkpoint: keys {missing} missing")
-        owner = (state.get("trial") or {}).get("trial_id")
-        if trial_id is not None and owner != trial_id:
-            raise CheckpointError(f"{path} belongs to trial {owner}, not {trial_id}")
-    return state
+    return _tensors_back_to_arrays(value)
 
 
 def checkpoint_folders(trial_dir: str | Path) -> list[Path]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from mp3rl.algorithms.base import Transitions
-from mp3rl.platform import algorithm_catalog
+from mp3rl.platform import algorithm_catalog, checkpoints
 from mp3rl.platform.algorithm_catalog import ResolvedAlgorithm
 from mp3rl.platform.rollout import peak_rss_mb, reset_peak_rss
 
@@ -66,8 +66,16 @@ class Learner:
         return self.algorithm.state_dict()
 
     def checkpoint_state(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        """``(state_dict(), process_rng_state())`` in one call: what a trial checkpoint holds of the learner."""
-        return self.state_dict(), self.process_rng_state()
+        """``(state_dict(), process_rng_state())`` in one call: what a trial checkpoint holds of the learner (Ray
+        serialises it on return, so it need not be a copy)."""
+        return self.algorithm.checkpoint_state_dict(), self.process_rng_state()
+
+    def write_checkpoint_state(self, path: str) -> dict[str, Any]:
+        """Write :meth:`state_dict` to ``path`` (a checkpoint's :data:`~mp3rl.platform.checkpoints.LEARNER_STATE_FILE`
+        on this node's disk) and return :meth:`process_rng_state`: the checkpoint of a learner on the driver's node,
+        whose state (a full replay buffer: 0.2-0.3 GB) then never crosses Ray's object store."""
+        checkpoints.write_file(path, self.algorithm.checkpoint_state_dict())
+        return self.process_rng_state()
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.algorithm.load_state_dict(state)

@@ -483,8 +483,16 @@ class TrialLoop:
 
     # ------------------------------------------------------------------------------------------------- state
 
-    def state_dict(self) -> dict[str, Any]:
-        algorithm, learner_rng = self.ray.get(self.learner.checkpoint_state.remote())
+    def state_dict(self, directory: str | Path | None = None) -> dict[str, Any]:
+        """The loop's state (the learner's, every rollout actor's, the counters). With ``directory`` (the checkpoint
+        folder being written) and the learner on this node, the learner writes its own state there and the dict
+        refers to that file (:func:`~.checkpoints.file_reference`)."""
+        if directory is not None and self.learner_node == self.ray.get_runtime_context().get_node_id():
+            path = Path(directory) / checkpoints.LEARNER_STATE_FILE
+            learner_rng = self.ray.get(self.learner.write_checkpoint_state.remote(str(path)))
+            algorithm: Any = checkpoints.file_reference(checkpoints.LEARNER_STATE_FILE)
+        else:
+            algorithm, learner_rng = self.ray.get(self.learner.checkpoint_state.remote())
         return {
             "algorithm": algorithm,
             "learner_rng": learner_rng,
@@ -659,7 +667,7 @@ class TrialSession:
         self.commit()
         self.tracker.flush()  # a checkpoint is declared only with every metric before it in the store
         state = {
-            "loop": self.loop.state_dict(),
+            "loop": self.loop.state_dict(directory),
             "run_id": self.tracker.run_id,
             "trial": asdict(self.trial),
             "metric_step": self.tracker.last_step,

@@ -76,7 +76,6 @@ def capture_seconds(algorithm: str, task: str, overrides: dict) -> float:
 
 def measure(algorithm: str, task: str, overrides: dict, iterations: int, scratch: Path) -> dict[str, float]:
     from mp3rl.analysis import run_schema as schema
-    from mp3rl.platform.checkpoints import STATE_FILE
     from mp3rl.platform.trial import TrialSession, TrialSettings
 
     name = f"ckpt-{algorithm}-{task.split('/')[1]}"
@@ -105,7 +104,7 @@ def measure(algorithm: str, task: str, overrides: dict, iterations: int, scratch
         "iteration_s": statistics.median(times[1:] or times),
         "save_s": statistics.median(saves),
         "restore_s": restore_s,
-        "size_mb": (scratch / name / "0" / STATE_FILE).stat().st_size / 2**20,
+        "size_mb": sum(f.stat().st_size for f in (scratch / name / "0").iterdir()) / 2**20,
         "capture_s": capture_seconds(algorithm, task, overrides),
     }
     if full is not None:
@@ -130,7 +129,6 @@ def _fill_replay_buffer(learner: Any) -> int:
 def full_buffer_save(session: Any, directory: Path) -> dict[str, float]:
     """Size and save time of the trial's checkpoint once SAC's replay buffer holds ``buffer_size`` transitions:
     the path of every save (the learner's state through Ray, the actor states, the file), median of three."""
-    from mp3rl.platform.checkpoints import STATE_FILE
 
     n = session.loop.ray.get(session.loop.learner.__ray_call__.remote(_fill_replay_buffer))
     saves = []
@@ -138,7 +136,7 @@ def full_buffer_save(session: Any, directory: Path) -> dict[str, float]:
         t0 = time.perf_counter()
         session.save(directory / str(i))
         saves.append(time.perf_counter() - t0)
-    size = (directory / "0" / STATE_FILE).stat().st_size / 2**20
+    size = sum(f.stat().st_size for f in (directory / "0").iterdir()) / 2**20
     return {"transitions": n, "size_mb": size, "save_s": statistics.median(saves)}
 
 

@@ -69,3 +69,19 @@ def test_round_trip_reproduces_the_next_update_exactly(algorithm):
     fresh.load_state_dict(state)
     before = params_of(fresh.policy_weights())
     assert any(not np.array_equal(a, b) for a, b in zip(before, weights_a))
+
+
+def test_sacs_checkpoint_state_holds_views_of_its_replay_buffer_and_the_same_values():
+    """What a checkpoint serialises (``checkpoint_state_dict``) is SAC's state without the copy of its buffer."""
+    task = "mp3rl/PointReach-v0"
+    config = resolve_config("sac", task, SMALL["sac"])
+    env = make(task, **env_kwargs("sac", config))
+    algo = make_algorithm("sac", env.observation_space, env.action_space, config, seed=0)
+    worker = RolloutWorker(lambda: make(task), None, algo.sample_kind, 4, 0, 0, algo.make_policy(), num_threads=None)
+    algo.update(worker.sample(algo.policy_weights(), 0, -(-algo.samples_per_iteration // 4), 4)[0])
+    copied, viewed = algo.state_dict()["buffer"], algo.checkpoint_state_dict()["buffer"]
+    assert copied["size"] == viewed["size"] > 0
+    for key in ("obs", "actions", "rewards", "next_obs", "terminated"):
+        np.testing.assert_array_equal(viewed[key], copied[key])
+        assert np.shares_memory(viewed[key], getattr(algo.buffer, key))
+        assert not np.shares_memory(copied[key], getattr(algo.buffer, key))

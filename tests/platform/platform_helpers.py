@@ -76,3 +76,19 @@ def train_args(env_steps: int, sets: dict, *, algorithm: str = "test-linear", ta
     for flag, value in flags.items():
         args += ["--" + flag.replace("_", "-"), str(value)]
     return args
+
+
+def same_state(a, b) -> bool:
+    """Deep equality of nested states: dicts, lists, tuples, tensors, numpy arrays, numbers."""
+    import numpy as np
+    import torch
+
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(same_state(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return type(a) is type(b) and len(a) == len(b) and all(same_state(x, y) for x, y in zip(a, b))
+    if isinstance(a, torch.Tensor):
+        return isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b)
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+    return a == b or (a != a and b != b)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from platform_helpers import same_state
 
 from mp3rl.platform import algorithm_catalog, checkpoints
 
@@ -138,16 +139,18 @@ def test_every_algorithms_state_reads_back_and_a_pickle_naming_code_is_refused(t
     from mp3rl.algorithms import registry
 
     for name in registry.ALGORITHMS:
-        state = algorithm_catalog.resolve(name, "mp3rl/PointReach-v0").build(0).state_dict()
+        algorithm = algorithm_catalog.resolve(name, "mp3rl/PointReach-v0").build(0)
+        state = algorithm.state_dict()
+        assert same_state(algorithm.checkpoint_state_dict(), state), name  # views, where it has them, of the same
         folder = tmp_path / name
         checkpoints.write_state(folder, {**_state(1), "loop": {"algorithm": state}})
         back = checkpoints.read_checkpoint(folder)["loop"]["algorithm"]
-        assert _same(back, state), name
+        assert same_state(back, state), name
     # numpy scalars and an empty array (a replay buffer before its first sample) are allowed too
     extra = {"scalar": np.float64(1.5), "count": np.int64(3), "empty": np.zeros((0, 4), np.float32)}
     checkpoints.write_state(tmp_path / "extra", {**_state(1), "loop": extra})
     back = checkpoints.read_checkpoint(tmp_path / "extra")["loop"]
-    assert _same(back, extra) and type(back["scalar"]) is np.float64 and back["empty"].shape == (0, 4)
+    assert same_state(back, extra) and type(back["scalar"]) is np.float64 and back["empty"].shape == (0, 4)
 
     marker = tmp_path / "ran"
 
@@ -181,22 +184,23 @@ def test_large_arrays_come_back_as_the_same_numpy_arrays(tmp_path):
     }
     checkpoints.write_state(tmp_path, {**_state(1), "loop": loop})
     back = checkpoints.read_checkpoint(tmp_path)["loop"]
-    assert _same(back, loop)
+    assert same_state(back, loop)
     assert back["buffer"]["obs"].tobytes() == loop["buffer"]["obs"].tobytes()
     assert back["buffer"]["obs"].flags.writeable and back["read_only"].flags.writeable
     assert isinstance(back["tensor"], torch.Tensor)
 
 
-def _same(a, b) -> bool:
-    """Deep equality of nested states: dicts, lists, tuples, tensors, numpy arrays, numbers."""
+def test_a_learner_state_file_is_read_in_its_place_and_its_absence_refused(tmp_path):
     import numpy as np
 
-    if isinstance(a, dict):
-        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)):
-        return type(a) is type(b) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, torch.Tensor):
-        return isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b)
-    if isinstance(a, np.ndarray):
-        return isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
-    return a == b or (a != a and b != b)
+    learner = {"buffer": np.arange(100_000.0), "step": 7}
+    checkpoints.write_file(tmp_path / checkpoints.LEARNER_STATE_FILE, learner)
+    referring = {**_state(1), "loop": {"algorithm": checkpoints.file_reference(checkpoints.LEARNER_STATE_FILE)}}
+    checkpoints.write_state(tmp_path, referring)
+    assert same_state(checkpoints.read_checkpoint(tmp_path)["loop"]["algorithm"], learner)
+    (tmp_path / checkpoints.LEARNER_STATE_FILE).unlink()
+    with pytest.raises(checkpoints.CheckpointError, match="refers to learner_state.pt, which is not beside it"):
+        checkpoints.read_checkpoint(tmp_path)
+    checkpoints.write_state(tmp_path, {**_state(1), "loop": {"algorithm": checkpoints.file_reference("../x.pt")}})
+    with pytest.raises(checkpoints.CheckpointError, match="not a file beside it"):
+        checkpoints.read_checkpoint(tmp_path)

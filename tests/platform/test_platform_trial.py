@@ -5,12 +5,12 @@ from __future__ import annotations
 import os
 import signal
 import threading
+from pathlib import Path
 
 import numpy as np
-import torch
-from platform_helpers import assert_clean_steps, mlflow_client, step_history
+from platform_helpers import assert_clean_steps, mlflow_client, same_state, step_history
 
-from mp3rl.platform.checkpoints import STATE_FILE
+from mp3rl.platform.checkpoints import STATE_FILE, read_checkpoint
 from mp3rl.platform.sweep_spec import validate_sweep
 from mp3rl.platform.tracking import absolute_tracking_uri
 from mp3rl.platform.trial import TrialLoop, TrialSession, TrialSettings
@@ -57,8 +57,9 @@ def test_rollout_actor_killed_mid_sample(ray_address, workdir):
     assert steps[-1] == 5 * per_iteration
     assert step_history(client, run.info.run_id, "train/updates") == steps  # every iteration updated once
     # the final checkpoint is attached to the run and holds the algorithm state with its optimiser
-    local = client.download_artifacts(run.info.run_id, f"checkpoint/{STATE_FILE}", str(workdir))
-    state = torch.load(local, weights_only=False)
+    local = client.download_artifacts(run.info.run_id, "checkpoint", str(workdir))
+    assert (Path(local) / STATE_FILE).is_file()
+    state = read_checkpoint(local)
     assert state["loop"]["iteration"] == 5 and state["loop"]["env_steps"] == 5 * per_iteration
     assert state["loop"]["algorithm"]["updates"] == 5 and "state" in state["loop"]["algorithm"]["opt"]
     assert state["run_id"] == run.info.run_id
@@ -299,3 +300,33 @@ def test_a_checkpoint_without_actor_states_resumes_approximately_and_says_so(ray
     assert run.info.status == "FINISHED" and run.data.tags["mp3rl.resume"] == "approximate"
     warnings = mixing_warnings(load_runs(["old-ckpt"], ["eval/return"], tracking_uri=uri).runs)
     assert any("approximate resume" in w for w in warnings), warnings
+
+
+def test_the_learner_writes_its_state_on_the_drivers_node_and_sends_it_from_elsewhere(ray_address, workdir):
+    """On the trial driver's node the learner writes its part of the checkpoint itself (a full replay buffer never
+    crosses the object store); a learner on another node sends it through Ray. Both checkpoints read back the same."""
+    from mp3rl.platform import checkpoints
+
+    sweep = validate_sweep(
+        {
+            "name": "learner-file",
+            "tasks": ["mp3rl/PlatformTestLine-v0"],
+            "seeds": [0],
+            "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
+            "budget": {"env_steps": 160},
+            "evaluation": {"every": 1, "episodes": 2},
+            "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        }
+    )
+    session = TrialSession("learner-file", sweep.trials[0], TrialSettings.of(sweep.spec), absolute_tracking_uri(None))
+    try:
+        session.step()
+        session.save(workdir / "here")
+        session.loop.learner_node = "another-node"
+        session.save(workdir / "elsewhere")
+    finally:
+        session.close()
+    assert (workdir / "here" / checkpoints.LEARNER_STATE_FILE).is_file()
+    assert not (workdir / "elsewhere" / checkpoints.LEARNER_STATE_FILE).exists()
+    here, elsewhere = (checkpoints.read_checkpoint(workdir / d) for d in ("here", "elsewhere"))
+    assert same_state(here, elsewhere) and here["loop"]["algorithm"]
