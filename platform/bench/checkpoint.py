@@ -14,7 +14,8 @@ benchmark's own local Ray, then:
 
 ``save / iteration`` is the cost of ``checkpoint.every: 1``. SAC's replay buffer grows with the run: its row is
 taken at the fill the run reached, and one more row times the same save once the learner's buffer is full
-(``buffer_size`` transitions of the task's shapes, synthetic values) against the same iteration time.
+(``buffer_size`` transitions of the task's shapes, synthetic values; checkpoint folders rotated as in a run)
+against the same iteration time.
 """
 
 from __future__ import annotations
@@ -126,18 +127,25 @@ def _fill_replay_buffer(learner: Any) -> int:
     return int(buffer.capacity)
 
 
-def full_buffer_save(session: Any, directory: Path) -> dict[str, float]:
+def full_buffer_save(session: Any, directory: Path, keep: int = 2) -> dict[str, float]:
     """Size and save time of the trial's checkpoint once SAC's replay buffer holds ``buffer_size`` transitions:
-    the path of every save (the learner's state through Ray, the actor states, the file), median of three."""
+    the path of every save (the learner's state, the actor states, the files), as a run at ``checkpoint.every: 1``
+    pays it: six saves into checkpoint folders rotated to the newest ``keep`` (the default), median of the last
+    four. (A fresh 0.2 GB file costs the filesystem more than one whose predecessor was deleted; Tune's copy of the
+    folder to its storage is not counted.)"""
+    from mp3rl.platform import checkpoints
 
     n = session.loop.ray.get(session.loop.learner.__ray_call__.remote(_fill_replay_buffer))
-    saves = []
-    for i in range(3):
+    saves, kept = [], []
+    for i in range(6):
+        folder = directory / checkpoints.folder_name(i + 1)
         t0 = time.perf_counter()
-        session.save(directory / str(i))
+        session.save(folder)
         saves.append(time.perf_counter() - t0)
-    size = sum(f.stat().st_size for f in (directory / "0").iterdir()) / 2**20
-    return {"transitions": n, "size_mb": size, "save_s": statistics.median(saves)}
+        kept.append(folder)
+        checkpoints.keep_newest(kept, keep)
+    size = sum(f.stat().st_size for f in kept[-1].iterdir()) / 2**20
+    return {"transitions": n, "size_mb": size, "save_s": statistics.median(saves[2:])}
 
 
 def main(argv: list[str] | None = None) -> int:
