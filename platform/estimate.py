@@ -56,7 +56,7 @@ from mp3rl.analysis.eta import format_duration, sweep_makespan_s
 from mp3rl.platform.sweep_spec import SweepError, TrialSpec, ValidatedSweep
 
 if TYPE_CHECKING:
-    from mp3rl.platform.trial import TrialProcesses
+    from mp3rl.platform.trial_loop import TrialProcesses
 
 DEFAULT_ITERATIONS = 3
 COST_LINE = "# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md):"
@@ -247,7 +247,7 @@ def calibrate(
     a sweep with ``resources.reuse_processes`` resets them for its next trial. Returns the calibration and its
     processes (handed on when the sweep reuses processes, else ``None``: closed with the trial).
     ``sessions`` / ``clock``: what opens the trial and what times it (:class:`MlflowSessions`, the wall clock)."""
-    from mp3rl.platform.trial import TrialSettings
+    from mp3rl.platform.trial_loop import TrialSettings
 
     spec = sweep.spec
     trial, learning_starts = _calibration_trial(variant)
@@ -505,7 +505,7 @@ def warm_up(variant: Variant, sweep: ValidatedSweep, sessions: Callable[[Path, s
     """Open the variant's trial once and close it, untimed: the first processes a fresh Ray starts import
     everything from a cold disk cache (measured here: 16.7 s to open a PPO trial of one rollout actor, against
     ~2.5 s for the next one), a cost a sweep pays once per machine, not per trial."""
-    from mp3rl.platform.trial import TrialSettings
+    from mp3rl.platform.trial_loop import TrialSettings
 
     tmp = Path(tempfile.mkdtemp(prefix="mp3rl-estimate-"))
     try:

@@ -132,7 +132,8 @@ def reproduce(run_id: str, tracking_uri: str, until: int | None = None, log=prin
     from mp3rl.platform import algorithm_catalog
     from mp3rl.platform.ray_cluster import init_ray
     from mp3rl.platform.tracking import client as tracking_client
-    from mp3rl.platform.trial import TrialSession, TrialSettings
+    from mp3rl.platform.trial import TrialSession
+    from mp3rl.platform.trial_loop import TrialSettings
 
     client = tracking_client(tracking_uri)
     run, sweep, trial = _recorded_trial(client, run_id)

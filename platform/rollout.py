@@ -5,7 +5,7 @@ The sampling and evaluation code (action clipping, seeding scheme, batch layout)
 tests run exactly the code a trial runs. This subclass adds the two platform concerns: it imports the algorithm
 plugins before building envs (``MP3RL_ALGORITHM_PLUGINS`` modules may register test envs, and a Ray actor is a
 fresh process), reports the Ray node it runs on, and can be reset to serve the next trial in the same process
-(``resources.reuse_processes``). :mod:`mp3rl.platform.trial` wraps it with ``ray.remote``.
+(``resources.reuse_processes``). :mod:`mp3rl.platform.trial_loop` wraps it with ``ray.remote``.
 """
 
 from __future__ import annotations

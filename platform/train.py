@@ -22,7 +22,8 @@ from mp3rl.platform.tracking import absolute_tracking_uri, ensure_experiment
 def train_one_trial(sweep: ValidatedSweep) -> int:
     """Run the (single) trial of ``sweep`` in this process; returns the exit status (0 finished, 1 failed)."""
     from mp3rl.platform.ray_cluster import init_ray
-    from mp3rl.platform.trial import TrialSession, TrialSettings
+    from mp3rl.platform.trial import TrialSession
+    from mp3rl.platform.trial_loop import TrialSettings
 
     spec = sweep.spec
     trial = sweep.trials[0]

@@ -1,10 +1,10 @@
 """Tune orchestration of a validated sweep: one Tune trial per :class:`TrialSpec`, resume after a dead driver.
 
 * Each trial is :class:`~mp3rl.platform.tune_trainable.TrialTrainable` (a class trainable: ``step`` = one
-  iteration) with the placement group of :func:`mp3rl.platform.trial.bundles_for`; checkpoints every ``checkpoint.every`` iterations and at the end;
+  iteration) with the placement group of :func:`mp3rl.platform.trial_loop.bundles_for`; checkpoints every ``checkpoint.every`` iterations and at the end;
   ``FailureConfig(max_failures)`` retries a raising trial from its latest checkpoint. With
   ``resources.reuse_processes`` (default) Tune reuses a finished trial's trainable, and with it the learner and
-  rollout actors, for the next trial (``reuse_actors``; see :mod:`mp3rl.platform.trial`).
+  rollout actors, for the next trial (``reuse_actors``; see :mod:`mp3rl.platform.trial_loop`).
 * Tune state lives in ``<storage_path>/<sweep name>``; ``sweep.yaml`` beside it records the validated sweep so that
   ``mp3rl resume NAME`` needs only the name. Resume uses ``Tuner.restore(resume_unfinished=True)``: finished trials
   are not run again (and a trial whose MLflow run is already FINISHED refuses to train, in case Tune's experiment
@@ -44,7 +44,7 @@ def _quiet_tune() -> None:
 def tune_config_of(sweep: ValidatedSweep, tracking_uri: str) -> dict[str, Any]:
     """The Tune config of the sweep's trials (what :class:`TrialTrainable` reads), with ``trials``: every trial as a
     dict (the caller grid-searches over them as ``trial``)."""
-    from mp3rl.platform.trial import TrialSettings
+    from mp3rl.platform.trial_loop import TrialSettings
 
     spec = sweep.spec
     return {
@@ -60,7 +60,7 @@ def tune_config_of(sweep: ValidatedSweep, tracking_uri: str) -> dict[str, Any]:
 def _tuner_parts(sweep: ValidatedSweep):
     from ray import tune
 
-    from mp3rl.platform.trial import bundles_for
+    from mp3rl.platform.trial_loop import bundles_for
     from mp3rl.platform.tune_callbacks import MemoryTrim, Progress
     from mp3rl.platform.tune_trainable import TrialTrainable
 

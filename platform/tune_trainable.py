@@ -30,7 +30,7 @@ class TrialTrainable(tune.Trainable):
     """One mp3rl trial (any algorithm) under Tune: a :class:`~mp3rl.platform.trial.TrialSession` driven one
     iteration per ``step``. Config (:func:`mp3rl.platform.tune_sweep.tune_config_of`): ``sweep`` (name), ``trial`` (the
     :class:`TrialSpec` as a dict: Tune names the trial's folder after it), ``settings``
-    (:meth:`mp3rl.platform.trial.TrialSettings.to_config`), ``tracking_uri``."""
+    (:meth:`mp3rl.platform.trial_loop.TrialSettings.to_config`), ``tracking_uri``."""
 
     def setup(self, config: dict[str, Any]) -> None:
         """No side effects: the trial's session (its MLflow run, its processes) opens at the first ``step`` or
@@ -49,7 +49,8 @@ class TrialTrainable(tune.Trainable):
         if self._session is None:
             import ray
 
-            from mp3rl.platform.trial import TrialSession, TrialSettings
+            from mp3rl.platform.trial import TrialSession
+            from mp3rl.platform.trial_loop import TrialSettings
 
             config = self._trial_config
             os.environ["MP3RL_TRIAL"] = config["trial"]["trial_id"]

@@ -77,7 +77,8 @@ def capture_seconds(algorithm: str, task: str, overrides: dict) -> float:
 
 def measure(algorithm: str, task: str, overrides: dict, iterations: int, scratch: Path) -> dict[str, float]:
     from mp3rl.analysis import run_schema as schema
-    from mp3rl.platform.trial import TrialSession, TrialSettings
+    from mp3rl.platform.trial import TrialSession
+    from mp3rl.platform.trial_loop import TrialSettings
 
     name = f"ckpt-{algorithm}-{task.split('/')[1]}"
     sweep, _ = _sweep(name, algorithm, task, overrides, iterations)

@@ -171,7 +171,8 @@ def bench_parts(repeats: int, out: Path, cpus: float) -> dict[str, float]:
 
     from mp3rl.platform.ray_cluster import init_ray
     from mp3rl.platform.sweep_spec import TrialSpec, validate_sweep
-    from mp3rl.platform.trial import TrialLoop, TrialSession, TrialSettings, bundles_for
+    from mp3rl.platform.trial import TrialSession
+    from mp3rl.platform.trial_loop import TrialLoop, TrialSettings, bundles_for
 
     init_ray()
     uri = f"sqlite:///{out / 'parts-mlflow.db'}"

@@ -542,7 +542,8 @@ def run_trial(
     steps/s over iterations 2..n-1, the whole trial's wall time and the time its checkpoints' saves took."""
     from mp3rl.platform.ray_cluster import init_ray
     from mp3rl.platform.sweep_spec import validate_sweep
-    from mp3rl.platform.trial import TrialSession, TrialSettings
+    from mp3rl.platform.trial import TrialSession
+    from mp3rl.platform.trial_loop import TrialSettings
 
     doc = delay_sweep_document(uri, out, iterations, checkpoint_every)
     doc["name"] += f"-{seed}-{'bg' if background else 'sync'}{'-' + name if name else ''}"

@@ -40,7 +40,8 @@ def small_sweep(algorithm: str):
 def measured_trial_s(sweep) -> tuple[float, int]:
     """Wall time (s) of the sweep's one trial, start-up to close, and its iterations."""
     from mp3rl.platform.tracking import ensure_experiment
-    from mp3rl.platform.trial import TrialSession, TrialSettings
+    from mp3rl.platform.trial import TrialSession
+    from mp3rl.platform.trial_loop import TrialSettings
 
     spec, trial = sweep.spec, sweep.trials[0]
     folder = Path(tempfile.mkdtemp(prefix="mp3rl-estimate-check-"))

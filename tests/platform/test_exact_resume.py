@@ -22,7 +22,8 @@ from ray.exceptions import RayActorError
 from mp3rl.analysis.run_schema import RESUME_EXACT, RESUME_TAG, is_measurement
 from mp3rl.platform.sweep_spec import validate_sweep
 from mp3rl.platform.tracking import absolute_tracking_uri
-from mp3rl.platform.trial import TrialSession, TrialSettings
+from mp3rl.platform.trial import TrialSession
+from mp3rl.platform.trial_loop import TrialSettings
 
 
 def _sweep(name: str, algorithm: str, task: str, overrides: dict, env_steps: int):

@@ -95,7 +95,7 @@ def _assert_tune_params_hold_the_settings(run_dir: Path, doc: dict) -> None:
     import cloudpickle
 
     from mp3rl.platform.sweep_spec import validate_sweep
-    from mp3rl.platform.trial import TrialSettings
+    from mp3rl.platform.trial_loop import TrialSettings
 
     expected = TrialSettings.of(validate_sweep(doc).spec)
     trial_dirs = sorted(p.parent for p in run_dir.glob("*/params.pkl"))

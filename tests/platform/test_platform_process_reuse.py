@@ -12,7 +12,7 @@ from platform_helpers import mlflow_client, runs_by_label, sweep_doc, write_swee
 
 from mp3rl.platform import cli
 from mp3rl.platform.sweep_spec import validate_sweep
-from mp3rl.platform.trial import TrialLoop, TrialSettings
+from mp3rl.platform.trial_loop import TrialLoop, TrialSettings
 
 
 def _loop_spec(algorithm: str, seed: int, overrides: dict):

@@ -13,7 +13,8 @@ from platform_helpers import assert_clean_steps, mlflow_client, same_state, step
 from mp3rl.platform.checkpoints import STATE_FILE, read_checkpoint
 from mp3rl.platform.sweep_spec import validate_sweep
 from mp3rl.platform.tracking import absolute_tracking_uri
-from mp3rl.platform.trial import TrialLoop, TrialSession, TrialSettings
+from mp3rl.platform.trial import TrialSession
+from mp3rl.platform.trial_loop import TrialLoop, TrialSettings
 
 
 def test_rollout_actor_killed_mid_sample(ray_address, workdir):
