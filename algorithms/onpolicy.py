@@ -177,6 +177,42 @@ class OnPolicyAlgorithm(Algorithm):
 
     def update(self, batch: Transitions) -> dict[str, float]:
         c = self.config
+        data = self._update_data(batch)
+        # Per-minibatch metrics stay tensors until the end of the update: one conversion instead of one per
+        # minibatch and metric; summed in the same order as Python floats, so the means are unchanged.
+        recorded: dict[str, list[torch.Tensor]] = {}
+
+        def record(name: str, value: torch.Tensor) -> None:
+            recorded.setdefault(name, []).append(value.detach())
+
+        num = data["advantages"].numel()
+        # the minibatch steps read every per-decision tensor but next_obs (only the critic's targets use it)
+        keys = [k for k in data if k != "next_obs"]
+        minibatch_step = self._joint_step if c.update_form == "joint" else self._separate_step
+        for epoch in range(max(c.epochs, c.epochs_critic if c.use_critic else 0)):
+            for index in minibatches(num, c.num_minibatches, self.generator):
+                # index_select: the same copy as data[k][index], several times faster than advanced indexing
+                mb = {k: data[k].index_select(0, index) for k in keys}
+                if self._per_minibatch_advantages:
+                    mb["advantages"] = standardize(mb["advantages"])
+                minibatch_step(mb, epoch, record)
+        self.after_policy_epochs(data)
+        self.iteration += 1
+        metrics = {k: sum(torch.stack(v).tolist(), 0.0) / len(v) for k, v in recorded.items()}
+        metrics.update(self.change_metrics(data))
+        metrics["train/decision_reward"] = float(np.mean(batch.rewards))
+        self.obs_norm.update(batch.obs.reshape(-1, self.obs_dim))
+        return metrics
+
+    @property
+    def _per_minibatch_advantages(self) -> bool:
+        return self.config.normalize_advantages and self.config.advantage_scope == "minibatch"
+
+    def _update_data(self, batch: Transitions) -> dict[str, torch.Tensor]:
+        """The update's per-decision tensors ``[T*N, ...]``: the batch, pi_old's mean and scale and the actions'
+        log-probabilities under it, the critic's values, the returns and the advantages (standardised over the
+        batch unless per minibatch)."""
+        c = self.config
         # The observation statistics are updated only after the update, so that pi_old is exactly the policy the
         # actors sampled with (same normalisation): the importance ratio and the trust region are centred on it.
         rewards = self.reward_norm(batch.rewards, batch.terminated | batch.truncated, batch.lengths)
@@ -197,76 +233,59 @@ class OnPolicyAlgorithm(Algorithm):
         data["returns"] = torch.as_tensor(returns.reshape(-1), dtype=torch.float32)
         data["old_values"] = torch.as_tensor(values.reshape(-1), dtype=torch.float32)
         adv = torch.as_tensor(advantages.reshape(-1), dtype=torch.float32)
-        per_minibatch = c.normalize_advantages and c.advantage_scope == "minibatch"
-        if c.normalize_advantages and not per_minibatch:
+        if c.normalize_advantages and not self._per_minibatch_advantages:
             adv = standardize(adv)
         data["advantages"] = adv
+        return data
 
-        # Per-minibatch metrics stay tensors until the end of the update: one conversion instead of one per
-        # minibatch and metric; summed in the same order as Python floats, so the means are unchanged.
-        recorded: dict[str, list[torch.Tensor]] = {}
+    def _joint_step(self, mb: dict[str, torch.Tensor], epoch: int, record) -> None:
+        """One minibatch step of the joint form (config ``update_form: joint``, SB3's): one loss, one gradient
+        clip over both networks."""
+        c = self.config
+        loss, info = self.policy_loss(mb)
+        critic_loss = self.critic_loss(mb)
+        zero_grad(self._policy_params)
+        zero_grad(self._critic_params)
+        (loss + c.value_coef * critic_loss).backward()
+        self.clip_grad(self.policy, self.critic)
+        self.policy_optimizer.step()
+        self.critic_optimizer.step()
+        record("loss/policy", loss)
+        record("loss/critic", critic_loss)
+        for k, v in info.items():
+            record(k, v)
 
-        def record(name: str, value: torch.Tensor) -> None:
-            recorded.setdefault(name, []).append(value.detach())
-
-        num = adv.numel()
-        # the minibatch steps read every per-decision tensor but next_obs (only the critic's targets above use it)
-        keys = [k for k in data if k != "next_obs"]
-        joint = c.update_form == "joint"  # one loss, one clip over both networks (config: SB3's form)
-        for epoch in range(max(c.epochs, c.epochs_critic if c.use_critic else 0)):
-            for index in minibatches(num, c.num_minibatches, self.generator):
-                # index_select: the same copy as data[k][index], several times faster than advanced indexing
-                mb = {k: data[k].index_select(0, index) for k in keys}
-                if per_minibatch:
-                    mb["advantages"] = standardize(mb["advantages"])
-                if joint:
-                    loss, info = self.policy_loss(mb)
-                    critic_loss = self.critic_loss(mb)
-                    zero_grad(self._policy_params)
-                    zero_grad(self._critic_params)
-                    (loss + c.value_coef * critic_loss).backward()
-                    self.clip_grad(self.policy, self.critic)
-                    self.policy_optimizer.step()
-                    self.critic_optimizer.step()
-                    record("loss/policy", loss)
-                    record("loss/critic", critic_loss)
-                    for k, v in info.items():
-                        record(k, v)
-                    continue
-                policy_step = epoch < c.epochs
-                critic_step = c.use_critic and epoch < c.epochs_critic
-                # The two networks share no parameter and the critic loss does not read the policy, so one backward
-                # pass of the sum gives each network exactly the gradient of its own loss (the sum's backward hands
-                # the same gradient to both terms); the clips and steps follow in the separate form's order.
-                losses = []
-                if policy_step:
-                    loss, info = self.policy_loss(mb)
-                    zero_grad(self._policy_params)
-                    losses.append(loss)
-                if critic_step:
-                    critic_loss = self.critic_loss(mb)
-                    zero_grad(self._critic_params)
-                    losses.append(critic_loss)
-                if not losses:
-                    continue
-                (losses[0] + losses[1] if len(losses) == 2 else losses[0]).backward()
-                if policy_step:
-                    self.clip_grad(self.policy)
-                    self.policy_optimizer.step()
-                    record("loss/policy", loss)
-                    for k, v in info.items():
-                        record(k, v)
-                if critic_step:
-                    self.clip_grad(self.critic)
-                    self.critic_optimizer.step()
-                    record("loss/critic", critic_loss)
-        self.after_policy_epochs(data)
-        self.iteration += 1
-        metrics = {k: sum(torch.stack(v).tolist(), 0.0) / len(v) for k, v in recorded.items()}
-        metrics.update(self.change_metrics(data))
-        metrics["train/decision_reward"] = float(np.mean(batch.rewards))
-        self.obs_norm.update(batch.obs.reshape(-1, self.obs_dim))
-        return metrics
+    def _separate_step(self, mb: dict[str, torch.Tensor], epoch: int, record) -> None:
+        """One minibatch step of the separate form (the paper's): the policy while ``epoch < epochs``, the critic
+        while ``epoch < epochs_critic``, each clipped and stepped on its own."""
+        c = self.config
+        policy_step = epoch < c.epochs
+        critic_step = c.use_critic and epoch < c.epochs_critic
+        # The two networks share no parameter and the critic loss does not read the policy, so one backward pass
+        # of the sum gives each network exactly the gradient of its own loss (the sum's backward hands the same
+        # gradient to both terms); the clips and steps follow in the separate form's order.
+        losses = []
+        if policy_step:
+            loss, info = self.policy_loss(mb)
+            zero_grad(self._policy_params)
+            losses.append(loss)
+        if critic_step:
+            critic_loss = self.critic_loss(mb)
+            zero_grad(self._critic_params)
+            losses.append(critic_loss)
+        if not losses:
+            return
+        (losses[0] + losses[1] if len(losses) == 2 else losses[0]).backward()
+        if policy_step:
+            self.clip_grad(self.policy)
+            self.policy_optimizer.step()
+            record("loss/policy", loss)
+            for k, v in info.items():
+                record(k, v)
+        if critic_step:
+            self.clip_grad(self.critic)
+            self.critic_optimizer.step()
+            record("loss/critic", critic_loss)
 
     def after_policy_epochs(self, data: dict[str, torch.Tensor]) -> None:
         """Hook after the last policy epoch (TRPL installs the projected shared covariance here)."""
