@@ -5,7 +5,7 @@ checkpointed every iteration) runs twice through ``mp3rl sweep`` on one Ray inst
 
 * calmly;
 * under chaos: rollout actors and learners of the sweep's trials are SIGKILLed at random moments (``--kills`` in
-  all, spread over the calm run's duration; a rollout actor is replaced inside its trial, a learner's death fails
+  all, spread over the calm run's duration, each while its target runs a method: mid-trial; a rollout actor is replaced inside its trial, a learner's death fails
   the trial and Tune retries it from its newest checkpoint), and the sweep's driver is SIGKILLed once (at
   ``--driver-kill-at`` of the calm run's duration) and the sweep finished with ``mp3rl resume``.
 
@@ -80,9 +80,10 @@ def _start(args: list[str], cwd: Path, ray_address: str, log) -> subprocess.Pope
     )
 
 
-def trial_processes(gcs_address: str) -> list[tuple[int, str]]:
-    """``[(pid, "RolloutWorker" | "Learner")]`` of the live trial processes of the Ray instance at ``gcs_address``
-    (children of its raylet whose process title names the actor class)."""
+def trial_processes(gcs_address: str) -> list[tuple[int, str, bool]]:
+    """``[(pid, "RolloutWorker" | "Learner", busy)]`` of the live trial processes of the Ray instance at
+    ``gcs_address`` (children of its raylet whose process title names the actor class). ``busy``: the actor is
+    running a method (Ray titles it ``ray::<Class>.<method>`` meanwhile, ``ray::<Class>`` when idle)."""
     import psutil
 
     found = []
@@ -96,13 +97,14 @@ def trial_processes(gcs_address: str) -> list[tuple[int, str]]:
                     continue
                 for kind in ("RolloutWorker", "Learner"):
                     if title.startswith(f"ray::{kind}"):
-                        found.append((child.pid, kind))
+                        found.append((child.pid, kind, title.startswith(f"ray::{kind}.")))
     return found
 
 
 class Chaos:
     """Kills ``kills`` trial processes at random moments within ``span_s`` seconds (a seeded generator), rollout
-    actors and learners in turn."""
+    actors and learners in turn, each while it runs a method (mid-trial: sampling, evaluating, updating); a process
+    idle between trials, waiting to be reused, would be replaced before the next trial without the trial seeing it."""
 
     def __init__(self, gcs_address: str, kills: int, span_s: float, seed: int):
         self.gcs, self.rng = gcs_address, random.Random(seed)
@@ -118,18 +120,18 @@ class Chaos:
                 if self.stop.wait(0.05):
                     return
             wanted = ("RolloutWorker", "Learner")[len(self.killed) % 2]  # both kinds, in turn
-            while not self.stop.is_set():  # the next live target of that kind (else any), whenever there is one
-                targets = trial_processes(self.gcs)
-                if targets:
-                    of_kind = sorted(t for t in targets if t[1] == wanted) or sorted(targets)
-                    pid, kind = self.rng.choice(of_kind)
+            while not self.stop.is_set():  # the next busy target of that kind (else any), whenever there is one
+                busy = [t for t in trial_processes(self.gcs) if t[2]]
+                if busy:
+                    of_kind = sorted(t for t in busy if t[1] == wanted) or sorted(busy)
+                    pid, kind, _ = self.rng.choice(of_kind)
                     try:
                         os.kill(pid, signal.SIGKILL)
                         self.killed.append(kind)
                         break
                     except ProcessLookupError:
                         continue
-                self.stop.wait(0.2)
+                self.stop.wait(0.02)
 
 
 def run_sweep(root: Path, doc: dict[str, Any], gcs: str, chaos: Chaos | None, driver_kill_s: float | None) -> dict:
@@ -250,8 +252,8 @@ def main(argv: list[str] | None = None) -> int:
         f"\ntrials {len(rows)}, kills survived: {kinds['RolloutWorker']} rollout actors, {kinds['Learner']} learners, "
         f"{int(run['driver_killed'])} driver (then mp3rl resume); of the runs, "
         f"{sum(r['resume'] != '-' for r in rows)} continued from a checkpoint and "
-        f"{sum(r['restarts'] > 0 for r in rows)} replaced a rollout actor mid-trial (a kill between trials hits "
-        f"a process waiting for reuse, which is replaced unseen); runs identical {identical}/{len(rows)}; "
+        f"{sum(r['restarts'] > 0 for r in rows)} replaced a rollout actor mid-trial; runs identical "
+        f"{identical}/{len(rows)}; "
         f"calm {calm['wall_s']:.0f} s, chaos {run['wall_s']:.0f} s; stores in {base}"
     )
     figure("chaos_runs_identical", identical, "runs")
