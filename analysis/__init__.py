@@ -36,8 +36,8 @@ _SUBMODULE_OF = {
     "probability_of_improvement": "metrics",
     "sample_efficiency": "metrics",
     "seeded_global_numpy": "metrics",
-    "ReportTables": "report",
-    "compute_tables": "report",
+    "ReportTables": "report_tables",
+    "compute_tables": "report_tables",
     "write_report": "report",
     "ScoreMatrix": "scores",
     "ablation_table": "scores",
@@ -55,7 +55,8 @@ if TYPE_CHECKING:
         sample_efficiency,
         seeded_global_numpy,
     )
-    from mp3rl.analysis.report import ReportTables, compute_tables, write_report
+    from mp3rl.analysis.report import write_report
+    from mp3rl.analysis.report_tables import ReportTables, compute_tables
     from mp3rl.analysis.scores import ScoreMatrix, ablation_table, score_matrix
 
 

@@ -320,7 +320,7 @@ def cmd_report(args: argparse.Namespace, rest: list[str]) -> int:
     problem = credentials_problem(uri) if uri else None
     if problem is not None:
         return _fail_input(f"tracking_uri: {problem}")
-    report = importlib.import_module("mp3rl.analysis.report")
+    report = importlib.import_module("mp3rl.analysis.report_cli")
     return int(report.main(rest) or 0)
 
 
@@ -340,7 +340,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     sweep = load_sweep_file(sweep_file(args.file))
     summary = run_sweep(sweep)
     print(summary_line(sweep.spec.name, summary, len(sweep.trials)))
-    report = importlib.import_module("mp3rl.analysis.report")
+    report = importlib.import_module("mp3rl.analysis.report_cli")
     report_args = [sweep.spec.name, "--metric", args.metric]
     if sweep.spec.tracking_uri:
         report_args += ["--tracking-uri", sweep.spec.tracking_uri]

@@ -354,7 +354,7 @@ def write_synthetic_store(
 
 def bench_report(runs: int, evals: int, out: Path, reps: int) -> dict[str, float]:
     from mp3rl.analysis.loading import load_runs
-    from mp3rl.analysis.report import main as report_main
+    from mp3rl.analysis.report_cli import main as report_main
 
     t = time.perf_counter()
     uri, name = write_synthetic_store(out / "report-mlflow.db", runs, evals)

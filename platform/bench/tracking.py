@@ -800,7 +800,7 @@ def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: i
     """Write the store, then time :func:`~mp3rl.analysis.loading.load_runs` of the report's metric alone and
     ``mp3rl report`` on it (in this process)."""
     from mp3rl.analysis.loading import load_runs
-    from mp3rl.analysis.report import main as report_main
+    from mp3rl.analysis.report_cli import main as report_main
 
     store = write_metaworld_store(out / "report-mlflow.db", runs, iterations, full_share)
     t = time.perf_counter()

@@ -1,4 +1,4 @@
-"""End to end: ``mp3rl report`` (analysis.report.main) on the synthetic MLflow store; tables hold the expected
+"""End to end: ``mp3rl report`` (analysis.report_cli.main) on the synthetic MLflow store; tables hold the expected
 numbers, the HTML references every figure and each is a valid image; failed/incomplete runs are listed."""
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from matplotlib.lines import Line2D
 from scipy import stats
 
 from mp3rl.analysis import compute_tables, load_runs
-from mp3rl.analysis.report import main
+from mp3rl.analysis.report_cli import main
 
 REPS = "150"
 

@@ -8,7 +8,7 @@ import time
 
 from mp3rl.analysis import eta
 from mp3rl.analysis import run_schema as schema
-from mp3rl.analysis.report import main
+from mp3rl.analysis.report_cli import main
 
 
 def test_report_on_a_running_sweep_shows_elapsed_and_eta(tmp_path, capsys):

@@ -54,7 +54,7 @@ def test_demo_sweep_reduced(ray_address, workdir):
     assert len(data.runs) == 4 and not data.partial
     assert set(data.history["env_steps"]) == {1600, 3200, 1024, 2048}
 
-    from mp3rl.analysis.report import main as report_main
+    from mp3rl.analysis.report_cli import main as report_main
 
     assert report_main(["demo", "--metric", "eval/return", "--reps", "50", "--out", str(workdir / "report")]) == 0
     assert (workdir / "report" / "index.html").is_file()

@@ -161,7 +161,7 @@ def test_render_rejects_bad_input(tmp_path):
 def test_trial_logs_its_video_and_the_report_embeds_it(ray_address, workdir):
     from mlflow.tracking import MlflowClient
 
-    from mp3rl.analysis import report
+    from mp3rl.analysis import report_cli
     from mp3rl.platform import cli
 
     assert cli.main(train_args(1, {}, algorithm="mp3", task=TASK, name="video", eval_episodes=2)) == 0
@@ -172,7 +172,7 @@ def test_trial_logs_its_video_and_the_report_embeds_it(ray_address, workdir):
     logged = {a.path for a in client.list_artifacts(run.info.run_id, "evaluation")}
     assert logged == {"evaluation/video.mp4", "evaluation/trajectory.png"}
     assert (
-        report.main(
+        report_cli.main(
             ["video", "--metric", "eval/return", "--out", str(workdir / "rep"), "--reps", "20", "--poi-reps", "20"]
         )
         == 0
