@@ -393,31 +393,9 @@ def _metric_histories_sql(
     return {run_id: [(step, value) for step, (_, value) in sorted(latest.items())] for run_id, latest in out.items()}
 
 
-def load_runs(
-    sweeps: str | Sequence[str],
-    metrics: str | Iterable[str] = (schema.EVAL_SUCCESS_RATE,),
-    tracking_uri: str | None = None,
-    max_workers: int = 8,
-) -> RunData:
-    """Load every run of the given sweeps and the full history of the requested metrics.
-
-    sweeps: sweep (= MLflow experiment) names; an unknown name raises :class:`AnalysisInputError` listing the
-        experiments in the store.
-    metrics: metric keys, e.g. ``"eval/success_rate"``.
-    tracking_uri: any MLflow tracking URI (SQLite file, http server); None = the contract's default.
-    max_workers: threads fetching metric histories from a tracking server (one request per run and metric); a SQL
-        store's histories are read in bulk (:func:`_metric_histories_sql`).
-    """
-    from mlflow.tracking import MlflowClient
-
-    sweeps = [sweeps] if isinstance(sweeps, str) else list(sweeps)
-    metrics = (metrics,) if isinstance(metrics, str) else tuple(metrics)
-    if not sweeps:
-        raise AnalysisInputError("sweeps: give at least one sweep name")
-    if not metrics:
-        raise AnalysisInputError("metrics: give at least one metric name, e.g. 'eval/success_rate'")
-    uri = resolve_tracking_uri(tracking_uri)
-    client = MlflowClient(tracking_uri=uri)
+def _run_frame(client: Any, uri: str, sweeps: Sequence[str], metrics: tuple[str, ...]) -> tuple[pd.DataFrame, dict]:
+    """The run table (:data:`RUN_COLUMNS` plus the ``grid.*`` axes, sorted; duplicates and label collisions
+    marked) of the sweeps, and the stored runs by id."""
     rows, runs_by_id = [], {}
     for sweep in dict.fromkeys(sweeps):
         experiment = client.get_experiment_by_name(sweep)
@@ -444,7 +422,54 @@ def load_runs(
     runs = runs.sort_values(
         ["sweep", "experiment", "label", "task", "seed", "run_id"], na_position="last", kind="stable"
     ).reset_index(drop=True)
+    return runs, runs_by_id
 
+
+def _history_frame(jobs: Sequence[tuple[Any, str]], histories: Sequence[list[tuple[int, float]]]) -> pd.DataFrame:
+    """The tidy history (:data:`TIDY_COLUMNS`): one row per logged point of each ``(run row, metric)`` job, in job
+    and step order. Built column-wise (each run's fields repeated over its points), not row by row: a Meta-World
+    sweep's store holds millions of points."""
+    lengths = np.array([len(h) for h in histories], dtype=np.int64)
+    total = int(lengths.sum())
+    columns: dict[str, Any] = {}
+    for name in RUN_KEY_COLUMNS:
+        per_job = [getattr(row, name) for row, _ in jobs]
+        if name == "seed":
+            columns[name] = np.repeat(np.array([int(v) for v in per_job], dtype=np.int64), lengths)
+        else:
+            columns[name] = np.repeat(np.array(per_job, dtype=object), lengths)
+    columns["env_steps"] = np.fromiter((step for h in histories for step, _ in h), dtype=np.int64, count=total)
+    columns["metric"] = np.repeat(np.array([metric for _, metric in jobs], dtype=object), lengths)
+    columns["value"] = np.fromiter((value for h in histories for _, value in h), dtype=float, count=total)
+    return pd.DataFrame(columns, columns=list(TIDY_COLUMNS))
+
+
+def load_runs(
+    sweeps: str | Sequence[str],
+    metrics: str | Iterable[str] = (schema.EVAL_SUCCESS_RATE,),
+    tracking_uri: str | None = None,
+    max_workers: int = 8,
+) -> RunData:
+    """Load every run of the given sweeps and the full history of the requested metrics.
+
+    sweeps: sweep (= MLflow experiment) names; an unknown name raises :class:`AnalysisInputError` listing the
+        experiments in the store.
+    metrics: metric keys, e.g. ``"eval/success_rate"``.
+    tracking_uri: any MLflow tracking URI (SQLite file, http server); None = the contract's default.
+    max_workers: threads fetching metric histories from a tracking server (one request per run and metric); a SQL
+        store's histories are read in bulk (:func:`_metric_histories_sql`).
+    """
+    from mlflow.tracking import MlflowClient
+
+    sweeps = [sweeps] if isinstance(sweeps, str) else list(sweeps)
+    metrics = (metrics,) if isinstance(metrics, str) else tuple(metrics)
+    if not sweeps:
+        raise AnalysisInputError("sweeps: give at least one sweep name")
+    if not metrics:
+        raise AnalysisInputError("metrics: give at least one metric name, e.g. 'eval/success_rate'")
+    uri = resolve_tracking_uri(tracking_uri)
+    client = MlflowClient(tracking_uri=uri)
+    runs, runs_by_id = _run_frame(client, uri, sweeps, metrics)
     usable = runs[runs["excluded"].isna()]
     jobs = [
         (row, metric)
@@ -453,28 +478,7 @@ def load_runs(
         if metric in runs_by_id[row.run_id].metric_keys
     ]
     histories = _metric_histories(client, uri, [(row.run_id, metric) for row, metric in jobs], max_workers)
-    records = []
-    for (row, metric), history in zip(jobs, histories):
-        for step, value in history:
-            records.append(
-                (
-                    row.sweep,
-                    row.run_id,
-                    row.algorithm,
-                    row.label,
-                    row.task,
-                    row.experiment,
-                    int(row.seed),
-                    row.status,
-                    int(step),
-                    metric,
-                    float(value),
-                )
-            )
-    history = pd.DataFrame.from_records(records, columns=list(TIDY_COLUMNS))
-    history["env_steps"] = history["env_steps"].astype("int64")
-    history["seed"] = history["seed"].astype("int64")
-    history["value"] = history["value"].astype(float)
+    history = _history_frame(jobs, histories)
     return RunData(runs=runs, history=history, metrics=metrics)
 
 
