@@ -63,9 +63,24 @@ class TrialSession:
             self.unused_processes = processes
             return
         self.loop = TrialLoop(trial, settings, placement_group, processes)
+        try:
+            self._open_run(existing, provenance)
+        except BaseException as err:
+            # the processes hold the trial's placement-group bundles: a retry in this trainable could not start
+            # its own while they live
+            self.close()
+            if self.tracker.run_id is not None:
+                try:
+                    self.tracker.fail(f"{type(err).__name__}: {err}")
+                except Exception:
+                    pass
+            raise
+
+    def _open_run(self, existing: Any, provenance: dict[str, Any] | None) -> None:
+        """Start (or re-open) the MLflow run with the loop's config, tags, provenance and layout."""
         self.tracker.config = self.loop.config_dict
-        self.tracker.extra_tags = {schema.EXPERIMENT_TAG: algorithm_catalog.experiment_of(trial.task)}
-        trigger = replan_trigger(trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
+        self.tracker.extra_tags = {schema.EXPERIMENT_TAG: algorithm_catalog.experiment_of(self.trial.task)}
+        trigger = replan_trigger(self.trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
         if trigger is not None:
             self.tracker.extra_tags[schema.REPLAN_TRIGGER_TAG] = trigger
         self.tracker.start(existing.info.run_id if existing is not None else None)

@@ -483,9 +483,10 @@ class TrialLoop:
         return metrics
 
     def layout(self) -> dict[str, Any]:
-        """Where the trial's processes run: node ids and pids of the learner and the rollout actors."""
-        nodes = self.ray.get([a.node_id.remote() for a in self.actors])
-        pids = self.ray.get([a.pid.remote() for a in self.actors])
+        """Where the trial's processes run: node ids and pids of the learner and the rollout actors (an actor that
+        died meanwhile is replaced first, as for any other call)."""
+        nodes = self.ray.get(self._on_all_actors(lambda actor, j: actor.node_id.remote()))
+        pids = self.ray.get(self._on_all_actors(lambda actor, j: actor.pid.remote()))
         return {
             "learner_node": self.learner_node,
             "rollout_nodes": nodes,

@@ -86,17 +86,18 @@ class TrialTrainable(tune.Trainable):
         return True
 
     def step(self) -> dict[str, Any]:
+        session = self.session  # a session that fails to open has closed its processes and failed its run itself
         try:
-            metrics = self.session.step()
+            metrics = session.step()
         except Exception as err:
-            self.session.fail(err)
+            session.fail(err)
             raise
         # Tune gets only what it and the progress line use: MLflow has every metric. Tune keeps per-trial
         # statistics of every number it is given for the whole sweep (``Trial.run_metadata``), ~1.4 KB per
         # metric per trial in the driver; the full record would make the driver grow ~100 KB per trial.
         result = {k: metrics[k] for k in TUNE_RESULT_KEYS if k in metrics}
-        result[schema.ENV_STEPS_METRIC] = int(self.session.env_steps)
-        result["done"] = self.session.done
+        result[schema.ENV_STEPS_METRIC] = int(session.env_steps)
+        result["done"] = session.done
         return result
 
     def save_checkpoint(self, checkpoint_dir: str) -> None:

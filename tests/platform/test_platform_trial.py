@@ -8,6 +8,7 @@ import threading
 from pathlib import Path
 
 import numpy as np
+import pytest
 from platform_helpers import assert_clean_steps, mlflow_client, same_state, step_history
 
 from mp3rl.platform.checkpoints import STATE_FILE, read_checkpoint
@@ -331,3 +332,66 @@ def test_the_learner_writes_its_state_on_the_drivers_node_and_sends_it_from_else
     assert not (workdir / "elsewhere" / checkpoints.LEARNER_STATE_FILE).exists()
     here, elsewhere = (checkpoints.read_checkpoint(workdir / d) for d in ("here", "elsewhere"))
     assert same_state(here, elsewhere) and here["loop"]["algorithm"]
+
+
+def _line_sweep(name: str):
+    return validate_sweep(
+        {
+            "name": name,
+            "tasks": ["mp3rl/PlatformTestLine-v0"],
+            "seeds": [0],
+            "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
+            "budget": {"env_steps": 160},
+            "evaluation": {"every": 1, "episodes": 2},
+            "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        }
+    )
+
+
+def test_a_rollout_actor_killed_before_its_first_batch_is_replaced_by_the_layout_query(ray_address):
+    """The layout is read when the session opens, before any batch: a rollout actor killed by then is replaced (a
+    fresh one, the same seeds) and the trial goes on as if it had not died."""
+    from mp3rl.analysis.run_schema import is_measurement
+
+    def records(kill: bool) -> list:
+        sweep = _line_sweep("early-kill")
+        loop = TrialLoop(sweep.trials[0], TrialSettings.of(sweep.spec), None)
+        try:
+            victim = loop.ray.get(loop.actors[0].pid.remote())
+            if kill:
+                os.kill(victim, signal.SIGKILL)
+            layout = loop.layout()
+            assert (layout["rollout_pids"][0] != victim) == kill
+            out = [r for _ in range(2) for r in loop.step()]
+        finally:
+            loop.close()
+        return [(step, {k: v for k, v in m.items() if not is_measurement(k)}) for step, m in out]
+
+    assert records(kill=True) == records(kill=False)
+
+
+def test_a_session_that_fails_to_open_kills_its_processes_and_fails_its_run(ray_address, workdir, monkeypatch):
+    """A session whose opening fails after its processes started (here: the layout query) kills them, so that they
+    do not hold the trial's placement-group bundles against the retry, and marks its MLflow run FAILED."""
+    from ray.exceptions import RayActorError
+
+    started = []
+
+    def layout(loop):
+        started.append((loop.learner, list(loop.actors)))
+        raise RuntimeError("no layout")
+
+    monkeypatch.setattr(TrialLoop, "layout", layout)
+    sweep = _line_sweep("open-fail")
+    with pytest.raises(RuntimeError, match="no layout"):
+        TrialSession("open-fail", sweep.trials[0], TrialSettings.of(sweep.spec), absolute_tracking_uri(None))
+    [(learner, actors)] = started
+    import ray
+
+    for handle, call in [(learner, "describe"), *((a, "pid") for a in actors)]:
+        with pytest.raises(RayActorError):
+            ray.get(getattr(handle, call).remote(), timeout=60)
+    [run] = mlflow_client(workdir).search_runs(
+        [mlflow_client(workdir).get_experiment_by_name("open-fail").experiment_id]
+    )
+    assert run.info.status == "FAILED" and "no layout" in run.data.tags.get("mp3rl.error", "")
