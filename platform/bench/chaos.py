@@ -134,9 +134,17 @@ class Chaos:
                 self.stop.wait(0.02)
 
 
-def run_sweep(root: Path, doc: dict[str, Any], gcs: str, chaos: Chaos | None, driver_kill_s: float | None) -> dict:
+def run_sweep(
+    root: Path,
+    doc: dict[str, Any],
+    gcs: str,
+    chaos: Chaos | None,
+    driver_kill_s: float | None,
+    deadline_s: float | None = None,
+) -> dict:
     """Run the sweep into ``root`` (calm, or with ``chaos`` and one driver kill after ``driver_kill_s``);
-    returns ``{"wall_s", "driver_killed"}``."""
+    returns ``{"wall_s", "driver_killed", "timed_out"}``. A run still going after ``deadline_s`` (a hang) has its
+    driver's process group killed and counts as timed out."""
     root.mkdir(parents=True, exist_ok=True)
     path = root / f"{doc['name']}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
@@ -145,7 +153,18 @@ def run_sweep(root: Path, doc: dict[str, Any], gcs: str, chaos: Chaos | None, dr
     if chaos is not None:
         chaos.thread.start()
     driver = _start(["sweep", str(path)], root, gcs, log)
-    killed = False
+    killed = timed_out = False
+
+    def wait(process: subprocess.Popen) -> None:
+        nonlocal timed_out
+        left = None if deadline_s is None else max(0.0, deadline_s - (time.monotonic() - start))
+        try:
+            process.wait(timeout=left)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+            timed_out = True
+
     try:
         if driver_kill_s is not None:
             try:
@@ -153,17 +172,16 @@ def run_sweep(root: Path, doc: dict[str, Any], gcs: str, chaos: Chaos | None, dr
             except subprocess.TimeoutExpired:
                 os.kill(driver.pid, signal.SIGKILL)
                 killed = True
-        driver.wait()
-        if killed:
+        wait(driver)
+        if killed and not timed_out:
             time.sleep(2.0)  # the dead job's actors are torn down by Ray
-            resume = _start(["resume", doc["name"], "--storage-path", doc["storage_path"]], root, gcs, log)
-            resume.wait()
+            wait(_start(["resume", doc["name"], "--storage-path", doc["storage_path"]], root, gcs, log))
     finally:
         if chaos is not None:
             chaos.stop.set()
             chaos.thread.join()
         log.close()
-    return {"wall_s": time.monotonic() - start, "driver_killed": killed}
+    return {"wall_s": time.monotonic() - start, "driver_killed": killed, "timed_out": timed_out}
 
 
 def compare_stores(calm_uri: str, chaos_uri: str, sweep: str) -> list[dict[str, Any]]:
@@ -211,10 +229,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cpus", type=int, default=2, help="CPUs of the Ray instance the benchmark starts")
     parser.add_argument("--ray-address", default=None, help="use this Ray instance instead of starting one")
     parser.add_argument("--keep", default=None, help="keep both stores in this folder (default: a temporary one)")
+    parser.add_argument(
+        "--deadline-factor",
+        type=float,
+        default=20.0,
+        help="the chaos run counts as hung after this many times the calm run's duration (at least 300 s; default 20)",
+    )
     args = parser.parse_args(argv)
     for flag in ("seeds", "cpus"):
         if getattr(args, flag) < 1:
             parser.error(f"--{flag} must be >= 1")
+    if args.deadline_factor <= 1.0:
+        parser.error("--deadline-factor must be > 1")
     if args.kills < 0 or not 0.0 < args.driver_kill_at < 1.0:
         parser.error("--kills must be >= 0 and --driver-kill-at in (0, 1)")
     import ray
@@ -232,7 +258,10 @@ def main(argv: list[str] | None = None) -> int:
         calm = run_sweep(base / "calm", calm_doc, gcs, None, None)
         chaos = Chaos(gcs, args.kills, calm["wall_s"], args.seed)
         print(f"calm: {calm['wall_s']:.0f} s; chaos run ({args.kills} kills + the driver) ...", flush=True)
-        run = run_sweep(base / "chaos", chaos_doc, gcs, chaos, args.driver_kill_at * calm["wall_s"])
+        deadline = max(300.0, args.deadline_factor * calm["wall_s"])
+        run = run_sweep(base / "chaos", chaos_doc, gcs, chaos, args.driver_kill_at * calm["wall_s"], deadline)
+        if run["timed_out"]:
+            print(f"the chaos run did not finish within {deadline:.0f} s (a hang): its driver was killed", flush=True)
         rows = compare_stores(calm_doc["tracking_uri"], chaos_doc["tracking_uri"], "chaos")
     finally:
         if not args.ray_address:
@@ -259,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     figure("chaos_runs_identical", identical, "runs")
     figure("chaos_trials", len(rows), "runs")
     figure("chaos_kills", len(chaos.killed) + int(run["driver_killed"]), "processes")
-    return 0 if identical == len(rows) and rows else 1
+    return 0 if identical == len(rows) and rows and not run["timed_out"] else 1
 
 
 if __name__ == "__main__":

@@ -488,7 +488,7 @@ def test_sweep_through_an_actor_kill_a_driver_kill_and_resume_logs_the_calm_hist
 
     try:
         _wait_for(slow_running, 240, "a slow trial past its second checkpoint")
-        workers = [pid for pid, kind in trial_processes(ray_address) if kind == "RolloutWorker"]
+        workers = [pid for pid, kind, _ in trial_processes(ray_address) if kind == "RolloutWorker"]
         assert workers, "no rollout actor found to kill"
         os.kill(workers[0], signal.SIGKILL)
         time.sleep(1.5)  # the trial replaces it and goes on
