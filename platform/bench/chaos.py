@@ -5,7 +5,7 @@ checkpointed every iteration) runs twice through ``mp3rl sweep`` on one Ray inst
 
 * calmly;
 * under chaos: rollout actors and learners of the sweep's trials are SIGKILLed at random moments (``--kills`` in
-  all, spread over the calm run's duration, each while its target runs a method: mid-trial; a rollout actor is replaced inside its trial, a learner's death fails
+  all, spread over the calm run's duration, each while its target runs a method of an iteration; a rollout actor is replaced inside its trial, a learner's death fails
   the trial and Tune retries it from its newest checkpoint), and the sweep's driver is SIGKILLed once (at
   ``--driver-kill-at`` of the calm run's duration) and the sweep finished with ``mp3rl resume``.
 
@@ -80,10 +80,15 @@ def _start(args: list[str], cwd: Path, ray_address: str, log) -> subprocess.Pope
     )
 
 
+#: The actor methods of an iteration: a process killed while it runs one of them dies mid-trial (not while it
+#: starts, resets for the next trial or waits to be reused, which a trial never sees).
+ITERATION_METHODS = ("sample", "timed_evaluate", "update")
+
+
 def trial_processes(gcs_address: str) -> list[tuple[int, str, bool]]:
-    """``[(pid, "RolloutWorker" | "Learner", busy)]`` of the live trial processes of the Ray instance at
-    ``gcs_address`` (children of its raylet whose process title names the actor class). ``busy``: the actor is
-    running a method (Ray titles it ``ray::<Class>.<method>`` meanwhile, ``ray::<Class>`` when idle)."""
+    """``[(pid, "RolloutWorker" | "Learner", mid_iteration)]`` of the live trial processes of the Ray instance at
+    ``gcs_address`` (children of its raylet whose process title names the actor class). ``mid_iteration``: the
+    actor runs one of :data:`ITERATION_METHODS` (Ray titles it ``ray::<Class>.<method>`` meanwhile)."""
     import psutil
 
     found = []
@@ -97,14 +102,16 @@ def trial_processes(gcs_address: str) -> list[tuple[int, str, bool]]:
                     continue
                 for kind in ("RolloutWorker", "Learner"):
                     if title.startswith(f"ray::{kind}"):
-                        found.append((child.pid, kind, title.startswith(f"ray::{kind}.")))
+                        method = title.split()[0].partition(".")[2]
+                        found.append((child.pid, kind, method in ITERATION_METHODS))
     return found
 
 
 class Chaos:
     """Kills ``kills`` trial processes at random moments within ``span_s`` seconds (a seeded generator), rollout
-    actors and learners in turn, each while it runs a method (mid-trial: sampling, evaluating, updating); a process
-    idle between trials, waiting to be reused, would be replaced before the next trial without the trial seeing it."""
+    actors and learners in turn, each while it runs a method of an iteration (sampling, evaluating, updating): a
+    process killed while it starts, resets or waits to be reused between trials would be replaced before the next
+    trial without any trial seeing it."""
 
     def __init__(self, gcs_address: str, kills: int, span_s: float, seed: int):
         self.gcs, self.rng = gcs_address, random.Random(seed)
@@ -120,7 +127,7 @@ class Chaos:
                 if self.stop.wait(0.05):
                     return
             wanted = ("RolloutWorker", "Learner")[len(self.killed) % 2]  # both kinds, in turn
-            while not self.stop.is_set():  # the next busy target of that kind (else any), whenever there is one
+            while not self.stop.is_set():  # the next target mid-iteration of that kind (else any), when there is one
                 busy = [t for t in trial_processes(self.gcs) if t[2]]
                 if busy:
                     of_kind = sorted(t for t in busy if t[1] == wanted) or sorted(busy)
