@@ -393,6 +393,26 @@ def _restore_mjmodel(model: Any, value: dict[str, Any], path: str) -> None:
 # ---------------------------------------------------------------------------------------------- pack / unpack
 
 
+#: What a ``replace`` function of :func:`map_tree` returns for a node it leaves to the walk.
+DESCEND = object()
+
+
+def map_tree(node: Any, replace: Any) -> Any:
+    """``node`` (plain data: dicts, lists, tuples and leaves) rebuilt with every node for which ``replace(node)``
+    returns a value other than :data:`DESCEND` replaced by that value; the items of the other dicts, lists and
+    tuples are mapped the same way, the other leaves kept."""
+    out = replace(node)
+    if out is not DESCEND:
+        return out
+    if isinstance(node, dict):
+        return {k: map_tree(v, replace) for k, v in node.items()}
+    if isinstance(node, list):
+        return [map_tree(v, replace) for v in node]
+    if isinstance(node, tuple):
+        return tuple(map_tree(v, replace) for v in node)
+    return node
+
+
 def _packable(array: np.ndarray) -> bool:
     return array.dtype.kind in "biufc" and array.dtype.fields is None
 
@@ -481,18 +501,12 @@ def pack(tree: Any) -> dict[str, Any]:
     same tree, its arrays bit for bit."""
     packer = Packer()
 
-    def walk(node: Any) -> Any:
+    def leaf(node: Any) -> Any:
         if isinstance(node, (np.ndarray, np.generic)) or type(node).__module__.startswith("torch"):
             return packer.add(node.clone() if hasattr(node, "clone") else node)
-        if isinstance(node, dict):
-            return {k: walk(v) for k, v in node.items()}
-        if isinstance(node, list):
-            return [walk(v) for v in node]
-        if isinstance(node, tuple):
-            return tuple(walk(v) for v in node)
-        return node
+        return DESCEND
 
-    return packer.pack(walk(tree))
+    return packer.pack(map_tree(tree, leaf))
 
 
 def is_packed(node: Any) -> bool:
@@ -520,21 +534,15 @@ def unpack(packed: dict[str, Any]) -> Any:
     if isinstance(tree, bytes):
         tree = _PlainDataUnpickler(io.BytesIO(tree)).load()
 
-    def walk(node: Any) -> Any:
-        if isinstance(node, dict):
-            kind = node.get(_TAG)
-            if kind == "packed_array":
-                return arrays[node["value"]]
-            if kind == "packed_value":
-                return values[node["value"]]
-            return {k: walk(v) for k, v in node.items()}
-        if isinstance(node, list):
-            return [walk(v) for v in node]
-        if isinstance(node, tuple):
-            return tuple(walk(v) for v in node)
-        return node
+    def slot(node: Any) -> Any:
+        kind = node.get(_TAG) if isinstance(node, dict) else None
+        if kind == "packed_array":
+            return arrays[node["value"]]
+        if kind == "packed_value":
+            return values[node["value"]]
+        return DESCEND
 
-    return walk(tree)
+    return map_tree(tree, slot)
 
 
 def _copied(value: Any) -> Any:
@@ -557,4 +565,15 @@ def snapshot_nbytes(snapshot: Any) -> int:
     return 0
 
 
-__all__ = ["Packer", "SnapshotError", "capture", "is_packed", "pack", "restore", "snapshot_nbytes", "unpack"]
+__all__ = [
+    "DESCEND",
+    "Packer",
+    "SnapshotError",
+    "capture",
+    "is_packed",
+    "map_tree",
+    "pack",
+    "restore",
+    "snapshot_nbytes",
+    "unpack",
+]

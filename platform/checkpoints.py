@@ -67,8 +67,8 @@ def file_reference(name: str) -> dict[str, str]:
     return {_FILE_REFERENCE: name}
 
 
-def _large_arrays_as_tensors(node: Any) -> Any:
-    """``node`` with each large numpy array replaced by ``{_NUMPY_TAG: torch.from_numpy(array)}`` (no copy).
+def _large_arrays_as_tensors(state: Any) -> Any:
+    """``state`` with each large numpy array replaced by ``{_NUMPY_TAG: torch.from_numpy(array)}`` (no copy).
 
     Why: ``torch.save`` pickles a numpy array through numpy's reduce, which copies its bytes into the pickle
     stream at about 0.1 GB/s, while a tensor's storage is written as a raw record at disk speed; a full replay
@@ -78,9 +78,13 @@ def _large_arrays_as_tensors(node: Any) -> Any:
     import numpy as np
     import torch
 
-    from mp3rl.envs.snapshot import is_packed
+    from mp3rl.envs.snapshot import DESCEND, is_packed, map_tree
 
-    if isinstance(node, np.ndarray):
+    def replace(node: Any) -> Any:
+        if is_packed(node):
+            return {k: (map_tree(v, replace) if k != "tree" else v) for k, v in node.items()}
+        if not isinstance(node, np.ndarray):
+            return DESCEND
         if node.nbytes < _TENSOR_MIN_BYTES or not node.dtype.isnative or node.dtype.kind not in "biufc":
             return node
         try:
@@ -90,32 +94,22 @@ def _large_arrays_as_tensors(node: Any) -> Any:
                 return {_NUMPY_TAG: torch.from_numpy(np.ascontiguousarray(node))}
         except TypeError:  # a dtype torch lacks (long double): pickled as it is
             return node
-    if isinstance(node, dict):
-        if is_packed(node):
-            return {k: (_large_arrays_as_tensors(v) if k != "tree" else v) for k, v in node.items()}
-        return {k: _large_arrays_as_tensors(v) for k, v in node.items()}
-    if isinstance(node, list):
-        return [_large_arrays_as_tensors(v) for v in node]
-    if isinstance(node, tuple):
-        return tuple(_large_arrays_as_tensors(v) for v in node)
-    return node
+
+    return map_tree(state, replace)
 
 
-def _tensors_back_to_arrays(node: Any) -> Any:
+def _tensors_back_to_arrays(state: Any) -> Any:
     """The inverse of :func:`_large_arrays_as_tensors` on a loaded state."""
-    from mp3rl.envs.snapshot import is_packed
+    from mp3rl.envs.snapshot import DESCEND, is_packed, map_tree
 
-    if isinstance(node, dict):
-        if len(node) == 1 and _NUMPY_TAG in node:
+    def replace(node: Any) -> Any:
+        if isinstance(node, dict) and len(node) == 1 and _NUMPY_TAG in node:
             return node[_NUMPY_TAG].numpy()
         if is_packed(node):
-            return {k: (_tensors_back_to_arrays(v) if k != "tree" else v) for k, v in node.items()}
-        return {k: _tensors_back_to_arrays(v) for k, v in node.items()}
-    if isinstance(node, list):
-        return [_tensors_back_to_arrays(v) for v in node]
-    if isinstance(node, tuple):
-        return tuple(_tensors_back_to_arrays(v) for v in node)
-    return node
+            return {k: (map_tree(v, replace) if k != "tree" else v) for k, v in node.items()}
+        return DESCEND
+
+    return map_tree(state, replace)
 
 
 def _numpy_globals() -> list[Any]:

@@ -231,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="mp3rl bench chaos", description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=3, help="seeds per entry (4 entries; default 3: 12 trials)")
     parser.add_argument("--kills", type=int, default=6, help="rollout actors and learners to SIGKILL (default 6)")
-    parser.add_argument("--driver-kill-at", type=float, default=0.4, help="fraction of the calm run's duration")
+    parser.add_argument("--driver-kill-at", type=float, default=0.7, help="fraction of the calm run's duration (0.7)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the chaos (which process, when)")
     parser.add_argument("--cpus", type=int, default=2, help="CPUs of the Ray instance the benchmark starts")
     parser.add_argument("--ray-address", default=None, help="use this Ray instance instead of starting one")

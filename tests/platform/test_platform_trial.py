@@ -18,6 +18,22 @@ from mp3rl.platform.trial import TrialSession
 from mp3rl.platform.trial_loop import TrialLoop, TrialSettings
 
 
+def _line_sweep(name: str, **evaluation):
+    """A four-iteration trial of the test algorithm on the test line task (1 rollout actor x 2 envs, 40 decisions
+    per iteration, evaluated after every iteration; ``evaluation``: more of that section's fields)."""
+    return validate_sweep(
+        {
+            "name": name,
+            "tasks": ["mp3rl/PlatformTestLine-v0"],
+            "seeds": [0],
+            "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
+            "budget": {"env_steps": 160},
+            "evaluation": {"every": 1, "episodes": 2, **evaluation},
+            "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
+        }
+    )
+
+
 def test_rollout_actor_killed_mid_sample(ray_address, workdir):
     per_iteration = 40
     sweep = validate_sweep(
@@ -203,21 +219,8 @@ def test_a_checkpoint_keeps_the_iteration_awaiting_its_evaluation(ray_address, w
     equal to what a trial that never stopped and evaluated at once logged, and so are the records after it (the
     checkpoint holds the rollout actors' envs: the restored trial samples what the uninterrupted one did)."""
 
-    def sweep_of(name: str, overlap: bool):
-        return validate_sweep(
-            {
-                "name": name,
-                "tasks": ["mp3rl/PlatformTestLine-v0"],
-                "seeds": [0],
-                "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
-                "budget": {"env_steps": 160},
-                "evaluation": {"every": 1, "episodes": 2, "overlap": overlap},
-                "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
-            }
-        )
-
     uri = absolute_tracking_uri(None)
-    held = sweep_of("held", overlap=True)
+    held = _line_sweep("held", overlap=True)
     session = TrialSession("held", held.trials[0], TrialSettings.of(held.spec), uri)
     try:
         session.step()
@@ -240,7 +243,7 @@ def test_a_checkpoint_keeps_the_iteration_awaiting_its_evaluation(ray_address, w
     assert session.tracker.run_id == run_id
     assert step_history(client, run_id) == step_history(client, run_id, "eval/return") == [40, 80, 120, 160]
 
-    straight = sweep_of("straight", overlap=False)
+    straight = _line_sweep("straight", overlap=False)
     session = TrialSession("straight", straight.trials[0], TrialSettings.of(straight.spec), uri)
     try:
         while not session.done:
@@ -264,17 +267,7 @@ def test_a_checkpoint_without_actor_states_resumes_approximately_and_says_so(ray
     from mp3rl.analysis.provenance import mixing_warnings
     from mp3rl.platform import checkpoints
 
-    sweep = validate_sweep(
-        {
-            "name": "old-ckpt",
-            "tasks": ["mp3rl/PlatformTestLine-v0"],
-            "seeds": [0],
-            "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
-            "budget": {"env_steps": 160},
-            "evaluation": {"every": 1, "episodes": 2},
-            "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
-        }
-    )
+    sweep = _line_sweep("old-ckpt")
     uri = absolute_tracking_uri(None)
     session = TrialSession("old-ckpt", sweep.trials[0], TrialSettings.of(sweep.spec), uri)
     try:
@@ -309,17 +302,7 @@ def test_the_learner_writes_its_state_on_the_drivers_node_and_sends_it_from_else
     crosses the object store); a learner on another node sends it through Ray. Both checkpoints read back the same."""
     from mp3rl.platform import checkpoints
 
-    sweep = validate_sweep(
-        {
-            "name": "learner-file",
-            "tasks": ["mp3rl/PlatformTestLine-v0"],
-            "seeds": [0],
-            "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
-            "budget": {"env_steps": 160},
-            "evaluation": {"every": 1, "episodes": 2},
-            "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
-        }
-    )
+    sweep = _line_sweep("learner-file")
     session = TrialSession("learner-file", sweep.trials[0], TrialSettings.of(sweep.spec), absolute_tracking_uri(None))
     try:
         session.step()
@@ -332,20 +315,6 @@ def test_the_learner_writes_its_state_on_the_drivers_node_and_sends_it_from_else
     assert not (workdir / "elsewhere" / checkpoints.LEARNER_STATE_FILE).exists()
     here, elsewhere = (checkpoints.read_checkpoint(workdir / d) for d in ("here", "elsewhere"))
     assert same_state(here, elsewhere) and here["loop"]["algorithm"]
-
-
-def _line_sweep(name: str):
-    return validate_sweep(
-        {
-            "name": name,
-            "tasks": ["mp3rl/PlatformTestLine-v0"],
-            "seeds": [0],
-            "algorithms": [{"algorithm": "test-linear", "overrides": {"num_samples": 40}}],
-            "budget": {"env_steps": 160},
-            "evaluation": {"every": 1, "episodes": 2},
-            "resources": {"rollout_actors": 1, "envs_per_actor": 2, "cpus_per_actor": 0.5, "learner_cpus": 0.5},
-        }
-    )
 
 
 def test_a_rollout_actor_killed_before_its_first_batch_is_replaced_by_the_layout_query(ray_address):
