@@ -83,6 +83,7 @@ def _start(args: list[str], cwd: Path, ray_address: str, log) -> subprocess.Pope
 #: The actor methods of an iteration: a process killed while it runs one of them dies mid-trial (not while it
 #: starts, resets for the next trial or waits to be reused, which a trial never sees).
 ITERATION_METHODS = ("sample", "timed_evaluate", "update")
+WAIT_FOR_KIND_S = 20.0
 
 
 def trial_processes(gcs_address: str) -> list[tuple[int, str, bool]]:
@@ -127,10 +128,15 @@ class Chaos:
                 if self.stop.wait(0.05):
                     return
             wanted = ("RolloutWorker", "Learner")[len(self.killed) % 2]  # both kinds, in turn
-            while not self.stop.is_set():  # the next target mid-iteration of that kind (else any), when there is one
+            # the next target mid-iteration of that kind (an update is short: it is waited for up to
+            # WAIT_FOR_KIND_S), then of either kind
+            since = time.monotonic()
+            while not self.stop.is_set():
                 busy = [t for t in trial_processes(self.gcs) if t[2]]
-                if busy:
-                    of_kind = sorted(t for t in busy if t[1] == wanted) or sorted(busy)
+                of_kind = sorted(t for t in busy if t[1] == wanted)
+                if not of_kind and time.monotonic() - since > WAIT_FOR_KIND_S:
+                    of_kind = sorted(busy)
+                if of_kind:
                     pid, kind, _ = self.rng.choice(of_kind)
                     try:
                         os.kill(pid, signal.SIGKILL)
@@ -138,7 +144,7 @@ class Chaos:
                         break
                     except ProcessLookupError:
                         continue
-                self.stop.wait(0.02)
+                self.stop.wait(0.05)
 
 
 def run_sweep(
