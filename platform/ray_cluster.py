@@ -19,19 +19,66 @@ def init_ray() -> None:
     # /tmp/ray/ray_current_cluster
     from mp3rl.platform.tracking_server import credentials_env
 
-    # The MLflow credentials: a local Ray's workers inherit them from this process (its raylet is started from here);
-    # a cluster's workers on other nodes do not, so they travel in the job's runtime env. Ray keeps that in its GCS
-    # and its runtime-env agent logs it (session folder, logs/runtime_env_agent.log, on every node): hence only on a
-    # cluster, where exporting them on every node before `ray start` is the alternative (docs/cluster.md).
-    credentials = credentials_env() if address else {}
     ray.init(
         address=address or "local",
         include_dashboard=False,
         log_to_driver=False,
         configure_logging=True,
         logging_level="WARNING",
-        runtime_env={"env_vars": credentials} if credentials else None,
     )
+    # The MLflow credentials: a local Ray's workers inherit them from this process (its raylet is started from here);
+    # a cluster's workers on other nodes do not. Not through the job's runtime env: Ray's runtime-env agent logs a
+    # job's runtime env, env vars included, on every node (session folder, logs/runtime_env_agent.log). A named actor
+    # of this job holds them in its memory instead, and each trial process takes them from it (adopt_credentials).
+    credentials = credentials_env() if address else {}
+    if credentials:
+        _publish_credentials(credentials)
+
+
+#: The name of the actor of a sweep's job that holds its MLflow credentials for the trial processes (a cluster).
+CREDENTIALS_ACTOR = "mp3rl-tracking-credentials"
+_credentials_holder = None  # the driver's handle: the actor lives as long as this job's driver
+
+
+class TrackingCredentials:
+    """Holds the sweep driver's MLflow credentials (``{variable: value}``) for the trial processes of its job."""
+
+    def __init__(self) -> None:
+        self._values: dict[str, str] = {}
+
+    def put(self, values: dict[str, str]) -> None:
+        self._values = dict(values)
+
+    def get(self) -> dict[str, str]:
+        return dict(self._values)
+
+
+def _publish_credentials(credentials: dict[str, str]) -> None:
+    global _credentials_holder
+    import ray
+
+    holder = ray.remote(num_cpus=0)(TrackingCredentials).options(name=CREDENTIALS_ACTOR).remote()
+    ray.get(holder.put.remote(credentials))
+    _credentials_holder = holder
+
+
+def adopt_credentials() -> bool:
+    """(In a trial process of a sweep on a cluster.) Set the MLflow credentials in this process's environment from
+    the job's :data:`CREDENTIALS_ACTOR` where it lacks them; returns whether it set any. Without the actor (a local
+    Ray, whose workers inherited the driver's variables, or no credentials) nothing changes."""
+    import ray
+
+    from mp3rl.platform.tracking_server import PASSWORD_ENV, USERNAME_ENV
+
+    if os.environ.get(USERNAME_ENV) and os.environ.get(PASSWORD_ENV):
+        return False
+    try:
+        holder = ray.get_actor(CREDENTIALS_ACTOR)
+    except ValueError:
+        return False
+    values = ray.get(holder.get.remote())
+    os.environ.update(values)
+    return bool(values)
 
 
 def check_credentials(tracking_uri: str) -> None:

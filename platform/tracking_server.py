@@ -749,5 +749,6 @@ def credentials_problem(tracking_uri: str, timeout_s: float = 10.0) -> str | Non
 
 def credentials_env() -> dict[str, str]:
     """The MLflow client credentials of this process (:data:`USERNAME_ENV`, :data:`PASSWORD_ENV`, where set), for
-    the Ray runtime env of a sweep: every worker on every node then authenticates as the driver does."""
+    the trial processes of a sweep on a cluster (:func:`mp3rl.platform.ray_cluster.adopt_credentials`): every
+    trial on every node then authenticates as the driver does."""
     return {name: os.environ[name] for name in (USERNAME_ENV, PASSWORD_ENV) if os.environ.get(name)}

@@ -38,7 +38,10 @@ class TrialTrainable(tune.Trainable):
         (reused) trainable instead; the discarded one must not have opened the trial's run."""
         import torch
 
+        from mp3rl.platform.ray_cluster import adopt_credentials
+
         torch.set_num_threads(1)
+        adopt_credentials()  # a trial on another node of a cluster: the sweep's MLflow credentials
         self._trial_config = config
         self._session = None
         self._processes = None  # a previous trial's learner and rollout actors, reset by the next session

@@ -132,6 +132,32 @@ def fake_server():
     server.server_close()
 
 
+def test_trial_processes_of_a_cluster_job_take_the_credentials_from_the_jobs_actor(ray_address, no_credentials):
+    """On a cluster the trial processes do not inherit the driver's variables, and the job's runtime env is logged
+    by Ray on every node: the driver publishes the credentials to a named actor of its job, and a trial process
+    that lacks them takes them from it (here: a worker of the session's Ray, started before the variables were
+    set, so it lacks them as a worker on another node would)."""
+    import ray
+
+    from mp3rl.platform import ray_cluster
+
+    @ray.remote(num_cpus=0)
+    def trial_process() -> tuple[bool, str | None, str | None]:
+        before = os.environ.get(ts.PASSWORD_ENV)
+        adopted = ray_cluster.adopt_credentials()
+        assert before is None
+        # taken out again: this worker may serve later tests of the session
+        return adopted, os.environ.pop(ts.USERNAME_ENV, None), os.environ.pop(ts.PASSWORD_ENV, None)
+
+    assert ray.get(trial_process.remote())[0] is False  # no actor: nothing to take
+    ray_cluster._publish_credentials({ts.USERNAME_ENV: USER, ts.PASSWORD_ENV: PASSWORD})
+    try:
+        assert ray.get(trial_process.remote()) == (True, USER, PASSWORD)
+    finally:
+        ray.kill(ray_cluster._credentials_holder)
+        ray_cluster._credentials_holder = None
+
+
 def test_credentials_problem_names_the_variable(fake_server, no_credentials, monkeypatch):
     assert ts.credentials_problem("sqlite:///mlflow.db") is None  # no server: nothing to check
     assert ts.credentials_problem(fake_server) == (
@@ -176,6 +202,33 @@ def _status(url: str, auth: tuple[str, str] | None = None) -> int:
         return err.code
 
 
+def _start_ray_head(temp_dir: Path, env: dict[str, str]) -> str:
+    """Start a Ray head node (``ray start --head``) in ``temp_dir`` with ``env``; returns its address."""
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    ray_exe = str(Path(sys.executable).parent / "ray")
+    args = [ray_exe, "start", "--head", f"--port={port}", f"--temp-dir={temp_dir}", "--num-cpus=2"]
+    args += ["--include-dashboard=false", "--disable-usage-stats", "--node-ip-address=127.0.0.1"]
+    subprocess.run(args, env=env, check=True, capture_output=True, timeout=120)
+    return f"127.0.0.1:{port}"
+
+
+def _stop_ray_head(temp_dir: Path) -> None:
+    """Kill the processes of the head :func:`_start_ray_head` started (not ``ray stop``, which stops every Ray
+    instance of this user, the test session's included)."""
+    import psutil
+
+    for proc in psutil.process_iter(["cmdline"]):
+        if str(temp_dir) in " ".join(proc.info.get("cmdline") or []):
+            try:
+                proc.kill()
+            except psutil.NoSuchProcess:
+                pass
+
+
 def _files_holding(roots: list[Path], needles: list[bytes]) -> list[str]:
     hits = []
     for root in roots:
@@ -190,7 +243,10 @@ def _files_holding(roots: list[Path], needles: list[bytes]) -> list[str]:
 
 
 @pytest.mark.full  # PostgreSQL, an authenticated MLflow server (~1 min to start), a sweep under Ray, a report
-def test_authenticated_server_sweep_report_and_no_credential_anywhere(tmp_path, no_credentials):
+@pytest.mark.parametrize("on_cluster", [False, True], ids=["local-ray", "cluster"])
+def test_authenticated_server_sweep_report_and_no_credential_anywhere(tmp_path, no_credentials, on_cluster):
+    """``cluster``: the sweep joins a Ray head started without the credentials (as a node the sweep did not start),
+    so its trials must take them from the job (:func:`mp3rl.platform.ray_cluster.adopt_credentials`)."""
     pytest.importorskip("psycopg2", reason="pip install -e '.[server]'")
     admin_password = "admin-" + os.urandom(12).hex()
     password = "trial-" + os.urandom(12).hex()  # a user's, distinct from the admin's: both must stay secret
@@ -220,11 +276,17 @@ def test_authenticated_server_sweep_report_and_no_credential_anywhere(tmp_path, 
             doc["evaluation"]["video"] = False
             (tmp_path / "s.yaml").write_text(yaml.safe_dump(doc))
             env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+            if on_cluster:
+                env["RAY_ADDRESS"] = _start_ray_head(ray_tmp, env)
             env.update({ts.USERNAME_ENV: USER, ts.PASSWORD_ENV: password, "RAY_TMPDIR": str(ray_tmp)})
             exe = str(Path(sys.executable).parent / "mp3rl")
-            sweep = subprocess.run(
-                [exe, "sweep", str(tmp_path / "s.yaml")], env=env, capture_output=True, text=True, timeout=900
-            )
+            try:
+                sweep = subprocess.run(
+                    [exe, "sweep", str(tmp_path / "s.yaml")], env=env, capture_output=True, text=True, timeout=900
+                )
+            finally:
+                if on_cluster:
+                    _stop_ray_head(ray_tmp)
             (tmp_path / "sweep.log").write_text(sweep.stdout + sweep.stderr)
             assert sweep.returncode == 0, sweep.stderr[-3000:]
             report = subprocess.run(
