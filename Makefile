@@ -28,8 +28,15 @@ PYTEST_PARALLEL := -n 2 --dist loadfile
 test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_PARALLEL)
 
+# The full tests' own needs: the peer (Stable-Baselines3) and server (psycopg2) extras, and a Chromium for the
+# dashboard check (Debian's package, installed with apt-get where there is one and no Chromium yet).
 test-full: $(STAMP)
-	$(PY) -m pip install -q -e ".[test,peer,server]"  # peer (Stable-Baselines3) and server (psycopg2) extras of the full tests
+	$(PY) -m pip install -q -e ".[test,peer,server]"
+	@if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/null 2>&1 \
+		&& command -v apt-get >/dev/null 2>&1; then \
+		sudo=""; [ "$$(id -u)" = 0 ] || sudo="sudo"; \
+		$$sudo apt-get update -qq && $$sudo apt-get install -y -qq chromium; \
+	fi
 	$(PY) -m pytest $(PYTEST_PARALLEL) -m "full or not full"
 
 # ruff (lint + format check) on every Python file; mypy on the typed core. mypy cannot see setup.py's package-dir
