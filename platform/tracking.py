@@ -93,6 +93,9 @@ def runs_of(uri: str, sweep: str) -> list:
     return list(c.search_runs([exp.experiment_id], max_results=50000))
 
 
+_LOOK_UP = object()  # RunTracker.start: find the trial's run itself
+
+
 def _param_value(value: Any) -> str:
     text = (
         yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(value, (list, tuple, dict)) else str(value)
@@ -117,6 +120,7 @@ class RunTracker:
     ):
         self.uri, self.sweep, self.trial, self.config = uri, sweep, trial, config
         self.extra_tags = extra_tags
+        self._experiment_id: str | None = None
         self.client = client(uri)
         self.run_id: str | None = None
         self.last_step = -1
@@ -125,20 +129,29 @@ class RunTracker:
 
     # -------------------------------------------------------------------------------------------------- runs
 
+    def experiment_id(self) -> str:
+        """The sweep's experiment id (:func:`ensure_experiment`, once per tracker)."""
+        if self._experiment_id is None:
+            self._experiment_id = ensure_experiment(self.uri, self.sweep)
+        return self._experiment_id
+
     def find_existing(self) -> Any | None:
         """The run already made for this trial (same sweep, same ``mp3rl.trial_id``), if any."""
-        exp_id = ensure_experiment(self.uri, self.sweep)
+        exp_id = self.experiment_id()
         runs = self.client.search_runs(
             [exp_id], filter_string=f"tags.`{schema.TRIAL_ID_TAG}` = '{self.trial.trial_id}'", max_results=10
         )
         return runs[0] if runs else None
 
-    def start(self, run_id: str | None = None) -> str:
-        """Open (or re-open after a retry / resume) this trial's run and mark it RUNNING."""
-        from mlflow.entities import Param, RunTag
+    def start(self, run_id: str | None = None, existing: Any = _LOOK_UP) -> str:
+        """Open (or re-open after a retry / resume) this trial's run and mark it RUNNING: run ``run_id``, or
+        ``existing`` (the trial's run as :meth:`find_existing` returned it, ``None`` for none), else the one
+        :meth:`find_existing` finds."""
+        from mlflow.entities import Param
         from mlflow.utils.mlflow_tags import MLFLOW_RUN_NAME
 
-        existing = self.client.get_run(run_id) if run_id else self.find_existing()
+        if existing is _LOOK_UP:
+            existing = self.client.get_run(run_id) if run_id else self.find_existing()
         if existing is not None:
             self.run_id = existing.info.run_id
             self.last_step = self.committed_step()
@@ -151,7 +164,7 @@ class RunTracker:
             if schema.ERROR_TAG in existing.data.tags:
                 self.client.delete_tag(self.run_id, schema.ERROR_TAG)
             return self.run_id
-        exp_id = ensure_experiment(self.uri, self.sweep)
+        exp_id = self.experiment_id()
         t = self.trial
         tags = {
             MLFLOW_RUN_NAME: t.run_name,
@@ -164,6 +177,7 @@ class RunTracker:
             schema.BUDGET_TAG: str(t.budget_env_steps),
             schema.FAILURES_TAG: "0",
             **{f"{schema.GRID_TAG_PREFIX}{k}": str(v) for k, v in t.grid.items()},
+            schema.OVERRIDES_TAG: _param_value(t.overrides),
             **self.extra_tags,
         }
         run = self.client.create_run(exp_id, tags=tags, run_name=t.run_name)
@@ -174,7 +188,6 @@ class RunTracker:
         for i in range(0, len(params), 100):
             self.client.log_batch(self.run_id, params=params[i : i + 100])
         self.client.log_text(self.run_id, yaml.safe_dump(self.config, sort_keys=True), schema.CONFIG_ARTIFACT)
-        self.client.log_batch(self.run_id, tags=[RunTag(schema.OVERRIDES_TAG, _param_value(t.overrides))])
         return self.run_id
 
     def status(self) -> str:

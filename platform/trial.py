@@ -83,22 +83,27 @@ class TrialSession:
         trigger = replan_trigger(self.trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
         if trigger is not None:
             self.tracker.extra_tags[schema.REPLAN_TRIGGER_TAG] = trigger
-        self.tracker.start(existing.info.run_id if existing is not None else None)
-        self._record_provenance(provenance or {}, reopened=existing is not None)
+        from mp3rl.platform import provenance as provenance_of
+
+        given = provenance or {}
+        tags, artifacts = provenance_of.run_provenance(given.get("source_name"), given.get("sweep_file"))
+        if existing is None:
+            self.tracker.extra_tags.update(tags)  # set as the run is created: one call fewer in the start burst
+        self.tracker.start(existing=existing)
+        self._record_provenance(tags, artifacts, existing)
         self.tracker.log_dict(self.loop.layout(), schema.LAYOUT_ARTIFACT)
 
-    def _record_provenance(self, given: dict[str, Any], reopened: bool) -> None:
-        """Tag the run with :func:`mp3rl.platform.provenance.run_provenance` (``given``: ``source_name``,
-        ``sweep_file``). A re-opened run keeps its first attempt's provenance; the compared fields in which this
-        attempt differs are named in :data:`~mp3rl.platform.provenance.CHANGED_ON_RESUME_TAG`."""
+    def _record_provenance(self, tags: dict[str, str], artifacts: dict[str, str], existing: Any) -> None:
+        """Record :func:`mp3rl.platform.provenance.run_provenance` (``tags``, ``artifacts``) on the run; a new run got
+        the tags at its creation. A re-opened run (``existing``) keeps its first attempt's provenance; the compared
+        fields in which this attempt differs are named in :data:`~mp3rl.platform.provenance.CHANGED_ON_RESUME_TAG`."""
         from mlflow.entities import RunTag
 
         from mp3rl.platform import provenance
 
-        tags, artifacts = provenance.run_provenance(given.get("source_name"), given.get("sweep_file"))
         client, run_id = self.tracker.client, self.tracker.run_id
-        if reopened:
-            recorded = client.get_run(run_id).data.tags
+        if existing is not None:
+            recorded = existing.data.tags
             if provenance.GIT_COMMIT_TAG in recorded:
                 changed = sorted({k for k, _, _ in provenance.differences(recorded, tags)})
                 before = recorded.get(provenance.CHANGED_ON_RESUME_TAG, "")
@@ -106,7 +111,7 @@ class TrialSession:
                 if names:
                     client.set_tag(run_id, provenance.CHANGED_ON_RESUME_TAG, ",".join(names))
                 return
-        client.log_batch(run_id, tags=[RunTag(k, v) for k, v in sorted(tags.items())])
+            client.log_batch(run_id, tags=[RunTag(k, v) for k, v in sorted(tags.items())])  # a run made before
         for path, text in artifacts.items():
             client.log_text(run_id, text, path)
 
