@@ -9,6 +9,7 @@ from __future__ import annotations
 import base64
 import http.server
 import os
+import re
 import shutil
 import stat
 import subprocess
@@ -211,9 +212,12 @@ def _start_ray_head(temp_dir: Path, env: dict[str, str]) -> str:
         port = probe.getsockname()[1]
     ray_exe = str(Path(sys.executable).parent / "ray")
     args = [ray_exe, "start", "--head", f"--port={port}", f"--temp-dir={temp_dir}", "--num-cpus=2"]
-    args += ["--include-dashboard=false", "--disable-usage-stats", "--node-ip-address=127.0.0.1"]
-    subprocess.run(args, env=env, check=True, capture_output=True, timeout=120)
-    return f"127.0.0.1:{port}"
+    args += ["--include-dashboard=false", "--disable-usage-stats"]
+    started = subprocess.run(args, env=env, check=True, capture_output=True, text=True, timeout=120)
+    # the address it advertises (the node's IP, which a driver on this machine must use too)
+    match = re.search(r"--address='([^']+)'", started.stdout + started.stderr)
+    assert match, started.stdout + started.stderr
+    return match.group(1)
 
 
 def _stop_ray_head(temp_dir: Path) -> None:
@@ -277,6 +281,7 @@ def test_authenticated_server_sweep_report_and_no_credential_anywhere(tmp_path, 
             (tmp_path / "s.yaml").write_text(yaml.safe_dump(doc))
             env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
             if on_cluster:
+                env["RAY_AUTH_MODE"] = "disabled"  # the head and the driver alike (Ray's own auth is not the subject)
                 env["RAY_ADDRESS"] = _start_ray_head(ray_tmp, env)
             env.update({ts.USERNAME_ENV: USER, ts.PASSWORD_ENV: password, "RAY_TMPDIR": str(ray_tmp)})
             exe = str(Path(sys.executable).parent / "mp3rl")
