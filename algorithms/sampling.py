@@ -216,9 +216,9 @@ class RolloutWorker:
 
     def state(self) -> dict[str, Any]:
         """Everything the next :meth:`sample` depends on, as plain data packed into a few buffers
-        (:func:`mp3rl.envs.snapshot.pack`): each env (MuJoCo state, RNGs, the segment wrapper's plan and trigger state, the task's episode state), the policy
-        (its noise generator, per-env state such as NDP's plans, the installed weights), the current observations,
-        episode-start flags, partial-episode returns and lengths.
+        (:class:`mp3rl.envs.snapshot.Packer`): each env (MuJoCo state, RNGs, the segment wrapper's plan and trigger
+        state, the task's episode state), the policy (its noise generator, per-env state such as NDP's plans, the
+        installed weights), the current observations, episode-start flags, partial-episode returns and lengths.
 
         Evaluation needs nothing of it: :meth:`evaluate` reseeds its envs and its policy on every call, so a worker
         restored with :meth:`load_state` evaluates exactly as the one it replaces."""

@@ -1,4 +1,5 @@
-"""The page of ``mp3rl report``: one HTML page with the paper's figures (PNG and SVG) and tables (CSV) for one or more sweeps.
+"""The page of ``mp3rl report``: one HTML page with the paper's figures (PNG and SVG) and tables (CSV) for one or
+more sweeps.
 
 Layout, after the paper: per experiment (the appendix-F table of the tasks) the learning curves with one panel per
 task (Figures 3, 4, 6), for experiments of several tasks the aggregate IQM curve and the performance profile

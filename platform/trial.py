@@ -22,7 +22,8 @@ from mp3rl.platform.trial_loop import TrialLoop, TrialProcesses, TrialSettings
 
 
 class TrialSession:
-    """A :class:`~mp3rl.platform.trial_loop.TrialLoop` with its MLflow run and checkpoints (what Tune's trainable and ``mp3rl train`` use).
+    """A :class:`~mp3rl.platform.trial_loop.TrialLoop` with its MLflow run and checkpoints (what Tune's trainable
+    and ``mp3rl train`` use).
 
     Every iteration's metrics go to MLflow when the iteration ends (a live dashboard); after a restore, steps the
     failed attempt logged beyond the checkpoint are not logged again (see :mod:`mp3rl.platform.tracking`, tag

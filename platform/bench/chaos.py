@@ -1,13 +1,15 @@
 """``mp3rl bench chaos``: one sweep run calmly and once under chaos gives, run by run, the same MLflow histories.
 
 The sweep (``--seeds`` seeds of PPO, SAC, MP3 and MP3-BB on PointReach: 12 trials by default, six iterations each,
-checkpointed every iteration) runs twice through ``mp3rl sweep`` on one Ray instance, each time into its own tracking store:
+checkpointed every iteration) runs twice through ``mp3rl sweep`` on one Ray instance, each time into its own
+tracking store:
 
 * calmly;
 * under chaos: rollout actors and learners of the sweep's trials are SIGKILLed at random moments (``--kills`` in
-  all, spread over the calm run's duration, each while its target runs a method of an iteration; a rollout actor is replaced inside its trial, a learner's death fails
-  the trial and Tune retries it from its newest checkpoint), and the sweep's driver is SIGKILLed once (at
-  ``--driver-kill-at`` of the calm run's duration) and the sweep finished with ``mp3rl resume``.
+  all, spread over the calm run's duration, each while its target runs a method of an iteration; a rollout actor
+  is replaced inside its trial, a learner's death fails the trial and Tune retries it from its newest checkpoint,
+  or from its start before the first), and the sweep's driver is SIGKILLed once (at ``--driver-kill-at`` of the
+  calm run's duration) and the sweep finished with ``mp3rl resume``.
 
 Then every run of the chaos store is compared with the calm run of the same trial id: every metric at every step,
 leaving out the measurements of the run itself (:func:`mp3rl.analysis.run_schema.is_measurement`). Prints trials,
