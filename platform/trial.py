@@ -79,13 +79,13 @@ class TrialSession:
 
     def _open_run(self, existing: Any, provenance: dict[str, Any] | None) -> None:
         """Start (or re-open) the MLflow run with the loop's config, tags, provenance and layout."""
+        from mp3rl.platform import provenance as provenance_of
+
         self.tracker.config = self.loop.config_dict
         self.tracker.extra_tags = {schema.EXPERIMENT_TAG: algorithm_catalog.experiment_of(self.trial.task)}
         trigger = replan_trigger(self.trial.task, self.loop.env_kwargs)  # "fixed: k=10", "event: ...", "black-box"
         if trigger is not None:
             self.tracker.extra_tags[schema.REPLAN_TRIGGER_TAG] = trigger
-        from mp3rl.platform import provenance as provenance_of
-
         given = provenance or {}
         tags, artifacts = provenance_of.run_provenance(given.get("source_name"), given.get("sweep_file"))
         if existing is None:
