@@ -13,6 +13,8 @@
 # after 160,000): k=10 = 188 iterations of 160 segments x 10 steps, k=25 and the event = 75 iterations of 160 x ~25.
 # Total: 9 trials x 300,000 = 2,700,000 env steps. Estimated 0.7 CPU-hours, about 25 min wall on 2 cores (two trials
 # at a time); results in docs/results.md.
+# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.0458 CPU-hours at 1 CPUs per trial; 1m 24s wall on 2 CPUs
+# Cost per trial (measured by `mp3rl estimate`): test MP3 k=10 24s, test MP3 k=25 13s, test MP3 goal event 14s
 # Run: mp3rl sweep sweeps/small/event_trigger_goal_switch.yaml && mp3rl report event-trigger-goal-switch --metric eval/return
 name: event-trigger-goal-switch
 description: 'MP3 with a fixed replanning clock (k=10, k=25) vs MP3 replanning when the observed goal changes,
@@ -28,4 +30,4 @@ evaluation: {every: 1, episodes: 10, deterministic: true}
 resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 0.5, learner_cpus: 0.5}
 checkpoint: {every: 5, keep: 2}
 failure: {max_failures: 2}
-estimate: {total_env_steps: 2700000, cpu_hours: 0.7}
+estimate: {total_env_steps: 2700000, cpu_hours: 0.0458}

@@ -3,6 +3,8 @@
 # its own, smaller budget, which the report shows as a shorter curve.
 # Budget: 100,000 env steps per trial (100 iterations of 1000 steps + 1000 updates); evaluation every 5 iterations.
 # Total: 3 trials x 100,000 = 300,000 env steps; about 36 min wall on 2 idle cores.
+# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.517 CPU-hours at 1 CPUs per trial; 20m 41s wall on 2 CPUs
+# Cost per trial (measured by `mp3rl estimate`): reacher5d SAC 10m 20s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only reacher5d-dense-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
@@ -17,4 +19,4 @@ evaluation: {every: 5, episodes: 10, deterministic: true}
 resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 0.5, learner_cpus: 0.5}
 checkpoint: {every: 5, keep: 2}
 failure: {max_failures: 2}
-estimate: {total_env_steps: 300000, cpu_hours: 1.0}
+estimate: {total_env_steps: 300000, cpu_hours: 0.517}
