@@ -1,6 +1,6 @@
 # Figure 3a (dense 5D reacher) at laptop scale: MP3-BB, PPO, TRPL; SAC in reacher5d_dense_sac.yaml (own budget).
 # Budget: 1,000,000 env steps per trial (MP3-BB 79 iterations of 64 episodes x 200 steps; PPO/TRPL 63 of 16,000).
-# Total: 9 trials x 1,000,000 = 9,000,000 env steps; about 16 min wall on 2 idle cores.
+# Total: 9 trials x 1,000,000 = 9,000,000 env steps.
 # Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 3.67 CPU-hours at 1 CPUs per trial; 2h 09m wall on 2 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
 # Cost per trial (measured by `mp3rl estimate`): reacher5d MP3-BB 13m 04s, reacher5d PPO 17m 06s, reacher5d TRPL 42m 49s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.

@@ -1,6 +1,6 @@
 # Figure 3b (sparse 5D reacher) at laptop scale: MP3-BB, PPO, TRPL; SAC in reacher5d_sparse_sac.yaml (own budget).
 # Budget: 1,000,000 env steps per trial (MP3-BB 79 iterations of 64 episodes x 200 steps; PPO/TRPL 63 of 16,000).
-# Total: 9 trials x 1,000,000 = 9,000,000 env steps; about 15 min wall on 2 idle cores.
+# Total: 9 trials x 1,000,000 = 9,000,000 env steps.
 # Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 2.41 CPU-hours at 1 CPUs per trial; 1h 26m wall on 2 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
 # Cost per trial (measured by `mp3rl estimate`): reacher5d MP3-BB 5m 00s, reacher5d PPO 9m 45s, reacher5d TRPL 33m 21s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.

@@ -2,7 +2,7 @@
 # (table 1: 1000 updates per 1000 samples), so its wall time per env step is ~20x the on-policy methods': it gets
 # its own, smaller budget, which the report shows as a shorter curve.
 # Budget: 100,000 env steps per trial (100 iterations of 1000 steps + 1000 updates); evaluation every 5 iterations.
-# Total: 3 trials x 100,000 = 300,000 env steps; about 38 min wall on 2 idle cores.
+# Total: 3 trials x 100,000 = 300,000 env steps.
 # Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.459 CPU-hours at 1 CPUs per trial; 18m 20s wall on 2 CPUs
 # Cost per trial (measured by `mp3rl estimate`): reacher5d SAC 9m 10s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
