@@ -1,8 +1,8 @@
 # Figure 3b (sparse 5D reacher) at laptop scale: MP3-BB, PPO, TRPL; SAC in reacher5d_sparse_sac.yaml (own budget).
 # Budget: 1,000,000 env steps per trial (MP3-BB 79 iterations of 64 episodes x 200 steps; PPO/TRPL 63 of 16,000).
 # Total: 9 trials x 1,000,000 = 9,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 2.41 CPU-hours at 1 CPUs per trial; 1h 26m wall on 2 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): reacher5d MP3-BB 5m 00s, reacher5d PPO 9m 45s, reacher5d TRPL 33m 21s
+# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.371 CPU-hours at 1 CPUs per trial; 12m 48s wall on 2 CPUs
+# Cost per trial (measured by `mp3rl estimate`): reacher5d MP3-BB 1m 34s, reacher5d PPO 1m 59s, reacher5d TRPL 3m 48s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only reacher5d-sparse-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
@@ -19,4 +19,4 @@ evaluation: {every: 1, episodes: 10, deterministic: true}
 resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 0.5, learner_cpus: 0.5}
 checkpoint: {every: 5, keep: 2}
 failure: {max_failures: 2}
-estimate: {total_env_steps: 9000000, cpu_hours: 2.41}
+estimate: {total_env_steps: 9000000, cpu_hours: 0.371}
