@@ -2,8 +2,8 @@
 # Hyperparameters: the presets of appendix F (table 3) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 10,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
 # Total: 8000 trials x 10,000,000 = 80,000,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 971,391.3 CPU-hours at 5 CPUs per trial; 66d 08h wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): metaworld ppo 2h 16m, metaworld ndp 2h 15m, metaworld trpl 6h 11m, metaworld sac 6d 02h, metaworld es 52m 11s, metaworld mp3 16h 55m, metaworld mp3-bb-ppo 8h 54m, metaworld mp3-bb 10h 22m
+# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 215,562.6 CPU-hours at 5 CPUs per trial; 14d 18h wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
+# Cost per trial (measured by `mp3rl estimate`): metaworld ppo 50m 54s, metaworld ndp 55m 55s, metaworld trpl 1h 11m, metaworld sac 1d 12h, metaworld es 34m 51s, metaworld mp3 1h 25m, metaworld mp3-bb-ppo 43m 55s, metaworld mp3-bb 48m 29s
 # Run: mp3rl sweep sweeps/metaworld50.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/metaworld50.yaml)
 name: metaworld50
 description: 'Figure 5: all 50 Meta-World tasks, every method of table 3, 20 seeds'
@@ -37,4 +37,4 @@ failure:
   max_failures: 3
 estimate:
   total_env_steps: 80000000000
-  cpu_hours: 971391.3
+  cpu_hours: 215562.6
