@@ -61,12 +61,54 @@ EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
 EXPERIMENT_KIND = "custom_model_development"
 
 
+#: Errors of opening a SQLite store whose tables another process is creating right now (MLflow creates a new
+#: store's tables on first open, and two processes doing it at once collide): waited out by :func:`open_sqlite_store`.
+_STORE_BEING_BUILT = ("already exists", "duplicate column", "no such table", "database is locked")
+
+
+def open_sqlite_store(uri: str, wait_s: float = 60.0) -> None:
+    """Make sure the SQLite store of ``uri`` exists with all of MLflow's tables (nothing for other URIs).
+
+    A store that does not exist yet is built under a temporary name beside it and linked into place, so that no
+    other process (a dashboard, a notebook, ``mlflow ui``) ever opens it half built: MLflow creates a new store's
+    tables on the first open, and two processes that do so at once collide ("table experiments already exists"),
+    one of them failing. A store another process is building is waited for, up to ``wait_s`` seconds.
+    """
+    from mlflow.tracking import MlflowClient
+
+    if not uri.startswith("sqlite:///"):
+        return
+    path = Path(uri[len("sqlite:///") :])
+    if not path.exists() and path.parent.is_dir():
+        building = path.with_name(f".{path.name}.{os.getpid()}.building")
+        building.unlink(missing_ok=True)
+        try:
+            MlflowClient(tracking_uri=f"sqlite:///{building}").search_experiments(max_results=1)
+            try:
+                os.link(building, path)  # atomic; fails if another process's store came first (then that one is used)
+            except FileExistsError:
+                pass
+        finally:
+            building.unlink(missing_ok=True)
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
+            return
+        except Exception as err:
+            if time.monotonic() > deadline or not any(text in str(err) for text in _STORE_BEING_BUILT):
+                raise
+            time.sleep(0.5)
+
+
 def ensure_experiment(uri: str, name: str) -> str:
-    """The experiment id for sweep ``name``, created if needed (also initialises a new sqlite store).
+    """The experiment id for sweep ``name``, created if needed (also creates a new SQLite store:
+    :func:`open_sqlite_store`).
 
     The experiment is a model-training one (tag :data:`EXPERIMENT_KIND_TAG` = :data:`EXPERIMENT_KIND`), set also on
     an existing experiment that lacks it (stores written before the tag was set).
     """
+    open_sqlite_store(uri)
     c = client(uri)
     exp = c.get_experiment_by_name(name)
     if exp is not None:

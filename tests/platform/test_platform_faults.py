@@ -108,14 +108,23 @@ def _assert_tune_params_hold_the_settings(run_dir: Path, doc: dict) -> None:
         assert settings == expected and settings.evaluation.every == 3 and settings.checkpoint.keep == 2
 
 
-def _wait_for(predicate, timeout_s: float, what: str):
+def _wait_for(predicate, timeout_s: float, what: str, driver: tuple[subprocess.Popen, Path] | None = None):
+    """``predicate()``'s first true value within ``timeout_s``. With ``driver`` (a background driver and its output
+    file), a driver that exits first fails at once, and either failure's message ends with the driver's output."""
     deadline = time.time() + timeout_s
     while time.time() < deadline:
         value = predicate()
         if value:
             return value
+        if driver is not None and driver[0].poll() is not None:
+            raise AssertionError(f"the driver exited ({driver[0].returncode}) before {what}:\n{_tail(driver[1])}")
         time.sleep(0.5)
-    raise AssertionError(f"timed out waiting for {what}")
+    output = f"; the driver's output ends:\n{_tail(driver[1])}" if driver else ""
+    raise AssertionError(f"timed out waiting for {what}{output}")
+
+
+def _tail(log: Path) -> str:
+    return log.read_text(errors="replace")[-4000:]
 
 
 def _start_driver(exe: Path, sweep_file: Path, ray_address: str, log) -> subprocess.Popen:
@@ -167,7 +176,9 @@ def test_driver_killed_then_resume(ray_address, workdir, capsys):
         return None
 
     try:
-        quick, slow = _wait_for(state, 240, "one finished trial and one with a checkpoint")
+        quick, slow = _wait_for(
+            state, 240, "one finished trial and one with a checkpoint", (driver, workdir / "driver.log")
+        )
     finally:
         os.kill(driver.pid, signal.SIGKILL)  # the driver only, by PID
         driver.wait(timeout=30)
@@ -292,7 +303,7 @@ def test_resume_says_in_one_line_that_trials_without_results_are_pending(ray_add
             return first and first[0].data.metrics.get("env_steps", 0) >= 2 * PER_ITERATION
 
         try:
-            _wait_for(started, 240, "the first trial's first checkpoint")
+            _wait_for(started, 240, "the first trial's first checkpoint", (driver, workdir / "driver.log"))
         finally:
             os.kill(driver.pid, signal.SIGKILL)  # the driver only, by PID
             driver.wait(timeout=30)
@@ -487,7 +498,7 @@ def test_sweep_through_an_actor_kill_a_driver_kill_and_resume_logs_the_calm_hist
         return next((r for r in runs if r.data.metrics.get("env_steps", 0) >= 2 * PER_ITERATION), None)
 
     try:
-        _wait_for(slow_running, 240, "a slow trial past its second checkpoint")
+        _wait_for(slow_running, 240, "a slow trial past its second checkpoint", (driver, workdir / "driver.log"))
         workers = [pid for pid, kind, _ in trial_processes(ray_address) if kind == "RolloutWorker"]
         assert workers, "no rollout actor found to kill"
         os.kill(workers[0], signal.SIGKILL)
