@@ -70,10 +70,16 @@ def legend_from_lines(fig: Figure, axes: Sequence) -> None:
             label = line.get_label()
             if label and not label.startswith("_") and label not in handles:
                 handles[label] = line
-    if handles:
-        fig.legend(
-            list(handles.values()), list(handles), loc="outside lower center", ncols=min(len(handles), 5), frameon=False
+    if not handles:
+        return
+    # as many columns as fit the figure's width (at most 5): a legend wider than the figure is cut off on both sides
+    for ncols in range(min(len(handles), 5), 0, -1):
+        legend = fig.legend(
+            list(handles.values()), list(handles), loc="outside lower center", ncols=ncols, frameon=False
         )
+        if ncols == 1 or legend.get_window_extent().width <= fig.bbox.width:
+            return
+        legend.remove()
 
 
 def _per_label(

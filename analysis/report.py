@@ -136,13 +136,15 @@ def write_report(
     videos: bool = False,
     tracking_uri: str | None = None,
     y_scale: str = "auto",
+    at_steps: int | None = None,
 ) -> Path:
     """Compute the tables (:func:`compute_tables`), draw the figures and write ``out_dir/index.html`` (the template
     ``templates/report.html``) with the figures as PNG and SVG and the tables as CSV beside it. Returns the path of
     ``index.html``.
 
     ``y_scale``: the learning curves' y axis, ``auto`` / ``linear`` / ``symlog``
-    (:func:`mp3rl.analysis.plots.choose_y_scale`).
+    (:func:`mp3rl.analysis.plots.choose_y_scale`). ``at_steps``: the env steps of every final score (default: each
+    experiment's comparison step).
 
     ``videos``: embed one evaluation video per label and task (the runs' ``evaluation/video.mp4`` artifacts, see
     ``mp3rl render``, read from ``tracking_uri``, the store of ``data``), with the trajectory figure of MP policies.
@@ -156,6 +158,7 @@ def write_report(
         grid_points=grid_points,
         compare=compare,
         poi_reps=poi_reps,
+        at_steps=at_steps,
     )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -257,9 +260,11 @@ def _experiment_sections(
             caption = f"Performance profile (fraction of runs above tau), {experiment}"
             figures.append(_Figure(*plots.save_figure(fig, out, f"profile_{slug}"), caption))
         improvement = tables.improvement[tables.improvement["experiment"] == experiment]
+        at = tables.final_metrics.loc[tables.final_metrics["experiment"] == experiment, "at_env_steps"]
         sections.append(
             {
                 "name": experiment,
+                "at_env_steps": int(at.iloc[0]) if len(at) else -1,
                 "figures": figures,
                 "final_metrics": _table_html(tables.final_metrics[tables.final_metrics["experiment"] == experiment]),
                 "final_per_task": _table_html(tables.final_per_task[tables.final_per_task["experiment"] == experiment]),
@@ -291,7 +296,7 @@ def _run_lists(runs: pd.DataFrame, metric: str) -> list[dict[str, Any]]:
     lists = [
         ("Failed runs", failed, RUN_LIST_COLUMNS),
         ("Incomplete runs: running or under budget", running, RUN_LIST_COLUMNS),
-        (f"Runs without any {metric}", no_data, RUN_LIST_COLUMNS),
+        (f"Runs without a {metric} by the comparison step", no_data, RUN_LIST_COLUMNS),
         ("Excluded runs", excluded, ["sweep", "run_name", "run_id", "status", "excluded"]),
     ]
     return [{"heading": h, "count": len(frame), "table": _table_html(frame, columns)} for h, frame, columns in lists]

@@ -66,6 +66,15 @@ def _parser() -> argparse.ArgumentParser:
         "linear or symlog",
     )
     parser.add_argument(
+        "--at-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="take every run's final score as of N env steps (default: per experiment, the smallest budget of "
+        "its finished runs, so that labels whose iterations overshoot the budget by different amounts are "
+        "compared at the same env steps)",
+    )
+    parser.add_argument(
         "--poi-reps",
         type=int,
         default=DEFAULT_POI_REPS,
@@ -102,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--poi-reps: must be >= 1, got {args.poi_reps}")
     if args.grid_points < 1:
         return fail(f"--grid-points: must be >= 1, got {args.grid_points}")
+    if args.at_steps is not None and args.at_steps < 1:
+        return fail(f"--at-steps: must be >= 1, got {args.at_steps}")
     try:
         data = load_runs(args.sweeps, [args.metric], tracking_uri=args.tracking_uri)
         if data.history.empty:
@@ -129,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         videos=True,
         tracking_uri=args.tracking_uri,
         y_scale=args.y_scale,
+        at_steps=args.at_steps,
     )
     print(f"mp3rl report: wrote {index}{' (partial sweep)' if data.partial else ''}")
     for line in mixing_warnings(data.runs):

@@ -18,7 +18,7 @@ import pandas as pd
 from rliable import metrics as rly_metrics
 
 from mp3rl.analysis import run_schema as schema
-from mp3rl.analysis.alignment import DEFAULT_GRID_POINTS, align, final_scores
+from mp3rl.analysis.alignment import DEFAULT_GRID_POINTS, align, final_scores, unscored_runs
 from mp3rl.analysis.loading import RunData
 from mp3rl.analysis.metrics import (
     AGGREGATE_METRICS,
@@ -46,7 +46,17 @@ RUN_LIST_COLUMNS = [
     "budget_env_steps",
     "error",
 ]
-FINAL_METRICS_COLUMNS = ["experiment", "label", "metric", "point", "lower", "upper", "n_runs", "n_tasks"]
+FINAL_METRICS_COLUMNS = [
+    "experiment",
+    "label",
+    "metric",
+    "point",
+    "lower",
+    "upper",
+    "n_runs",
+    "n_tasks",
+    "at_env_steps",
+]
 FINAL_PER_TASK_COLUMNS = ["experiment", "task", "label", "iqm", "mean", "median", "std", "n_runs"]
 CURVE_COLUMNS = ["experiment", "task", "label", "env_steps", "iqm", "lower", "upper", "n_runs", "n_tasks"]
 PROFILE_COLUMNS = ["experiment", "label", "tau", "fraction", "lower", "upper"]
@@ -58,7 +68,8 @@ class ReportTables:
     """Every table of the report (what is written as CSV), for notebooks and tests.
 
     runs: all runs (loading's run table plus ``final_value``, ``in_metrics``).
-    final_metrics: experiment, label, metric, point, lower, upper, n_runs, n_tasks (aggregate over the experiment).
+    final_metrics: experiment, label, metric, point, lower, upper, n_runs, n_tasks (aggregate over the experiment),
+        at_env_steps (the env steps the final scores are taken at; -1: each run's latest, no run complete yet).
     final_per_task: experiment, task, label, iqm, mean, median, std, n_runs (point estimates).
     curves: experiment, task (a task id or "(all tasks)"), label, env_steps, iqm, lower, upper, n_runs, n_tasks.
     profiles: experiment, label, tau, fraction, lower, upper.
@@ -150,18 +161,26 @@ def compute_tables(
     compare: Sequence[tuple[str, str]] | None = None,
     poi_reps: int | None = DEFAULT_POI_REPS,
     max_task_panels: int = MAX_TASK_PANELS,
+    at_steps: int | None = None,
 ) -> ReportTables:
     """All numbers of the report (no files). ``compare``: label pairs for the probability of improvement
     (default: in each experiment, the best label by final IQM against every other); ``poi_reps``: its bootstrap
-    replications (None: ``reps``), fewer by default because each costs one Mann-Whitney test per task."""
-    final = final_scores(data, metric)
+    replications (None: ``reps``), fewer by default because each costs one Mann-Whitney test per task;
+    ``at_steps``: the env steps every final score is taken at (default: each experiment's comparison step,
+    :func:`~mp3rl.analysis.alignment.comparison_steps`)."""
+    final = final_scores(data, metric, at_steps=at_steps)
     ablation_mask = is_ablation_run(final)
     ablation = ablation_table(final[ablation_mask]) if ablation_mask.any() else ablation_table(final.iloc[:0])
     main = final[~ablation_mask]
+    # the curves: every run that is not failed and not an ablation cell, also those without a final score (their
+    # first evaluation lies past the comparison step): each label's curve runs to its own end
+    runs = data.runs[data.runs["excluded"].isna() & ~data.runs["failed"]]
+    curve_runs = runs.loc[~is_ablation_run(runs), "run_id"]
     aligned = align(data, num_points=grid_points)
-    aligned = aligned[(aligned["metric"] == metric) & aligned["run_id"].isin(main["run_id"])]
+    aligned = aligned[(aligned["metric"] == metric) & aligned["run_id"].isin(curve_runs)]
     bootstrap = _Bootstrap(reps, seed, confidence)
     parts = _Parts()
+    parts.notes.extend(_comparison_notes(data, final, unscored_runs(data, metric, final), metric))
     for experiment in sorted(main["experiment"].unique()):
         rows, curve_points = main[main["experiment"] == experiment], aligned[aligned["experiment"] == experiment]
         _add_experiment(parts, experiment, rows, curve_points, metric, bootstrap, compare, poi_reps, max_task_panels)
@@ -191,7 +210,7 @@ def _add_experiment(
             + ("; the aggregates over tasks mix the tasks' raw scales (not normalised)" if len(tasks) >= 2 else "")
         )
     table = aggregate_metrics(matrix, names, **bootstrap.kwargs)
-    parts.finals.append(table.assign(experiment=experiment))
+    parts.finals.append(table.assign(experiment=experiment, at_env_steps=int(final["at_steps"].iloc[0])))
     parts.notes.extend(_matrix_notes(experiment, matrix))
     parts.per_task.extend(_per_task_rows(experiment, final))
     if len(tasks) <= max_task_panels:
@@ -211,6 +230,44 @@ def _add_experiment(
             matrix, pairs, reps=poi_reps or bootstrap.reps, seed=bootstrap.seed, confidence=bootstrap.confidence
         )
         parts.improvement.append(improvement.assign(experiment=experiment))
+
+
+#: Runs of one label that reach the comparison step by more than this fraction apart from another label's are named
+#: in the report: their curves run on past the step their final scores are taken at.
+UNEQUAL_REACH = 0.02
+
+
+def _comparison_notes(data: RunData, final: pd.DataFrame, unscored: pd.DataFrame, metric: str) -> list[str]:
+    """Per experiment: the env steps its final scores are taken at, where its labels' runs reached unequal env
+    steps (iterations of unequal size overshoot the budget by different amounts) or some runs have no value by
+    then."""
+    notes = []
+    runs = data.runs[data.runs["excluded"].isna() & ~data.runs["failed"]]
+    for experiment, rows in final.groupby("experiment", sort=True):
+        at = int(rows["at_steps"].iloc[0])
+        if at < 0:
+            continue
+        reached = runs[runs["experiment"] == experiment].groupby("label")["reached_env_steps"].max().dropna()
+        unequal = len(reached) and reached.max() > at * (1 + UNEQUAL_REACH)
+        missing = unscored[unscored["experiment"] == experiment]
+        if not unequal and not len(missing):
+            continue
+        note = f"{experiment}: final scores are taken as of {at:,} env steps for every label"
+        if unequal:
+            note += " (the labels' runs reached " + ", ".join(f"{k} {int(v):,}" for k, v in reached.items()) + ")"
+        if len(missing):
+            first = missing.groupby("label")["first_env_steps"].min()
+            note += (
+                "; no "
+                + metric
+                + " by then, so not compared: "
+                + ", ".join(
+                    f"{label} ({int((missing['label'] == label).sum())} runs, first at {int(step):,})"
+                    for label, step in first.items()
+                )
+            )
+        notes.append(note)
+    return notes
 
 
 def _matrix_notes(experiment: str, matrix: ScoreMatrix) -> list[str]:

@@ -101,7 +101,16 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
         source = stated_source(args.file, spec.estimate.cpu_hours, spec.name)
         print(f"  stated estimate: {spec.estimate.cpu_hours:g} CPU-hours, {source}")
+    _warn_unequal_budgets(sweep)
     return 0
+
+
+def _warn_unequal_budgets(sweep: Any) -> None:
+    """A warning on stderr per set of tasks whose methods' iterations end the budget at unequal env steps."""
+    from mp3rl.platform.budget_reach import unequal_budget_warnings
+
+    for line in unequal_budget_warnings(sweep):
+        print(f"mp3rl: warning: {line}", file=sys.stderr)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -110,6 +119,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     args.file = sweep_file(args.file)
     sweep = load_sweep_file(args.file)
+    _warn_unequal_budgets(sweep)
     summary = run_sweep(sweep)
     print(summary_line(sweep.spec.name, summary, len(sweep.trials)))
     return exit_code(summary)

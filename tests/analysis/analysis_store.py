@@ -49,6 +49,14 @@ ABL_N = (0, 3)
 ABL_BUDGET = 1000
 DEMO2_FINAL = 0.77
 
+# Sweep "unequal" (experiment "unequal"): one budget of 8,000 env steps, methods whose iterations have other sizes
+# (each run evaluates once per iteration): a trial stops at the first iteration that reaches the budget, so the runs
+# end at 8,000 (MP3-BB), 9,000 (3,000 per iteration, evaluated at 3k/6k/9k), 12,800 (MP3, k = 100) and 16,000 (PPO).
+UNEQUAL_BUDGET = 8000
+UNEQUAL_ITERATION = {"MP3-BB": 8000, "MP3 small": 3000, "MP3 k=100": 12800, "PPO": 16000}
+UNEQUAL_FINAL = {"MP3-BB": 0.8, "MP3 small": 0.6, "MP3 k=100": 0.9, "PPO": 0.4}  # value = final * step / budget
+UNEQUAL_TASKS = MW_TASKS[:2]
+
 
 def abl_final(k: int, n: int, seed: int) -> float:
     return round(0.1 + 0.3 * ABL_K.index(k) + 0.2 * ABL_N.index(n) + 0.07 * seed**2, 6)
@@ -161,6 +169,15 @@ def build_store(tmp_dir, uri: str | None = None) -> SyntheticStore:
                     {"mp3rl.grid.replan_every": str(k), "mp3rl.grid.num_basis": str(n)},
                 )
                 _log(client, run_id, abl_final(k, n, seed), ABL_BUDGET, [500, 1000])
+                client.set_terminated(run_id, "FINISHED")
+
+    unequal = client.create_experiment("unequal")
+    for label, every in UNEQUAL_ITERATION.items():
+        for task in UNEQUAL_TASKS:
+            for seed in range(2):
+                run_id = new_run("unequal", unequal, "mp3", label, task, "unequal", seed, UNEQUAL_BUDGET)
+                steps = range(every, every * -(-UNEQUAL_BUDGET // every) + 1, every)
+                _log(client, run_id, UNEQUAL_FINAL[label], UNEQUAL_BUDGET, steps)
                 client.set_terminated(run_id, "FINISHED")
 
     # Sweep "demo2": a re-run of ppo on a task "demo" also has (its label must not merge with demo's ppo), made before

@@ -169,7 +169,7 @@ def test_failed_incomplete_and_excluded_runs_are_listed(report_dir, synthetic_st
     failed_section = page[page.index("Failed runs (1)") : page.index("Incomplete runs")]
     assert synthetic_store.run_names[("demo",) + DEMO_FAILED] in failed_section
     assert DEMO_FAILED_ERROR in failed_section
-    incomplete = page[page.index("Incomplete runs: running or under budget (2)") : page.index("Runs without any")]
+    incomplete = page[page.index("Incomplete runs: running or under budget (2)") : page.index("Runs without a ")]
     for key in (DEMO_RUNNING, DEMO_UNDER_BUDGET):
         assert synthetic_store.run_names[("demo",) + key] in incomplete
     excluded = page[page.index("Excluded runs (2)") :]
@@ -209,7 +209,9 @@ def test_a_sweep_without_any_evaluation_yet_gives_a_partial_report(synthetic_sto
     assert main(["fresh", "--out", str(out), "--tracking-uri", synthetic_store.uri, "--reps", "10"]) == 0
     page = (out / "index.html").read_text()
     assert "PARTIAL" in page and "<img" not in page
-    section = page[page.index("Runs without any eval/success_rate (1)") : page.index("Excluded runs")]
+    section = page[
+        page.index("Runs without a eval/success_rate by the comparison step (1)") : page.index("Excluded runs")
+    ]
     assert synthetic_store.run_names[("fresh", "mp3-bb", TEST_TASKS[0], 0)] in section
 
 
