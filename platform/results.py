@@ -4,22 +4,25 @@ For every experiment of :data:`EXPERIMENTS` (a sweep file, the metric it is judg
 ordering the paper reports), in order:
 
 1. If ``docs/results/<sweep>/summary.json`` says the sweep completed, nothing is run (finished sweeps are not rerun;
-   the committed tables are the record). Otherwise ``mp3rl sweep FILE`` runs in the work folder (default
+   the committed record is the result). Otherwise ``mp3rl sweep FILE`` runs in the work folder (default
    ``.results/``: its ``mlflow.db`` and ``runs/`` are not committed); a sweep that ran there before continues from
    its Tune state and checkpoints, so an interrupted ``make results`` resumes where it stopped.
-2. ``mp3rl report`` writes the full report to ``.results/reports/<sweep>/``; its learning-curve figure, the
-   ``final_metrics.csv`` (IQM with 95% stratified-bootstrap CIs) and ``curves.csv`` are copied to
-   ``docs/results/<sweep>/`` with a ``summary.json`` (wall time, runs, completion; optional ``wall_note`` and
-   ``notes``, written by hand, go on the page with it).
-3. ``docs/results.md`` is written from every summary present: per experiment the figure, the IQM table, the paper's
-   claim and one verdict per claimed pair (:func:`verdict`), and the command that reruns it.
+2. ``mp3rl report`` writes the full report to ``<work folder>/reports/<sweep>/``; its learning-curve figure, the
+   ``final_metrics.csv`` (IQM with 95% stratified-bootstrap CIs), ``final_per_task.csv`` and ``curves.csv`` are
+   copied to ``docs/results/<sweep>/``, beside the raw record of every run (:mod:`.results_record`:
+   ``runs.parquet``, ``history.parquet``) and a ``summary.json`` (wall time, machine, the runs' commits, whether
+   any was resumed, completion; optional ``wall_note`` and ``notes``, written by hand, go on the page with it).
+3. ``docs/results.md`` is written from every summary present: per experiment its provenance, the figure, the IQM
+   table, the paper's claim and one verdict per claimed pair (:func:`verdict`), and the command that reruns it.
 
 An experiment may name ``also_metrics`` (box pushing: the return, since the success rate of every method is 0 at
 laptop scale): step 2 also reports each of them into ``docs/results/<sweep>/<metric slug>/`` (figure and
-``final_metrics.csv``), also for a sweep completed before, as long as its runs are in the work folder's store; the
-page shows them below the main metric, with the same verdicts.
+``final_metrics.csv``); the page shows them below the main metric, with the same verdicts.
 
-``--only NAME`` restricts steps 1-2 to some experiments; ``--no-run`` only rewrites the page from what is committed.
+``--only NAME`` restricts the run to some experiments. ``--no-run`` runs nothing: it recomputes step 2 of every
+section that has a raw record from the record alone (no MLflow store needed) and rewrites the page. ``--check``
+recomputes them the same way in a scratch folder and fails on any table line or page line that differs from the
+committed one, or on a section without a record.
 """
 
 from __future__ import annotations
@@ -139,9 +142,15 @@ def verdict(better: dict, worse: dict) -> str:
 _CLI = (sys.executable, "-m", "mp3rl.platform.cli")
 
 
+def _store_uri(workdir: Path) -> str:
+    return f"sqlite:///{(workdir / 'mlflow.db').resolve()}"
+
+
 def _report(names: list[str], metric: str, report_dir: Path, workdir: Path, what: str) -> None:
-    """``mp3rl report NAMES --metric METRIC --out REPORT_DIR``; ``SystemExit`` naming ``what`` if it fails."""
-    code = _run([*_CLI, "report", *names, "--metric", metric, "--out", str(report_dir)], workdir)
+    """``mp3rl report NAMES --metric METRIC --out REPORT_DIR`` on the store of ``workdir``; ``SystemExit`` naming
+    ``what`` if it fails."""
+    cmd = [*_CLI, "report", *names, "--metric", metric, "--out", str(report_dir), "--tracking-uri", _store_uri(workdir)]
+    code = _run(cmd, workdir)
     if code != 0:
         raise SystemExit(f"mp3rl results: {what} of {names[0]} failed (exit {code})")
 
@@ -162,45 +171,131 @@ def _summary_path(docs: Path, name: str) -> Path:
     return docs / "results" / name / "summary.json"
 
 
+def _names(exp: Experiment) -> list[str]:
+    return [sweep_name(SMALL_SWEEPS / f) for f in (exp.sweep_file, *exp.extra_sweeps)]
+
+
+#: The tables of a section that the page is computed from (copied from the report; ``--check`` compares them).
+TABLES = ("final_metrics.csv", "curves.csv", "final_per_task.csv")
+
+
+def write_outputs(exp: Experiment, workdir: Path, out: Path) -> dict:
+    """Step 2 for one experiment from the store of ``workdir``: the reports, their figures and tables copied to
+    ``out``. Returns ``{"figures": [...], "complete": bool, "also": {...}}`` for the summary."""
+    names = _names(exp)
+    report_dir = workdir / "reports" / names[0]
+    _report(names, exp.metric, report_dir, workdir, "the report")
+    out.mkdir(parents=True, exist_ok=True)
+    for png in sorted(report_dir.glob("learning_curves_*.png")):
+        shutil.copy2(png, out / png.name)
+    for table in TABLES:
+        shutil.copy2(report_dir / table, out / table)
+    written = {
+        "figures": sorted(p.name for p in out.glob("learning_curves_*.png")),
+        "complete": "(partial)" not in (report_dir / "index.html").read_text(),
+    }
+    if exp.also_metrics:
+        written["also"] = _also_reports(exp.also_metrics, names, workdir, out)
+    return written
+
+
 def run_experiment(exp: Experiment, workdir: Path, docs: Path) -> dict:
     """Steps 1-2 of the module docstring for one experiment; returns its summary (also written as JSON)."""
+    from mp3rl.platform.results_record import export_record, section_provenance
+
     files = [SMALL_SWEEPS / exp.sweep_file, *(SMALL_SWEEPS / f for f in exp.extra_sweeps)]
-    names = [sweep_name(f) for f in files]
+    names = _names(exp)
     summary_file = _summary_path(docs, names[0])
     if summary_file.is_file():
         done = json.loads(summary_file.read_text())
         if done.get("complete"):
             print(f"[results] {names[0]}: completed before ({summary_file}); not rerun", flush=True)
-            missing = [m for m in exp.also_metrics if m not in done.get("also", {})]
-            if missing and (workdir / "mlflow.db").is_file():
-                done["also"] = {**done.get("also", {}), **_also_reports(missing, names, workdir, summary_file.parent)}
-                summary_file.write_text(json.dumps(done, indent=1) + "\n")
             return done
     workdir.mkdir(parents=True, exist_ok=True)
     started = time.time()
     codes = [_run([*_CLI, "sweep", str(f)], workdir) for f in files]
     wall_s = time.time() - started
-    report_dir = workdir / "reports" / names[0]
-    _report(names, exp.metric, report_dir, workdir, "the report")
     out = docs / "results" / names[0]
-    out.mkdir(parents=True, exist_ok=True)
-    for png in sorted(report_dir.glob("learning_curves_*.png")):
-        shutil.copy2(png, out / png.name)
-    for table in ("final_metrics.csv", "curves.csv", "final_per_task.csv"):
-        shutil.copy2(report_dir / table, out / table)
+    written = write_outputs(exp, workdir, out)
+    counts = export_record(_store_uri(workdir), names, out)
     previous = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
     summary = {
         "sweeps": names,
         "files": [str(f.relative_to(REPO)) for f in files],
         "metric": exp.metric,
-        "complete": all(c == 0 for c in codes) and "(partial)" not in (report_dir / "index.html").read_text(),
+        "complete": all(c == 0 for c in codes) and written["complete"],
         "wall_s": previous.get("wall_s", 0.0) + wall_s,
-        "figures": sorted(p.name for p in out.glob("learning_curves_*.png")),
+        "machine": _machine(),
+        "record": counts,
+        "provenance": section_provenance(out),
+        **{k: v for k, v in written.items() if k != "complete"},
     }
-    if exp.also_metrics:
-        summary["also"] = _also_reports(exp.also_metrics, names, workdir, out)
     summary_file.write_text(json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+def _machine() -> str:
+    from mp3rl.platform.estimate import machine_description
+
+    return machine_description()
+
+
+def rebuild_from_record(exp: Experiment, docs: Path, scratch: Path) -> None:
+    """Step 2 again from the section's committed record alone (no MLflow store of the sweeps): the record restored
+    into a fresh store under ``scratch``, the reports computed from it, tables and figures written to the section's
+    folder of ``docs``; the summary's figure lists follow."""
+    from mp3rl.platform.results_record import restore_record
+
+    name = _names(exp)[0]
+    out = docs / "results" / name
+    scratch.mkdir(parents=True, exist_ok=True)
+    restore_record(out, _store_uri(scratch))
+    written = write_outputs(exp, scratch, out)
+    summary_file = _summary_path(docs, name)
+    summary = json.loads(summary_file.read_text())
+    summary.update({k: v for k, v in written.items() if k != "complete"})
+    summary_file.write_text(json.dumps(summary, indent=1) + "\n")
+
+
+def check_page(docs: Path, only: Sequence[str] | None = None) -> list[str]:
+    """Recompute every section that has been run (or those of ``only``) from its record alone, in a copy of
+    ``docs``, and compare its tables and the page with the committed ones. Returns the problems, one line each
+    (a table or page line that differs, a section without a record); empty when every number is reproduced."""
+    import tempfile
+
+    from mp3rl.platform.results_record import has_record
+
+    problems = []
+    with tempfile.TemporaryDirectory(prefix="mp3rl-results-check-") as tmp:
+        copy = Path(tmp) / "docs"
+        shutil.copytree(docs / "results", copy / "results")
+        for exp in EXPERIMENTS:
+            name = _names(exp)[0]
+            if only is not None and name not in only:
+                continue
+            folder = docs / "results" / name
+            if not _summary_path(docs, name).is_file():
+                continue  # not run yet: the page says so
+            if not has_record(folder):
+                problems.append(f"{name}: no raw record ({folder}/runs.parquet): its numbers cannot be checked")
+                continue
+            rebuild_from_record(exp, copy, Path(tmp) / "stores" / name)
+            for table in sorted(p.relative_to(folder) for p in folder.rglob("*.csv")):
+                problems += _differences(f"{name}/{table}", folder / table, copy / "results" / name / table)
+        problems += _differences("results.md", docs / "results.md", write_page(copy))
+    return problems
+
+
+def _differences(what: str, committed: Path, recomputed: Path) -> list[str]:
+    """The first differing line of two text files, or nothing when they are equal."""
+    old = committed.read_text(encoding="utf-8").splitlines()
+    new = recomputed.read_text(encoding="utf-8").splitlines() if recomputed.is_file() else []
+    if old == new:
+        return []
+    for i, (a, b) in enumerate(zip(old, new)):
+        if a != b:
+            return [f"{what}: line {i + 1} differs: committed {a[:200]!r}, recomputed {b[:200]!r}"]
+    return [f"{what}: {len(old)} lines committed, {len(new)} recomputed"]
 
 
 def _also_reports(metrics: Sequence[str], names: list[str], workdir: Path, out: Path) -> dict[str, dict]:
@@ -240,6 +335,45 @@ def _verdicts(exp: Experiment, iqm: list[dict]) -> list[str]:
     return lines
 
 
+def _provenance_line(summary: dict) -> str:
+    """Which program made a section's runs (its record's provenance), or that the section has no record."""
+    prov = summary.get("provenance")
+    if not prov:
+        return (
+            "Provenance: not recorded (this section was run before sections kept their raw runs; its runs' commit "
+            "is unknown and its numbers cannot be recomputed: `mp3rl results --check` names it)."
+        )
+    commits = ", ".join(c[:12] for c in prov["commits"])
+    tree = "an uncommitted tree (some run's source was dirty)" if prov["dirty"] else "a clean tree"
+    resumed = prov.get("resumed") or {}
+    how = (
+        "no trial was resumed"
+        if not resumed
+        else "resumed trials: " + ", ".join(f"{n} {kind}" for kind, n in sorted(resumed.items()))
+    )
+    return (
+        f"Provenance: commit {commits} ({tree}), {prov['runs']} runs from {prov['first_start']} to "
+        f"{prov['last_end']}; {how}. Raw record: `runs.parquet`, `history.parquet` beside the tables "
+        "(`mp3rl results --check` recomputes every number from them)."
+    )
+
+
+def _commits_note(docs: Path, names: Sequence[str]) -> list[str]:
+    """The page's top note where its sections come from different commits (or from runs that recorded none)."""
+    commits: dict[str, list[str]] = {}
+    for name in names:
+        path = _summary_path(docs, name)
+        if not path.is_file():
+            continue
+        prov = json.loads(path.read_text()).get("provenance")
+        for commit in prov["commits"] if prov else ["(not recorded)"]:
+            commits.setdefault(commit if commit == "(not recorded)" else commit[:12], []).append(name)
+    if len(commits) <= 1:
+        return []
+    listed = "; ".join(f"{commit}: {', '.join(sections)}" for commit, sections in sorted(commits.items()))
+    return [f"**The sections come from different code.** Commits per section: {listed}.", ""]
+
+
 def write_page(docs: Path) -> Path:
     """Step 3: ``docs/results.md`` from the summaries and tables under ``docs/results/``."""
     import pandas as pd
@@ -260,6 +394,7 @@ def write_page(docs: Path) -> Path:
     names = [sweep_name(SMALL_SWEEPS / e.sweep_file) for e in EXPERIMENTS]
     have = sum(_summary_path(docs, n).is_file() for n in names)
     lines += [f"**Status: {have} of {len(EXPERIMENTS)} experiments have results.**", ""]
+    lines += _commits_note(docs, names)
     for exp in EXPERIMENTS:
         name = sweep_name(SMALL_SWEEPS / exp.sweep_file)
         lines += [
@@ -281,10 +416,12 @@ def write_page(docs: Path) -> Path:
         final = pd.read_csv(summary_file.parent / "final_metrics.csv")
         iqm = final[final["metric"] == "IQM"].to_dict("records")
         state = "complete" if summary["complete"] else "PARTIAL (not every run reached its budget)"
-        wall = f"{summary['wall_s'] / 60:.0f} min wall on this machine"
+        machine = summary.get("machine", "this machine")
+        wall = f"{summary['wall_s'] / 60:.0f} min wall on {machine}"
         if summary.get("wall_note"):  # e.g. a sweep resumed across sessions whose first part was not timed
             wall += f" ({summary['wall_note']})"
         lines += [f"Measured: {state}, {wall}. Rerun: {rerun}.", ""]
+        lines += [_provenance_line(summary), ""]
         for fig in summary["figures"]:
             lines += [f"![{exp.title}](results/{name}/{fig})", ""]
         lines += _iqm_table(iqm) + [""] + _verdicts(exp, iqm)
@@ -307,7 +444,17 @@ def write_page(docs: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="mp3rl results", description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="sweep names to run (default all)")
-    parser.add_argument("--no-run", action="store_true", help="only rewrite docs/results.md")
+    parser.add_argument(
+        "--no-run",
+        action="store_true",
+        help="run nothing: recompute the sections that have a raw record from it alone, then rewrite docs/results.md",
+    )
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="run nothing, write nothing: recompute every section from its raw record and fail (exit 1) on any "
+        "number that differs from the committed page, or a section without a record",
+    )
     parser.add_argument(
         "--workdir",
         default=str(REPO / ".results"),
@@ -321,10 +468,29 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         print(f"mp3rl results: error: --only: unknown {unknown}; known: {sorted(known)}", file=sys.stderr)
         return 2
-    if not args.no_run:
-        for name, exp in known.items():
-            if args.only is None or name in args.only:
-                run_experiment(exp, workdir, docs)
+    if args.check and args.no_run:
+        print("mp3rl results: error: --check: give --check or --no-run, not both", file=sys.stderr)
+        return 2
+    chosen = [exp for name, exp in known.items() if args.only is None or name in args.only]
+    if args.check:
+        problems = check_page(docs, args.only)
+        for line in problems:
+            print(f"mp3rl results: check: {line}", file=sys.stderr)
+        print(f"mp3rl results: check: {'FAILED' if problems else 'every number reproduced from the raw records'}")
+        return 1 if problems else 0
+    if args.no_run:
+        import tempfile
+
+        from mp3rl.platform.results_record import has_record
+
+        with tempfile.TemporaryDirectory(prefix="mp3rl-results-") as tmp:
+            for exp in chosen:
+                name = _names(exp)[0]
+                if has_record(docs / "results" / name) and _summary_path(docs, name).is_file():
+                    rebuild_from_record(exp, docs, Path(tmp) / name)
+    else:
+        for exp in chosen:
+            run_experiment(exp, workdir, docs)
     print(f"mp3rl results: wrote {write_page(docs)}")
     return 0
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -109,46 +108,3 @@ def _final_metrics(rows: list[tuple[str, float, float, float]]) -> pd.DataFrame:
             for label, p, lo, hi in rows
         ]
     )
-
-
-def test_a_further_metric_gets_its_own_figure_table_and_verdicts(tmp_path, monkeypatch) -> None:
-    """Box pushing also reports the return: a sweep completed before gets the further report from the work
-    folder's store without rerunning anything, and the page shows it below the success rate."""
-    exp = next(e for e in results.EXPERIMENTS if e.sweep_file == "box_pushing_dense.yaml")
-    assert exp.also_metrics == ("eval/return",)
-    name = results.sweep_name(results.SMALL_SWEEPS / exp.sweep_file)
-    folder = tmp_path / "docs" / "results" / name
-    folder.mkdir(parents=True)
-    _final_metrics([("MP3", 0.0, 0.0, 0.0), ("MP3-BB", 0.0, 0.0, 0.0), ("PPO", 0.0, 0.0, 0.0)]).to_csv(
-        folder / "final_metrics.csv", index=False
-    )
-    (folder / "summary.json").write_text(json.dumps({"complete": True, "wall_s": 60.0, "figures": []}))
-    workdir = tmp_path / "work"
-    workdir.mkdir()
-    (workdir / "mlflow.db").write_bytes(b"")
-    commands = []
-
-    def fake_run(cmd, cwd):  # what `mp3rl report --metric eval/return --out DIR` would leave in DIR
-        commands.append(list(cmd))
-        out = Path(cmd[cmd.index("--out") + 1])
-        out.mkdir(parents=True)
-        (out / "learning_curves_box_pushing.png").write_bytes(b"png")
-        rows = [("MP3", -190.0, -203.0, -166.0), ("MP3-BB", -210.0, -222.0, -204.0), ("PPO", -570.0, -690.0, -510.0)]
-        _final_metrics(rows).to_csv(out / "final_metrics.csv", index=False)
-        return 0
-
-    monkeypatch.setattr(results, "_run", fake_run)
-    summary = results.run_experiment(exp, workdir, tmp_path / "docs")
-    assert len(commands) == 1 and "sweep" not in commands[0]  # only the report, no sweep rerun
-    assert commands[0][commands[0].index("--metric") + 1] == "eval/return"
-    assert summary["also"] == {"eval/return": {"figures": ["learning_curves_box_pushing.png"]}}
-    assert (folder / "eval_return" / "final_metrics.csv").is_file()
-    assert json.loads((folder / "summary.json").read_text())["also"] == summary["also"]
-    assert results.run_experiment(exp, workdir, tmp_path / "docs") == summary and len(commands) == 1  # not again
-
-    section = results.write_page(tmp_path / "docs").read_text().split(f"## {exp.title}")[1].split("\n## ")[0]
-    assert section.index("| MP3 | 0.000 |") < section.index("Also `eval/return`") < section.index("| MP3 | -190.000 |")
-    assert f"results/{name}/eval_return/learning_curves_box_pushing.png" in section
-    assert "- MP3 > MP3-BB: cannot be told apart" in section  # success: all zero
-    assert "- On `eval/return`: MP3-BB > PPO: the ordering holds" in section
-    assert "- On `eval/return`: MP3 > MP3-BB: the ordering holds" in section  # -203 > -204: disjoint
