@@ -59,8 +59,14 @@ if TYPE_CHECKING:
     from mp3rl.platform.trial_loop import TrialProcesses
 
 DEFAULT_ITERATIONS = 3
-COST_LINE = "# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md):"
-PER_TRIAL_LINE = "# Cost per trial (measured by `mp3rl estimate`):"
+#: the sweep header's cost lines, written by ``mp3rl estimate --update`` (where and when: docs/estimates.md)
+COST_LINE = "# Cost:"
+PER_TRIAL_LINE = "# Cost per trial:"
+#: the same lines as earlier versions wrote them (replaced by --update)
+_OLD_COST_LINES = (
+    "# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md):",
+    "# Cost per trial (measured by `mp3rl estimate`):",
+)
 PAGE_TITLE = "# Sweep cost estimates, measured"
 
 
@@ -596,7 +602,7 @@ def cost_lines(estimate: SweepEstimate, cpus: float) -> list[str]:
         f"{_hours(estimate.wall_s(cpus))} wall on {cpus:g} CPUs"
     )
     if estimate.loaded or any(c.oversubscribed for c in estimate.calibrations):
-        total += " (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)"
+        total += " (an upper bound, see docs/estimates.md)"
     return [total, f"{PER_TRIAL_LINE} {per}"]
 
 
@@ -622,7 +628,7 @@ def update_sweep_file(path: Path, estimate: SweepEstimate, cpus: float) -> None:
     if len(found) != 1:
         raise SweepError("estimate.cpu_hours", f"{path} must state it exactly once to be updated (found {len(found)})")
     text = _CPU_HOURS.sub(lambda m: m.group(1) + f"{_one_decimal(estimate.cpu_hours(cpus))}", text)
-    lines = [ln for ln in text.splitlines() if not ln.startswith((COST_LINE, PER_TRIAL_LINE))]
+    lines = [ln for ln in text.splitlines() if not ln.startswith((COST_LINE, PER_TRIAL_LINE, *_OLD_COST_LINES))]
     header_end = next((i for i, ln in enumerate(lines) if not ln.startswith("#")), len(lines))
     totals = [i for i in range(header_end) if lines[i].startswith("# Total:")]
     if totals:

@@ -2,8 +2,8 @@
 # Hyperparameters: the presets of appendix F (table 2) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 50,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
 # Total: 160 trials x 50,000,000 = 8,000,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 3,781.7 CPU-hours at 5 CPUs per trial; 10h 43m wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): box_pushing mp3 3h 20m, box_pushing mp3-bb 1h 46m, box_pushing ppo 4h 50m, box_pushing trpl 8h 56m
+# Cost: 3,781.7 CPU-hours at 5 CPUs per trial; 10h 43m wall on 640 CPUs (an upper bound, see docs/estimates.md)
+# Cost per trial: box_pushing mp3 3h 20m, box_pushing mp3-bb 1h 46m, box_pushing ppo 4h 50m, box_pushing trpl 8h 56m
 # Run: mp3rl sweep sweeps/box_pushing_goal_switching.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/box_pushing_goal_switching.yaml)
 name: box-pushing-goal-switching
 description: 'Figure 6a: box pushing with the goal switched after 20% of the episode, dense and temporally sparse;

@@ -2,8 +2,8 @@
 # Hyperparameters: the presets of appendix F (table 2) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 50,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
 # Total: 160 trials x 50,000,000 = 8,000,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 24,330.0 CPU-hours at 5 CPUs per trial; 8d 20h wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): box_pushing ppo 4h 56m, box_pushing ndp 6h 18m, box_pushing trpl 9h 39m, box_pushing sac 8d 20h, box_pushing es 1h 40m, box_pushing mp3 3h 31m, box_pushing mp3-bb-ppo 2h 23m, box_pushing mp3-bb 2h 47m
+# Cost: 24,330.0 CPU-hours at 5 CPUs per trial; 8d 20h wall on 640 CPUs (an upper bound, see docs/estimates.md)
+# Cost per trial: box_pushing ppo 4h 56m, box_pushing ndp 6h 18m, box_pushing trpl 9h 39m, box_pushing sac 8d 20h, box_pushing es 1h 40m, box_pushing mp3 3h 31m, box_pushing mp3-bb-ppo 2h 23m, box_pushing mp3-bb 2h 47m
 # Run: mp3rl sweep sweeps/box_pushing_sparse.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/box_pushing_sparse.yaml)
 name: box-pushing-sparse
 description: 'Figure 3d: box pushing, temporally sparse reward, all methods of table 2, 20 seeds'

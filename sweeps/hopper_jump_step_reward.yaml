@@ -2,8 +2,8 @@
 # Hyperparameters: the presets of appendix F (table 4) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 10,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
 # Total: 60 trials x 10,000,000 = 600,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 1,607.9 CPU-hours at 5 CPUs per trial; 14h 24m wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): hopper_jump ppo 33m 35s, hopper_jump trpl 1h 06m, hopper_jump sac 14h 24m
+# Cost: 1,607.9 CPU-hours at 5 CPUs per trial; 14h 24m wall on 640 CPUs (an upper bound, see docs/estimates.md)
+# Cost per trial: hopper_jump ppo 33m 35s, hopper_jump trpl 1h 06m, hopper_jump sac 14h 24m
 # Run: mp3rl sweep sweeps/hopper_jump_step_reward.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/hopper_jump_step_reward.yaml)
 name: hopper-jump-step-reward
 description: 'Figure 4a-b (step-based baselines): hopper jump with the step-based reward of appendix D.3, PPO /

@@ -2,8 +2,8 @@
 # Hyperparameters: the presets of appendix F (table 3) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 10,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
 # Total: 8000 trials x 10,000,000 = 80,000,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 215,562.6 CPU-hours at 5 CPUs per trial; 14d 18h wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): metaworld ppo 50m 54s, metaworld ndp 55m 55s, metaworld trpl 1h 11m, metaworld sac 1d 12h, metaworld es 34m 51s, metaworld mp3 1h 25m, metaworld mp3-bb-ppo 43m 55s, metaworld mp3-bb 48m 29s
+# Cost: 215,562.6 CPU-hours at 5 CPUs per trial; 14d 18h wall on 640 CPUs (an upper bound, see docs/estimates.md)
+# Cost per trial: metaworld ppo 50m 54s, metaworld ndp 55m 55s, metaworld trpl 1h 11m, metaworld sac 1d 12h, metaworld es 34m 51s, metaworld mp3 1h 25m, metaworld mp3-bb-ppo 43m 55s, metaworld mp3-bb 48m 29s
 # Run: mp3rl sweep sweeps/metaworld50.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/metaworld50.yaml)
 name: metaworld50
 description: 'Figure 5: all 50 Meta-World tasks, every method of table 3, 20 seeds'

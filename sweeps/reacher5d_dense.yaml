@@ -2,8 +2,8 @@
 # Hyperparameters: the presets of appendix F (table 1) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 10,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
 # Total: 160 trials x 10,000,000 = 1,600,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 1,581.8 CPU-hours at 5 CPUs per trial; 14h 44m wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): reacher5d ppo 8m 56s, reacher5d ndp 16m 40s, reacher5d trpl 24m 03s, reacher5d sac 14h 43m, reacher5d cmore 2m 19s, reacher5d es 2m 09s, reacher5d mp3-bb-ppo 4m 30s, reacher5d mp3-bb 5m 52s
+# Cost: 1,581.8 CPU-hours at 5 CPUs per trial; 14h 44m wall on 640 CPUs (an upper bound, see docs/estimates.md)
+# Cost per trial: reacher5d ppo 8m 56s, reacher5d ndp 16m 40s, reacher5d trpl 24m 03s, reacher5d sac 14h 43m, reacher5d cmore 2m 19s, reacher5d es 2m 09s, reacher5d mp3-bb-ppo 4m 30s, reacher5d mp3-bb 5m 52s
 # Run: mp3rl sweep sweeps/reacher5d_dense.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/reacher5d_dense.yaml)
 name: reacher5d-dense
 description: 'Figure 3a: 5D reacher, dense reward, all methods of table 1, 20 seeds'

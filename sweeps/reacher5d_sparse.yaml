@@ -2,8 +2,8 @@
 # Hyperparameters: the presets of appendix F (table 1) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 10,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
 # Total: 160 trials x 10,000,000 = 1,600,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 2,420.3 CPU-hours at 5 CPUs per trial; 21h 41m wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): reacher5d ppo 16m 45s, reacher5d ndp 42m 17s, reacher5d trpl 1h 06m, reacher5d sac 21h 41m, reacher5d cmore 3m 50s, reacher5d es 3m 28s, reacher5d mp3-bb-ppo 6m 26s, reacher5d mp3-bb 9m 56s
+# Cost: 2,420.3 CPU-hours at 5 CPUs per trial; 21h 41m wall on 640 CPUs (an upper bound, see docs/estimates.md)
+# Cost per trial: reacher5d ppo 16m 45s, reacher5d ndp 42m 17s, reacher5d trpl 1h 06m, reacher5d sac 21h 41m, reacher5d cmore 3m 50s, reacher5d es 3m 28s, reacher5d mp3-bb-ppo 6m 26s, reacher5d mp3-bb 9m 56s
 # Run: mp3rl sweep sweeps/reacher5d_sparse.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/reacher5d_sparse.yaml)
 name: reacher5d-sparse
 description: 'Figure 3b: 5D reacher, sparse reward, all methods of table 1, 20 seeds'

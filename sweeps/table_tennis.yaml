@@ -2,8 +2,8 @@
 # Hyperparameters: the presets of appendix F (table 6) as resolved by mp3rl.algorithms.registry; only the budget is ours.
 # Budget: 20,000,000 env steps per trial (the paper's text states no budget; chosen to cover its learning curves).
 # Total: 100 trials x 20,000,000 = 2,000,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 414.6 CPU-hours at 5 CPUs per trial; 2h 01m wall on 640 CPUs (an upper bound: measured on a machine with fewer free CPUs than the trials reserve)
-# Cost per trial (measured by `mp3rl estimate`): table_tennis ppo 1h 23m, table_tennis trpl 2h 01m, table_tennis mp3 22m 37s, table_tennis BBRL-PPO 9m 13s, table_tennis BBRL-TRPL 11m 56s
+# Cost: 414.6 CPU-hours at 5 CPUs per trial; 2h 01m wall on 640 CPUs (an upper bound, see docs/estimates.md)
+# Cost per trial: table_tennis ppo 1h 23m, table_tennis trpl 2h 01m, table_tennis mp3 22m 37s, table_tennis BBRL-PPO 9m 13s, table_tennis BBRL-TRPL 11m 56s
 # Run: mp3rl sweep sweeps/table_tennis.yaml   (on a cluster: RAY_ADDRESS=... mp3rl sweep sweeps/table_tennis.yaml)
 name: table-tennis
 description: 'Figure 4d: table tennis (static), the methods of table 6, 20 seeds'

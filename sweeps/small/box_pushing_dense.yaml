@@ -2,8 +2,8 @@
 # Budget: 800,000 env steps per trial (MP3 50 iterations of 160 segments x 100 steps; MP3-BB 200 of 40 episodes;
 # PPO 50 of 16,000). The paper's curves run to ~5e7 steps: expect the start of learning only.
 # Total: 9 trials x 800,000 = 7,200,000 env steps; PPO's trials take about 1.5x an MP3 trial's wall time.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.6 CPU-hours at 1 CPUs per trial; 20m 56s wall on 2 CPUs
-# Cost per trial (measured by `mp3rl estimate`): box_pushing MP3 2m 46s, box_pushing MP3-BB 3m 02s, box_pushing PPO 6m 08s
+# Cost: 0.6 CPU-hours at 1 CPUs per trial; 20m 56s wall on 2 CPUs
+# Cost per trial: box_pushing MP3 2m 46s, box_pushing MP3-BB 3m 02s, box_pushing PPO 6m 08s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only box-pushing-dense-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)

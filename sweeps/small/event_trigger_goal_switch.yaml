@@ -12,8 +12,8 @@
 # Budget: 300,000 env steps per trial (tests/algorithms/test_learning.py: MP3 k=10 ends ~0.3 m from the switched goal
 # after 160,000): k=10 = 188 iterations of 160 segments x 10 steps, k=25 and the event = 75 iterations of 160 x ~25.
 # Total: 9 trials x 300,000 = 2,700,000 env steps; results in docs/results.md.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.0458 CPU-hours at 1 CPUs per trial; 1m 24s wall on 2 CPUs
-# Cost per trial (measured by `mp3rl estimate`): test MP3 k=10 24s, test MP3 k=25 13s, test MP3 goal event 14s
+# Cost: 0.0458 CPU-hours at 1 CPUs per trial; 1m 24s wall on 2 CPUs
+# Cost per trial: test MP3 k=10 24s, test MP3 k=25 13s, test MP3 goal event 14s
 # Run: mp3rl sweep sweeps/small/event_trigger_goal_switch.yaml && mp3rl report event-trigger-goal-switch --metric eval/return
 name: event-trigger-goal-switch
 description: 'MP3 with a fixed replanning clock (k=10, k=25) vs MP3 replanning when the observed goal changes,

@@ -7,8 +7,8 @@
 # on 2 cores: PPO's trials advance ~2.9x slower per env step than the MP methods', and a Meta-World step costs ~2.9x
 # a box-pushing step, so 300,000 per trial would take ~6 h. Expect the first iterations only.
 # Total: 30 trials x 64,000 = 1,920,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.471 CPU-hours at 1 CPUs per trial; 14m 09s wall on 2 CPUs
-# Cost per trial (measured by `mp3rl estimate`): metaworld MP3-BB 58s, metaworld PPO 53s
+# Cost: 0.471 CPU-hours at 1 CPUs per trial; 14m 09s wall on 2 CPUs
+# Cost per trial: metaworld MP3-BB 58s, metaworld PPO 53s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only metaworld5-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)

@@ -3,8 +3,8 @@
 # Presets: the 'test' table of algorithms/presets.py (PointReach is not a paper task).
 # Budget: 400,000 env steps per trial (MP3 50 iterations of 160 segments; MP3-BB 125 of 64 episodes x 50 steps).
 # Total: 6 trials x 400,000 = 2,400,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.0667 CPU-hours at 1 CPUs per trial; 2m 01s wall on 2 CPUs
-# Cost per trial (measured by `mp3rl estimate`): test MP3 40s, test MP3-BB 36s
+# Cost: 0.0667 CPU-hours at 1 CPUs per trial; 2m 01s wall on 2 CPUs
+# Cost per trial: test MP3 40s, test MP3-BB 36s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only point-reach-goal-switch-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)

@@ -1,8 +1,8 @@
 # Figure 3a (dense 5D reacher) at laptop scale: MP3-BB, PPO, TRPL; SAC in reacher5d_dense_sac.yaml (own budget).
 # Budget: 1,000,000 env steps per trial (MP3-BB 79 iterations of 64 episodes x 200 steps; PPO/TRPL 63 of 16,000).
 # Total: 9 trials x 1,000,000 = 9,000,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.383 CPU-hours at 1 CPUs per trial; 13m 39s wall on 2 CPUs
-# Cost per trial (measured by `mp3rl estimate`): reacher5d MP3-BB 1m 38s, reacher5d PPO 1m 36s, reacher5d TRPL 4m 20s
+# Cost: 0.383 CPU-hours at 1 CPUs per trial; 13m 39s wall on 2 CPUs
+# Cost per trial: reacher5d MP3-BB 1m 38s, reacher5d PPO 1m 36s, reacher5d TRPL 4m 20s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only reacher5d-dense-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)

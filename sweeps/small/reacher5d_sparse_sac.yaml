@@ -3,8 +3,8 @@
 # its own, smaller budget, which the report shows as a shorter curve.
 # Budget: 100,000 env steps per trial (100 iterations of 1000 steps + 1000 updates); evaluation every 5 iterations.
 # Total: 3 trials x 100,000 = 300,000 env steps.
-# Cost (measured by `mp3rl estimate`; machine and date in docs/estimates.md): 0.459 CPU-hours at 1 CPUs per trial; 18m 20s wall on 2 CPUs
-# Cost per trial (measured by `mp3rl estimate`): reacher5d SAC 9m 10s
+# Cost: 0.459 CPU-hours at 1 CPUs per trial; 18m 20s wall on 2 CPUs
+# Cost per trial: reacher5d SAC 9m 10s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only reacher5d-sparse-small   (or mp3rl sweep sweeps/small/FILE; rerunning continues it)
