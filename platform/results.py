@@ -55,6 +55,10 @@ class Experiment:
         compares the best label with the runner-up).
     extra_sweeps: sweep files whose runs enter the same report (e.g. SAC at its own, smaller budget).
     also_metrics: further metrics reported (figure, IQM table, verdicts) below the main one.
+    main_alone: also report the main sweep file's runs alone (figure, IQM table, verdicts): where an extra sweep
+        has a smaller budget, the comparison of all labels is at that budget, and this one at the main file's.
+    lower_is_better: the metrics (of ``metric`` and ``also_metrics``) that are costs: the claims' first label is
+        then the one with the lower value.
     """
 
     sweep_file: str
@@ -64,6 +68,12 @@ class Experiment:
     claims: tuple[tuple[str, str], ...]
     extra_sweeps: tuple[str, ...] = ()
     also_metrics: tuple[str, ...] = ()
+    main_alone: bool = False
+    lower_is_better: tuple[str, ...] = ()
+
+
+#: the folder of a section's report of its main sweep alone (:attr:`Experiment.main_alone`)
+ALONE = "main-file-alone"
 
 
 def metric_slug(metric: str) -> str:
@@ -80,6 +90,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         'MP3-BB ("SRL algorithms demonstrate competitive performance in dense rewards"); no ordering claimed.',
         (),
         extra_sweeps=("reacher5d_dense_sac.yaml",),
+        main_alone=True,
     ),
     Experiment(
         "reacher5d_sparse.yaml",
@@ -89,6 +100,7 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         "whose performance degrades substantially.",
         (("MP3-BB", "PPO"), ("MP3-BB", "TRPL"), ("MP3-BB", "SAC")),
         extra_sweeps=("reacher5d_sparse_sac.yaml",),
+        main_alone=True,
     ),
     Experiment(
         "point_reach_goal_switch.yaml",
@@ -106,6 +118,17 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         "(section 5); step-based PPO stays far below.",
         (("MP3", "MP3-BB"), ("MP3-BB", "PPO")),
         also_metrics=(schema.EVAL_RETURN,),  # success stays 0 far below the paper's 5e7 env steps
+    ),
+    Experiment(
+        "box_pushing_promp_replanning.yaml",
+        "Replanning with ProDMP against ProMP, dense box pushing (Figure 8a/b)",
+        "eval/episode_energy",  # the episode's control cost: the sum over steps of the squared torques
+        'Figure 8a/b, Q2: "the policy with dynamic-based MPs yields a policy with a higher success rate and lower '
+        "control cost. This is largely due to the fact that non-dynamic MPs can result in abrupt transitions "
+        'between different planning segments" (MP3 with ProDMPs against MP3 with ProMPs, box pushing).',
+        (("MP3 ProDMP", "MP3 ProMP"),),
+        also_metrics=(schema.EVAL_SUCCESS_RATE, schema.EVAL_RETURN),
+        lower_is_better=("eval/episode_energy",),
     ),
     Experiment(
         "metaworld5.yaml",
@@ -127,16 +150,21 @@ EXPERIMENTS: tuple[Experiment, ...] = (
 )
 
 
-def verdict(better: dict, worse: dict) -> str:
-    """One sentence for the claim ``better > worse`` from the two labels' final IQM rows (``point``, ``lower``,
-    ``upper`` of the 95% CI): it holds when the CIs are disjoint in the claimed order, does not hold when they are
-    disjoint the other way, and cannot be told apart when they overlap."""
+def verdict(better: dict, worse: dict, lower_is_better: bool = False) -> str:
+    """One sentence for the claim "``better`` is better than ``worse``" from the two labels' final IQM rows
+    (``point``, ``lower``, ``upper`` of the 95% CI): it holds when the CIs are disjoint in the claimed order, does
+    not hold when they are disjoint the other way, and cannot be told apart when they overlap. Better is higher
+    (``A > B``), or lower with ``lower_is_better`` (``A < B``: a cost)."""
     a, b = better["label"], worse["label"]
-    if better["lower"] > worse["upper"]:
-        return f"{a} > {b}: the ordering holds (95% CIs disjoint)."
-    if worse["lower"] > better["upper"]:
-        return f"{a} > {b}: does not hold at this budget ({b} is better, 95% CIs disjoint)."
-    return f"{a} > {b}: cannot be told apart at this budget (95% CIs overlap)."
+    claim = f"{a} {'<' if lower_is_better else '>'} {b}"
+    sign = -1.0 if lower_is_better else 1.0
+    lo_a, hi_a = sorted((sign * better["lower"], sign * better["upper"]))
+    lo_b, hi_b = sorted((sign * worse["lower"], sign * worse["upper"]))
+    if lo_a > hi_b:
+        return f"{claim}: the ordering holds (95% CIs disjoint)."
+    if lo_b > hi_a:
+        return f"{claim}: does not hold at this budget ({b} is better, 95% CIs disjoint)."
+    return f"{claim}: cannot be told apart at this budget (95% CIs overlap)."
 
 
 _CLI = (sys.executable, "-m", "mp3rl.platform.cli")
@@ -196,6 +224,15 @@ def write_outputs(exp: Experiment, workdir: Path, out: Path) -> dict:
     }
     if exp.also_metrics:
         written["also"] = _also_reports(exp.also_metrics, names, workdir, out)
+    if exp.main_alone and exp.extra_sweeps:
+        alone_dir = workdir / "reports" / f"{names[0]}-{ALONE}"
+        _report(names[:1], exp.metric, alone_dir, workdir, "the main file's report")
+        folder = out / ALONE
+        folder.mkdir(parents=True, exist_ok=True)
+        for png in sorted(alone_dir.glob("learning_curves_*.png")):
+            shutil.copy2(png, folder / png.name)
+        shutil.copy2(alone_dir / "final_metrics.csv", folder / "final_metrics.csv")
+        written["alone"] = {"figures": sorted(p.name for p in folder.glob("learning_curves_*.png"))}
     return written
 
 
@@ -324,15 +361,26 @@ def _iqm_table(rows: list[dict]) -> list[str]:
     return lines
 
 
-def _verdicts(exp: Experiment, iqm: list[dict]) -> list[str]:
-    """One bullet per claimed pair with rows in ``iqm``; without claims, the best label against the runner-up."""
+def _verdicts(exp: Experiment, iqm: list[dict], metric: str) -> list[str]:
+    """One bullet per claimed pair with rows in ``iqm`` (of ``metric``); without claims, the best label against the
+    runner-up."""
+    lower = metric in exp.lower_is_better
     by_label = {row["label"]: row for row in iqm}
     pairs = [(a, b) for a, b in exp.claims if a in by_label and b in by_label]
-    lines = [f"- {verdict(by_label[a], by_label[b])}" for a, b in pairs]
+    lines = [f"- {verdict(by_label[a], by_label[b], lower)}" for a, b in pairs]
     if not pairs and len(iqm) >= 2:
-        ranked = sorted(iqm, key=lambda r: -r["point"])
-        lines += [f"- {verdict(ranked[0], ranked[1])} (no claimed ordering: best against runner-up)"]
+        ranked = sorted(iqm, key=lambda r: r["point"] if lower else -r["point"])
+        lines += [f"- {verdict(ranked[0], ranked[1], lower)} (no claimed ordering: best against runner-up)"]
     return lines
+
+
+def _at_steps_line(final_metrics, whose: str) -> str:
+    """``"Final scores as of N env steps (whose)."`` from a ``final_metrics.csv``; empty where the table does not
+    say (written before reports named it) or no run was complete."""
+    if "at_env_steps" not in final_metrics or not len(final_metrics):
+        return ""
+    at = int(final_metrics["at_env_steps"].iloc[0])
+    return f"Final scores as of {at:,} env steps ({whose}):\n" if at >= 0 else ""
 
 
 def _provenance_line(summary: dict) -> str:
@@ -384,8 +432,9 @@ def write_page(docs: Path) -> Path:
         "What mp3rl measured on the laptop-scale sweeps of `sweeps/small/` (each sized for about an hour on 2 "
         "cores, 3 seeds), beside what the paper claims for the same comparison. Budgets are far below the "
         "paper's: an ordering that 'cannot be told apart' here says nothing against the paper, and one that "
-        "does not hold is reported as measured. Final scores are the last evaluation of each run (10 "
-        "deterministic episodes on fixed contexts); IQM over runs with 95% stratified-bootstrap CIs (rliable).",
+        "does not hold is reported as measured. A run's final score is its latest evaluation (10 "
+        "deterministic episodes on fixed contexts) at or before one env-step count for every label of the "
+        "section (each table names it); IQM over runs with 95% stratified-bootstrap CIs (rliable).",
         "",
         "Regenerate everything with `make results` (resumable: finished sweeps are not rerun; "
         "`.venv/bin/mp3rl results --no-run` only rewrites this page).",
@@ -424,7 +473,17 @@ def write_page(docs: Path) -> Path:
         lines += [_provenance_line(summary), ""]
         for fig in summary["figures"]:
             lines += [f"![{exp.title}](results/{name}/{fig})", ""]
-        lines += _iqm_table(iqm) + [""] + _verdicts(exp, iqm)
+        lines += [line for line in [_at_steps_line(final, "every label")] if line]
+        lines += _iqm_table(iqm) + [""] + _verdicts(exp, iqm, exp.metric)
+        if "alone" in summary:
+            rows = pd.read_csv(summary_file.parent / ALONE / "final_metrics.csv")
+            alone_iqm = rows[rows["metric"] == "IQM"].to_dict("records")
+            main_file = f"`sweeps/small/{exp.sweep_file}`"
+            lines += ["", f"Also the labels of {main_file} alone, at its own budget:", ""]
+            for fig in summary["alone"]["figures"]:
+                lines += [f"![{exp.title}, main file alone](results/{name}/{ALONE}/{fig})", ""]
+            lines += [line for line in [_at_steps_line(rows, "its labels")] if line]
+            lines += _iqm_table(alone_iqm) + [""] + _verdicts(exp, alone_iqm, exp.metric)
         for metric, also in summary.get("also", {}).items():
             folder = summary_file.parent / metric_slug(metric)
             rows = pd.read_csv(folder / "final_metrics.csv")
@@ -433,7 +492,7 @@ def write_page(docs: Path) -> Path:
             for fig in also["figures"]:
                 lines += [f"![{exp.title}, {metric}](results/{name}/{metric_slug(metric)}/{fig})", ""]
             lines += _iqm_table(also_iqm) + [""]
-            lines += [line.replace("- ", f"- On `{metric}`: ", 1) for line in _verdicts(exp, also_iqm)]
+            lines += [line.replace("- ", f"- On `{metric}`: ", 1) for line in _verdicts(exp, also_iqm, metric)]
         lines += [f"- {note}" for note in summary.get("notes", [])]  # what the numbers alone do not say
         lines += [""]
     page = docs / "results.md"

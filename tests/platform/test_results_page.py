@@ -24,6 +24,13 @@ def test_verdict_reads_the_confidence_intervals() -> None:
     assert "cannot be told apart" in results.verdict(_row("A", 0.6, 0.5, 0.8), _row("B", 0.4, 0.2, 0.5))
 
 
+def test_verdict_of_a_cost_claims_the_lower_value() -> None:
+    cheap, dear = _row("A", 10.0, 8.0, 12.0), _row("B", 30.0, 25.0, 40.0)
+    assert results.verdict(cheap, dear, lower_is_better=True) == "A < B: the ordering holds (95% CIs disjoint)."
+    assert "does not hold" in results.verdict(dear, cheap, lower_is_better=True)
+    assert "does not hold" in results.verdict(cheap, dear)  # the same rows read as higher-is-better
+
+
 @pytest.mark.parametrize("exp", results.EXPERIMENTS, ids=lambda e: e.sweep_file)
 def test_every_experiment_names_a_valid_small_sweep_with_its_claimed_labels(exp: results.Experiment) -> None:
     sweeps = [load_sweep_file(str(results.SMALL_SWEEPS / f)) for f in (exp.sweep_file, *exp.extra_sweeps)]

@@ -22,24 +22,24 @@ BUDGET = 3000
 COMMIT = "0123456789abcdef0123456789abcdef01234567"
 
 
-def _store(path: Path) -> str:
+def _store(path: Path, sweep: str = SWEEP, labels=(("A", 0.8), ("B", 0.3)), budget: int = BUDGET) -> str:
     """Two labels x 3 seeds as the platform logs them: success and return every 1,000 env steps, provenance tags,
     one run resumed exactly from a checkpoint, the last step of one run logged twice (a retry)."""
     uri = f"sqlite:///{path}"
     client = MlflowClient(tracking_uri=uri)
-    experiment = client.create_experiment(SWEEP)
+    experiment = client.create_experiment(sweep)
     rng = np.random.default_rng(0)
-    for label, level in (("A", 0.8), ("B", 0.3)):
+    for label, level in labels:
         for seed in range(3):
             tags = {
-                schema.SWEEP_TAG: SWEEP,
+                schema.SWEEP_TAG: sweep,
                 schema.ALGORITHM_TAG: "mp3-bb",
                 schema.LABEL_TAG: label,
                 schema.TASK_TAG: TASK,
                 schema.EXPERIMENT_TAG: "point_reach",
                 schema.SEED_TAG: str(seed),
                 schema.TRIAL_ID_TAG: f"{label}{seed}",
-                schema.BUDGET_TAG: str(BUDGET),
+                schema.BUDGET_TAG: str(budget),
                 schema.GIT_COMMIT_TAG: COMMIT,
                 schema.DIRTY_TAG: "false",
                 schema.HOST_TAG: "testhost",
@@ -49,14 +49,14 @@ def _store(path: Path) -> str:
             run = client.create_run(experiment, run_name=f"{label}/{TASK}/seed{seed}", tags=tags, start_time=1000 + seed)
             client.log_batch(run.info.run_id, params=[Param("lr", "0.0003"), Param("num_samples", "64")])
             metrics = []
-            for i, step in enumerate((1000, 2000, 3000)):
-                success = float(np.clip(level * step / BUDGET + rng.normal(0, 0.05), 0, 1))
+            for i, step in enumerate(range(1000, budget + 1, 1000)):
+                success = float(np.clip(level * step / budget + rng.normal(0, 0.05), 0, 1))
                 metrics += [
                     Metric(schema.EVAL_SUCCESS_RATE, success, 10_000 + i, step),
                     Metric(schema.EVAL_RETURN, -100 + 50 * success, 10_000 + i, step),
                 ]
             if (label, seed) == ("B", 2):
-                metrics.append(Metric(schema.EVAL_SUCCESS_RATE, 0.99, 9_000, 3000))  # superseded: earlier timestamp
+                metrics.append(Metric(schema.EVAL_SUCCESS_RATE, 0.99, 9_000, budget))  # superseded: earlier timestamp
             client.log_batch(run.info.run_id, metrics=metrics)
             client.set_terminated(run.info.run_id, "FINISHED", end_time=50_000 + seed)
     return uri
@@ -140,3 +140,54 @@ def test_check_fails_on_a_section_without_a_record(tiny_experiment, capsys):
     (folder / "runs.parquet").unlink()
     assert results.main(["--check", "--docs", str(docs)]) == 1
     assert f"{SWEEP}: no raw record" in capsys.readouterr().err
+
+
+def test_a_section_with_a_smaller_budget_file_reports_the_main_file_alone_too(tmp_path, monkeypatch):
+    """The reacher sections: SAC's file has a tenth of the main file's budget, so the comparison of all labels is
+    at SAC's budget; the main file's labels are also compared alone, at their own."""
+    small = tmp_path / "small"
+    small.mkdir()
+    (small / "tiny.yaml").write_text(f"name: {SWEEP}\n")
+    (small / "tiny_c.yaml").write_text("name: tiny-c\n")
+    exp = results.Experiment(
+        "tiny.yaml", "Tiny", schema.EVAL_SUCCESS_RATE, "A beats B.", (("A", "B"),), ("tiny_c.yaml",), main_alone=True
+    )
+    monkeypatch.setattr(results, "SMALL_SWEEPS", small)
+    monkeypatch.setattr(results, "EXPERIMENTS", (exp,))
+    _store(tmp_path / "store.db")
+    uri = _store(tmp_path / "store.db", "tiny-c", (("C", 0.5),), budget=1000)
+    docs = tmp_path / "docs"
+    folder = docs / "results" / SWEEP
+    export_record(uri, [SWEEP, "tiny-c"], folder)
+    (folder / "summary.json").write_text(json.dumps({"complete": True, "wall_s": 6.0, "figures": []}))
+    assert results.main(["--no-run", "--docs", str(docs)]) == 0
+    both = pd.read_csv(folder / "final_metrics.csv")
+    alone = pd.read_csv(folder / results.ALONE / "final_metrics.csv")
+    assert set(both["label"]) == {"A", "B", "C"} and set(both["at_env_steps"]) == {1000}
+    assert set(alone["label"]) == {"A", "B"} and set(alone["at_env_steps"]) == {BUDGET}
+    page = (docs / "results.md").read_text()
+    assert "Final scores as of 1,000 env steps (every label):" in page
+    assert "Also the labels of `sweeps/small/tiny.yaml` alone, at its own budget:" in page
+    assert "Final scores as of 3,000 env steps (its labels):" in page
+
+
+def _recorded_sections() -> list[str]:
+    from mp3rl.platform.results_record import has_record
+
+    names = [results.sweep_name(results.SMALL_SWEEPS / e.sweep_file) for e in results.EXPERIMENTS]
+    return [n for n in names if has_record(results.REPO / "docs" / "results" / n)]
+
+
+RECORDED = _recorded_sections()
+
+
+def test_the_committed_page_has_recorded_sections():
+    """The page's sections run since sections keep their raw runs (the rest is named by --check)."""
+    assert len(RECORDED) >= 2, RECORDED
+
+
+@pytest.mark.parametrize("name", RECORDED)
+def test_every_number_of_a_recorded_section_is_recomputed_from_its_record(name, capsys):
+    """``mp3rl results --check --only NAME`` on the committed page: the section's tables and the page itself
+    recomputed from the committed record alone equal the committed ones."""
+    assert results.main(["--check", "--only", name]) == 0, capsys.readouterr().err
