@@ -5,13 +5,16 @@ from does not outlive the machine that ran the sweeps. :func:`export_record` kee
 
 * ``runs.parquet``: one row per run: ``sweep`` (its MLflow experiment), ``run_id``, ``run_name``, ``status``,
   ``start_time`` / ``end_time`` (ms), ``tags`` and ``params`` (JSON objects: the ``mp3rl.*`` and provenance tags,
-  the resolved config as MLflow params);
+  the resolved config as MLflow params), ``artifacts`` (JSON ``{path: text}`` of the run's small text artifacts
+  :data:`TEXT_ARTIFACTS`: the resolved config and the sweep file as read, what ``mp3rl reproduce`` rebuilds the
+  trial from);
 * ``history.parquet``: every logged metric value: ``run_id``, ``key``, ``step`` (env steps), ``value``,
   ``timestamp`` (ms), in logging order.
 
 :func:`restore_record` writes them back into a fresh store (a temporary SQLite file), from which ``mp3rl report``
 computes the section's tables and figures exactly as from the original store: ``mp3rl results --no-run`` and
-``--check`` work from the committed records alone. Artifacts (checkpoints, videos) are not kept.
+``--check`` work from the committed records alone, and ``mp3rl reproduce RUN_ID`` reruns a restored run. Other
+artifacts (checkpoints, videos) are not kept.
 """
 
 from __future__ import annotations
@@ -21,7 +24,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from mp3rl.analysis import run_schema as schema
+
 RUNS_FILE = "runs.parquet"
+#: the artifacts a record keeps, as text: the resolved config and the sweep file the run was started from
+TEXT_ARTIFACTS = (schema.CONFIG_ARTIFACT, schema.SWEEP_FILE_ARTIFACT)
 HISTORY_FILE = "history.parquet"
 _BATCH = 1000  # metrics per log_batch (MLflow's limit)
 
@@ -51,6 +58,7 @@ def export_record(tracking_uri: str, sweeps: Sequence[str], folder: Path) -> dic
                     "end_time": int(info.end_time or 0),
                     "tags": json.dumps(dict(sorted(run.data.tags.items()))),
                     "params": json.dumps(dict(sorted(run.data.params.items()))),
+                    "artifacts": json.dumps(_text_artifacts(c, info.run_id)),
                 }
             )
             for key in sorted(run.data.metrics):
@@ -63,7 +71,25 @@ def export_record(tracking_uri: str, sweeps: Sequence[str], folder: Path) -> dic
     return {"runs": len(runs), "values": len(frame)}
 
 
-_RUN_COLUMNS = ("sweep", "run_id", "run_name", "status", "start_time", "end_time", "tags", "params")
+_RUN_COLUMNS = ("sweep", "run_id", "run_name", "status", "start_time", "end_time", "tags", "params", "artifacts")
+
+
+def _text_artifacts(c: Any, run_id: str) -> dict[str, str]:
+    """``{path: text}`` of the run's :data:`TEXT_ARTIFACTS` that exist."""
+    import shutil
+    import tempfile
+
+    out = {}
+    scratch = tempfile.mkdtemp(prefix="mp3rl-record-")
+    try:
+        for path in TEXT_ARTIFACTS:
+            try:
+                out[path] = Path(c.download_artifacts(run_id, path, scratch)).read_text(encoding="utf-8")
+            except Exception:  # a run made before runs kept it, or a run that failed before writing it
+                continue
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return out
 
 
 def read_record(folder: Path) -> tuple[Any, Any]:
@@ -109,6 +135,8 @@ def restore_record(folder: Path, tracking_uri: str) -> dict[str, str]:
             ]
             for i in range(0, len(metrics), _BATCH):
                 c.log_batch(run_id, metrics=metrics[i : i + _BATCH])
+        for path, text in json.loads(getattr(row, "artifacts", None) or "{}").items():
+            c.log_text(run_id, text, path)
         if row.status != "RUNNING":
             c.set_terminated(run_id, row.status, end_time=int(row.end_time) or None)
     return restored
@@ -119,8 +147,6 @@ def section_provenance(folder: Path) -> dict[str, Any]:
     uncommitted tree), ``hosts``, ``cpus``, ``resumed`` (runs restored from a checkpoint, by how: ``exact`` /
     ``approximate``), ``first_start`` / ``last_end`` (ISO dates, UTC) and ``runs``."""
     import datetime
-
-    from mp3rl.analysis import run_schema as schema
 
     runs, _ = read_record(folder)
     tags = [json.loads(t) for t in runs["tags"]]

@@ -72,3 +72,20 @@ def test_a_run_reproduces_from_its_record_and_a_changed_default_is_named(ray_add
 def test_reproduce_names_what_is_wrong_with_the_record(workdir, capsys):
     assert cli.main(["reproduce", "0123456789abcdef", "--tracking-uri", f"sqlite:///{workdir / 'x.db'}"]) == 2
     assert "RUN_ID: no run '0123456789abcdef'" in capsys.readouterr().err
+
+
+def test_a_run_restored_from_a_results_record_reproduces(ray_address, workdir, capsys):
+    """A results section keeps its runs as a record (Parquet) only: restored into an empty store, a run still has
+    what ``mp3rl reproduce`` rebuilds it from (the sweep file and the resolved config), and reruns identical."""
+    from mp3rl.platform.results_record import export_record, restore_record
+
+    args = [a if a != "reproduced" else "recorded" for a in ARGS]
+    assert cli.main(args) == 0
+    counts = export_record(f"sqlite:///{workdir / 'mlflow.db'}", ["recorded"], workdir / "record")
+    assert counts["runs"] == 1
+    restored_uri = f"sqlite:///{workdir / 'restored.db'}"
+    (restored_id,) = restore_record(workdir / "record", restored_uri).values()
+    capsys.readouterr()
+    assert cli.main(["reproduce", restored_id, "--tracking-uri", restored_uri]) == 0
+    out = capsys.readouterr().out
+    assert "identical:" in out and "differs" not in out and "config " not in out, out

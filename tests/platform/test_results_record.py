@@ -46,7 +46,9 @@ def _store(path: Path, sweep: str = SWEEP, labels=(("A", 0.8), ("B", 0.3)), budg
             }
             if (label, seed) == ("A", 1):
                 tags |= {schema.RESTORED_ITERATION_TAG: "2", schema.RESUME_TAG: schema.RESUME_EXACT}
-            run = client.create_run(experiment, run_name=f"{label}/{TASK}/seed{seed}", tags=tags, start_time=1000 + seed)
+            run = client.create_run(
+                experiment, run_name=f"{label}/{TASK}/seed{seed}", tags=tags, start_time=1000 + seed
+            )
             client.log_batch(run.info.run_id, params=[Param("lr", "0.0003"), Param("num_samples", "64")])
             metrics = []
             for i, step in enumerate(range(1000, budget + 1, 1000)):
