@@ -22,7 +22,9 @@ laptop scale): step 2 also reports each of them into ``docs/results/<sweep>/<met
 ``--only NAME`` restricts the run to some experiments. ``--no-run`` runs nothing: it recomputes step 2 of every
 section that has a raw record from the record alone (no MLflow store needed) and rewrites the page. ``--check``
 recomputes them the same way in a scratch folder and fails on any table line or page line that differs from the
-committed one, or on a section without a record.
+committed one, or on a section without a record. ``--recheck`` reruns, for every section made on another commit
+than this tree's, its first run from the record (``mp3rl reproduce``) and puts the outcome on the page: identical,
+or the first env step and metric that differ.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from mp3rl.analysis import run_schema as schema
 
@@ -323,6 +326,42 @@ def check_page(docs: Path, only: Sequence[str] | None = None) -> list[str]:
     return problems
 
 
+def recheck_section(exp: Experiment, docs: Path, scratch: Path, reproduce: Any = None) -> dict | None:
+    """Re-check a section whose runs recorded another commit than this source tree's: its record restored into a scratch store, ``mp3rl reproduce`` on its first finished run (in record
+    order), the outcome written into the summary as ``recheck`` (``commit``, ``run``, ``result``: the first line
+    ``mp3rl reproduce`` prints). Returns it; ``None`` for a section on this commit or without a record."""
+    from mp3rl.platform import provenance
+    from mp3rl.platform.reproduce import describe
+    from mp3rl.platform.reproduce import reproduce as rerun
+    from mp3rl.platform.results_record import has_record, read_record, restore_record
+
+    name = _names(exp)[0]
+    folder = docs / "results" / name
+    summary_file = _summary_path(docs, name)
+    if not has_record(folder) or not summary_file.is_file():
+        return None
+    summary = json.loads(summary_file.read_text())
+    commit, _, dirty, _ = provenance.git_state()
+    if summary.get("provenance", {}).get("commits") == [commit]:
+        return None
+    runs, _ = read_record(folder)
+    finished = runs[runs["status"] == "FINISHED"]
+    if not len(finished):
+        return None
+    first = finished.iloc[0]
+    scratch.mkdir(parents=True, exist_ok=True)
+    uri = _store_uri(scratch)
+    restored = restore_record(folder, uri)
+    result = (reproduce or rerun)(restored[first["run_id"]], uri, log=lambda line: print(f"[recheck] {line}"))
+    summary["recheck"] = {
+        "commit": commit + ("+dirty" if dirty == "true" else ""),
+        "run": str(first["run_name"]),
+        "result": describe(result)[0],
+    }
+    summary_file.write_text(json.dumps(summary, indent=1) + "\n")
+    return summary["recheck"]
+
+
 def _differences(what: str, committed: Path, recomputed: Path) -> list[str]:
     """The first differing line of two text files, or nothing when they are equal."""
     old = committed.read_text(encoding="utf-8").splitlines()
@@ -471,6 +510,13 @@ def write_page(docs: Path) -> Path:
             wall += f" ({summary['wall_note']})"
         lines += [f"Measured: {state}, {wall}. Rerun: {rerun}.", ""]
         lines += [_provenance_line(summary), ""]
+        if "recheck" in summary:
+            check = summary["recheck"]
+            lines += [
+                f"Re-checked at commit {check['commit'][:12]}: `mp3rl reproduce` on run `{check['run']}` (restored "
+                f"from the record): {check['result']}",
+                "",
+            ]
         for fig in summary["figures"]:
             lines += [f"![{exp.title}](results/{name}/{fig})", ""]
         lines += [line for line in [_at_steps_line(final, "every label")] if line]
@@ -515,6 +561,12 @@ def main(argv: list[str] | None = None) -> int:
         "number that differs from the committed page, or a section without a record",
     )
     parser.add_argument(
+        "--recheck",
+        action="store_true",
+        help="for every recorded section made on another commit than this tree's: rerun its first run from the "
+        "record with `mp3rl reproduce` and write the outcome (identical, or the first difference) onto the page",
+    )
+    parser.add_argument(
         "--workdir",
         default=str(REPO / ".results"),
         help="where the MLflow store, Tune state and full reports go (default .results/)",
@@ -531,6 +583,15 @@ def main(argv: list[str] | None = None) -> int:
         print("mp3rl results: error: --check: give --check or --no-run, not both", file=sys.stderr)
         return 2
     chosen = [exp for name, exp in known.items() if args.only is None or name in args.only]
+    if args.recheck:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="mp3rl-recheck-") as tmp:
+            for exp in chosen:
+                outcome = recheck_section(exp, docs, Path(tmp) / _names(exp)[0])
+                print(f"mp3rl results: recheck {_names(exp)[0]}: {outcome['result'] if outcome else 'not needed'}")
+        print(f"mp3rl results: wrote {write_page(docs)}")
+        return 0
     if args.check:
         problems = check_page(docs, args.only)
         for line in problems:

@@ -193,3 +193,34 @@ def test_every_number_of_a_recorded_section_is_recomputed_from_its_record(name, 
     """``mp3rl results --check --only NAME`` on the committed page: the section's tables and the page itself
     recomputed from the committed record alone equal the committed ones."""
     assert results.main(["--check", "--only", name]) == 0, capsys.readouterr().err
+
+
+def test_recheck_reruns_one_run_of_a_section_from_another_commit_and_puts_the_outcome_on_the_page(
+    tiny_experiment, monkeypatch, capsys
+):
+    from mlflow.tracking import MlflowClient as Client
+
+    from mp3rl.platform.reproduce import Comparison
+
+    docs, folder = tiny_experiment
+    assert results.main(["--no-run", "--docs", str(docs)]) == 0
+    calls = []
+
+    def fake_reproduce(run_id, uri, log=print):  # the rerun itself is tested in test_reproduce.py
+        calls.append(Client(tracking_uri=uri).get_run(run_id).info.run_name)
+        return Comparison(False, (2000, "eval/return", -70.5, -71.0), 3, 2, [], [])
+
+    import mp3rl.platform.reproduce as reproduce_module
+
+    monkeypatch.setattr(reproduce_module, "reproduce", fake_reproduce)
+    assert results.main(["--recheck", "--docs", str(docs)]) == 0
+    summary = json.loads((folder / "summary.json").read_text())
+    (run_name,) = calls
+    assert summary["recheck"]["run"] == run_name and run_name.endswith(f"/{TASK}/seed{run_name[-1]}")
+    assert (
+        summary["recheck"]["result"]
+        == "differs: first at env step 2,000, metric eval/return: recorded -70.5, rerun -71.0"
+    )
+    page = (docs / "results.md").read_text()
+    assert f"`mp3rl reproduce` on run `{run_name}` (restored from the record): differs: first at env step 2,000" in page
+    assert results.main(["--check", "--docs", str(docs)]) == 0  # the re-check line is part of the page
