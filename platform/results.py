@@ -123,6 +123,24 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         also_metrics=(schema.EVAL_RETURN,),  # success stays 0 far below the paper's 5e7 env steps
     ),
     Experiment(
+        "box_pushing_temporal_sparse.yaml",
+        "Box pushing, temporal-sparse reward (Figure 3d)",
+        schema.EVAL_SUCCESS_RATE,
+        'Figure 3d and section 5: SRL methods "all encounter substantial performance degradation in sparse reward '
+        'settings", while MP3 and MP3-BB maintain good performance; replanning yields the better asymptote.',
+        (("MP3", "PPO"), ("MP3-BB", "PPO"), ("MP3", "MP3-BB")),
+        also_metrics=(schema.EVAL_RETURN,),  # success is expected to stay 0 this far below the paper's budget
+    ),
+    Experiment(
+        "box_pushing_mp3_ppo.yaml",
+        "Trust regions against PPO's clip in replanning, dense box pushing (Figure 8c)",
+        schema.EVAL_SUCCESS_RATE,
+        'Figure 8c, Q3: "In both dense and sparse reward settings of box pushing, MP3 outperforms MP3-PPO in terms '
+        'of sample efficiency and success rate."',
+        (("MP3", "MP3-PPO"),),
+        also_metrics=(schema.EVAL_RETURN,),
+    ),
+    Experiment(
         "box_pushing_promp_replanning.yaml",
         "Replanning with ProDMP against ProMP, dense box pushing (Figure 8a/b)",
         "eval/episode_energy",  # the episode's control cost: the sum over steps of the squared torques
@@ -206,6 +224,10 @@ def _names(exp: Experiment) -> list[str]:
     return [sweep_name(SMALL_SWEEPS / f) for f in (exp.sweep_file, *exp.extra_sweeps)]
 
 
+#: The report's figures a section shows: the learning curves, and for several tasks the aggregate curve and the
+#: performance profile (Figure 5b).
+FIGURES = ("learning_curves_", "aggregate_", "profile_")
+
 #: The tables of a section that the page is computed from (copied from the report; ``--check`` compares them).
 TABLES = ("final_metrics.csv", "curves.csv", "final_per_task.csv")
 
@@ -217,12 +239,16 @@ def write_outputs(exp: Experiment, workdir: Path, out: Path) -> dict:
     report_dir = workdir / "reports" / names[0]
     _report(names, exp.metric, report_dir, workdir, "the report")
     out.mkdir(parents=True, exist_ok=True)
-    for png in sorted(report_dir.glob("learning_curves_*.png")):
-        shutil.copy2(png, out / png.name)
+    for png in sorted(report_dir.glob("*.png")):  # learning curves; with several tasks, aggregate and profile
+        if png.name.startswith(FIGURES):
+            shutil.copy2(png, out / png.name)
     for table in TABLES:
         shutil.copy2(report_dir / table, out / table)
     written = {
-        "figures": sorted(p.name for p in out.glob("learning_curves_*.png")),
+        "figures": sorted(
+            (p.name for p in out.glob("*.png") if p.name.startswith(FIGURES)),
+            key=lambda n: (next(i for i, f in enumerate(FIGURES) if n.startswith(f)), n),
+        ),
         "complete": "(partial)" not in (report_dir / "index.html").read_text(),
     }
     if exp.also_metrics:
