@@ -724,8 +724,8 @@ def format_table(report: dict[str, Any]) -> str:
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mp3rl bench peer", description=__doc__.split("\n\n")[0])
-    p.add_argument("--algorithm", required=True, choices=PEER_ALGORITHMS)
-    p.add_argument("--task", required=True, help="mp3rl task id or gymnasium id (e.g. Pendulum-v1)")
+    p.add_argument("--algorithm", choices=PEER_ALGORITHMS, help="required unless --page")
+    p.add_argument("--task", help="mp3rl task id or gymnasium id (e.g. Pendulum-v1); required unless --page")
     p.add_argument("--env-steps", type=int, help="budget of each run (env steps)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--num-envs", type=int, default=8, help="training envs of each side (the platform's default 8)")
@@ -752,6 +752,12 @@ def _parser() -> argparse.ArgumentParser:
         "authors' forms) and lists what SB3 then does differently",
     )
     p.add_argument("--out", help="write the report (runs, curves, verdict) as JSON")
+    p.add_argument(
+        "--page",
+        metavar="PAGE",
+        help="train nothing: rewrite the rows of PAGE (docs/peers.md) from every report in --reports",
+    )
+    p.add_argument("--reports", metavar="FOLDER", help="the reports for --page (default docs/peer/)")
     p.add_argument("--show-mapping", action="store_true", help="print the mapping table and exit")
     return p
 
@@ -770,8 +776,41 @@ def _overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _record_of_the_run(argv: list[str], args: argparse.Namespace) -> dict[str, Any]:
+    """What the report keeps of how it was made, for the page (:mod:`.peer_page`): the command, the date (UTC),
+    the machine, ``--config-from`` and the ``--set`` overrides."""
+    import datetime
+    import shlex
+
+    from mp3rl.platform.estimate import machine_description
+
+    return {
+        "command": "mp3rl bench peer " + shlex.join(a for a in argv if a not in ("--out", args.out)),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d"),
+        "machine": machine_description(),
+        "config_from": args.config_from,
+        "overrides": {k: list(v) if isinstance(v, tuple) else v for k, v in _overrides(args.set).items()},
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = _parser().parse_args(argv)
+    if args.page:
+        from pathlib import Path
+
+        from mp3rl.platform.bench.peer_page import DEFAULT_FOLDER, write_page
+
+        try:
+            write_page(Path(args.page), Path(args.reports) if args.reports else DEFAULT_FOLDER)
+        except (OSError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        print(f"mp3rl bench peer: wrote the rows of {args.page}")
+        return 0
+    for flag, value in (("--algorithm", args.algorithm), ("--task", args.task)):
+        if value is None:
+            raise SystemExit(f"{flag}: required (unless --page)")
     if args.show_mapping:
         print(mapping_table(args.algorithm))
         return 0
@@ -794,6 +833,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(format_table(report))
+    report.update(_record_of_the_run(argv, args))
     if args.out:
         with open(args.out, "w") as f:
             json.dump(report, f, indent=1)
