@@ -501,8 +501,9 @@ def write_page(docs: Path) -> Path:
         "deterministic episodes on fixed contexts) at or before one env-step count for every label of the "
         "section (each table names it); IQM over runs with 95% stratified-bootstrap CIs (rliable).",
         "",
-        "Regenerate everything with `make results` (resumable: finished sweeps are not rerun; "
-        "`.venv/bin/mp3rl results --no-run` only rewrites this page).",
+        "Regenerate everything with `make results` (resumable: finished sweeps are not rerun). "
+        "`.venv/bin/mp3rl results --no-run` recomputes every section that has a raw record from the record alone "
+        "and rewrites this page; `--check` fails on any number that differs from the record's.",
         "",
     ]
     names = [sweep_name(SMALL_SWEEPS / e.sweep_file) for e in EXPERIMENTS]
