@@ -607,6 +607,8 @@ def cost_lines(estimate: SweepEstimate, cpus: float) -> list[str]:
 
 
 _CPU_HOURS = re.compile(r"(cpu_hours:\s*)([0-9][0-9_.eE+]*)")
+#: a one-line ``estimate: {total_env_steps: N}`` without ``cpu_hours`` (a file not measured yet)
+_ESTIMATE_FLOW = re.compile(r"^(estimate:\s*\{total_env_steps:\s*[0-9_]+)\s*\}\s*$", re.MULTILINE)
 
 
 #: the guessed figure a header's ``# Total:`` line carried before it was measured (taken out by --update)
@@ -619,15 +621,20 @@ _HEADER_KEY = re.compile(r"^# [A-Z][A-Za-z0-9 ()/-]{0,40}:")
 
 
 def update_sweep_file(path: Path, estimate: SweepEstimate, cpus: float) -> None:
-    """Write the measured CPU-hours into ``estimate.cpu_hours`` and the two cost lines into the header (replacing
+    """Write the measured CPU-hours into ``estimate.cpu_hours`` (added to a one-line ``estimate: {total_env_steps:
+    N}`` that has none) and the two cost lines into the header (replacing
     earlier ones; else after the header's ``# Total:`` entry and its continuation lines, else at the end of the
     header); the guessed figure of the ``# Total:`` line (``estimated N CPU-hours at ~R env steps/s ...``) is
     taken out. Nothing else changes."""
     text = path.read_text()
     found = _CPU_HOURS.findall(text)
+    figure = f"{_one_decimal(estimate.cpu_hours(cpus))}"
+    if not found and len(_ESTIMATE_FLOW.findall(text)) == 1:  # a file never measured: the figure joins its estimate
+        text = _ESTIMATE_FLOW.sub(lambda m: f"{m.group(1)}, cpu_hours: {figure}}}", text)
+        found = [figure]
     if len(found) != 1:
         raise SweepError("estimate.cpu_hours", f"{path} must state it exactly once to be updated (found {len(found)})")
-    text = _CPU_HOURS.sub(lambda m: m.group(1) + f"{_one_decimal(estimate.cpu_hours(cpus))}", text)
+    text = _CPU_HOURS.sub(lambda m: m.group(1) + figure, text)
     lines = [ln for ln in text.splitlines() if not ln.startswith((COST_LINE, PER_TRIAL_LINE, *_OLD_COST_LINES))]
     header_end = next((i for i, ln in enumerate(lines) if not ln.startswith("#")), len(lines))
     totals = [i for i in range(header_end) if lines[i].startswith("# Total:")]

@@ -261,6 +261,16 @@ estimate: {total_env_steps: 600000, cpu_hours: 0.1}
 """
 
 
+def test_update_adds_the_figure_to_a_file_never_measured(sweep, tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(HEADER.replace(", cpu_hours: 0.1}", "}"))
+    estimate = est.SweepEstimate(sweep, tuple(calibrated(sweep)), "2026-01-01 00:00 UTC", "test machine", (1.0, 2.0))
+    est.update_sweep_file(path, estimate, 2)
+    figure = est._one_decimal(estimate.cpu_hours(2))
+    assert f"estimate: {{total_env_steps: 600000, cpu_hours: {figure}}}" in path.read_text()
+    assert sum(ln.startswith(est.COST_LINE) for ln in path.read_text().splitlines()) == 1
+
+
 def test_update_writes_figures_and_validate_names_their_source(sweep, tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(HEADER)
