@@ -800,7 +800,11 @@ def main(argv: list[str] | None = None) -> int:
         loaded = load_estimate(sweep, Path(args.load)) if args.load else None
     except SweepError as err:
         return fail(f"{args.file}: {err}")
-    if args.update and sweep.spec.estimate.cpu_hours is None and len(_ESTIMATE_FLOW.findall(path.read_text())) != 1:
+    if (
+        args.update
+        and sweep.spec.estimate.cpu_hours is None
+        and len(_ESTIMATE_FLOW.findall(Path(path).read_text())) != 1
+    ):
         return fail(f"--update: {path} has no estimate.cpu_hours to update (nor a one-line estimate to add it to)")
     if loaded is not None:
         estimate = loaded
