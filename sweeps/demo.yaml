@@ -5,6 +5,8 @@
 # Budget: 128,000 env steps per trial: MP3-BB = 10 iterations of 64 episodes x 200 steps, PPO = 8 iterations of
 # 16,000 steps (a multiple of both iterations, so that both methods end at the same env steps).
 # Total: 6 trials x 128,000 = 768,000 env steps.
+# Cost: 0.0383 CPU-hours at 1 CPUs per trial; 1m 09s wall on 2 CPUs
+# Cost per trial: reacher5d MP3-BB 21s, reacher5d PPO 20s
 # Layout: per trial one rollout actor with 8 envs (0.5 CPU) and the learner (0.5 CPU): two trials at a time on 2 cores.
 name: demo
 description: MP3-BB vs PPO on sparse Reacher5d (Figure 3b), 3 seeds, small budget
@@ -18,4 +20,4 @@ evaluation: {every: 1, episodes: 10, deterministic: true}
 resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 0.5, learner_cpus: 0.5}
 checkpoint: {every: 2, keep: 2}
 failure: {max_failures: 2}
-estimate: {total_env_steps: 768000}
+estimate: {total_env_steps: 768000, cpu_hours: 0.0383}
