@@ -26,7 +26,7 @@ def _table_task(preset: str, task: str) -> str | None:
     outside the paper, the peer tool's default)."""
     from mp3rl.algorithms.presets import TABLES
     from mp3rl.algorithms.registry import experiment_of
-    from mp3rl.envs.registry import env_ids, task_experiment
+    from mp3rl.envs.registry import CATALOG
 
     table = preset.split("/")[0]
     try:
@@ -35,13 +35,8 @@ def _table_task(preset: str, task: str) -> str | None:
         own = "table1"
     if table == own:
         return None
-    for env_id in env_ids(kind="step"):
-        try:
-            if TABLES.get(task_experiment(env_id)) == table:
-                return env_id
-        except KeyError:
-            continue
-    return None
+    # the first of the built-in catalog (in its order), not of whatever else is registered in this process
+    return next((entry.env_id for entry in CATALOG if TABLES.get(entry.experiment) == table), None)
 
 
 def _forms(report: dict[str, Any]) -> str | None:
