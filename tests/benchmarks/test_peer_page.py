@@ -20,12 +20,12 @@ def test_the_committed_page_holds_the_rows_of_the_committed_reports():
 
 def test_a_row_states_each_sides_final_return_over_seeds_and_the_recorded_command(tmp_path):
     report = json.loads((REPO / "docs" / "peer" / "sac_reacher5d_25k_table1.json").read_text())
-    report |= {"command": "mp3rl bench peer --algorithm sac --seeds 0 1 2", "date": "2026-12-18", "overrides": {}}
+    report |= {"command": "mp3rl bench peer --algorithm sac --seeds 0 1 2", "date": "DATE", "overrides": {}}
     cells, curves = peer_page.row(report)
     finals = {side: [r["eval_return"][-1] for r in report["runs"][side].values()] for side in ("mp3rl", "sb3")}
     for side in ("mp3rl", "sb3"):
         assert f"{np.mean(finals[side]):,.1f} ± {np.std(finals[side], ddof=1):,.1f}" in cells
-    assert "| `mp3rl bench peer --algorithm sac --seeds 0 1 2` | 2026-12-18 |" in cells
+    assert "| `mp3rl bench peer --algorithm sac --seeds 0 1 2` | DATE |" in cells
     assert "(rebuilt from the report)" not in cells and "**pass**" in cells
     assert curves.startswith("- SAC, `mp3rl/Reacher5d-v0` (`table1/sac`) (env steps 0, 5,000,")
 

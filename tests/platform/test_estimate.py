@@ -240,7 +240,7 @@ def test_report_lines_state_rates_trial_time_total_and_cpus(sweep):
 
 
 def test_saved_measurements_project_the_same(sweep, tmp_path):
-    estimate = est.SweepEstimate(sweep, tuple(calibrated(sweep)), "2026-01-01 00:00 UTC", "test machine", (1.0, 2.0))
+    estimate = _stamped(sweep)
     est.save_estimate(estimate, tmp_path / "m.json")
     loaded = est.load_estimate(sweep, tmp_path / "m.json")
     assert loaded.calibrations == estimate.calibrations and loaded.machine == "test machine"
@@ -253,6 +253,7 @@ def test_saved_measurements_project_the_same(sweep, tmp_path):
 # ------------------------------------------------------------------------------------- the file and the page
 
 
+WHEN = "MEASURED-AT"  # the measurement time the stamped estimates carry (any text)
 HEADER = """# A sweep
 # Total: 6 trials x 100,000 = 600,000 env steps; estimated 0.1 CPU-hours.
 # Layout: one rollout actor.
@@ -261,10 +262,15 @@ estimate: {total_env_steps: 600000, cpu_hours: 0.1}
 """
 
 
+def _stamped(sweep):
+    """An estimate of ``sweep`` with the machine, time and load a measurement records (fixed test values)."""
+    return est.SweepEstimate(sweep, tuple(calibrated(sweep)), WHEN, "test machine", (1.0, 2.0))
+
+
 def test_update_adds_the_figure_to_a_file_never_measured(sweep, tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(HEADER.replace(", cpu_hours: 0.1}", "}"))
-    estimate = est.SweepEstimate(sweep, tuple(calibrated(sweep)), "2026-01-01 00:00 UTC", "test machine", (1.0, 2.0))
+    estimate = _stamped(sweep)
     est.update_sweep_file(path, estimate, 2)
     figure = est._one_decimal(estimate.cpu_hours(2))
     assert f"estimate: {{total_env_steps: 600000, cpu_hours: {figure}}}" in path.read_text()
@@ -275,7 +281,7 @@ def test_update_writes_figures_and_validate_names_their_source(sweep, tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(HEADER)
     assert "stated by the file, not measured" in est.stated_source(path, 0.1, "est-test", tmp_path / "page.md")
-    estimate = est.SweepEstimate(sweep, tuple(calibrated(sweep)), "2026-01-01 00:00 UTC", "test machine", (1.0, 2.0))
+    estimate = _stamped(sweep)
     est.update_sweep_file(path, estimate, 2)
     lines = path.read_text().splitlines()
     assert (
@@ -291,7 +297,7 @@ def test_update_writes_figures_and_validate_names_their_source(sweep, tmp_path):
     page = tmp_path / "page.md"
     est.update_page(page, est.page_section(estimate, 2, "mp3rl estimate s.yaml"), "est-test")
     source = est.stated_source(path, figure, "est-test", page)
-    assert source.startswith("measured by `mp3rl estimate` 2026-01-01 00:00 UTC on test machine")
+    assert source.startswith(f"measured by `mp3rl estimate` {WHEN} on test machine")
     assert "another figure" in est.stated_source(path, figure + 1, "est-test", page)
     text = page.read_text()
     est.update_page(page, est.page_section(estimate, 4, "mp3rl estimate s.yaml"), "est-test")
