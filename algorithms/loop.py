@@ -20,7 +20,6 @@ Example::
 from __future__ import annotations
 
 import copy
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from mp3rl.algorithms.base import Algorithm
-from mp3rl.algorithms.sampling import EnvSource, RolloutWorker
+from mp3rl.algorithms.sampling import EnvSource, RolloutWorker, decisions_per_env
 from mp3rl.analysis import run_schema as schema
 
 
@@ -141,7 +140,7 @@ def train(
     # A copy, as a Ray actor gets its own (cloudpickled) one: nothing is shared with the learner.
     policy = copy.deepcopy(algorithm.make_policy())
     worker = RolloutWorker(env, env_kwargs, algorithm.sample_kind, num_envs, 0, seed, policy, num_threads=None)
-    decisions_per_env = max(1, math.ceil(algorithm.samples_per_iteration / num_envs))
+    decisions = decisions_per_env(algorithm.samples_per_iteration, num_envs)
     log = TrainLog()
     steps, iteration = 0, 0
     weights = algorithm.policy_weights()
@@ -159,7 +158,7 @@ def train(
     try:
         evaluate()
         while steps < env_steps:
-            batch, stats = worker.sample(weights, iteration, decisions_per_env, num_envs)
+            batch, stats = worker.sample(weights, iteration, decisions, num_envs)
             update_metrics = algorithm.update(batch)
             steps += stats["env_steps"]
             iteration += 1

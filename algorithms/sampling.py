@@ -26,6 +26,7 @@ seeded from ``[trial_seed, POLICY_STREAM, j, generation]``, the evaluation polic
 from __future__ import annotations
 
 import copy
+import math
 import os
 import resource
 import sys
@@ -41,6 +42,12 @@ EVAL_STREAM = 7919  # separates evaluation seeds from training seeds
 POLICY_STREAM = 104729  # separates the policies' sampling-noise seeds from the env seeds
 
 EnvSource = str | Callable[[], gym.Env]
+
+
+def decisions_per_env(samples_per_iteration: int, num_envs: int) -> int:
+    """Decisions each of ``num_envs`` envs makes per iteration: at least ``samples_per_iteration`` in all (the
+    batch is ``[decisions, num_envs]``)."""
+    return max(1, math.ceil(samples_per_iteration / num_envs))
 
 
 def derived_seed(*entropy: int) -> int:

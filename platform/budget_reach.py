@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from mp3rl.algorithms.sampling import decisions_per_env
 from mp3rl.platform import algorithm_catalog
 from mp3rl.platform.sweep_spec import ValidatedSweep
 
@@ -43,7 +44,7 @@ def iteration_env_steps(
     num_samples = getattr(config, "num_samples", None)
     if not isinstance(num_samples, int):
         return None
-    decisions = math.ceil(num_samples / total_envs) * total_envs
+    decisions = decisions_per_env(num_samples, total_envs) * total_envs
     kwargs = algorithm_catalog.env_kwargs(algorithm, config)
     if "mp" not in kwargs:  # a decision is one env step
         return float(decisions), True

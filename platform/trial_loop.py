@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from mp3rl.algorithms.loop import iteration_metrics
+from mp3rl.algorithms.sampling import decisions_per_env
 from mp3rl.analysis import run_schema as schema
 from mp3rl.platform import algorithm_catalog, checkpoints
 from mp3rl.platform.rollout import peak_rss_mb
@@ -169,7 +170,7 @@ class TrialLoop:
         self.sample_kind, self.samples_per_iteration = info["sample_kind"], info["samples_per_iteration"]
         self.learner_node = info["node_id"]
         # T decisions per env: the batch is [T, N*M], at least samples_per_iteration decisions
-        self.decisions_per_env = max(1, math.ceil(self.samples_per_iteration / self.total_envs))
+        self.decisions_per_env = decisions_per_env(self.samples_per_iteration, self.total_envs)
         self.weights_ref = self.learner.policy_weights.remote()
         # the record (env steps, metrics) of the last iteration while its evaluation is still to run (overlap)
         self.held: tuple[int, dict[str, float]] | None = None
