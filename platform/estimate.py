@@ -9,7 +9,10 @@ MLflow store and folder. Off-policy methods (a config with ``learning_starts``) 
 updates out of the iterations that a real trial spends before ``learning_starts``. The calibration evaluates after
 every iteration; a sweep that evaluates every n-th iteration is projected with the evaluation taken out of the
 other iterations. With ``resources.reuse_processes`` each calibration after the first resets the previous one's
-processes, as most trials of such a sweep start.
+processes, as most trials of such a sweep start. Trials that share a machine's cores run slower than one trial
+alone (a trial's learner, rollout actors and overlapped evaluation keep more than one core busy at times): each
+variant is therefore calibrated with as many trials at once as the sweep runs at a time on this machine, and its
+figures are their means.
 
 The projection of one trial of budget B (:meth:`Calibration.trial_wall_s`)::
 
@@ -45,6 +48,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -131,6 +135,8 @@ class Calibration:
         cpus_per_trial: CPUs the trial reserves; machine_cpus: CPUs of the machine it was calibrated on.
         reused_processes: its processes were a previous calibration's, reset (``resources.reuse_processes``:
             most trials of a sweep start so), so ``setup_s`` is a reset, not a fresh start.
+        concurrent: calibration trials that ran at once (as many as the sweep runs at a time on the machine, so
+            that they contend for its cores as the sweep's trials do); each figure is their mean.
     """
 
     variant: Variant
@@ -148,6 +154,7 @@ class Calibration:
     cpus_per_trial: float
     machine_cpus: float
     reused_processes: bool = False
+    concurrent: int = 1
 
     @property
     def steady_step_s(self) -> float:
@@ -318,6 +325,79 @@ def calibrate(
     return calibration, processes
 
 
+def concurrent_calibrations(sweep: ValidatedSweep, machine_cpus: float) -> int:
+    """Calibration trials to run at once: as many as the sweep runs at a time on ``machine_cpus`` CPUs
+    (``max_concurrent_trials`` if lower, no more than its trials), at least one (a trial that reserves more CPUs
+    than the machine has runs alone, oversubscribed)."""
+    n = int(math.floor(machine_cpus / sweep.spec.resources.cpus_per_trial + 1e-9))
+    cap = sweep.spec.resources.max_concurrent_trials
+    return max(1, min(n, cap if cap is not None else n, len(sweep.trials)))
+
+
+def mean_calibration(calibrations: list[Calibration]) -> Calibration:
+    """One calibration of several that ran at once: each figure their mean (iteration by iteration for the step
+    times, over the iterations all of them ran)."""
+    if len(calibrations) == 1:
+        return calibrations[0]
+    n = min(len(c.step_s) for c in calibrations)
+
+    def mean(field: str) -> float:
+        return float(np.mean([getattr(c, field) for c in calibrations]))
+
+    return replace(
+        calibrations[0],
+        setup_s=mean("setup_s"),
+        step_s=tuple(float(np.mean([c.step_s[i] for c in calibrations])) for i in range(n)),
+        env_steps_per_iteration=mean("env_steps_per_iteration"),
+        update_s=mean("update_s"),
+        eval_s=mean("eval_s"),
+        last_eval_s=mean("last_eval_s"),
+        checkpoint_s=mean("checkpoint_s"),
+        finish_s=mean("finish_s"),
+        concurrent=len(calibrations),
+    )
+
+
+def calibrate_together(
+    variant: Variant,
+    sweep: ValidatedSweep,
+    processes: list[TrialProcesses | None],
+    iterations: int = DEFAULT_ITERATIONS,
+    say: Callable[[str], None] = print,
+    machine_cpus: float | None = None,
+    sessions: Callable[[Path, str], Any] = MlflowSessions,
+) -> tuple[Calibration, list[TrialProcesses | None]]:
+    """Run ``len(processes)`` calibration trials of the variant at once (each in a thread of its own, driving its
+    own trial as a Tune trial's driver does; ``processes[i]``: what the i-th reuses, see :func:`calibrate`), so
+    that they share the machine's cores as that many trials of the sweep do. Returns their
+    :func:`mean_calibration` and each one's processes (what a failed one started is killed)."""
+    if len(processes) == 1:
+        calibration, handed_on = calibrate(variant, sweep, iterations, say, machine_cpus, processes[0], sessions)
+        return calibration, [handed_on]
+
+    def run(i: int) -> tuple[Calibration, TrialProcesses | None]:
+        def said(line: str) -> None:
+            say(line.replace(f"{variant.name}:", f"{variant.name} [{i + 1}/{len(processes)}]:", 1))
+
+        return calibrate(variant, sweep, iterations, said, machine_cpus, processes[i], sessions)
+
+    with ThreadPoolExecutor(max_workers=len(processes), thread_name_prefix="mp3rl-estimate") as pool:
+        futures = [pool.submit(run, i) for i in range(len(processes))]
+    done, failed = [], []
+    for future in futures:
+        err = future.exception()
+        if err is None:
+            done.append(future.result())
+        else:
+            failed.append(err)
+    if failed:
+        for _, handed_on in done:
+            if handed_on is not None:
+                handed_on.kill()
+        raise failed[0]
+    return mean_calibration([c for c, _ in done]), [p for _, p in done]
+
+
 # ------------------------------------------------------------------------------------------------- the sweep
 
 
@@ -446,6 +526,7 @@ def report_lines(estimate: SweepEstimate, cpus: float) -> list[str]:
         f"+ learner {r.learner_cpus:g} + driver {r.driver_cpus:g})"
     )
     rows.append(f"on {cpus:g} CPUs: {estimate.slots(cpus)} trials at a time, {_hours(total_s)} wall")
+    rows.append(f"calibrated with {_at_once(estimate)}, as the sweep runs them on this machine")
     if any(c.oversubscribed for c in estimate.calibrations):
         rows.append(
             f"note: one trial reserves {estimate.cpus_per_trial:g} CPUs but this machine has "
@@ -526,26 +607,32 @@ def warm_up(variant: Variant, sweep: ValidatedSweep, sessions: Callable[[Path, s
 def estimate_sweep(
     sweep: ValidatedSweep, iterations: int = DEFAULT_ITERATIONS, say: Callable[[str], None] = print
 ) -> SweepEstimate:
-    """Calibrate every variant of ``sweep``, one after the other (Ray started here if not running, and stopped
-    again; with ``resources.reuse_processes`` each calibration after the first resets the previous one's
-    processes)."""
+    """Calibrate every variant of ``sweep``, one after the other, each with as many calibration trials at once as
+    the sweep runs at a time on this machine (:func:`concurrent_calibrations`: trials that share the cores run
+    slower than one alone); Ray is started here if not running, and stopped again. With
+    ``resources.reuse_processes`` each calibration after the first resets the previous one's processes."""
     import ray
 
     load_before = _load_average()
     started, cpus = start_ray(sweep.spec.resources.cpus_per_trial)
-    processes = None
+    copies = concurrent_calibrations(sweep, cpus)
+    processes: list[TrialProcesses | None] = [None] * copies
     try:
         variants = variants_of(sweep)
         say(f"[estimate {sweep.spec.name}] starting the first variant's processes once, untimed (warm-up)")
         warm_up(variants[0], sweep)
         calibrations = []
         for i, variant in enumerate(variants):
-            say(f"[estimate {sweep.spec.name}] variant {i + 1}/{len(variants)}: {variant.name} on {variant.trial.task}")
-            calibration, processes = calibrate(variant, sweep, iterations, say, cpus, processes)
+            say(
+                f"[estimate {sweep.spec.name}] variant {i + 1}/{len(variants)}: {variant.name} on "
+                f"{variant.trial.task}, {copies} calibration trial{'s' if copies > 1 else ''} at once"
+            )
+            calibration, processes = calibrate_together(variant, sweep, processes, iterations, say, cpus)
             calibrations.append(calibration)
     finally:
-        if processes is not None:
-            processes.kill()
+        for handed_on in processes:
+            if handed_on is not None:
+                handed_on.kill()
         if started:
             ray.shutdown()
     when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -685,6 +772,12 @@ def stated_source(path: str | Path, cpu_hours: float | None, name: str, page: Pa
     return f"measured by `mp3rl estimate` {where}; `mp3rl estimate FILE` measures it on this machine"
 
 
+def _at_once(estimate: SweepEstimate) -> str:
+    """``"2 calibration trials at a time"``: how many of each variant ran at once (the most of any variant)."""
+    n = max((c.concurrent for c in estimate.calibrations), default=1)
+    return f"{n} calibration trial{'s' if n > 1 else ''} at a time"
+
+
 def page_section(estimate: SweepEstimate, cpus: float, command: str) -> str:
     """This sweep's section of the estimates page (Markdown), between markers that :func:`update_page` finds."""
     spec = estimate.sweep.spec
@@ -694,8 +787,8 @@ def page_section(estimate: SweepEstimate, cpus: float, command: str) -> str:
         f"## {name}",
         "",
         f"Measured {estimate.measured_at} on {estimate.machine} (1-min load average {estimate.load_average[0]:.1f} "
-        f"before, {estimate.load_average[1]:.1f} after); {estimate.iterations} calibration iterations per variant: "
-        f"`{command}`.",
+        f"before, {estimate.load_average[1]:.1f} after); {estimate.iterations} calibration iterations per variant, "
+        f"{_at_once(estimate)}: `{command}`.",
         "",
         "| variant | task calibrated | trials | env steps / s | s / iteration | one trial | CPU-hours |",
         "|---|---|---:|---:|---:|---:|---:|",

@@ -6,6 +6,7 @@ test_estimate_full.py)."""
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import replace
 from pathlib import Path
 
@@ -329,3 +330,73 @@ def test_cost_line_says_upper_bound_when_measured_under_load(sweep):
     busy = est.SweepEstimate(sweep, cals, "d", "m", (1.5, 6.0))
     assert "upper bound" not in est.cost_lines(quiet, 2)[0]
     assert "upper bound" in est.cost_lines(busy, 2)[0] and busy.loaded and not quiet.loaded
+
+
+# ------------------------------------------------------------------------------------ calibrations at once
+
+
+def test_as_many_calibrations_at_once_as_the_sweep_runs_trials_on_the_machine(sweep):
+    assert est.concurrent_calibrations(sweep, 2) == 2  # 1-CPU trials on 2 CPUs
+    assert est.concurrent_calibrations(sweep, 64) == 6  # no more than the sweep's trials
+    capped = validate_sweep(sweep_doc(resources={**sweep_doc()["resources"], "max_concurrent_trials": 1}))
+    assert est.concurrent_calibrations(capped, 2) == 1
+    five = validate_sweep(sweep_doc(resources={**sweep_doc()["resources"], "learner_cpus": 4.5}))
+    assert est.concurrent_calibrations(five, 2) == 1  # one trial, oversubscribed
+
+
+def test_calibrations_at_once_give_their_mean(sweep):
+    one = calibrated(sweep)[0]
+    other = replace(one, setup_s=one.setup_s + 2, step_s=(9.0, 5.0, 7.0), update_s=5.0, finish_s=one.finish_s + 4)
+    mean = est.mean_calibration([replace(one, step_s=(7.0, 3.0)), other])
+    assert mean.concurrent == 2 and mean.step_s == (8.0, 4.0)  # the iterations both ran
+    assert mean.setup_s == pytest.approx(one.setup_s + 1) and mean.update_s == pytest.approx((FakeCosts.u + 5) / 2)
+    assert mean.finish_s == pytest.approx(one.finish_s + 2) and mean.variant == one.variant
+    assert est.mean_calibration([one]) is one
+
+
+class TogetherSessions(FakeSessions):
+    """Fake trials that only open once all of them are opening: calibrations run one after the other would
+    never pass the barrier."""
+
+    barrier: threading.Barrier
+    fail_copy: int | None = None
+    opened: list = []
+
+    def open(self, trial, settings, processes):
+        index = self.barrier.wait(timeout=10)
+        TogetherSessions.opened.append(processes)
+        if self.fail_copy is not None and index == self.fail_copy:
+            raise RuntimeError("copy failed")
+        session = FakeSession(FakeClock(), trial.budget_env_steps)
+        session.detach = lambda: Handed()
+        return session
+
+
+class Handed:
+    killed = 0
+
+    def kill(self):
+        Handed.killed += 1
+
+
+def test_calibrations_run_at_once_and_hand_on_their_processes(sweep):
+    variant = est.variants_of(sweep)[0]
+    TogetherSessions.barrier, TogetherSessions.fail_copy, TogetherSessions.opened = threading.Barrier(2), None, []
+    lines: list[str] = []
+    cal, handed = est.calibrate_together(
+        variant, sweep, ["p0", "p1"], 2, say=lines.append, machine_cpus=2, sessions=TogetherSessions
+    )
+    assert cal.concurrent == 2 and len(cal.step_s) == 2 and cal.reused_processes
+    assert sorted(TogetherSessions.opened) == ["p0", "p1"]  # each reuses its own slot's processes
+    assert len(handed) == 2 and all(isinstance(h, Handed) for h in handed)
+    assert any("[1/2]" in ln for ln in lines) and any("[2/2]" in ln for ln in lines)
+
+
+def test_a_failed_calibration_fails_all_and_kills_what_the_others_started(sweep):
+    variant = est.variants_of(sweep)[0]
+    TogetherSessions.barrier, TogetherSessions.fail_copy, Handed.killed = threading.Barrier(2), 0, 0
+    with pytest.raises(RuntimeError, match="copy failed"):
+        est.calibrate_together(
+            variant, sweep, [None, None], 2, say=lambda _: None, machine_cpus=2, sessions=TogetherSessions
+        )
+    assert Handed.killed == 1
