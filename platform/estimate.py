@@ -23,7 +23,8 @@ The projection of one trial of budget B (:meth:`Calibration.trial_wall_s`)::
 ``TrialSession.step``; checkpoints: every ``checkpoint.every`` iterations and at the end, as Tune writes them).
 CPU-hours are reserved CPU-hours: the trial's wall time x its CPUs (``resources``: driver + learner + rollout
 actors), what a cluster bills. The sweep's wall time on ``--cpus N`` runs floor(N / CPUs per trial) trials at a time
-(``max_concurrent_trials`` if lower) in sweep order (:func:`~mp3rl.analysis.eta.sweep_makespan_s`). The figures are
+(``max_concurrent_trials`` if lower) in sweep order (:func:`~mp3rl.analysis.eta.sweep_makespan_s`), plus the
+sweep's own start and end once (Ray started and stopped, the cold start of its first processes). The figures are
 this machine's, under its load at the time (the page states the load average): a trial that reserves more CPUs
 than the machine has is calibrated oversubscribed (the output says so) and its wall time is then an upper bound; a
 task family is represented by its first task; Tune's own per-trial bookkeeping is not in the figure.
@@ -410,6 +411,9 @@ class SweepEstimate:
     measured_at: str = ""  # ISO date-time (UTC) of the calibration
     machine: str = ""
     load_average: tuple[float, float] = (float("nan"), float("nan"))  # 1-min load before / after
+    #: the sweep's own start and end, once per sweep (s): Ray started and stopped, and what the first processes
+    #: of a fresh Ray take beyond a trial's start-up (imports from a cold cache); 0 where Ray was running already
+    startup_s: float = 0.0
 
     @property
     def cpus_per_trial(self) -> float:
@@ -478,7 +482,7 @@ class SweepEstimate:
         extra = self._setup_s()[1]
         for i in range(self._fresh_starts(cpus)):
             durations[i] += extra
-        return sweep_makespan_s(durations, self.slots(cpus))
+        return self.startup_s + sweep_makespan_s(durations, self.slots(cpus))
 
 
 def default_cpus(sweep: ValidatedSweep) -> float:
@@ -525,7 +529,8 @@ def report_lines(estimate: SweepEstimate, cpus: float) -> list[str]:
         f"({estimate.cpus_per_trial:g} CPUs per trial: {r.rollout_actors} rollout actors x {r.cpus_per_actor:g} "
         f"+ learner {r.learner_cpus:g} + driver {r.driver_cpus:g})"
     )
-    rows.append(f"on {cpus:g} CPUs: {estimate.slots(cpus)} trials at a time, {_hours(total_s)} wall")
+    startup = f" (incl. {_hours(estimate.startup_s)} of the sweep's start and end)" if estimate.startup_s else ""
+    rows.append(f"on {cpus:g} CPUs: {estimate.slots(cpus)} trials at a time, {_hours(total_s)} wall{startup}")
     rows.append(f"calibrated with {_at_once(estimate)}, as the sweep runs them on this machine")
     if any(c.oversubscribed for c in estimate.calibrations):
         rows.append(
@@ -589,9 +594,10 @@ def start_ray(cpus_per_trial: float) -> tuple[bool, float]:
 
 
 def warm_up(variant: Variant, sweep: ValidatedSweep, sessions: Callable[[Path, str], Any] = MlflowSessions) -> None:
-    """Open the variant's trial once and close it, untimed: the first processes a fresh Ray starts import
-    everything from a cold disk cache (measured here: 16.7 s to open a PPO trial of one rollout actor, against
-    ~2.5 s for the next one), a cost a sweep pays once per machine, not per trial."""
+    """Open the variant's trial once and close it, before the calibrations: the first processes a fresh Ray
+    starts import everything from a cold disk cache, several times a later trial's start-up, a cost a sweep pays
+    once, not per trial (:func:`estimate_sweep` counts what it takes beyond a fresh start into the sweep's
+    ``startup_s``)."""
     from mp3rl.platform.trial_loop import TrialSettings
 
     tmp = Path(tempfile.mkdtemp(prefix="mp3rl-estimate-"))
@@ -614,14 +620,18 @@ def estimate_sweep(
     import ray
 
     load_before = _load_average()
+    t0 = time.perf_counter()
     started, cpus = start_ray(sweep.spec.resources.cpus_per_trial)
+    ray_start_s = time.perf_counter() - t0
     copies = concurrent_calibrations(sweep, cpus)
     processes: list[TrialProcesses | None] = [None] * copies
+    calibrations: list[Calibration] = []
     try:
         variants = variants_of(sweep)
-        say(f"[estimate {sweep.spec.name}] starting the first variant's processes once, untimed (warm-up)")
+        say(f"[estimate {sweep.spec.name}] starting the first variant's processes once (warm-up: the cold start)")
+        t0 = time.perf_counter()
         warm_up(variants[0], sweep)
-        calibrations = []
+        warm_up_s = time.perf_counter() - t0
         for i, variant in enumerate(variants):
             say(
                 f"[estimate {sweep.spec.name}] variant {i + 1}/{len(variants)}: {variant.name} on "
@@ -633,10 +643,19 @@ def estimate_sweep(
         for handed_on in processes:
             if handed_on is not None:
                 handed_on.kill()
+        t0 = time.perf_counter()
         if started:
             ray.shutdown()
+        ray_stop_s = time.perf_counter() - t0
     when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    return SweepEstimate(sweep, tuple(calibrations), when, machine_description(), (load_before, _load_average()))
+    # the warm-up opened and closed one trial from cold: what it took beyond the first calibration's fresh start
+    # is the cold start, paid once by a sweep in a fresh Ray
+    cold_s = (
+        max(0.0, warm_up_s - calibrations[0].setup_s) if calibrations and not calibrations[0].reused_processes else 0.0
+    )
+    startup_s = ray_start_s + cold_s + ray_stop_s if started else 0.0
+    load = (load_before, _load_average())
+    return SweepEstimate(sweep, tuple(calibrations), when, machine_description(), load, startup_s)
 
 
 def save_estimate(estimate: SweepEstimate, path: Path) -> None:
@@ -647,6 +666,7 @@ def save_estimate(estimate: SweepEstimate, path: Path) -> None:
         "measured_at": estimate.measured_at,
         "machine": estimate.machine,
         "load_average": list(estimate.load_average),
+        "startup_s": estimate.startup_s,
         "calibrations": [
             {"variant": c.variant.name, **{k: v for k, v in asdict(c).items() if k != "variant"}}
             for c in estimate.calibrations
@@ -671,7 +691,14 @@ def load_estimate(sweep: ValidatedSweep, path: Path) -> SweepEstimate:
         fields["step_s"] = tuple(fields["step_s"])
         calibrations.append(Calibration(variant=variant, **fields))
     load = tuple(data.get("load_average", (float("nan"), float("nan"))))
-    return SweepEstimate(sweep, tuple(calibrations), data.get("measured_at", ""), data.get("machine", ""), load)
+    return SweepEstimate(
+        sweep,
+        tuple(calibrations),
+        data.get("measured_at", ""),
+        data.get("machine", ""),
+        load,
+        float(data.get("startup_s", 0.0)),
+    )
 
 
 # ---------------------------------------------------------------------------------------- files and the page

@@ -62,6 +62,9 @@ class Experiment:
         has a smaller budget, the comparison of all labels is at that budget, and this one at the main file's.
     lower_is_better: the metrics (of ``metric`` and ``also_metrics``) that are costs: the claims' first label is
         then the one with the lower value.
+    ablation: the runs form a k x N grid (Figure 7: ``grid: {replan_every, num_basis}``) and no main table: the
+        section shows the report's heat map and grid table (median and standard deviation over seeds per cell)
+        and :func:`ablation_verdict` instead of IQM tables.
     """
 
     sweep_file: str
@@ -73,6 +76,7 @@ class Experiment:
     also_metrics: tuple[str, ...] = ()
     main_alone: bool = False
     lower_is_better: tuple[str, ...] = ()
+    ablation: bool = False
 
 
 #: the folder of a section's report of its main sweep alone (:attr:`Experiment.main_alone`)
@@ -152,6 +156,16 @@ EXPERIMENTS: tuple[Experiment, ...] = (
         lower_is_better=("eval/episode_energy",),
     ),
     Experiment(
+        "ablation_planning_horizon.yaml",
+        "Planning horizon against the number of basis functions, dense box pushing (Figure 7, a slice)",
+        schema.EVAL_RETURN,  # success stays 0 this far below the paper's budget (the page shows it beside)
+        'Figure 7, Q1: "planning with a longer horizon requires a greater number of bases to achieve optimal '
+        'performance" (MP3 on box pushing, k x N; k = 100 = T is the MP3-BB setting).',
+        (),
+        also_metrics=(schema.EVAL_SUCCESS_RATE,),
+        ablation=True,
+    ),
+    Experiment(
         "metaworld5.yaml",
         "Five Meta-World tasks (Figure 5's direction)",
         schema.EVAL_SUCCESS_RATE,
@@ -226,10 +240,12 @@ def _names(exp: Experiment) -> list[str]:
 
 #: The report's figures a section shows: the learning curves, and for several tasks the aggregate curve and the
 #: performance profile (Figure 5b).
-FIGURES = ("learning_curves_", "aggregate_", "profile_")
+FIGURES = ("learning_curves_", "aggregate_", "profile_", "ablation")
 
 #: The tables of a section that the page is computed from (copied from the report; ``--check`` compares them).
 TABLES = ("final_metrics.csv", "curves.csv", "final_per_task.csv")
+#: and those of an ablation section (:attr:`Experiment.ablation`), also for each of its further metrics
+ABLATION_TABLES = ("ablation.csv",)
 
 
 def write_outputs(exp: Experiment, workdir: Path, out: Path) -> dict:
@@ -242,7 +258,7 @@ def write_outputs(exp: Experiment, workdir: Path, out: Path) -> dict:
     for png in sorted(report_dir.glob("*.png")):  # learning curves; with several tasks, aggregate and profile
         if png.name.startswith(FIGURES):
             shutil.copy2(png, out / png.name)
-    for table in TABLES:
+    for table in TABLES + (ABLATION_TABLES if exp.ablation else ()):
         shutil.copy2(report_dir / table, out / table)
     written = {
         "figures": sorted(
@@ -252,7 +268,7 @@ def write_outputs(exp: Experiment, workdir: Path, out: Path) -> dict:
         "complete": "(partial)" not in (report_dir / "index.html").read_text(),
     }
     if exp.also_metrics:
-        written["also"] = _also_reports(exp.also_metrics, names, workdir, out)
+        written["also"] = _also_reports(exp.also_metrics, names, workdir, out, exp.ablation)
     if exp.main_alone and exp.extra_sweeps:
         alone_dir = workdir / "reports" / f"{names[0]}-{ALONE}"
         _report(names[:1], exp.metric, alone_dir, workdir, "the main file's report")
@@ -400,21 +416,63 @@ def _differences(what: str, committed: Path, recomputed: Path) -> list[str]:
     return [f"{what}: {len(old)} lines committed, {len(new)} recomputed"]
 
 
-def _also_reports(metrics: Sequence[str], names: list[str], workdir: Path, out: Path) -> dict[str, dict]:
-    """``mp3rl report --metric M`` for each further metric; figure and ``final_metrics.csv`` copied to
-    ``out/<slug>/``. Returns ``{metric: {"figures": [...]}}`` for the summary."""
+def _also_reports(
+    metrics: Sequence[str], names: list[str], workdir: Path, out: Path, ablation: bool = False
+) -> dict[str, dict]:
+    """``mp3rl report --metric M`` for each further metric; figure and ``final_metrics.csv`` (for an ablation
+    section the heat map and ``ablation.csv``) copied to ``out/<slug>/``. Returns ``{metric: {"figures": [...]}}``
+    for the summary."""
     also: dict[str, dict] = {}
+    figures = ("learning_curves_", "ablation") if ablation else ("learning_curves_",)
     for metric in metrics:
         slug = metric_slug(metric)
         report_dir = workdir / "reports" / f"{names[0]}-{slug}"
         _report(names, metric, report_dir, workdir, f"the {metric} report")
         folder = out / slug
         folder.mkdir(parents=True, exist_ok=True)
-        for png in sorted(report_dir.glob("learning_curves_*.png")):
-            shutil.copy2(png, folder / png.name)
-        shutil.copy2(report_dir / "final_metrics.csv", folder / "final_metrics.csv")
-        also[metric] = {"figures": sorted(p.name for p in folder.glob("learning_curves_*.png"))}
+        for png in sorted(report_dir.glob("*.png")):
+            if png.name.startswith(figures):
+                shutil.copy2(png, folder / png.name)
+        for table in ("final_metrics.csv", *(ABLATION_TABLES if ablation else ())):
+            shutil.copy2(report_dir / table, folder / table)
+        also[metric] = {"figures": sorted(p.name for p in folder.glob("*.png") if p.name.startswith(figures))}
     return also
+
+
+def _ablation_table(path: Path) -> list[str]:
+    """The grid table of an ablation section (``ablation.csv`` of the report): one row per (k, N) cell."""
+    import pandas as pd
+
+    table = pd.read_csv(path)
+    lines = ["| k (replan_every) | N (num_basis) | median | std | runs |", "|---:|---:|---:|---:|---:|"]
+    for row in table.to_dict("records"):
+        lines.append(
+            f"| {int(row['replan_every'])} | {int(row['num_basis'])} | {row['median']:.3f} | {row['std']:.3f} | "
+            f"{int(row['n_runs'])} |"
+        )
+    return lines
+
+
+def ablation_verdict(table: Any, metric: str) -> str:
+    """Figure 7's first claim on a k x N grid (``ablation.csv``: columns replan_every, num_basis, median, std):
+    the gain of the most basis functions over the fewest (median over seeds) at the longest planning horizon
+    against that at the shortest. It is in the paper's direction when the gain at the longest horizon is the
+    larger; with a few seeds and no CI it is a direction, not a confident ordering, and the sentence says so."""
+    import pandas as pd
+
+    cells = pd.DataFrame(table).set_index(["replan_every", "num_basis"])["median"]
+    ks = sorted({int(k) for k, _ in cells.index})
+    ns = sorted({int(n) for _, n in cells.index})
+    if len(ks) < 2 or len(ns) < 2:
+        return f"On `{metric}`: the grid has fewer than two values of k or N: no comparison."
+    lo_k, hi_k, lo_n, hi_n = ks[0], ks[-1], ns[0], ns[-1]
+    gain_hi, gain_lo = cells[(hi_k, hi_n)] - cells[(hi_k, lo_n)], cells[(lo_k, hi_n)] - cells[(lo_k, lo_n)]
+    direction = "in the paper's direction" if gain_hi > gain_lo else "not in the paper's direction"
+    return (
+        f"On `{metric}`: going from N = {lo_n} to N = {hi_n} changes the median by {gain_hi:+.3f} at k = {hi_k} "
+        f"and by {gain_lo:+.3f} at k = {lo_k}: {direction} (longer horizons gaining more from more basis "
+        "functions); medians over few seeds, no confidence interval."
+    )
 
 
 def _iqm_table(rows: list[dict]) -> list[str]:
@@ -546,8 +604,12 @@ def write_page(docs: Path) -> Path:
             ]
         for fig in summary["figures"]:
             lines += [f"![{exp.title}](results/{name}/{fig})", ""]
-        lines += [line for line in [_at_steps_line(final, "every label")] if line]
-        lines += _iqm_table(iqm) + [""] + _verdicts(exp, iqm, exp.metric)
+        if exp.ablation:
+            grid = summary_file.parent / "ablation.csv"
+            lines += _ablation_table(grid) + ["", f"- {ablation_verdict(pd.read_csv(grid), exp.metric)}"]
+        else:
+            lines += [line for line in [_at_steps_line(final, "every label")] if line]
+            lines += _iqm_table(iqm) + [""] + _verdicts(exp, iqm, exp.metric)
         if "alone" in summary:
             rows = pd.read_csv(summary_file.parent / ALONE / "final_metrics.csv")
             alone_iqm = rows[rows["metric"] == "IQM"].to_dict("records")
@@ -564,6 +626,10 @@ def write_page(docs: Path) -> Path:
             lines += ["", f"Also `{metric}` (same runs, final value; `mp3rl report --metric {metric}`):", ""]
             for fig in also["figures"]:
                 lines += [f"![{exp.title}, {metric}](results/{name}/{metric_slug(metric)}/{fig})", ""]
+            if exp.ablation:
+                grid = folder / "ablation.csv"
+                lines += _ablation_table(grid) + ["", f"- {ablation_verdict(pd.read_csv(grid), metric)}"]
+                continue
             lines += _iqm_table(also_iqm) + [""]
             lines += [line.replace("- ", f"- On `{metric}`: ", 1) for line in _verdicts(exp, also_iqm, metric)]
         lines += [f"- {note}" for note in summary.get("notes", [])]  # what the numbers alone do not say

@@ -400,3 +400,14 @@ def test_a_failed_calibration_fails_all_and_kills_what_the_others_started(sweep)
             variant, sweep, [None, None], 2, say=lambda _: None, machine_cpus=2, sessions=TogetherSessions
         )
     assert Handed.killed == 1
+
+
+def test_the_sweeps_start_and_end_count_once_in_its_wall_time_and_are_kept(sweep, tmp_path):
+    estimate = _stamped(sweep)
+    started = replace(estimate, startup_s=25.0)
+    assert started.wall_s(2) == pytest.approx(estimate.wall_s(2) + 25.0)
+    assert started.wall_s(100) == pytest.approx(estimate.wall_s(100) + 25.0)
+    assert started.cpu_hours(2) == estimate.cpu_hours(2)  # no trial reserves CPUs for it
+    assert "(incl. 25s of the sweep's start and end)" in est.report_lines(started, 2)[-2]
+    est.save_estimate(started, tmp_path / "m.json")
+    assert est.load_estimate(sweep, tmp_path / "m.json").startup_s == 25.0

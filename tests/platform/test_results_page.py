@@ -115,3 +115,44 @@ def _final_metrics(rows: list[tuple[str, float, float, float]]) -> pd.DataFrame:
             for label, p, lo, hi in rows
         ]
     )
+
+
+def _grid(medians: dict[tuple[int, int], float]) -> pd.DataFrame:
+    return pd.DataFrame(
+        [
+            {"task": "t", "algorithm": "mp3", "replan_every": k, "num_basis": n, "median": m, "std": 0.5, "n_runs": 3}
+            for (k, n), m in medians.items()
+        ]
+    )
+
+
+def test_ablation_verdict_compares_the_gain_of_more_bases_at_the_longest_and_shortest_horizon() -> None:
+    agrees = _grid({(5, 2): -10.0, (5, 4): -9.0, (25, 2): -8.0, (25, 4): -7.0, (100, 2): -20.0, (100, 4): -12.0})
+    line = results.ablation_verdict(agrees, "eval/return")
+    assert "+8.000 at k = 100" in line and "+1.000 at k = 5" in line
+    assert ": in the paper's direction" in line and "not in" not in line
+    against = _grid({(5, 2): -10.0, (5, 4): -4.0, (100, 2): -20.0, (100, 4): -19.0})
+    assert "not in the paper's direction" in results.ablation_verdict(against, "eval/return")
+    assert "no comparison" in results.ablation_verdict(_grid({(5, 2): 1.0, (5, 4): 2.0}), "eval/return")
+
+
+def test_an_ablation_section_shows_its_grid_table_and_verdict_instead_of_iqm_rows(tmp_path) -> None:
+    exp = next(e for e in results.EXPERIMENTS if e.ablation)
+    name = results.sweep_name(results.SMALL_SWEEPS / exp.sweep_file)
+    folder = tmp_path / "results" / name
+    (folder / "eval_success_rate").mkdir(parents=True)
+    empty = pd.DataFrame(columns=["experiment", "label", "metric", "point", "lower", "upper", "n_runs", "n_tasks"])
+    empty.to_csv(folder / "final_metrics.csv", index=False)
+    empty.to_csv(folder / "eval_success_rate" / "final_metrics.csv", index=False)
+    _grid({(5, 2): -10.0, (5, 4): -9.0, (100, 2): -20.0, (100, 4): -12.0}).to_csv(folder / "ablation.csv", index=False)
+    _grid({(5, 2): 0.0, (5, 4): 0.0, (100, 2): 0.0, (100, 4): 0.0}).to_csv(
+        folder / "eval_success_rate" / "ablation.csv", index=False
+    )
+    summary = {"complete": True, "wall_s": 60.0, "figures": ["ablation.png"]}
+    summary["also"] = {"eval/success_rate": {"figures": ["ablation.png"]}}
+    (folder / "summary.json").write_text(json.dumps(summary))
+    section = results.write_page(tmp_path).read_text().split(f"## {exp.title}")[1].split("\n## ")[0]
+    assert "| 100 | 4 | -12.000 | 0.500 | 3 |" in section and "| IQM |" not in section
+    assert "+8.000 at k = 100" in section and ": in the paper's direction" in section
+    assert f"results/{name}/ablation.png" in section and f"results/{name}/eval_success_rate/ablation.png" in section
+    assert "On `eval/success_rate`: going from N = 2 to N = 4 changes the median by +0.000" in section
