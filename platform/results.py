@@ -368,7 +368,9 @@ def check_page(docs: Path, only: Sequence[str] | None = None) -> list[str]:
     return problems
 
 
-def recheck_section(exp: Experiment, docs: Path, scratch: Path, reproduce: Any = None) -> dict | None:
+def recheck_section(
+    exp: Experiment, docs: Path, scratch: Path, reproduce: Any = None, until: int | None = None
+) -> dict | None:
     """Re-check a section whose runs recorded another commit than this source tree's: its record restored into a scratch store, ``mp3rl reproduce`` on its first finished run (in record
     order), the outcome written into the summary as ``recheck`` (``commit``, ``run``, ``result``: the first line
     ``mp3rl reproduce`` prints). Returns it; ``None`` for a section on this commit or without a record."""
@@ -394,11 +396,14 @@ def recheck_section(exp: Experiment, docs: Path, scratch: Path, reproduce: Any =
     scratch.mkdir(parents=True, exist_ok=True)
     uri = _store_uri(scratch)
     restored = restore_record(folder, uri)
-    result = (reproduce or rerun)(restored[first["run_id"]], uri, log=lambda line: print(f"[recheck] {line}"))
+    result = (reproduce or rerun)(
+        restored[first["run_id"]], uri, until=until, log=lambda line: print(f"[recheck] {line}")
+    )
     summary["recheck"] = {
         "commit": commit + ("+dirty" if dirty == "true" else ""),
         "run": str(first["run_name"]),
         "result": describe(result)[0],
+        **({"until": int(until)} if until is not None else {}),
     }
     summary_file.write_text(json.dumps(summary, indent=1) + "\n")
     return summary["recheck"]
@@ -597,9 +602,10 @@ def write_page(docs: Path) -> Path:
         lines += [_provenance_line(summary), ""]
         if "recheck" in summary:
             check = summary["recheck"]
+            upto = f", up to {check['until']:,} env steps" if "until" in check else ""
             lines += [
                 f"Re-checked at commit {check['commit'][:12]}: `mp3rl reproduce` on run `{check['run']}` (restored "
-                f"from the record): {check['result']}",
+                f"from the record{upto}): {check['result']}",
                 "",
             ]
         for fig in summary["figures"]:
@@ -660,6 +666,14 @@ def main(argv: list[str] | None = None) -> int:
         "record with `mp3rl reproduce` and write the outcome (identical, or the first difference) onto the page",
     )
     parser.add_argument(
+        "--recheck-until",
+        type=int,
+        default=None,
+        metavar="ENV_STEPS",
+        help="with --recheck: rerun each run only to the first iteration that reaches this env step and compare up "
+        "to it (default: the whole run)",
+    )
+    parser.add_argument(
         "--workdir",
         default=str(REPO / ".results"),
         help="where the MLflow store, Tune state and full reports go (default .results/)",
@@ -672,6 +686,9 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         print(f"mp3rl results: error: --only: unknown {unknown}; known: {sorted(known)}", file=sys.stderr)
         return 2
+    if args.recheck_until is not None and (not args.recheck or args.recheck_until < 1):
+        print("mp3rl results: error: --recheck-until: a positive env step, with --recheck", file=sys.stderr)
+        return 2
     if args.check and args.no_run:
         print("mp3rl results: error: --check: give --check or --no-run, not both", file=sys.stderr)
         return 2
@@ -681,7 +698,7 @@ def main(argv: list[str] | None = None) -> int:
 
         with tempfile.TemporaryDirectory(prefix="mp3rl-recheck-") as tmp:
             for exp in chosen:
-                outcome = recheck_section(exp, docs, Path(tmp) / _names(exp)[0])
+                outcome = recheck_section(exp, docs, Path(tmp) / _names(exp)[0], until=args.recheck_until)
                 print(f"mp3rl results: recheck {_names(exp)[0]}: {outcome['result'] if outcome else 'not needed'}")
         print(f"mp3rl results: wrote {write_page(docs)}")
         return 0

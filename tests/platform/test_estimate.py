@@ -301,7 +301,9 @@ def test_update_writes_figures_and_validate_names_their_source(sweep, tmp_path):
     assert source.startswith(f"measured by `mp3rl estimate` {WHEN} on test machine")
     assert "another figure" in est.stated_source(path, figure + 1, "est-test", page)
     text = page.read_text()
+    page.write_text(text.replace("short calibration trials", "an older intro's words"))
     est.update_page(page, est.page_section(estimate, 4, "mp3rl estimate s.yaml"), "est-test")
+    assert "an older intro's words" not in page.read_text()  # the intro states this version's model
     assert page.read_text().count("## est-test") == 1 and page.read_text() != text
     assert "| reacher5d PPO | `mp3rl/Reacher5dSparse-v0` | 3 |" in page.read_text()
 

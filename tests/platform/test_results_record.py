@@ -182,10 +182,11 @@ def test_recheck_reruns_one_run_of_a_section_from_another_commit_and_puts_the_ou
 
     docs, folder = tiny_experiment
     assert results.main(["--no-run", "--docs", str(docs)]) == 0
-    calls = []
+    calls, untils = [], []
 
-    def fake_reproduce(run_id, uri, log=print):  # the rerun itself is tested in test_reproduce.py
+    def fake_reproduce(run_id, uri, until=None, log=print):  # the rerun itself is tested in test_reproduce.py
         calls.append(Client(tracking_uri=uri).get_run(run_id).info.run_name)
+        untils.append(until)
         return Comparison(False, (2000, "eval/return", -70.5, -71.0), 3, 2, [], [])
 
     import mp3rl.platform.reproduce as reproduce_module
@@ -202,3 +203,8 @@ def test_recheck_reruns_one_run_of_a_section_from_another_commit_and_puts_the_ou
     page = (docs / "results.md").read_text()
     assert f"`mp3rl reproduce` on run `{run_name}` (restored from the record): differs: first at env step 2,000" in page
     assert results.main(["--check", "--docs", str(docs)]) == 0  # the re-check line is part of the page
+    assert untils == [None]
+    assert results.main(["--recheck", "--recheck-until", "2000", "--docs", str(docs)]) == 0
+    assert untils == [None, 2000]
+    assert "(restored from the record, up to 2,000 env steps): differs" in (docs / "results.md").read_text()
+    assert results.main(["--recheck-until", "2000", "--docs", str(docs)]) == 2  # only with --recheck
