@@ -9,7 +9,7 @@ MLflow store and folder. Off-policy methods (a config with ``learning_starts``) 
 updates out of the iterations that a real trial spends before ``learning_starts``. The calibration evaluates after
 every iteration; a sweep that evaluates every n-th iteration is projected with the evaluation taken out of the
 other iterations. With ``resources.reuse_processes`` each calibration after the first resets the previous one's
-processes, as most trials of such a sweep start. Trials that share a machine's cores run slower than one trial
+processes, as most trials of such a sweep start. Trials that share a machine's cores can run slower than one trial
 alone (a trial's learner, rollout actors and overlapped evaluation keep more than one core busy at times): each
 variant is therefore calibrated with as many trials at once as the sweep runs at a time on this machine, and its
 figures are their means.
