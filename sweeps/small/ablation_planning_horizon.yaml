@@ -4,6 +4,8 @@
 # Budget: 400,000 env steps per trial (an iteration samples 160 segments of k steps: 500 iterations of 800 env
 # steps at k = 5, 100 of 4,000 at k = 25, 25 of 16,000 at k = 100). Evaluated every 5th iteration and at the end.
 # Total: 18 trials x 400,000 = 7,200,000 env steps.
+# Cost: 1.23 CPU-hours at 1 CPUs per trial; 37m 46s wall on 2 CPUs (an upper bound, see docs/estimates.md)
+# Cost per trial: box_pushing MP3 replan_every=5,num_basis=2 7m 20s, box_pushing MP3 replan_every=5,num_basis=4 8m 24s, box_pushing MP3 replan_every=25,num_basis=2 2m 39s, box_pushing MP3 replan_every=25,num_basis=4 3m 09s, box_pushing MP3 replan_every=100,num_basis=2 1m 27s, box_pushing MP3 replan_every=100,num_basis=4 1m 29s
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only ablation-planning-horizon-small   (or mp3rl sweep sweeps/small/FILE)
 name: ablation-planning-horizon-small
@@ -19,4 +21,4 @@ evaluation: {every: 5, episodes: 10, deterministic: true}
 resources: {rollout_actors: 1, envs_per_actor: 8, cpus_per_actor: 0.5, learner_cpus: 0.5}
 checkpoint: {every: 10, keep: 2}
 failure: {max_failures: 2}
-estimate: {total_env_steps: 7200000}
+estimate: {total_env_steps: 7200000, cpu_hours: 1.23}
