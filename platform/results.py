@@ -472,7 +472,10 @@ def ablation_verdict(table: Any, metric: str) -> str:
         return f"On `{metric}`: the grid has fewer than two values of k or N: no comparison."
     lo_k, hi_k, lo_n, hi_n = ks[0], ks[-1], ns[0], ns[-1]
     gain_hi, gain_lo = cells[(hi_k, hi_n)] - cells[(hi_k, lo_n)], cells[(lo_k, hi_n)] - cells[(lo_k, lo_n)]
-    direction = "in the paper's direction" if gain_hi > gain_lo else "not in the paper's direction"
+    if gain_hi == gain_lo:
+        direction = "the same change at both horizons, no direction"
+    else:
+        direction = "in the paper's direction" if gain_hi > gain_lo else "not in the paper's direction"
     return (
         f"On `{metric}`: going from N = {lo_n} to N = {hi_n} changes the median by {gain_hi:+.3f} at k = {hi_k} "
         f"and by {gain_lo:+.3f} at k = {lo_k}: {direction} (longer horizons gaining more from more basis "

@@ -134,6 +134,8 @@ def test_ablation_verdict_compares_the_gain_of_more_bases_at_the_longest_and_sho
     against = _grid({(5, 2): -10.0, (5, 4): -4.0, (100, 2): -20.0, (100, 4): -19.0})
     assert "not in the paper's direction" in results.ablation_verdict(against, "eval/return")
     assert "no comparison" in results.ablation_verdict(_grid({(5, 2): 1.0, (5, 4): 2.0}), "eval/return")
+    zeros = _grid({(5, 2): 0.0, (5, 4): 0.0, (100, 2): 0.0, (100, 4): 0.0})
+    assert "the same change at both horizons, no direction" in results.ablation_verdict(zeros, "eval/success_rate")
 
 
 def test_an_ablation_section_shows_its_grid_table_and_verdict_instead_of_iqm_rows(tmp_path) -> None:
@@ -156,3 +158,4 @@ def test_an_ablation_section_shows_its_grid_table_and_verdict_instead_of_iqm_row
     assert "+8.000 at k = 100" in section and ": in the paper's direction" in section
     assert f"results/{name}/ablation.png" in section and f"results/{name}/eval_success_rate/ablation.png" in section
     assert "On `eval/success_rate`: going from N = 2 to N = 4 changes the median by +0.000" in section
+    assert "the same change at both horizons, no direction" in section
