@@ -447,9 +447,11 @@ class SweepEstimate:
 
     @property
     def loaded(self) -> bool:
-        """The machine had other work: its 1-minute load average, before or after, above its CPUs."""
+        """The machine had other work: its 1-minute load average before the calibration above its CPUs. (The load
+        after counts the calibration's own processes, several at once, so it says nothing about other work.)"""
         cpus = max((c.machine_cpus for c in self.calibrations), default=0.0)
-        return any(load > cpus for load in self.load_average if load == load)  # nan: unknown
+        before = self.load_average[0]
+        return before == before and before > cpus  # nan: unknown
 
     @property
     def iterations(self) -> int:

@@ -4,7 +4,7 @@
 # Budget: 400,000 env steps per trial (an iteration samples 160 segments of k steps: 500 iterations of 800 env
 # steps at k = 5, 100 of 4,000 at k = 25, 25 of 16,000 at k = 100). Evaluated every 5th iteration and at the end.
 # Total: 18 trials x 400,000 = 7,200,000 env steps.
-# Cost: 1.23 CPU-hours at 1 CPUs per trial; 37m 46s wall on 2 CPUs (an upper bound, see docs/estimates.md)
+# Cost: 1.23 CPU-hours at 1 CPUs per trial; 37m 46s wall on 2 CPUs
 # Cost per trial: box_pushing MP3 replan_every=5,num_basis=2 7m 20s, box_pushing MP3 replan_every=5,num_basis=4 8m 24s, box_pushing MP3 replan_every=25,num_basis=2 2m 39s, box_pushing MP3 replan_every=25,num_basis=4 3m 09s, box_pushing MP3 replan_every=100,num_basis=2 1m 27s, box_pushing MP3 replan_every=100,num_basis=4 1m 29s
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.
 # Run: mp3rl results --only ablation-planning-horizon-small   (or mp3rl sweep sweeps/small/FILE)

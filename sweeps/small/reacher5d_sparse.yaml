@@ -1,7 +1,7 @@
 # Figure 3b (sparse 5D reacher) at laptop scale: MP3-BB, PPO (table 1's and SB3's forms), TRPL; SAC in reacher5d_sparse_sac.yaml (own budget).
 # Budget: 1,000,000 env steps per trial (MP3-BB 79 iterations of 64 episodes x 200 steps; PPO/TRPL 63 of 16,000).
 # Total: 12 trials x 1,000,000 = 12,000,000 env steps.
-# Cost: 0.645 CPU-hours at 1 CPUs per trial; 19m 38s wall on 2 CPUs (an upper bound, see docs/estimates.md)
+# Cost: 0.645 CPU-hours at 1 CPUs per trial; 19m 38s wall on 2 CPUs
 # Cost per trial: reacher5d MP3-BB 1m 52s, reacher5d PPO 2m 49s, reacher5d TRPL 6m 23s, reacher5d PPO (SB3 forms) 1m 40s
 # Laptop scale: appendix F presets as in the full file; only the budget and seeds are smaller.
 # Layout: as the demo, one rollout actor with 8 envs (0.5 CPU) + learner (0.5 CPU): two trials at a time on 2 cores.

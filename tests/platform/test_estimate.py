@@ -328,8 +328,8 @@ def test_cli_bad_input_is_refused_before_any_compute(capsys, tmp_path):
 
 def test_cost_line_says_upper_bound_when_measured_under_load(sweep):
     cals = tuple(calibrated(sweep))  # machine_cpus 2
-    quiet = est.SweepEstimate(sweep, cals, "d", "m", (1.5, 1.9))
-    busy = est.SweepEstimate(sweep, cals, "d", "m", (1.5, 6.0))
+    quiet = est.SweepEstimate(sweep, cals, "d", "m", (1.5, 3.9))  # after: the calibrations' own load
+    busy = est.SweepEstimate(sweep, cals, "d", "m", (2.5, 3.0))
     assert "upper bound" not in est.cost_lines(quiet, 2)[0]
     assert "upper bound" in est.cost_lines(busy, 2)[0] and busy.loaded and not quiet.loaded
 
