@@ -449,13 +449,28 @@ def _ablation_table(path: Path) -> list[str]:
     import pandas as pd
 
     table = pd.read_csv(path)
+    several = table[["task", "algorithm"]].drop_duplicates().shape[0] > 1  # then each row names its grid
     lines = ["| k (replan_every) | N (num_basis) | median | std | runs |", "|---:|---:|---:|---:|---:|"]
+    if several:
+        lines = ["| task | algorithm |" + lines[0][1:], "|---|---" + lines[1]]
     for row in table.to_dict("records"):
+        cells = f"| {row['task']} | {row['algorithm']} " if several else ""
         lines.append(
-            f"| {int(row['replan_every'])} | {int(row['num_basis'])} | {row['median']:.3f} | {row['std']:.3f} | "
-            f"{int(row['n_runs'])} |"
+            f"{cells}| {int(row['replan_every'])} | {int(row['num_basis'])} | {row['median']:.3f} | "
+            f"{row['std']:.3f} | {int(row['n_runs'])} |"
         )
     return lines
+
+
+def _ablation_verdicts(path: Path, metric: str) -> list[str]:
+    """One :func:`ablation_verdict` bullet per (task, algorithm) grid of ``ablation.csv`` (named where several)."""
+    import pandas as pd
+
+    table = pd.read_csv(path)
+    groups = list(table.groupby(["task", "algorithm"], sort=False))
+    if len(groups) == 1:
+        return [f"- {ablation_verdict(table, metric)}"]
+    return [f"- {task}, {algorithm}: {ablation_verdict(grid, metric)}" for (task, algorithm), grid in groups]
 
 
 def ablation_verdict(table: Any, metric: str) -> str:
@@ -615,7 +630,7 @@ def write_page(docs: Path) -> Path:
             lines += [f"![{exp.title}](results/{name}/{fig})", ""]
         if exp.ablation:
             grid = summary_file.parent / "ablation.csv"
-            lines += _ablation_table(grid) + ["", f"- {ablation_verdict(pd.read_csv(grid), exp.metric)}"]
+            lines += _ablation_table(grid) + [""] + _ablation_verdicts(grid, exp.metric)
         else:
             lines += [line for line in [_at_steps_line(final, "every label")] if line]
             lines += _iqm_table(iqm) + [""] + _verdicts(exp, iqm, exp.metric)
@@ -637,7 +652,7 @@ def write_page(docs: Path) -> Path:
                 lines += [f"![{exp.title}, {metric}](results/{name}/{metric_slug(metric)}/{fig})", ""]
             if exp.ablation:
                 grid = folder / "ablation.csv"
-                lines += _ablation_table(grid) + ["", f"- {ablation_verdict(pd.read_csv(grid), metric)}"]
+                lines += _ablation_table(grid) + [""] + _ablation_verdicts(grid, metric)
                 continue
             lines += _iqm_table(also_iqm) + [""]
             lines += [line.replace("- ", f"- On `{metric}`: ", 1) for line in _verdicts(exp, also_iqm, metric)]

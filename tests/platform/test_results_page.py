@@ -159,3 +159,16 @@ def test_an_ablation_section_shows_its_grid_table_and_verdict_instead_of_iqm_row
     assert f"results/{name}/ablation.png" in section and f"results/{name}/eval_success_rate/ablation.png" in section
     assert "On `eval/success_rate`: going from N = 2 to N = 4 changes the median by +0.000" in section
     assert "the same change at both horizons, no direction" in section
+
+
+def test_an_ablation_table_of_several_grids_names_each_and_judges_each(tmp_path) -> None:
+    one = _grid({(5, 2): -10.0, (5, 4): -9.0, (100, 2): -20.0, (100, 4): -12.0})
+    other = _grid({(5, 2): -10.0, (5, 4): -4.0, (100, 2): -20.0, (100, 4): -19.0}).assign(task="u")
+    pd.concat([one, other]).to_csv(tmp_path / "ablation.csv", index=False)
+    table = results._ablation_table(tmp_path / "ablation.csv")
+    assert (
+        table[0].startswith("| task | algorithm | k (replan_every)") and "| u | mp3 | 100 | 4 | -19.000 |" in table[-1]
+    )
+    t, u = results._ablation_verdicts(tmp_path / "ablation.csv", "eval/return")
+    assert t.startswith("- t, mp3: On `eval/return`") and ": in the paper's direction" in t
+    assert u.startswith("- u, mp3: ") and "not in the paper's direction" in u
