@@ -342,21 +342,21 @@ def mean_calibration(calibrations: list[Calibration]) -> Calibration:
         return calibrations[0]
     n = min(len(c.step_s) for c in calibrations)
 
-    def mean(field: str) -> float:
-        return float(np.mean([getattr(c, field) for c in calibrations]))
+    means = {name: float(np.mean([getattr(c, name) for c in calibrations])) for name in _MEASURED}
+    steps = tuple(float(np.mean([c.step_s[i] for c in calibrations])) for i in range(n))
+    return replace(calibrations[0], **means, step_s=steps, concurrent=len(calibrations))
 
-    return replace(
-        calibrations[0],
-        setup_s=mean("setup_s"),
-        step_s=tuple(float(np.mean([c.step_s[i] for c in calibrations])) for i in range(n)),
-        env_steps_per_iteration=mean("env_steps_per_iteration"),
-        update_s=mean("update_s"),
-        eval_s=mean("eval_s"),
-        last_eval_s=mean("last_eval_s"),
-        checkpoint_s=mean("checkpoint_s"),
-        finish_s=mean("finish_s"),
-        concurrent=len(calibrations),
-    )
+
+#: the figures of a :class:`Calibration` that :func:`mean_calibration` averages (besides the step times)
+_MEASURED = (
+    "setup_s",
+    "env_steps_per_iteration",
+    "update_s",
+    "eval_s",
+    "last_eval_s",
+    "checkpoint_s",
+    "finish_s",
+)
 
 
 def calibrate_together(
