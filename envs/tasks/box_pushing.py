@@ -394,8 +394,8 @@ class BoxPushingEnv(MujocoTaskEnv):
 
 class BoxPushingSegments:
     """The segment hook of M box pushing envs (:mod:`mp3rl.envs.segment_batch`): per env step each env's
-    :meth:`BoxPushingEnv.step` without its observation and info (one env at a time: the physics, ~100 us per env
-    step, dwarfs the reward's Python here), which are built once, at the segment's end. The commands come in a
+    :meth:`BoxPushingEnv.step` without its observation and info (one env at a time: the contact physics of each
+    step dwarfs the reward's Python here), which are built once, at the segment's end. The commands come in a
     buffer ``ctrl`` ``[M, 7]`` (the step clips them into the env's own action buffer); one env hands MuJoCo's joint
     position / velocity views as its measured state, M envs buffers that each env step fills
     (:func:`~mp3rl.envs.segment_batch.state_arrays`).
