@@ -326,13 +326,19 @@ def calibrate(
     return calibration, processes
 
 
+def trials_at_a_time(sweep: ValidatedSweep, cpus: float) -> int:
+    """Trials of ``sweep`` that run at a time on ``cpus`` CPUs: floor(CPUs / CPUs per trial), or
+    ``max_concurrent_trials`` if lower (0 if one trial does not fit)."""
+    n = int(math.floor(cpus / sweep.spec.resources.cpus_per_trial + 1e-9))
+    cap = sweep.spec.resources.max_concurrent_trials
+    return min(n, cap) if cap is not None else n
+
+
 def concurrent_calibrations(sweep: ValidatedSweep, machine_cpus: float) -> int:
     """Calibration trials to run at once: as many as the sweep runs at a time on ``machine_cpus`` CPUs
-    (``max_concurrent_trials`` if lower, no more than its trials), at least one (a trial that reserves more CPUs
-    than the machine has runs alone, oversubscribed)."""
-    n = int(math.floor(machine_cpus / sweep.spec.resources.cpus_per_trial + 1e-9))
-    cap = sweep.spec.resources.max_concurrent_trials
-    return max(1, min(n, cap if cap is not None else n, len(sweep.trials)))
+    (:func:`trials_at_a_time`), no more than its trials, at least one (a trial that reserves more CPUs than the
+    machine has runs alone, oversubscribed)."""
+    return max(1, min(trials_at_a_time(sweep, machine_cpus), len(sweep.trials)))
 
 
 def mean_calibration(calibrations: list[Calibration]) -> Calibration:
@@ -472,10 +478,8 @@ class SweepEstimate:
         return (sum(self.trial_walls_s().values()) + extra) * self.cpus_per_trial / 3600.0
 
     def slots(self, cpus: float) -> int:
-        """Trials at a time on ``cpus`` CPUs (0 if one trial does not fit)."""
-        n = int(math.floor(cpus / self.cpus_per_trial + 1e-9))
-        cap = self.sweep.spec.resources.max_concurrent_trials
-        return min(n, cap) if cap is not None else n
+        """Trials at a time on ``cpus`` CPUs (:func:`trials_at_a_time`)."""
+        return trials_at_a_time(self.sweep, cpus)
 
     def wall_s(self, cpus: float) -> float:
         """The sweep's wall time (s) on ``cpus`` CPUs, trials in sweep order as slots free up."""
@@ -616,7 +620,7 @@ def estimate_sweep(
     sweep: ValidatedSweep, iterations: int = DEFAULT_ITERATIONS, say: Callable[[str], None] = print
 ) -> SweepEstimate:
     """Calibrate every variant of ``sweep``, one after the other, each with as many calibration trials at once as
-    the sweep runs at a time on this machine (:func:`concurrent_calibrations`: trials that share the cores run
+    the sweep runs at a time on this machine (:func:`concurrent_calibrations`: trials that share the cores can run
     slower than one alone); Ray is started here if not running, and stopped again. With
     ``resources.reuse_processes`` each calibration after the first resets the previous one's processes."""
     import ray

@@ -444,11 +444,18 @@ def _also_reports(
     return also
 
 
-def _ablation_table(path: Path) -> list[str]:
-    """The grid table of an ablation section (``ablation.csv`` of the report): one row per (k, N) cell."""
+def _ablation_lines(path: Path, metric: str) -> list[str]:
+    """An ablation section's page lines for ``metric`` from its ``ablation.csv``: the grid table, then the
+    verdicts."""
     import pandas as pd
 
     table = pd.read_csv(path)
+    return _ablation_table(table) + [""] + _ablation_verdicts(table, metric)
+
+
+def _ablation_table(table: Any) -> list[str]:
+    """The grid table of an ablation section (the report's ``ablation.csv`` as a frame): one row per (k, N)
+    cell."""
     several = table[["task", "algorithm"]].drop_duplicates().shape[0] > 1  # then each row names its grid
     lines = ["| k (replan_every) | N (num_basis) | median | std | runs |", "|---:|---:|---:|---:|---:|"]
     if several:
@@ -462,11 +469,8 @@ def _ablation_table(path: Path) -> list[str]:
     return lines
 
 
-def _ablation_verdicts(path: Path, metric: str) -> list[str]:
+def _ablation_verdicts(table: Any, metric: str) -> list[str]:
     """One :func:`ablation_verdict` bullet per (task, algorithm) grid of ``ablation.csv`` (named where several)."""
-    import pandas as pd
-
-    table = pd.read_csv(path)
     groups = list(table.groupby(["task", "algorithm"], sort=False))
     if len(groups) == 1:
         return [f"- {ablation_verdict(table, metric)}"]
@@ -629,8 +633,7 @@ def write_page(docs: Path) -> Path:
         for fig in summary["figures"]:
             lines += [f"![{exp.title}](results/{name}/{fig})", ""]
         if exp.ablation:
-            grid = summary_file.parent / "ablation.csv"
-            lines += _ablation_table(grid) + [""] + _ablation_verdicts(grid, exp.metric)
+            lines += _ablation_lines(summary_file.parent / "ablation.csv", exp.metric)
         else:
             lines += [line for line in [_at_steps_line(final, "every label")] if line]
             lines += _iqm_table(iqm) + [""] + _verdicts(exp, iqm, exp.metric)
@@ -651,8 +654,7 @@ def write_page(docs: Path) -> Path:
             for fig in also["figures"]:
                 lines += [f"![{exp.title}, {metric}](results/{name}/{metric_slug(metric)}/{fig})", ""]
             if exp.ablation:
-                grid = folder / "ablation.csv"
-                lines += _ablation_table(grid) + [""] + _ablation_verdicts(grid, metric)
+                lines += _ablation_lines(folder / "ablation.csv", metric)
                 continue
             lines += _iqm_table(also_iqm) + [""]
             lines += [line.replace("- ", f"- On `{metric}`: ", 1) for line in _verdicts(exp, also_iqm, metric)]

@@ -165,10 +165,10 @@ def test_an_ablation_table_of_several_grids_names_each_and_judges_each(tmp_path)
     one = _grid({(5, 2): -10.0, (5, 4): -9.0, (100, 2): -20.0, (100, 4): -12.0})
     other = _grid({(5, 2): -10.0, (5, 4): -4.0, (100, 2): -20.0, (100, 4): -19.0}).assign(task="u")
     pd.concat([one, other]).to_csv(tmp_path / "ablation.csv", index=False)
-    table = results._ablation_table(tmp_path / "ablation.csv")
+    table = results._ablation_table(pd.read_csv(tmp_path / "ablation.csv"))
     assert (
         table[0].startswith("| task | algorithm | k (replan_every)") and "| u | mp3 | 100 | 4 | -19.000 |" in table[-1]
     )
-    t, u = results._ablation_verdicts(tmp_path / "ablation.csv", "eval/return")
+    t, u = results._ablation_verdicts(pd.read_csv(tmp_path / "ablation.csv"), "eval/return")
     assert t.startswith("- t, mp3: On `eval/return`") and ": in the paper's direction" in t
     assert u.startswith("- u, mp3: ") and "not in the paper's direction" in u
