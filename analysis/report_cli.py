@@ -19,7 +19,7 @@ from mp3rl.analysis.metrics import (
     DEFAULT_REPS,
 )
 from mp3rl.analysis.provenance import mixing_warnings
-from mp3rl.analysis.report import write_report
+from mp3rl.analysis.report import write_report, write_tables
 from mp3rl.analysis.report_tables import DEFAULT_METRIC, DEFAULT_POI_REPS, file_slug
 
 
@@ -75,6 +75,11 @@ def _parser() -> argparse.ArgumentParser:
         "compared at the same env steps)",
     )
     parser.add_argument(
+        "--tables-only",
+        action="store_true",
+        help="write the tables (CSV) alone, without the figures and the page: the same numbers, for a check",
+    )
+    parser.add_argument(
         "--poi-reps",
         type=int,
         default=DEFAULT_POI_REPS,
@@ -127,6 +132,21 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             return fail(f"--compare: unknown labels {unknown}; labels in the sweeps: {labels}")
     out = Path(args.out) if args.out else Path("reports") / "+".join(file_slug(s) for s in args.sweeps)
+    if args.tables_only:
+        write_tables(
+            data,
+            out,
+            args.metric,
+            reps=args.reps,
+            seed=args.seed,
+            confidence=args.confidence,
+            grid_points=args.grid_points,
+            compare=args.compare,
+            poi_reps=args.poi_reps,
+            at_steps=args.at_steps,
+        )
+        print(f"mp3rl report: wrote the tables to {out}{' (partial sweep)' if data.partial else ''}")
+        return 0
     index = write_report(
         data,
         out,

@@ -21,8 +21,8 @@ laptop scale): step 2 also reports each of them into ``docs/results/<sweep>/<met
 
 ``--only NAME`` restricts the run to some experiments. ``--no-run`` runs nothing: it recomputes step 2 of every
 section that has a raw record from the record alone (no MLflow store needed) and rewrites the page. ``--check``
-recomputes them the same way in a scratch folder and fails on any table line or page line that differs from the
-committed one, or on a section without a record. ``--recheck`` reruns, for every section made on another commit
+recomputes them the same way in a scratch folder (the tables alone: ``mp3rl report --tables-only``, no figures) and
+fails on any table line or page line that differs from the committed one, or on a section without a record. ``--recheck`` reruns, for every section made on another commit
 than this tree's, its first run from the record (``mp3rl reproduce``) and puts the outcome on the page: identical,
 or the first env step and metric that differ.
 """
@@ -209,11 +209,18 @@ def _store_uri(workdir: Path) -> str:
     return f"sqlite:///{(workdir / 'mlflow.db').resolve()}"
 
 
-def _report(names: list[str], metric: str, report_dir: Path, workdir: Path, what: str) -> None:
-    """``mp3rl report NAMES --metric METRIC --out REPORT_DIR`` on the store of ``workdir``; ``SystemExit`` naming
-    ``what`` if it fails."""
-    cmd = [*_CLI, "report", *names, "--metric", metric, "--out", str(report_dir), "--tracking-uri", _store_uri(workdir)]
-    code = _run(cmd, workdir)
+def _report(
+    names: list[str], metric: str, report_dir: Path, workdir: Path, what: str, tables_only: bool = False
+) -> None:
+    """``mp3rl report NAMES --metric METRIC --out REPORT_DIR`` on the store of ``workdir`` (with ``--tables-only``
+    for a check), run in this process: a report reads only the store it is given; ``SystemExit`` naming ``what``
+    if it fails."""
+    from mp3rl.analysis.report_cli import main as report_main
+
+    args = [*names, "--metric", metric, "--out", str(report_dir), "--tracking-uri", _store_uri(workdir)]
+    args += ["--tables-only"] if tables_only else []
+    print("$ mp3rl report " + " ".join(args), flush=True)
+    code = report_main(args)
     if code != 0:
         raise SystemExit(f"mp3rl results: {what} of {names[0]} failed (exit {code})")
 
@@ -248,12 +255,13 @@ TABLES = ("final_metrics.csv", "curves.csv", "final_per_task.csv")
 ABLATION_TABLES = ("ablation.csv",)
 
 
-def write_outputs(exp: Experiment, workdir: Path, out: Path) -> dict:
+def write_outputs(exp: Experiment, workdir: Path, out: Path, tables_only: bool = False) -> dict:
     """Step 2 for one experiment from the store of ``workdir``: the reports, their figures and tables copied to
-    ``out``. Returns ``{"figures": [...], "complete": bool, "also": {...}}`` for the summary."""
+    ``out``. Returns ``{"figures": [...], "complete": bool, "also": {...}}`` for the summary. ``tables_only``:
+    the tables alone (a check of the numbers), ``out``'s figures kept as they are."""
     names = _names(exp)
     report_dir = workdir / "reports" / names[0]
-    _report(names, exp.metric, report_dir, workdir, "the report")
+    _report(names, exp.metric, report_dir, workdir, "the report", tables_only)
     out.mkdir(parents=True, exist_ok=True)
     for png in sorted(report_dir.glob("*.png")):  # learning curves; with several tasks, aggregate and profile
         if png.name.startswith(FIGURES):
@@ -265,13 +273,13 @@ def write_outputs(exp: Experiment, workdir: Path, out: Path) -> dict:
             (p.name for p in out.glob("*.png") if p.name.startswith(FIGURES)),
             key=lambda n: (next(i for i, f in enumerate(FIGURES) if n.startswith(f)), n),
         ),
-        "complete": "(partial)" not in (report_dir / "index.html").read_text(),
+        "complete": tables_only or "(partial)" not in (report_dir / "index.html").read_text(),
     }
     if exp.also_metrics:
-        written["also"] = _also_reports(exp.also_metrics, names, workdir, out, exp.ablation)
+        written["also"] = _also_reports(exp.also_metrics, names, workdir, out, exp.ablation, tables_only)
     if exp.main_alone and exp.extra_sweeps:
         alone_dir = workdir / "reports" / f"{names[0]}-{ALONE}"
-        _report(names[:1], exp.metric, alone_dir, workdir, "the main file's report")
+        _report(names[:1], exp.metric, alone_dir, workdir, "the main file's report", tables_only)
         folder = out / ALONE
         folder.mkdir(parents=True, exist_ok=True)
         for png in sorted(alone_dir.glob("learning_curves_*.png")):
@@ -322,17 +330,18 @@ def _machine() -> str:
     return machine_description()
 
 
-def rebuild_from_record(exp: Experiment, docs: Path, scratch: Path) -> None:
+def rebuild_from_record(exp: Experiment, docs: Path, scratch: Path, tables_only: bool = False) -> None:
     """Step 2 again from the section's committed record alone (no MLflow store of the sweeps): the record restored
     into a fresh store under ``scratch``, the reports computed from it, tables and figures written to the section's
-    folder of ``docs``; the summary's figure lists follow."""
+    folder of ``docs``; the summary's figure lists follow. ``tables_only``: the tables alone (the numbers that
+    ``--check`` compares), the folder's figures kept."""
     from mp3rl.platform.results_record import restore_record
 
     name = _names(exp)[0]
     out = docs / "results" / name
     scratch.mkdir(parents=True, exist_ok=True)
     restore_record(out, _store_uri(scratch))
-    written = write_outputs(exp, scratch, out)
+    written = write_outputs(exp, scratch, out, tables_only)
     summary_file = _summary_path(docs, name)
     summary = json.loads(summary_file.read_text())
     summary.update({k: v for k, v in written.items() if k != "complete"})
@@ -361,7 +370,7 @@ def check_page(docs: Path, only: Sequence[str] | None = None) -> list[str]:
             if not has_record(folder):
                 problems.append(f"{name}: no raw record ({folder}/runs.parquet): its numbers cannot be checked")
                 continue
-            rebuild_from_record(exp, copy, Path(tmp) / "stores" / name)
+            rebuild_from_record(exp, copy, Path(tmp) / "stores" / name, tables_only=True)
             for table in sorted(p.relative_to(folder) for p in folder.rglob("*.csv")):
                 problems += _differences(f"{name}/{table}", folder / table, copy / "results" / name / table)
         problems += _differences("results.md", docs / "results.md", write_page(copy))
@@ -422,7 +431,12 @@ def _differences(what: str, committed: Path, recomputed: Path) -> list[str]:
 
 
 def _also_reports(
-    metrics: Sequence[str], names: list[str], workdir: Path, out: Path, ablation: bool = False
+    metrics: Sequence[str],
+    names: list[str],
+    workdir: Path,
+    out: Path,
+    ablation: bool = False,
+    tables_only: bool = False,
 ) -> dict[str, dict]:
     """``mp3rl report --metric M`` for each further metric; figure and ``final_metrics.csv`` (for an ablation
     section the heat map and ``ablation.csv``) copied to ``out/<slug>/``. Returns ``{metric: {"figures": [...]}}``
@@ -432,7 +446,7 @@ def _also_reports(
     for metric in metrics:
         slug = metric_slug(metric)
         report_dir = workdir / "reports" / f"{names[0]}-{slug}"
-        _report(names, metric, report_dir, workdir, f"the {metric} report")
+        _report(names, metric, report_dir, workdir, f"the {metric} report", tables_only)
         folder = out / slug
         folder.mkdir(parents=True, exist_ok=True)
         for png in sorted(report_dir.glob("*.png")):

@@ -186,6 +186,21 @@ def test_same_seed_gives_the_same_tables(synthetic_store):
         pd.testing.assert_frame_equal(getattr(first, name), getattr(again, name))
 
 
+def test_tables_only_writes_the_full_reports_csv_files_byte_for_byte_and_nothing_else(
+    report_dir, synthetic_store, tmp_path
+):
+    """``--tables-only`` (what ``mp3rl results --check`` compares): the same CSV files as the full report of the
+    same flags, identical bytes, and no figure or page."""
+    out = tmp_path / "tables"
+    args = ["demo", "mw", "abl", "--metric", METRIC, "--tracking-uri", synthetic_store.uri, "--reps", REPS]
+    assert main([*args, "--poi-reps", "100", "--seed", "3", "--out", str(out), "--tables-only"]) == 0
+    written = sorted(p.name for p in out.iterdir())
+    assert written == sorted(p.name for p in report_dir.glob("*.csv"))
+    assert "ablation.csv" in written and "final_metrics.csv" in written
+    for name in written:
+        assert (out / name).read_bytes() == (report_dir / name).read_bytes(), name
+
+
 def test_an_experiment_of_many_tasks_gets_the_aggregate_only_and_compare_picks_the_pairs(synthetic_store):
     data = load_runs("mw", METRIC, tracking_uri=synthetic_store.uri)
     tables = compute_tables(
