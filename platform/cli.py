@@ -28,6 +28,7 @@ BENCHMARKS = {
     "iteration": "mp3rl.platform.bench.iteration",
     "tracking": "mp3rl.platform.bench.tracking",
     "learner": "mp3rl.platform.bench.learner",
+    "end-to-end": "mp3rl.platform.bench.end_to_end",
     "chaos": "mp3rl.platform.bench.chaos",
     "checkpoint": "mp3rl.platform.bench.checkpoint",
     "kernels": "mp3rl.platform.bench.kernels",
@@ -173,7 +174,9 @@ def train_sweep_document(args: argparse.Namespace) -> dict[str, Any]:
         "algorithms": [{"algorithm": args.algorithm, "overrides": overrides}],
         "seeds": [args.seed],
         "budget": {"env_steps": args.env_steps},
-        "evaluation": {"every": args.eval_every, "episodes": args.eval_episodes},
+        # evaluation.video only when turned off, so that a default command's sweep document stays what it was
+        "evaluation": {"every": args.eval_every, "episodes": args.eval_episodes}
+        | ({"video": False} if args.no_video else {}),
         "resources": resources,
         "checkpoint": {"every": args.checkpoint_every},
         "tracking_uri": args.tracking_uri,
@@ -420,6 +423,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--learner-cpus", type=float, default=1.0)
     p.add_argument("--eval-every", type=int, default=1, help="evaluate every N iterations")
     p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument(
+        "--no-video",
+        action="store_true",
+        help="no evaluation video at the end of the trial (the sweep key evaluation.video: false)",
+    )
     p.add_argument("--checkpoint-every", type=int, default=5, help="checkpoint every N iterations")
     p.add_argument("--tracking-uri", default=None)
     p.add_argument("--storage-path", default="runs", help="checkpoint folder root (default runs/)")

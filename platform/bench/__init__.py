@@ -11,6 +11,7 @@ per subject.
     sweep_overhead  the platform's cost per trial, the driver's memory over a long sweep, the report on 8,000 runs
     iteration       the demo's time per iteration, evaluation in sequence vs overlapped with the next update
     learner         each method's update per iteration at its preset beside a plain torch loop, the FLOP floor, SB3
+    end_to_end      ``mp3rl train`` against SB3's ``learn()`` as whole programs (PPO, SAC), and Ray's part of it
 
 Tools (not run by ``all``): ``paired`` (``mp3rl bench paired``: one benchmark, base revision vs this tree) and
 ``peer`` (``mp3rl bench peer``: mp3rl's PPO / SAC against Stable-Baselines3's). ``page`` runs them for the CLI and,

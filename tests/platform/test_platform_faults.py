@@ -272,6 +272,20 @@ def test_train_default_name_separates_tasks_and_overrides():
     assert len(long) == 100 and long.startswith("train-mp3-xxx") and long[-21:-8] == "xx-seed12-set"
 
 
+def test_train_no_video_turns_the_video_off_and_the_default_document_is_unchanged():
+    """``--no-video`` is ``evaluation.video: false`` in the trial's sweep document; without it the document has no
+    video key (the key's default, on), so a default command's document and its record stay what they were."""
+    base = ["train", "--algorithm", "ppo", "--task", "mp3rl/Reacher5d-v0", "--env-steps", "16000"]
+    default = cli.train_sweep_document(cli.build_parser().parse_args(base))
+    off = cli.train_sweep_document(cli.build_parser().parse_args([*base, "--no-video"]))
+    assert default["evaluation"] == {"every": 1, "episodes": 10}
+    assert off["evaluation"] == {"every": 1, "episodes": 10, "video": False}
+    from mp3rl.platform.sweep_spec import validate_sweep
+
+    assert validate_sweep(off).spec.evaluation.video is False
+    assert validate_sweep(default).spec.evaluation.video is True
+
+
 def test_resume_says_in_one_line_that_trials_without_results_are_pending(ray_address, workdir):
     """Driver killed while trial 1 of 2 runs (one at a time), before Tune wrote out its result files (removed here
     to make that certain): Tune's restore logs FileNotFoundError('Could not fetch metrics ...') for it; resume says
