@@ -90,15 +90,69 @@ def open_sqlite_store(uri: str, wait_s: float = 60.0) -> None:
                 pass
         finally:
             building.unlink(missing_ok=True)
+    _wait_until_built(path, wait_s)
     deadline = time.monotonic() + wait_s
     while True:
         try:
             MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
             return
         except Exception as err:
-            if time.monotonic() > deadline or not any(text in str(err) for text in _STORE_BEING_BUILT):
+            # with every table there, the other process's last migration steps may still be running: MLflow then
+            # calls the schema out of date, which an old store whose file nobody writes to stays
+            finishing = "out-of-date database schema" in str(err) and _written_within(path, _TABLES_AT_REST_S)
+            if time.monotonic() > deadline or not (finishing or any(t in str(err) for t in _STORE_BEING_BUILT)):
                 raise
             time.sleep(0.5)
+
+
+#: Seconds a store's tables must stay as they are, short of MLflow's full set, before the store counts as not being
+#: built (a foreign or damaged SQLite file): MLflow's migration steps of a new store follow each other much faster.
+_TABLES_AT_REST_S = 5.0
+
+
+def _wait_until_built(path: Path, wait_s: float) -> None:
+    """Wait while another process creates the tables of the SQLite store at ``path`` (some of MLflow's tables still
+    missing, and their set still growing), up to ``wait_s`` seconds. MLflow's own test, on every open of a store, is
+    whether all its tables exist, and if not it runs all its migrations; opening the store meanwhile would run them
+    a second time beside the other process's, and either process could then fail ("table ... already exists", a
+    column the other one just dropped)."""
+    import mlflow.store.db.utils  # noqa: F401  (registers every ORM table of MLflow's schema on Base)
+    from mlflow.store.db.base_sql_model import Base
+
+    wanted = set(Base.metadata.tables)
+    deadline = time.monotonic() + wait_s
+    seen: frozenset[str] | None = None
+    since = time.monotonic()
+    while path.exists() and time.monotonic() < deadline:
+        tables = _table_names(path)
+        if tables is None or wanted <= tables:
+            return  # no SQLite database (opening it gives MLflow's own answer), or complete
+        if tables != seen:
+            seen, since = tables, time.monotonic()
+        elif time.monotonic() - since > _TABLES_AT_REST_S:
+            return  # not growing: nobody is building it, and MLflow's open will create what is missing
+        time.sleep(0.1)
+
+
+def _written_within(path: Path, seconds: float) -> bool:
+    """Whether the file at ``path`` (or its SQLite journal) was modified within the last ``seconds``."""
+    files = (path, path.with_name(path.name + "-journal"), path.with_name(path.name + "-wal"))
+    return any(f.exists() and time.time() - f.stat().st_mtime < seconds for f in files)
+
+
+def _table_names(path: Path) -> frozenset[str] | None:
+    """The tables of the SQLite file at ``path`` (empty while it is locked); ``None`` for a file that is no SQLite
+    database."""
+    import contextlib
+    import sqlite3
+
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=1.0)) as db:
+            return frozenset(row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'"))
+    except sqlite3.OperationalError:
+        return frozenset()  # database is locked: being written right now
+    except sqlite3.DatabaseError:
+        return None
 
 
 def ensure_experiment(uri: str, name: str) -> str:

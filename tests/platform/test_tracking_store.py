@@ -69,3 +69,63 @@ def test_a_new_store_opened_by_a_sweep_and_a_plain_client_at_once(tmp_path, plai
     answers = _race(tmp_path, plain_waits_for_the_file=plain_waits_for_the_file)
     assert answers == ["ok"] * (2 * ROUNDS), answers
     assert not list(tmp_path.glob("*/.*building"))  # no temporary store left behind
+
+
+def _complete_store(tmp_path: Path) -> Path:
+    from mlflow.tracking import MlflowClient
+
+    path = tmp_path / "complete.db"
+    MlflowClient(tracking_uri=f"sqlite:///{path}").search_experiments(max_results=1)
+    return path
+
+
+def test_a_store_being_built_is_waited_for_until_every_table_is_there(tmp_path, monkeypatch):
+    """The wait before the first open: a store whose tables are still appearing (another process's migrations)
+    is waited for until MLflow's whole set is there; one whose partial set stays put, or a file that is no SQLite
+    database, is not waited for beyond the rest time."""
+    import sqlite3
+    import threading
+    import time
+
+    from mp3rl.platform import tracking
+
+    complete = _complete_store(tmp_path)
+    with sqlite3.connect(complete) as db:
+        tables = [r[0] for r in db.execute("SELECT sql FROM sqlite_master WHERE type = 'table' AND sql IS NOT NULL")]
+    monkeypatch.setattr(tracking, "_TABLES_AT_REST_S", 0.5)
+
+    growing = tmp_path / "growing.db"
+    sqlite3.connect(growing).close()
+    done = threading.Event()
+
+    def build():  # one table every 0.05 s, as a migration does (faster than the rest time)
+        for statement in tables:
+            with sqlite3.connect(growing) as db:
+                db.execute(statement)
+            time.sleep(0.05)
+        done.set()
+
+    builder = threading.Thread(target=build)
+    builder.start()
+    tracking._wait_until_built(growing, wait_s=60)
+    import mlflow.store.db.utils  # noqa: F401  (every ORM table registered)
+    from mlflow.store.db.base_sql_model import Base
+
+    assert set(Base.metadata.tables) <= tracking._table_names(growing)  # returned only once all were there
+    builder.join()
+    assert done.is_set()
+
+    at_rest = tmp_path / "partial.db"
+    with sqlite3.connect(at_rest) as db:
+        db.execute(tables[0])
+    start = time.monotonic()
+    tracking._wait_until_built(at_rest, wait_s=60)
+    assert 0.4 < time.monotonic() - start < 5
+
+    foreign = tmp_path / "notes.db"
+    foreign.write_text("not a database, " * 100)
+    start = time.monotonic()
+    tracking._wait_until_built(foreign, wait_s=60)
+    tracking._wait_until_built(complete, wait_s=60)
+    tracking._wait_until_built(tmp_path / "absent.db", wait_s=60)
+    assert time.monotonic() - start < 0.5
