@@ -39,24 +39,24 @@ def synthetic_run_data(
                 ceiling = np.clip(rng.normal(1.0 - difficulty * (0.5 + 0.2 * li), 0.15), 0.0, 1.0)
                 values = ceiling / (1 + np.exp(-10 * (steps / budget - 0.4)))
                 runs.append(
-                    (
-                        "bench",
-                        run_id,
-                        f"{label}/{task}/seed{s}",
-                        "FINISHED",
-                        label,
-                        label,
-                        task,
-                        "metaworld",
-                        s,
-                        float(budget),
-                        float(budget),
-                        True,
-                        False,
-                        None,
-                        None,
-                        0,
-                    )
+                    {
+                        "sweep": "bench",
+                        "run_id": run_id,
+                        "run_name": f"{label}/{task}/seed{s}",
+                        "status": "FINISHED",
+                        "algorithm": label,
+                        "label": label,
+                        "task": task,
+                        "experiment": "metaworld",
+                        "seed": s,
+                        "budget_env_steps": float(budget),
+                        "reached_env_steps": float(budget),
+                        "complete": True,
+                        "failed": False,
+                        "start_time": 0,
+                        "commit": "bench",  # one program made every run: no provenance warning
+                        "dirty": "false",
+                    }
                 )
                 history.extend(
                     (
@@ -74,7 +74,7 @@ def synthetic_run_data(
                     )
                     for step, value in zip(steps, values)
                 )
-    runs_frame = pd.DataFrame(runs, columns=list(RUN_COLUMNS))
+    runs_frame = pd.DataFrame(runs).reindex(columns=list(RUN_COLUMNS))  # the columns a store has and these lack: empty
     runs_frame["seed"] = runs_frame["seed"].astype("Int64")
     return RunData(runs=runs_frame, history=pd.DataFrame(history, columns=list(TIDY_COLUMNS)), metrics=(METRIC,))
 

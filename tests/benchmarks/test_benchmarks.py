@@ -93,6 +93,20 @@ def test_projections_benchmark_runs_and_prints_rows(capsys):
         bench.main(["--kinds", "dense"])
 
 
+def test_analysis_benchmark_runs_on_the_loaders_run_table_and_prints_its_figures(capsys):
+    """A small synthetic store through every step of the report (its run table has the loader's columns, so a
+    column added to the loader cannot leave the benchmark behind); the IQMs follow the labels' ceilings."""
+    import re
+
+    from mp3rl.platform.bench import analysis as bench
+
+    bench.main(["--labels", "2", "--tasks", "3", "--seeds", "3", "--evals", "5", "--reps", "50"])
+    out = capsys.readouterr().out
+    assert {"analysis.write_report_cpu_s", "analysis.probability_of_improvement_cpu_s"} <= set(_figures(out))
+    iqm = {label: float(v) for label, v in re.findall(r"IQM (algo\d): ([-\d.]+) \[", out)}
+    assert set(iqm) == {"algo0", "algo1"} and iqm["algo0"] > iqm["algo1"]
+
+
 @pytest.mark.full  # two demo sweeps (Ray started and stopped by the benchmark): about two minutes
 def test_iteration_benchmark_runs_both_settings_and_prints_ratios(capsys):
     from mp3rl.platform.bench import iteration as bench
