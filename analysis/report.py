@@ -149,10 +149,19 @@ def write_report(
     ``videos``: embed one evaluation video per label and task (the runs' ``evaluation/video.mp4`` artifacts, see
     ``mp3rl render``, read from ``tracking_uri``, the store of ``data``), with the trajectory figure of MP policies.
     """
-    tables, csv_files = _tables_written(
-        data, out_dir, metric, reps, seed, confidence, grid_points, compare, poi_reps, at_steps
+    tables = compute_tables(
+        data,
+        metric,
+        reps=reps,
+        seed=seed,
+        confidence=confidence,
+        grid_points=grid_points,
+        compare=compare,
+        poi_reps=poi_reps,
+        at_steps=at_steps,
     )
     out = Path(out_dir)
+    csv_files = _write_csv_files(tables, out)
     provenance = csv_files["provenance"]
     sweeps = sorted(data.runs["sweep"].unique()) if len(data.runs) else []
     ci = f"{confidence:.0%}"
@@ -181,59 +190,19 @@ def write_report(
     return index
 
 
-def write_tables(
-    data: RunData,
-    out_dir: str | Path,
-    metric: str = DEFAULT_METRIC,
-    reps: int = DEFAULT_REPS,
-    seed: int = 0,
-    confidence: float = DEFAULT_CONFIDENCE,
-    grid_points: int = DEFAULT_GRID_POINTS,
-    compare: Sequence[tuple[str, str]] | None = None,
-    poi_reps: int | None = DEFAULT_POI_REPS,
-    at_steps: int | None = None,
-) -> ReportTables:
+def write_tables(data: RunData, out_dir: str | Path, metric: str = DEFAULT_METRIC, **options: Any) -> ReportTables:
     """The tables of :func:`write_report` alone, as ``out_dir/<name>.csv`` (the same files, the same numbers),
-    without its figures and page: what a check of the numbers needs. Returns them."""
-    return _tables_written(data, out_dir, metric, reps, seed, confidence, grid_points, compare, poi_reps, at_steps)[0]
-
-
-def _tables_written(
-    data: RunData,
-    out_dir: str | Path,
-    metric: str,
-    reps: int,
-    seed: int,
-    confidence: float,
-    grid_points: int,
-    compare: Sequence[tuple[str, str]] | None,
-    poi_reps: int | None,
-    at_steps: int | None,
-) -> tuple[ReportTables, dict[str, pd.DataFrame]]:
-    """:func:`compute_tables`, each table and the provenance table written as ``out_dir/<name>.csv``; returns the
-    tables and the written frames by name."""
-    tables = compute_tables(
-        data,
-        metric,
-        reps=reps,
-        seed=seed,
-        confidence=confidence,
-        grid_points=grid_points,
-        compare=compare,
-        poi_reps=poi_reps,
-        at_steps=at_steps,
-    )
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    csv_files = _write_csv_files(tables, out)
-    provenance = provenance_table(tables.runs)
-    provenance.to_csv(out / "provenance.csv", index=False)
-    csv_files["provenance"] = provenance
-    return tables, csv_files
+    without its figures and page: what a check of the numbers needs. ``options``: the keyword arguments of
+    :func:`compute_tables` (``reps``, ``seed``, ``confidence``, ``grid_points``, ``compare``, ``poi_reps``,
+    ``at_steps``). Returns the tables."""
+    tables = compute_tables(data, metric, **options)
+    _write_csv_files(tables, Path(out_dir))
+    return tables
 
 
 def _write_csv_files(tables: ReportTables, out: Path) -> dict[str, pd.DataFrame]:
-    """Every table as ``out/<name>.csv``; returns them by name."""
+    """Every table and the provenance table as ``out/<name>.csv`` (``out`` created); returns them by name."""
+    out.mkdir(parents=True, exist_ok=True)
     csv_files = {
         "runs": tables.runs,
         "final_metrics": tables.final_metrics,
@@ -242,6 +211,7 @@ def _write_csv_files(tables: ReportTables, out: Path) -> dict[str, pd.DataFrame]
         "profiles": tables.profiles,
         "probability_of_improvement": tables.improvement,
         "ablation": tables.ablation,
+        "provenance": provenance_table(tables.runs),
     }
     for name, frame in csv_files.items():
         frame.to_csv(out / f"{name}.csv", index=False)

@@ -132,35 +132,21 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             return fail(f"--compare: unknown labels {unknown}; labels in the sweeps: {labels}")
     out = Path(args.out) if args.out else Path("reports") / "+".join(file_slug(s) for s in args.sweeps)
+    options = {
+        "reps": args.reps,
+        "seed": args.seed,
+        "confidence": args.confidence,
+        "grid_points": args.grid_points,
+        "compare": args.compare,
+        "poi_reps": args.poi_reps,
+        "at_steps": args.at_steps,
+    }
     if args.tables_only:
-        write_tables(
-            data,
-            out,
-            args.metric,
-            reps=args.reps,
-            seed=args.seed,
-            confidence=args.confidence,
-            grid_points=args.grid_points,
-            compare=args.compare,
-            poi_reps=args.poi_reps,
-            at_steps=args.at_steps,
-        )
+        write_tables(data, out, args.metric, **options)
         print(f"mp3rl report: wrote the tables to {out}{' (partial sweep)' if data.partial else ''}")
         return 0
     index = write_report(
-        data,
-        out,
-        args.metric,
-        reps=args.reps,
-        seed=args.seed,
-        confidence=args.confidence,
-        grid_points=args.grid_points,
-        compare=args.compare,
-        poi_reps=args.poi_reps,
-        videos=True,
-        tracking_uri=args.tracking_uri,
-        y_scale=args.y_scale,
-        at_steps=args.at_steps,
+        data, out, args.metric, videos=True, tracking_uri=args.tracking_uri, y_scale=args.y_scale, **options
     )
     print(f"mp3rl report: wrote {index}{' (partial sweep)' if data.partial else ''}")
     for line in mixing_warnings(data.runs):
