@@ -21,10 +21,10 @@ laptop scale): step 2 also reports each of them into ``docs/results/<sweep>/<met
 
 ``--only NAME`` restricts the run to some experiments. ``--no-run`` runs nothing: it recomputes step 2 of every
 section that has a raw record from the record alone (no MLflow store needed) and rewrites the page. ``--check``
-recomputes them the same way in a scratch folder (the tables alone: ``mp3rl report --tables-only``, no figures) and
-fails on any table line or page line that differs from the committed one, or on a section without a record. ``--recheck`` reruns, for every section made on another commit
-than this tree's, its first run from the record (``mp3rl reproduce``) and puts the outcome on the page: identical,
-or the first env step and metric that differ.
+recomputes them the same way in a scratch folder (the tables alone: ``mp3rl report --tables-only``, no figures)
+and fails on any table line or page line that differs from the committed one, or on a section without a record.
+``--recheck`` reruns, for every section made on another commit than this tree's, its first run from the record
+(``mp3rl reproduce``) and puts the outcome on the page: identical, or the first env step and metric that differ.
 """
 
 from __future__ import annotations

@@ -97,8 +97,8 @@ def open_sqlite_store(uri: str, wait_s: float = 60.0) -> None:
             MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
             return
         except Exception as err:
-            # with every table there, the other process's last migration steps may still be running: MLflow then
-            # calls the schema out of date, which an old store whose file nobody writes to stays
+            # with every table there, the other process's last migration steps may still be running, and MLflow
+            # then calls the schema out of date: retried only while the file is written to (an old store is not)
             finishing = "out-of-date database schema" in str(err) and _written_within(path, _TABLES_AT_REST_S)
             if time.monotonic() > deadline or not (finishing or any(t in str(err) for t in _STORE_BEING_BUILT)):
                 raise
