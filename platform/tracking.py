@@ -90,8 +90,8 @@ def open_sqlite_store(uri: str, wait_s: float = 60.0) -> None:
                 pass
         finally:
             building.unlink(missing_ok=True)
-    _wait_until_built(path, wait_s)
     deadline = time.monotonic() + wait_s
+    _wait_until_built(path, deadline)
     while True:
         try:
             MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
@@ -110,9 +110,9 @@ def open_sqlite_store(uri: str, wait_s: float = 60.0) -> None:
 _TABLES_AT_REST_S = 5.0
 
 
-def _wait_until_built(path: Path, wait_s: float) -> None:
+def _wait_until_built(path: Path, deadline: float) -> None:
     """Wait while another process creates the tables of the SQLite store at ``path`` (some of MLflow's tables still
-    missing, and their set still growing), up to ``wait_s`` seconds. MLflow's own test, on every open of a store, is
+    missing, and their set still growing), until ``deadline`` (``time.monotonic()``) at most. MLflow's own test, on every open of a store, is
     whether all its tables exist, and if not it runs all its migrations; opening the store meanwhile would run them
     a second time beside the other process's, and either process could then fail ("table ... already exists", a
     column the other one just dropped)."""
@@ -120,7 +120,6 @@ def _wait_until_built(path: Path, wait_s: float) -> None:
     from mlflow.store.db.base_sql_model import Base
 
     wanted = set(Base.metadata.tables)
-    deadline = time.monotonic() + wait_s
     seen: frozenset[str] | None = None
     since = time.monotonic()
     while path.exists() and time.monotonic() < deadline:

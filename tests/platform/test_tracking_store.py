@@ -107,7 +107,7 @@ def test_a_store_being_built_is_waited_for_until_every_table_is_there(tmp_path, 
 
     builder = threading.Thread(target=build)
     builder.start()
-    tracking._wait_until_built(growing, wait_s=60)
+    tracking._wait_until_built(growing, time.monotonic() + 60)
     import mlflow.store.db.utils  # noqa: F401  (every ORM table registered)
     from mlflow.store.db.base_sql_model import Base
 
@@ -119,13 +119,13 @@ def test_a_store_being_built_is_waited_for_until_every_table_is_there(tmp_path, 
     with sqlite3.connect(at_rest) as db:
         db.execute(tables[0])
     start = time.monotonic()
-    tracking._wait_until_built(at_rest, wait_s=60)
+    tracking._wait_until_built(at_rest, time.monotonic() + 60)
     assert 0.4 < time.monotonic() - start < 5
 
     foreign = tmp_path / "notes.db"
     foreign.write_text("not a database, " * 100)
     start = time.monotonic()
-    tracking._wait_until_built(foreign, wait_s=60)
-    tracking._wait_until_built(complete, wait_s=60)
-    tracking._wait_until_built(tmp_path / "absent.db", wait_s=60)
+    tracking._wait_until_built(foreign, time.monotonic() + 60)
+    tracking._wait_until_built(complete, time.monotonic() + 60)
+    tracking._wait_until_built(tmp_path / "absent.db", time.monotonic() + 60)
     assert time.monotonic() - start < 0.5
