@@ -30,7 +30,7 @@ from typing import Any
 import yaml
 
 from mp3rl.analysis import run_schema as schema
-from mp3rl.platform.tracking_writer import BackgroundWriter, TrackingWriteError
+from mp3rl.platform.tracking_writer import DEFAULT_MIN_INTERVAL_S, BackgroundWriter, TrackingWriteError
 
 
 def absolute_tracking_uri(sweep_uri: str | None) -> str:
@@ -208,10 +208,18 @@ class RunTracker:
         config: the resolved algorithm config as a nested dict; extra_tags: more ``mp3rl.*`` tags (experiment, replan trigger).
         background: metrics are written by the run's writer thread (``False``: each :meth:`log` writes before it
         returns, the platform's behaviour before the writer; benchmarks compare the two).
+        write_interval_s: the writer's least time between two calls (:data:`~.tracking_writer.DEFAULT_MIN_INTERVAL_S`).
     """
 
     def __init__(
-        self, uri: str, sweep: str, trial, config: dict[str, Any], extra_tags: dict[str, str], background: bool = True
+        self,
+        uri: str,
+        sweep: str,
+        trial,
+        config: dict[str, Any],
+        extra_tags: dict[str, str],
+        background: bool = True,
+        write_interval_s: float = DEFAULT_MIN_INTERVAL_S,
     ):
         self.uri, self.sweep, self.trial, self.config = uri, sweep, trial, config
         self.extra_tags = extra_tags
@@ -220,6 +228,7 @@ class RunTracker:
         self.run_id: str | None = None
         self.last_step = -1
         self.background = background
+        self.write_interval_s = write_interval_s
         self.writer: BackgroundWriter | None = None  # made with the first log() of a run
 
     # -------------------------------------------------------------------------------------------------- runs
@@ -323,7 +332,7 @@ class RunTracker:
                 self.client.log_batch(self.run_id, metrics=metrics[i : i + 1000])
                 continue
             if self.writer is None or self.writer.run_id != self.run_id:
-                self.writer = BackgroundWriter(self.client, self.run_id)
+                self.writer = BackgroundWriter(self.client, self.run_id, min_interval_s=self.write_interval_s)
             self.writer.submit(metrics[i : i + 1000])
         return written
 

@@ -7,6 +7,12 @@ few calls as MLflow's batch limit allows (:data:`MAX_METRICS_PER_CALL` metrics p
 up with any iteration rate above ``metrics per iteration / 1000`` calls per round trip, however slow the server
 answers: with 40 metrics an iteration and a server that takes 1 s per call, 25 iterations a second.
 
+Calls are at least ``min_interval_s`` apart (:data:`DEFAULT_MIN_INTERVAL_S`): what is handed over in between is sent
+as one call when the interval ends, a call fills up (:data:`MAX_METRICS_PER_CALL`) or a :meth:`~BackgroundWriter.flush`
+asks for it. A server's cost is mostly per call (request, transaction, the run's latest-metric rows), so a run that
+iterates every second costs the server a fifth of the calls; the price is a dashboard that is up to
+``min_interval_s`` behind the trial. Flushes (checkpoints, the run's end) never wait for the interval.
+
 Guarantees:
 
 * **order** - the thread is the run's only metric writer and sends batches in the order they were submitted; a
@@ -28,6 +34,7 @@ from __future__ import annotations
 
 import collections
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -36,6 +43,8 @@ MAX_METRICS_PER_CALL = 1000
 #: Batches (iterations' metrics) that may wait before :meth:`BackgroundWriter.submit` blocks: minutes of a trial's
 #: iterations, a few MiB of Metric objects.
 DEFAULT_MAX_PENDING = 256
+#: Seconds between the starts of two calls of one run's writer (0: each call as soon as the previous one is answered).
+DEFAULT_MIN_INTERVAL_S = 5.0
 
 
 class TrackingWriteError(RuntimeError):
@@ -51,15 +60,28 @@ class BackgroundWriter:
         client: anything with ``log_batch(run_id, metrics=[mlflow.entities.Metric])``.
         run_id: the MLflow run.
         max_pending: batches that may wait before :meth:`submit` blocks (>= 1).
+        min_interval_s: seconds between the starts of two calls (>= 0), unless a flush or a full call ends the wait.
     """
 
-    def __init__(self, client: Any, run_id: str, max_pending: int = DEFAULT_MAX_PENDING):
+    def __init__(
+        self,
+        client: Any,
+        run_id: str,
+        max_pending: int = DEFAULT_MAX_PENDING,
+        min_interval_s: float = DEFAULT_MIN_INTERVAL_S,
+    ):
         if max_pending < 1:
             raise ValueError(f"max_pending: expected >= 1 batches, got {max_pending}")
+        if not min_interval_s >= 0:
+            raise ValueError(f"min_interval_s: expected >= 0 seconds, got {min_interval_s}")
         self.client, self.run_id, self.max_pending = client, run_id, max_pending
+        self.min_interval_s = float(min_interval_s)
         self._cond = threading.Condition()
         self._waiting: collections.deque[list[Any]] = collections.deque()
+        self._waiting_metrics = 0  # metrics in self._waiting
         self._in_flight = 0  # batches taken by the thread and not yet acknowledged
+        self._flushes = 0  # callers inside flush(): the thread sends without waiting for the interval
+        self._next_call = 0.0  # time.monotonic() before which the thread does not start a call
         self._thread: threading.Thread | None = None
         self._error: TrackingWriteError | None = None
         self.calls = 0  # log_batch calls made (merged batches count once)
@@ -80,6 +102,9 @@ class BackgroundWriter:
                 self._cond.wait()
             self._raise_if_failed()
             self._waiting.append(list(metrics))
+            self._waiting_metrics += len(metrics)
+            if self._waiting_metrics >= MAX_METRICS_PER_CALL:
+                self._cond.notify_all()  # a full call need not wait for the interval
             if self._thread is None:
                 self._thread = threading.Thread(
                     target=self._drain, name=f"mlflow-writer-{self.run_id[:8]}", daemon=True
@@ -91,9 +116,14 @@ class BackgroundWriter:
         for good, :class:`TimeoutError` after ``timeout_s`` seconds (None: no limit; the client's retry budget bounds
         the wait)."""
         with self._cond:
-            done = self._cond.wait_for(
-                lambda: self._error is not None or not (self._waiting or self._in_flight), timeout_s
-            )
+            self._flushes += 1
+            self._cond.notify_all()  # end the thread's wait for the interval
+            try:
+                done = self._cond.wait_for(
+                    lambda: self._error is not None or not (self._waiting or self._in_flight), timeout_s
+                )
+            finally:
+                self._flushes -= 1
             self._raise_if_failed()
             if not done:
                 raise TimeoutError(
@@ -130,18 +160,31 @@ class BackgroundWriter:
         """Consecutive waiting batches, merged up to the per-call limit (called with the lock held)."""
         merged: list[Any] = []
         while self._waiting and len(merged) + len(self._waiting[0]) <= MAX_METRICS_PER_CALL:
-            merged.extend(self._waiting.popleft())
+            batch = self._waiting.popleft()
+            merged.extend(batch)
+            self._waiting_metrics -= len(batch)
             self._in_flight += 1
         return merged
+
+    def _wait_for_interval(self) -> None:
+        """Until ``min_interval_s`` after the previous call's start, a flush, or a full call (lock held)."""
+        while not (self._flushes or self._waiting_metrics >= MAX_METRICS_PER_CALL):
+            left = self._next_call - time.monotonic()
+            if left <= 0:
+                return
+            self._cond.wait(left)
 
     def _drain(self) -> None:
         while True:
             with self._cond:
+                if self._waiting:
+                    self._wait_for_interval()
                 metrics = self._take()
                 if not metrics:
                     self._thread = None  # a later submit starts a new thread
                     return
                 self._cond.notify_all()  # room in the queue for a blocked submit
+                self._next_call = time.monotonic() + self.min_interval_s
             try:
                 self.client.log_batch(self.run_id, metrics=metrics)
             except Exception as err:  # the client has retried what a retry can cure: this write failed for good
@@ -153,6 +196,7 @@ class BackgroundWriter:
                     )
                     self._error.__cause__ = err
                     self._waiting.clear()
+                    self._waiting_metrics = 0
                     self._in_flight = 0
                     self._thread = None
                     self._cond.notify_all()

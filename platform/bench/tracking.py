@@ -5,7 +5,8 @@
    and background writer): the run-creation burst (experiment lookup, ``create_run`` with the ``mp3rl.*`` tags,
    :data:`PARAMS` config params in batches of 100, ``config.yaml``, the overrides tag, ``layout.json``); then one
    batch of :data:`ITERATION_METRICS` metrics per iteration every ``--iteration-s`` seconds (evaluation metrics every
-   ``--eval-every``-th), a checkpoint every ``--checkpoint-every`` iterations (the tracker's flush, then one tag);
+   ``--eval-every``-th), sent by the run's writer at most once every ``--write-interval-s`` (the platform's 5 s; 0:
+   each call as soon as the previous one is answered), a checkpoint every ``--checkpoint-every`` iterations (the tracker's flush, then one tag);
    at the end the final checkpoint's upload (``--checkpoint-kb``) and ``FINISHED``. A trial runs
    ``--iterations`` iterations or ``--duration-s`` seconds of them after its run exists, whichever comes first; the
    whole load is cut off ``--duration-s`` + ``--grace-s`` after it started. Printed per trial count: MLflow calls/s (every attempt the retrying client made),
@@ -52,6 +53,7 @@ import numpy as np
 
 from mp3rl.analysis import run_schema as schema
 from mp3rl.platform.bench import figure
+from mp3rl.platform.tracking_writer import DEFAULT_MIN_INTERVAL_S
 
 #: The metrics of one iteration: the platform's own keys (:mod:`~mp3rl.analysis.run_schema`) and a PPO-family
 #: learner's, 40 in all (a trial's iteration logs 35-45 depending on the algorithm and its rollout actors).
@@ -277,6 +279,7 @@ def simulated_trial(
     checkpoint_kb: int,
     background: bool,
     start_gate: threading.Event,
+    write_interval_s: float = DEFAULT_MIN_INTERVAL_S,
 ) -> TrialResult:
     """One simulated trial (see the module docstring); never raises: a failure is in ``TrialResult.error``."""
     from mp3rl.platform.sweep_spec import TrialSpec
@@ -296,7 +299,9 @@ def simulated_trial(
     config = {"section": {f"key{j:02d}": j * 0.5 for j in range(PARAMS)}}
     rng = np.random.default_rng(index)
     start_gate.wait()
-    tracker = RunTracker(uri, sweep, trial, config, {schema.EXPERIMENT_TAG: "bench"}, background=background)
+    tracker = RunTracker(
+        uri, sweep, trial, config, {schema.EXPERIMENT_TAG: "bench"}, background, write_interval_s=write_interval_s
+    )
     tracker.client.inner = TimedClient(tracker.client.inner, stats)
     try:
         tracker.start()
@@ -377,10 +382,11 @@ def run_load(
     checkpoint_kb: int,
     background: bool = True,
     server_cpu: Any = None,
+    write_interval_s: float = DEFAULT_MIN_INTERVAL_S,
 ) -> dict[str, Any]:
     """``trials`` simulated trials at once against ``uri``, each in a new experiment; returns the figures.
     ``server_cpu``: a function giving the CPU seconds the server and its database have used so far (``None``: not
-    known), read before and after the trials."""
+    known), read before and after the trials. ``write_interval_s``: the trials' writers' least time between calls."""
     sweep = f"bench-tracking-{trials}-{os.getpid()}-{int(time.time())}"
     from mp3rl.platform.tracking import ensure_experiment
 
@@ -406,6 +412,7 @@ def run_load(
             checkpoint_kb,
             background,
             gate,
+            write_interval_s,
         )
         for i in range(trials)
     ]
@@ -456,6 +463,7 @@ def run_load(
             for name, lats in sorted(by_method.items(), key=lambda kv: -len(kv[1]))
         },
         "server_ms_per_call": 1000 * sum(server_s.values()) / max(1, len(calls)) if server0 else float("nan"),
+        "trial_s": loop_wall,
         "load_avg": os.getloadavg()[0],  # the machine's 1-minute load at the end: the run's last minute
     }
 
@@ -875,9 +883,11 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
         provenance(),
         "",
         f"`mp3rl bench tracking --skip delay,report --trials {','.join(str(r['trials']) for r in rows)} "
-        f"--iteration-s {args.iteration_s:g} --duration-s {args.duration_s:g}`; server: {served_by}. Each trial: the "
+        f"--iteration-s {args.iteration_s:g} --duration-s {args.duration_s:g} --write-interval-s "
+        f"{args.write_interval_s:g}`; server: {served_by}. Each trial: the "
         f"run-creation burst, {len(ITERATION_METRICS)} metrics every {args.iteration_s:g} s (+{len(EVAL_METRICS)} "
-        f"evaluation metrics every {args.eval_every}), a checkpoint (flush + tag) every {args.checkpoint_every} "
+        f"evaluation metrics every {args.eval_every}), handed to the run's writer, whose calls are at least "
+        f"{args.write_interval_s:g} s apart, a checkpoint (flush + tag) every {args.checkpoint_every} "
         f"iterations, a {args.checkpoint_kb} KiB final upload, FINISHED. Calls: every attempt of the retrying client; "
         "loop waits: the share of the trials' wall time spent in tracker calls (hand-overs, checkpoint flushes).",
         "",
@@ -898,7 +908,42 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
         lines.append(f"- {r['trials']} trials: {method_line(r)}")
         for line in r["errors"] + r["missing"][:3]:
             lines.append(f"- {r['trials']} trials: `{line}`")
+    capacity = [capacity_line(r, args.iteration_s, args.write_interval_s) for r in rows]
+    if any(capacity):
+        lines += [
+            "",
+            "### What one server holds",
+            "",
+            "From each row, the server's and its database's CPU per second of a trial's loop, and the trials that fill "
+            f"{100 * SERVER_SHARE:.0f} % of this machine's {os.cpu_count()} cores with it (the rule of "
+            "[cluster.md](cluster.md)); for iterations slower than the writer's interval each iteration is one call, "
+            "so a trial costs the row's CPU per call once per iteration:",
+            "",
+            *(line for line in capacity if line),
+        ]
     return "\n".join(lines)
+
+
+#: The share of a server's cores that its load should stay under, so that its queues stay short (a rule of thumb for
+#: a queue of requests; above it, waiting grows steeply).
+SERVER_SHARE = 0.7
+
+
+def capacity_line(r: dict[str, Any], iteration_s: float, write_interval_s: float) -> str:
+    """One Markdown bullet: the trials one server of this machine holds, from load row ``r`` ('' where the server's
+    CPU is not known: a server of the user's)."""
+    cpu_s = r["server_cpu_s"] + r["database_cpu_s"]
+    if not (cpu_s == cpu_s and r["trial_s"] > 0 and cpu_s > 0):
+        return ""
+    per_trial_s = cpu_s / r["trial_s"]  # CPU seconds per second of one trial's loop
+    cores = os.cpu_count() or 1
+    slow = [t for t in (5.0, 15.0, 60.0) if t >= max(iteration_s, write_interval_s)]
+    at_slow = ", ".join(f"~{SERVER_SHARE * cores * t / (r['server_ms_per_call'] / 1000):,.0f} at {t:g} s" for t in slow)
+    return (
+        f"- {r['trials']} trials: {1000 * per_trial_s:.1f} ms of CPU per trial-second, so ~"
+        f"{SERVER_SHARE * cores / per_trial_s:,.0f} trials at {iteration_s:g} s per iteration"
+        + (f"; {r['server_ms_per_call']:.1f} ms per call, so {at_slow} per iteration" if slow else "")
+    )
 
 
 def delay_section(res: dict[bool, dict[str, Any]]) -> str:
@@ -1009,6 +1054,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-every", type=int, default=1, help="iterations between evaluation metrics (1)")
     p.add_argument("--checkpoint-every", type=int, default=20, help="iterations between checkpoints (20)")
     p.add_argument("--checkpoint-kb", type=int, default=256, help="size of the final checkpoint's upload (256 KiB)")
+    p.add_argument(
+        "--write-interval-s",
+        type=float,
+        default=DEFAULT_MIN_INTERVAL_S,
+        help=f"the trials' writers' least seconds between calls ({DEFAULT_MIN_INTERVAL_S:g}, the platform's; 0: none)",
+    )
     p.add_argument("--sync", action="store_true", help="also measure synchronous writes (each log waits)")
     p.add_argument("--delay-s", type=float, default=1.0, help="seconds the proxy holds every call (1.0)")
     p.add_argument("--delay-rounds", type=int, default=1, help="rounds of (fast, delayed) trials (1)")
@@ -1048,7 +1099,7 @@ def main(argv: list[str] | None = None) -> int:
             bad.append(f"--{name.replace('_', '-')}: expected >= 1, got {getattr(args, name)}")
     if args.trial_iterations < 3:
         bad.append(f"--trial-iterations: expected >= 3 (the first and last are not timed), got {args.trial_iterations}")
-    for name in ("iteration_s", "duration_s", "grace_s", "delay_s"):
+    for name in ("iteration_s", "duration_s", "grace_s", "delay_s", "write_interval_s"):
         if getattr(args, name) < 0:
             bad.append(f"--{name.replace('_', '-')}: expected seconds >= 0, got {getattr(args, name)}")
     if args.workers is not None and args.workers < 1:
@@ -1096,6 +1147,7 @@ def main(argv: list[str] | None = None) -> int:
                             args.checkpoint_kb,
                             background,
                             server_cpu,
+                            args.write_interval_s,
                         )
                         rows.append(row)
                         print(

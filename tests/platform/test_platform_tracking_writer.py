@@ -20,9 +20,11 @@ class SlowStore:
     def __init__(self, delay_s=0.0, fail_on=None, error=None, gate=None):
         self.delay_s, self.fail_on, self.error, self.gate = delay_s, fail_on, error, gate
         self.calls: list[list[tuple[int, str]]] = []
+        self.started: list[float] = []  # time.monotonic() at each call's start
         self.attempts = 0
 
     def log_batch(self, run_id, metrics):
+        self.started.append(time.monotonic())
         self.attempts += 1
         if self.gate is not None:
             self.gate.wait()
@@ -50,6 +52,33 @@ def test_batches_are_handed_over_at_once_and_written_in_order_in_merged_calls():
     assert all(len(call) <= MAX_METRICS_PER_CALL for call in store.calls)
     assert len(store.calls) < 100 / 2  # batches that waited were merged (25 of 40 metrics fit in one call)
     assert writer.pending == 0 and writer.written == 100 and writer.calls == len(store.calls)
+
+
+def test_calls_keep_the_interval_unless_a_flush_or_a_full_call_asks():
+    store = SlowStore()
+    writer = BackgroundWriter(store, "run0", min_interval_s=0.6)
+    writer.submit(batch(1))
+    while writer.pending:  # the first call goes at once
+        time.sleep(0.01)
+    for step in (2, 3, 4):
+        writer.submit(batch(step))
+    while writer.pending:
+        time.sleep(0.01)
+    assert [sorted({s for s, _ in call}) for call in store.calls] == [[1], [2, 3, 4]]  # what waited went together
+    assert store.started[1] - store.started[0] >= 0.6
+    writer.submit(batch(5))  # within the interval of the last call: a flush sends it at once
+    t0 = time.monotonic()
+    writer.flush()
+    assert time.monotonic() - t0 < 0.3 and [s for s, _ in store.calls[-1]] == [5] * 40
+    t0 = time.monotonic()
+    for step in range(6, 6 + MAX_METRICS_PER_CALL // 40):  # a full call goes without waiting for the interval
+        writer.submit(batch(step))
+    while writer.pending:
+        time.sleep(0.01)
+    assert time.monotonic() - t0 < 0.3 and len(store.calls[-1]) == MAX_METRICS_PER_CALL
+    writer.close()
+    with pytest.raises(ValueError, match="min_interval_s"):
+        BackgroundWriter(store, "r", min_interval_s=-1)
 
 
 def test_a_full_queue_blocks_the_caller_and_drops_nothing():
