@@ -26,7 +26,8 @@
 3. **Report** - ``mp3rl report`` on a synthetic store shaped like the paper's Meta-World sweep with full histories
    (:func:`write_metaworld_store`: ``--report-runs`` x ``--report-iterations`` x the 43 metrics above), timed with
    its loading of the one metric it reports (``eval/success_rate``) timed alone. ``--report-full-share`` writes the
-   full histories for a share of the runs only (the full store is 53 GB of SQLite).
+   full histories for a share of the runs only (the full store is about 60 GB of SQLite). Both are timed from a cold
+   page cache (the store's pages dropped from memory first).
 
 The server: by default what ``mp3rl server`` runs (:mod:`~mp3rl.platform.tracking_server`: a throwaway PostgreSQL on
 127.0.0.1 and ``mlflow server`` in front of it), started for the benchmark and stopped after it; ``--tracking-uri``
@@ -804,18 +805,40 @@ def write_metaworld_store(
     }
 
 
+def evict_from_page_cache(path: Path) -> int | None:
+    """Write ``path`` to disk and drop its pages from the OS page cache, so that the next read comes from disk as
+    after a reboot; returns the bytes of it still cached after that (``fincore``), None where that is not known."""
+    import shutil
+    import subprocess
+
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+        if hasattr(os, "posix_fadvise"):
+            os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+    finally:
+        os.close(fd)
+    if not (hasattr(os, "posix_fadvise") and shutil.which("fincore")):
+        return None
+    done = subprocess.run(["fincore", "--bytes", "--noheadings", "--output", "RES", str(path)], capture_output=True)
+    try:
+        return int(done.stdout.split()[0])
+    except (IndexError, ValueError):
+        return None
+
+
 def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: int) -> dict[str, Any]:
-    """Write the store, then time :func:`~mp3rl.analysis.loading.load_runs` of the report's metric alone and
-    ``mp3rl report`` on it (in this process)."""
+    """Write the store, then time ``mp3rl report`` on it (in this process) and
+    :func:`~mp3rl.analysis.loading.load_runs` of the report's metric alone, each from a cold page cache
+    (:func:`evict_from_page_cache`)."""
+    import shutil
+
     from mp3rl.analysis.loading import load_runs
     from mp3rl.analysis.report_cli import main as report_main
 
-    store = write_metaworld_store(out / "report-mlflow.db", runs, iterations, full_share)
-    t = time.perf_counter()
-    data = load_runs(REPORT_SWEEP, schema.EVAL_SUCCESS_RATE, tracking_uri=store["uri"])
-    load_s = time.perf_counter() - t
-    if len(data.runs) != store["runs"] or len(data.history) != store["runs"] * iterations:
-        raise RuntimeError(f"loaded {len(data.runs)} runs and {len(data.history)} points of {store}")
+    path = out / "report-mlflow.db"
+    store = write_metaworld_store(path, runs, iterations, full_share)
+    cached = evict_from_page_cache(path)
     args = [REPORT_SWEEP, "--metric", schema.EVAL_SUCCESS_RATE, "--tracking-uri", store["uri"]]
     args += ["--out", str(out / "report")] + (["--reps", str(reps)] if reps else [])
     t = time.perf_counter()
@@ -823,14 +846,28 @@ def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: i
     report_s = time.perf_counter() - t
     if code != 0:
         raise RuntimeError(f"mp3rl report exited {code}")
+    evict_from_page_cache(path)
+    t = time.perf_counter()
+    data = load_runs(REPORT_SWEEP, schema.EVAL_SUCCESS_RATE, tracking_uri=store["uri"])
+    load_s = time.perf_counter() - t
+    if len(data.runs) != store["runs"] or len(data.history) != store["runs"] * iterations:
+        raise RuntimeError(f"loaded {len(data.runs)} runs and {len(data.history)} points of {store}")
     return {
         **store,
         "iterations": iterations,
         "load_s": load_s,
         "report_s": report_s,
+        "cached_after_eviction": cached,
+        "disk_free": shutil.disk_usage(out).free,
         "load_avg": os.getloadavg()[0],
         "full_share": full_share,
     }
+
+
+def cache_note(r: dict[str, Any]) -> str:
+    """What :func:`evict_from_page_cache` left of the store in memory, in words."""
+    cached = r["cached_after_eviction"]
+    return "eviction not checked" if cached is None else f"{cached / 2**20:.1f} MiB of the store cached after eviction"
 
 
 def print_report(r: dict[str, Any]) -> None:
@@ -840,7 +877,8 @@ def print_report(r: dict[str, Any]) -> None:
         f"{r['points']:,} metric points, {r['bytes'] / 2**30:.1f} GiB, written in {r['write_s']:.0f} s"
     )
     print(
-        f"  loading eval/success_rate: {r['load_s']:.1f} s; mp3rl report: {r['report_s']:.1f} s in all (goal <= 300 s)"
+        f"  from a cold page cache ({cache_note(r)}): mp3rl report {r['report_s']:.1f} s in all (goal <= 300 s); "
+        f"loading eval/success_rate alone {r['load_s']:.1f} s"
     )
     figure("tracking.report.points", r["points"], "points")
     figure("tracking.report.load_s", r["load_s"], "s")
@@ -910,6 +948,7 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
             lines.append(f"- {r['trials']} trials: `{line}`")
     capacity = [capacity_line(r, args.iteration_s, args.write_interval_s) for r in rows]
     if any(capacity):
+        past = [str(r["trials"]) for r in rows if r["waited_share"] > SATURATED_WAIT_SHARE]
         lines += [
             "",
             "### What one server holds",
@@ -921,9 +960,19 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
             "",
             *(line for line in capacity if line),
         ]
+        if past:
+            lines += [
+                "",
+                f"Not from the row{'s' if len(past) > 1 else ''} of {', '.join(past)} trials: their loops waited more "
+                f"than {100 * SATURATED_WAIT_SHARE:.0f} % of their time on the tracker, so the server was past what it "
+                "holds and a trial-second there is not a trial's.",
+            ]
     return "\n".join(lines)
 
 
+#: A load row whose trials' loops waited longer than this share of their time on the tracker saw a server past its
+#: capacity: its cost per trial-second is not used to size one.
+SATURATED_WAIT_SHARE = 0.2
 #: The share of a server's cores that its load should stay under, so that its queues stay short (a rule of thumb for
 #: a queue of requests; above it, waiting grows steeply).
 SERVER_SHARE = 0.7
@@ -931,9 +980,9 @@ SERVER_SHARE = 0.7
 
 def capacity_line(r: dict[str, Any], iteration_s: float, write_interval_s: float) -> str:
     """One Markdown bullet: the trials one server of this machine holds, from load row ``r`` ('' where the server's
-    CPU is not known: a server of the user's)."""
+    CPU is not known, a server of the user's, or where the row saw a server past its capacity)."""
     cpu_s = r["server_cpu_s"] + r["database_cpu_s"]
-    if not (cpu_s == cpu_s and r["trial_s"] > 0 and cpu_s > 0):
+    if not (cpu_s == cpu_s and r["trial_s"] > 0 and cpu_s > 0) or r["waited_share"] > SATURATED_WAIT_SHARE:
         return ""
     per_trial_s = cpu_s / r["trial_s"]  # CPU seconds per second of one trial's loop
     cores = os.cpu_count() or 1
@@ -988,23 +1037,28 @@ def report_section(r: dict[str, Any], target_runs: int = 8000) -> str:
         f"{r['iterations']} iterations, {r['full_runs']:,} of them with the full histories of {keys} metrics, the "
         f"others `eval/success_rate`'s alone: {r['points']:,} metric points, {r['bytes'] / 2**30:.1f} GiB.",
         "",
-        "| runs | iterations | metric points | store GiB | loading eval/success_rate s | mp3rl report s | load avg |",
+        f"Both timings start from a cold page cache ({cache_note(r)}): every page read comes from disk, as on the "
+        "first read of a store larger than memory.",
+        "",
+        "| runs | iterations | metric points | store GiB | mp3rl report s | loading eval/success_rate alone s | load avg |",
         "|---:|---:|---:|---:|---:|---:|---:|",
-        f"| {r['runs']:,} | {r['iterations']} | {r['points']:,} | {r['bytes'] / 2**30:.1f} | {r['load_s']:.1f} | "
-        f"{r['report_s']:.1f} | {r['load_avg']:.0f} |",
+        f"| {r['runs']:,} | {r['iterations']} | {r['points']:,} | {r['bytes'] / 2**30:.1f} | {r['report_s']:.1f} | "
+        f"{r['load_s']:.1f} | {r['load_avg']:.0f} |",
     ]
     if r["points"] < full_points:
+        need = r["bytes"] / max(r["points"], 1) * full_points
         lines += [
             "",
-            f"The full store ({target_runs:,} x {r['iterations']} x {keys} = {full_points:,} points, about "
-            f"{r['bytes'] / max(r['points'], 1) * full_points / 2**30:.0f} GiB at this store's bytes per point) did "
-            "not fit this machine's time and disk. What carries over: the report reads one metric, by the metrics "
-            "table's primary key (key, timestamp, step, run, value), a covering index in which one key's rows are "
-            "contiguous, so the rows of the other metrics are not read; the measured store holds every run's "
-            "complete `eval/success_rate` history, the same rows the full store gives that query. What does not: "
-            "the full file is larger than this machine's memory, so a first read after writing it comes from disk "
-            "(that key's index range, about 1/43 of the file) rather than the page cache; the measured figure is "
-            "with a warm cache.",
+            f"The full store ({target_runs:,} x {r['iterations']} x {keys} = {full_points:,} points) would take about "
+            f"{need / 2**30:.0f} GiB at this store's bytes per point, and this machine's disk had "
+            f"{r['disk_free'] / 2**30:.0f} GiB free"
+            + (": too little to build it beside other work. " if need > 0.5 * r["disk_free"] else ". ")
+            + "What carries over: the report reads one "
+            "metric, through the metrics table's primary key (key, timestamp, step, run, value, is_nan), a covering "
+            "index in which one key's rows are contiguous, so the other metrics' rows are never read; the measured "
+            "store holds every run's complete `eval/success_rate` history, the same rows the full store gives that "
+            "query, and was read from disk. What differs: the full store's index has more pages above that key's "
+            "range (at most one more level of the b-tree to descend).",
         ]
     return "\n".join(lines)
 

@@ -433,9 +433,9 @@ def test_black_box_search_returns_the_ball_to_the_goal():
     """The task is solvable with its physics and MP settings: a cross-entropy search over the black-box ProMP
     parameters of one context (25 x 60 episodes, about 45 s of CPU) finds a return within 0.2 m of the goal.
 
-    With the authors' physics: 33 successes with the defaults (zero-start + zero-goal basis,
-    weights scale 0.7); 6 without the zero-goal basis; none with fancy_gym's ProMP weights scale 1 (with or
-    without it): docs/deviations.md 4.4."""
+    The same search finds fewer without the zero-goal basis and none with fancy_gym's ProMP weights scale 1 (with
+    or without it), which is why the defaults are zero-start + zero-goal basis and weights scale 0.7
+    (docs/deviations.md 4.4)."""
     env = E.make("mp3rl/TableTennis-v0", mp="promp")
     rng = np.random.default_rng(0)
     low, high = env.action_space.low, env.action_space.high

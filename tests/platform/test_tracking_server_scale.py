@@ -90,6 +90,20 @@ def test_bench_page_rewrites_the_measured_parts_and_keeps_the_others(tmp_path):
     assert third.index("Load") < third.index("Delay") < third.index("## report")  # fixed order
 
 
+def test_bench_report_reads_a_synthetic_store_from_disk_and_sizes_the_full_one(tmp_path):
+    """The report part on a tiny store: every run and point loaded, both timings taken after the store's pages were
+    dropped from the page cache, and the section's estimate of the full store scaled from this one's bytes."""
+    r = bench.run_report(tmp_path, runs=16, iterations=5, full_share=0.25, reps=50)
+    assert r["runs"] == 16 and r["full_runs"] == 4 and r["points"] == 4 * 5 * 43 + 12 * 5
+    assert r["report_s"] > 0 and r["load_s"] > 0
+    if r["cached_after_eviction"] is not None:  # fincore present: the eviction worked
+        assert r["cached_after_eviction"] < r["bytes"] / 2
+    section = bench.report_section(r)
+    need = r["bytes"] / r["points"] * 8000 * 5 * 43 / 2**30
+    assert f"would take about {need:.0f} GiB" in section and "cold page cache" in section
+    assert (tmp_path / "report").is_dir()
+
+
 def test_bench_refuses_bad_arguments_naming_the_field(capsys):
     assert bench.main(["--workers", "0", "--skip", "delay,report"]) == 2
     assert "--workers: expected >= 1" in capsys.readouterr().err
