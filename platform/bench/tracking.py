@@ -713,9 +713,11 @@ def write_metaworld_store(
     ``iterations`` points of every metric of :data:`ITERATION_METRICS` + :data:`EVAL_METRICS` (43; evaluation after
     every iteration, as ``sweeps/metaworld50.yaml``), step = env steps. ``full_share`` < 1 writes the full histories
     for that share of the runs only (evenly spread), the others the report's ``eval/success_rate`` history alone
-    (every run keeps all 43 latest values): the full store is ~250 bytes per metric point on disk, 53 GB at 8,000 x
-    600 x 43. Rows go straight into MLflow's tables (schema made by MLflow) with sqlite3. Returns the store's
-    figures (uri, points, bytes, seconds)."""
+    (every run keeps all 43 latest values): the full store is ~290 bytes per metric point on disk (the table and its
+    three indexes), about 60 GB at 8,000 x 600 x 43. Rows go straight into MLflow's tables (schema made by MLflow)
+    with sqlite3, the metric points in the order of the table's primary key (key, timestamp, step, run), so that its
+    index grows at its end instead of splitting pages all over the file. Returns the store's figures (uri, points,
+    bytes, seconds)."""
     import sqlite3
     import uuid
 
@@ -733,14 +735,18 @@ def write_metaworld_store(
     con = sqlite3.connect(path)
     con.execute("PRAGMA journal_mode=OFF")
     con.execute("PRAGMA synchronous=OFF")
-    points, made, full_every = 0, 0, max(1, round(1 / full_share)) if full_share > 0 else 0
+    con.execute("PRAGMA cache_size=-1000000")  # 1 GB: the two run-ordered indexes' growing ends stay in memory
+    full_every = max(1, round(1 / full_share)) if full_share > 0 else 0
     seeds = max(1, -(-runs // (labels * tasks)))
     now = int(time.time() * 1000)
+    made: list[str] = []  # run ids
+    success: dict[str, np.ndarray] = {}
+    full: set[str] = set()
     for li in range(labels):
         for ti in range(tasks):
             ceiling = float(rng.uniform(0.2, 1.0))
             for s in range(seeds):
-                if made >= runs:
+                if len(made) >= runs:
                     break
                 run_id, label, task = uuid.uuid4().hex, f"algo{li}", f"mp3rl/MetaWorld-task{ti:02d}-v3"
                 run_name = f"{label}/{task}/seed{s}"
@@ -772,36 +778,39 @@ def write_metaworld_store(
                     "INSERT INTO params (key, value, run_uuid) VALUES (?, ?, ?)",
                     [(f"section.key{j:02d}", str(j * 0.5), run_id) for j in range(PARAMS)],
                 )
-                success = np.round(ceiling / (1 + np.exp(-8 * (steps / budget - 0.4 - 0.03 * li))) * 10) / 10
-                written = keys if full_every and made % full_every == 0 else (schema.EVAL_SUCCESS_RATE,)
-                rows = []
-                for key in written:
-                    values = success if key == schema.EVAL_SUCCESS_RATE else rng.normal(size=iterations)
-                    if key == schema.ENV_STEPS_METRIC:
-                        values = steps.astype(float)
-                    rows.extend(
-                        zip([key] * iterations, values.tolist(), (now + steps // 1000).tolist(), steps.tolist())
-                    )
-                con.executemany(
-                    "INSERT INTO metrics (key, value, timestamp, step, is_nan, run_uuid) VALUES (?, ?, ?, ?, 0, ?)",
-                    [(*r, run_id) for r in rows],
-                )
                 con.executemany(
                     "INSERT INTO latest_metrics (key, value, timestamp, step, is_nan, run_uuid) VALUES "
                     "(?, ?, ?, ?, 0, ?)",
                     [(key, 0.5, now + budget // 1000, budget, run_id) for key in keys],
                 )
-                points += len(rows)
-                made += 1
+                success[run_id] = np.round(ceiling / (1 + np.exp(-8 * (steps / budget - 0.4 - 0.03 * li))) * 10) / 10
+                if full_every and len(made) % full_every == 0:
+                    full.add(run_id)
+                made.append(run_id)
+    timestamps, step_list = (now + steps // 1000).tolist(), steps.tolist()
+    insert = "INSERT INTO metrics (key, value, timestamp, step, is_nan, run_uuid) VALUES (?, ?, ?, ?, 0, ?)"
+    points = 0
+    for key in sorted(keys):  # the primary key's order: key, timestamp (= step here), step, run
+        ids = sorted(run_id for run_id in made if key == schema.EVAL_SUCCESS_RATE or run_id in full)
+        if key == schema.EVAL_SUCCESS_RATE:
+            values = np.stack([success[run_id] for run_id in ids], axis=1)
+        elif key == schema.ENV_STEPS_METRIC:
+            values = np.repeat(steps[:, None].astype(float), len(ids), axis=1)
+        else:
+            values = rng.normal(size=(iterations, len(ids)))
+        for i, row in enumerate(values.tolist()):
+            n = len(row)
+            con.executemany(insert, zip([key] * n, row, [timestamps[i]] * n, [step_list[i]] * n, ids))
+            points += n
     con.commit()
     con.close()
     return {
         "uri": uri,
-        "runs": made,
+        "runs": len(made),
         "points": points,
         "bytes": path.stat().st_size,
         "write_s": time.perf_counter() - t0,
-        "full_runs": sum(1 for i in range(made) if full_every and i % full_every == 0),
+        "full_runs": len(full),
     }
 
 
