@@ -7,7 +7,7 @@ reset and after every env step (MP policies: inside each segment too, by recordi
 
 Rendering is MuJoCo's offscreen :class:`mujoco.Renderer` on the CPU. The GL backend is chosen by ``MUJOCO_GL``
 before MuJoCo is imported; ``mp3rl render`` sets ``MUJOCO_GL=egl`` unless it is set (Debian packages ``libegl1``
-and ``libegl-mesa0``: Mesa's software EGL, ~40 ms per 320x240 frame here). Without a working backend it stops with
+and ``libegl-mesa0``: Mesa's software EGL, which renders on the CPU without a display). Without a working backend it stops with
 one line naming what to install (:class:`RenderError`). Videos: MP4 (H.264 through imageio-ffmpeg's bundled ffmpeg)
 or GIF (Pillow), chosen by the file suffix; frames are taken every ``stride`` env steps so that the video plays in
 real time at <= 30 frames per second.
