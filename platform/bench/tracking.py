@@ -26,8 +26,9 @@
 3. **Report** - ``mp3rl report`` on a synthetic store shaped like the paper's Meta-World sweep with full histories
    (:func:`write_metaworld_store`: ``--report-runs`` x ``--report-iterations`` x the 43 metrics above), timed with
    its loading of the one metric it reports (``eval/success_rate``) timed alone. ``--report-full-share`` writes the
-   full histories for a share of the runs only (the full store is about 60 GB of SQLite). Both are timed from a cold
-   page cache (the store's pages dropped from memory first).
+   full histories for a share of the runs only (the full store is about 60 GB of SQLite); several shares give a store
+   each, written, measured and deleted in turn, so that the rows show what the other metrics' volume adds. Both are
+   timed from a cold page cache (the store's pages dropped from memory first), with the bytes the process read.
 
 The server: by default what ``mp3rl server`` runs (:mod:`~mp3rl.platform.tracking_server`: a throwaway PostgreSQL on
 127.0.0.1 and ``mlflow server`` in front of it), started for the benchmark and stopped after it; ``--tracking-uri``
@@ -836,6 +837,16 @@ def evict_from_page_cache(path: Path) -> int | None:
         return None
 
 
+def read_bytes() -> int | None:
+    """Bytes this process has read from storage so far (None where the OS does not count them)."""
+    import psutil
+
+    try:
+        return int(psutil.Process().io_counters().read_bytes)
+    except (AttributeError, psutil.Error):
+        return None
+
+
 def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: int) -> dict[str, Any]:
     """Write the store, then time ``mp3rl report`` on it (in this process) and
     :func:`~mp3rl.analysis.loading.load_runs` of the report's metric alone, each from a cold page cache
@@ -846,8 +857,10 @@ def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: i
     from mp3rl.analysis.report_cli import main as report_main
 
     path = out / "report-mlflow.db"
+    disk_free = shutil.disk_usage(out).free  # before the store: what a full-size one could use
     store = write_metaworld_store(path, runs, iterations, full_share)
     cached = evict_from_page_cache(path)
+    read0 = read_bytes()
     args = [REPORT_SWEEP, "--metric", schema.EVAL_SUCCESS_RATE, "--tracking-uri", store["uri"]]
     args += ["--out", str(out / "report")] + (["--reps", str(reps)] if reps else [])
     t = time.perf_counter()
@@ -861,13 +874,15 @@ def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: i
     load_s = time.perf_counter() - t
     if len(data.runs) != store["runs"] or len(data.history) != store["runs"] * iterations:
         raise RuntimeError(f"loaded {len(data.runs)} runs and {len(data.history)} points of {store}")
+    read1 = read_bytes()
     return {
         **store,
         "iterations": iterations,
         "load_s": load_s,
         "report_s": report_s,
         "cached_after_eviction": cached,
-        "disk_free": shutil.disk_usage(out).free,
+        "read_bytes": None if read0 is None or read1 is None else read1 - read0,
+        "disk_free": disk_free,
         "load_avg": os.getloadavg()[0],
         "full_share": full_share,
     }
@@ -889,9 +904,12 @@ def print_report(r: dict[str, Any]) -> None:
         f"  from a cold page cache ({cache_note(r)}): mp3rl report {r['report_s']:.1f} s in all (goal <= 300 s); "
         f"loading eval/success_rate alone {r['load_s']:.1f} s"
     )
-    figure("tracking.report.points", r["points"], "points")
-    figure("tracking.report.load_s", r["load_s"], "s")
-    figure("tracking.report.report_s", r["report_s"], "s")
+    name = f"tracking.report.share{r['full_share']:g}"
+    figure(f"{name}.points", r["points"], "points")
+    figure(f"{name}.load_s", r["load_s"], "s")
+    figure(f"{name}.report_s", r["report_s"], "s")
+    if r["read_bytes"] is not None:
+        figure(f"{name}.read_gib", r["read_bytes"] / 2**30, "GiB")
 
 
 # ------------------------------------------------------------------------------------------ the generated page
@@ -1032,42 +1050,51 @@ def delay_section(res: dict[bool, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def report_section(r: dict[str, Any], target_runs: int = 8000) -> str:
-    """The report part as Markdown, with what the measured store says about the full-size one."""
+def report_section(rows: list[dict[str, Any]], target_runs: int = 8000) -> str:
+    """The report part as Markdown: a row per store measured, and what they say about the full-size one."""
     keys = len(ITERATION_METRICS) + len(EVAL_METRICS)
+    r = rows[0]
     full_points = target_runs * r["iterations"] * keys
+    shares = ",".join(f"{row['full_share']:g}" for row in rows)
     lines = [
         "## Report: `mp3rl report` on a Meta-World-sized store",
         "",
         provenance(),
         "",
         f"`mp3rl bench tracking --skip load,delay --report-runs {r['runs']} --report-iterations {r['iterations']} "
-        f"--report-full-share {r['full_share']:g}`: a SQLite store of {r['runs']:,} FINISHED runs x "
-        f"{r['iterations']} iterations, {r['full_runs']:,} of them with the full histories of {keys} metrics, the "
-        f"others `eval/success_rate`'s alone: {r['points']:,} metric points, {r['bytes'] / 2**30:.1f} GiB.",
+        f"--report-full-share {shares}`: per share, a SQLite store of {r['runs']:,} FINISHED runs x "
+        f"{r['iterations']} iterations, that share of them with the full histories of {keys} metrics, the others "
+        "`eval/success_rate`'s alone (written, measured, deleted, then the next). Both timings of a store start from "
+        "a cold page cache (its pages dropped from memory first): every page read comes from disk, as on the first "
+        "read of a store larger than memory.",
         "",
-        f"Both timings start from a cold page cache ({cache_note(r)}): every page read comes from disk, as on the "
-        "first read of a store larger than memory.",
-        "",
-        "| runs | iterations | metric points | store GiB | mp3rl report s | loading eval/success_rate alone s | load avg |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
-        f"| {r['runs']:,} | {r['iterations']} | {r['points']:,} | {r['bytes'] / 2**30:.1f} | {r['report_s']:.1f} | "
-        f"{r['load_s']:.1f} | {r['load_avg']:.0f} |",
+        "| runs | with full histories | metric points | store GiB | mp3rl report s | loading eval/success_rate alone s "
+        "| read from disk GiB | cached after eviction MiB | load avg |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    if r["points"] < full_points:
-        need = r["bytes"] / max(r["points"], 1) * full_points
+    for row in rows:
+        cached, read = row["cached_after_eviction"], row["read_bytes"]
+        lines.append(
+            f"| {row['runs']:,} | {row['full_runs']:,} | {row['points']:,} | {row['bytes'] / 2**30:.1f} | "
+            f"{row['report_s']:.1f} | {row['load_s']:.1f} | {'n/a' if read is None else f'{read / 2**30:.2f}'} | "
+            f"{'n/a' if cached is None else f'{cached / 2**20:.1f}'} | {row['load_avg']:.0f} |"
+        )
+    largest = max(rows, key=lambda row: row["points"])
+    if largest["points"] < full_points:
+        need = largest["bytes"] / max(largest["points"], 1) * full_points
+        free = min(row["disk_free"] for row in rows)
         lines += [
             "",
             f"The full store ({target_runs:,} x {r['iterations']} x {keys} = {full_points:,} points) would take about "
-            f"{need / 2**30:.0f} GiB at this store's bytes per point, and this machine's disk had "
-            f"{r['disk_free'] / 2**30:.0f} GiB free"
-            + (": too little to build it beside other work. " if need > 0.5 * r["disk_free"] else ". ")
+            f"{need / 2**30:.0f} GiB at the largest store's bytes per point, and this machine's disk had "
+            f"{free / 2**30:.0f} GiB free"
+            + (": too little to build it beside other work. " if need > 0.5 * free else ". ")
             + "What carries over: the report reads one "
             "metric, through the metrics table's primary key (key, timestamp, step, run, value, is_nan), a covering "
-            "index in which one key's rows are contiguous, so the other metrics' rows are never read; the measured "
+            "index in which one key's rows are contiguous, so the other metrics' rows are never read; every measured "
             "store holds every run's complete `eval/success_rate` history, the same rows the full store gives that "
-            "query, and was read from disk. What differs: the full store's index has more pages above that key's "
-            "range (at most one more level of the b-tree to descend).",
+            "query, and the rows above show what the other metrics' volume adds to the time (the read from disk "
+            "column: the bytes the process read, both timings together).",
         ]
     return "\n".join(lines)
 
@@ -1103,6 +1130,16 @@ def _counts(text: str) -> list[int]:
     return counts
 
 
+def _shares(text: str) -> list[float]:
+    try:
+        shares = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated shares, got {text!r}") from None
+    if not shares or any(not 0.0 <= x <= 1.0 for x in shares):
+        raise argparse.ArgumentTypeError(f"expected shares within [0, 1], got {text!r}")
+    return shares
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="mp3rl bench tracking", description=__doc__.splitlines()[0])
     p.add_argument("--tracking-uri", default=None, help="a running server on loopback (default: start one)")
@@ -1134,9 +1171,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--report-iterations", type=int, default=600, help="iterations per run in it (600)")
     p.add_argument(
         "--report-full-share",
-        type=float,
-        default=1.0,
-        help="share of the runs with the full histories of all 43 metrics (1.0; the others: the report's only)",
+        type=_shares,
+        default=[1.0],
+        help="comma-separated shares of the runs with the full histories of all 43 metrics, a store each (1.0; the "
+        "other runs: the report's metric only)",
     )
     p.add_argument("--report-reps", type=int, default=0, help="bootstrap reps of the report (0: its default)")
     p.add_argument("--skip", default="", help="comma-separated parts to leave out: load, delay, report")
@@ -1152,8 +1190,6 @@ def main(argv: list[str] | None = None) -> int:
     bad = []
     if skip - PARTS:
         bad.append(f"--skip: unknown parts {sorted(skip - PARTS)}; allowed: {', '.join(sorted(PARTS))}")
-    if not 0.0 <= args.report_full_share <= 1.0:
-        bad.append(f"--report-full-share: expected a share within [0, 1], got {args.report_full_share}")
     for name in ("iterations", "eval_every", "checkpoint_every", "delay_rounds", "trial_checkpoint_every") + (
         "report_runs",
         "report_iterations",
@@ -1234,10 +1270,11 @@ def main(argv: list[str] | None = None) -> int:
                 print_delay(res, args.delay_s)
                 sections["delay"] = delay_section(res)
         if "report" not in skip:
-            reported = run_report(
-                out, args.report_runs, args.report_iterations, args.report_full_share, args.report_reps
-            )
-            print_report(reported)
+            reported = []
+            for share in args.report_full_share:
+                reported.append(run_report(out, args.report_runs, args.report_iterations, share, args.report_reps))
+                print_report(reported[-1])
+                (out / "report-mlflow.db").unlink()  # one store on disk at a time
             sections["report"] = report_section(reported)
     finally:
         if args.page and sections:

@@ -98,15 +98,20 @@ def test_bench_report_reads_a_synthetic_store_from_disk_and_sizes_the_full_one(t
     assert r["report_s"] > 0 and r["load_s"] > 0
     if r["cached_after_eviction"] is not None:  # fincore present: the eviction worked
         assert r["cached_after_eviction"] < r["bytes"] / 2
-    section = bench.report_section(r)
+    section = bench.report_section([r])
     need = r["bytes"] / r["points"] * 8000 * 5 * 43 / 2**30
     assert f"would take about {need:.0f} GiB" in section and "cold page cache" in section
+    assert f"| 16 | 4 | {r['points']:,} |" in section
     assert (tmp_path / "report").is_dir()
 
 
 def test_bench_refuses_bad_arguments_naming_the_field(capsys):
     assert bench.main(["--workers", "0", "--skip", "delay,report"]) == 2
     assert "--workers: expected >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.main(["--report-full-share", "0.5,2", "--skip", "load,delay"])
+    err = capsys.readouterr().err
+    assert "--report-full-share" in err and "shares within [0, 1]" in err
     assert bench.main(["--tracking-uri", "http://192.0.2.1:5000"]) == 2
     assert "not a loopback address" in capsys.readouterr().err
 
