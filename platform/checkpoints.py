@@ -2,7 +2,7 @@
 
 A checkpoint is a folder ``checkpoint_<iteration:06d>`` (Tune names its own the same way) holding
 :data:`STATE_FILE`: a ``torch.save`` pickle of the trial state :meth:`mp3rl.platform.trial.TrialSession.save` writes
-(``{"loop", "run_id", "trial", "metric_step", "last_metrics"}``, or ``{"already_finished": True, "run_id"}`` for a
+(``{"loop", "run_id", "trial", "metric_step", "last_metrics", "unwritten_metrics"}``, or ``{"already_finished": True, "run_id"}`` for a
 trial whose MLflow run had finished), and, when the learner ran on the trial driver's node, the learner's state in
 :data:`LEARNER_STATE_FILE` beside it (written first; the state file refers to it). A trial's checkpoints sit side by
 side in its trial folder (Tune's trial folder, or ``<storage_path>/<sweep>/<trial_id>`` for ``mp3rl train``). A state

@@ -7,9 +7,10 @@ the final checkpoint as artifacts under ``checkpoint/``, run status FINISHED / F
 
 Live and exactly-once metric steps: the trial hands every iteration's metrics over as soon as the iteration ends and
 goes on; a thread of the run writes them in order (:mod:`.tracking_writer`: bounded queue, back-pressure, never a
-drop), so the dashboard lags by one server round trip and training never waits on the server. :meth:`RunTracker.flush`
-waits until everything handed over is in the store (before a checkpoint is declared; every other call of the tracker
-and the run's end do it first). :meth:`RunTracker.log` drops every step at or below the largest step already in the
+drop; at most one call every few seconds), so the dashboard lags by seconds and training never waits on the
+server. :meth:`RunTracker.flush` waits until everything handed over is in the store (every other call of the tracker
+and the run's end do it first); a checkpoint does not wait but carries :meth:`RunTracker.unwritten_records`, the
+records the store has not acknowledged, which a restore logs again. :meth:`RunTracker.log` drops every step at or below the largest step already in the
 run. A retry or resume continues from its checkpoint at env step S while the run may already hold
 steps up to M > S from the attempt that failed: those stay (MLflow cannot delete metric steps), the continuing
 attempt logs nothing until it passes M, and the run's tag ``mp3rl.superseded_steps`` records ``S-M`` (comma-separated
@@ -337,11 +338,25 @@ class RunTracker:
         return written
 
     def flush(self) -> None:
-        """Wait until every metric handed to :meth:`log` is in the store (call it before declaring a checkpoint that
-        records :attr:`last_step`). Raises :class:`~.tracking_writer.TrackingWriteError` if a write failed for good:
+        """Wait until every metric handed to :meth:`log` is in the store. Raises :class:`~.tracking_writer.TrackingWriteError` if a write failed for good:
         then the store holds the steps before the failed batch, none after it."""
         if self.writer is not None:
             self.writer.flush()
+
+    def unwritten_records(self) -> list[tuple[int, dict[str, float]]]:
+        """The records handed to :meth:`log` whose metrics the store has not acknowledged yet, as :meth:`log` takes
+        them (``[(env_steps, {name: value})]``, in order; none with synchronous writes), without waiting: the store
+        holds the records before them. A checkpoint carries them, and :meth:`log` of them after a restore writes
+        those the store still lacks. Raises :class:`~.tracking_writer.TrackingWriteError` if a write failed for
+        good."""
+        if self.writer is None or self.writer.run_id != self.run_id:
+            return []
+        records: list[tuple[int, dict[str, float]]] = []
+        for metric in self.writer.unacknowledged():
+            if not records or records[-1][0] != metric.step:
+                records.append((int(metric.step), {}))
+            records[-1][1][metric.key] = float(metric.value)
+        return records
 
     def set_tag(self, tag: str, value: Any) -> None:
         """Set tag ``tag`` (a full name of :mod:`~mp3rl.analysis.run_schema`, e.g. ``VIDEO_TAG``) to ``str(value)``."""

@@ -11,7 +11,8 @@ Calls are at least ``min_interval_s`` apart (:data:`DEFAULT_MIN_INTERVAL_S`): wh
 as one call when the interval ends, a call fills up (:data:`MAX_METRICS_PER_CALL`) or a :meth:`~BackgroundWriter.flush`
 asks for it. A server's cost is mostly per call (request, transaction, the run's latest-metric rows), so a run that
 iterates every second costs the server a fifth of the calls; the price is a dashboard that is up to
-``min_interval_s`` behind the trial. Flushes (checkpoints, the run's end) never wait for the interval.
+``min_interval_s`` behind the trial. A flush (the run's end, a tag that must follow the metrics) never waits for
+the interval.
 
 Guarantees:
 
@@ -19,8 +20,8 @@ Guarantees:
   merged call holds consecutive batches only;
 * **bounded memory, never a drop** - at most ``max_pending`` batches wait; :meth:`submit` then blocks until the
   thread has written one (back-pressure on the training loop instead of unbounded growth or a lost batch);
-* **durable on demand** - :meth:`flush` returns once everything submitted is acknowledged by the store (before a
-  checkpoint is declared; at the run's end);
+* **durable on demand** - :meth:`flush` returns once everything submitted is acknowledged by the store (at the
+  run's end); :meth:`unacknowledged` returns what is not, so that a checkpoint can carry it instead of waiting;
 * **nothing half-written** - a call that fails past the client's retry budget (:mod:`.mlflow_retry`) stops the
   writer: the batches behind it are discarded, so the run holds a prefix of what was submitted, and every later
   :meth:`submit` / :meth:`flush` raises one :class:`TrackingWriteError` that names the run, the steps that did not
@@ -80,6 +81,7 @@ class BackgroundWriter:
         self._waiting: collections.deque[list[Any]] = collections.deque()
         self._waiting_metrics = 0  # metrics in self._waiting
         self._in_flight = 0  # batches taken by the thread and not yet acknowledged
+        self._in_flight_metrics: list[Any] = []  # their metrics, in order
         self._flushes = 0  # callers inside flush(): the thread sends without waiting for the interval
         self._next_call = 0.0  # time.monotonic() before which the thread does not start a call
         self._thread: threading.Thread | None = None
@@ -137,6 +139,15 @@ class BackgroundWriter:
         with self._cond:
             return len(self._waiting) + self._in_flight
 
+    def unacknowledged(self) -> list[Any]:
+        """Every metric submitted and not yet acknowledged by the store, in submission order: the call in flight's,
+        then the waiting batches'. The store holds a prefix of what was submitted, so it and this list together are
+        everything (a checkpoint that carries the list needs no flush). Raises :class:`TrackingWriteError` if a write
+        failed for good."""
+        with self._cond:
+            self._raise_if_failed()
+            return [*self._in_flight_metrics, *(m for batch in self._waiting for m in batch)]
+
     @property
     def error(self) -> TrackingWriteError | None:
         """The write failure that stopped the writer (None while it works)."""
@@ -164,6 +175,7 @@ class BackgroundWriter:
             merged.extend(batch)
             self._waiting_metrics -= len(batch)
             self._in_flight += 1
+        self._in_flight_metrics = merged
         return merged
 
     def _wait_for_interval(self) -> None:
@@ -198,6 +210,7 @@ class BackgroundWriter:
                     self._waiting.clear()
                     self._waiting_metrics = 0
                     self._in_flight = 0
+                    self._in_flight_metrics = []
                     self._thread = None
                     self._cond.notify_all()
                 return
@@ -205,4 +218,5 @@ class BackgroundWriter:
                 self.calls += 1
                 self.written += self._in_flight
                 self._in_flight = 0
+                self._in_flight_metrics = []
                 self._cond.notify_all()

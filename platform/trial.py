@@ -153,18 +153,22 @@ class TrialSession:
 
     def save(self, directory: str | Path) -> None:
         """Commit metrics, then write the checkpoint (algorithm state incl. optimisers / normalisers / RNG, counters,
-        the MLflow run id, the metric step) into ``directory``."""
+        the MLflow run id, the metric step, the metric records not yet in the store) into ``directory``.
+
+        The checkpoint does not wait for the tracking server: the store holds a prefix of the records handed over
+        and the checkpoint the rest (:meth:`~.tracking.RunTracker.unwritten_records`), so that after a restore
+        :meth:`load` writes what the store lacks and every record up to the checkpoint is in the run exactly once."""
         if self.already_finished:
             checkpoints.write_state(directory, {"already_finished": True, "run_id": self.tracker.run_id})
             return
         self.commit()
-        self.tracker.flush()  # a checkpoint is declared only with every metric before it in the store
         state = {
             "loop": self.loop.state_dict(directory),
             "run_id": self.tracker.run_id,
             "trial": asdict(self.trial),
             "metric_step": self.tracker.last_step,
             "last_metrics": self.last_metrics,
+            "unwritten_metrics": self.tracker.unwritten_records(),
         }
         checkpoints.write_state(directory, state)
 
@@ -177,6 +181,8 @@ class TrialSession:
         self.loop.load_state_dict(state["loop"])
         self.last_metrics = dict(state["last_metrics"])
         self.pending = []
+        # what the attempt that saved it had not yet written: the tracker drops the steps the store holds
+        self.tracker.log(state.get("unwritten_metrics", []))
         self.tracker.set_tag(schema.RESTORED_ITERATION_TAG, self.loop.iteration)
         self.tracker.set_tag(schema.RESUME_TAG, schema.RESUME_EXACT if self.loop.exact else schema.RESUME_APPROXIMATE)
         restored, logged = self.loop.env_steps, self.tracker.last_step

@@ -6,12 +6,13 @@
    :data:`PARAMS` config params in batches of 100, ``config.yaml``, the overrides tag, ``layout.json``); then one
    batch of :data:`ITERATION_METRICS` metrics per iteration every ``--iteration-s`` seconds (evaluation metrics every
    ``--eval-every``-th), sent by the run's writer at most once every ``--write-interval-s`` (the platform's 5 s; 0:
-   each call as soon as the previous one is answered), a checkpoint every ``--checkpoint-every`` iterations (the tracker's flush, then one tag);
+   each call as soon as the previous one is answered), a checkpoint every ``--checkpoint-every`` iterations (what
+   :meth:`~mp3rl.platform.trial.TrialSession.save` asks of the tracker: the records not yet in the store, no call);
    at the end the final checkpoint's upload (``--checkpoint-kb``) and ``FINISHED``. A trial runs
    ``--iterations`` iterations or ``--duration-s`` seconds of them after its run exists, whichever comes first; the
    whole load is cut off ``--duration-s`` + ``--grace-s`` after it started. Printed per trial count: MLflow calls/s (every attempt the retrying client made),
    latency p50/p99 of a call, failed attempts, trials that failed, the time the training loops waited on tracking
-   (hand-overs, checkpoint flushes) as a share of their wall time, and whether every write is in the store
+   (hand-overs) as a share of their wall time, and whether every write is in the store
    afterwards (each run FINISHED with all its params, tags, metric keys and every step of ``env_steps`` and of one
    evaluation metric). The benchmark's own process runs every simulated trial (threads): its CPU time is printed
    too, since on this machine it shares the cores with the server and the database.
@@ -19,7 +20,8 @@
    demo's task) against the fast server and against the same server behind a loopback proxy that holds every
    request ``--delay-s`` seconds, alternating, ``--delay-rounds`` times. Printed: env steps/s over the iteration
    loop (every iteration but the first, whose actors warm up, and the last, which uploads the final checkpoint;
-   checkpoints every ``--trial-checkpoint-every`` iterations included, each followed by the tracker's flush), the
+   checkpoints every ``--trial-checkpoint-every`` iterations included, each carrying the records not yet in the
+   store), the
    ratio delayed / fast, and the same with ``--sync`` writes (each ``log`` waits for its call: the platform before
    the background writer) for comparison.
 
@@ -79,7 +81,6 @@ ITERATION_METRICS = (
 #: Evaluation metrics, logged with every ``--eval-every``-th iteration's batch.
 EVAL_METRICS = (schema.EVAL_RETURN, schema.EVAL_SUCCESS_RATE, schema.EVAL_EPISODE_LENGTH)
 PARAMS = 60  #: config params of a trial (a preset's flattened config has 50-70)
-CHECKPOINT_TAG = "mp3rl.bench.checkpoint_iteration"  #: the tag each simulated checkpoint sets
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 DEMO_TASK = "mp3rl/Reacher5dSparse-v0"
 PARTS = frozenset({"load", "delay", "report"})
@@ -264,7 +265,7 @@ class TrialResult:
     steps: list[int] = field(default_factory=list)  # env steps handed over, in order
     evaluated: list[int] = field(default_factory=list)  # the steps that carried the evaluation metrics
     wall_s: float = 0.0  # from the first iteration to the end of the last one
-    waited_s: float = 0.0  # of which in tracker calls (hand-over, checkpoint flush + tag)
+    waited_s: float = 0.0  # of which in tracker calls (hand-over, a checkpoint's records not yet in the store)
     error: str | None = None
 
 
@@ -325,9 +326,8 @@ def simulated_trial(
             result.steps.append(step)
             with stats.lock:
                 stats.iterations += 1
-            if it % checkpoint_every == 0:
-                tracker.flush()
-                tracker.set_tag(CHECKPOINT_TAG, it)
+            if it % checkpoint_every == 0:  # what TrialSession.save asks of the tracker
+                tracker.unwritten_records()
             result.waited_s += time.perf_counter() - w
         result.wall_s = time.perf_counter() - t0
         with tempfile.TemporaryDirectory(prefix="mp3rl-bench-ckpt-") as tmp:
@@ -547,7 +547,7 @@ def run_trial(
     uri: str, out: Path, iterations: int, checkpoint_every: int, background: bool, seed: int, name: str = ""
 ) -> dict:
     """One trial as ``mp3rl train`` runs it (a checkpoint every ``checkpoint_every`` iterations, each followed by
-    the tracker's flush), in a sweep of its own (``name`` tells the runs of one call apart: the fast and the delayed
+    the records not yet in the store), in a sweep of its own (``name`` tells the runs of one call apart: the fast and the delayed
     server write into the same store, and a sweep whose trial is FINISHED already is not trained again); returns env
     steps/s over iterations 2..n-1, the whole trial's wall time and the time its checkpoints' saves took."""
     from mp3rl.platform.ray_cluster import init_ray
@@ -564,7 +564,7 @@ def run_trial(
     session = TrialSession(sweep.spec.name, trial, TrialSettings.of(sweep.spec), uri)
     session.tracker.background = background
     start_s = time.perf_counter() - t_start
-    waited = [0.0]  # seconds the loop spent in the tracker's log (hand-over) and flush (checkpoints)
+    waited = [0.0]  # seconds the loop spent in the tracker's log (hand-over) and flush
 
     def timed(call):
         def wrapper(*args, **kwargs):
@@ -586,7 +586,7 @@ def run_trial(
             it += 1
             if not session.done and it % checkpoint_every == 0:
                 t = time.perf_counter()
-                session.save(out / "runs" / f"{doc['name']}-checkpoint_{it:06d}")  # flushes the tracker first
+                session.save(out / "runs" / f"{doc['name']}-checkpoint_{it:06d}")  # carries the unwritten records
                 save_s += time.perf_counter() - t
             marks.append((time.perf_counter(), session.env_steps, waited[0]))
     finally:
@@ -676,13 +676,13 @@ def print_delay(res: dict[bool, dict[str, float]], delay_s: float) -> None:
             f"(goal >= 0.95); whole trial {r['fast_wall']:.1f} -> {r['delayed_wall']:.1f} s"
         )
         print(
-            f"  {'':>10}  checkpoint saves (each flushes the tracker): {r['fast_save']:.2f} -> {r['delayed_save']:.2f} s"
+            f"  {'':>10}  checkpoint saves: {r['fast_save']:.2f} -> {r['delayed_save']:.2f} s"
             f", {100 * r['delayed_save'] / r['delayed_loop']:.1f}% of the delayed trial's timed loop; without the saves' "
             f"time: {r['fast_without_saves']:.0f} -> {r['delayed_without_saves']:.0f} env steps/s = "
             f"{r['delayed_without_saves'] / r['fast_without_saves']:.3f}"
         )
         print(
-            f"  {'':>10}  time in the tracker (hand-overs, flushes) over the loop: {100 * r['fast_tracking_share']:.2f}% "
+            f"  {'':>10}  time in the tracker (hand-overs) over the loop: {100 * r['fast_tracking_share']:.2f}% "
             f"-> {100 * r['delayed_tracking_share']:.2f}%: the delayed server costs the loop "
             f"{100 * (r['delayed_tracking_share'] - r['fast_tracking_share']):.2f}% of its time, a ratio of "
             f"{tracking_bound_ratio(r):.3f} whatever the machine's load"
@@ -856,7 +856,9 @@ def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: i
     from mp3rl.analysis.loading import load_runs
     from mp3rl.analysis.report_cli import main as report_main
 
-    path = out / "report-mlflow.db"
+    # a file per share: MLflow keeps the database engine of a store URI it has opened, so a deleted store's file
+    # name is never reused in one process
+    path = out / f"report-mlflow-share{full_share:g}.db"
     disk_free = shutil.disk_usage(out).free  # before the store: what a full-size one could use
     store = write_metaworld_store(path, runs, iterations, full_share)
     cached = evict_from_page_cache(path)
@@ -952,9 +954,9 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
         f"{args.write_interval_s:g}`; server: {served_by}. Each trial: the "
         f"run-creation burst, {len(ITERATION_METRICS)} metrics every {args.iteration_s:g} s (+{len(EVAL_METRICS)} "
         f"evaluation metrics every {args.eval_every}), handed to the run's writer, whose calls are at least "
-        f"{args.write_interval_s:g} s apart, a checkpoint (flush + tag) every {args.checkpoint_every} "
+        f"{args.write_interval_s:g} s apart, a checkpoint (the records not yet in the store taken into it) every {args.checkpoint_every} "
         f"iterations, a {args.checkpoint_kb} KiB final upload, FINISHED. Calls: every attempt of the retrying client; "
-        "loop waits: the share of the trials' wall time spent in tracker calls (hand-overs, checkpoint flushes).",
+        "loop waits: the share of the trials' wall time spent in tracker calls (hand-overs).",
         "",
         "| trials | writes | calls | calls/s | p50 s | p99 s | failed calls | failed trials | running at the cut-off "
         "| iterations | loop waits | server CPU ms per call | all written | load avg |",
@@ -1033,7 +1035,7 @@ def delay_section(res: dict[bool, dict[str, Any]]) -> str:
         f"`mp3rl bench tracking --skip load,report --delay-s {any_r['delay_s']:g} --delay-rounds {any_r['rounds']} "
         f"--trial-iterations {any_r['iterations']} --trial-checkpoint-every {any_r['checkpoint_every']}`: PPO on "
         f"{DEMO_TASK} (one rollout actor of 8 envs), env steps/s over iterations 2..n-1 (checkpoints included, each "
-        "flushing the tracker before it is declared), medians over the rounds; the goal is delayed >= 95 % of fast.",
+        "carrying the records not yet in the store), medians over the rounds; the goal is delayed >= 95 % of fast.",
         "",
         "| writes | fast steps/s | delayed steps/s | delayed / fast | checkpoint saves fast -> delayed | share of the "
         "delayed loop | loop time in the tracker fast -> delayed | delayed / fast from that time alone | load avg |",
@@ -1274,7 +1276,7 @@ def main(argv: list[str] | None = None) -> int:
             for share in args.report_full_share:
                 reported.append(run_report(out, args.report_runs, args.report_iterations, share, args.report_reps))
                 print_report(reported[-1])
-                (out / "report-mlflow.db").unlink()  # one store on disk at a time
+                Path(reported[-1]["uri"].removeprefix("sqlite:///")).unlink()  # one store on disk at a time
             sections["report"] = report_section(reported)
     finally:
         if args.page and sections:

@@ -190,3 +190,36 @@ def test_a_synchronous_tracker_writes_before_log_returns(tmp_path):
     tracker = _tracker(tmp_path, background=False)
     tracker.log([(10, {"env_steps": 10})])
     assert tracker.writer is None and _steps(tracker) == [10]
+
+
+def test_a_checkpoint_carries_the_unwritten_records_and_a_restore_writes_each_step_once(tmp_path):
+    """A checkpoint does not wait for the server: the store holds a prefix of the records, the checkpoint the rest
+    (``unwritten_records``); the next attempt logs them and the run ends with every step exactly once."""
+    tracker = _tracker(tmp_path, write_interval_s=0.0)
+    tracker.log([(10, {"env_steps": 10, "loss": 0.1})])
+    tracker.flush()  # step 10 is in the store
+    inner = tracker.client.inner
+    real, gate, landed = inner.log_batch, threading.Event(), []
+
+    def lost_with_the_process(run_id, metrics=(), **kwargs):  # the attempt dies with this call in flight
+        gate.wait()
+        landed.append(sorted({m.step for m in metrics}))
+        if metrics and metrics[0].step == 20:
+            return real(run_id, metrics=metrics[:2], **kwargs)  # step 20 reached the store, the rest did not
+        return None
+
+    inner.log_batch = lost_with_the_process
+    for step in (20, 30, 40):
+        tracker.log([(step, {"env_steps": step, "loss": step / 100})])
+    carried = tracker.unwritten_records()
+    assert carried == [(s, {"env_steps": float(s), "loss": s / 100}) for s in (20, 30, 40)]  # in order, all
+    gate.set()
+    tracker.flush()
+    inner.log_batch = real
+
+    restored = _tracker(tmp_path)  # the next attempt: the same run, its last step read from the store
+    assert restored.run_id == tracker.run_id and restored.last_step == 20
+    assert restored.log(carried) == 2  # 30 and 40: the store lacks them; 20 is dropped
+    restored.finish()
+    assert _steps(restored) == [10, 20, 30, 40] and _steps(restored, "loss") == [10, 20, 30, 40]
+    assert landed and restored.unwritten_records() == []

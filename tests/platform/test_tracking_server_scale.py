@@ -103,6 +103,9 @@ def test_bench_report_reads_a_synthetic_store_from_disk_and_sizes_the_full_one(t
     assert f"would take about {need:.0f} GiB" in section and "cold page cache" in section
     assert f"| 16 | 4 | {r['points']:,} |" in section
     assert (tmp_path / "report").is_dir()
+    again = bench.run_report(tmp_path, runs=16, iterations=5, full_share=1.0, reps=50)  # a second store, one process
+    assert again["points"] == 16 * 5 * 43 and again["uri"] != r["uri"]
+    assert "| 16 | 16 |" in bench.report_section([r, again])
 
 
 def test_bench_refuses_bad_arguments_naming_the_field(capsys):
