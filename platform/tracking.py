@@ -389,6 +389,18 @@ class RunTracker:
         self.client.set_terminated(self.run_id, status="FINISHED")
         self.writer = None
 
+    def close(self) -> None:
+        """Write what is handed over and end the writer thread, leaving the run's status as it is (a session's
+        end, whatever ended it): no writer outlives its session, so a later attempt of the trial in the same process
+        never races a thread still writing this one's records. A write that failed for good was raised to the
+        training loop already and is not raised again."""
+        if self.writer is not None:
+            try:
+                self.writer.close()
+            except TrackingWriteError:
+                pass
+            self.writer = None
+
     def fail(self, error: str) -> None:
         """Write the metrics handed over (those before a failed write, if one failed), record ``error`` (tag
         ``mp3rl.error``), count the failure, mark the run FAILED."""

@@ -272,9 +272,11 @@ class TrialSession:
         return processes
 
     def close(self) -> None:
-        """Kill the processes this session still owns."""
+        """Kill the processes this session still owns, then write the metrics handed over and end the tracker's
+        writer (:meth:`~.tracking.RunTracker.close`)."""
         if self.loop is not None:
             self.loop.close()
         if self.unused_processes is not None:
             self.unused_processes.kill()
             self.unused_processes = None
+        self.tracker.close()

@@ -223,3 +223,15 @@ def test_a_checkpoint_carries_the_unwritten_records_and_a_restore_writes_each_st
     restored.finish()
     assert _steps(restored) == [10, 20, 30, 40] and _steps(restored, "loss") == [10, 20, 30, 40]
     assert landed and restored.unwritten_records() == []
+
+
+def test_closing_a_tracker_writes_what_waits_and_leaves_no_writer_thread(tmp_path):
+    """A session's end (whatever ended it) ends its writer: no thread keeps writing this attempt's records while a
+    later attempt of the trial in the same process logs the same steps."""
+    tracker = _tracker(tmp_path)  # the platform's interval: the second record waits for it
+    tracker.log([(10, {"env_steps": 10})])
+    tracker.log([(20, {"env_steps": 20})])
+    tracker.close()
+    assert tracker.writer is None and _steps(tracker) == [10, 20]
+    assert not [t for t in threading.enumerate() if t.name.startswith(f"mlflow-writer-{tracker.run_id[:8]}")]
+    assert tracker.client.get_run(tracker.run_id).info.status == "RUNNING"  # the status is the caller's to set
