@@ -10,8 +10,8 @@ goes on; a thread of the run writes them in order (:mod:`.tracking_writer`: boun
 drop; at most one call every few seconds), so the dashboard lags by seconds and training never waits on the
 server. :meth:`RunTracker.flush` waits until everything handed over is in the store (every other call of the tracker
 and the run's end do it first); a checkpoint does not wait but carries :meth:`RunTracker.unwritten_records`, the
-records the store has not acknowledged, which a restore logs again. :meth:`RunTracker.log` drops every step at or below the largest step already in the
-run. A retry or resume continues from its checkpoint at env step S while the run may already hold
+records the store has not acknowledged, which a restore logs again. :meth:`RunTracker.log` drops every step at or
+below the largest step already in the run. A retry or resume continues from its checkpoint at env step S while the run may already hold
 steps up to M > S from the attempt that failed: those stay (MLflow cannot delete metric steps), the continuing
 attempt logs nothing until it passes M, and the run's tag ``mp3rl.superseded_steps`` records ``S-M`` (comma-separated
 if it happens more than once), so no step is ever logged twice and the superseded range is known.
@@ -338,8 +338,9 @@ class RunTracker:
         return written
 
     def flush(self) -> None:
-        """Wait until every metric handed to :meth:`log` is in the store. Raises :class:`~.tracking_writer.TrackingWriteError` if a write failed for good:
-        then the store holds the steps before the failed batch, none after it."""
+        """Wait until every metric handed to :meth:`log` is in the store. Raises
+        :class:`~.tracking_writer.TrackingWriteError` if a write failed for good: then the store holds the steps
+        before the failed batch, none after it."""
         if self.writer is not None:
             self.writer.flush()
 
