@@ -11,10 +11,10 @@ drop; at most one call every few seconds), so the dashboard lags by seconds and 
 server. :meth:`RunTracker.flush` waits until everything handed over is in the store (every other call of the tracker
 and the run's end do it first); a checkpoint does not wait but carries :meth:`RunTracker.unwritten_records`, the
 records the store has not acknowledged, which a restore logs again. :meth:`RunTracker.log` drops every step at or
-below the largest step already in the run. A retry or resume continues from its checkpoint at env step S while the run may already hold
-steps up to M > S from the attempt that failed: those stay (MLflow cannot delete metric steps), the continuing
-attempt logs nothing until it passes M, and the run's tag ``mp3rl.superseded_steps`` records ``S-M`` (comma-separated
-if it happens more than once), so no step is ever logged twice and the superseded range is known.
+below the largest step already in the run. A retry or resume continues from its checkpoint at env step S while the
+run may already hold steps up to M > S from the attempt that failed: those stay (MLflow cannot delete metric steps),
+the continuing attempt logs nothing until it passes M, and the run's tag ``mp3rl.superseded_steps`` records ``S-M``
+(comma-separated if it happens more than once), so no step is ever logged twice and the superseded range is known.
 
 Every process (driver, trainables) talks to MLflow through an explicit tracking URI: Tune changes a trainable's
 working directory, and Ray's own MLflow helper defaults to a local path inside trials (ray #36257).
