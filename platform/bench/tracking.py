@@ -1121,24 +1121,23 @@ def update_page(path: Path, sections: dict[str, str]) -> None:
 # -------------------------------------------------------------------------------------------------------- main
 
 
-def _counts(text: str) -> list[int]:
-    try:
-        counts = [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated trial counts, got {text!r}") from None
-    if not counts or any(not 1 <= n <= 1024 for n in counts):
-        raise argparse.ArgumentTypeError(f"expected trial counts within 1..1024, got {text!r}")
-    return counts
+def _list_of(convert, what: str, low: float, high: float):
+    """An argparse type: comma-separated ``convert`` values within ``[low, high]`` (``what`` names them in errors)."""
+
+    def parse(text: str) -> list:
+        try:
+            values = [convert(x) for x in text.split(",") if x.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated {what}, got {text!r}") from None
+        if not values or any(not low <= v <= high for v in values):
+            raise argparse.ArgumentTypeError(f"expected {what} within {low:g}..{high:g}, got {text!r}")
+        return values
+
+    return parse
 
 
-def _shares(text: str) -> list[float]:
-    try:
-        shares = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated shares, got {text!r}") from None
-    if not shares or any(not 0.0 <= x <= 1.0 for x in shares):
-        raise argparse.ArgumentTypeError(f"expected shares within [0, 1], got {text!r}")
-    return shares
+_counts = _list_of(int, "trial counts", 1, 1024)
+_shares = _list_of(float, "shares", 0.0, 1.0)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -114,7 +114,7 @@ def test_bench_refuses_bad_arguments_naming_the_field(capsys):
     with pytest.raises(SystemExit):
         bench.main(["--report-full-share", "0.5,2", "--skip", "load,delay"])
     err = capsys.readouterr().err
-    assert "--report-full-share" in err and "shares within [0, 1]" in err
+    assert "--report-full-share" in err and "shares within 0..1" in err
     assert bench.main(["--tracking-uri", "http://192.0.2.1:5000"]) == 2
     assert "not a loopback address" in capsys.readouterr().err
 
