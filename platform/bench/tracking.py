@@ -976,7 +976,7 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
             lines.append(f"- {r['trials']} trials: `{line}`")
     capacity = [capacity_line(r, args.iteration_s, args.write_interval_s) for r in rows]
     if any(capacity):
-        past = [str(r["trials"]) for r in rows if r["waited_share"] > SATURATED_WAIT_SHARE]
+        past = [str(r["trials"]) for r in rows if saturated(r, args.write_interval_s)]
         lines += [
             "",
             "### What one server holds",
@@ -991,16 +991,26 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
         if past:
             lines += [
                 "",
-                f"Not from the row{'s' if len(past) > 1 else ''} of {', '.join(past)} trials: their loops waited more "
-                f"than {100 * SATURATED_WAIT_SHARE:.0f} % of their time on the tracker, so the server was past what it "
-                "holds and a trial-second there is not a trial's.",
+                f"Not from the row{'s' if len(past) > 1 else ''} of {', '.join(past)} trials: its p99 latency was "
+                f"above the writer's {args.write_interval_s:g} s interval (or its loops waited more than "
+                f"{100 * SATURATED_WAIT_SHARE:.0f} % of their time on the tracker), so the server was past what it "
+                "holds: calls queued and merged, and a trial-second there is cheaper than a trial's.",
             ]
     return "\n".join(lines)
 
 
 #: A load row whose trials' loops waited longer than this share of their time on the tracker saw a server past its
-#: capacity: its cost per trial-second is not used to size one.
+#: capacity (as does one whose p99 latency exceeds the writer's interval): its cost per trial-second is not used to
+#: size one.
 SATURATED_WAIT_SHARE = 0.2
+
+
+def saturated(r: dict[str, Any], write_interval_s: float) -> bool:
+    """Whether load row ``r`` saw a server past what it holds: a server that keeps up answers a run's call before
+    the run's writer sends the next one, so its p99 latency stays within the writer's interval."""
+    return r["waited_share"] > SATURATED_WAIT_SHARE or r["p99_s"] > max(write_interval_s, 1.0)
+
+
 #: The share of a server's cores that its load should stay under, so that its queues stay short (a rule of thumb for
 #: a queue of requests; above it, waiting grows steeply).
 SERVER_SHARE = 0.7
@@ -1010,7 +1020,7 @@ def capacity_line(r: dict[str, Any], iteration_s: float, write_interval_s: float
     """One Markdown bullet: the trials one server of this machine holds, from load row ``r`` ('' where the server's
     CPU is not known, a server of the user's, or where the row saw a server past its capacity)."""
     cpu_s = r["server_cpu_s"] + r["database_cpu_s"]
-    if not (cpu_s == cpu_s and r["trial_s"] > 0 and cpu_s > 0) or r["waited_share"] > SATURATED_WAIT_SHARE:
+    if not (cpu_s == cpu_s and r["trial_s"] > 0 and cpu_s > 0) or saturated(r, write_interval_s):
         return ""
     per_trial_s = cpu_s / r["trial_s"]  # CPU seconds per second of one trial's loop
     cores = os.cpu_count() or 1
