@@ -1007,7 +1007,7 @@ SATURATED_WAIT_SHARE = 0.2
 
 def saturated(r: dict[str, Any], write_interval_s: float) -> bool:
     """Whether load row ``r`` saw a server past what it holds: a server that keeps up answers a run's call before
-    the run's writer sends the next one, so its p99 latency stays within the writer's interval."""
+    the run's writer sends the next one, so its p99 latency stays within the writer's interval (at least 1 s)."""
     return r["waited_share"] > SATURATED_WAIT_SHARE or r["p99_s"] > max(write_interval_s, 1.0)
 
 
