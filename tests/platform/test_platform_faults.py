@@ -108,6 +108,12 @@ def _assert_tune_params_hold_the_settings(run_dir: Path, doc: dict) -> None:
         assert settings == expected and settings.evaluation.every == 3 and settings.checkpoint.keep == 2
 
 
+#: Seconds per env step of the trials that a test kills mid-run (1-2 s an iteration), so that such a trial is still
+#: running when its progress shows in the store: a run's writer sends at most one call every 5 s, so the store shows
+#: iteration 2 some 5 s after iteration 1.
+SLOW_STEP_S = 0.1
+
+
 def _wait_for(predicate, timeout_s: float, what: str, driver: tuple[subprocess.Popen, Path] | None = None):
     """``predicate()``'s first true value within ``timeout_s``. With ``driver`` (a background driver and its output
     file), a driver that exits first fails at once, and either failure's message ends with the driver's output."""
@@ -146,7 +152,11 @@ def test_driver_killed_then_resume(ray_address, workdir, capsys):
         "resumable",
         [
             {"algorithm": "test-linear", "label": "quick", "overrides": {"num_samples": 20}},
-            {"algorithm": "test-linear", "label": "slow", "overrides": {"num_samples": 20, "step_sleep_s": 0.01}},
+            {
+                "algorithm": "test-linear",
+                "label": "slow",
+                "overrides": {"num_samples": 20, "step_sleep_s": SLOW_STEP_S},
+            },
         ],
         env_steps=8 * PER_ITERATION,
         checkpoint_every=2,
@@ -293,7 +303,7 @@ def test_resume_says_in_one_line_that_trials_without_results_are_pending(ray_add
     doc = sweep_doc(
         "pending",
         [
-            {"algorithm": "test-linear", "label": name, "overrides": {"num_samples": 20, "step_sleep_s": 0.01}}
+            {"algorithm": "test-linear", "label": name, "overrides": {"num_samples": 20, "step_sleep_s": SLOW_STEP_S}}
             for name in ("first", "second")
         ],
         env_steps=6 * PER_ITERATION,
@@ -487,7 +497,11 @@ def test_sweep_through_an_actor_kill_a_driver_kill_and_resume_logs_the_calm_hist
             name,
             [
                 {"algorithm": "test-linear", "label": "quick", "overrides": {"num_samples": 20}},
-                {"algorithm": "test-linear", "label": "slow", "overrides": {"num_samples": 20, "step_sleep_s": 0.01}},
+                {
+                    "algorithm": "test-linear",
+                    "label": "slow",
+                    "overrides": {"num_samples": 20, "step_sleep_s": SLOW_STEP_S},
+                },
             ],
             seeds=1,
             env_steps=8 * PER_ITERATION,

@@ -144,7 +144,9 @@ def test_sweep_survives_node_loss(backend, request, workdir, monkeypatch):
     name = f"nodeloss-{backend}"
     doc = sweep_doc(
         name,
-        [{"algorithm": "test-linear", "overrides": {"num_samples": 10, "step_sleep_s": 0.02}}],
+        # 1 s an iteration: the store shows a trial's progress up to 5 s late (a run's writer sends at most one
+        # call every 5 s), so a trial chosen by its progress there is still well before its end
+        [{"algorithm": "test-linear", "overrides": {"num_samples": 10, "step_sleep_s": 0.1}}],
         seeds=SEEDS,
         env_steps=ITERATIONS * PER_ITERATION,
         checkpoint_every=2,
