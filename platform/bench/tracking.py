@@ -991,8 +991,9 @@ def load_section(rows: list[dict[str, Any]], args: argparse.Namespace, served_by
         if past:
             lines += [
                 "",
-                f"Not from the row{'s' if len(past) > 1 else ''} of {', '.join(past)} trials: its p99 latency was "
-                f"above the writer's {args.write_interval_s:g} s interval (or its loops waited more than "
+                f"Not from the row{'s' if len(past) > 1 else ''} of {', '.join(past)} trials: "
+                f"{'their' if len(past) > 1 else 'its'} p99 latency was above the writer's "
+                f"{args.write_interval_s:g} s interval (or the trials' loops waited more than "
                 f"{100 * SATURATED_WAIT_SHARE:.0f} % of their time on the tracker), so the server was past what it "
                 "holds: calls queued and merged, and a trial-second there is cheaper than a trial's.",
             ]
