@@ -113,10 +113,10 @@ _TABLES_AT_REST_S = 5.0
 
 def _wait_until_built(path: Path, deadline: float) -> None:
     """Wait while another process creates the tables of the SQLite store at ``path`` (some of MLflow's tables still
-    missing, and their set still growing), until ``deadline`` (``time.monotonic()``) at most. MLflow's own test, on every open of a store, is
-    whether all its tables exist, and if not it runs all its migrations; opening the store meanwhile would run them
-    a second time beside the other process's, and either process could then fail ("table ... already exists", a
-    column the other one just dropped)."""
+    missing, and their set still growing), until ``deadline`` (``time.monotonic()``) at most. MLflow's own test, on
+    every open of a store, is whether all its tables exist, and if not it runs all its migrations; opening the store
+    meanwhile would run them a second time beside the other process's, and either process could then fail ("table
+    ... already exists", a column the other one just dropped)."""
     import mlflow.store.db.utils  # noqa: F401  (registers every ORM table of MLflow's schema on Base)
     from mlflow.store.db.base_sql_model import Base
 

@@ -890,20 +890,16 @@ def run_report(out: Path, runs: int, iterations: int, full_share: float, reps: i
     }
 
 
-def cache_note(r: dict[str, Any]) -> str:
-    """What :func:`evict_from_page_cache` left of the store in memory, in words."""
-    cached = r["cached_after_eviction"]
-    return "eviction not checked" if cached is None else f"{cached / 2**20:.1f} MiB of the store cached after eviction"
-
-
 def print_report(r: dict[str, Any]) -> None:
+    left = r["cached_after_eviction"]
+    cached = "eviction not checked" if left is None else f"{left / 2**20:.1f} MiB of the store cached after eviction"
     print(
         f"\nreport: {r['runs']:,} runs x {r['iterations']} iterations, {r['full_runs']:,} of them with the full "
         f"histories of {len(ITERATION_METRICS) + len(EVAL_METRICS)} metrics, the others eval/success_rate's: "
         f"{r['points']:,} metric points, {r['bytes'] / 2**30:.1f} GiB, written in {r['write_s']:.0f} s"
     )
     print(
-        f"  from a cold page cache ({cache_note(r)}): mp3rl report {r['report_s']:.1f} s in all (goal <= 300 s); "
+        f"  from a cold page cache ({cached}): mp3rl report {r['report_s']:.1f} s in all (goal <= 300 s); "
         f"loading eval/success_rate alone {r['load_s']:.1f} s"
     )
     name = f"tracking.report.share{r['full_share']:g}"
